@@ -1,0 +1,5 @@
+"""mmctrl: model-based control of wheeled (nonholonomic) mobile manipulators."""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"

@@ -1,0 +1,59 @@
+"""The interface every torque-level controller implements.
+
+A controller sees the *nominal* model only (a :class:`~mmctrl.dynamics.ReducedDynamics`
+on ``robot.model``), the measured state and the reference; it never touches the plant.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..dynamics import ReducedDynamics
+from ..reference import ReferenceSample
+
+__all__ = ["ControlOutput", "Controller", "Measurement"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Measurement:
+    """The measured state at time ``t`` (perfect measurement of the true plant)."""
+
+    t: float  # [s]
+    coords: np.ndarray  # (nv,) pose of P0 (x, y, th) then joint coordinates
+    q: np.ndarray  # (nq,) the same as a Pinocchio configuration
+    eta: np.ndarray  # (n,) reduced velocity (v, omega, arm joint rates)
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlOutput:
+    """Torque ``tau`` (n,) = (tau_R, tau_L, arm torques) and signals to log."""
+
+    tau: np.ndarray
+    signals: Mapping[str, np.ndarray | float] = dataclasses.field(default_factory=dict)
+
+
+class Controller(abc.ABC):
+    """A torque-level tracking controller on the nominal reduced model."""
+
+    #: short name used by the CLI, scenario files and logs (``ctc``, ``hsmnn``, ...)
+    name: str = "controller"
+
+    def __init__(self, nominal: ReducedDynamics) -> None:
+        self.nominal = nominal
+        self.robot = nominal.robot
+
+    @abc.abstractmethod
+    def reset(self) -> None:
+        """Forget all internal state (integrators, adaptive weights) before a run."""
+
+    @abc.abstractmethod
+    def compute(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
+        """Torque at time ``t``; may advance internal states by one control period."""
+
+    def lyapunov(self) -> float | None:
+        """Value of the Lyapunov function of the controller's proof at the last call."""
+        return None

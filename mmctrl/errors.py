@@ -1,0 +1,43 @@
+"""The exceptions of mmctrl.
+
+Every error the library raises on bad input derives from :class:`MmctrlError`
+and also from the matching built-in (``ValueError``, ``RuntimeError``), so
+``except ValueError`` keeps working. Messages are one line and name the problem:
+the file, the joint, the parameter and its allowed range.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class MmctrlError(Exception):
+    """Base class of every error mmctrl raises on purpose."""
+
+
+class RobotDescriptionError(MmctrlError, ValueError):
+    """A robot description (URDF file, wheel or arm names, locked joints) is unusable."""
+
+
+class ParameterError(MmctrlError, ValueError):
+    """A controller or simulation parameter is out of its allowed range."""
+
+
+class DimensionError(MmctrlError, ValueError):
+    """Arrays or parameters do not fit the robot's reduced dimension."""
+
+
+class ScenarioError(MmctrlError, ValueError):
+    """A scenario file or table is malformed (unknown key, wrong type, missing value)."""
+
+
+class SimulationDiverged(MmctrlError, RuntimeError):
+    """The simulated state became non-finite or left its sane bounds.
+
+    ``log`` holds the simulation log up to and including the last finite step,
+    so a diverged run can still be inspected, plotted and scored.
+    """
+
+    def __init__(self, message: str, log: Any = None) -> None:
+        super().__init__(message)
+        self.log = log

@@ -1,0 +1,170 @@
+"""The true plant: a perturbed copy of the nominal model with an event schedule.
+
+Controllers are designed on the nominal model (``robot.model``). The plant simulated
+against them is a *separate* copy that changes at given times (MODEL.md section 3):
+
+* inertial steps on named links: added mass ``dm`` [kg] at the link's mass centre and
+  added rotational inertia ``dI`` [kg m^2] on all three principal moments (so the body
+  stays physically valid);
+* viscous friction ``Fbar = f * eta`` (element-wise, reduced coordinates) and a constant
+  disturbance ``taubar_d`` (reduced coordinates), from the event time on.
+
+Events accumulate: a second event adds to the first. The nominal model is never touched.
+Reduced forward dynamics:
+
+    Mbar(q) etadot = Bbar tau - (Cbar eta + Gbar) - Fbar(eta) - taubar_d
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg import cho_factor, cho_solve
+
+from .dynamics import ReducedDynamics
+from .errors import DimensionError, ParameterError
+from .robot import Robot
+
+__all__ = ["TruePlant", "UncertaintyEvent"]
+
+
+def _frozen_mapping(values: Mapping[str, float] | None, what: str) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for name, value in (values or {}).items():
+        value = float(value)
+        if not np.isfinite(value):
+            raise ParameterError(f"{what}[{name!r}] must be finite, got {value}")
+        out[str(name)] = value
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class UncertaintyEvent:
+    """A change of the true plant at ``time`` [s].
+
+    ``link_mass``: link name -> added mass [kg]; ``link_inertia``: link name -> added
+    rotational inertia [kg m^2] (on each principal moment); ``friction``: viscous
+    coefficients per reduced coordinate (length n); ``disturbance``: constant
+    generalized force per reduced coordinate (length n).
+    """
+
+    time: float
+    link_mass: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    link_inertia: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    friction: Sequence[float] | None = None
+    disturbance: Sequence[float] | None = None
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.time) or self.time < 0:
+            raise ParameterError(f"event time must be finite and >= 0, got {self.time}")
+        object.__setattr__(self, "link_mass", _frozen_mapping(self.link_mass, "link_mass"))
+        object.__setattr__(
+            self, "link_inertia", _frozen_mapping(self.link_inertia, "link_inertia")
+        )
+        for name in ("friction", "disturbance"):
+            value = getattr(self, name)
+            if value is not None:
+                arr = np.array(value, dtype=float).ravel()
+                if not np.all(np.isfinite(arr)):
+                    raise ParameterError(f"event {name} must be finite, got {arr.tolist()}")
+                arr.setflags(write=False)
+                object.__setattr__(self, name, arr)
+
+
+class TruePlant:
+    """The simulated robot: its own Pinocchio model, perturbed by events over time."""
+
+    def __init__(self, robot: Robot, events: Sequence[UncertaintyEvent] = ()) -> None:
+        self.robot = robot
+        self.events = tuple(sorted(events, key=lambda e: e.time))
+        for event in self.events:
+            self._validate(event)
+        self.reset()
+
+    # ---------------------------------------------------------------- events
+    def _validate(self, event: UncertaintyEvent) -> None:
+        model = self.robot.model
+        links = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+        for table in (event.link_mass, event.link_inertia):
+            for link in table:
+                if not model.existFrame(link, pin.FrameType.BODY):
+                    raise ParameterError(
+                        f"event at t={event.time:g} s names link {link!r}, which is not in "
+                        f"{self.robot.name}; links: {', '.join(links)}"
+                    )
+        for link, dm in event.link_mass.items():
+            mass = self.robot.link_inertials.get(link, (0.0, None))[0]
+            if mass + dm < 0:
+                raise ParameterError(
+                    f"event at t={event.time:g} s: link {link!r} mass {mass:g} kg + {dm:g} kg < 0"
+                )
+        n = self.robot.n
+        for name in ("friction", "disturbance"):
+            value = getattr(event, name)
+            if value is not None and len(value) != n:
+                raise DimensionError(
+                    f"event at t={event.time:g} s: {name} has {len(value)} entries, the "
+                    f"reduced dimension of {self.robot.name} is {n} ({', '.join(self.robot.eta_names)})"
+                )
+
+    def reset(self) -> None:
+        """Back to the nominal parameters, no event applied."""
+        self.model = pin.Model(self.robot.model)  # a deep copy
+        self.dynamics = ReducedDynamics(self.robot, self.model)
+        self.friction = np.zeros(self.robot.n)
+        self.disturbance = np.zeros(self.robot.n)
+        self._applied = 0
+
+    def next_event_time(self) -> float:
+        if self._applied < len(self.events):
+            return self.events[self._applied].time
+        return float("inf")
+
+    def advance_to(self, t: float) -> list[UncertaintyEvent]:
+        """Apply every event due at or before ``t``; return those applied now."""
+        applied = []
+        while self._applied < len(self.events) and self.events[self._applied].time <= t + 1e-12:
+            event = self.events[self._applied]
+            self._apply(event)
+            applied.append(event)
+            self._applied += 1
+        return applied
+
+    def _apply(self, event: UncertaintyEvent) -> None:
+        model = self.model
+        for link in set(event.link_mass) | set(event.link_inertia):
+            frame = model.frames[model.getFrameId(link, pin.FrameType.BODY)]
+            dm = event.link_mass.get(link, 0.0)
+            dI = event.link_inertia.get(link, 0.0)
+            com = self.robot.link_inertials.get(link, (0.0, np.zeros(3)))[1]
+            added = frame.placement.act(pin.Inertia(dm, com, dI * np.eye(3)))
+            model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + added
+        if event.friction is not None:
+            self.friction = self.friction + event.friction
+        if event.disturbance is not None:
+            self.disturbance = self.disturbance + event.disturbance
+
+    # -------------------------------------------------------------- dynamics
+    def acceleration(self, q: np.ndarray, eta: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """``etadot`` of the true plant at ``(q, eta)`` under input ``tau``."""
+        Mbar, h = self.dynamics.mass_and_bias(q, eta)
+        rhs = self.dynamics.Bbar @ tau - h - self.friction * eta - self.disturbance
+        return np.asarray(cho_solve(cho_factor(Mbar), rhs))
+
+    def derivatives(
+        self, coords: np.ndarray, eta: np.ndarray, tau: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(coords_dot, etadot)``; ``coords_dot = (v cos th, v sin th, omega, S eta ...)``."""
+        q = self.robot.configuration(coords)
+        coords_dot = self.dynamics.S @ eta
+        coords_dot[0] = eta[0] * np.cos(coords[2])
+        coords_dot[1] = eta[0] * np.sin(coords[2])
+        return coords_dot, self.acceleration(q, eta, tau)
+
+    def energy(self, coords: np.ndarray, eta: np.ndarray) -> float:
+        """Kinetic plus potential energy [J] of the true plant."""
+        q = self.robot.configuration(coords)
+        return self.dynamics.kinetic_energy(q, eta) + self.dynamics.potential_energy(q)

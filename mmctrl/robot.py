@@ -1,0 +1,638 @@
+"""Load a wheeled mobile manipulator from its URDF into Pinocchio.
+
+Conventions (fixed; everything downstream relies on them). SI units throughout.
+
+* Frames: x forward, y left, z up. ``P0`` is the midpoint of the driving-wheel axle,
+  projected on the ground. The model's first joint is a Pinocchio planar joint
+  (``JointModelPlanar``: ``q = (x, y, cos th, sin th)``, body-frame velocity
+  ``(v_x, v_y, omega)``) whose frame *is* P0 on the ground: the URDF root link is
+  re-expressed in that frame, so a configuration's ``(x, y, th)`` is the pose of P0.
+* Coordinates: ``coords`` is a plain vector of size ``nv``: ``(x, y, th)`` of P0, then one
+  angle or displacement per remaining joint in Pinocchio's model order (wheel angles
+  included). :meth:`Robot.configuration` turns it into a Pinocchio ``q`` whose cos/sin
+  pairs are exactly unit norm.
+* Reduced velocity ``eta = (v, omega, arm joint rates in model order)``; input
+  ``tau = (tau_right_wheel, tau_left_wheel, arm joint torques in the same order)``, each
+  the torque on that URDF joint about its own axis.
+
+Pinocchio does all dynamics; this module only reads the geometry that the constraint
+projection needs (wheel radius, half-track, axis directions) and groups the arm joints.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import RobotDescriptionError
+from .urdf_check import check_urdf
+
+__all__ = [
+    "BUNDLED_ROBOTS",
+    "Robot",
+    "Wheel",
+    "bundled_urdf",
+    "load_robot",
+]
+
+#: Bundled robots: name -> (file in ``urdf/``, arms in chain order).
+BUNDLED_ROBOTS: dict[str, tuple[str, dict[str, tuple[str, ...]]]] = {
+    "dual-arm": (
+        "dual_arm_mobile_manipulator.urdf",
+        {
+            "right": ("right_arm_joint1", "right_arm_joint2"),
+            "left": ("left_arm_joint1", "left_arm_joint2"),
+        },
+    ),
+    "diff-drive-base": ("differential_drive_base.urdf", {}),
+}
+
+_AXIS_TOL = 1e-6  # [-] tolerance on unit-axis alignment
+_POS_TOL = 1e-6  # [m] tolerance on coaxiality of the wheels
+
+
+def _urdf_dirs() -> list[Path]:
+    here = Path(__file__).resolve().parent
+    return [
+        here.parent / "urdf",  # a source checkout or an editable install
+        Path(sys.prefix) / "share" / "mmctrl" / "urdf",  # a regular install
+    ]
+
+
+def bundled_urdf(name: str) -> Path:
+    """Path of a bundled robot's URDF (``dual-arm``, ``diff-drive-base``)."""
+    if name not in BUNDLED_ROBOTS:
+        raise RobotDescriptionError(
+            f"unknown bundled robot {name!r}; bundled robots: {', '.join(BUNDLED_ROBOTS)}"
+        )
+    filename = BUNDLED_ROBOTS[name][0]
+    for folder in _urdf_dirs():
+        if (folder / filename).is_file():
+            return folder / filename
+    raise RobotDescriptionError(
+        f"bundled robot {name!r}: {filename} not found in {', '.join(map(str, _urdf_dirs()))}"
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class Wheel:
+    """A driving wheel: a continuous joint on the base.
+
+    ``axis_sign`` is +1 when the joint axis points along +y of the base (to the left),
+    -1 when it points along -y; the rolling constraint is
+    ``r * axis_sign * thetadot = v_x - y_offset * omega``.
+    """
+
+    joint: str
+    joint_id: int
+    v_index: int
+    axis_sign: float
+    y_offset: float  # [m] lateral position relative to P0 (right wheel < 0)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Robot:
+    """A mobile manipulator ready for the constraint projection.
+
+    Build it with :func:`load_robot`. ``model`` is the nominal Pinocchio model; never
+    modify it in place (the true plant works on its own copy).
+    """
+
+    name: str
+    source: Path | None
+    model: pin.Model
+    visual_model: pin.GeometryModel | None
+    right_wheel: Wheel
+    left_wheel: Wheel
+    radius: float  # [m] wheel radius r
+    half_track: float  # [m] half the axle width b
+    arms: dict[str, tuple[str, ...]]  # arm name -> joint names in chain order
+    arm_joints: tuple[str, ...]  # every arm joint, in eta (model) order
+    arm_v_indices: tuple[int, ...]  # their velocity indices in the Pinocchio model
+    locked: dict[str, float]  # joints locked at a value when the model was built
+    package_dirs: tuple[str, ...] = ()
+    #: link name -> (mass [kg], mass centre [m] in the link frame) as the URDF gives them
+    link_inertials: dict[str, tuple[float, np.ndarray]] = dataclasses.field(default_factory=dict)
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def nq(self) -> int:
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        return int(self.model.nv)
+
+    @property
+    def n(self) -> int:
+        """Reduced dimension: 2 base velocities plus one per arm joint."""
+        return 2 + len(self.arm_joints)
+
+    @property
+    def eta_names(self) -> tuple[str, ...]:
+        return ("v", "omega", *self.arm_joints)
+
+    @property
+    def tau_names(self) -> tuple[str, ...]:
+        return (self.right_wheel.joint, self.left_wheel.joint, *self.arm_joints)
+
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        names = ["x", "y", "theta"]
+        for j in range(2, self.model.njoints):
+            names.append(self.model.names[j])
+        return tuple(names)
+
+    def subsystems(self) -> dict[str, np.ndarray]:
+        """Indices into eta of each subsystem: ``base`` then each arm (paper eqs. 4-7)."""
+        out: dict[str, np.ndarray] = {"base": np.array([0, 1])}
+        position = {name: 2 + i for i, name in enumerate(self.arm_joints)}
+        for arm, joints in self.arms.items():
+            out[arm] = np.array([position[j] for j in joints])
+        return out
+
+    def arm_coordinate_indices(self) -> np.ndarray:
+        """Indices into ``coords`` of the arm joints, in eta order."""
+        return np.asarray(self.arm_v_indices, dtype=int)
+
+    # ----------------------------------------------------------- coordinates
+    def neutral_coordinates(self) -> np.ndarray:
+        return np.zeros(self.nv)
+
+    def coordinates(
+        self,
+        pose: Sequence[float] = (0.0, 0.0, 0.0),
+        joints: Mapping[str, float] | None = None,
+    ) -> np.ndarray:
+        """Coordinates from a P0 pose ``(x, y, th)`` [m, m, rad] and named joint values."""
+        coords = self.neutral_coordinates()
+        coords[:3] = np.asarray(pose, dtype=float)
+        for name, value in (joints or {}).items():
+            coords[self.joint_coordinate_index(name)] = float(value)
+        return coords
+
+    def joint_coordinate_index(self, name: str) -> int:
+        if not self.model.existJointName(name) or name == "root_joint":
+            known = ", ".join(self.model.names[j] for j in range(2, self.model.njoints))
+            raise RobotDescriptionError(
+                f"{self.name}: no joint {name!r} in the model; joints: {known}"
+            )
+        return int(self.model.joints[self.model.getJointId(name)].idx_v)
+
+    def configuration(self, coords: np.ndarray) -> np.ndarray:
+        """Pinocchio configuration ``q`` (size nq) of ``coords`` (size nv)."""
+        q = np.empty(self.nq)
+        q[0] = coords[0]
+        q[1] = coords[1]
+        q[2] = np.cos(coords[2])
+        q[3] = np.sin(coords[2])
+        iq_c, iv_c, iq_l, iv_l = self._layout
+        angles = coords[iv_c]
+        q[iq_c] = np.cos(angles)
+        q[iq_c + 1] = np.sin(angles)
+        q[iq_l] = coords[iv_l]
+        return q
+
+    @property
+    def _layout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        cached = self.__dict__.get("_layout_cache")
+        if cached is None:
+            iq_c, iv_c, iq_l, iv_l = [], [], [], []
+            for j in range(2, self.model.njoints):
+                joint = self.model.joints[j]
+                if joint.nq == 2:
+                    iq_c.append(joint.idx_q)
+                    iv_c.append(joint.idx_v)
+                else:
+                    iq_l.append(joint.idx_q)
+                    iv_l.append(joint.idx_v)
+            cached = tuple(np.array(a, dtype=int) for a in (iq_c, iv_c, iq_l, iv_l))
+            object.__setattr__(self, "_layout_cache", cached)
+        return cached  # type: ignore[no-any-return]
+
+    def describe(self) -> str:
+        arms = "; ".join(f"{a}: {', '.join(j)}" for a, j in self.arms.items()) or "none"
+        return (
+            f"{self.name}: nq={self.nq} nv={self.nv} reduced_dim={self.n}, "
+            f"wheels {self.right_wheel.joint} (right) / {self.left_wheel.joint} (left), "
+            f"r={self.radius:g} m, b={self.half_track:g} m, arms {arms}"
+        )
+
+
+# ---------------------------------------------------------------------------- loading
+
+
+def _resolve_source(
+    source: str | os.PathLike[str],
+) -> tuple[Path, str, dict[str, Any]]:
+    """URDF path, robot name and defaults (arms, lock, package dirs) of a source."""
+    text = os.fspath(source)
+    if text in BUNDLED_ROBOTS:
+        return bundled_urdf(text), text, {"arms": BUNDLED_ROBOTS[text][1]}
+    path = Path(text)
+    if path.suffix.lower() in (".urdf", ".xml") or path.exists() or os.sep in text:
+        return path, path.stem, {}
+    from .robots_erd import example_robot  # example-robot-data names
+
+    found = example_robot(text)
+    if found is None:
+        raise RobotDescriptionError(
+            f"{text!r} is neither a URDF file, a bundled robot ({', '.join(BUNDLED_ROBOTS)}) "
+            "nor an example-robot-data robot"
+        )
+    return found.urdf, text, found.defaults()
+
+
+def load_robot(
+    source: str | os.PathLike[str],
+    *,
+    wheels: Sequence[str] | None = None,
+    arms: Mapping[str, Sequence[str]] | None = None,
+    lock: Mapping[str, float] | None = None,
+    radius: float | None = None,
+    half_track: float | None = None,
+    package_dirs: Sequence[str | os.PathLike[str]] = (),
+    visuals: bool = True,
+) -> Robot:
+    """Load a mobile manipulator.
+
+    Parameters
+    ----------
+    source:
+        a URDF path, a bundled name (``dual-arm``, ``diff-drive-base``) or an
+        example-robot-data robot name (``tiago_dual``).
+    wheels:
+        ``(right, left)`` driving-wheel joint names; detected when omitted (two coaxial
+        ``continuous`` joints on the base whose links carry cylinders).
+    arms:
+        arm name -> joint names in chain order; the remaining actuated chains, grouped by
+        branch, when omitted.
+    lock:
+        joint name -> value [rad or m]: joints frozen when the model is built (casters,
+        suspension, fingers); their mass stays on the parent link.
+    radius, half_track:
+        override the wheel radius r and half-track b read from the URDF geometry [m].
+    """
+    path, name, defaults = _resolve_source(source)
+    check_urdf(path)
+    lock_values = dict(defaults.get("lock", {}))
+    lock_values.update(lock or {})
+    if arms is None:
+        arms = defaults.get("arms") or None
+    if wheels is None:
+        wheels = defaults.get("wheels")
+    dirs = [os.fspath(d) for d in (*package_dirs, *defaults.get("package_dirs", ()))]
+
+    full = _build_model(path)
+    visual = _build_visual(full, path, dirs) if visuals else None
+    geometry_for_wheels = visual if visual is not None else _build_visual(full, path, dirs)
+    model, visual, geometry_for_wheels = _lock_joints(
+        path, full, visual, geometry_for_wheels, lock_values
+    )
+    _check_joint_types(path, model)
+    if radius is not None:
+        radius = _positive(path, "radius", radius)
+    right, left, r, b, p0 = _find_wheels(path, model, geometry_for_wheels, wheels, radius)
+    if half_track is not None:
+        b = _positive(path, "half_track", half_track)
+        right = dataclasses.replace(right, y_offset=-b)
+        left = dataclasses.replace(left, y_offset=b)
+    ground = p0 - np.array([0.0, 0.0, r])
+    _move_root(model, [g for g in (visual,) if g is not None], ground)
+
+    arm_groups = _group_arms(path, model, {right.joint, left.joint}, arms)
+    arm_ids = sorted(
+        (model.getJointId(j) for joints in arm_groups.values() for j in joints),
+        key=lambda jid: model.joints[jid].idx_v,
+    )
+    return Robot(
+        name=name,
+        source=path.resolve(),
+        model=model,
+        visual_model=visual,
+        right_wheel=right,
+        left_wheel=left,
+        radius=float(r),
+        half_track=float(b),
+        arms=arm_groups,
+        arm_joints=tuple(model.names[j] for j in arm_ids),
+        arm_v_indices=tuple(int(model.joints[j].idx_v) for j in arm_ids),
+        locked=lock_values,
+        package_dirs=tuple(dirs),
+        link_inertials=_link_inertials(path),
+    )
+
+
+def _link_inertials(path: Path) -> dict[str, tuple[float, np.ndarray]]:
+    """Mass and mass centre of each link with an ``<inertial>`` (already validated)."""
+    from lxml import etree
+
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
+    out: dict[str, tuple[float, np.ndarray]] = {}
+    for link in etree.parse(str(path), parser).getroot().iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        mass = inertial.find("mass")
+        origin = inertial.find("origin")
+        xyz = origin.get("xyz", "0 0 0") if origin is not None else "0 0 0"
+        com = np.array([float(x) for x in xyz.split()], dtype=float)
+        out[link.get("name", "")] = (float(mass.get("value", 0)) if mass is not None else 0.0, com)
+    return out
+
+
+def _positive(path: Path, what: str, value: float) -> float:
+    value = float(value)
+    if not np.isfinite(value) or value <= 0:
+        raise RobotDescriptionError(f"{path}: {what} must be a finite number > 0, got {value}")
+    return value
+
+
+def _build_model(path: Path) -> pin.Model:
+    try:
+        return pin.buildModelFromUrdf(str(path), pin.JointModelPlanar())
+    except (ValueError, RuntimeError) as exc:
+        raise RobotDescriptionError(f"{path}: Pinocchio could not build the model ({exc})") from None
+
+
+def _build_visual(model: pin.Model, path: Path, dirs: list[str]) -> pin.GeometryModel:
+    try:
+        return pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL, package_dirs=dirs)
+    except (ValueError, RuntimeError, OSError) as exc:
+        raise RobotDescriptionError(
+            f"{path}: cannot load the visual geometry ({exc}); pass package_dirs= for "
+            "package:// meshes"
+        ) from None
+
+
+def _lock_joints(
+    path: Path,
+    model: pin.Model,
+    visual: pin.GeometryModel | None,
+    geometry: pin.GeometryModel,
+    lock: Mapping[str, float],
+) -> tuple[pin.Model, pin.GeometryModel | None, pin.GeometryModel]:
+    if not lock:
+        return model, visual, geometry
+    q = pin.neutral(model)
+    ids = []
+    for name, value in lock.items():
+        if name == "root_joint" or not model.existJointName(name):
+            known = ", ".join(model.names[j] for j in range(2, model.njoints))
+            raise RobotDescriptionError(
+                f"{path}: cannot lock joint {name!r}: no such joint; joints: {known}"
+            )
+        jid = model.getJointId(name)
+        joint = model.joints[jid]
+        value = float(value)
+        if not np.isfinite(value):
+            raise RobotDescriptionError(f"{path}: lock value of {name!r} must be finite")
+        if joint.nv != 1:
+            raise RobotDescriptionError(
+                f"{path}: cannot lock joint {name!r} of type {joint.shortname()} at a scalar"
+            )
+        if joint.nq == 2:
+            q[joint.idx_q : joint.idx_q + 2] = (np.cos(value), np.sin(value))
+        else:
+            q[joint.idx_q] = value
+        ids.append(jid)
+    geoms = [geometry] if visual is None or visual is geometry else [visual, geometry]
+    reduced, reduced_geoms = pin.buildReducedModel(model, geoms, ids, q)
+    if visual is None:
+        return reduced, None, reduced_geoms[0]
+    if visual is geometry:
+        return reduced, reduced_geoms[0], reduced_geoms[0]
+    return reduced, reduced_geoms[0], reduced_geoms[1]
+
+
+def _check_joint_types(path: Path, model: pin.Model) -> None:
+    for j in range(2, model.njoints):
+        joint = model.joints[j]
+        if joint.nv != 1:
+            raise RobotDescriptionError(
+                f"{path}: joint {model.names[j]!r} is a {joint.shortname()} joint; only "
+                "1-DoF joints (revolute, continuous, prismatic) can sit on the base: lock it"
+            )
+
+
+def _joint_axis(model: pin.Model, joint_id: int) -> np.ndarray:
+    """Unit axis of a revolute joint, in its parent joint's frame.
+
+    Read from the joint's motion subspace (its Jacobian column in the local frame), so
+    aligned, unaligned and flipped axes all come out right.
+    """
+    data = model.createData()
+    joint = model.joints[joint_id]
+    J = pin.computeJointJacobian(model, data, pin.neutral(model), joint_id)
+    local = np.asarray(J[3:, joint.idx_v], dtype=float)
+    return np.asarray(model.jointPlacements[joint_id].rotation @ local)
+
+
+def _is_continuous(joint: Any) -> bool:
+    short = joint.shortname()
+    return "RUB" in short or "RevoluteUnbounded" in short
+
+
+def _cylinder_radius(geometry: pin.GeometryModel, joint_id: int) -> float | None:
+    radii = [
+        float(obj.geometry.radius)
+        for obj in geometry.geometryObjects
+        if obj.parentJoint == joint_id and type(obj.geometry).__name__ == "Cylinder"
+    ]
+    return max(radii) if radii else None
+
+
+def _find_wheels(
+    path: Path,
+    model: pin.Model,
+    geometry: pin.GeometryModel,
+    names: Sequence[str] | None,
+    radius_override: float | None,
+) -> tuple[Wheel, Wheel, float, float, np.ndarray]:
+    on_base = [
+        j for j in range(2, model.njoints) if model.parents[j] == 1 and _is_continuous(model.joints[j])
+    ]
+    if names is not None:
+        if len(names) != 2:
+            raise RobotDescriptionError(
+                f"{path}: wheels must be two joint names (right, left), got {list(names)}"
+            )
+        ids = []
+        for name in names:
+            if not model.existJointName(name):
+                cands = ", ".join(model.names[j] for j in on_base) or "none"
+                raise RobotDescriptionError(
+                    f"{path}: no wheel joint {name!r}; continuous joints on the base: {cands}"
+                )
+            jid = model.getJointId(name)
+            if jid not in on_base:
+                raise RobotDescriptionError(
+                    f"{path}: wheel {name!r} must be a continuous joint attached to the base "
+                    f"(it is a {model.joints[jid].shortname()} on "
+                    f"{model.names[model.parents[jid]]!r})"
+                )
+            ids.append(jid)
+        right_id, left_id = ids
+    else:
+        with_cylinder = [j for j in on_base if _cylinder_radius(geometry, j) is not None]
+        pairs = [
+            (a, b)
+            for i, a in enumerate(with_cylinder)
+            for b in with_cylinder[i + 1 :]
+            if _coaxial(model, a, b)
+        ]
+        if len(pairs) != 1:
+            cands = ", ".join(model.names[j] for j in on_base) or "none"
+            why = "no coaxial pair" if not pairs else f"{len(pairs)} coaxial pairs"
+            raise RobotDescriptionError(
+                f"{path}: cannot detect the driving wheels ({why} of continuous joints with "
+                f"cylinder geometry on the base); candidates: {cands}; pass wheels=(right, left)"
+            )
+        a, b = pairs[0]
+        ya = model.jointPlacements[a].translation[1]
+        right_id, left_id = (a, b) if ya < model.jointPlacements[b].translation[1] else (b, a)
+
+    if any(model.parents[j] in (right_id, left_id) for j in range(2, model.njoints)):
+        raise RobotDescriptionError(f"{path}: a joint is attached to a driving wheel; lock it")
+    axes, positions = [], []
+    for jid in (right_id, left_id):
+        placement = model.jointPlacements[jid]
+        axis = _joint_axis(model, jid)
+        if abs(abs(axis[1]) - 1.0) > _AXIS_TOL:
+            raise RobotDescriptionError(
+                f"{path}: wheel {model.names[jid]!r} axis {np.round(axis, 6).tolist()} is not "
+                "along the base's y axis (x forward, y left, z up)"
+            )
+        axes.append(np.sign(axis[1]))
+        positions.append(placement.translation.copy())
+    if not _coaxial(model, right_id, left_id):
+        raise RobotDescriptionError(
+            f"{path}: wheels {model.names[right_id]!r} at {np.round(positions[0], 6).tolist()} "
+            f"and {model.names[left_id]!r} at {np.round(positions[1], 6).tolist()} are not "
+            "coaxial (they must differ only in y)"
+        )
+    if positions[0][1] >= positions[1][1]:
+        raise RobotDescriptionError(
+            f"{path}: the right wheel {model.names[right_id]!r} (y = {positions[0][1]:g} m) "
+            f"must lie right of the left wheel {model.names[left_id]!r} "
+            f"(y = {positions[1][1]:g} m); give wheels as (right, left)"
+        )
+    p0 = 0.5 * (positions[0] + positions[1])
+    b = 0.5 * (positions[1][1] - positions[0][1])
+    radii = {model.names[j]: _cylinder_radius(geometry, j) for j in (right_id, left_id)}
+    missing = [name for name, radius in radii.items() if radius is None]
+    if missing and radius_override is None:
+        raise RobotDescriptionError(
+            f"{path}: wheel(s) {', '.join(missing)} carry no cylinder geometry to read the "
+            "radius from; pass radius="
+        )
+    r = radius_override if radius_override is not None else float(np.mean(list(radii.values())))
+    wheels = [
+        Wheel(
+            joint=model.names[jid],
+            joint_id=jid,
+            v_index=int(model.joints[jid].idx_v),
+            axis_sign=float(axes[k]),
+            y_offset=float(positions[k][1] - p0[1]),
+        )
+        for k, jid in enumerate((right_id, left_id))
+    ]
+    return wheels[0], wheels[1], r, float(b), p0
+
+
+def _coaxial(model: pin.Model, a: int, b: int) -> bool:
+    pa = model.jointPlacements[a].translation
+    pb = model.jointPlacements[b].translation
+    return bool(abs(pa[0] - pb[0]) < _POS_TOL and abs(pa[2] - pb[2]) < _POS_TOL and abs(pa[1] - pb[1]) > _POS_TOL)
+
+
+def _move_root(model: pin.Model, geometries: list[pin.GeometryModel], origin: np.ndarray) -> None:
+    """Re-express everything attached to the planar root in a frame at ``origin``.
+
+    The root joint frame moves to ``origin`` (given in the old root-link frame) while
+    every body stays where it is: quantities X expressed in the root frame become
+    ``T^-1 X`` with ``T`` the translation to ``origin``.
+    """
+    if not np.any(origin):
+        return
+    inv = pin.SE3(np.eye(3), -np.asarray(origin, dtype=float))
+    model.inertias[1] = inv.act(model.inertias[1])
+    for j in range(2, model.njoints):
+        if model.parents[j] == 1:
+            model.jointPlacements[j] = inv * model.jointPlacements[j]
+    for frame in model.frames:
+        if frame.parentJoint == 1 and frame.type != pin.FrameType.JOINT:
+            frame.placement = inv * frame.placement
+            frame.inertia = inv.act(frame.inertia)
+    for geometry in geometries:
+        for obj in geometry.geometryObjects:
+            if obj.parentJoint == 1:
+                obj.placement = inv * obj.placement
+
+
+def _chain_name(joints: list[str]) -> str:
+    first = joints[0]
+    name = re.sub(r"(_?joint)?_?\d*(_joint)?$", "", first)
+    return name or first
+
+
+def _group_arms(
+    path: Path,
+    model: pin.Model,
+    wheels: set[str],
+    arms: Mapping[str, Sequence[str]] | None,
+) -> dict[str, tuple[str, ...]]:
+    actuated = [model.names[j] for j in range(2, model.njoints) if model.names[j] not in wheels]
+    if arms is not None:
+        groups: dict[str, tuple[str, ...]] = {}
+        seen: set[str] = set()
+        for arm, joints in arms.items():
+            joints = tuple(joints)
+            for j in joints:
+                if j not in actuated:
+                    why = "is a driving wheel" if j in wheels else "does not exist (or is locked)"
+                    raise RobotDescriptionError(
+                        f"{path}: arm {arm!r}: joint {j!r} {why}; actuated joints: "
+                        f"{', '.join(actuated) or 'none'}"
+                    )
+                if j in seen:
+                    raise RobotDescriptionError(f"{path}: joint {j!r} is in two arms")
+                seen.add(j)
+            groups[str(arm)] = joints
+        left_over = [j for j in actuated if j not in seen]
+        if left_over:
+            raise RobotDescriptionError(
+                f"{path}: joints {', '.join(left_over)} are neither wheels, arm joints nor "
+                "locked: add them to an arm or lock them"
+            )
+        return groups
+    # automatic: split the joint tree into chains at branch points
+    children: dict[int, list[int]] = {j: [] for j in range(model.njoints)}
+    ids = [model.getJointId(n) for n in actuated]
+    for j in ids:
+        children[model.parents[j]].append(j)
+    chains: list[list[str]] = []
+    for j in ids:
+        parent = model.parents[j]
+        starts_chain = parent not in ids or len(children[parent]) != 1
+        if not starts_chain:
+            continue
+        chain = [j]
+        while len(children[chain[-1]]) == 1:
+            chain.append(children[chain[-1]][0])
+        chains.append([model.names[k] for k in chain])
+    groups = {}
+    for chain in chains:
+        key = _chain_name(chain)
+        while key in groups:
+            key += "_"
+        groups[key] = tuple(chain)
+    return groups

@@ -1,0 +1,201 @@
+"""The closed-loop simulator: zero-order-hold control, RK4 plant integration.
+
+At each control tick ``t_k = k dt`` the controller is given the measured state and the
+reference and returns ``tau_k``; ``tau_k`` is held over ``[t_k, t_k + dt)`` while the
+true plant is integrated with ``substeps`` classical RK4 steps. Plant events due at
+``t <= t_k`` are applied before the tick's control is computed (events snap to the
+control grid; put event times on it).
+
+The state is ``(coords, eta)``: ``coords`` the pose of P0 and the joint coordinates (a
+plain vector, turned into a Pinocchio configuration with exact unit cos/sin pairs when
+the dynamics are evaluated), ``eta`` the reduced velocity. A non-finite state, or one
+beyond ``bounds``, raises :class:`~mmctrl.errors.SimulationDiverged` carrying the log so
+far.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from .controllers.base import ControlOutput, Controller, Measurement
+from .errors import DimensionError, ParameterError, SimulationDiverged
+from .log import SimulationLog
+from .plant import TruePlant
+from .reference import Reference
+
+__all__ = ["Bounds", "OpenLoop", "rk4_step", "simulate"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Bounds:
+    """Sane limits of the state; beyond them a run counts as diverged."""
+
+    position: float = 1e4  # [m] |x|, |y| of P0
+    velocity: float = 1e4  # [m/s, rad/s] any entry of eta
+    torque: float = 1e9  # [N m] any entry of tau
+
+
+class OpenLoop(Controller):
+    """A constant (default zero) torque: for passive and open-loop simulations."""
+
+    name = "open-loop"
+
+    def __init__(self, nominal: Any, tau: np.ndarray | None = None) -> None:
+        super().__init__(nominal)
+        self.tau = np.zeros(self.robot.n) if tau is None else np.asarray(tau, dtype=float)
+
+    def reset(self) -> None:
+        pass
+
+    def compute(self, t: float, state: Measurement, ref: Any) -> ControlOutput:
+        return ControlOutput(self.tau)
+
+
+def rk4_step(
+    plant: TruePlant, coords: np.ndarray, eta: np.ndarray, tau: np.ndarray, h: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """One classical RK4 step of length ``h`` [s] with ``tau`` held constant."""
+    f = plant.derivatives
+    c1, e1 = f(coords, eta, tau)
+    c2, e2 = f(coords + 0.5 * h * c1, eta + 0.5 * h * e1, tau)
+    c3, e3 = f(coords + 0.5 * h * c2, eta + 0.5 * h * e2, tau)
+    c4, e4 = f(coords + h * c3, eta + h * e3, tau)
+    return (
+        coords + (h / 6.0) * (c1 + 2.0 * c2 + 2.0 * c3 + c4),
+        eta + (h / 6.0) * (e1 + 2.0 * e2 + 2.0 * e3 + e4),
+    )
+
+
+def _check_positive(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value) or value <= 0:
+        raise ParameterError(f"{name} must be a finite number > 0, got {value}")
+    return value
+
+
+def simulate(
+    plant: TruePlant,
+    controller: Controller,
+    reference: Reference,
+    coords0: np.ndarray,
+    eta0: np.ndarray | None = None,
+    *,
+    duration: float,
+    dt: float = 1e-3,
+    substeps: int = 1,
+    bounds: Bounds = Bounds(),
+    progress: Callable[[int, int], None] | None = None,
+    meta: dict[str, Any] | None = None,
+) -> SimulationLog:
+    """Run ``controller`` against ``plant`` for ``duration`` seconds.
+
+    ``coords0`` (nv,) is the initial pose of P0 and joint coordinates, ``eta0`` (n,) the
+    initial reduced velocity (zero by default). ``progress(k, N)`` is called every
+    control tick. Returns the log; raises ``SimulationDiverged`` (with ``.log``) if the
+    state blows up.
+    """
+    robot = plant.robot
+    duration = _check_positive("duration", duration)
+    dt = _check_positive("dt", dt)
+    if not isinstance(substeps, int) or substeps < 1:
+        raise ParameterError(f"substeps must be an integer >= 1, got {substeps!r}")
+    coords = np.array(coords0, dtype=float).ravel()
+    eta = np.zeros(robot.n) if eta0 is None else np.array(eta0, dtype=float).ravel()
+    if coords.size != robot.nv:
+        raise DimensionError(
+            f"initial coordinates have {coords.size} entries, {robot.name} has {robot.nv} "
+            f"({', '.join(robot.coordinate_names)})"
+        )
+    if eta.size != robot.n:
+        raise DimensionError(
+            f"initial eta has {eta.size} entries, {robot.name} has {robot.n} "
+            f"({', '.join(robot.eta_names)})"
+        )
+    reference.check_robot(len(robot.arm_joints), robot.name)
+    steps = int(round(duration / dt))
+    if steps < 1:
+        raise ParameterError(f"duration {duration} s is shorter than one control period {dt} s")
+    h = dt / substeps
+
+    n_arm = len(robot.arm_joints)
+    rows = steps + 1
+    log = SimulationLog(
+        t=np.arange(rows) * dt,
+        coords=np.full((rows, robot.nv), np.nan),
+        eta=np.full((rows, robot.n), np.nan),
+        tau=np.full((rows, robot.n), np.nan),
+        ref_pose=np.full((rows, 3), np.nan),
+        ref_velocity=np.full((rows, 2), np.nan),
+        q_d=np.full((rows, n_arm), np.nan),
+        dq_d=np.full((rows, n_arm), np.nan),
+        signals={},
+        meta={
+            "robot": robot.name,
+            "controller": controller.name,
+            "dt": dt,
+            "substeps": substeps,
+            "duration": steps * dt,
+            "coordinate_names": list(robot.coordinate_names),
+            "eta_names": list(robot.eta_names),
+            "tau_names": list(robot.tau_names),
+            "status": "ok",
+            "message": "",
+            **(meta or {}),
+        },
+    )
+    plant.reset()
+    controller.reset()
+
+    def diverged(k: int, why: str) -> SimulationDiverged:
+        log.meta["status"] = "diverged"
+        log.meta["message"] = f"diverged at t = {k * dt:.6g} s: {why}"
+        return SimulationDiverged(
+            f"{controller.name} on {robot.name}: {log.meta['message']}", log.truncated(k + 1)
+        )
+
+    for k in range(rows):
+        t = k * dt
+        plant.advance_to(t)
+        ref = reference.sample(t)
+        state = Measurement(t, coords.copy(), robot.configuration(coords), eta.copy())
+        out = controller.compute(t, state, ref)
+        tau = np.asarray(out.tau, dtype=float)
+        if tau.shape != (robot.n,):
+            raise DimensionError(
+                f"{controller.name} returned tau of shape {tau.shape}, expected ({robot.n},)"
+            )
+        log.coords[k] = coords
+        log.eta[k] = eta
+        log.tau[k] = tau
+        log.ref_pose[k] = ref.base.pose
+        log.ref_velocity[k] = (ref.base.v, ref.base.omega)
+        log.q_d[k] = ref.q_d
+        log.dq_d[k] = ref.dq_d
+        for key, value in out.signals.items():
+            buf = log.signals.get(key)
+            value = np.asarray(value, dtype=float)
+            if buf is None:
+                buf = log.signals[key] = np.full((rows, *value.shape), np.nan)
+            buf[k] = value
+        if not np.all(np.isfinite(tau)) or np.max(np.abs(tau), initial=0.0) > bounds.torque:
+            raise diverged(k, f"torque {np.round(tau, 3).tolist()} is not finite or beyond bounds")
+        if progress is not None:
+            progress(k, steps)
+        if k == steps:
+            break
+        for _ in range(substeps):
+            coords, eta = rk4_step(plant, coords, eta, tau, h)
+        if not (np.all(np.isfinite(coords)) and np.all(np.isfinite(eta))):
+            raise diverged(k, "the state is not finite")
+        if np.max(np.abs(coords[:2])) > bounds.position or np.max(np.abs(eta)) > bounds.velocity:
+            raise diverged(
+                k,
+                f"state beyond bounds (|x|,|y| <= {bounds.position:g} m, "
+                f"|eta| <= {bounds.velocity:g}); eta = {np.round(eta, 3).tolist()}",
+            )
+    return log

@@ -1,0 +1,142 @@
+"""The true plant's event schedule and the simulator's physics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from mmctrl.dynamics import ReducedDynamics
+from mmctrl.errors import DimensionError, ParameterError, SimulationDiverged
+from mmctrl.plant import TruePlant, UncertaintyEvent
+from mmctrl.reference import ArmSinusoids, Circle, Reference
+from mmctrl.robot import Robot
+from mmctrl.simulate import OpenLoop, simulate
+
+
+def _still(robot: Robot) -> Reference:
+    return Reference(Circle((0.0, 0.0), 1.0, 1.0), ArmSinusoids.zeros(len(robot.arm_joints)))
+
+
+def test_passive_motion_conserves_energy_and_respects_constraints(dual_arm: Robot) -> None:
+    """Frictionless, unforced, 10 s at 1 ms with RK4: energy drift < 1e-6 (relative)."""
+    plant = TruePlant(dual_arm)
+    coords0 = dual_arm.coordinates((0.3, -0.2, 0.2), {"right_arm_joint1": 0.5, "left_arm_joint2": -0.3})
+    eta0 = np.array([1.0, 0.8, 1.0, -2.0, 0.5, 1.5])
+    log = simulate(
+        plant, OpenLoop(ReducedDynamics(dual_arm)), _still(dual_arm), coords0, eta0, duration=10.0
+    )
+    energy = np.array([plant.energy(c, e) for c, e in zip(log.coords[::50], log.eta[::50])])
+    drift = np.max(np.abs(energy - energy[0])) / abs(energy[0])
+    assert drift < 1e-6, drift
+    # no side slip: P0 moves along its heading (finite differences of the logged poses)
+    xy, th = log.coords[:, :2], log.coords[:, 2]
+    step = np.diff(xy, axis=0)
+    mid = 0.5 * (th[1:] + th[:-1])
+    lateral = -np.sin(mid) * step[:, 0] + np.cos(mid) * step[:, 1]
+    assert np.max(np.abs(lateral)) < 1e-8
+    # rolling: wheel angles agree with the travelled heading and arc length
+    r, b = dual_arm.radius, dual_arm.half_track
+    right = log.coords[:, dual_arm.right_wheel.v_index] * dual_arm.right_wheel.axis_sign
+    left = log.coords[:, dual_arm.left_wheel.v_index] * dual_arm.left_wheel.axis_sign
+    assert np.allclose(r * (right - left) / (2 * b), th - th[0], atol=1e-9)
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(step[:, 0], step[:, 1]) * np.sign(
+        np.cos(mid) * step[:, 0] + np.sin(mid) * step[:, 1]))])
+    assert np.allclose(r * (right + left) / 2 - r * (right[0] + left[0]) / 2, arc, atol=1e-4)
+
+
+def test_configurations_keep_unit_cos_sin_pairs(dual_arm: Robot) -> None:
+    coords = dual_arm.coordinates((1.0, 2.0, 123.4))
+    coords[dual_arm.right_wheel.v_index] = 1e4
+    q = dual_arm.configuration(coords)
+    assert np.isclose(np.hypot(q[2], q[3]), 1.0, atol=1e-15)
+    assert np.allclose(pin.normalize(dual_arm.model, q), q, atol=1e-15)
+
+
+def test_event_changes_the_plant_exactly_and_leaves_the_nominal_model(dual_arm: Robot) -> None:
+    nominal = ReducedDynamics(dual_arm)
+    before = [dual_arm.model.inertias[j].copy() for j in range(dual_arm.model.njoints)]
+    event = UncertaintyEvent(
+        time=0.5,
+        link_mass={"base_link": 50.0, "right_arm_link2": 20.0},
+        link_inertia={"base_link": 15.0, "right_arm_link2": 10.0},
+        friction=[4.0] * 6,
+        disturbance=[-5, 10, 10, 10, 10, 10],
+    )
+    plant = TruePlant(dual_arm, [event])
+    q = dual_arm.configuration(dual_arm.coordinates((0, 0, 0)))
+    assert np.allclose(plant.dynamics.mass(q), nominal.mass(q))
+    assert plant.advance_to(0.4) == []
+    assert plant.advance_to(0.5) == [event]
+    delta = plant.dynamics.mass(q) - nominal.mass(q)
+    # base: +50 kg at C (x = 0.3 m ahead of P0): +50 on v, +15 + 50 * 0.3^2 on omega;
+    # link 2 of the right arm (mass centre at x = 0.3 + 0.5 + 0.25 = 1.05, y = -0.5)
+    dm, x2, y2 = 20.0, 1.05, -0.5
+    assert delta[0, 0] == pytest.approx(50.0 + dm)
+    assert delta[1, 1] == pytest.approx(15.0 + 50.0 * 0.09 + 10.0 + dm * (x2**2 + y2**2))
+    i_r2 = dual_arm.eta_names.index("right_arm_joint2")
+    assert delta[i_r2, i_r2] == pytest.approx(10.0 + dm * 0.25**2)
+    left = [dual_arm.eta_names.index(n) for n in ("left_arm_joint1", "left_arm_joint2")]
+    assert np.allclose(delta[np.ix_(left, left)], 0.0)
+    assert np.allclose(plant.friction, 4.0) and plant.disturbance[0] == -5.0
+    # the nominal model is untouched
+    for j, inertia in enumerate(before):
+        assert np.allclose(dual_arm.model.inertias[j].toDynamicParameters(), inertia.toDynamicParameters())
+    plant.reset()
+    assert np.allclose(plant.dynamics.mass(q), nominal.mass(q))
+
+
+def test_friction_and_disturbance_enter_in_reduced_coordinates(base_only: Robot) -> None:
+    plant = TruePlant(base_only, [UncertaintyEvent(0.0, friction=[10, 20], disturbance=[-25, 50])])
+    plant.advance_to(0.0)
+    q = base_only.configuration(base_only.neutral_coordinates())
+    eta = np.array([0.5, 0.2])
+    acc = plant.acceleration(q, eta, np.zeros(2))
+    assert np.allclose(acc, [(-10 * 0.5 + 25) / 10, (-20 * 0.2 - 50) / 5])
+
+
+def test_bad_events_are_clear_errors(dual_arm: Robot) -> None:
+    with pytest.raises(ParameterError, match="no_such_link.*links: base_link"):
+        TruePlant(dual_arm, [UncertaintyEvent(1.0, link_mass={"no_such_link": 1.0})])
+    with pytest.raises(DimensionError, match="friction has 2 entries.*reduced dimension.*6"):
+        TruePlant(dual_arm, [UncertaintyEvent(1.0, friction=[1, 2])])
+    with pytest.raises(ParameterError, match="time"):
+        UncertaintyEvent(-1.0)
+    with pytest.raises(ParameterError, match="finite"):
+        UncertaintyEvent(1.0, link_mass={"base_link": float("nan")})
+
+
+def test_divergence_stops_with_the_log_so_far(base_only: Robot) -> None:
+    plant = TruePlant(base_only)
+    huge = OpenLoop(ReducedDynamics(base_only), tau=np.array([1e4, 1e4]))
+    with pytest.raises(SimulationDiverged, match="diverged at t") as info:
+        simulate(plant, huge, _still(base_only), base_only.neutral_coordinates(), duration=5.0)
+    log = info.value.log
+    assert log.status == "diverged" and 1 < len(log) < 5001
+    assert np.all(np.isfinite(log.eta)) and np.all(np.isfinite(log.coords))
+
+
+def test_simulation_input_errors(base_only: Robot) -> None:
+    plant = TruePlant(base_only)
+    ctrl = OpenLoop(ReducedDynamics(base_only))
+    with pytest.raises(DimensionError, match="initial coordinates have 3 entries"):
+        simulate(plant, ctrl, _still(base_only), np.zeros(3), duration=1.0)
+    with pytest.raises(ParameterError, match="dt must be"):
+        simulate(plant, ctrl, _still(base_only), base_only.neutral_coordinates(), duration=1, dt=0)
+
+
+def test_log_round_trip(base_only: Robot, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from mmctrl.log import SimulationLog
+
+    plant = TruePlant(base_only)
+    log = simulate(
+        plant,
+        OpenLoop(ReducedDynamics(base_only), tau=np.array([1.0, 0.5])),
+        _still(base_only),
+        base_only.neutral_coordinates(),
+        duration=0.1,
+    )
+    back = SimulationLog.load(log.save(tmp_path / "log.npz"))
+    assert np.array_equal(back.coords, log.coords) and back.meta == log.meta
+    csv = log.to_csv(tmp_path / "log.csv").read_text().splitlines()
+    assert csv[0].startswith("t,q.x,q.y,q.theta") and len(csv) == len(log) + 1
