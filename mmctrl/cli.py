@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -116,6 +118,165 @@ def _inspect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_toml_value(text: str) -> Any:
+    """A ``--set`` value: a TOML literal (number, string, array, boolean) or bare text."""
+    from .scenario import tomllib
+
+    try:
+        return tomllib.loads(f"value = {text}")["value"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _scenario(args: argparse.Namespace) -> Any:
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise MmctrlError(f"--set {item!r}: expected KEY=VALUE")
+        scenario = scenario.with_value(key.strip(), _parse_toml_value(value.strip()))
+    if args.duration is not None:
+        scenario = scenario.with_value("duration", args.duration)
+    return scenario
+
+
+def _progress_factory(enabled: bool) -> Any:
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    def factory(name: str, steps: int) -> Any:
+        bar = tqdm(total=steps, desc=f"{name:>6}", unit="step", leave=False, mininterval=0.5)
+
+        def update(k: int, n: int) -> None:
+            if k % 100 == 0 or k == n:
+                bar.n = k
+                bar.refresh() if k == n else bar.update(0)
+                if k == n:
+                    bar.close()
+
+        return update
+
+    return factory
+
+
+def _split_names(text: str | None) -> list[str] | None:
+    if text is None:
+        return None
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise MmctrlError("--controllers: expected a comma-separated list of names")
+    return names
+
+
+def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bool) -> int:
+    from .experiment import run_scenario, summary, write_results
+
+    scenario = _scenario(args)
+    results = run_scenario(
+        scenario, names, progress=_progress_factory(not args.json and not args.quiet)
+    )
+    out = Path(args.out) if args.out else Path("results") / scenario.name
+    written = write_results(scenario, results, out, figures=not args.no_figures)
+    replay = None
+    if args.replay:
+        from .viz.replay import replay_results
+
+        replay = replay_results(results, Path(args.replay), fps=args.fps)
+    if report:
+        from .report import write_report
+
+        figures = {k: v for k, v in written.items() if k.endswith(".png")}
+        rel_replay = None
+        if replay is not None:
+            rel_replay = Path(os.path.relpath(replay, out))
+        notes = scenario.table.get("report", {}).get("notes", [])
+        md, html_path = write_report(
+            scenario, results, out, figures, replay=rel_replay, notes=notes
+        )
+        written["report.html"] = html_path
+    data = summary(scenario, results)
+    if args.json:
+        print(json.dumps(data))
+    else:
+        for name, m in data["controllers"].items():
+            print(
+                f"{name:>6}: SSE position {m['sse_position']:10.4g}  SSE velocity "
+                f"{m['sse_velocity']:10.4g}  effort {m['effort']:10.4g}  final |p_e| "
+                f"{m['final_position_error']:9.3g}  {m['status']}"
+            )
+        print(f"wrote {len(written)} files to {out}")
+        if report:
+            print(f"report: {written['report.html']}")
+        if replay is not None:
+            print(f"replay: {replay}")
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    return _run_and_write(args, [args.controller] if args.controller else None, report=False)
+
+
+def _compare(args: argparse.Namespace) -> int:
+    return _run_and_write(args, _split_names(args.controllers), report=True)
+
+
+def _first_line(text: Any) -> str:
+    lines = str(text).strip().splitlines()
+    return lines[0] if lines else ""
+
+
+def _list(args: argparse.Namespace) -> int:
+    from .controllers import CONTROLLERS
+    from .robot import BUNDLED_ROBOTS
+    from .robots_erd import example_robot_names
+    from .scenario import BUILTIN_SCENARIOS, load_scenario
+
+    print("scenarios:")
+    for name in BUILTIN_SCENARIOS:
+        sc = load_scenario(name)
+        print(f"  {name:<20} {_first_line(sc.table.get('description', ''))}")
+    print("controllers:")
+    for name, entry in CONTROLLERS.items():
+        doc = (entry[0].__doc__ or "").strip().splitlines()
+        print(f"  {name:<20} {doc[0] if doc else ''}")
+    print("robots (bundled):")
+    for name, (filename, _) in BUNDLED_ROBOTS.items():
+        print(f"  {name:<20} urdf/{filename}")
+    erd = example_robot_names()
+    if erd:
+        print(f"robots (example-robot-data): {', '.join(erd)}")
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from .viz.replay import replay_logs
+
+    path = replay_logs([Path(p) for p in args.logs], Path(args.output), fps=args.fps)
+    print(f"replay: {path}")
+    return 0
+
+
+def _add_scenario_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
+    p.add_argument("--out", help="output folder (default results/<scenario>)")
+    p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--duration", type=float, help="override the scenario's duration [s]")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario value, e.g. controllers.hsmnn.k_v=5 (repeatable)",
+    )
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--replay", metavar="FILE.html", help="also write a meshcat HTML replay")
+    p.add_argument("--fps", type=float, default=30.0, help="replay frame rate [1/s]")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mmctrl",
@@ -124,8 +285,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("inspect", help="load a robot and print its reduced model")
-    p.add_argument("robot", help="URDF path, bundled name (dual-arm, diff-drive-base) or "
-                   "example-robot-data name")
+    p.add_argument(
+        "robot",
+        help="URDF path, bundled name (dual-arm, diff-drive-base) or example-robot-data name",
+    )
     _add_robot_options(p)
     p.add_argument(
         "--joint",
@@ -137,6 +300,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_inspect)
 
+    p = sub.add_parser("run", help="run one or all controllers of a scenario")
+    _add_scenario_options(p)
+    p.add_argument("--controller", help="run only this controller")
+    p.set_defaults(func=_run)
+
+    p = sub.add_parser("compare", help="run controllers side by side and write a report")
+    _add_scenario_options(p)
+    p.add_argument("--controllers", metavar="A,B,...", help="controllers to compare")
+    p.set_defaults(func=_compare)
+
+    p = sub.add_parser("list", help="list built-in scenarios, controllers and robots")
+    p.set_defaults(func=_list)
+
+    p = sub.add_parser("replay", help="write a meshcat HTML replay of saved logs")
+    p.add_argument("logs", nargs="+", help="simulation logs (.npz) written by mmctrl run")
+    p.add_argument("-o", "--output", required=True, help="the HTML file to write")
+    p.add_argument("--fps", type=float, default=30.0, help="replay frame rate [1/s]")
+    p.set_defaults(func=_replay)
     return parser
 
 

@@ -109,7 +109,7 @@ class Line(BaseReference):
 
 @dataclasses.dataclass(frozen=True)
 class Lemniscate(BaseReference):
-    """Figure eight of Gerono: ``x = cx + a sin(u)``, ``y = cy + a sin(u) cos(u)``, ``u = 2 pi t / T``.
+    """Figure eight of Gerono: ``x = cx + a sin u``, ``y = cy + a sin u cos u``, ``u = 2 pi t/T``.
 
     ``size`` is a [m], ``period`` T [s]. The heading is the continuous tangent angle, so
     v_r > 0 throughout and the cart is an exact unicycle.
@@ -211,7 +211,9 @@ class Reference:
             )
 
     @staticmethod
-    def from_parts(base: BaseReference, arm_params: Sequence[Sequence[float]] | None, n: int) -> Reference:
+    def from_parts(
+        base: BaseReference, arm_params: Sequence[Sequence[float]] | None, n: int
+    ) -> Reference:
         """``arm_params``: rows (offset, amplitude, frequency, phase) per arm joint."""
         if not arm_params:
             return Reference(base, ArmSinusoids.zeros(n))

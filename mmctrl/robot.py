@@ -22,6 +22,7 @@ projection needs (wheel radius, half-track, axis directions) and groups the arm 
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import re
 import sys
@@ -121,6 +122,8 @@ class Robot:
     package_dirs: tuple[str, ...] = ()
     #: link name -> (mass [kg], mass centre [m] in the link frame) as the URDF gives them
     link_inertials: dict[str, tuple[float, np.ndarray]] = dataclasses.field(default_factory=dict)
+    #: invalid URDF inertias replaced by the nearest valid ones (``repair_inertia``)
+    inertia_repairs: tuple[Any, ...] = ()
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -181,25 +184,39 @@ class Robot:
 
     def joint_coordinate_index(self, name: str) -> int:
         if not self.model.existJointName(name) or name == "root_joint":
-            known = ", ".join(self.model.names[j] for j in range(2, self.model.njoints))
+            known = name_list([self.model.names[j] for j in range(2, self.model.njoints)])
             raise RobotDescriptionError(
                 f"{self.name}: no joint {name!r} in the model; joints: {known}"
             )
         return int(self.model.joints[self.model.getJointId(name)].idx_v)
 
-    def configuration(self, coords: np.ndarray) -> np.ndarray:
-        """Pinocchio configuration ``q`` (size nq) of ``coords`` (size nv)."""
-        q = np.empty(self.nq)
-        q[0] = coords[0]
-        q[1] = coords[1]
-        q[2] = np.cos(coords[2])
-        q[3] = np.sin(coords[2])
-        iq_c, iv_c, iq_l, iv_l = self._layout
-        angles = coords[iv_c]
-        q[iq_c] = np.cos(angles)
-        q[iq_c + 1] = np.sin(angles)
-        q[iq_l] = coords[iv_l]
+    def configuration(self, coords: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Pinocchio configuration ``q`` (size nq) of ``coords`` (size nv).
+
+        A new array, or ``out`` (float64, size nq) filled and returned when given.
+        """
+        nq, lin_q, lin_v, angles = self._config_layout
+        q = np.empty(nq) if out is None else out
+        q[lin_q] = coords[lin_v]  # x, y and the one-coordinate joints
+        cos, sin = math.cos, math.sin
+        for iq, iv in angles:  # theta and the continuous joints: exact (cos, sin) pairs
+            angle = float(coords[iv])
+            q[iq] = cos(angle)
+            q[iq + 1] = sin(angle)
         return q
+
+    @property
+    def _config_layout(self) -> tuple[int, np.ndarray, np.ndarray, tuple[tuple[int, int], ...]]:
+        """``(nq, q indices, coords indices of the plain entries, (iq, iv) of the angles)``."""
+        cached = self.__dict__.get("_config_cache")
+        if cached is None:
+            iq_c, iv_c, iq_l, iv_l = self._layout
+            lin_q = np.concatenate([[0, 1], iq_l]).astype(np.intp)
+            lin_v = np.concatenate([[0, 1], iv_l]).astype(np.intp)
+            angles = ((2, 2), *((int(a), int(b)) for a, b in zip(iq_c, iv_c)))
+            cached = (self.nq, lin_q, lin_v, angles)
+            object.__setattr__(self, "_config_cache", cached)
+        return cached  # type: ignore[no-any-return]
 
     @property
     def _layout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -261,6 +278,7 @@ def load_robot(
     half_track: float | None = None,
     package_dirs: Sequence[str | os.PathLike[str]] = (),
     visuals: bool = True,
+    repair_inertia: bool | None = None,
 ) -> Robot:
     """Load a mobile manipulator.
 
@@ -280,9 +298,17 @@ def load_robot(
         suspension, fingers); their mass stays on the parent link.
     radius, half_track:
         override the wheel radius r and half-track b read from the URDF geometry [m].
+    repair_inertia:
+        replace physically invalid link inertias (not positive semi-definite, or breaking
+        the triangle inequality) by the nearest valid ones instead of refusing the file;
+        the repairs are listed in ``robot.inertia_repairs``. Off for URDF files, on for
+        example-robot-data robots (some of which ship such inertias), unless given.
     """
     path, name, defaults = _resolve_source(source)
-    check_urdf(path)
+    if repair_inertia is None:
+        repair_inertia = bool(defaults.get("repair_inertia", False))
+    summary = check_urdf(path, repair_inertia=repair_inertia)
+    inertials = _link_inertials(path)
     lock_values = dict(defaults.get("lock", {}))
     lock_values.update(lock or {})
     if arms is None:
@@ -292,21 +318,22 @@ def load_robot(
     dirs = [os.fspath(d) for d in (*package_dirs, *defaults.get("package_dirs", ()))]
 
     full = _build_model(path)
-    visual = _build_visual(full, path, dirs) if visuals else None
-    geometry_for_wheels = visual if visual is not None else _build_visual(full, path, dirs)
-    model, visual, geometry_for_wheels = _lock_joints(
-        path, full, visual, geometry_for_wheels, lock_values
-    )
+    _apply_inertia_repairs(full, summary.inertia_repairs, inertials)
+    geometries = [_build_geometry(full, path, dirs, pin.GeometryType.COLLISION)]
+    if visuals:
+        geometries.append(_build_geometry(full, path, dirs, pin.GeometryType.VISUAL))
+    model, geometries = _lock_joints(path, full, geometries, lock_values)
+    visual = geometries[1] if visuals else None
     _check_joint_types(path, model)
     if radius is not None:
         radius = _positive(path, "radius", radius)
-    right, left, r, b, p0 = _find_wheels(path, model, geometry_for_wheels, wheels, radius)
+    right, left, r, b, p0 = _find_wheels(path, model, geometries, wheels, radius)
     if half_track is not None:
         b = _positive(path, "half_track", half_track)
         right = dataclasses.replace(right, y_offset=-b)
         left = dataclasses.replace(left, y_offset=b)
     ground = p0 - np.array([0.0, 0.0, r])
-    _move_root(model, [g for g in (visual,) if g is not None], ground)
+    _move_root(model, geometries, ground)
 
     arm_groups = _group_arms(path, model, {right.joint, left.joint}, arms)
     arm_ids = sorted(
@@ -327,26 +354,77 @@ def load_robot(
         arm_v_indices=tuple(int(model.joints[j].idx_v) for j in arm_ids),
         locked=lock_values,
         package_dirs=tuple(dirs),
-        link_inertials=_link_inertials(path),
+        link_inertials={k: (v[0], v[1].translation.copy()) for k, v in inertials.items()},
+        inertia_repairs=summary.inertia_repairs,
     )
 
 
-def _link_inertials(path: Path) -> dict[str, tuple[float, np.ndarray]]:
-    """Mass and mass centre of each link with an ``<inertial>`` (already validated)."""
+def _link_inertials(path: Path) -> dict[str, tuple[float, pin.SE3]]:
+    """Mass and inertial frame (in the link frame) of each link with an ``<inertial>``."""
     from lxml import etree
 
     parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
-    out: dict[str, tuple[float, np.ndarray]] = {}
+    out: dict[str, tuple[float, pin.SE3]] = {}
     for link in etree.parse(str(path), parser).getroot().iter("link"):
         inertial = link.find("inertial")
         if inertial is None:
             continue
         mass = inertial.find("mass")
         origin = inertial.find("origin")
-        xyz = origin.get("xyz", "0 0 0") if origin is not None else "0 0 0"
-        com = np.array([float(x) for x in xyz.split()], dtype=float)
-        out[link.get("name", "")] = (float(mass.get("value", 0)) if mass is not None else 0.0, com)
+        xyz, rpy = (
+            ("0 0 0", "0 0 0")
+            if origin is None
+            else (
+                origin.get("xyz", "0 0 0"),
+                origin.get("rpy", "0 0 0"),
+            )
+        )
+        frame = pin.SE3(
+            pin.rpy.rpyToMatrix(*[float(x) for x in rpy.split()]),
+            np.array([float(x) for x in xyz.split()], dtype=float),
+        )
+        out[link.get("name", "")] = (
+            float(mass.get("value", 0)) if mass is not None else 0.0,
+            frame,
+        )
     return out
+
+
+def _body_parameters(values: Sequence[float], mass: float, placement: pin.SE3) -> np.ndarray:
+    """Dynamic parameters of a link inertia ``(ixx, ixy, ixz, iyy, iyz, izz)`` placed in a body."""
+    ixx, ixy, ixz, iyy, iyz, izz = values
+    matrix = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    inertia = pin.Inertia(mass, np.zeros(3), matrix)
+    return np.asarray(placement.act(inertia).toDynamicParameters())
+
+
+def _apply_inertia_repairs(
+    model: pin.Model, repairs: Sequence[Any], inertials: Mapping[str, tuple[float, pin.SE3]]
+) -> None:
+    """Swap each repaired link's inertia inside the body that Pinocchio merged it into."""
+    for repair in repairs:
+        if not model.existFrame(repair.link, pin.FrameType.BODY):
+            continue
+        frame = model.frames[model.getFrameId(repair.link, pin.FrameType.BODY)]
+        mass, origin = inertials[repair.link]
+        placement = frame.placement * origin
+
+        j = frame.parentJoint
+        params = (
+            model.inertias[j].toDynamicParameters()
+            - _body_parameters(repair.original, mass, placement)
+            + _body_parameters(repair.repaired, mass, placement)
+        )
+        model.inertias[j] = pin.Inertia.FromDynamicParameters(params)
+
+
+def name_list(names: Sequence[str], limit: int = 12) -> str:
+    """``a, b, c`` for messages; long lists are cut with a count of the rest."""
+    names = list(names)
+    if not names:
+        return "none"
+    shown = ", ".join(names[:limit])
+    return shown if len(names) <= limit else f"{shown} and {len(names) - limit} more"
 
 
 def _positive(path: Path, what: str, value: float) -> float:
@@ -360,33 +438,36 @@ def _build_model(path: Path) -> pin.Model:
     try:
         return pin.buildModelFromUrdf(str(path), pin.JointModelPlanar())
     except (ValueError, RuntimeError) as exc:
-        raise RobotDescriptionError(f"{path}: Pinocchio could not build the model ({exc})") from None
+        raise RobotDescriptionError(
+            f"{path}: Pinocchio could not build the model ({exc})"
+        ) from None
 
 
-def _build_visual(model: pin.Model, path: Path, dirs: list[str]) -> pin.GeometryModel:
+def _build_geometry(
+    model: pin.Model, path: Path, dirs: list[str], kind: pin.GeometryType
+) -> pin.GeometryModel:
     try:
-        return pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL, package_dirs=dirs)
+        return pin.buildGeomFromUrdf(model, str(path), kind, package_dirs=dirs)
     except (ValueError, RuntimeError, OSError) as exc:
         raise RobotDescriptionError(
-            f"{path}: cannot load the visual geometry ({exc}); pass package_dirs= for "
-            "package:// meshes"
+            f"{path}: cannot load the {str(kind).split('.')[-1].lower()} geometry ({exc}); "
+            "pass package_dirs= for package:// meshes"
         ) from None
 
 
 def _lock_joints(
     path: Path,
     model: pin.Model,
-    visual: pin.GeometryModel | None,
-    geometry: pin.GeometryModel,
+    geometries: list[pin.GeometryModel],
     lock: Mapping[str, float],
-) -> tuple[pin.Model, pin.GeometryModel | None, pin.GeometryModel]:
+) -> tuple[pin.Model, list[pin.GeometryModel]]:
     if not lock:
-        return model, visual, geometry
+        return model, geometries
     q = pin.neutral(model)
     ids = []
     for name, value in lock.items():
         if name == "root_joint" or not model.existJointName(name):
-            known = ", ".join(model.names[j] for j in range(2, model.njoints))
+            known = name_list([model.names[j] for j in range(2, model.njoints)])
             raise RobotDescriptionError(
                 f"{path}: cannot lock joint {name!r}: no such joint; joints: {known}"
             )
@@ -404,13 +485,8 @@ def _lock_joints(
         else:
             q[joint.idx_q] = value
         ids.append(jid)
-    geoms = [geometry] if visual is None or visual is geometry else [visual, geometry]
-    reduced, reduced_geoms = pin.buildReducedModel(model, geoms, ids, q)
-    if visual is None:
-        return reduced, None, reduced_geoms[0]
-    if visual is geometry:
-        return reduced, reduced_geoms[0], reduced_geoms[0]
-    return reduced, reduced_geoms[0], reduced_geoms[1]
+    reduced, reduced_geometries = pin.buildReducedModel(model, geometries, ids, q)
+    return reduced, list(reduced_geometries)
 
 
 def _check_joint_types(path: Path, model: pin.Model) -> None:
@@ -441,24 +517,30 @@ def _is_continuous(joint: Any) -> bool:
     return "RUB" in short or "RevoluteUnbounded" in short
 
 
-def _cylinder_radius(geometry: pin.GeometryModel, joint_id: int) -> float | None:
-    radii = [
-        float(obj.geometry.radius)
-        for obj in geometry.geometryObjects
-        if obj.parentJoint == joint_id and type(obj.geometry).__name__ == "Cylinder"
-    ]
-    return max(radii) if radii else None
+def _wheel_radius(geometries: Sequence[pin.GeometryModel], joint_id: int) -> float | None:
+    """Radius of the cylinder-like shapes (cylinders, spheres) on a joint's link, if any."""
+    for geometry in geometries:  # collision first, then visual
+        radii = [
+            float(obj.geometry.radius)
+            for obj in geometry.geometryObjects
+            if obj.parentJoint == joint_id and type(obj.geometry).__name__ in ("Cylinder", "Sphere")
+        ]
+        if radii:
+            return max(radii)
+    return None
 
 
 def _find_wheels(
     path: Path,
     model: pin.Model,
-    geometry: pin.GeometryModel,
+    geometries: Sequence[pin.GeometryModel],
     names: Sequence[str] | None,
     radius_override: float | None,
 ) -> tuple[Wheel, Wheel, float, float, np.ndarray]:
     on_base = [
-        j for j in range(2, model.njoints) if model.parents[j] == 1 and _is_continuous(model.joints[j])
+        j
+        for j in range(2, model.njoints)
+        if model.parents[j] == 1 and _is_continuous(model.joints[j])
     ]
     if names is not None:
         if len(names) != 2:
@@ -468,7 +550,7 @@ def _find_wheels(
         ids = []
         for name in names:
             if not model.existJointName(name):
-                cands = ", ".join(model.names[j] for j in on_base) or "none"
+                cands = name_list([model.names[j] for j in on_base])
                 raise RobotDescriptionError(
                     f"{path}: no wheel joint {name!r}; continuous joints on the base: {cands}"
                 )
@@ -482,7 +564,7 @@ def _find_wheels(
             ids.append(jid)
         right_id, left_id = ids
     else:
-        with_cylinder = [j for j in on_base if _cylinder_radius(geometry, j) is not None]
+        with_cylinder = [j for j in on_base if _wheel_radius(geometries, j) is not None]
         pairs = [
             (a, b)
             for i, a in enumerate(with_cylinder)
@@ -490,11 +572,12 @@ def _find_wheels(
             if _coaxial(model, a, b)
         ]
         if len(pairs) != 1:
-            cands = ", ".join(model.names[j] for j in on_base) or "none"
+            cands = name_list([model.names[j] for j in on_base])
             why = "no coaxial pair" if not pairs else f"{len(pairs)} coaxial pairs"
             raise RobotDescriptionError(
                 f"{path}: cannot detect the driving wheels ({why} of continuous joints with "
-                f"cylinder geometry on the base); candidates: {cands}; pass wheels=(right, left)"
+                f"cylinder or sphere geometry on the base); candidates: {cands}; pass "
+                "wheels=(right, left)"
             )
         a, b = pairs[0]
         ya = model.jointPlacements[a].translation[1]
@@ -527,11 +610,12 @@ def _find_wheels(
         )
     p0 = 0.5 * (positions[0] + positions[1])
     b = 0.5 * (positions[1][1] - positions[0][1])
-    radii = {model.names[j]: _cylinder_radius(geometry, j) for j in (right_id, left_id)}
+    radii = {model.names[j]: _wheel_radius(geometries, j) for j in (right_id, left_id)}
     missing = [name for name, radius in radii.items() if radius is None]
     if missing and radius_override is None:
         raise RobotDescriptionError(
-            f"{path}: wheel(s) {', '.join(missing)} carry no cylinder geometry to read the "
+            f"{path}: wheel(s) {', '.join(missing)} carry no cylinder or sphere geometry to "
+            "read the "
             "radius from; pass radius="
         )
     r = radius_override if radius_override is not None else float(np.mean(list(radii.values())))
@@ -551,7 +635,11 @@ def _find_wheels(
 def _coaxial(model: pin.Model, a: int, b: int) -> bool:
     pa = model.jointPlacements[a].translation
     pb = model.jointPlacements[b].translation
-    return bool(abs(pa[0] - pb[0]) < _POS_TOL and abs(pa[2] - pb[2]) < _POS_TOL and abs(pa[1] - pb[1]) > _POS_TOL)
+    return bool(
+        abs(pa[0] - pb[0]) < _POS_TOL
+        and abs(pa[2] - pb[2]) < _POS_TOL
+        and abs(pa[1] - pb[1]) > _POS_TOL
+    )
 
 
 def _move_root(model: pin.Model, geometries: list[pin.GeometryModel], origin: np.ndarray) -> None:
@@ -601,7 +689,7 @@ def _group_arms(
                     why = "is a driving wheel" if j in wheels else "does not exist (or is locked)"
                     raise RobotDescriptionError(
                         f"{path}: arm {arm!r}: joint {j!r} {why}; actuated joints: "
-                        f"{', '.join(actuated) or 'none'}"
+                        f"{name_list(actuated)}"
                     )
                 if j in seen:
                     raise RobotDescriptionError(f"{path}: joint {j!r} is in two arms")
@@ -610,7 +698,7 @@ def _group_arms(
         left_over = [j for j in actuated if j not in seen]
         if left_over:
             raise RobotDescriptionError(
-                f"{path}: joints {', '.join(left_over)} are neither wheels, arm joints nor "
+                f"{path}: joints {name_list(left_over)} are neither wheels, arm joints nor "
                 "locked: add them to an arm or lock them"
             )
         return groups

@@ -42,7 +42,7 @@ class ExampleRobot:
     name: str
     urdf: Path
     package_dirs: tuple[str, ...]
-    joint_names: tuple[str, ...]
+    joint_names: tuple[str, ...]  # the movable joints
 
     def defaults(self) -> dict[str, Any]:
         import re
@@ -53,7 +53,11 @@ class ExampleRobot:
             for j in self.joint_names
             if any(re.fullmatch(p, j) for p in known.get("lock_patterns", ()))
         }
-        out: dict[str, Any] = {"lock": lock, "package_dirs": self.package_dirs}
+        out: dict[str, Any] = {
+            "lock": lock,
+            "package_dirs": self.package_dirs,
+            "repair_inertia": True,  # several ship indefinite or point-mass inertias
+        }
         if "wheels" in known:
             out["wheels"] = known["wheels"]
         return out
@@ -85,11 +89,13 @@ def example_robot(name: str) -> ExampleRobot | None:
 
     parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
     joints = tuple(
-        j.get("name", "") for j in etree.parse(str(urdf), parser).getroot().iter("joint")
+        j.get("name", "")
+        for j in etree.parse(str(urdf), parser).getroot().iter("joint")
+        if j.get("type") not in ("fixed", None)
     )
     return ExampleRobot(
         name=name,
         urdf=urdf,
-        package_dirs=(str(model_dir), str(model_dir.parent)),
+        package_dirs=(str(model_dir.parent.parent), str(model_dir.parent), str(model_dir)),
         joint_names=joints,
     )

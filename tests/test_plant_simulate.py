@@ -21,7 +21,9 @@ def _still(robot: Robot) -> Reference:
 def test_passive_motion_conserves_energy_and_respects_constraints(dual_arm: Robot) -> None:
     """Frictionless, unforced, 10 s at 1 ms with RK4: energy drift < 1e-6 (relative)."""
     plant = TruePlant(dual_arm)
-    coords0 = dual_arm.coordinates((0.3, -0.2, 0.2), {"right_arm_joint1": 0.5, "left_arm_joint2": -0.3})
+    coords0 = dual_arm.coordinates(
+        (0.3, -0.2, 0.2), {"right_arm_joint1": 0.5, "left_arm_joint2": -0.3}
+    )
     eta0 = np.array([1.0, 0.8, 1.0, -2.0, 0.5, 1.5])
     log = simulate(
         plant, OpenLoop(ReducedDynamics(dual_arm)), _still(dual_arm), coords0, eta0, duration=10.0
@@ -40,8 +42,15 @@ def test_passive_motion_conserves_energy_and_respects_constraints(dual_arm: Robo
     right = log.coords[:, dual_arm.right_wheel.v_index] * dual_arm.right_wheel.axis_sign
     left = log.coords[:, dual_arm.left_wheel.v_index] * dual_arm.left_wheel.axis_sign
     assert np.allclose(r * (right - left) / (2 * b), th - th[0], atol=1e-9)
-    arc = np.concatenate([[0.0], np.cumsum(np.hypot(step[:, 0], step[:, 1]) * np.sign(
-        np.cos(mid) * step[:, 0] + np.sin(mid) * step[:, 1]))])
+    arc = np.concatenate(
+        [
+            [0.0],
+            np.cumsum(
+                np.hypot(step[:, 0], step[:, 1])
+                * np.sign(np.cos(mid) * step[:, 0] + np.sin(mid) * step[:, 1])
+            ),
+        ]
+    )
     assert np.allclose(r * (right + left) / 2 - r * (right[0] + left[0]) / 2, arc, atol=1e-4)
 
 
@@ -81,7 +90,9 @@ def test_event_changes_the_plant_exactly_and_leaves_the_nominal_model(dual_arm: 
     assert np.allclose(plant.friction, 4.0) and plant.disturbance[0] == -5.0
     # the nominal model is untouched
     for j, inertia in enumerate(before):
-        assert np.allclose(dual_arm.model.inertias[j].toDynamicParameters(), inertia.toDynamicParameters())
+        assert np.allclose(
+            dual_arm.model.inertias[j].toDynamicParameters(), inertia.toDynamicParameters()
+        )
     plant.reset()
     assert np.allclose(plant.dynamics.mass(q), nominal.mass(q))
 

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import edit_urdf
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from conftest import edit_urdf
 
 from mmctrl.dynamics import (
     ReducedDynamics,
@@ -69,7 +69,10 @@ def test_eta_and_tau_conventions(dual_arm: Robot) -> None:
     assert list(dual_arm.arm_v_indices) == sorted(dual_arm.arm_v_indices)
     assert dual_arm.tau_names[2:] == dual_arm.eta_names[2:]
     subs = dual_arm.subsystems()
-    assert [dual_arm.eta_names[i] for i in subs["right"]] == ["right_arm_joint1", "right_arm_joint2"]
+    assert [dual_arm.eta_names[i] for i in subs["right"]] == [
+        "right_arm_joint1",
+        "right_arm_joint2",
+    ]
 
 
 def _flip_left_wheel(root) -> None:  # type: ignore[no-untyped-def]

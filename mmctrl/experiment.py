@@ -1,0 +1,137 @@
+"""Run scenarios: one controller or several side by side, with metrics and files.
+
+This is the public Python API the CLI uses::
+
+    from mmctrl import load_scenario, run_scenario
+    results = run_scenario(load_scenario("case-b"), ["ctc", "hsmnn"])
+    results["hsmnn"].metrics["sse_position"]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from .dynamics import ReducedDynamics
+from .errors import ScenarioError, SimulationDiverged
+from .log import SimulationLog
+from .metrics import metrics
+from .plant import TruePlant
+from .scenario import Built, Scenario
+from .simulate import simulate
+
+__all__ = ["RunResult", "run_controller", "run_scenario", "write_results"]
+
+#: ``progress(controller_name, steps)`` returns a per-tick callback ``(k, steps)``
+ProgressFactory = Callable[[str, int], Callable[[int, int], None]]
+
+
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    """One controller's run of a scenario."""
+
+    controller: str
+    log: SimulationLog
+    metrics: dict[str, Any]
+
+    @property
+    def status(self) -> str:
+        return str(self.metrics["status"])
+
+
+def run_controller(
+    scenario: Scenario,
+    name: str,
+    *,
+    built: Built | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> RunResult:
+    """Simulate one controller of ``scenario`` against its true plant.
+
+    A diverged run is not an error here: its partial log is kept and its status is
+    ``"diverged"``.
+    """
+    built = scenario.build() if built is None else built
+    robot = built.robot
+    nominal = ReducedDynamics(robot)  # the controller's model: never the plant's
+    controller = scenario.make_controller(name, nominal)
+    plant = TruePlant(robot, built.events)
+    meta = {"scenario": scenario.name, "scenario_source": scenario.source, "controller": name}
+    try:
+        log = simulate(
+            plant,
+            controller,
+            built.reference,
+            built.coords0,
+            built.eta0,
+            duration=scenario.duration,
+            dt=scenario.dt,
+            substeps=int(scenario.table.get("substeps", 1)),
+            progress=progress,
+            meta=meta,
+        )
+    except SimulationDiverged as exc:
+        log = exc.log
+    return RunResult(name, log, metrics(log))
+
+
+def run_scenario(
+    scenario: Scenario,
+    controllers: Sequence[str] | None = None,
+    *,
+    progress: ProgressFactory | None = None,
+) -> dict[str, RunResult]:
+    """Run several controllers of a scenario (all of its ``[controllers]`` by default)."""
+    names = list(controllers) if controllers else scenario.controller_names
+    if not names:
+        raise ScenarioError(f"{scenario.source}: no controllers to run")
+    for name in names:
+        scenario.controller_params(name)  # fail early on unknown names
+    built = scenario.build()
+    steps = int(round(scenario.duration / scenario.dt))
+    results: dict[str, RunResult] = {}
+    for name in names:
+        callback = progress(name, steps) if progress is not None else None
+        results[name] = run_controller(scenario, name, built=built, progress=callback)
+    return results
+
+
+def summary(scenario: Scenario, results: dict[str, RunResult]) -> dict[str, Any]:
+    """The metrics of every run as one JSON-ready object."""
+    keys = ("sse_position", "sse_velocity", "effort", "final_position_error", "status")
+    return {
+        "scenario": scenario.name,
+        "duration": scenario.duration,
+        "dt": scenario.dt,
+        "controllers": {
+            name: {k: result.metrics[k] for k in keys} for name, result in results.items()
+        },
+    }
+
+
+def write_results(
+    scenario: Scenario,
+    results: dict[str, RunResult],
+    out: str | Path,
+    *,
+    figures: bool = True,
+    csv_every: int = 10,
+) -> dict[str, Path]:
+    """Write logs (``.npz`` and a tidy CSV), ``metrics.json`` and figures to ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written: dict[str, Path] = {}
+    for name, result in results.items():
+        written[f"{name}.npz"] = result.log.save(out / f"{name}.npz")
+        written[f"{name}.csv"] = result.log.to_csv(out / f"{name}.csv", every=csv_every)
+    path = out / "metrics.json"
+    path.write_text(json.dumps(summary(scenario, results), indent=2) + "\n")
+    written["metrics.json"] = path
+    if figures:
+        from .plotting import all_figures
+
+        written.update(all_figures(results, out))
+    return written

@@ -1,0 +1,90 @@
+"""Tracking metrics of a simulation log (pure functions of the log).
+
+* position error vector ``p_e = (e1, e2, e3, z_1 ... z_k)``: the platform's Kanayama error
+  ``T_e (q_r - q)`` (e3 wrapped to (-pi, pi]) and every arm joint error ``q_i - q_id``;
+* velocity error ``e_s = V_cd - eta`` as the controller reports it (signal ``e_s``); a
+  log without it (open loop) falls back to the error against the reference velocities;
+* ``sse_position = int |p_e|^2 dt``, ``sse_velocity = int |e_s|^2 dt``,
+  ``effort = int sum_i |tau_i| dt``. The SSEs are integrated by the trapezoidal rule over
+  the logged ticks; the effort exactly, as ``sum_k sum_i |tau_i,k| dt`` over the applied
+  (zero-order-hold) inputs; ``final_position_error = |p_e(t_end)|``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import cumulative_trapezoid
+
+from .log import SimulationLog
+
+__all__ = [
+    "cumulative",
+    "metrics",
+    "position_error",
+    "velocity_error",
+    "wrap_angle",
+]
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Wrap angles to (-pi, pi]."""
+    return np.asarray(np.pi - np.mod(np.pi - a, 2.0 * np.pi))
+
+
+def platform_error(log: SimulationLog) -> np.ndarray:
+    """``(e1, e2, e3)`` per tick: ``T_e(theta) (q_r - q)`` in the robot frame (N+1, 3)."""
+    x, y, th = log.coords[:, 0], log.coords[:, 1], log.coords[:, 2]
+    dx = log.ref_pose[:, 0] - x
+    dy = log.ref_pose[:, 1] - y
+    c, s = np.cos(th), np.sin(th)
+    return np.column_stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(log.ref_pose[:, 2] - th)])
+
+
+def arm_error(log: SimulationLog) -> np.ndarray:
+    """``z_1 = q - q_d`` for every arm joint, eta order (N+1, n_arm)."""
+    names = list(log.meta["coordinate_names"])
+    cols = [names.index(joint) for joint in log.meta["eta_names"][2:]]
+    return np.asarray(log.coords[:, cols] - log.q_d)
+
+
+def position_error(log: SimulationLog) -> np.ndarray:
+    """The overall position error vector (N+1, 3 + n_arm)."""
+    return np.column_stack([platform_error(log), arm_error(log)])
+
+
+def velocity_error(log: SimulationLog) -> np.ndarray:
+    """``e_s = V_cd - eta`` (N+1, n)."""
+    if "e_s" in log.signals:
+        return np.asarray(log.signals["e_s"])
+    ref = np.column_stack([log.ref_velocity, log.dq_d])
+    return np.asarray(ref - log.eta)
+
+
+def cumulative(log: SimulationLog, values: np.ndarray) -> np.ndarray:
+    """Running time integral (trapezoidal) of a per-tick series, starting at 0."""
+    return np.asarray(cumulative_trapezoid(values, log.t, initial=0.0))
+
+
+def _trapezoid(values: np.ndarray, t: np.ndarray) -> float:
+    return float(np.trapezoid(values, t)) if len(t) > 1 else 0.0
+
+
+def effort_rate(log: SimulationLog) -> np.ndarray:
+    """``sum_i |tau_i|`` per tick [N m]."""
+    return np.asarray(np.sum(np.abs(log.tau), axis=1))
+
+
+def metrics(log: SimulationLog) -> dict[str, float | str]:
+    """The scalar metrics of a run (see the module docstring)."""
+    p = position_error(log)
+    es = velocity_error(log)
+    t = log.t
+    applied = np.sum(np.abs(log.tau[:-1]), axis=1) * np.diff(t)
+    return {
+        "sse_position": _trapezoid(np.sum(p**2, axis=1), t),
+        "sse_velocity": _trapezoid(np.sum(es**2, axis=1), t),
+        "effort": float(np.sum(applied)),
+        "final_position_error": float(np.linalg.norm(p[-1])),
+        "duration": float(t[-1]) if len(t) else 0.0,
+        "status": log.status,
+    }

@@ -1,0 +1,196 @@
+"""Figures of runs (matplotlib, PNG). Imported only when plotting.
+
+The paper's Fig. 3 (Case A) is ``xy``, ``sse`` and ``effort``; its Fig. 4 (Case B) is
+``xy``, ``performance``, ``errors``, ``velocities``, ``torques`` and ``sliding``.
+Every function reads logs only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .metrics import cumulative, effort_rate, platform_error, position_error, velocity_error  # noqa: E402
+
+__all__ = ["FIGURES", "all_figures"]
+
+_COLOURS = {
+    "hsmnn": "#d62728",
+    "smnn": "#9467bd",
+    "bsc": "#1f77b4",
+    "ctc": "#2ca02c",
+    "nn": "#ff7f0e",
+}
+
+
+def colour(name: str, index: int = 0) -> str:
+    return _COLOURS.get(name, f"C{index % 10}")
+
+
+def _save(fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure_xy(results: Mapping[str, Any], path: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(6.0, 5.5))
+    first = next(iter(results.values())).log
+    ax.plot(first.ref_pose[:, 0], first.ref_pose[:, 1], "k--", lw=1.2, label="reference")
+    for i, (name, r) in enumerate(results.items()):
+        ax.plot(r.log.coords[:, 0], r.log.coords[:, 1], color=colour(name, i), lw=1.4, label=name)
+        ax.plot(r.log.coords[0, 0], r.log.coords[0, 1], "o", color=colour(name, i), ms=4)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("Platform paths (P0) against the reference cart")
+    ax.axis("equal")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return _save(fig, path)
+
+
+def figure_sse(results: Mapping[str, Any], path: Path) -> Path:
+    fig, axes = plt.subplots(2, 1, figsize=(7.0, 6.0), sharex=True)
+    for i, (name, r) in enumerate(results.items()):
+        log = r.log
+        sse_p = cumulative(log, np.sum(position_error(log) ** 2, axis=1))
+        sse_v = cumulative(log, np.sum(velocity_error(log) ** 2, axis=1))
+        axes[0].plot(log.t, sse_p, color=colour(name, i), label=name)
+        axes[1].plot(log.t, sse_v, color=colour(name, i), label=name)
+    axes[0].set_ylabel("SSE position [m² s, rad² s]")
+    axes[0].set_title("Running SSE of the overall position error (e1, e2, e3, arm joints)")
+    axes[1].set_ylabel("SSE velocity [(m/s)² s, (rad/s)² s]")
+    axes[1].set_title("Running SSE of the velocity error e_s")
+    axes[1].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend()
+    return _save(fig, path)
+
+
+def figure_effort(results: Mapping[str, Any], path: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(7.0, 3.5))
+    for i, (name, r) in enumerate(results.items()):
+        ax.plot(r.log.t, effort_rate(r.log), color=colour(name, i), lw=0.9, label=name)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("sum |tau| [N m]")
+    ax.set_title("Absolute magnitude sum of the applied torques")
+    ax.set_yscale("symlog", linthresh=10.0)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return _save(fig, path)
+
+
+def figure_performance(results: Mapping[str, Any], path: Path) -> Path:
+    names = list(results)
+    keys = [
+        ("sse_position", "SSE position"),
+        ("sse_velocity", "SSE velocity"),
+        ("effort", "effort [N m s]"),
+    ]
+    fig, axes = plt.subplots(1, 3, figsize=(9.0, 3.5))
+    for ax, (key, label) in zip(axes, keys):
+        values = [float(results[n].metrics[key]) for n in names]
+        ax.bar(names, values, color=[colour(n, i) for i, n in enumerate(names)])
+        ax.set_title(label)
+        ax.set_ylabel(label)
+        ax.set_xlabel("controller")
+        ax.grid(alpha=0.3, axis="y")
+    return _save(fig, path)
+
+
+def figure_errors(results: Mapping[str, Any], path: Path) -> Path:
+    fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.0), sharex=True)
+    labels = ["e1 (tangential) [m]", "e2 (normal) [m]", "e3 (heading) [rad]"]
+    for i, (name, r) in enumerate(results.items()):
+        e = platform_error(r.log)
+        for k in range(3):
+            axes[k].plot(r.log.t, e[:, k], color=colour(name, i), label=name)
+    for ax, label in zip(axes, labels):
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    axes[0].set_title("Platform tracking errors in the robot frame")
+    axes[-1].set_xlabel("t [s]")
+    return _save(fig, path)
+
+
+def figure_velocities(results: Mapping[str, Any], path: Path) -> Path:
+    fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
+    first = next(iter(results.values())).log
+    axes[0].plot(first.t, first.ref_velocity[:, 0], "k--", lw=1, label="v_r")
+    axes[1].plot(first.t, first.ref_velocity[:, 1], "k--", lw=1, label="omega_r")
+    for i, (name, r) in enumerate(results.items()):
+        axes[0].plot(r.log.t, r.log.eta[:, 0], color=colour(name, i), label=name)
+        axes[1].plot(r.log.t, r.log.eta[:, 1], color=colour(name, i), label=name)
+    axes[0].set_ylabel("v [m/s]")
+    axes[1].set_ylabel("omega [rad/s]")
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title("Platform velocities")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend()
+    return _save(fig, path)
+
+
+def figure_torques(results: Mapping[str, Any], path: Path) -> Path:
+    fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
+    for i, (name, r) in enumerate(results.items()):
+        axes[0].plot(r.log.t, r.log.tau[:, 0], color=colour(name, i), lw=0.9, label=name)
+        axes[1].plot(r.log.t, r.log.tau[:, 1], color=colour(name, i), lw=0.9, label=name)
+    axes[0].set_ylabel("tau right wheel [N m]")
+    axes[1].set_ylabel("tau left wheel [N m]")
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title("Wheel torques")
+    for ax in axes:
+        ax.set_yscale("symlog", linthresh=10.0)
+        ax.grid(alpha=0.3)
+        ax.legend()
+    return _save(fig, path)
+
+
+def figure_sliding(results: Mapping[str, Any], path: Path) -> Path:
+    with_s = {n: r for n, r in results.items() if "S" in r.log.signals}
+    fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
+    if not with_s:
+        axes[0].text(0.5, 0.5, "no controller reports a sliding surface", ha="center")
+    for i, (name, r) in enumerate(with_s.items()):
+        S = r.log.signals["S"].reshape(len(r.log), -1)
+        axes[0].plot(r.log.t, S[:, 0], color=colour(name, i), label=name)
+        axes[1].plot(r.log.t, S[:, 1], color=colour(name, i), label=name)
+    axes[0].set_ylabel("S_v [m/s]")
+    axes[1].set_ylabel("S_omega [rad/s]")
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title("Sliding surfaces S = e_s + lambda int e_s (base components)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        if with_s:
+            ax.legend()
+    return _save(fig, path)
+
+
+#: name -> (function, caption)
+FIGURES = {
+    "xy": (figure_xy, "x-y paths of the platform against the reference"),
+    "sse": (figure_sse, "running SSE of the overall position and velocity errors"),
+    "effort": (figure_effort, "absolute magnitude sum of the applied torques"),
+    "performance": (figure_performance, "performance comparison (SSE and effort)"),
+    "errors": (figure_errors, "position errors e1, e2, e3"),
+    "velocities": (figure_velocities, "platform velocities"),
+    "torques": (figure_torques, "wheel torques"),
+    "sliding": (figure_sliding, "sliding surfaces"),
+}
+
+
+def all_figures(results: Mapping[str, Any], out: Path) -> dict[str, Path]:
+    """Write every figure as ``out/<name>.png``."""
+    out = Path(out)
+    return {f"{key}.png": fn(results, out / f"{key}.png") for key, (fn, _) in FIGURES.items()}

@@ -1,0 +1,174 @@
+"""Comparison reports: ``report.md`` and a self-contained ``report.html``.
+
+Claims a scenario makes (its ``[report] claims`` list, e.g.
+``"hsmnn.sse_position < bsc.sse_position"``) are evaluated against the runs and
+reported as holding or not, with the numbers: a report never hides a failed claim.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from .errors import ScenarioError
+
+__all__ = ["check_claims", "write_report"]
+
+_METRICS = ("sse_position", "sse_velocity", "effort", "final_position_error")
+_CLAIM = re.compile(
+    r"^\s*(?P<a>[\w-]+)\.(?P<ma>\w+)\s*(?P<op><=|>=|<|>)\s*(?:(?P<factor>[0-9.eE+-]+)\s*\*\s*)?"
+    r"(?P<b>[\w-]+)\.(?P<mb>\w+)\s*$"
+)
+
+
+def check_claims(claims: Sequence[str], results: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Evaluate claims ``"A.metric OP [k *] B.metric"`` on the runs."""
+    out = []
+    for claim in claims:
+        m = _CLAIM.match(claim)
+        if m is None:
+            raise ScenarioError(
+                f"claim {claim!r}: expected 'controller.metric < [factor *] controller.metric'"
+            )
+        a, b = m["a"], m["b"]
+        for metric in (m["ma"], m["mb"]):
+            if metric not in _METRICS:
+                raise ScenarioError(
+                    f"claim {claim!r}: unknown metric {metric!r}; metrics: {', '.join(_METRICS)}"
+                )
+        if a not in results or b not in results:
+            out.append({"claim": claim, "holds": None, "why": "controller not run"})
+            continue
+        va = float(results[a].metrics[m["ma"]])
+        vb = float(results[b].metrics[m["mb"]]) * float(m["factor"] or 1.0)
+        holds = {"<": va < vb, "<=": va <= vb, ">": va > vb, ">=": va >= vb}[m["op"]]
+        out.append({"claim": claim, "holds": bool(holds), "left": va, "right": vb})
+    return out
+
+
+def _table(results: Mapping[str, Any]) -> list[list[str]]:
+    rows = [
+        ["controller", "SSE position", "SSE velocity", "effort [N m s]", "final |p_e|", "status"]
+    ]
+    for name, r in results.items():
+        mt = r.metrics
+        rows.append(
+            [
+                name,
+                f"{mt['sse_position']:.4g}",
+                f"{mt['sse_velocity']:.4g}",
+                f"{mt['effort']:.4g}",
+                f"{mt['final_position_error']:.3g}",
+                str(mt["status"]),
+            ]
+        )
+    return rows
+
+
+def write_report(
+    scenario: Any,
+    results: Mapping[str, Any],
+    out: str | Path,
+    figures: Mapping[str, Path],
+    *,
+    replay: Path | None = None,
+    notes: Sequence[str] = (),
+) -> tuple[Path, Path]:
+    """Write ``report.md`` and ``report.html`` (figures embedded) into ``out``."""
+    from .plotting import FIGURES
+
+    out = Path(out)
+    claims = check_claims(scenario.table.get("report", {}).get("claims", []), results)
+    title = f"mmctrl report: {scenario.name}"
+    description = str(scenario.table.get("description", "")).strip()
+    rows = _table(results)
+
+    md = [f"# {title}", ""]
+    if description:
+        md += [description, ""]
+    intro = (
+        f"Scenario {scenario.source}: {scenario.duration:g} s at dt = {scenario.dt:g} s. "
+        "SSEs are time integrals of the squared overall position error (e1, e2, e3 and every "
+        "arm joint error) and of the squared velocity error e_s; effort is the time integral "
+        "of sum |tau|."
+    )
+    md += [
+        intro,
+        "",
+        "| " + " | ".join(rows[0]) + " |",
+        "|" + "---|" * len(rows[0]),
+    ]
+    md += ["| " + " | ".join(r) + " |" for r in rows[1:]]
+    md.append("")
+    if claims:
+        md += ["## The paper's claims", ""]
+        for c in claims:
+            verdict = {True: "holds", False: "**does not hold**", None: "not checked"}[c["holds"]]
+            nums = f" ({c['left']:.4g} vs {c['right']:.4g})" if "left" in c else ""
+            md.append(f"- `{c['claim']}`: {verdict}{nums}")
+        md.append("")
+    if notes:
+        md += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
+    if replay is not None:
+        md += [f"3-D replay (meshcat, opens offline): [{replay.name}]({replay.name})", ""]
+    md += ["## Figures", ""]
+    for name, path in figures.items():
+        key = Path(name).stem
+        caption = FIGURES.get(key, (None, key))[1]
+        md += [f"![{caption}]({Path(path).name})", "", f"*{caption}*", ""]
+    md_path = out / "report.md"
+    md_path.write_text("\n".join(md))
+
+    h = [
+        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
+        f"<title>{html.escape(title)}</title>",
+        "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto;padding:0 1em}"
+        "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:.3em .6em;"
+        "text-align:right}td:first-child{text-align:left}img{max-width:100%}"
+        ".fail{color:#b00;font-weight:bold}</style></head><body>",
+        f"<h1>{html.escape(title)}</h1>",
+    ]
+    if description:
+        h.append(f"<p>{html.escape(description)}</p>")
+    h.append(f"<p>{html.escape(intro)}</p>")
+    h.append("<table><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in rows[0]) + "</tr>")
+    for r in rows[1:]:
+        h.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>")
+    h.append("</table>")
+    if claims:
+        h.append("<h2>The paper's claims</h2><ul>")
+        for c in claims:
+            cls = "" if c["holds"] else " class='fail'"
+            verdict = {True: "holds", False: "does not hold", None: "not checked"}[c["holds"]]
+            nums = f" ({c['left']:.4g} vs {c['right']:.4g})" if "left" in c else ""
+            h.append(
+                f"<li><code>{html.escape(c['claim'])}</code>: "
+                f"<span{cls}>{verdict}</span>{nums}</li>"
+            )
+        h.append("</ul>")
+    if notes:
+        h.append(
+            "<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes) + "</ul>"
+        )
+    if replay is not None:
+        h.append(
+            f"<p>3-D replay: <a href='{html.escape(str(replay))}'>"
+            f"{html.escape(replay.name)}</a></p>"
+        )
+    h.append("<h2>Figures</h2>")
+    for name, path in figures.items():
+        key = Path(name).stem
+        caption = FIGURES.get(key, (None, key))[1]
+        data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+        h.append(
+            f"<figure><img alt='{html.escape(caption)}' src='data:image/png;base64,{data}'>"
+            f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+        )
+    h.append("</body></html>")
+    html_path = out / "report.html"
+    html_path.write_text("\n".join(h))
+    return md_path, html_path
