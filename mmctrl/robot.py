@@ -22,7 +22,6 @@ projection needs (wheel radius, half-track, axis directions) and groups the arm 
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import re
 import sys
@@ -195,10 +194,9 @@ class Robot:
 
         A new array, or ``out`` (float64, size nq) filled and returned when given.
         """
-        nq, lin_q, lin_v, angles = self._config_layout
+        nq, lin_q, lin_v, angles, cos, sin = self._config_layout
         q = np.empty(nq) if out is None else out
         q[lin_q] = coords[lin_v]  # x, y and the one-coordinate joints
-        cos, sin = math.cos, math.sin
         for iq, iv in angles:  # theta and the continuous joints: exact (cos, sin) pairs
             angle = float(coords[iv])
             q[iq] = cos(angle)
@@ -206,15 +204,21 @@ class Robot:
         return q
 
     @property
-    def _config_layout(self) -> tuple[int, np.ndarray, np.ndarray, tuple[tuple[int, int], ...]]:
-        """``(nq, q indices, coords indices of the plain entries, (iq, iv) of the angles)``."""
+    def _config_layout(self) -> tuple[Any, ...]:
+        """``(nq, q and coords indices of the plain entries, (iq, iv) of the angles, cos, sin)``.
+
+        Built once; :meth:`configuration` then makes no index array per call (``math``'s
+        scalar cos/sin are faster than numpy's on a few angles and agree with them).
+        """
         cached = self.__dict__.get("_config_cache")
         if cached is None:
+            from math import cos, sin
+
             iq_c, iv_c, iq_l, iv_l = self._layout
             lin_q = np.concatenate([[0, 1], iq_l]).astype(np.intp)
             lin_v = np.concatenate([[0, 1], iv_l]).astype(np.intp)
             angles = ((2, 2), *((int(a), int(b)) for a, b in zip(iq_c, iv_c)))
-            cached = (self.nq, lin_q, lin_v, angles)
+            cached = (self.nq, lin_q, lin_v, angles, cos, sin)
             object.__setattr__(self, "_config_cache", cached)
         return cached  # type: ignore[no-any-return]
 
@@ -311,8 +315,13 @@ def load_robot(
     inertials = _link_inertials(path)
     lock_values = dict(defaults.get("lock", {}))
     lock_values.update(lock or {})
-    if arms is None:
-        arms = defaults.get("arms") or None
+    if arms is None and defaults.get("arms"):
+        # default arm groups, minus the joints the caller locked
+        arms = {
+            arm: tuple(j for j in joints if j not in lock_values)
+            for arm, joints in defaults["arms"].items()
+        }
+        arms = {arm: joints for arm, joints in arms.items() if joints}
     if wheels is None:
         wheels = defaults.get("wheels")
     dirs = [os.fspath(d) for d in (*package_dirs, *defaults.get("package_dirs", ()))]

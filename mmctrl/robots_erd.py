@@ -25,14 +25,27 @@ KNOWN_DEFAULTS: dict[str, dict[str, Any]] = {
             r"head_.*",
         ],
         "wheels": ("wheel_right_joint", "wheel_left_joint"),
+        "arms": {
+            "torso": ("torso_lift_joint",),
+            "left": tuple(f"arm_left_{i}_joint" for i in range(1, 8)),
+            "right": tuple(f"arm_right_{i}_joint" for i in range(1, 8)),
+        },
     },
     "tiago": {
         "lock_patterns": [r"caster_.*", r"suspension_.*", r"hand_.*", r"head_.*", r"gripper_.*"],
         "wheels": ("wheel_right_joint", "wheel_left_joint"),
+        "arms": {
+            "torso": ("torso_lift_joint",),
+            "arm": tuple(f"arm_{i}_joint" for i in range(1, 8)),
+        },
     },
     "tiago_no_hand": {
         "lock_patterns": [r"caster_.*", r"suspension_.*", r"head_.*"],
         "wheels": ("wheel_right_joint", "wheel_left_joint"),
+        "arms": {
+            "torso": ("torso_lift_joint",),
+            "arm": tuple(f"arm_{i}_joint" for i in range(1, 8)),
+        },
     },
 }
 
@@ -58,8 +71,9 @@ class ExampleRobot:
             "package_dirs": self.package_dirs,
             "repair_inertia": True,  # several ship indefinite or point-mass inertias
         }
-        if "wheels" in known:
-            out["wheels"] = known["wheels"]
+        for key in ("wheels", "arms"):
+            if key in known:
+                out[key] = known[key]
         return out
 
 
@@ -82,9 +96,13 @@ def example_robot(name: str) -> ExampleRobot | None:
         return None
     from example_robot_data.robots_loader import getModelPath
 
+    if not getattr(loader_cls, "urdf_filename", ""):
+        return None  # described by another format (e.g. SDF): not loadable as a URDF
     subpath = Path(loader_cls.path) / loader_cls.urdf_subpath / loader_cls.urdf_filename
     model_dir = Path(getModelPath(str(subpath)))
     urdf = model_dir / subpath
+    if not urdf.is_file():
+        return None
     from lxml import etree
 
     parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
