@@ -182,7 +182,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
     written = write_results(scenario, results, out, figures=not args.no_figures)
     replay = None
     if args.replay:
-        from .viz.replay import replay_results
+        from .viz.runs import replay_results
 
         replay = replay_results(results, Path(args.replay), fps=args.fps)
     if report:
@@ -252,7 +252,7 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from .viz.replay import replay_logs
+    from .viz.runs import replay_logs
 
     path = replay_logs([Path(p) for p in args.logs], Path(args.output), fps=args.fps)
     print(f"replay: {path}")

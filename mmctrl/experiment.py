@@ -59,7 +59,12 @@ def run_controller(
     nominal = ReducedDynamics(robot)  # the controller's model: never the plant's
     controller = scenario.make_controller(name, nominal)
     plant = TruePlant(robot, built.events)
-    meta = {"scenario": scenario.name, "scenario_source": scenario.source, "controller": name}
+    meta = {
+        "scenario": scenario.name,
+        "scenario_source": scenario.source,
+        "controller": name,
+        "robot_spec": scenario.robot_spec(),
+    }
     try:
         log = simulate(
             plant,

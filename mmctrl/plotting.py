@@ -17,21 +17,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .palette import controller_colour  # noqa: E402
 from .metrics import cumulative, effort_rate, platform_error, position_error, velocity_error  # noqa: E402
 
 __all__ = ["FIGURES", "all_figures"]
 
-_COLOURS = {
-    "hsmnn": "#d62728",
-    "smnn": "#9467bd",
-    "bsc": "#1f77b4",
-    "ctc": "#2ca02c",
-    "nn": "#ff7f0e",
-}
-
-
-def colour(name: str, index: int = 0) -> str:
-    return _COLOURS.get(name, f"C{index % 10}")
+colour = controller_colour
 
 
 def _save(fig: Any, path: Path) -> Path:

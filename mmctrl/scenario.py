@@ -325,18 +325,25 @@ class Scenario:
             c.table(params, f"controllers.{name}", list(params))
 
     # --------------------------------------------------------------- building
-    def load_robot(self) -> Any:
-        from .robot import BUNDLED_ROBOTS, load_robot
+    def robot_spec(self) -> dict[str, Any]:
+        """The ``[robot]`` table with ``source`` resolved (a path relative to the file)."""
+        from .robot import BUNDLED_ROBOTS
 
-        spec = self.table["robot"]
-        urdf = spec["urdf"]
-        source: str | Path = urdf
-        candidate = (self.base_dir / urdf) if not Path(urdf).is_absolute() else Path(urdf)
+        spec = dict(self.table["robot"])
+        urdf = spec.pop("urdf")
+        source = urdf
+        candidate = Path(urdf) if Path(urdf).is_absolute() else self.base_dir / urdf
         if urdf not in BUNDLED_ROBOTS and (candidate.exists() or urdf.endswith(".urdf")):
-            source = candidate
+            source = str(candidate)
+        return {"source": source, **spec}
+
+    def load_robot(self) -> Any:
+        from .robot import load_robot
+
+        spec = self.robot_spec()
         try:
             return load_robot(
-                source,
+                spec["source"],
                 wheels=spec.get("wheels"),
                 arms=spec.get("arms"),
                 lock=spec.get("lock"),
@@ -385,7 +392,7 @@ class Scenario:
             idx = self._arm_indices(c, subsystems, arm, f"reference.arms.{arm}")
             for key in _ARM_REF:
                 if key in spec:
-                    params[key][idx] = c.vector(
+                    params[key][idx - 2] = c.vector(
                         spec[key], f"reference.arms.{arm}.{key}", len(idx), broadcast=True
                     )
         reference = Reference(base_ref, ArmSinusoids(**params))
@@ -442,10 +449,12 @@ class Scenario:
         return dict(controllers[name])
 
     def make_controller(self, name: str, nominal: Any) -> Any:
-        from .controllers import make_controller
+        from .controllers import CONTROLLERS, make_controller
 
         params = self.controller_params(name)
-        if "seed" in self.table and "seed" not in params:
+        entry = CONTROLLERS.get(name)
+        takes_seed = entry is not None and "seed" in {f.name for f in dataclasses.fields(entry[1])}
+        if takes_seed and "seed" in self.table and "seed" not in params:
             params["seed"] = self.table["seed"]
         try:
             return make_controller(name, nominal, **params)

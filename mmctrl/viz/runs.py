@@ -1,0 +1,94 @@
+"""Replays of simulation logs: one robot per run, in one self-contained HTML page."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import MmctrlError
+from ..log import SimulationLog
+from ..palette import controller_colour
+
+__all__ = ["replay_logs", "replay_results", "robot_for_log"]
+
+
+def robot_for_log(log: SimulationLog) -> Any:
+    """Reload the robot a log was recorded on (from the ``robot_spec`` in its metadata)."""
+    from ..robot import load_robot
+
+    spec = log.meta.get("robot_spec")
+    if not spec:
+        raise MmctrlError("the log does not say which robot it was recorded on (no robot_spec)")
+    return load_robot(
+        spec["source"],
+        wheels=spec.get("wheels"),
+        arms=spec.get("arms"),
+        lock=spec.get("lock"),
+        radius=spec.get("radius"),
+        half_track=spec.get("half_track"),
+    )
+
+
+def _replay_robot(robot: Any, log: SimulationLog, label: str, colour: Any, fps: float) -> Any:
+    from .replay import ReplayRobot, frame_indices
+
+    if robot.visual_model is None:
+        raise MmctrlError(f"{robot.name}: loaded without visual geometry; cannot render it")
+    # decimate to the display rate before forming configurations
+    frames = np.arange(0.0, float(log.t[-1]) + 0.5 / fps, 1.0 / fps)
+    idx = np.unique(frame_indices(log.t, frames))
+    q = np.array([robot.configuration(c) for c in log.coords[idx]])
+    return ReplayRobot(
+        label=label,
+        model=robot.model,
+        visual_model=robot.visual_model,
+        t=log.t[idx],
+        q=q,
+        colour=colour,
+        reference_xy=log.ref_pose[idx, :2],
+        path_xy=log.coords[idx, :2],
+        cart_xy=log.ref_pose[idx, :2],
+        cart_heading=log.ref_pose[idx, 2],
+    )
+
+
+def replay_results(
+    results: Mapping[str, Any], path: Path, *, fps: float = 30.0, robot: Any = None
+) -> Path:
+    """Write a replay of runs (``RunResult`` objects): one coloured robot per controller."""
+    from .replay import write_replay
+
+    if not results:
+        raise MmctrlError("nothing to replay")
+    logs = {name: r.log for name, r in results.items()}
+    first = next(iter(logs.values()))
+    robot = robot_for_log(first) if robot is None else robot
+    single = len(logs) == 1
+    scenes = [
+        _replay_robot(robot, log, name, None if single else controller_colour(name, i), fps)
+        for i, (name, log) in enumerate(logs.items())
+    ]
+    title = f"mmctrl: {first.meta.get('scenario', robot.name)} ({', '.join(logs)})"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return Path(write_replay(path, scenes, fps=fps, title=title))
+
+
+def replay_logs(paths: Sequence[Path], out: Path, *, fps: float = 30.0) -> Path:
+    """Write a replay of saved ``.npz`` logs (all recorded on the same robot)."""
+    from dataclasses import dataclass
+
+    @dataclass
+    class _Run:
+        log: SimulationLog
+
+    runs: dict[str, Any] = {}
+    for path in paths:
+        log = SimulationLog.load(path)
+        name = str(log.meta.get("controller", Path(path).stem))
+        while name in runs:
+            name += "'"
+        runs[name] = _Run(log)
+    return replay_results(runs, out, fps=fps)

@@ -1,0 +1,366 @@
+"""Replays: command recording, the self-contained HTML file, and what a browser shows."""
+
+from __future__ import annotations
+
+import base64
+import re
+import subprocess
+import sys
+import time
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+try:
+    from conftest_viz import (
+        OFFLINE_FLAGS,
+        PROBE_RGB,
+        centroid,
+        circle_trajectory,
+        colour_mask,
+        load_mesh_robot,
+        load_mini_robot,
+        red_mask,
+        run_chromium,
+        screenshot,
+    )
+except ImportError:  # tests/ imported as a package
+    from tests.conftest_viz import (  # type: ignore[no-redef]
+        OFFLINE_FLAGS,
+        PROBE_RGB,
+        centroid,
+        circle_trajectory,
+        colour_mask,
+        load_mesh_robot,
+        load_mini_robot,
+        red_mask,
+        run_chromium,
+        screenshot,
+    )
+
+pytest.importorskip("meshcat")
+pin = pytest.importorskip("pinocchio")
+
+from mmctrl.viz.recorder import CommandRecorder, order_commands  # noqa: E402
+from mmctrl.viz.replay import (  # noqa: E402
+    ReplayRobot,
+    build_replay,
+    frame_indices,
+    write_replay,
+)
+
+MAGENTA = (0.8, 0.1, 0.8)
+
+
+@pytest.fixture(scope="module")
+def robot(tmp_path_factory: pytest.TempPathFactory):
+    return load_mini_robot(tmp_path_factory.mktemp("mini_robot"))
+
+
+@pytest.fixture(scope="module")
+def long_run(robot):
+    """20 s at 1 kHz: 20001 samples."""
+    model, _ = robot
+    return circle_trajectory(model, duration=20.0, rate_hz=1000.0)
+
+
+@pytest.fixture(scope="module")
+def replay_file(tmp_path_factory, robot, long_run) -> Path:
+    model, visual = robot
+    t, q, ref = long_run
+    heading = np.arctan2(q[:, 3], q[:, 2])
+    run = ReplayRobot(
+        "probe", model, visual, t, q, colour=PROBE_RGB, tint=1.0, reference_xy=ref,
+        cart_xy=ref, cart_heading=heading,
+    )  # fmt: skip
+    out = tmp_path_factory.mktemp("replay") / "replay.html"
+    start = time.perf_counter()
+    write_replay(out, [run], fps=30.0, title="probe run")
+    elapsed = time.perf_counter() - start
+    print(f"\nreplay of 20001 samples: {out.stat().st_size / 1e6:.2f} MB in {elapsed:.2f} s")
+    return out
+
+
+def _decoded_commands(page: str) -> list[dict]:
+    import umsgpack
+
+    m = re.search(r'<script type="text/plain" id="mmctrl-commands">(.*?)</script>', page, re.S)
+    assert m, "no command block in the page"
+    lines = [ln for ln in m.group(1).split("\n") if ln.strip()]
+    return [umsgpack.unpackb(base64.b64decode(ln)) for ln in lines]
+
+
+class _ResourceScan(HTMLParser):
+    """Collects attributes that make a browser load something, and the style text."""
+
+    LOADING = {"src", "href", "srcset", "data", "poster", "action", "formaction", "background"}
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.urls: list[str] = []
+        self.styles: list[str] = []
+        self.tags: list[str] = []
+        self._in_style = False
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.append(tag)
+        for name, value in attrs:
+            if name in self.LOADING and value:
+                self.urls.append(value)
+            if name == "style" and value:
+                self.styles.append(value)
+            if tag == "meta" and name == "content" and value and "url=" in value.lower():
+                self.urls.append(value)
+        self._in_style = tag == "style"
+
+    def handle_endtag(self, tag):
+        self._in_style = False
+
+    def handle_data(self, data):
+        if self._in_style:
+            self.styles.append(data)
+
+
+# -- recording ------------------------------------------------------------------------------
+
+
+def test_recorder_drives_pinocchio_visualizer(robot):
+    from pinocchio.visualize import MeshcatVisualizer
+
+    model, visual = robot
+    rec = CommandRecorder()
+    viz = MeshcatVisualizer(model, None, visual)
+    viz.initViewer(viewer=rec)
+    viz.loadViewerModel(rootNodeName="demo")
+    viz.display(pin.neutral(model))
+    types = [c["type"] for c in rec.commands]
+    objects = [c["path"] for c in rec.commands if c["type"] == "set_object"]
+    assert len(objects) == len(visual.geometryObjects)
+    assert all(p.startswith("/meshcat/demo/visuals/") for p in objects)
+    # loading came before placing, and every command is a lowered meshcat dict
+    assert types.index("set_object") < types.index("set_transform")
+    assert all(isinstance(c, dict) and "path" in c for c in rec.commands)
+    # a view shares the recording; a leading "/" restarts at the root
+    rec["/Background"].set_property("visible", False)
+    assert rec.commands[-1]["path"] == "/Background"
+    # msgpack round trip of what the page will decode
+    import umsgpack
+
+    for blob, cmd in zip(rec.packed(single_precision=False), rec.ordered_commands(), strict=True):
+        assert umsgpack.unpackb(blob)["type"] == cmd["type"]
+
+
+def test_animation_is_ordered_last():
+    cmds = [
+        {"type": "set_animation", "path": ""},
+        {"type": "set_object", "path": "/a"},
+        {"type": "set_transform", "path": "/a"},
+    ]
+    assert [c["type"] for c in order_commands(cmds)] == [
+        "set_object",
+        "set_transform",
+        "set_animation",
+    ]
+
+
+def test_frame_indices_pick_nearest_sample():
+    t = np.array([0.0, 0.1, 0.2, 0.35])
+    idx = frame_indices(t, np.array([-1.0, 0.0, 0.04, 0.06, 0.3, 0.5]))
+    assert idx.tolist() == [0, 0, 0, 1, 3, 3]
+    assert frame_indices(np.array([2.0]), np.array([0.0, 5.0])).tolist() == [0, 0]
+
+
+def test_replay_robot_validates_shapes(robot, long_run):
+    model, visual = robot
+    t, q, ref = long_run
+    with pytest.raises(ValueError, match="q has shape"):
+        ReplayRobot("x", model, visual, t, q[:, :-1])
+    with pytest.raises(ValueError, match="reference_xy"):
+        ReplayRobot("x", model, visual, t, q, reference_xy=ref[:-1])
+    with pytest.raises(ValueError, match="non-decreasing"):
+        ReplayRobot("x", model, visual, t[::-1], q)
+    with pytest.raises(ValueError, match="colour"):
+        ReplayRobot("x", model, visual, t, q, colour=(2.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="nothing to replay"):
+        build_replay([])
+
+
+def test_comparison_assigns_distinct_colours_and_legend(robot):
+    model, visual = robot
+    t, q, ref = circle_trajectory(model, duration=2.0, rate_hz=200.0)
+    _, q2, _ = circle_trajectory(model, duration=2.0, rate_hz=200.0, phase=0.3)
+    runs = [
+        ReplayRobot("PD", model, visual, t, q, reference_xy=ref),
+        ReplayRobot("PD", model, visual, t, q2),  # same label: still two robots
+        ReplayRobot("SMNN", model, visual, t, q, colour="#ff00ff", offset_xy=(0.0, 3.0)),
+    ]
+    build = build_replay(runs, fps=10.0)
+    labels = [label for label, _ in build.legend]
+    colours = [c for _, c in build.legend[:3]]
+    assert labels[:2] == ["PD", "PD"] and labels[2].startswith("SMNN")
+    assert len(set(colours)) == 3 and colours[2] == "#ff00ff"
+    assert "reference path" in labels
+    roots = {c["path"].split("/")[3] for c in build.recorder.commands if c["type"] == "set_object"}
+    assert roots == {"PD", "PD_2", "SMNN"}
+    assert build.n_frames == 21 and build.duration == pytest.approx(2.0)
+
+
+# -- the HTML file ----------------------------------------------------------------------------
+
+
+def test_replay_file_is_self_contained_and_small(replay_file: Path, long_run):
+    size = replay_file.stat().st_size
+    print(f"\nreplay size for a 20 s, 1 kHz run: {size / 1e6:.2f} MB")
+    assert size < 20e6
+    page = replay_file.read_text(encoding="utf-8")
+
+    scan = _ResourceScan()
+    scan.feed(page)
+    assert scan.tags.count("script") == 4
+    remote = [u for u in scan.urls if re.match(r"\s*(https?:)?//", u, re.I)]
+    assert not remote, f"remote resources: {remote}"
+    assert not re.search(r"url\(\s*['\"]?\s*(https?:)?//", " ".join(scan.styles), re.I)
+    assert not re.search(r"@import", " ".join(scan.styles), re.I)
+    # Raw greps over the whole file, main.min.js included.
+    for pattern in (
+        r"""<(script|link|img|iframe)\b[^>]*\b(src|href)\s*=\s*["']?\s*(https?:)?//""",
+        r"""\bimport\b[^;'"]{0,200}\bfrom\s*["']https?:""",
+        r"""\bimport\s*\(\s*["']https?:""",
+        r"""importScripts\s*\(\s*["']https?:""",
+        r"""url\(\s*["']?https?:""",
+    ):
+        assert not re.search(pattern, page, re.I), pattern
+
+    cmds = _decoded_commands(page)
+    types = [c["type"] for c in cmds]
+    assert types[-1] == "set_animation" and types.count("set_animation") == 1
+    created = [c["path"] for c in cmds if c["type"] == "set_object"]
+    animated = [a["path"] for a in cmds[-1]["animations"]]
+    assert len(animated) >= 7  # six geometries, the cart, the trail pieces
+    for path in animated:
+        assert any(p == path or p.startswith(path + "/") for p in created), path
+    # 20 s at 30 fps: 601 frames, on every geometry track
+    t, _, _ = long_run
+    base = next(a for a in cmds[-1]["animations"] if a["path"].endswith("base_link_0"))
+    times = np.frombuffer(base["clip"]["tracks"][0]["times"].data, dtype="<f4")
+    assert times.size == 601 and base["clip"]["fps"] == 30.0
+    assert times[-1] / 30.0 == pytest.approx(t[-1])
+
+
+def test_import_of_mmctrl_viz_is_lazy():
+    code = (
+        "import sys, mmctrl, mmctrl.viz; "
+        "assert 'meshcat' not in sys.modules, 'meshcat imported'; "
+        "assert 'pinocchio.visualize' not in sys.modules; "
+        "print(mmctrl.viz.write_replay.__name__)"
+    )
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=60,
+        env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "write_replay"
+
+
+# -- in a real browser ------------------------------------------------------------------------
+
+
+def test_replay_renders_offline_with_all_commands_applied(replay_file: Path):
+    dom = run_chromium(
+        f"{replay_file.as_uri()}#t=5", ["--dump-dom"], extra=OFFLINE_FLAGS
+    ).stdout  # fmt: skip
+    body = re.search(r"<body[^>]*>", dom)
+    assert body, "no body in the dumped DOM"
+    attrs = dict(re.findall(r'(data-mmctrl-[a-z]+)="([^"]*)"', body.group(0)))
+    assert attrs.get("data-mmctrl-ready") == "1", body.group(0)
+    assert attrs.get("data-mmctrl-errors") == "0", body.group(0)
+    n_cmds = len(_decoded_commands(replay_file.read_text(encoding="utf-8")))
+    assert int(attrs["data-mmctrl-applied"]) == n_cmds
+
+
+def test_replay_shows_robot_moving(replay_file: Path, tmp_path: Path):
+    early = screenshot(f"{replay_file.as_uri()}#t=0", tmp_path / "t0.png", extra=OFFLINE_FLAGS)
+    late = screenshot(f"{replay_file.as_uri()}#t=15", tmp_path / "t15.png", extra=OFFLINE_FLAGS)
+    m0, m1 = red_mask(early), red_mask(late)
+    print(f"\nprobe-red pixels: t=0 {m0.sum()}, t=15 {m1.sum()}")
+    assert m0.sum() > 400 and m1.sum() > 400, "robot not visible"
+    shift = float(np.linalg.norm(centroid(m0) - centroid(m1)))
+    print(f"robot centroid moved {shift:.0f} px")
+    assert shift > 60.0
+    # the trail grows: at t=0 none of it, at t=15 a long pinkish ribbon
+    assert not np.array_equal(early, late)
+
+
+def test_comparison_replay_shows_both_robots(robot, tmp_path: Path):
+    model, visual = robot
+    t, q, ref = circle_trajectory(model, duration=6.0, rate_hz=500.0)
+    _, q2, _ = circle_trajectory(model, duration=6.0, rate_hz=500.0, phase=-0.8)
+    out = write_replay(
+        tmp_path / "compare.html",
+        [
+            ReplayRobot("ctc", model, visual, t, q, colour=PROBE_RGB, tint=1.0, reference_xy=ref),
+            ReplayRobot("hsmnn", model, visual, t, q2, colour=MAGENTA, tint=1.0),
+        ],
+        title="comparison",
+    )
+    page = out.read_text(encoding="utf-8")
+    assert "ctc" in page and "hsmnn" in page
+    img = screenshot(f"{out.as_uri()}#t=3", tmp_path / "cmp.png", extra=OFFLINE_FLAGS)
+    red, magenta = red_mask(img), colour_mask(img, MAGENTA)
+    print(f"\nred pixels {red.sum()}, magenta pixels {magenta.sum()}")
+    assert red.sum() > 300 and magenta.sum() > 300
+    assert np.linalg.norm(centroid(red) - centroid(magenta)) > 30.0
+
+
+def test_mesh_robot_replay_inlines_meshes_and_tints_them(tmp_path: Path):
+    model, visual = load_mesh_robot(tmp_path)
+    t = np.linspace(0.0, 2.0, 201)
+    q = np.zeros((t.size, model.nq))
+    q[:, 0], q[:, 2] = t, 1.0
+    runs = [
+        ReplayRobot("a", model, visual, t, q),
+        ReplayRobot("b", model, visual, t, q, offset_xy=(0.0, 1.0)),
+    ]
+    out = write_replay(tmp_path / "mesh.html", runs, fps=20.0)
+    cmds = _decoded_commands(out.read_text(encoding="utf-8"))
+    objects = {c["path"]: c["object"] for c in cmds if c["type"] == "set_object"}
+    stl = objects["/meshcat/mmctrl/a/visuals/base_link_0"]
+    dae = objects["/meshcat/mmctrl/a/visuals/base_link_1"]
+    assert stl["geometries"][0]["type"] in ("_meshfile", "_meshfile_geometry")
+    assert stl["geometries"][0]["format"] == "stl"
+    assert dae["object"]["type"] == "_meshfile_object" and "<COLLADA" in dae["object"]["data"]
+    # STL: tinted through its material; Collada: through the "color" property
+    colours = {c["path"]: c["value"] for c in cmds if c.get("property") == "color"}
+    assert set(colours) == {
+        "/meshcat/mmctrl/a/visuals/base_link_1",
+        "/meshcat/mmctrl/b/visuals/base_link_1",
+    }
+    assert (
+        colours["/meshcat/mmctrl/a/visuals/base_link_1"]
+        != colours["/meshcat/mmctrl/b/visuals/base_link_1"]
+    )
+    # the x2 mesh scale survives animation (meshcat's Animation drops scale)
+    anim = {a["path"]: a["clip"] for a in cmds[-1]["animations"]}
+    names = [tr["name"] for tr in anim["/meshcat/mmctrl/a/visuals/base_link_0"]["tracks"]]
+    assert names == [".position", ".quaternion", ".scale"]
+    dom = run_chromium(f"{out.as_uri()}#t=1", ["--dump-dom"], extra=OFFLINE_FLAGS).stdout
+    assert 'data-mmctrl-ready="1"' in dom and 'data-mmctrl-errors="0"' in dom
+
+
+def test_autoplay_runs_to_the_end_and_holds_the_last_frame(robot, tmp_path: Path):
+    model, visual = robot
+    t, q, _ = circle_trajectory(model, duration=2.0, rate_hz=100.0)
+    out = write_replay(
+        tmp_path / "short.html",
+        ReplayRobot("a", model, visual, t, q, colour=PROBE_RGB, tint=1.0),
+        controls_open=False,
+    )
+    # 3 s of virtual time: the 2 s run has played through. meshcat itself would rewind to
+    # t = 0 (the start is 2.1 m away from the end: hundreds of pixels).
+    played = red_mask(screenshot(out.as_uri(), tmp_path / "played.png", budget_ms=3000))
+    end = red_mask(screenshot(f"{out.as_uri()}#t=2", tmp_path / "end.png"))
+    assert played.sum() > 300
+    assert np.linalg.norm(centroid(played) - centroid(end)) < 3.0
