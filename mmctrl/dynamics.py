@@ -20,6 +20,9 @@ and ``Mbar etadot + Cbar eta + Gbar = Bbar tau`` (the constraint forces drop out
 from __future__ import annotations
 
 import dataclasses
+import os
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -27,13 +30,78 @@ import pinocchio as pin
 from .robot import Robot
 
 __all__ = [
+    "PURE_PYTHON_ENV",
     "ReducedDynamics",
     "ReducedTerms",
+    "accelerator",
     "constraint_matrix",
     "input_matrix",
     "interaction",
+    "pure_python_forced",
     "selection_matrix",
 ]
+
+#: set to ``1`` to force the numpy reference path everywhere (even with ``fast=True``)
+PURE_PYTHON_ENV = "MMCTRL_PURE_PYTHON"
+
+_F64 = np.dtype(np.float64)
+_UNSET: Any = object()
+_kernels_module: Any = _UNSET  # mmctrl._kernels once imported, None if that failed
+
+
+def pure_python_forced() -> bool:
+    """True when ``MMCTRL_PURE_PYTHON`` is set to anything but ``""``, ``0``, ``false``, ``no``."""
+    value = os.environ.get(PURE_PYTHON_ENV, "").strip().lower()
+    return value not in ("", "0", "false", "no", "off")
+
+
+def _import_kernels() -> ModuleType | None:
+    global _kernels_module
+    if _kernels_module is _UNSET:
+        try:
+            from . import _kernels
+        except ImportError:  # numba absent, or broken (e.g. too new a numpy for it)
+            _kernels_module = None
+        else:
+            _kernels_module = _kernels
+    return _kernels_module  # type: ignore[no-any-return]
+
+
+def accelerator(fast: bool | None = None) -> ModuleType | None:
+    """The compiled kernels (:mod:`mmctrl._kernels`) of the fast path, or ``None``.
+
+    ``None`` (the numpy reference path) when ``fast`` is False, when
+    ``MMCTRL_PURE_PYTHON=1`` is set or when numba cannot be imported. numba is imported
+    here, on first use, not when :mod:`mmctrl` is.
+    """
+    if fast is False or pure_python_forced():
+        return None
+    return _import_kernels()
+
+
+def _is_vec(x: object, size: int) -> bool:
+    """``x`` is a float64 ndarray of shape ``(size,)``: an input the kernels take as is."""
+    return type(x) is np.ndarray and x.dtype is _F64 and x.shape == (size,)
+
+
+def _solve_error(status: int) -> Exception:
+    """The exception SciPy's ``cho_factor``/``cho_solve`` raise for a kernel's status."""
+    if status > 0:
+        return np.linalg.LinAlgError(
+            f"{status}-th leading minor of the array is not positive definite"
+        )
+    return ValueError("array must not contain infs or NaNs")
+
+
+def _make_pack(kernels: ModuleType, robot: Robot, S: np.ndarray, Bbar: np.ndarray) -> Any:
+    iq_c, iv_c, iq_l, iv_l = robot._layout
+    return kernels.Pack(
+        robot.nq,
+        S,
+        Bbar,
+        [(int(a), int(b)) for a, b in zip(iq_c, iv_c)],
+        [(int(a), int(b)) for a, b in zip(iq_l, iv_l)],
+    )
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -105,20 +173,31 @@ def interaction(
     by="right"`` is the paper's ``fbar_vr`` and ``of="right", by="base"`` its ``f_rv``.
     """
     i, j = terms.subsystems[of], terms.subsystems[by]
-    return np.asarray(
-        terms.Mbar[np.ix_(i, j)] @ eta_dot[j] + terms.Cbar[np.ix_(i, j)] @ eta[j]
-    )
+    return np.asarray(terms.Mbar[np.ix_(i, j)] @ eta_dot[j] + terms.Cbar[np.ix_(i, j)] @ eta[j])
 
 
 class ReducedDynamics:
     """Evaluates the reduced model of a robot on a given Pinocchio model.
 
     The controllers build one on ``robot.model`` (the nominal model); the true plant
-    builds one on its own perturbed copy. It owns its ``pin.Data``: one instance per
-    thread. ``q`` is always a Pinocchio configuration (see :meth:`Robot.configuration`).
+    builds one on its own perturbed copy. ``q`` is always a Pinocchio configuration (see
+    :meth:`Robot.configuration`).
+
+    Two paths give the same numbers (to rounding, ~1e-15 relative): the fast path (numba
+    kernels on preallocated buffers: ``S^T M S`` from the nonzeros of ``S`` and the upper
+    triangle of ``crba``'s ``M``, a small Cholesky solve) and the numpy reference path
+    (``fast=False``, ``MMCTRL_PURE_PYTHON=1``, or numba not installed). ``fast=None``
+    (default) and ``fast=True`` take the fast path when it is available; :attr:`fast`
+    tells which one is in use. Inputs the kernels do not take as they are (lists, other
+    dtypes, wrong shapes) go through the reference path, with its errors.
+
+    An instance owns its ``pin.Data`` and its work buffers: it is not thread-safe, use one
+    per thread. Every method returns new arrays.
     """
 
-    def __init__(self, robot: Robot, model: pin.Model | None = None) -> None:
+    def __init__(
+        self, robot: Robot, model: pin.Model | None = None, *, fast: bool | None = None
+    ) -> None:
         self.robot = robot
         self.model = robot.model if model is None else model
         self.data = self.model.createData()
@@ -128,6 +207,17 @@ class ReducedDynamics:
         self.Bbar = _readonly(self.S.T @ self.B)
         self.subsystems = robot.subsystems()
         self._St = np.ascontiguousarray(self.S.T)
+        self._n = robot.n
+        self._nv = robot.nv
+        self._kern = accelerator(fast)
+        #: True when the numba kernels are in use
+        self.fast = self._kern is not None
+        self._pack = _make_pack(self._kern, robot, self.S, self.Bbar) if self.fast else None
+        # the true plant may fuse mass_and_bias with its solve only if they are the stock ones
+        self._fused = self.fast and all(
+            getattr(type(self), name) is getattr(ReducedDynamics, name)
+            for name in ("mass", "bias", "mass_and_bias")
+        )
 
     @property
     def n(self) -> int:
@@ -135,25 +225,58 @@ class ReducedDynamics:
 
     def velocity(self, eta: np.ndarray) -> np.ndarray:
         """Joint-space velocity ``v = S eta``."""
+        kern = self._kern
+        if kern is not None and _is_vec(eta, self._n):
+            out = np.empty(self._nv)
+            kern.lift(eta, out, self._pack.ip, self._pack.w)
+            return out
         return np.asarray(self.S @ eta)
 
     def mass(self, q: np.ndarray) -> np.ndarray:
         """``Mbar = S^T M S`` (symmetric positive definite)."""
+        kern = self._kern
+        if kern is not None:
+            M = pin.crba(self.model, self.data, q)  # upper triangle only: the kernel reads that
+            out = np.empty((self._n, self._n))
+            kern.reduce_upper(M, out, self._pack.ip, self._pack.w)
+            return out
         M = pin.crba(self.model, self.data, q)
         M = np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle only
         return np.asarray(self._St @ M @ self.S)
 
     def bias(self, q: np.ndarray, eta: np.ndarray) -> np.ndarray:
         """``Cbar eta + Gbar = S^T nle(q, S eta)``."""
+        kern = self._kern
+        if kern is not None and _is_vec(eta, self._n):
+            pack = self._pack
+            kern.lift(eta, pack.v, pack.ip, pack.w)
+            nle = pin.nonLinearEffects(self.model, self.data, q, pack.v)
+            out = np.empty(self._n)
+            kern.project(nle, out, pack.ip, pack.w)
+            return out
         nle = pin.nonLinearEffects(self.model, self.data, q, self.S @ eta)
         return np.asarray(self._St @ nle)
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """``Gbar = S^T g(q)``."""
+        kern = self._kern
+        if kern is not None:
+            g = pin.computeGeneralizedGravity(self.model, self.data, q)
+            out = np.empty(self._n)
+            kern.project(g, out, self._pack.ip, self._pack.w)
+            return out
         return np.asarray(self._St @ pin.computeGeneralizedGravity(self.model, self.data, q))
 
     def coriolis(self, q: np.ndarray, eta: np.ndarray) -> np.ndarray:
         """``Cbar = S^T C(q, S eta) S`` from ``pin.computeCoriolisMatrix`` (``Sdot = 0``)."""
+        kern = self._kern
+        if kern is not None and _is_vec(eta, self._n):
+            pack = self._pack
+            kern.lift(eta, pack.v, pack.ip, pack.w)
+            C = pin.computeCoriolisMatrix(self.model, self.data, q, pack.v)
+            out = np.empty((self._n, self._n))
+            kern.reduce_full(C, out, pack.ip, pack.w)
+            return out
         C = pin.computeCoriolisMatrix(self.model, self.data, q, self.S @ eta)
         return np.asarray(self._St @ C @ self.S)
 
@@ -177,8 +300,34 @@ class ReducedDynamics:
     def potential_energy(self, q: np.ndarray) -> float:
         return float(pin.computePotentialEnergy(self.model, self.data, q))
 
+    def _forward(
+        self,
+        q: np.ndarray,
+        eta: np.ndarray,
+        tau: np.ndarray,
+        friction: np.ndarray,
+        disturbance: np.ndarray,
+    ) -> np.ndarray:
+        """Fast path of ``Mbar^-1 (Bbar tau - (Cbar eta + Gbar) - friction eta - disturbance)``.
 
-def mass_derivative(dyn: ReducedDynamics, q: np.ndarray, eta: np.ndarray, h: float = 1e-6) -> np.ndarray:
+        Only when :attr:`_fused`, with ``eta``, ``tau``, ``friction`` and ``disturbance``
+        float64 vectors of size n (the caller checks); raises what ``cho_factor`` would.
+        """
+        kern, pack = self._kern, self._pack
+        assert kern is not None
+        kern.lift(eta, pack.v, pack.ip, pack.w)
+        M = pin.crba(self.model, self.data, q)
+        nle = pin.nonLinearEffects(self.model, self.data, q, pack.v)
+        out = np.empty(self._n)
+        status = kern.forward(M, nle, eta, tau, friction, disturbance, out, pack.ip, pack.w)
+        if status != 0:
+            raise _solve_error(status)
+        return out
+
+
+def mass_derivative(
+    dyn: ReducedDynamics, q: np.ndarray, eta: np.ndarray, h: float = 1e-6
+) -> np.ndarray:
     """``d(Mbar)/dt`` along ``v = S eta`` by central differences on the configuration manifold."""
     v = dyn.velocity(eta)
     q_plus = pin.integrate(dyn.model, q, v * h)
@@ -186,7 +335,9 @@ def mass_derivative(dyn: ReducedDynamics, q: np.ndarray, eta: np.ndarray, h: flo
     return (dyn.mass(q_plus) - dyn.mass(q_minus)) / (2.0 * h)
 
 
-def invariant_checks(dyn: ReducedDynamics, q: np.ndarray, eta: np.ndarray) -> dict[str, float | bool]:
+def invariant_checks(
+    dyn: ReducedDynamics, q: np.ndarray, eta: np.ndarray
+) -> dict[str, float | bool]:
     """The invariants every reduction must pass (MODEL.md 2), at one state.
 
     ``AS_max_abs``: max |A S|; ``Mbar_spd``: Mbar symmetric positive definite;

@@ -76,7 +76,9 @@ class SimulationLog:
             with np.load(path, allow_pickle=False) as data:
                 meta = json.loads(str(data["meta"]))
                 signals = {
-                    k.removeprefix("signal__"): data[k] for k in data.files if k.startswith("signal__")
+                    k.removeprefix("signal__"): data[k]
+                    for k in data.files
+                    if k.startswith("signal__")
                 }
                 fields = {
                     f.name: data[f.name]

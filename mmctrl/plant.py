@@ -19,12 +19,13 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from scipy.linalg import cho_factor, cho_solve
 
-from .dynamics import ReducedDynamics
+from .dynamics import ReducedDynamics, _is_vec, _make_pack, _solve_error
 from .errors import DimensionError, ParameterError
 from .robot import Robot
 
@@ -61,9 +62,7 @@ class UncertaintyEvent:
         if not np.isfinite(self.time) or self.time < 0:
             raise ParameterError(f"event time must be finite and >= 0, got {self.time}")
         object.__setattr__(self, "link_mass", _frozen_mapping(self.link_mass, "link_mass"))
-        object.__setattr__(
-            self, "link_inertia", _frozen_mapping(self.link_inertia, "link_inertia")
-        )
+        object.__setattr__(self, "link_inertia", _frozen_mapping(self.link_inertia, "link_inertia"))
         for name in ("friction", "disturbance"):
             value = getattr(self, name)
             if value is not None:
@@ -75,13 +74,27 @@ class UncertaintyEvent:
 
 
 class TruePlant:
-    """The simulated robot: its own Pinocchio model, perturbed by events over time."""
+    """The simulated robot: its own Pinocchio model, perturbed by events over time.
 
-    def __init__(self, robot: Robot, events: Sequence[UncertaintyEvent] = ()) -> None:
+    ``fast`` is handed to its :class:`~mmctrl.dynamics.ReducedDynamics` (numba kernels
+    when available, else the numpy reference path; ``plant.dynamics.fast`` tells which).
+    A plant owns preallocated work buffers: it is not thread-safe, use one per thread.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        events: Sequence[UncertaintyEvent] = (),
+        *,
+        fast: bool | None = None,
+    ) -> None:
         self.robot = robot
         self.events = tuple(sorted(events, key=lambda e: e.time))
         for event in self.events:
             self._validate(event)
+        self._fast_request = fast
+        self._pack: Any = None  # scratch of derivatives() on the fast path
+        self._rk4: _FastStepper | None = None  # scratch of simulate.rk4_step
         self.reset()
 
     # ---------------------------------------------------------------- events
@@ -113,7 +126,11 @@ class TruePlant:
     def reset(self) -> None:
         """Back to the nominal parameters, no event applied."""
         self.model = pin.Model(self.robot.model)  # a deep copy
-        self.dynamics = ReducedDynamics(self.robot, self.model)
+        self.dynamics = ReducedDynamics(self.robot, self.model, fast=self._fast_request)
+        if self.dynamics.fast and self._pack is None:
+            self._pack = _make_pack(
+                self.dynamics._kern, self.robot, self.dynamics.S, self.dynamics.Bbar
+            )
         self.friction = np.zeros(self.robot.n)
         self.disturbance = np.zeros(self.robot.n)
         self._applied = 0
@@ -150,21 +167,127 @@ class TruePlant:
     # -------------------------------------------------------------- dynamics
     def acceleration(self, q: np.ndarray, eta: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """``etadot`` of the true plant at ``(q, eta)`` under input ``tau``."""
-        Mbar, h = self.dynamics.mass_and_bias(q, eta)
-        rhs = self.dynamics.Bbar @ tau - h - self.friction * eta - self.disturbance
+        dyn = self.dynamics
+        if getattr(dyn, "_fused", False):
+            n, friction, disturbance = dyn._n, self.friction, self.disturbance
+            if (
+                _is_vec(eta, n)
+                and _is_vec(tau, n)
+                and _is_vec(friction, n)
+                and _is_vec(disturbance, n)
+            ):
+                return dyn._forward(q, eta, tau, friction, disturbance)  # type: ignore[no-any-return]
+        Mbar, h = dyn.mass_and_bias(q, eta)
+        rhs = dyn.Bbar @ tau - h - self.friction * eta - self.disturbance
         return np.asarray(cho_solve(cho_factor(Mbar), rhs))
 
     def derivatives(
         self, coords: np.ndarray, eta: np.ndarray, tau: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(coords_dot, etadot)``; ``coords_dot = (v cos th, v sin th, omega, S eta ...)``."""
+        pack = self._pack
+        if (
+            pack is not None
+            and self.dynamics.fast
+            and _is_vec(coords, pack.nv)
+            and _is_vec(eta, pack.n)
+        ):
+            self.dynamics._kern.prepare(coords, eta, pack.ip, pack.w)  # q, S eta, coords_dot
+            coords_dot = pack.coords_dot.copy()
+            stock = type(self).acceleration is TruePlant.acceleration
+            return coords_dot, self.acceleration(pack.q if stock else pack.q.copy(), eta, tau)
         q = self.robot.configuration(coords)
         coords_dot = self.dynamics.S @ eta
         coords_dot[0] = eta[0] * np.cos(coords[2])
         coords_dot[1] = eta[0] * np.sin(coords[2])
         return coords_dot, self.acceleration(q, eta, tau)
 
+    def _fast_stepper(self, shared: bool = False) -> _FastStepper | None:
+        """An in-place RK4 integrator on the fast path, or ``None`` where it does not apply.
+
+        It applies when the plant's dynamics run the fused kernels and neither
+        :meth:`acceleration` nor :meth:`derivatives` is overridden (the stepper bypasses
+        both). ``shared``: the plant's own stepper (used by ``rk4_step``); otherwise a new
+        one with its own buffers (the simulator holds views into them).
+        """
+        if not (
+            getattr(self.dynamics, "_fused", False)
+            and type(self).acceleration is TruePlant.acceleration
+            and type(self).derivatives is TruePlant.derivatives
+        ):
+            return None
+        if not shared:
+            return _FastStepper(self)
+        if self._rk4 is None:
+            self._rk4 = _FastStepper(self)
+        return self._rk4
+
     def energy(self, coords: np.ndarray, eta: np.ndarray) -> float:
         """Kinetic plus potential energy [J] of the true plant."""
         q = self.robot.configuration(coords)
         return self.dynamics.kinetic_energy(q, eta) + self.dynamics.potential_energy(q)
+
+
+class _FastStepper:
+    """Classical RK4 of a :class:`TruePlant` on its fast path, in place on a work pack.
+
+    The state lives in :attr:`coords` and :attr:`eta` (views into the pack, updated by
+    :meth:`step`). Per stage: ``crba``, ``nonLinearEffects`` and one kernel that reduces,
+    solves, accumulates the stage and prepares the next stage's ``q`` and ``v``. The
+    plant's current model, data, friction and disturbance are read at every step, so
+    events and :meth:`TruePlant.reset` apply. Not thread-safe.
+    """
+
+    def __init__(self, plant: TruePlant) -> None:
+        dyn = plant.dynamics
+        self.plant = plant
+        self.kern = dyn._kern
+        self.pack = _make_pack(self.kern, plant.robot, dyn.S, dyn.Bbar)
+        self.coords: np.ndarray = self.pack.coords
+        self.eta: np.ndarray = self.pack.eta
+        self._n = plant.robot.n
+
+    def set_bounds(self, position: float, velocity: float) -> None:
+        """Bounds for the status :meth:`step` returns: ``|x|, |y| <= position``, ``|eta| <= velocity``."""
+        self.pack.bounds[0] = position
+        self.pack.bounds[1] = velocity
+
+    def configuration(self) -> np.ndarray:
+        """A new Pinocchio configuration of the current :attr:`coords`."""
+        q = np.empty(self.pack.nq)
+        self.kern.configure(self.coords, q, self.pack.ip)
+        return q
+
+    def _inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        n, plant = self._n, self.plant
+        friction, disturbance = plant.friction, plant.disturbance
+        if not (_is_vec(friction, n) and _is_vec(disturbance, n)):  # e.g. a scalar set by hand
+            friction = np.ascontiguousarray(
+                np.broadcast_to(np.asarray(friction, dtype=float), (n,))
+            )
+            disturbance = np.ascontiguousarray(
+                np.broadcast_to(np.asarray(disturbance, dtype=float), (n,))
+            )
+        return friction, disturbance
+
+    def step(self, tau: np.ndarray, h: float, substeps: int = 1) -> int:
+        """``substeps`` RK4 steps of length ``h`` with ``tau`` (float64, size n) held.
+
+        Returns the kernels' status of the final state (``OK``, ``STATE_NONFINITE`` or
+        ``STATE_BEYOND_BOUNDS`` against :meth:`set_bounds`); raises what ``cho_factor``
+        would for a singular or non-finite reduced model.
+        """
+        dyn = self.plant.dynamics
+        model, data = dyn.model, dyn.data
+        friction, disturbance = self._inputs()
+        kern, pack = self.kern, self.pack
+        ip, w, q, v = pack.ip, pack.w, pack.q, pack.v
+        crba, nle, begin, stage = pin.crba, pin.nonLinearEffects, kern.rk4_begin, kern.rk4_stage
+        status = 0
+        for _ in range(substeps):
+            begin(h, tau, friction, disturbance, ip, w)
+            for s in range(4):
+                status = stage(s, crba(model, data, q), nle(model, data, q, v), ip, w)
+                if status != 0 and status > -3:  # -1, -2, k > 0: what cho_factor raises
+                    raise _solve_error(status)
+        return status

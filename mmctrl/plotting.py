@@ -17,8 +17,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .metrics import (  # noqa: E402
+    cumulative,
+    effort_rate,
+    platform_error,
+    position_error,
+    velocity_error,
+)
 from .palette import controller_colour  # noqa: E402
-from .metrics import cumulative, effort_rate, platform_error, position_error, velocity_error  # noqa: E402
 
 __all__ = ["FIGURES", "all_figures"]
 

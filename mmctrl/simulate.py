@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from .controllers.base import ControlOutput, Controller, Measurement
+from .controllers.base import Controller, ControlOutput, Measurement
+from .dynamics import _is_vec
 from .errors import DimensionError, ParameterError, SimulationDiverged
 from .log import SimulationLog
 from .plant import TruePlant
@@ -59,7 +60,20 @@ class OpenLoop(Controller):
 def rk4_step(
     plant: TruePlant, coords: np.ndarray, eta: np.ndarray, tau: np.ndarray, h: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One classical RK4 step of length ``h`` [s] with ``tau`` held constant."""
+    """One classical RK4 step of length ``h`` [s] with ``tau`` held constant.
+
+    On a :class:`TruePlant` whose dynamics take the fast path, the four stages run in
+    place in compiled kernels (same formulas, same order of operations); any other plant
+    (or input that is not a float64 vector) goes through ``plant.derivatives``.
+    """
+    stepper = plant._fast_stepper(shared=True) if isinstance(plant, TruePlant) else None
+    if stepper is not None:
+        robot = plant.robot
+        if _is_vec(coords, robot.nv) and _is_vec(eta, robot.n) and _is_vec(tau, robot.n):
+            stepper.coords[:] = coords
+            stepper.eta[:] = eta
+            stepper.step(tau, float(h))
+            return stepper.coords.copy(), stepper.eta.copy()
     f = plant.derivatives
     c1, e1 = f(coords, eta, tau)
     c2, e2 = f(coords + 0.5 * h * c1, eta + 0.5 * h * e1, tau)
@@ -150,6 +164,16 @@ def simulate(
     )
     plant.reset()
     controller.reset()
+    # the fast path: RK4 in place on the stepper's buffers (coords, eta are views into them)
+    stepper = plant._fast_stepper() if isinstance(plant, TruePlant) else None
+    if stepper is not None:
+        stepper.coords[:] = coords
+        stepper.eta[:] = eta
+        coords, eta = stepper.coords, stepper.eta
+        stepper.set_bounds(bounds.position, bounds.velocity)
+        tau_ok = stepper.kern.tau_ok
+        torque_bound = float(bounds.torque)
+        nonfinite, beyond = stepper.kern.STATE_NONFINITE, stepper.kern.STATE_BEYOND_BOUNDS
 
     def diverged(k: int, why: str) -> SimulationDiverged:
         log.meta["status"] = "diverged"
@@ -158,44 +182,66 @@ def simulate(
             f"{controller.name} on {robot.name}: {log.meta['message']}", log.truncated(k + 1)
         )
 
+    def beyond_bounds(k: int) -> SimulationDiverged:
+        return diverged(
+            k,
+            f"state beyond bounds (|x|,|y| <= {bounds.position:g} m, "
+            f"|eta| <= {bounds.velocity:g}); eta = {np.round(eta, 3).tolist()}",
+        )
+
+    n = robot.n
+    log_coords, log_eta, log_tau = log.coords, log.eta, log.tau
+    log_pose, log_vel, log_qd, log_dqd = log.ref_pose, log.ref_velocity, log.q_d, log.dq_d
     for k in range(rows):
         t = k * dt
         plant.advance_to(t)
         ref = reference.sample(t)
-        state = Measurement(t, coords.copy(), robot.configuration(coords), eta.copy())
+        q = stepper.configuration() if stepper is not None else robot.configuration(coords)
+        state = Measurement(t, coords.copy(), q, eta.copy())
         out = controller.compute(t, state, ref)
         tau = np.asarray(out.tau, dtype=float)
-        if tau.shape != (robot.n,):
+        if tau.shape != (n,):
             raise DimensionError(
                 f"{controller.name} returned tau of shape {tau.shape}, expected ({robot.n},)"
             )
-        log.coords[k] = coords
-        log.eta[k] = eta
-        log.tau[k] = tau
-        log.ref_pose[k] = ref.base.pose
-        log.ref_velocity[k] = (ref.base.v, ref.base.omega)
-        log.q_d[k] = ref.q_d
-        log.dq_d[k] = ref.dq_d
-        for key, value in out.signals.items():
-            buf = log.signals.get(key)
-            value = np.asarray(value, dtype=float)
-            if buf is None:
-                buf = log.signals[key] = np.full((rows, *value.shape), np.nan)
-            buf[k] = value
-        if not np.all(np.isfinite(tau)) or np.max(np.abs(tau), initial=0.0) > bounds.torque:
+        log_coords[k] = coords
+        log_eta[k] = eta
+        log_tau[k] = tau
+        base = ref.base
+        log_pose[k] = base.pose
+        log_vel[k] = (base.v, base.omega)
+        log_qd[k] = ref.q_d
+        log_dqd[k] = ref.dq_d
+        if out.signals:
+            for key, value in out.signals.items():
+                buf = log.signals.get(key)
+                value = np.asarray(value, dtype=float)
+                if buf is None:
+                    buf = log.signals[key] = np.full((rows, *value.shape), np.nan)
+                buf[k] = value
+        if stepper is not None:
+            bad_tau = not tau_ok(tau, torque_bound)
+        else:
+            bad_tau = (
+                not np.all(np.isfinite(tau)) or np.max(np.abs(tau), initial=0.0) > bounds.torque
+            )
+        if bad_tau:
             raise diverged(k, f"torque {np.round(tau, 3).tolist()} is not finite or beyond bounds")
         if progress is not None:
             progress(k, steps)
         if k == steps:
             break
+        if stepper is not None:
+            status = stepper.step(tau, h, substeps)
+            if status == nonfinite:
+                raise diverged(k, "the state is not finite")
+            if status == beyond:
+                raise beyond_bounds(k)
+            continue
         for _ in range(substeps):
             coords, eta = rk4_step(plant, coords, eta, tau, h)
         if not (np.all(np.isfinite(coords)) and np.all(np.isfinite(eta))):
             raise diverged(k, "the state is not finite")
         if np.max(np.abs(coords[:2])) > bounds.position or np.max(np.abs(eta)) > bounds.velocity:
-            raise diverged(
-                k,
-                f"state beyond bounds (|x|,|y| <= {bounds.position:g} m, "
-                f"|eta| <= {bounds.velocity:g}); eta = {np.round(eta, 3).tolist()}",
-            )
+            raise beyond_bounds(k)
     return log
