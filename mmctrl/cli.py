@@ -193,8 +193,17 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
         if replay is not None:
             rel_replay = Path(os.path.relpath(replay, out))
         notes = scenario.table.get("report", {}).get("notes", [])
+        studies: list[Any] = []
+        if not getattr(args, "no_studies", True):
+            from .studies import parse_studies, run_studies
+
+            planned = parse_studies(scenario)
+            if planned and not args.quiet and not args.json:
+                count = sum(len(s.values) for s in planned)
+                print(f"running {count} study variants ({len(planned)} studies)", file=sys.stderr)
+            studies = run_studies(scenario, planned, workers=min(2, os.cpu_count() or 1))
         md, html_path = write_report(
-            scenario, results, out, figures, replay=rel_replay, notes=notes
+            scenario, results, out, figures, replay=rel_replay, notes=notes, studies=studies
         )
         written["report.html"] = html_path
     data = summary(scenario, results)
@@ -308,6 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("compare", help="run controllers side by side and write a report")
     _add_scenario_options(p)
     p.add_argument("--controllers", metavar="A,B,...", help="controllers to compare")
+    p.add_argument(
+        "--no-studies", action="store_true", help="skip the scenario's [[report.study]] runs"
+    )
     p.set_defaults(func=_compare)
 
     p = sub.add_parser("list", help="list built-in scenarios, controllers and robots")

@@ -209,10 +209,12 @@ class ReducedDynamics:
         self._St = np.ascontiguousarray(self.S.T)
         self._n = robot.n
         self._nv = robot.nv
-        self._kern = accelerator(fast)
+        self._kern: Any = accelerator(fast)  # the kernels module, None on the reference path
+        if self.model.nq != robot.nq or self.model.nv != robot.nv:
+            self._kern = None  # not the robot's model: the reference path raises on the sizes
         #: True when the numba kernels are in use
         self.fast = self._kern is not None
-        self._pack = _make_pack(self._kern, robot, self.S, self.Bbar) if self.fast else None
+        self._pack: Any = _make_pack(self._kern, robot, self.S, self.Bbar) if self.fast else None
         # the true plant may fuse mass_and_bias with its solve only if they are the stock ones
         self._fused = self.fast and all(
             getattr(type(self), name) is getattr(ReducedDynamics, name)
@@ -234,14 +236,13 @@ class ReducedDynamics:
 
     def mass(self, q: np.ndarray) -> np.ndarray:
         """``Mbar = S^T M S`` (symmetric positive definite)."""
+        M = pin.crba(self.model, self.data, q)  # fills the upper triangle only
         kern = self._kern
-        if kern is not None:
-            M = pin.crba(self.model, self.data, q)  # upper triangle only: the kernel reads that
+        if kern is not None:  # the kernel reads the upper triangle
             out = np.empty((self._n, self._n))
             kern.reduce_upper(M, out, self._pack.ip, self._pack.w)
             return out
-        M = pin.crba(self.model, self.data, q)
-        M = np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle only
+        M = np.triu(M) + np.triu(M, 1).T
         return np.asarray(self._St @ M @ self.S)
 
     def bias(self, q: np.ndarray, eta: np.ndarray) -> np.ndarray:

@@ -59,11 +59,15 @@ def run_controller(
     nominal = ReducedDynamics(robot)  # the controller's model: never the plant's
     controller = scenario.make_controller(name, nominal)
     plant = TruePlant(robot, built.events)
+    params = getattr(controller, "params", None)
     meta = {
         "scenario": scenario.name,
         "scenario_source": scenario.source,
         "controller": name,
         "robot_spec": scenario.robot_spec(),
+        "controller_params": _plain(dataclasses.asdict(params))
+        if dataclasses.is_dataclass(params) and not isinstance(params, type)
+        else {},
     }
     try:
         log = simulate(
@@ -81,6 +85,19 @@ def run_controller(
     except SimulationDiverged as exc:
         log = exc.log
     return RunResult(name, log, metrics(log))
+
+
+def _plain(value: Any) -> Any:
+    """JSON-ready copy of parameter values (tuples, arrays and nested dataclasses)."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, float):
+        return round(value, 10)
+    return value
 
 
 def run_scenario(

@@ -120,7 +120,8 @@ class TruePlant:
             if value is not None and len(value) != n:
                 raise DimensionError(
                     f"event at t={event.time:g} s: {name} has {len(value)} entries, the "
-                    f"reduced dimension of {self.robot.name} is {n} ({', '.join(self.robot.eta_names)})"
+                    f"reduced dimension of {self.robot.name} is {n} "
+                    f"({', '.join(self.robot.eta_names)})"
                 )
 
     def reset(self) -> None:
@@ -188,7 +189,7 @@ class TruePlant:
         pack = self._pack
         if (
             pack is not None
-            and self.dynamics.fast
+            and getattr(self.dynamics, "fast", False)
             and _is_vec(coords, pack.nv)
             and _is_vec(eta, pack.n)
         ):
@@ -231,44 +232,38 @@ class TruePlant:
 class _FastStepper:
     """Classical RK4 of a :class:`TruePlant` on its fast path, in place on a work pack.
 
-    The state lives in :attr:`coords` and :attr:`eta` (views into the pack, updated by
-    :meth:`step`). Per stage: ``crba``, ``nonLinearEffects`` and one kernel that reduces,
-    solves, accumulates the stage and prepares the next stage's ``q`` and ``v``. The
-    plant's current model, data, friction and disturbance are read at every step, so
-    events and :meth:`TruePlant.reset` apply. Not thread-safe.
+    The state lives in :attr:`coords` and :attr:`eta` (views into the pack): set it with
+    :meth:`load`, advance it with :meth:`step`. Per stage: ``crba``, ``nonLinearEffects``
+    and one kernel that reduces, solves, accumulates the stage and prepares the next
+    stage's ``q`` and ``v`` (the last stage prepares the next step's first, so that
+    :attr:`q` is always the configuration of the current state). The plant's current
+    model, data, friction and disturbance are read at every step, so events and
+    :meth:`TruePlant.reset` apply. Not thread-safe.
     """
 
     def __init__(self, plant: TruePlant) -> None:
         dyn = plant.dynamics
         self.plant = plant
-        self.kern = dyn._kern
+        self.kern: Any = dyn._kern
         self.pack = _make_pack(self.kern, plant.robot, dyn.S, dyn.Bbar)
         self.coords: np.ndarray = self.pack.coords
         self.eta: np.ndarray = self.pack.eta
+        #: Pinocchio configuration of the current state (read-only view)
+        self.q: np.ndarray = self.pack.q
         self._n = plant.robot.n
+        self.set_bounds(float("inf"), float("inf"))
 
     def set_bounds(self, position: float, velocity: float) -> None:
-        """Bounds for the status :meth:`step` returns: ``|x|, |y| <= position``, ``|eta| <= velocity``."""
+        """Bounds for :meth:`step`'s status: ``|x|, |y| <= position``, ``|eta| <= velocity``."""
         self.pack.bounds[0] = position
         self.pack.bounds[1] = velocity
 
-    def configuration(self) -> np.ndarray:
-        """A new Pinocchio configuration of the current :attr:`coords`."""
-        q = np.empty(self.pack.nq)
-        self.kern.configure(self.coords, q, self.pack.ip)
-        return q
-
-    def _inputs(self) -> tuple[np.ndarray, np.ndarray]:
-        n, plant = self._n, self.plant
-        friction, disturbance = plant.friction, plant.disturbance
-        if not (_is_vec(friction, n) and _is_vec(disturbance, n)):  # e.g. a scalar set by hand
-            friction = np.ascontiguousarray(
-                np.broadcast_to(np.asarray(friction, dtype=float), (n,))
-            )
-            disturbance = np.ascontiguousarray(
-                np.broadcast_to(np.asarray(disturbance, dtype=float), (n,))
-            )
-        return friction, disturbance
+    def load(self, coords: np.ndarray, eta: np.ndarray) -> None:
+        """Set the state (copied) and prepare the first stage at it."""
+        pack = self.pack
+        pack.coords[:] = coords
+        pack.eta[:] = eta
+        self.kern.prepare(pack.coords, pack.eta, pack.ip, pack.w)
 
     def step(self, tau: np.ndarray, h: float, substeps: int = 1) -> int:
         """``substeps`` RK4 steps of length ``h`` with ``tau`` (float64, size n) held.
@@ -277,17 +272,34 @@ class _FastStepper:
         ``STATE_BEYOND_BOUNDS`` against :meth:`set_bounds`); raises what ``cho_factor``
         would for a singular or non-finite reduced model.
         """
-        dyn = self.plant.dynamics
+        plant = self.plant
+        dyn = plant.dynamics
         model, data = dyn.model, dyn.data
-        friction, disturbance = self._inputs()
+        n, friction, disturbance = self._n, plant.friction, plant.disturbance
+        if not (_is_vec(friction, n) and _is_vec(disturbance, n)):  # e.g. a scalar set by hand
+            friction = np.ascontiguousarray(
+                np.broadcast_to(np.asarray(friction, dtype=float), (n,))
+            )
+            disturbance = np.ascontiguousarray(
+                np.broadcast_to(np.asarray(disturbance, dtype=float), (n,))
+            )
         kern, pack = self.kern, self.pack
         ip, w, q, v = pack.ip, pack.w, pack.q, pack.v
-        crba, nle, begin, stage = pin.crba, pin.nonLinearEffects, kern.rk4_begin, kern.rk4_stage
+        crba, nle, first, stage = pin.crba, pin.nonLinearEffects, kern.rk4_first, kern.rk4_stage
         status = 0
         for _ in range(substeps):
-            begin(h, tau, friction, disturbance, ip, w)
-            for s in range(4):
-                status = stage(s, crba(model, data, q), nle(model, data, q, v), ip, w)
-                if status != 0 and status > -3:  # -1, -2, k > 0: what cho_factor raises
-                    raise _solve_error(status)
+            # a status of -1, -2 or k > 0 is what cho_factor/cho_solve raise; -3, -4 (the
+            # final state's checks) only come from stage 3
+            status = first(
+                h, tau, friction, disturbance, crba(model, data, q), nle(model, data, q, v), ip, w
+            )
+            if status:
+                raise _solve_error(status)
+            if status := stage(1, crba(model, data, q), nle(model, data, q, v), ip, w):
+                raise _solve_error(status)
+            if status := stage(2, crba(model, data, q), nle(model, data, q, v), ip, w):
+                raise _solve_error(status)
+            status = stage(3, crba(model, data, q), nle(model, data, q, v), ip, w)
+            if status != 0 and status > -3:
+                raise _solve_error(status)
         return status

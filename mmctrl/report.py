@@ -27,7 +27,7 @@ _CLAIM = re.compile(
 
 def check_claims(claims: Sequence[str], results: Mapping[str, Any]) -> list[dict[str, Any]]:
     """Evaluate claims ``"A.metric OP [k *] B.metric"`` on the runs."""
-    out = []
+    out: list[dict[str, Any]] = []
     for claim in claims:
         m = _CLAIM.match(claim)
         if m is None:
@@ -69,6 +69,44 @@ def _table(results: Mapping[str, Any]) -> list[list[str]]:
     return rows
 
 
+def _html_table(rows: Sequence[Sequence[str]]) -> str:
+    head = "<tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in rows[0]) + "</tr>"
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows[1:]
+    )
+    return f"<table>{head}{body}</table>"
+
+
+def _study_table(
+    study: Any, rows: Sequence[tuple[Any, Mapping[str, Any]]]
+) -> tuple[str, list[list[str]]]:
+    title = study.title or f"{study.controller}: {study.parameter}"
+    table = [
+        [study.parameter, "SSE position", "SSE velocity", "effort [N m s]", "final |p_e|", "status"]
+    ]
+    for value, m in rows:
+        table.append(
+            [
+                str(value),
+                f"{m['sse_position']:.4g}",
+                f"{m['sse_velocity']:.4g}",
+                f"{m['effort']:.4g}",
+                f"{m['final_position_error']:.3g}",
+                str(m["status"]),
+            ]
+        )
+    return title, table
+
+
+def _parameters(results: Mapping[str, Any]) -> dict[str, str]:
+    out = {}
+    for name, r in results.items():
+        params = r.log.meta.get("controller_params")
+        if params:
+            out[name] = ", ".join(f"{k} = {v}" for k, v in params.items())
+    return out
+
+
 def write_report(
     scenario: Any,
     results: Mapping[str, Any],
@@ -77,8 +115,13 @@ def write_report(
     *,
     replay: Path | None = None,
     notes: Sequence[str] = (),
+    studies: Sequence[tuple[Any, Sequence[tuple[Any, Mapping[str, Any]]]]] = (),
 ) -> tuple[Path, Path]:
-    """Write ``report.md`` and ``report.html`` (figures embedded) into ``out``."""
+    """Write ``report.md`` and ``report.html`` (figures embedded) into ``out``.
+
+    ``studies`` are the results of :func:`mmctrl.studies.run_studies`; every run's
+    controller parameters (as resolved on the robot) are listed from its log.
+    """
     from .plotting import FIGURES
 
     out = Path(out)
@@ -113,6 +156,22 @@ def write_report(
         md.append("")
     if notes:
         md += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
+    study_tables = [_study_table(study, rows) for study, rows in studies]
+    if study_tables:
+        md += ["## Studies", ""]
+        for title, table in study_tables:
+            md += [
+                f"### {title}",
+                "",
+                "| " + " | ".join(table[0]) + " |",
+                "|" + "---|" * len(table[0]),
+            ]
+            md += ["| " + " | ".join(r) + " |" for r in table[1:]]
+            md.append("")
+    params = _parameters(results)
+    if params:
+        md += ["## Controller parameters (as resolved on the robot)", ""]
+        md += [f"- **{name}**: {text}" for name, text in params.items()] + [""]
     if replay is not None:
         md += [f"3-D replay (meshcat, opens offline): [{replay.name}]({replay.name})", ""]
     md += ["## Figures", ""]
@@ -135,10 +194,7 @@ def write_report(
     if description:
         h.append(f"<p>{html.escape(description)}</p>")
     h.append(f"<p>{html.escape(intro)}</p>")
-    h.append("<table><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in rows[0]) + "</tr>")
-    for r in rows[1:]:
-        h.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>")
-    h.append("</table>")
+    h.append(_html_table(rows))
     if claims:
         h.append("<h2>The paper's claims</h2><ul>")
         for c in claims:

@@ -315,7 +315,7 @@ class Scenario:
                     ).items():
                         c.number(value, f"uncertainty.{i}.{key}.{link}")
         if "report" in t:
-            rep = c.table(t["report"], "report", ("claims", "notes"))
+            rep = c.table(t["report"], "report", ("claims", "notes", "study"))
             for key in ("claims", "notes"):
                 if key in rep:
                     c.names(rep[key], f"report.{key}")

@@ -70,8 +70,7 @@ def rk4_step(
     if stepper is not None:
         robot = plant.robot
         if _is_vec(coords, robot.nv) and _is_vec(eta, robot.n) and _is_vec(tau, robot.n):
-            stepper.coords[:] = coords
-            stepper.eta[:] = eta
+            stepper.load(coords, eta)
             stepper.step(tau, float(h))
             return stepper.coords.copy(), stepper.eta.copy()
     f = plant.derivatives
@@ -112,6 +111,11 @@ def simulate(
     initial reduced velocity (zero by default). ``progress(k, N)`` is called every
     control tick. Returns the log; raises ``SimulationDiverged`` (with ``.log``) if the
     state blows up.
+
+    When ``plant.dynamics.fast`` (and the plant's ``acceleration``/``derivatives`` are the
+    stock ones), the state is integrated in place by compiled kernels and logged by one
+    kernel call per tick; otherwise through :func:`rk4_step`. Both give the same log (to
+    rounding) and the same errors.
     """
     robot = plant.robot
     duration = _check_positive("duration", duration)
@@ -167,13 +171,13 @@ def simulate(
     # the fast path: RK4 in place on the stepper's buffers (coords, eta are views into them)
     stepper = plant._fast_stepper() if isinstance(plant, TruePlant) else None
     if stepper is not None:
-        stepper.coords[:] = coords
-        stepper.eta[:] = eta
-        coords, eta = stepper.coords, stepper.eta
+        stepper.load(coords, eta)
+        coords, eta, q_now = stepper.coords, stepper.eta, stepper.q
         stepper.set_bounds(bounds.position, bounds.velocity)
-        tau_ok = stepper.kern.tau_ok
+        kern, pack = stepper.kern, stepper.pack
+        record, ip, w = kern.record, pack.ip, pack.w
         torque_bound = float(bounds.torque)
-        nonfinite, beyond = stepper.kern.STATE_NONFINITE, stepper.kern.STATE_BEYOND_BOUNDS
+        nonfinite, beyond = kern.STATE_NONFINITE, kern.STATE_BEYOND_BOUNDS
 
     def diverged(k: int, why: str) -> SimulationDiverged:
         log.meta["status"] = "diverged"
@@ -196,7 +200,7 @@ def simulate(
         t = k * dt
         plant.advance_to(t)
         ref = reference.sample(t)
-        q = stepper.configuration() if stepper is not None else robot.configuration(coords)
+        q = q_now.copy() if stepper is not None else robot.configuration(coords)
         state = Measurement(t, coords.copy(), q, eta.copy())
         out = controller.compute(t, state, ref)
         tau = np.asarray(out.tau, dtype=float)
@@ -204,12 +208,16 @@ def simulate(
             raise DimensionError(
                 f"{controller.name} returned tau of shape {tau.shape}, expected ({robot.n},)"
             )
-        log_coords[k] = coords
-        log_eta[k] = eta
-        log_tau[k] = tau
+        if stepper is not None:  # logs coords, eta, tau and checks tau in one kernel call
+            bad_tau = not record(k, tau, torque_bound, log_coords, log_eta, log_tau, ip, w)
+        else:
+            log_coords[k] = coords
+            log_eta[k] = eta
+            log_tau[k] = tau
         base = ref.base
         log_pose[k] = base.pose
-        log_vel[k] = (base.v, base.omega)
+        log_vel[k, 0] = base.v
+        log_vel[k, 1] = base.omega
         log_qd[k] = ref.q_d
         log_dqd[k] = ref.dq_d
         if out.signals:
@@ -219,9 +227,7 @@ def simulate(
                 if buf is None:
                     buf = log.signals[key] = np.full((rows, *value.shape), np.nan)
                 buf[k] = value
-        if stepper is not None:
-            bad_tau = not tau_ok(tau, torque_bound)
-        else:
+        if stepper is None:
             bad_tau = (
                 not np.all(np.isfinite(tau)) or np.max(np.abs(tau), initial=0.0) > bounds.torque
             )

@@ -1,0 +1,78 @@
+"""Torque-level tracking controllers on the nominal reduced model.
+
+Each controller combines a kinematic law (:mod:`~mmctrl.controllers.kinematic`:
+Kanayama or the paper's eq. 9 for the base, eq. 10 for the arms) with a torque law:
+
+========  ===========================  =====================================
+name      class, parameters            law
+========  ===========================  =====================================
+``ctc``   :class:`CTC`, CTCParams       computed torque on the nominal model
+``bsc``   :class:`BSC`, BSCParams       model-based backstepping, eqs. (11)-(12)
+``nn``    :class:`NN`, NNParams         Fierro & Lewis (1998) two-layer NN
+``smnn``  :class:`SMNN`, SMNNParams     sliding-mode RBF network, eq. (21)
+``hsmnn`` :class:`HSMNN`, HSMNNParams   hybrid SMNN, eq. (22), laws (29)-(31)
+========  ===========================  =====================================
+
+:func:`make_controller` builds one by name from plain parameter values (a scenario
+file's ``[controllers.<name>]`` table).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..dynamics import ReducedDynamics
+from ..errors import ParameterError
+from .base import Controller, ControlOutput, Measurement
+from .bsc import BSC, BSCParams
+from .ctc import CTC, CTCParams
+from .hsmnn import HSMNN, HSMNNParams
+from .kinematic import KanayamaGains, KinematicLaw, TsaiGains
+from .nn import NN, NNParams
+from .smnn import SMNN, SMNNParams
+from .tracking import TrackingController, TrackingParams
+
+__all__ = [
+    "BSC",
+    "CONTROLLERS",
+    "CTC",
+    "HSMNN",
+    "NN",
+    "SMNN",
+    "BSCParams",
+    "CTCParams",
+    "ControlOutput",
+    "Controller",
+    "HSMNNParams",
+    "KanayamaGains",
+    "KinematicLaw",
+    "Measurement",
+    "NNParams",
+    "SMNNParams",
+    "TrackingController",
+    "TrackingParams",
+    "TsaiGains",
+    "make_controller",
+]
+
+#: name -> (controller class, parameter class)
+CONTROLLERS: dict[str, tuple[type[TrackingController], type[TrackingParams]]] = {
+    "ctc": (CTC, CTCParams),
+    "bsc": (BSC, BSCParams),
+    "nn": (NN, NNParams),
+    "smnn": (SMNN, SMNNParams),
+    "hsmnn": (HSMNN, HSMNNParams),
+}
+
+
+def make_controller(name: str, nominal: ReducedDynamics, **params: Any) -> TrackingController:
+    """The controller ``name`` on the nominal model, with parameters from plain values.
+
+    Unknown controller or parameter names raise ParameterError listing the known ones;
+    values out of range raise ParameterError, sizes that do not fit the robot
+    DimensionError.
+    """
+    if name not in CONTROLLERS:
+        raise ParameterError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+    cls, params_cls = CONTROLLERS[name]
+    return cls(nominal, params_cls.from_mapping(params))

@@ -1,0 +1,65 @@
+r"""Computed-torque control (CTC) on the nominal model: the Fierro-Lewis baseline (Case B).
+
+With the kinematic command ``V_cd`` (eq. 13) and ``e_s = V_cd - eta``,
+
+.. math::
+
+    u = \dot V_{cd} + K_4 e_s,\qquad
+    \tau = \bar B^{-1}\left(\bar M_0(q)\, u + \bar C_0(q, \eta)\,\eta + \bar G_0(q)\right)
+
+on the nominal model (subscript 0; its friction is zero, so ``Fbar_nominal = 0``). On an
+exact model the closed loop is ``etadot = u``, i.e. ``e_s_dot = -K4 e_s``: every entry of
+``e_s`` decays as ``exp(-K4 t)``. The parameters are never updated when the plant changes.
+
+Lyapunov monitor: ``e_s^T e_s / 2`` (the function of that proof), non-increasing on the
+exact model; the kinematic ``V_kin`` is logged beside it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from ..dynamics import ReducedDynamics
+from ..reference import ReferenceSample
+from ._params import gain
+from .base import Measurement
+from .kinematic import KinematicOutput
+from .tracking import TrackingController, TrackingParams, is_case_a
+
+__all__ = ["CTC", "CTCParams"]
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class CTCParams(TrackingParams):
+    """CTC gains; see :class:`TrackingParams` for the kinematic ones.
+
+    ``K4`` [1/s]: velocity-error gain, scalar or one per reduced coordinate; ``None``
+    gives 20 on a robot with arms (Case A), 10 on a base-only robot (Case B).
+    """
+
+    K4: float | tuple[float, ...] | None = gain(None, optional=True)
+
+    def robot_defaults(self, nominal: ReducedDynamics) -> dict[str, Any]:
+        return {**super().robot_defaults(nominal), "K4": 20.0 if is_case_a(nominal) else 10.0}
+
+
+class CTC(TrackingController):
+    """Computed torque ``tau = Bbar^-1 (Mbar0 (Vdot_cd + K4 e_s) + Cbar0 eta + Gbar0)``."""
+
+    name = "ctc"
+    params_class = CTCParams
+    params: CTCParams
+
+    def _setup(self) -> None:
+        self.K4 = self._vector("K4", self.n, self.eta_description)
+
+    def _control(
+        self, dt: float | None, state: Measurement, ref: ReferenceSample, kin: KinematicOutput
+    ) -> tuple[np.ndarray, dict[str, np.ndarray | float], float]:
+        Mbar, bias = self.nominal.mass_and_bias(state.q, state.eta)
+        u = kin.V_cd_dot + self.K4 * kin.e_s
+        tau = self.Bbar_inv @ (Mbar @ u + bias)
+        return tau, {}, 0.5 * float(kin.e_s @ kin.e_s)

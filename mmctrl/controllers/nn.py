@@ -1,0 +1,161 @@
+r"""Neural-network backstepping control of Fierro & Lewis (1998): the NN baseline of Case B.
+
+A two-layer sigmoid network ``f_hat = W^T sigma(V^T x)`` learns the robot function
+``f(x) = Mbar Vdot_c + Cbar V_c + F + G`` (generalized-force units) on line. With
+``e_c = V_c - eta`` (``V_c`` is ``V_cd`` of eq. 13, ``e_c`` is ``e_s``):
+
+.. math::
+
+    \bar\tau = \hat f + K_4 e_c - \gamma,\qquad
+    \gamma = -K_Z(\|\hat Z\|_F + Z_M)\, e_c,\qquad \tau = \bar B^{-1}\bar\tau,
+
+    \dot W = F\sigma e_c^T - F\sigma' V^T x\, e_c^T - \kappa F\|e_c\| W,\qquad
+    \dot V = G x (\sigma'^T W e_c)^T - \kappa G\|e_c\| V
+
+(e-modification; ``Z = diag(W, V)``, ``sigma' = diag(sigma (1 - sigma))``; ``F`` and ``G``
+are scalars times the identity). The torque uses no model term but ``Bbar``.
+
+Input ``x = (eta, V_c, Vdot_c, 1)``, sized from the robot: ``3 n + 1`` entries (7 for
+the base alone, 19 for the dual-arm robot). With arms ``f`` also depends on the arm
+angles; adding them to ``x`` changed nothing measurable in Case A (along the reference
+they are functions of ``V_c`` already), so the input stays Fierro-Lewis's.
+
+Defaults (ours; MODEL.md 5 suggested 10 hidden, F = G = 10, K4 = 10 in force units):
+kappa = 0.1, K_Z = 0.1, Z_M = 10, F = 300, G = 100; ``K4`` = 10 s^-1 (base-only) or
+20 s^-1 (with arms) times the diagonal of the nominal ``Mbar`` at the neutral pose;
+10 hidden neurons base-only, 80 with arms. Why: ``K4 e_c`` is a generalized force, so
+K4 = 10 on the 52 kg dual-arm platform is a 0.2 rad/s velocity loop, far slower than the
+kinematic loop, and the run oscillates (Case B) or never settles (Case A). Near the
+equilibrium the weight update acts as an integrator of gain ``~F |sigma|^2``, which adds
+a slow pole ``~F |sigma|^2 / K4``; F = 10 left a ~0.25 s^-1 tail (Case B still 2e-3
+off at 10 s). With arms the tracking
+error is ultimately bounded by approximation error / K4 (the law is UUB), and 10 sigmoid
+neurons leave ~1e-2 on the arm joints; 80 bring it below 1e-3 in the nominal Case A.
+
+Initialisation: ``W = 0`` so the network output starts at zero (MODEL.md: "weights start
+at zero"). ``V`` starts small and random (uniform ``+-V_init``, seeded): with ``V = 0``
+too, every hidden neuron gets the same input and the same update forever, so the
+network could never use more than one neuron (the usual practice of Lewis et al.).
+``V_init = 0`` gives the literal all-zero start. Weights advance by forward Euler once
+per control tick (see :mod:`~mmctrl.controllers.tracking`).
+
+Lyapunov monitor: the computable part ``V_kin + e_c^T Mbar0 e_c / 2`` of the proof's
+function (its weight-error terms need the unknown ideal weights), not guaranteed to be
+monotone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from ..dynamics import ReducedDynamics
+from ..errors import DimensionError
+from ..reference import ReferenceSample
+from ._params import gain, integer, number
+from .base import Measurement
+from .kinematic import KinematicOutput
+from .tracking import TrackingController, TrackingParams, frobenius, is_case_a, neutral_inertia
+
+__all__ = ["NN", "NNParams", "logistic"]
+
+
+def logistic(h: np.ndarray) -> np.ndarray:
+    """``1 / (1 + exp(-h))``, overflow-free."""
+    return np.asarray(0.5 * (1.0 + np.tanh(0.5 * h)))
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class NNParams(TrackingParams):
+    """Parameters of the Fierro-Lewis NN controller (see the module docstring).
+
+    ``None`` fields take robot-dependent defaults (ours): ``hidden`` 80 neurons with
+    arms (Case A), 10 base-only (Case B); ``K4`` = 20 s^-1 (Case A) or 10 s^-1 (Case B)
+    times the diagonal of the nominal ``Mbar`` at the neutral configuration (Case B:
+    (100, 50)). ``n_inputs`` / ``n_outputs`` may be given to assert the network size;
+    they must be ``3 n + 1`` and ``n`` for the robot.
+    """
+
+    hidden: int | None = integer(None, optional=True)
+    F: float = number(300.0)  # output-layer learning rate
+    G: float = number(100.0)  # input-layer learning rate
+    kappa: float = number(0.1, strict=False)  # e-modification gain
+    K_Z: float = number(0.1, strict=False)  # robust-term gain
+    Z_M: float = number(10.0, strict=False)  # bound on the ideal weights' norm
+    K4: float | tuple[float, ...] | None = gain(None, optional=True)  # [N s/m, N m s/rad]
+    V_init: float = number(0.1, strict=False)  # input-layer initialisation half-width
+    seed: int = integer(0, low=0)
+    n_inputs: int | None = integer(None, optional=True)
+    n_outputs: int | None = integer(None, optional=True)
+
+    def robot_defaults(self, nominal: ReducedDynamics) -> dict[str, Any]:
+        case_a = is_case_a(nominal)
+        rate = 20.0 if case_a else 10.0  # [1/s]
+        return {
+            **super().robot_defaults(nominal),
+            "hidden": 80 if case_a else 10,
+            "K4": tuple(float(x) for x in rate * neutral_inertia(nominal)),
+        }
+
+
+class NN(TrackingController):
+    """Fierro & Lewis (1998) two-layer NN controller with e-modification and robust term."""
+
+    name = "nn"
+    params_class = NNParams
+    params: NNParams
+
+    def _setup(self) -> None:
+        p = self.params
+        n_x = 3 * self.n + 1
+        for what, given, expected in (
+            ("n_inputs", p.n_inputs, n_x),
+            ("n_outputs", p.n_outputs, self.n),
+        ):
+            if given is not None and given != expected:
+                raise DimensionError(
+                    f"NNParams.{what} = {given} does not fit {self.robot.name}: expected "
+                    f"{expected} (reduced dimension n = {self.n}; inputs are eta, V_c, "
+                    "Vdot_c and a bias, 3 n + 1)"
+                )
+        self.n_x = n_x
+        self.K4 = self._vector("K4", self.n, self.eta_description)
+
+    def _reset_states(self) -> None:
+        p = self.params
+        rng = np.random.default_rng(p.seed)
+        assert p.hidden is not None
+        self.W = np.zeros((p.hidden, self.n))
+        self.V = rng.uniform(-p.V_init, p.V_init, size=(self.n_x, p.hidden))
+        self._rates: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _integrate(self, dt: float) -> None:
+        if self._rates is not None:
+            W_dot, V_dot = self._rates
+            self.W = self.W + dt * W_dot
+            self.V = self.V + dt * V_dot
+
+    def _control(
+        self, dt: float | None, state: Measurement, ref: ReferenceSample, kin: KinematicOutput
+    ) -> tuple[np.ndarray, dict[str, np.ndarray | float], float]:
+        p = self.params
+        e = kin.e_s
+        x = np.concatenate([state.eta, kin.V_cd, kin.V_cd_dot, [1.0]])
+        h = self.V.T @ x
+        sig = logistic(h)
+        dsig = sig * (1.0 - sig)
+        f_hat = self.W.T @ sig
+        W_norm = frobenius(self.W)
+        V_norm = frobenius(self.V)
+        Z_norm = float(np.hypot(W_norm, V_norm))
+        tau_bar = f_hat + self.K4 * e + p.K_Z * (Z_norm + p.Z_M) * e
+        tau = self.Bbar_inv @ tau_bar
+        e_norm = frobenius(e)
+        W_dot = p.F * (np.outer(sig - dsig * h, e) - p.kappa * e_norm * self.W)
+        V_dot = p.G * (np.outer(x, dsig * (self.W @ e)) - p.kappa * e_norm * self.V)
+        self._rates = (W_dot, V_dot)
+        Mbar = self.nominal.mass(state.q)
+        lyap = kin.lyapunov + 0.5 * float(e @ Mbar @ e)
+        return tau, {"f_hat": f_hat, "W_norm": W_norm, "V_norm": V_norm}, lyap
