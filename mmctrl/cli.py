@@ -175,9 +175,11 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
     from .experiment import run_scenario, summary, write_results
 
     scenario = _scenario(args)
-    results = run_scenario(
-        scenario, names, progress=_progress_factory(not args.json and not args.quiet)
-    )
+    progress = _progress_factory(not args.json and not args.quiet)
+    if getattr(args, "live", False):
+        results = _run_live(args, scenario, names, progress)
+    else:
+        results = run_scenario(scenario, names, progress=progress)
     out = Path(args.out) if args.out else Path("results") / scenario.name
     written = write_results(scenario, results, out, figures=not args.no_figures)
     replay = None
@@ -222,6 +224,37 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
         if replay is not None:
             print(f"replay: {replay}")
     return 0
+
+
+def _run_live(
+    args: argparse.Namespace, scenario: Any, names: list[str] | None, progress: Any
+) -> Any:
+    """Run while streaming the motion to a meshcat server on 127.0.0.1 (closed on exit)."""
+    import numpy as np
+
+    from .experiment import run_scenario
+    from .viz.live import LiveViewer
+
+    built = scenario.build()
+    robot = built.robot
+    every = max(1, int(round(1.0 / (args.fps * scenario.dt))))
+    realtime = None if args.realtime <= 0 else args.realtime
+    ts = np.arange(0.0, scenario.duration, 0.05)
+    path = np.array([built.reference.base.sample(t).pose[:2] for t in ts])
+
+    def observer(k: int, log: Any) -> None:
+        if k % every == 0:
+            q = robot.configuration(log.coords[k])
+            viewer.update(float(log.t[k]), q, log.ref_pose[k, :2], float(log.ref_pose[k, 2]))
+
+    with LiveViewer(
+        robot.model, robot.visual_model, web_port=args.port, realtime_factor=realtime, quiet=True
+    ) as viewer:
+        print(f"live view: {viewer.url} (serving on 127.0.0.1 only)", file=sys.stderr, flush=True)
+        viewer.set_reference_path(path)
+        if args.wait_for_browser:
+            viewer.wait_for_browser(timeout=args.wait_for_browser)
+        return run_scenario(scenario, names, progress=progress, observer=observer, built=built)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -312,6 +345,23 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="run one or all controllers of a scenario")
     _add_scenario_options(p)
     p.add_argument("--controller", help="run only this controller")
+    p.add_argument(
+        "--live", action="store_true", help="stream the motion to meshcat (127.0.0.1) while it runs"
+    )
+    p.add_argument(
+        "--realtime",
+        type=float,
+        default=1.0,
+        help="with --live: pace at this multiple of real time (0 = as fast as possible)",
+    )
+    p.add_argument("--port", type=int, default=7000, help="with --live: first web port to try")
+    p.add_argument(
+        "--wait-for-browser",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="with --live: wait up to this long for a browser to connect before running",
+    )
     p.set_defaults(func=_run)
 
     p = sub.add_parser("compare", help="run controllers side by side and write a report")

@@ -48,6 +48,7 @@ def run_controller(
     *,
     built: Built | None = None,
     progress: Callable[[int, int], None] | None = None,
+    observer: Callable[[int, SimulationLog], None] | None = None,
 ) -> RunResult:
     """Simulate one controller of ``scenario`` against its true plant.
 
@@ -81,6 +82,7 @@ def run_controller(
             substeps=int(scenario.table.get("substeps", 1)),
             progress=progress,
             meta=meta,
+            observer=observer,
         )
     except SimulationDiverged as exc:
         log = exc.log
@@ -105,19 +107,26 @@ def run_scenario(
     controllers: Sequence[str] | None = None,
     *,
     progress: ProgressFactory | None = None,
+    observer: Callable[[int, SimulationLog], None] | None = None,
+    built: Built | None = None,
 ) -> dict[str, RunResult]:
-    """Run several controllers of a scenario (all of its ``[controllers]`` by default)."""
+    """Run several controllers of a scenario (all of its ``[controllers]`` by default).
+
+    ``observer(k, log)`` sees every logged tick of every run (e.g. a live viewer).
+    """
     names = list(controllers) if controllers else scenario.controller_names
     if not names:
         raise ScenarioError(f"{scenario.source}: no controllers to run")
     for name in names:
         scenario.controller_params(name)  # fail early on unknown names
-    built = scenario.build()
+    built = scenario.build() if built is None else built
     steps = int(round(scenario.duration / scenario.dt))
     results: dict[str, RunResult] = {}
     for name in names:
         callback = progress(name, steps) if progress is not None else None
-        results[name] = run_controller(scenario, name, built=built, progress=callback)
+        results[name] = run_controller(
+            scenario, name, built=built, progress=callback, observer=observer
+        )
     return results
 
 

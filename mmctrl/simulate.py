@@ -104,13 +104,15 @@ def simulate(
     bounds: Bounds = Bounds(),
     progress: Callable[[int, int], None] | None = None,
     meta: dict[str, Any] | None = None,
+    observer: Callable[[int, SimulationLog], None] | None = None,
 ) -> SimulationLog:
     """Run ``controller`` against ``plant`` for ``duration`` seconds.
 
     ``coords0`` (nv,) is the initial pose of P0 and joint coordinates, ``eta0`` (n,) the
     initial reduced velocity (zero by default). ``progress(k, N)`` is called every
-    control tick. Returns the log; raises ``SimulationDiverged`` (with ``.log``) if the
-    state blows up.
+    control tick. ``observer(k, log)`` is called once row ``k`` of the log is written (a
+    live viewer reads the log as it grows; it must not change it). Returns the log; raises
+    ``SimulationDiverged`` (with ``.log``) if the state blows up.
 
     When ``plant.dynamics.fast`` (and the plant's ``acceleration``/``derivatives`` are the
     stock ones), the state is integrated in place by compiled kernels and logged by one
@@ -235,6 +237,8 @@ def simulate(
             raise diverged(k, f"torque {np.round(tau, 3).tolist()} is not finite or beyond bounds")
         if progress is not None:
             progress(k, steps)
+        if observer is not None:
+            observer(k, log)
         if k == steps:
             break
         if stepper is not None:

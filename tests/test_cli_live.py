@@ -1,0 +1,75 @@
+"""``mmctrl run --live``: a meshcat server on 127.0.0.1 only, gone when the run ends."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import time
+
+import pytest
+
+psutil = pytest.importorskip("psutil")
+
+
+def _server_processes() -> list[psutil.Process]:
+    found = []
+    for proc in psutil.process_iter(["cmdline"]):
+        cmd = " ".join(proc.info.get("cmdline") or [])
+        if "mmctrl.viz._server" in cmd:
+            found.append(proc)
+    return found
+
+
+def test_live_run_serves_on_loopback_and_cleans_up(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    before = {p.pid for p in _server_processes()}
+    run = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "mmctrl.cli",
+            "run",
+            "case-b",
+            "--controller",
+            "ctc",
+            "--duration",
+            "4",
+            "--live",
+            "--realtime",
+            "1",
+            "--port",
+            "7310",
+            "--out",
+            str(tmp_path / "out"),
+            "--quiet",
+            "--no-figures",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert run.stderr is not None
+        line = run.stderr.readline()
+        match = re.search(r"http://127\.0\.0\.1:(\d+)/static/", line)
+        assert match, line
+        port = int(match.group(1))
+        time.sleep(0.5)
+        servers = [p for p in _server_processes() if p.pid not in before]
+        assert servers, "no meshcat server process found while the run is live"
+        listening = [
+            c
+            for p in servers
+            for c in p.net_connections(kind="inet")
+            if c.status == psutil.CONN_LISTEN
+        ]
+        assert listening and all(c.laddr.ip == "127.0.0.1" for c in listening), listening
+        assert port in {c.laddr.port for c in listening}
+        out, err = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:
+            run.kill()
+    assert run.returncode == 0, err
+    assert "ctc" in out
+    time.sleep(0.5)
+    assert not [p for p in _server_processes() if p.pid not in before and p.is_running()]
