@@ -41,6 +41,7 @@ __all__ = [
     "Wheel",
     "bundled_urdf",
     "load_robot",
+    "load_robot_spec",
 ]
 
 #: Bundled robots: name -> (file in ``urdf/``, arms in chain order).
@@ -434,6 +435,19 @@ def name_list(names: Sequence[str], limit: int = 12) -> str:
         return "none"
     shown = ", ".join(names[:limit])
     return shown if len(names) <= limit else f"{shown} and {len(names) - limit} more"
+
+
+def load_robot_spec(spec: Mapping[str, Any]) -> Robot:
+    """:func:`load_robot` from a scenario's ``[robot]`` table with its ``source`` resolved
+    (the form logs keep as ``robot_spec``)."""
+    return load_robot(
+        spec["source"],
+        wheels=spec.get("wheels"),
+        arms=spec.get("arms"),
+        lock=spec.get("lock"),
+        radius=spec.get("radius"),
+        half_track=spec.get("half_track"),
+    )
 
 
 def _positive(path: Path, what: str, value: float) -> float:

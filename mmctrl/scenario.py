@@ -338,18 +338,10 @@ class Scenario:
         return {"source": source, **spec}
 
     def load_robot(self) -> Any:
-        from .robot import load_robot
+        from .robot import load_robot_spec
 
-        spec = self.robot_spec()
         try:
-            return load_robot(
-                spec["source"],
-                wheels=spec.get("wheels"),
-                arms=spec.get("arms"),
-                lock=spec.get("lock"),
-                radius=spec.get("radius"),
-                half_track=spec.get("half_track"),
-            )
+            return load_robot_spec(self.robot_spec())
         except MmctrlError as exc:
             raise ScenarioError(f"{self.source}: robot: {exc}") from None
 

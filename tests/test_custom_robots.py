@@ -183,3 +183,18 @@ def test_arm_and_wheel_names_that_do_not_exist_list_the_ones_that_do() -> None:
         load_robot("dual-arm", arms={"right": ["elbow"]})
     with pytest.raises(RobotDescriptionError, match="neither wheels, arm joints nor locked"):
         load_robot("dual-arm", arms={"right": ["right_arm_joint1", "right_arm_joint2"]})
+
+
+def test_tiago_dual_circle_scenario_runs_with_hsmnn_and_ctc() -> None:
+    """The built-in TIAGo scenario, shortened to 3 s (the payload step is at 2 s)."""
+    from mmctrl.experiment import run_scenario
+    from mmctrl.scenario import load_scenario
+
+    scenario = load_scenario("tiago-dual-circle").with_value("duration", 3.0)
+    results = run_scenario(scenario, ["hsmnn", "ctc"])
+    for name, result in results.items():
+        assert result.status == "ok", name
+        assert result.log.eta.shape[1] == 17
+    # HSMNN has pulled the large initial error in and keeps it after the payload step
+    assert results["hsmnn"].metrics["final_position_error"] < 0.2
+    assert results["hsmnn"].metrics["sse_position"] < results["ctc"].metrics["sse_position"]

@@ -7,6 +7,7 @@ notes must change with it.
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from mmctrl.experiment import run_controller, run_scenario
@@ -61,3 +62,28 @@ def test_case_b_position_sse_claim_and_its_trade_off(case_b: dict) -> None:  # t
     tight = run_controller(scenario.with_value("controllers.hsmnn.k_v", 40.0), "hsmnn").metrics
     assert tight["sse_velocity"] < loose["sse_velocity"]
     assert tight["sse_position"] > loose["sse_position"]
+
+
+def test_case_a_comparison_replay_is_small_self_contained_and_moves(
+    case_a: dict,  # type: ignore[type-arg]
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    """The replay of the full 20 s Case A comparison: < 20 MB, no remote loads, and in a real
+    browser the HSMNN robot (red) is drawn and is elsewhere at two animation times."""
+    import re
+
+    from conftest_viz import OFFLINE_FLAGS, centroid, red_mask, screenshot
+
+    from mmctrl.viz.runs import replay_results
+
+    folder = tmp_path_factory.mktemp("replay")
+    path = replay_results(case_a, folder / "case-a.html")
+    assert path.stat().st_size < 20e6
+    page = path.read_text(encoding="utf-8")
+    remote = r"""<(script|link|img|iframe)\b[^>]*\b(src|href)\s*=\s*["']?\s*(https?:)?//"""
+    assert not re.search(remote, page, re.I)
+    early = screenshot(f"{path.as_uri()}#t=1", folder / "t1.png", extra=OFFLINE_FLAGS)
+    late = screenshot(f"{path.as_uri()}#t=12", folder / "t12.png", extra=OFFLINE_FLAGS)
+    m0, m1 = red_mask(early), red_mask(late)
+    assert m0.sum() > 100 and m1.sum() > 100, (m0.sum(), m1.sum())
+    assert float(np.linalg.norm(centroid(m0) - centroid(m1))) > 20.0

@@ -17,19 +17,12 @@ __all__ = ["replay_logs", "replay_results", "robot_for_log"]
 
 def robot_for_log(log: SimulationLog) -> Any:
     """Reload the robot a log was recorded on (from the ``robot_spec`` in its metadata)."""
-    from ..robot import load_robot
+    from ..robot import load_robot_spec
 
     spec = log.meta.get("robot_spec")
     if not spec:
         raise MmctrlError("the log does not say which robot it was recorded on (no robot_spec)")
-    return load_robot(
-        spec["source"],
-        wheels=spec.get("wheels"),
-        arms=spec.get("arms"),
-        lock=spec.get("lock"),
-        radius=spec.get("radius"),
-        half_track=spec.get("half_track"),
-    )
+    return load_robot_spec(spec)
 
 
 def _replay_robot(robot: Any, log: SimulationLog, label: str, colour: Any, fps: float) -> Any:

@@ -1,0 +1,319 @@
+"""The summary, report and figures of a sweep (:mod:`mmctrl.sweep`).
+
+* Per controller: how many runs were ok, diverged or failed, and the median and the
+  5-95 % band of each metric over its ok runs.
+* Per pair of controllers and metric (lower is better for every metric), over the
+  samples where both ran ok: the fraction of samples where each is lower, the median
+  paired difference ``A - B`` with a seeded bootstrap 95 % confidence interval, and the
+  Wilcoxon signed-rank test's p-value (``scipy.stats.wilcoxon``), with a one-line
+  verdict: "hsmnn has lower sse_position than ctc in 96% of 200 paired samples
+  (Wilcoxon p = 3e-30; ...)". A difference is called only when p < 0.05.
+* Figures (matplotlib, imported only here): per metric a box plot per controller with
+  the runs as points; per varied key each metric against the value, one colour per
+  controller (:func:`mmctrl.palette.controller_colour`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .palette import controller_colour
+
+__all__ = ["ALPHA", "compare_paired", "summarize", "summary_lines", "write_figures", "write_report"]
+
+#: the significance level of the verdicts
+ALPHA = 0.05
+_METRICS = ("sse_position", "sse_velocity", "effort", "final_position_error")
+_UNITS = {
+    "sse_position": "SSE position",
+    "sse_velocity": "SSE velocity",
+    "effort": "effort [N m s]",
+    "final_position_error": "final |p_e|",
+}
+
+
+def _finite(values: Sequence[float]) -> np.ndarray:
+    arr = np.asarray(values, dtype=float)
+    return arr[np.isfinite(arr)]
+
+
+def _band(values: Sequence[float]) -> dict[str, Any]:
+    arr = _finite(values)
+    if arr.size == 0:
+        return {"n": 0, "median": None, "p05": None, "p95": None}
+    p05, med, p95 = np.percentile(arr, [5.0, 50.0, 95.0])
+    return {"n": int(arr.size), "median": float(med), "p05": float(p05), "p95": float(p95)}
+
+
+def _g(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def compare_paired(
+    a: str, b: str, metric: str, diffs: Sequence[float], *, seed: int = 0, n_boot: int = 2000
+) -> dict[str, Any]:
+    """The paired comparison of ``a`` and ``b`` on ``metric`` from ``diffs = A - B``."""
+    d = _finite(diffs)
+    n = int(d.size)
+    out: dict[str, Any] = {"a": a, "b": b, "metric": metric, "n": n}
+    if n == 0:
+        out.update(
+            a_lower=None,
+            b_lower=None,
+            median_difference=None,
+            ci95=None,
+            wilcoxon_p=None,
+            better=None,
+            verdict=f"{metric}: no sample where both {a} and {b} ran ok",
+        )
+        return out
+    a_lower, b_lower = float(np.mean(d < 0)), float(np.mean(d > 0))
+    median = float(np.median(d))
+    ci: list[float] | None = None
+    if n >= 2:
+        rng = np.random.default_rng(seed)
+        boot = np.median(d[rng.integers(0, n, size=(n_boot, n))], axis=1)
+        lo, hi = np.percentile(boot, [2.5, 97.5])
+        ci = [float(lo), float(hi)]
+    p: float | None = 1.0
+    if np.any(d != 0):
+        from scipy.stats import wilcoxon
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                p = float(wilcoxon(d).pvalue)
+            except ValueError:
+                p = None
+        if p is not None and not math.isfinite(p):
+            p = None
+    if a_lower >= b_lower:
+        lower, higher, frac, sign = a, b, a_lower, 1.0
+    else:
+        lower, higher, frac, sign = b, a, b_lower, -1.0
+    med_text = f"median difference {lower} - {higher} = {_g(sign * median)}"
+    if ci is not None:
+        lo, hi = sorted((sign * ci[0], sign * ci[1]))
+        med_text += f", 95% CI [{_g(lo)}, {_g(hi)}]"
+    p_text = "Wilcoxon p n/a" if p is None else f"Wilcoxon p = {p:.2g}"
+    if p is not None and p < ALPHA and frac > 0.5:
+        better: str | None = lower
+        verdict = (
+            f"{lower} has lower {metric} than {higher} in {100 * frac:.0f}% of {n} paired "
+            f"samples ({p_text}; {med_text})"
+        )
+    else:
+        better = None
+        verdict = (
+            f"no significant difference in {metric} between {a} and {b}: {lower} lower in "
+            f"{100 * frac:.0f}% of {n} paired samples ({p_text}; {med_text})"
+        )
+    out.update(
+        a_lower=a_lower,
+        b_lower=b_lower,
+        median_difference=median,
+        ci95=ci,
+        wilcoxon_p=p,
+        better=better,
+        verdict=verdict,
+    )
+    return out
+
+
+def summarize(rows: Sequence[Mapping[str, Any]], spec: Mapping[str, Any]) -> dict[str, Any]:
+    """The summary of a sweep's typed rows (JSON-ready)."""
+    names: list[str] = list(spec["controllers"])
+    seed = int(spec.get("seed", 0))
+    by: dict[str, list[Mapping[str, Any]]] = {name: [] for name in names}
+    for row in rows:
+        by.setdefault(str(row["controller"]), []).append(row)
+    controllers: dict[str, Any] = {}
+    for name in names:
+        runs = by[name]
+        ok = [r for r in runs if r["status"] == "ok"]
+        walls = [r["wall_s"] for r in runs if r.get("wall_s") is not None]
+        controllers[name] = {
+            "runs": len(runs),
+            "ok": len(ok),
+            "diverged": sum(r["status"] == "diverged" for r in runs),
+            "error": sum(r["status"] == "error" for r in runs),
+            "wall_s_median": float(np.median(walls)) if walls else None,
+            "metrics": {m: _band([r[m] for r in ok]) for m in _METRICS},
+        }
+    comparisons: list[dict[str, Any]] = []
+    for a, b in itertools.combinations(names, 2):
+        ok_a = {r["sample"]: r for r in by[a] if r["status"] == "ok"}
+        ok_b = {r["sample"]: r for r in by[b] if r["status"] == "ok"}
+        common = sorted(set(ok_a) & set(ok_b))
+        for metric in _METRICS:
+            diffs = [float(ok_a[s][metric]) - float(ok_b[s][metric]) for s in common]
+            comparisons.append(compare_paired(a, b, metric, diffs, seed=seed))
+    return {
+        "scenario": spec.get("scenario"),
+        "scenario_source": spec.get("scenario_source"),
+        "samples": spec.get("samples"),
+        "seed": seed,
+        "vary": dict(spec.get("vary", {})),
+        "controllers": controllers,
+        "rows": len(rows),
+        "expected_rows": int(spec.get("samples", 0)) * len(names),
+        "comparisons": comparisons,
+    }
+
+
+def _fmt(x: float | None) -> str:
+    return "-" if x is None else f"{x:.4g}"
+
+
+def summary_lines(summary: Mapping[str, Any]) -> list[str]:
+    """A few lines for the terminal: per controller medians, then the verdicts."""
+    lines = []
+    for name, c in summary["controllers"].items():
+        m = c["metrics"]
+        lines.append(
+            f"{name:>6}: {c['ok']} ok, {c['diverged']} diverged, {c['error']} error; median "
+            f"SSE position {_fmt(m['sse_position']['median'])}, SSE velocity "
+            f"{_fmt(m['sse_velocity']['median'])}, effort {_fmt(m['effort']['median'])}"
+        )
+    lines.extend(c["verdict"] for c in summary["comparisons"])
+    return lines
+
+
+def write_report(
+    summary: Mapping[str, Any], out: Path, figures: Mapping[str, Path] | None = None
+) -> Path:
+    """``out/report.md``: the spec, the per-controller table, the verdicts, the figures."""
+    lines = [
+        f"# Sweep of {summary['scenario']}",
+        "",
+        f"Scenario `{summary['scenario_source']}`, {summary['samples']} samples "
+        f"(seed {summary['seed']}), {summary['rows']} of {summary['expected_rows']} runs.",
+        "",
+        "Varied values:",
+        "",
+    ]
+    lines += [f"* `{key}` ~ `{dist}`" for key, dist in summary["vary"].items()]
+    lines += [
+        "",
+        "## Per controller",
+        "",
+        "Median and 5-95 % band over the runs that stayed ok.",
+        "",
+        "| controller | ok | diverged | error | " + " | ".join(_UNITS[m] for m in _METRICS) + " |",
+        "|---|---:|---:|---:|" + "---|" * len(_METRICS),
+    ]
+    for name, c in summary["controllers"].items():
+        cells = []
+        for m in _METRICS:
+            band = c["metrics"][m]
+            cells.append(
+                "-"
+                if band["median"] is None
+                else f"{band['median']:.4g} [{band['p05']:.3g}, {band['p95']:.3g}]"
+            )
+        lines.append(
+            f"| {name} | {c['ok']} | {c['diverged']} | {c['error']} | " + " | ".join(cells) + " |"
+        )
+    lines += [
+        "",
+        "## Paired comparisons",
+        "",
+        f"Over the samples where both ran ok; lower is better; a difference is called at "
+        f"Wilcoxon p < {ALPHA:g}; the 95 % interval of the median difference is a bootstrap.",
+        "",
+    ]
+    lines += [f"* {c['verdict']}" for c in summary["comparisons"]] or ["* one controller only"]
+    if figures:
+        lines += ["", "## Figures", ""]
+        for name, path in figures.items():
+            rel = path.relative_to(out) if path.is_relative_to(out) else path
+            lines += [f"![{name}]({rel.as_posix()})", ""]
+    path = out / "report.md"
+    path.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
+    return path
+
+
+# ------------------------------------------------------------------ figures
+
+
+def _log_scale(values: np.ndarray) -> bool:
+    values = values[np.isfinite(values)]
+    return bool(values.size and values.min() > 0 and values.max() / values.min() > 100.0)
+
+
+def _safe(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
+
+
+def write_figures(
+    rows: Sequence[Mapping[str, Any]], spec: Mapping[str, Any], folder: Path
+) -> dict[str, Path]:
+    """Per metric a distribution figure, per varied key a metric-against-value figure."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    names: list[str] = list(spec["controllers"])
+    ok = [r for r in rows if r["status"] == "ok"]
+    written: dict[str, Path] = {}
+    jitter = np.random.default_rng(0)
+    for metric in _METRICS:
+        fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(names), 4.2))
+        data = [_finite([r[metric] for r in ok if r["controller"] == n]) for n in names]
+        positions = [i + 1 for i, d in enumerate(data) if d.size]
+        if positions:
+            box = ax.boxplot(
+                [d for d in data if d.size], positions=positions, widths=0.5, showfliers=False
+            )
+            for line in box["medians"]:
+                line.set_color("k")
+        for i, (name, d) in enumerate(zip(names, data)):
+            x = i + 1 + jitter.uniform(-0.15, 0.15, d.size)
+            ax.plot(x, d, "o", ms=3, alpha=0.6, color=controller_colour(name, i))
+        ax.set_xticks(range(1, len(names) + 1), names)
+        ax.set_xlabel("controller")
+        ax.set_ylabel(metric)
+        if _log_scale(np.concatenate(data) if data else np.array([])):
+            ax.set_yscale("log")
+        ax.set_title(f"{metric} over {spec['samples']} samples")
+        ax.grid(alpha=0.3, axis="y")
+        written[f"{metric}.png"] = _save(fig, folder / f"{metric}.png", plt)
+    for key in spec["vary"]:
+        fig, axes = plt.subplots(2, 2, figsize=(9.0, 7.0))
+        numeric = all(isinstance(r[key], (int, float)) for r in ok)
+        for ax, metric in zip(axes.ravel(), _METRICS):
+            values: list[float] = []
+            for i, name in enumerate(names):
+                mine = [r for r in ok if r["controller"] == name and r[metric] is not None]
+                xs = [r[key] if numeric else str(r[key]) for r in mine]
+                ys = [float(r[metric]) for r in mine]
+                values += ys
+                ax.plot(
+                    xs, ys, "o", ms=3.5, alpha=0.7, color=controller_colour(name, i), label=name
+                )
+            ax.set_xlabel(key)
+            ax.set_ylabel(metric)
+            if _log_scale(np.asarray(values, dtype=float)):
+                ax.set_yscale("log")
+            ax.grid(alpha=0.3)
+        axes[0, 0].legend(fontsize=8)
+        fig.suptitle(f"Metrics against {key}")
+        name = f"vs_{_safe(key)}.png"
+        written[name] = _save(fig, folder / name, plt)
+    return written
+
+
+def _save(fig: Any, path: Path, plt: Any) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -1,0 +1,392 @@
+"""Sweeps: distributions, seeded plans, local and Dask engines, resume after a kill."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from mmctrl.errors import MmctrlError, ParameterError, ScenarioError
+from mmctrl.scenario import load_scenario
+from mmctrl.sweep import (
+    Distribution,
+    SweepError,
+    parse_distribution,
+    parse_vary,
+    plan_samples,
+    run_sweep,
+    validate_key,
+)
+
+SAMPLES = 20
+SEED = 7
+DURATION = 0.3
+EVENT = 0.1  # the uncertainty event of case-b moved into the short horizon
+CONTROLLERS = ["ctc", "hsmnn"]
+VARY = {
+    "uncertainty.0.link_mass.base_link": "uniform(0,40)",
+    "controllers.hsmnn.k_v": "uniform(2,20)",
+}
+
+
+def scenario() -> Any:
+    return (
+        load_scenario("case-b")
+        .with_value("uncertainty.0.time", EVENT)
+        .with_value("duration", DURATION)
+    )
+
+
+def cli_args(out: Path, *extra: str) -> list[str]:
+    args = [sys.executable, "-m", "mmctrl.cli", "sweep", "case-b", "--samples", str(SAMPLES)]
+    for key, dist in VARY.items():
+        args += ["--vary", f"{key}={dist}"]
+    args += ["--controllers", ",".join(CONTROLLERS), "--seed", str(SEED)]
+    args += ["--set", f"uncertainty.0.time={EVENT}", "--duration", str(DURATION)]
+    return [*args, "--out", str(out), "--quiet", "--no-figures", *extra]
+
+
+def read_rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def comparable(rows: list[dict[str, str]]) -> list[tuple[tuple[str, str], ...]]:
+    """Rows without their wall time, sorted by (sample, controller)."""
+    out = [tuple((k, v) for k, v in row.items() if k != "wall_s") for row in rows]
+    return sorted(out, key=lambda r: (int(dict(r)["sample"]), dict(r)["controller"]))
+
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    out = tmp_path_factory.mktemp("sweep-local")
+    return run_sweep(
+        scenario(), VARY, SAMPLES, CONTROLLERS, workers=2, out=out, seed=SEED, progress=False
+    )
+
+
+# ------------------------------------------------------------------ parsing and plans
+
+
+def test_distributions_parse() -> None:
+    assert parse_distribution("uniform(0, 40)") == Distribution("uniform", (0.0, 40.0))
+    assert parse_distribution(" normal(1.5,0.2) ") == Distribution("normal", (1.5, 0.2))
+    d = parse_distribution('choice(1, 2.5, tsai, "kanayama", [1, 2], true)')
+    assert d.args == (1, 2.5, "tsai", "kanayama", [1, 2], True)
+    assert not d.numeric and parse_distribution("choice(1, 2)").numeric
+    for text in ("uniform(0,40)", "normal(-1,2)", "choice(1,[2,3],x)"):
+        dist = parse_distribution(text)
+        assert parse_distribution(str(dist)) == dist
+    assert parse_vary("controllers.hsmnn.k_v=uniform(2,20)") == (
+        "controllers.hsmnn.k_v",
+        Distribution("uniform", (2.0, 20.0)),
+    )
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("uniform(2, 1)", "a < b"),
+        ("uniform(1, 1)", "a < b"),
+        ("normal(0, 0)", "sigma > 0"),
+        ("normal(0, -1)", "sigma > 0"),
+        ("uniform(1)", "uniform(a, b)"),
+        ("uniform(a, 2)", "not a number"),
+        ("uniform(0, inf)", "finite"),
+        ("choice()", "at least one"),
+        ("choice(1,,2)", "empty argument"),
+        ("gauss(0, 1)", "unknown distribution"),
+        ("uniform 0 1", "expected uniform"),
+    ],
+)
+def test_distribution_errors(text: str, message: str) -> None:
+    with pytest.raises(ParameterError, match=re.escape(message)):
+        parse_distribution(text)
+
+
+def test_vary_errors() -> None:
+    with pytest.raises(ParameterError, match="KEY=DIST"):
+        parse_vary("controllers.hsmnn.k_v")
+    with pytest.raises(ParameterError, match="--vary controllers.hsmnn.k_v: .*a < b"):
+        parse_vary("controllers.hsmnn.k_v=uniform(3,2)")
+
+
+def test_keys_are_validated_against_the_scenario() -> None:
+    sc = load_scenario("case-b")
+    validate_key(sc, "uncertainty.0.link_mass.base_link")
+    validate_key(sc, "initial.pose.2")
+    validate_key(sc, "controllers.hsmnn.k_v")  # absent from the table: a default
+    validate_key(sc, "initial.pose", parse_distribution("choice([0, 0, 0], [1, 1, 0])"))
+    bad = {
+        "uncertainty.0.link_mass.arm": "no such key",
+        "uncertainty.3.friction": "out of range",
+        "controllers.hsmnn.kv": "no parameter 'kv'",
+        "controllers.bsc.k_v": "not in this scenario",
+        "uncertainty.0.link_mass": "holds a table",
+        "initial.pose": "holds a list",
+    }
+    for key, message in bad.items():
+        with pytest.raises(ScenarioError, match=message):
+            validate_key(sc, key, parse_distribution("uniform(0, 1)"))
+    with pytest.raises(ScenarioError, match="foo: no such key"):
+        plan_samples(sc, {"foo.bar": "uniform(0, 1)"}, 3)
+
+
+def test_plans_are_seeded() -> None:
+    sc = load_scenario("case-b")
+    vary = {
+        **VARY,
+        "initial.pose.2": "normal(26.56, 2)",
+        "controllers.ctc.kinematic": "choice(kanayama, tsai)",
+    }
+    a = plan_samples(sc, vary, 50, seed=3)
+    assert a == plan_samples(sc, vary, 50, seed=3)
+    assert a != plan_samples(sc, vary, 50, seed=4)
+    assert len(a) == 50 and all(list(s) == list(vary) for s in a)
+    assert all(0 <= s["uncertainty.0.link_mass.base_link"] < 40 for s in a)
+    assert all(type(s["controllers.hsmnn.k_v"]) is float for s in a)
+    assert {s["controllers.ctc.kinematic"] for s in a} == {"kanayama", "tsai"}
+    with pytest.raises(ParameterError, match="samples"):
+        plan_samples(sc, vary, 0)
+
+
+# ------------------------------------------------------------------ the sweep itself
+
+
+def test_local_sweep_table_and_summary(local_sweep: Any) -> None:
+    out = local_sweep.out
+    rows = read_rows(out / "runs.csv")
+    assert len(rows) == SAMPLES * len(CONTROLLERS)
+    assert [(int(r["sample"]), r["controller"]) for r in rows] == [
+        (i, c) for i in range(SAMPLES) for c in CONTROLLERS
+    ]
+    assert list(rows[0]) == [
+        "sample",
+        "controller",
+        *VARY,
+        "sse_position",
+        "sse_velocity",
+        "effort",
+        "final_position_error",
+        "t_end",
+        "status",
+        "message",
+        "wall_s",
+    ]
+    assert {r["status"] for r in rows} == {"ok"}
+    plan = plan_samples(scenario(), VARY, SAMPLES, SEED)
+    for r in rows:  # every controller saw the same values: paired samples
+        for key in VARY:
+            assert float(r[key]) == plan[int(r["sample"])][key]
+    # the varied values matter (the event is inside the horizon)
+    assert len({r["sse_velocity"] for r in rows if r["controller"] == "ctc"}) > 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary == local_sweep.summary
+    for name in CONTROLLERS:
+        c = summary["controllers"][name]
+        assert (c["ok"], c["diverged"], c["error"]) == (SAMPLES, 0, 0)
+        band = c["metrics"]["sse_position"]
+        assert band["p05"] <= band["median"] <= band["p95"]
+    comp = {c["metric"]: c for c in summary["comparisons"]}
+    assert set(comp) == {"sse_position", "sse_velocity", "effort", "final_position_error"}
+    by = {(int(r["sample"]), r["controller"]): r for r in rows}
+    for metric, c in comp.items():  # the paired figures, recomputed from the table
+        diffs = [
+            float(by[i, "ctc"][metric]) - float(by[i, "hsmnn"][metric]) for i in range(SAMPLES)
+        ]
+        assert c["n"] == SAMPLES
+        assert c["a_lower"] == pytest.approx(sum(d < 0 for d in diffs) / SAMPLES)
+        assert c["median_difference"] == pytest.approx(float(np.median(diffs)))
+        assert c["ci95"][0] <= c["median_difference"] <= c["ci95"][1]
+        if c["better"] is None:
+            assert c["verdict"].startswith(f"no significant difference in {metric}")
+        else:
+            other = "hsmnn" if c["better"] == "ctc" else "ctc"
+            assert c["wilcoxon_p"] < 0.05
+            share = max(c["a_lower"], c["b_lower"])
+            assert c["verdict"].startswith(
+                f"{c['better']} has lower {metric} than {other} in {100 * share:.0f}% of "
+                f"{SAMPLES} paired samples (Wilcoxon p = "
+            )
+    assert any(c["better"] for c in comp.values())
+    vel = comp["effort"]
+    report = (out / "report.md").read_text()
+    assert vel["verdict"] in report and "figures/sse_position.png" in report
+    figures = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert len(figures) == 4 + len(VARY)
+    assert all((out / "figures" / f).stat().st_size > 5000 for f in figures)
+
+
+def test_dask_cluster_gives_the_same_table(local_sweep: Any, tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        result = run_sweep(
+            scenario(),
+            VARY,
+            SAMPLES,
+            CONTROLLERS,
+            scheduler=cluster.scheduler_address,
+            out=tmp_path,
+            seed=SEED,
+            progress=False,
+            figures=False,
+        )
+    assert result.ran == SAMPLES * len(CONTROLLERS)
+    dask_rows = read_rows(tmp_path / "runs.csv")
+    local_rows = read_rows(local_sweep.out / "runs.csv")
+    assert comparable(dask_rows) == comparable(local_rows)
+    assert [r["sample"] for r in dask_rows] == [r["sample"] for r in local_rows]  # sorted
+
+
+def test_killed_sweep_resumes(local_sweep: Any, tmp_path: Path) -> None:
+    psutil = pytest.importorskip("psutil")
+    out = tmp_path / "killed"
+    runs = out / "runs.csv"
+    proc = subprocess.Popen(
+        cli_args(out, "--workers", "2"), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    children: list[Any] = []
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            with contextlib.suppress(psutil.NoSuchProcess):
+                children = psutil.Process(proc.pid).children(recursive=True)
+            if runs.exists() and len(runs.read_text().splitlines()) > 1 + 6:
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, "the sweep ended before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        if proc.stderr is not None:
+            proc.stderr.close()
+    kept = read_rows(runs)
+    assert 6 <= len(kept) < SAMPLES * len(CONTROLLERS)
+    # the workers notice that the sweep died and exit
+    _, alive = psutil.wait_procs(children, timeout=10)
+    assert not alive, f"orphaned workers: {alive}"
+    with runs.open("a") as f:  # a torn last line, as if killed in the middle of a write
+        f.write("15,ctc,12.5,3.0,0.61")
+
+    done = subprocess.run(
+        cli_args(out, "--workers", "2", "--json"), capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert "dropped 1 incomplete line" in done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["rows"] == SAMPLES * len(CONTROLLERS)
+    final = read_rows(runs)
+    pairs = [(r["sample"], r["controller"]) for r in final]
+    assert len(pairs) == len(set(pairs)) == SAMPLES * len(CONTROLLERS)
+    assert comparable(final) == comparable(read_rows(local_sweep.out / "runs.csv"))
+    kept_pairs = {(r["sample"], r["controller"]): r["wall_s"] for r in kept}
+    assert all(kept_pairs[p] == r["wall_s"] for p, r in zip(pairs, final) if p in kept_pairs)
+
+
+def test_a_different_spec_is_refused(local_sweep: Any) -> None:
+    out = local_sweep.out
+    with pytest.raises(SweepError, match=r"different sweep \(samples 20 != 21\)"):
+        run_sweep(scenario(), VARY, SAMPLES + 1, CONTROLLERS, out=out, seed=SEED, progress=False)
+    with pytest.raises(SweepError, match="the scenario's values differ"):
+        run_sweep(
+            scenario().with_value("duration", 0.4), VARY, SAMPLES, CONTROLLERS, out=out, seed=SEED
+        )
+    with pytest.raises(SweepError, match="seed 7 != 8"):
+        run_sweep(scenario(), VARY, SAMPLES, CONTROLLERS, out=out, seed=8, progress=False)
+    # the same spec again: nothing left to run, the table is unchanged
+    before = (out / "runs.csv").read_text()
+    again = run_sweep(
+        scenario(), VARY, SAMPLES, CONTROLLERS, out=out, seed=SEED, progress=False, figures=False
+    )
+    assert (again.ran, again.resumed) == (0, SAMPLES * len(CONTROLLERS))
+    assert (out / "runs.csv").read_text() == before
+
+
+def test_cli_refuses_a_different_spec(local_sweep: Any) -> None:
+    from mmctrl.cli import main
+
+    args = cli_args(local_sweep.out)[3:]
+    args[args.index("--seed") + 1] = "8"
+    assert main(args) == 2
+
+
+def test_diverged_and_failed_runs_are_rows(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mmctrl.cli import main
+
+    code = main(
+        [
+            "sweep",
+            "case-b",
+            "--samples",
+            "6",
+            "--vary",
+            "uncertainty.0.disturbance.1=choice(50, 1e9)",
+            "--vary",
+            "controllers.hsmnn.k_v=choice(5, -1)",
+            "--controllers",
+            "hsmnn",
+            "--set",
+            "uncertainty.0.time=0.1",
+            "--duration",
+            "0.3",
+            "--seed",
+            "1",
+            "--workers",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "wrote 6 rows to" in text and "6 figures" in text
+    rows = read_rows(tmp_path / "runs.csv")
+    assert len(rows) == 6
+    for r in rows:
+        if float(r["controllers.hsmnn.k_v"]) < 0:
+            assert r["status"] == "error" and "k_v" in r["message"], r
+            assert r["sse_position"] == ""
+        elif float(r["uncertainty.0.disturbance.1"]) > 1e6:
+            assert r["status"] == "diverged" and "diverged at t =" in r["message"], r
+            assert float(r["t_end"]) < 0.3
+        else:
+            assert r["status"] == "ok" and r["message"] == ""
+    assert {r["status"] for r in rows} == {"ok", "diverged", "error"}
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    c = summary["controllers"]["hsmnn"]
+    assert c["ok"] + c["diverged"] + c["error"] == 6 and c["diverged"] >= 1 and c["error"] >= 1
+    assert summary["comparisons"] == []
+
+
+def test_engine_options_are_checked() -> None:
+    sc = scenario()
+    with pytest.raises(ParameterError, match="not both"):
+        run_sweep(sc, VARY, 2, workers=2, scheduler="tcp://127.0.0.1:1", out="unused")
+    with pytest.raises(ParameterError, match="workers"):
+        run_sweep(sc, VARY, 2, workers=0, out="unused")
+    with pytest.raises(ScenarioError, match="controllers.bsc"):
+        run_sweep(sc, VARY, 2, ["bsc"], out="unused")
+    assert issubclass(SweepError, MmctrlError)
