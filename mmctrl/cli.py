@@ -34,6 +34,19 @@ def _parse_assignments(items: Sequence[str], what: str) -> dict[str, float]:
     return out
 
 
+def _parse_arms(items: Sequence[str]) -> dict[str, list[str]] | None:
+    if not items:
+        return None
+    arms: dict[str, list[str]] = {}
+    for item in items:
+        name, sep, joints = item.partition("=")
+        names = [j.strip() for j in joints.split(",") if j.strip()]
+        if not sep or not name.strip() or not names:
+            raise MmctrlError(f"--arm {item!r}: expected NAME=JOINT1,JOINT2,...")
+        arms[name.strip()] = names
+    return arms
+
+
 def _parse_wheels(text: str | None) -> tuple[str, str] | None:
     if text is None:
         return None
@@ -52,6 +65,13 @@ def _add_robot_options(p: argparse.ArgumentParser) -> None:
         metavar="NAME=VALUE",
         help="lock a joint at a value [rad or m] (repeatable)",
     )
+    p.add_argument(
+        "--arm",
+        action="append",
+        default=[],
+        metavar="NAME=J1,J2,...",
+        help="an arm and its joints in chain order (repeatable; default: detected)",
+    )
     p.add_argument("--radius", type=float, help="override the wheel radius [m]")
     p.add_argument("--half-track", type=float, help="override the half axle width [m]")
 
@@ -63,6 +83,7 @@ def _inspect(args: argparse.Namespace) -> int:
     robot = load_robot(
         args.robot,
         wheels=_parse_wheels(args.wheels),
+        arms=_parse_arms(args.arm),
         lock=_parse_assignments(args.lock, "--lock"),
         radius=args.radius,
         half_track=args.half_track,

@@ -337,7 +337,14 @@ def load_robot(
     _check_joint_types(path, model)
     if radius is not None:
         radius = _positive(path, "radius", radius)
-    right, left, r, b, p0 = _find_wheels(path, model, geometries, wheels, radius)
+    right, left, r, b, p0 = _find_wheels(
+        path,
+        model,
+        geometries,
+        wheels,
+        radius,
+        lambda joint: _mesh_wheel_radius(path, summary, joint, dirs),
+    )
     if half_track is not None:
         b = _positive(path, "half_track", half_track)
         right = dataclasses.replace(right, y_offset=-b)
@@ -559,6 +566,7 @@ def _find_wheels(
     geometries: Sequence[pin.GeometryModel],
     names: Sequence[str] | None,
     radius_override: float | None,
+    mesh_radius: Any = None,
 ) -> tuple[Wheel, Wheel, float, float, np.ndarray]:
     on_base = [
         j
@@ -634,6 +642,10 @@ def _find_wheels(
     p0 = 0.5 * (positions[0] + positions[1])
     b = 0.5 * (positions[1][1] - positions[0][1])
     radii = {model.names[j]: _wheel_radius(geometries, j) for j in (right_id, left_id)}
+    if radius_override is None and mesh_radius is not None:
+        for name, value in radii.items():
+            if value is None:
+                radii[name] = mesh_radius(name)
     missing = [name for name, radius in radii.items() if radius is None]
     if missing and radius_override is None:
         raise RobotDescriptionError(
@@ -653,6 +665,53 @@ def _find_wheels(
         for k, jid in enumerate((right_id, left_id))
     ]
     return wheels[0], wheels[1], r, float(b), p0
+
+
+def _mesh_wheel_radius(path: Path, summary: Any, joint: str, dirs: Sequence[str]) -> float | None:
+    """Wheel radius from the wheel link's mesh (largest distance of a vertex from the axis).
+
+    yourdfpy reads the link's visual and collision geometry (the file was already checked
+    strictly, so its lenient parser sees only valid XML) and trimesh loads the meshes.
+    """
+    try:
+        import trimesh
+        import yourdfpy
+    except ImportError:  # pragma: no cover - both are dependencies
+        return None
+    info = summary.joint(joint)
+    axis = np.asarray(info.axis, dtype=float)
+    axis = axis / np.linalg.norm(axis)
+
+    def resolve(name: str) -> str:
+        relative = name.replace("package://", "").replace("file://", "")
+        for folder in (*dirs, str(path.parent)):
+            candidate = Path(folder) / relative
+            if candidate.is_file():
+                return str(candidate)
+        return name
+
+    try:
+        urdf = yourdfpy.URDF.load(
+            str(path), load_meshes=False, build_scene_graph=False, filename_handler=resolve
+        )
+        link = urdf.link_map[info.child]
+        radii = []
+        for item in (*link.collisions, *link.visuals):
+            mesh = item.geometry.mesh if item.geometry is not None else None
+            if mesh is None:
+                continue
+            shape = trimesh.load(resolve(mesh.filename), force="mesh")
+            vertices = np.asarray(shape.vertices, dtype=float)
+            if mesh.scale is not None:
+                vertices = vertices * np.asarray(mesh.scale, dtype=float)
+            if item.origin is not None:
+                origin = np.asarray(item.origin, dtype=float)
+                vertices = vertices @ origin[:3, :3].T + origin[:3, 3]
+            radial = vertices - np.outer(vertices @ axis, axis)
+            radii.append(float(np.max(np.linalg.norm(radial, axis=1))))
+    except Exception:  # an unreadable mesh: the caller asks for an explicit radius
+        return None
+    return max(radii) if radii else None
 
 
 def _coaxial(model: pin.Model, a: int, b: int) -> bool:

@@ -100,3 +100,27 @@ def test_wheel_errors_name_the_problem(tmp_path: Path) -> None:
         load_robot("dual-arm", lock={"elbow": 0.0})
     with pytest.raises(RobotDescriptionError, match="radius must be"):
         load_robot("dual-arm", radius=-1.0)
+
+
+def test_inspect_with_named_arms_and_locks(capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(
+        [
+            "inspect",
+            "dual-arm",
+            "--json",
+            "--arm",
+            "a=right_arm_joint1,right_arm_joint2",
+            "--lock",
+            "left_arm_joint1=0.2",
+            "--lock",
+            "left_arm_joint2=0",
+        ]
+    )
+    assert code == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["arms"] == {"a": ["right_arm_joint1", "right_arm_joint2"]}
+    assert info["reduced_dim"] == 4 and info["locked"] == {
+        "left_arm_joint1": 0.2,
+        "left_arm_joint2": 0.0,
+    }
+    assert main(["inspect", "dual-arm", "--arm", "a="]) == 2

@@ -198,3 +198,27 @@ def test_tiago_dual_circle_scenario_runs_with_hsmnn_and_ctc() -> None:
     # HSMNN has pulled the large initial error in and keeps it after the payload step
     assert results["hsmnn"].metrics["final_position_error"] < 0.2
     assert results["hsmnn"].metrics["sse_position"] < results["ctc"].metrics["sse_position"]
+
+
+def test_wheel_radius_from_the_mesh_when_no_cylinder(tmp_path: Path) -> None:
+    """TIAGo's wheels without their collision spheres: the radius comes from wheel.stl."""
+    found = example_robot("tiago_no_hand")
+    assert found is not None
+
+    def drop_wheel_collisions(root: etree._Element) -> None:
+        for link in root.iter("link"):
+            if link.get("name") in ("wheel_right_link", "wheel_left_link"):
+                for collision in link.findall("collision"):
+                    link.remove(collision)
+
+    path = edit_urdf(found.urdf, tmp_path / "tiago_mesh_wheels.urdf", drop_wheel_collisions)
+    defaults = found.defaults()
+    robot = load_robot(
+        path,
+        lock=defaults["lock"],
+        wheels=defaults["wheels"],
+        package_dirs=found.package_dirs,
+        repair_inertia=True,
+        visuals=False,
+    )
+    assert robot.radius == pytest.approx(0.0985, abs=1e-3)

@@ -182,3 +182,16 @@ def test_demo_scripts_run(script: Path, tmp_path: Path) -> None:
     result = subprocess.run(args, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.strip()
+
+
+def test_replay_command_on_saved_logs(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert (
+        main(["run", "case-b", "--duration", "0.5", "--out", str(out), "--quiet", "--no-figures"])
+        == 0
+    )
+    page = tmp_path / "replay.html"
+    assert main(["replay", str(out / "ctc.npz"), str(out / "hsmnn.npz"), "-o", str(page)]) == 0
+    text = page.read_text()
+    assert "ctc" in text and "hsmnn" in text and page.stat().st_size < 5e6
+    assert main(["replay", str(tmp_path / "missing.npz"), "-o", str(page)]) == 2
