@@ -406,7 +406,10 @@ def _local_rows(tasks: Sequence[SweepTask], workers: int) -> Generator[dict[str,
             yield future.result()
         finished = True
     except BrokenProcessPool as exc:
-        raise SweepError(f"a local worker process died ({exc})") from None
+        raise SweepError(
+            f"a local worker process died ({exc}); the finished runs are kept: run the same "
+            "sweep again to resume"
+        ) from None
     finally:
         if finished:
             executor.shutdown(wait=True)
@@ -438,7 +441,8 @@ def _dask_rows(tasks: Sequence[SweepTask], address: str) -> Generator[dict[str, 
                 row = future.result()
             except Exception as exc:  # KilledWorker, CancelledError: the cluster failed
                 raise SweepError(
-                    f"the Dask cluster at {address} lost a task ({type(exc).__name__}: {exc})"
+                    f"the Dask cluster at {address} lost a task ({type(exc).__name__}: {exc}); "
+                    "the finished runs are kept: run the same sweep again to resume"
                 ) from None
             future.release()
             yield row
@@ -726,8 +730,6 @@ def run_sweep(
     with the same spec; another spec raises SweepError unless ``overwrite``.
     On Ctrl-C the finished rows stay in ``out/runs.csv`` and KeyboardInterrupt propagates.
     """
-    from .sweep_report import summarize, write_figures, write_report
-
     dists = _normalise_vary(vary)
     names = _controller_names(scenario, controllers)
     plan = plan_samples(scenario, dists, samples, seed)
@@ -737,12 +739,11 @@ def run_sweep(
         raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
     out = Path(out)
     spec = _make_spec(scenario, dists, samples, seed, names)
-    columns: list[str] = spec["columns"]
-    keys = list(dists)
     with _locked(out):
         return _sweep_locked(
             scenario, plan, names, spec, out, workers, scheduler, progress, overwrite, figures
         )
+
 
 def _sweep_locked(
     scenario: Scenario,
@@ -756,6 +757,7 @@ def _sweep_locked(
     overwrite: bool,
     figures: bool,
 ) -> SweepResult:
+    """:func:`run_sweep` once it holds the folder's lock."""
     from .sweep_report import summarize, write_figures, write_report
 
     columns: list[str] = spec["columns"]
@@ -795,6 +797,7 @@ def _sweep_locked(
     figs = {k: v for k, v in files.items() if k.endswith(".png")}
     files["report.md"] = write_report(summary, out, figs)
     return SweepResult(out, spec, typed, summary, files, len(tasks), len(done))
+
 
 def _stream(
     rows: Generator[dict[str, Any], None, None],

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import io
 import json
 import os
 import re
@@ -58,8 +59,9 @@ def cli_args(out: Path, *extra: str) -> list[str]:
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:
-    with path.open(newline="") as f:
-        return list(csv.DictReader(f))
+    """The complete rows of a CSV file (a torn last line left out)."""
+    text = path.read_text()
+    return list(csv.DictReader(io.StringIO(text[: text.rfind("\n") + 1])))
 
 
 def comparable(rows: list[dict[str, str]]) -> list[tuple[tuple[str, str], ...]]:
@@ -390,3 +392,27 @@ def test_engine_options_are_checked() -> None:
     with pytest.raises(ScenarioError, match="controllers.bsc"):
         run_sweep(sc, VARY, 2, ["bsc"], out="unused")
     assert issubclass(SweepError, MmctrlError)
+
+
+def test_one_sweep_at_a_time_per_folder(tmp_path: Path) -> None:
+    fcntl = pytest.importorskip("fcntl")
+    with (tmp_path / ".lock").open("w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(SweepError, match="another sweep is running"):
+            run_sweep(scenario(), VARY, 2, CONTROLLERS, out=tmp_path, progress=False)
+    assert not (tmp_path / "runs.csv").exists()
+
+
+def test_paired_comparison_edge_cases() -> None:
+    from mmctrl.sweep_report import compare_paired
+
+    none = compare_paired("a", "b", "effort", [])
+    assert none["n"] == 0 and none["better"] is None and "no sample" in none["verdict"]
+    ties = compare_paired("a", "b", "effort", [0.0] * 8)
+    assert ties["wilcoxon_p"] == 1.0 and ties["better"] is None
+    clear = compare_paired("a", "b", "effort", [-1.0 - 0.1 * i for i in range(30)], seed=1)
+    assert clear["better"] == "a" and clear["a_lower"] == 1.0 and clear["wilcoxon_p"] < 1e-5
+    assert clear["verdict"].startswith("a has lower effort than b in 100% of 30 paired samples")
+    assert clear == compare_paired("a", "b", "effort", [-1.0 - 0.1 * i for i in range(30)], seed=1)
+    flipped = compare_paired("a", "b", "effort", [1.0 + 0.1 * i for i in range(30)])
+    assert flipped["better"] == "b" and flipped["median_difference"] > 0
