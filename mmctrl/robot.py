@@ -700,8 +700,8 @@ def _mesh_wheel_radius(path: Path, summary: Any, joint: str, dirs: Sequence[str]
             mesh = item.geometry.mesh if item.geometry is not None else None
             if mesh is None:
                 continue
-            shape = trimesh.load(resolve(mesh.filename), force="mesh")
-            vertices = np.asarray(shape.vertices, dtype=float)
+            shape: Any = trimesh.load(resolve(mesh.filename), force="mesh")
+            vertices = np.array(shape.vertices, dtype=float)
             if mesh.scale is not None:
                 vertices = vertices * np.asarray(mesh.scale, dtype=float)
             if item.origin is not None:

@@ -56,7 +56,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Generator, Iterator, Mapping, Sequence
+from collections.abc import Callable, Generator, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -721,6 +721,7 @@ def run_sweep(
     progress: bool = True,
     overwrite: bool = False,
     figures: bool = True,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
 ) -> SweepResult:
     """Run ``samples`` variants of ``scenario`` with every controller; write ``out``.
 
@@ -729,6 +730,7 @@ def run_sweep(
     ``scheduler``: a Dask scheduler address instead. Resumes a sweep found in ``out``
     with the same spec; another spec raises SweepError unless ``overwrite``.
     On Ctrl-C the finished rows stay in ``out/runs.csv`` and KeyboardInterrupt propagates.
+    ``on_row(row)`` is called with each new row once it is written (monitoring, timing).
     """
     dists = _normalise_vary(vary)
     names = _controller_names(scenario, controllers)
@@ -741,7 +743,17 @@ def run_sweep(
     spec = _make_spec(scenario, dists, samples, seed, names)
     with _locked(out):
         return _sweep_locked(
-            scenario, plan, names, spec, out, workers, scheduler, progress, overwrite, figures
+            scenario,
+            plan,
+            names,
+            spec,
+            out,
+            workers,
+            scheduler,
+            progress,
+            overwrite,
+            figures,
+            on_row,
         )
 
 
@@ -756,6 +768,7 @@ def _sweep_locked(
     progress: bool,
     overwrite: bool,
     figures: bool,
+    on_row: Callable[[dict[str, Any]], None] | None,
 ) -> SweepResult:
     """:func:`run_sweep` once it holds the folder's lock."""
     from .sweep_report import summarize, write_figures, write_report
@@ -782,7 +795,7 @@ def _sweep_locked(
             rows = _dask_rows(tasks, scheduler)
         else:
             rows = _local_rows(tasks, min(workers or _default_workers(), len(tasks)))
-        _stream(rows, out / "runs.csv", columns, finished, total, progress)
+        _stream(rows, out / "runs.csv", columns, finished, total, progress, on_row)
     order = {name: i for i, name in enumerate(names)}
     cells = sorted(finished.values(), key=lambda r: (int(r["sample"]), order[r["controller"]]))
     _write_cells(out / "runs.csv", columns, cells)
@@ -806,6 +819,7 @@ def _stream(
     finished: dict[tuple[int, str], dict[str, str]],
     total: int,
     progress: bool,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
 ) -> None:
     """Append each row to ``path`` as it comes (one write and a flush per row)."""
     from tqdm import tqdm
@@ -834,6 +848,8 @@ def _stream(
                     counts[row["status"]] += 1
                     bar.set_postfix(counts, refresh=False)
                 bar.update(1)
+                if on_row is not None:
+                    on_row(row)
     except KeyboardInterrupt:
         bar.close()
         print(

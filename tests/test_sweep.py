@@ -262,9 +262,8 @@ def test_killed_sweep_resumes(local_sweep: Any, tmp_path: Path) -> None:
     psutil = pytest.importorskip("psutil")
     out = tmp_path / "killed"
     runs = out / "runs.csv"
-    proc = subprocess.Popen(
-        cli_args(out, "--workers", "2"), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
-    )
+    err = (tmp_path / "stderr.txt").open("w")
+    proc = subprocess.Popen(cli_args(out, "--workers", "2"), stdout=subprocess.DEVNULL, stderr=err)
     children: list[Any] = []
     try:
         deadline = time.monotonic() + 60
@@ -274,18 +273,18 @@ def test_killed_sweep_resumes(local_sweep: Any, tmp_path: Path) -> None:
             if runs.exists() and len(runs.read_text().splitlines()) > 1 + 6:
                 break
             time.sleep(0.02)
-        assert proc.poll() is None, "the sweep ended before it could be killed"
+        assert proc.poll() is None, (tmp_path / "stderr.txt").read_text()
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(10)
     finally:
         if proc.poll() is None:
             proc.kill()
-        if proc.stderr is not None:
-            proc.stderr.close()
+        err.close()
     kept = read_rows(runs)
     assert 6 <= len(kept) < SAMPLES * len(CONTROLLERS)
     # the workers notice that the sweep died and exit
     _, alive = psutil.wait_procs(children, timeout=10)
+    alive = [p for p in alive if _running(psutil, p)]
     assert not alive, f"orphaned workers: {alive}"
     with runs.open("a") as f:  # a torn last line, as if killed in the middle of a write
         f.write("15,ctc,12.5,3.0,0.61")
@@ -303,6 +302,13 @@ def test_killed_sweep_resumes(local_sweep: Any, tmp_path: Path) -> None:
     assert comparable(final) == comparable(read_rows(local_sweep.out / "runs.csv"))
     kept_pairs = {(r["sample"], r["controller"]): r["wall_s"] for r in kept}
     assert all(kept_pairs[p] == r["wall_s"] for p, r in zip(pairs, final) if p in kept_pairs)
+
+
+def _running(psutil: Any, process: Any) -> bool:
+    try:
+        return bool(process.status() != psutil.STATUS_ZOMBIE)
+    except psutil.NoSuchProcess:
+        return False
 
 
 def test_a_different_spec_is_refused(local_sweep: Any) -> None:
