@@ -25,6 +25,9 @@ reference path.
 from __future__ import annotations
 
 import math
+import types
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -36,6 +39,7 @@ __all__ = [
     "STATE_BEYOND_BOUNDS",
     "STATE_NONFINITE",
     "Pack",
+    "compile_family",
     "configure",
     "forward",
     "lift",
@@ -493,3 +497,35 @@ def tau_ok(tau: np.ndarray, bound: float) -> bool:
         if not math.isfinite(tau[i]) or abs(tau[i]) > bound:
             return False
     return True
+
+
+# ------------------------------------------------------- kernels written elsewhere
+_FAMILIES: dict[str, types.SimpleNamespace] = {}
+
+
+def compile_family(module: types.ModuleType, names: Sequence[str]) -> types.SimpleNamespace:
+    """Compiled copies of the plain-Python functions ``names`` of ``module``, by name.
+
+    For code that must also run uncompiled, as its own reference (the controllers' ticks,
+    :mod:`mmctrl.controllers._tick`): each function is copied with a private copy of the
+    module's globals in which every name of the family is bound to its compiled copy, so
+    compiled code calls compiled code while ``module`` itself stays plain Python. The copies
+    are compiled like the kernels above (``cache=True``, ``error_model="numpy"``, no
+    fastmath), lazily at their first call. Memoised per module.
+    """
+    key = module.__name__
+    family = _FAMILIES.get(key)
+    if family is None:
+        namespace: dict[str, Any] = dict(vars(module))
+        compiled: dict[str, Any] = {}
+        for name in names:
+            fn = getattr(module, name)
+            clone = types.FunctionType(
+                fn.__code__, namespace, fn.__name__, fn.__defaults__, fn.__closure__
+            )
+            clone.__qualname__ = fn.__qualname__
+            clone.__module__ = fn.__module__
+            clone.__doc__ = fn.__doc__
+            compiled[name] = namespace[name] = njit(cache=True, error_model="numpy")(clone)
+        family = _FAMILIES[key] = types.SimpleNamespace(**compiled)
+    return family

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 
@@ -28,7 +29,12 @@ __all__ = [
 ]
 
 
-@dataclasses.dataclass(frozen=True)
+# The samples are frozen dataclasses built once per control tick. Their ``__init__`` is
+# written out (``init=False``) and stores into the instance ``__dict__`` directly: the
+# generated one calls ``object.__setattr__`` once per field, about twice as slow. Fields,
+# repr, equality, hashing, ``dataclasses.replace`` and the frozen ``__setattr__`` are the
+# dataclass's own.
+@dataclasses.dataclass(frozen=True, init=False)
 class BaseSample:
     """The reference cart at one instant."""
 
@@ -38,8 +44,18 @@ class BaseSample:
     v_dot: float  # [m/s^2]
     omega_dot: float  # [rad/s^2]
 
+    def __init__(
+        self, pose: np.ndarray, v: float, omega: float, v_dot: float, omega_dot: float
+    ) -> None:
+        d = self.__dict__
+        d["pose"] = pose
+        d["v"] = v
+        d["omega"] = omega
+        d["v_dot"] = v_dot
+        d["omega_dot"] = omega_dot
 
-@dataclasses.dataclass(frozen=True)
+
+@dataclasses.dataclass(frozen=True, init=False)
 class ReferenceSample:
     """Everything a tracking controller needs from the reference at time t."""
 
@@ -48,6 +64,16 @@ class ReferenceSample:
     q_d: np.ndarray  # (n_arm,) desired arm joint positions, eta order
     dq_d: np.ndarray  # (n_arm,)
     ddq_d: np.ndarray  # (n_arm,)
+
+    def __init__(
+        self, t: float, base: BaseSample, q_d: np.ndarray, dq_d: np.ndarray, ddq_d: np.ndarray
+    ) -> None:
+        d = self.__dict__
+        d["t"] = t
+        d["base"] = base
+        d["q_d"] = q_d
+        d["dq_d"] = dq_d
+        d["ddq_d"] = ddq_d
 
 
 def _positive(name: str, value: float) -> float:
@@ -84,8 +110,9 @@ class Circle(BaseReference):
     def sample(self, t: float) -> BaseSample:
         w = self.speed / self.radius
         th = w * t + self.phase
-        x = self.center[0] + self.radius * math.sin(th)
-        y = self.center[1] - self.radius * math.cos(th)
+        radius, (cx, cy) = self.radius, self.center
+        x = cx + radius * math.sin(th)
+        y = cy - radius * math.cos(th)
         return BaseSample(np.array([x, y, th]), self.speed, w, 0.0, 0.0)
 
 
@@ -169,6 +196,21 @@ class ArmSinusoids:
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
 
+    @functools.cached_property
+    def _rows(self) -> tuple[tuple[float, float, float, float, float, float], ...]:
+        """Per joint: offset, A, A w, -A w w, w, phase (formed as numpy forms them)."""
+        amp, w = self.amplitude, self.frequency
+        return tuple(
+            zip(
+                self.offset.tolist(),
+                amp.tolist(),
+                (amp * w).tolist(),
+                (-amp * w * w).tolist(),
+                w.tolist(),
+                self.phase.tolist(),
+            )
+        )
+
     @staticmethod
     def _fields() -> tuple[str, ...]:
         return ("offset", "amplitude", "frequency", "phase")
@@ -183,14 +225,29 @@ class ArmSinusoids:
         return int(self.offset.size)
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        arg = self.frequency * t + self.phase
-        s, c = np.sin(arg), np.cos(arg)
-        w = self.frequency
-        return (
-            self.offset + self.amplitude * s,
-            self.amplitude * w * c,
-            -self.amplitude * w * w * s,
-        )
+        """``(q_d, dq_d, ddq_d)`` at ``t``: ``offset + A sin(w t + phase)`` and its derivatives.
+
+        Per joint in plain floats (faster than numpy on a few entries), with the same
+        operations in the same order as ``offset + A * sin(w * t + phase)``,
+        ``(A * w) * cos(...)`` and ``(-A * w * w) * sin(...)`` on arrays; ``sin`` and
+        ``cos`` are the C library's, which numpy's float64 ``sin``/``cos`` call on this
+        platform (the same samples bit for bit; elsewhere within an ulp). The three
+        arrays are views of one.
+        """
+        rows = self._rows
+        n = len(rows)
+        if not n:
+            return np.empty(0), np.empty(0), np.empty(0)
+        values = [0.0] * (3 * n)  # q_d, dq_d, ddq_d: one array, three views of it
+        sin, cos = math.sin, math.cos
+        for i, (offset, amp, amp_w, amp_ww, w, phase) in enumerate(rows):
+            arg = w * t + phase
+            s = sin(arg)
+            values[i] = offset + amp * s
+            values[n + i] = amp_w * cos(arg)
+            values[2 * n + i] = amp_ww * s
+        out = np.array(values)
+        return out[:n], out[n : 2 * n], out[2 * n :]
 
 
 @dataclasses.dataclass(frozen=True)

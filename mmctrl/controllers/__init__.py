@@ -15,6 +15,12 @@ name      class, parameters            law
 
 :func:`make_controller` builds one by name from plain parameter values (a scenario
 file's ``[controllers.<name>]`` table).
+
+Each tick runs compiled (numba) code on preallocated buffers by default; ``fast=False``
+or ``MMCTRL_PURE_PYTHON=1`` runs the same code uncompiled, with bit-identical results (the
+reference path), and the plain numpy formulas of each ``_control`` remain the
+specification (see :mod:`~mmctrl.controllers.tracking` and
+:mod:`~mmctrl.controllers._tick`).
 """
 
 from __future__ import annotations
@@ -65,14 +71,17 @@ CONTROLLERS: dict[str, tuple[type[TrackingController], type[TrackingParams]]] = 
 }
 
 
-def make_controller(name: str, nominal: ReducedDynamics, **params: Any) -> TrackingController:
+def make_controller(
+    name: str, nominal: ReducedDynamics, *, fast: bool | None = None, **params: Any
+) -> TrackingController:
     """The controller ``name`` on the nominal model, with parameters from plain values.
 
     Unknown controller or parameter names raise ParameterError listing the known ones;
     values out of range raise ParameterError, sizes that do not fit the robot
-    DimensionError.
+    DimensionError. ``fast``: see :class:`TrackingController` (``False``: the reference
+    path).
     """
     if name not in CONTROLLERS:
         raise ParameterError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
     cls, params_cls = CONTROLLERS[name]
-    return cls(nominal, params_cls.from_mapping(params))
+    return cls(nominal, params_cls.from_mapping(params), fast=fast)

@@ -18,7 +18,10 @@ from ..reference import ReferenceSample
 __all__ = ["ControlOutput", "Controller", "Measurement"]
 
 
-@dataclasses.dataclass(frozen=True)
+# Both are built once per control tick: their ``__init__`` is written out (``init=False``)
+# and stores into the instance ``__dict__``, about twice as fast as the generated one (one
+# ``object.__setattr__`` per field); the rest is the frozen dataclass's own.
+@dataclasses.dataclass(frozen=True, init=False)
 class Measurement:
     """The measured state at time ``t`` (perfect measurement of the true plant)."""
 
@@ -27,13 +30,27 @@ class Measurement:
     q: np.ndarray  # (nq,) the same as a Pinocchio configuration
     eta: np.ndarray  # (n,) reduced velocity (v, omega, arm joint rates)
 
+    def __init__(self, t: float, coords: np.ndarray, q: np.ndarray, eta: np.ndarray) -> None:
+        d = self.__dict__
+        d["t"] = t
+        d["coords"] = coords
+        d["q"] = q
+        d["eta"] = eta
 
-@dataclasses.dataclass(frozen=True)
+
+@dataclasses.dataclass(frozen=True, init=False)
 class ControlOutput:
     """Torque ``tau`` (n,) = (tau_R, tau_L, arm torques) and signals to log."""
 
     tau: np.ndarray
     signals: Mapping[str, np.ndarray | float] = dataclasses.field(default_factory=dict)
+
+    def __init__(
+        self, tau: np.ndarray, signals: Mapping[str, np.ndarray | float] | None = None
+    ) -> None:
+        d = self.__dict__
+        d["tau"] = tau
+        d["signals"] = {} if signals is None else signals
 
 
 class Controller(abc.ABC):

@@ -35,6 +35,10 @@ Lyapunov monitor: the proof's ``V_b = V_kin + e_v^T Mbar_vv e_v / 2 + sum_i z_i2
 Mbar_ii z_i2 / 2`` (V_kin includes ``z_i1^T z_i1 / 2``); with both options on and an
 exact model, ``V_b_dot = V_kin_dot|_(eta = V_cd) - e_v^T K4 e_v - sum_i z_i2^T K_bi z_i2
 <= 0`` (using the skew symmetry of ``Mbar_dot - 2 Cbar``).
+
+Tick (fast and reference paths, :mod:`~mmctrl.controllers._tick`): the kinematic part and
+``S eta``, then crba, the Coriolis matrix and gravity (the law needs blocks of ``Cbar``
+applied to other vectors than ``eta``), then the block solves and the torque.
 """
 
 from __future__ import annotations
@@ -43,11 +47,14 @@ import dataclasses
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from ..dynamics import ReducedDynamics
 from ..reference import ReferenceSample
+from . import _tick
 from ._params import flag, gain
-from .base import Measurement
+from ._tick import Layout
+from .base import ControlOutput, Measurement
 from .kinematic import KinematicOutput
 from .tracking import (
     TrackingController,
@@ -90,6 +97,7 @@ class BSC(TrackingController):
     name = "bsc"
     params_class = BSCParams
     params: BSCParams
+    _tick_kind = "bsc"
 
     def _setup(self) -> None:
         self.K4 = self._vector("K4", 2, "base velocity (v, omega)")
@@ -102,6 +110,36 @@ class BSC(TrackingController):
             for name, idx in self.subsystems.items()
             if name != "base"
         ]
+
+    def _layout(self, lay: Layout) -> tuple[int, int]:
+        n = self.n
+        p = self.params
+        lay.set(_tick.FLAGS, _tick.CROSS_TERM * p.cross_term + _tick.INTERACTION * p.interaction)
+        lay.floats(_tick.W_GV, np.concatenate([self.K4, self.K_b]))
+        lay.floats(_tick.W_CBAR, n * n)
+        lay.floats(_tick.W_TMP, 2 + 3 * n + n * n)  # c(e), a, Gbar, rhs, workspace
+        self._v = np.zeros(self.robot.nv)  # S eta, handed to the Coriolis matrix
+        return 0, 2
+
+    def compute(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
+        ticks = self._ticks
+        if ticks is None:
+            return super().compute(t, state, ref)
+        args = self._inputs(t, state, ref)
+        out = np.empty(self._out_size)
+        ip, w, v = self._ip, self._w, self._v
+        status = ticks.bsc_kinematics(ip, w, *args, v, out)
+        if status:
+            raise self._failed(status, out)
+        model, data, q = self._model, self._data, state.q
+        M = pin.crba(model, data, q)
+        C = pin.computeCoriolisMatrix(model, data, q, v)
+        g = pin.computeGeneralizedGravity(model, data, q)
+        status = ticks.bsc_torque(ip, w, args[2], M, C, g, out)
+        if status:
+            raise self._failed(status, out)
+        signals, _ = self._tick_signals(out)
+        return ControlOutput(out[self._slices[0]], signals)
 
     def _control(
         self, dt: float | None, state: Measurement, ref: ReferenceSample, kin: KinematicOutput

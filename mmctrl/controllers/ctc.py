@@ -13,6 +13,10 @@ exact model the closed loop is ``etadot = u``, i.e. ``e_s_dot = -K4 e_s``: every
 
 Lyapunov monitor: ``e_s^T e_s / 2`` (the function of that proof), non-increasing on the
 exact model; the kinematic ``V_kin`` is logged beside it.
+
+Tick (fast and reference paths, :mod:`~mmctrl.controllers._tick`): the generalized force
+``Mbar0 u + Cbar0 eta + Gbar0`` is ``S^T rnea(q, S eta, S u)`` (``Sdot = 0``), one
+Pinocchio call instead of crba, nonLinearEffects and a matrix product.
 """
 
 from __future__ import annotations
@@ -21,13 +25,18 @@ import dataclasses
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from ..dynamics import ReducedDynamics
 from ..reference import ReferenceSample
+from . import _tick
 from ._params import gain
-from .base import Measurement
+from ._tick import Layout
+from .base import ControlOutput, Measurement
 from .kinematic import KinematicOutput
 from .tracking import TrackingController, TrackingParams, is_case_a
+
+_rnea = pin.rnea
 
 __all__ = ["CTC", "CTCParams"]
 
@@ -52,9 +61,31 @@ class CTC(TrackingController):
     name = "ctc"
     params_class = CTCParams
     params: CTCParams
+    _tick_kind = "ctc"
 
     def _setup(self) -> None:
         self.K4 = self._vector("K4", self.n, self.eta_description)
+
+    def _layout(self, lay: Layout) -> tuple[int, int]:
+        lay.floats(_tick.W_GV, self.K4)
+        lay.floats(_tick.W_TMP, 2 * self.n)
+        self._v = np.zeros(self.robot.nv)  # S eta and S u, handed to pin.rnea
+        self._a = np.zeros(self.robot.nv)
+        return 0, 2
+
+    def compute(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
+        ticks = self._ticks
+        if ticks is None:
+            return super().compute(t, state, ref)
+        args = self._inputs(t, state, ref)
+        out = np.empty(self._out_size)
+        ip, w, v, a = self._ip, self._w, self._v, self._a
+        status = ticks.ctc_accel(ip, w, *args, v, a, out)
+        if status:
+            raise self._failed(status, out)
+        ticks.ctc_torque(ip, w, _rnea(self._model, self._data, state.q, v, a), out)
+        signals, _ = self._tick_signals(out)
+        return ControlOutput(out[self._slices[0]], signals)
 
     def _control(
         self, dt: float | None, state: Measurement, ref: ReferenceSample, kin: KinematicOutput

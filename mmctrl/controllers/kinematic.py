@@ -53,6 +53,7 @@ __all__ = [
     "KinematicLaw",
     "KinematicOutput",
     "TsaiGains",
+    "alpha_bound_error",
     "arm_law",
     "arm_lyapunov",
     "error_rate",
@@ -236,6 +237,15 @@ def tsai_phi(
     return phi, alpha * (dphi_da - dphi_db), dphi_da + dphi_db
 
 
+def alpha_bound_error(e1: float, alpha: float) -> ParameterError:
+    """The error of Tsai's law when ``1 + alpha e1 > 0`` fails at ``e1`` [m]."""
+    return ParameterError(
+        f"TsaiGains.alpha = {alpha:g} violates the bound 1 + alpha*e1 > 0 at "
+        f"e1 = {e1:.6g} m (eq. 9 needs 0 <= alpha < 1/|e1| = {1.0 / abs(e1):.6g} "
+        "1/m): reduce alpha or start closer to the reference"
+    )
+
+
 def _check_alpha_bound(e1: Any, alpha: float) -> Any:
     denom = 1.0 + alpha * e1
     if isinstance(denom, float):
@@ -243,12 +253,7 @@ def _check_alpha_bound(e1: Any, alpha: float) -> Any:
     else:
         violated = bool(np.any(denom <= 0) or not np.all(np.isfinite(denom)))
     if violated:
-        worst = float(np.min(e1))
-        raise ParameterError(
-            f"TsaiGains.alpha = {alpha:g} violates the bound 1 + alpha*e1 > 0 at "
-            f"e1 = {worst:.6g} m (eq. 9 needs 0 <= alpha < 1/|e1| = {1.0 / abs(worst):.6g} "
-            "1/m): reduce alpha or start closer to the reference"
-        )
+        raise alpha_bound_error(float(np.min(e1)), alpha)
     return denom
 
 

@@ -37,7 +37,8 @@ at zero"). ``V`` starts small and random (uniform ``+-V_init``, seeded): with ``
 too, every hidden neuron gets the same input and the same update forever, so the
 network could never use more than one neuron (the usual practice of Lewis et al.).
 ``V_init = 0`` gives the literal all-zero start. Weights advance by forward Euler once
-per control tick (see :mod:`~mmctrl.controllers.tracking`).
+per control tick (see :mod:`~mmctrl.controllers.tracking`); ``W`` and ``V`` are views of
+the controller's state buffer, updated in place.
 
 Lyapunov monitor: the computable part ``V_kin + e_c^T Mbar0 e_c / 2`` of the proof's
 function (its weight-error terms need the unknown ideal weights), not guaranteed to be
@@ -50,14 +51,19 @@ import dataclasses
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from ..dynamics import ReducedDynamics
 from ..errors import DimensionError
 from ..reference import ReferenceSample
+from . import _tick
 from ._params import gain, integer, number
-from .base import Measurement
+from ._tick import Layout
+from .base import ControlOutput, Measurement
 from .kinematic import KinematicOutput
 from .tracking import TrackingController, TrackingParams, frobenius, is_case_a, neutral_inertia
+
+_crba = pin.crba
 
 __all__ = ["NN", "NNParams", "logistic"]
 
@@ -106,6 +112,7 @@ class NN(TrackingController):
     name = "nn"
     params_class = NNParams
     params: NNParams
+    _tick_kind = "nn"
 
     def _setup(self) -> None:
         p = self.params
@@ -123,19 +130,55 @@ class NN(TrackingController):
         self.n_x = n_x
         self.K4 = self._vector("K4", self.n, self.eta_description)
 
+    def _layout(self, lay: Layout) -> tuple[int, int]:
+        p, n, n_x = self.params, self.n, self.n_x
+        assert p.hidden is not None
+        hid = p.hidden
+        lay.set(_tick.NHID, hid)
+        lay.set(_tick.NX, n_x)
+        lay.floats(_tick.W_PAR, [p.F, p.G, p.kappa, p.K_Z, p.Z_M])
+        lay.floats(_tick.W_GV, self.K4)
+        size = hid * n + n_x * hid
+        lay.floats(_tick.W_X, size)  # W (hidden x n), V (n_x x hidden)
+        lay.floats(_tick.W_DX, size)
+        lay.floats(_tick.W_TMP, n_x + 4 * hid + n)
+        return n, 4
+
     def _reset_states(self) -> None:
+        # W and V are views of the tick buffer (on the numpy path too), updated in place
         p = self.params
         rng = np.random.default_rng(p.seed)
         assert p.hidden is not None
-        self.W = np.zeros((p.hidden, self.n))
-        self.V = rng.uniform(-p.V_init, p.V_init, size=(self.n_x, p.hidden))
+        hid, n = p.hidden, self.n
+        self.W = self._view(_tick.W_X, 0, hid * n).reshape(hid, n)
+        self.V = self._view(_tick.W_X, hid * n, self.n_x * hid).reshape(self.n_x, hid)
+        self.W[...] = 0.0
+        self.V[...] = rng.uniform(-p.V_init, p.V_init, size=(self.n_x, hid))
         self._rates: tuple[np.ndarray, np.ndarray] | None = None
+        self._ip[_tick.RATES] = 0
 
     def _integrate(self, dt: float) -> None:
         if self._rates is not None:
             W_dot, V_dot = self._rates
-            self.W = self.W + dt * W_dot
-            self.V = self.V + dt * V_dot
+            self.W += dt * W_dot
+            self.V += dt * V_dot
+
+    def compute(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
+        ticks = self._ticks
+        if ticks is None:
+            return super().compute(t, state, ref)
+        args = self._inputs(t, state, ref)
+        M = _crba(self._model, self._data, state.q)
+        out = np.empty(self._out_size)
+        status = ticks.nn_tick(self._ip, self._w, *args, M, out)
+        if status:
+            raise self._failed(status, out)
+        signals, (_, _, W_norm, V_norm) = self._tick_signals(out)
+        slices = self._slices
+        signals["f_hat"] = out[slices[6]]
+        signals["W_norm"] = W_norm
+        signals["V_norm"] = V_norm
+        return ControlOutput(out[slices[0]], signals)
 
     def _control(
         self, dt: float | None, state: Measurement, ref: ReferenceSample, kin: KinematicOutput

@@ -66,7 +66,9 @@ lambda = 20 (nominal Case A). Case B converges either way (below 1e-4 at 8 s).
 
 States and their integration: the surface integral, ``W, V, m, c`` and ``psi`` advance
 once per control tick by forward Euler (see :mod:`~mmctrl.controllers.tracking`);
-after each step the widths are projected to ``c >= c_min > 0``. Initialisation:
+after each step the widths are projected to ``c >= c_min > 0``. The attributes ``W``,
+``V``, ``m``, ``c`` and ``integral`` are views of the controller's state buffer, updated in
+place (copy them to keep a snapshot); ``psi`` reads it. Initialisation:
 ``W, V, m`` uniform in ``+-init_scale`` from ``numpy.random.default_rng(seed)``,
 ``c = c_init``, ``psi = psi_init`` (0 in the paper), integral 0.
 
@@ -82,12 +84,15 @@ import dataclasses
 from typing import Any, ClassVar
 
 import numpy as np
+import pinocchio as pin
 
 from ..dynamics import ReducedDynamics
 from ..errors import DimensionError, ParameterError
 from ..reference import ReferenceSample
+from . import _tick
 from ._params import choice, flag, gain, integer, number
-from .base import Measurement
+from ._tick import Layout
+from .base import ControlOutput, Measurement
 from .kinematic import KinematicOutput
 from .tracking import (
     TrackingController,
@@ -96,6 +101,8 @@ from .tracking import (
     is_case_a,
     velocity_error_energy,
 )
+
+_crba = pin.crba
 
 __all__ = ["SMNN", "SMNNParams", "SWITCHING", "rbf_layer", "switch"]
 
@@ -181,6 +188,7 @@ class SMNN(TrackingController):
     name = "smnn"
     params_class: ClassVar[type[TrackingParams]] = SMNNParams
     params: SMNNParams
+    _tick_kind = "smnn"
 
     def _proportional_gain(self) -> np.ndarray:
         """``k_v`` of eq. (22); zero for SMNN."""
@@ -199,30 +207,95 @@ class SMNN(TrackingController):
         self.lam = self._vector("lambda_", self.n, self.eta_description)
         self.k_v = self._proportional_gain()
 
+    def _layout(self, lay: Layout) -> tuple[int, int]:
+        p, n, k = self.params, self.n, self.hidden
+        lay.set(_tick.NHID, k)
+        lay.set(_tick.SWITCH, SWITCHING.index(p.switching))
+        lay.set(
+            _tick.FLAGS,
+            _tick.SAMPLED_LAYER * p.sampled_layer
+            + _tick.KINEMATIC_FF * p.kinematic_feedforward
+            + _tick.MODEL_FF * p.model_feedforward,
+        )
+        lay.floats(_tick.W_PAR, [p.eta1, p.eta2, p.eta3, p.eta4, p.eta5, p.boundary_layer, p.c_min])
+        lay.floats(_tick.W_GV, np.concatenate([self.lam, self.k_v]))
+        size = n + 2 * n * k + 2 * k + 1
+        lay.floats(_tick.W_X, size)  # integral, W (n x k), V (k x n), m, c, psi
+        lay.floats(_tick.W_DX, size)
+        lay.floats(_tick.W_TMP, 4 * k + 3 * n)
+        self._no_bias = np.zeros(n)
+        self._model_ff = p.model_feedforward
+        return 3 * n, 8
+
+    @property
+    def psi(self) -> float:
+        """The adaptive bound estimate (eq. 31)."""
+        return float(self._w[self._psi_at])
+
+    @psi.setter
+    def psi(self, value: float) -> None:
+        self._w[self._psi_at] = value
+
     def _reset_states(self) -> None:
+        # the states are views of the tick buffer (on the numpy path too), updated in place
         p = self.params
         rng = np.random.default_rng(p.seed)
         k, n, a = self.hidden, self.n, p.init_scale
-        self.W = rng.uniform(-a, a, size=(n, k))
-        self.V = rng.uniform(-a, a, size=(k, n))
-        self.m = rng.uniform(-a, a, size=k)
-        self.c = np.full(k, p.c_init)
+        view = self._view
+        X = _tick.W_X
+        self.integral = view(X, 0, n)
+        self.W = view(X, n, n * k).reshape(n, k)
+        self.V = view(X, n + n * k, k * n).reshape(k, n)
+        self.m = view(X, n + 2 * n * k, k)
+        self.c = view(X, n + 2 * n * k + k, k)
+        self._psi_at = int(self._ip[X]) + n + 2 * n * k + 2 * k
+        self.W[...] = rng.uniform(-a, a, size=(n, k))
+        self.V[...] = rng.uniform(-a, a, size=(k, n))
+        self.m[...] = rng.uniform(-a, a, size=k)
+        self.c[...] = p.c_init
         self.psi = float(p.psi_init)
-        self.integral = np.zeros(n)
+        self.integral[...] = 0.0
         self._rates: (
             tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None
         ) = None
+        self._ip[_tick.RATES] = 0
 
     def _integrate(self, dt: float) -> None:
         if self._rates is None:
             return
         dI, dW, dV, dm, dc, dpsi = self._rates
-        self.integral = self.integral + dt * dI
-        self.W = self.W + dt * dW
-        self.V = self.V + dt * dV
-        self.m = self.m + dt * dm
-        self.c = np.maximum(self.c + dt * dc, self.params.c_min)
+        self.integral += dt * dI
+        self.W += dt * dW
+        self.V += dt * dV
+        self.m += dt * dm
+        self.c[...] = np.maximum(self.c + dt * dc, self.params.c_min)
         self.psi = self.psi + dt * dpsi
+
+    def compute(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
+        ticks = self._ticks
+        if ticks is None:
+            return super().compute(t, state, ref)
+        args = self._inputs(t, state, ref)
+        q = state.q
+        M = _crba(self._model, self._data, q)
+        bias = self.nominal.bias(q, args[2]) if self._model_ff else self._no_bias
+        out = np.empty(self._out_size)
+        status = ticks.smnn_tick(self._ip, self._w, *args, M, bias, out)
+        if status:
+            raise self._failed(status, out)
+        signals, (_, _, psi, W_norm, V_norm, m_norm, c_min, layer) = self._tick_signals(out)
+        slices = self._slices
+        s_tau, s_S, s_U, s_Us = slices[0], slices[6], slices[7], slices[8]
+        signals["S"] = out[s_S]
+        signals["psi"] = psi
+        signals["U_nn"] = out[s_U]
+        signals["U_s"] = out[s_Us]
+        signals["W_norm"] = W_norm
+        signals["V_norm"] = V_norm
+        signals["m_norm"] = m_norm
+        signals["c_min"] = c_min
+        signals["layer"] = layer
+        return ControlOutput(out[s_tau], signals)
 
     def _control(
         self, dt: float | None, state: Measurement, ref: ReferenceSample, kin: KinematicOutput

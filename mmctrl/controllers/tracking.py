@@ -12,6 +12,22 @@ tick from the signals of that tick; the output at ``t_k`` is then computed from 
 updated states, and the new rate ``f_k`` is stored for the next tick. The first call
 after :meth:`reset` does not update anything. Calling with a time earlier than the
 previous call raises ParameterError (call :meth:`reset` to restart a run).
+
+Three implementations of a tick, one formula (:attr:`TrackingController.path`):
+
+* ``"fast"``: the built-in controllers run their whole tick (integration, kinematic law,
+  torque law, adaptation rates, logged signals) in one or two numba kernels compiled from
+  :mod:`~mmctrl.controllers._tick`, on preallocated buffers, with the reduced terms formed
+  from as few Pinocchio calls as the law needs (HSMNN, SMNN, NN: ``crba``; CTC: one
+  ``rnea``; BSC: ``crba``, Coriolis matrix and gravity);
+* ``"reference"`` (``fast=False``, ``MMCTRL_PURE_PYTHON=1``, or numba not installed): the
+  same functions of :mod:`~mmctrl.controllers._tick` run by CPython, bit for bit the same
+  numbers as ``"fast"`` (see that module for why this matters and how it holds);
+* ``"numpy"``: the plain numpy formulas of :meth:`TrackingController._control`, the
+  readable specification, which the tests check the other two against. It runs for
+  controllers without a tick (any new :class:`TrackingController`), for subclasses that
+  override ``_control``, ``_integrate`` or ``_reset_states``, and for a nominal model that
+  is not a stock :class:`~mmctrl.dynamics.ReducedDynamics` of the robot.
 """
 
 from __future__ import annotations
@@ -24,12 +40,21 @@ from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
-from ..dynamics import ReducedDynamics
+from ..dynamics import ReducedDynamics, accelerator
 from ..errors import DimensionError, ParameterError
 from ..reference import ReferenceSample
+from . import _tick
 from ._params import Params, choice, gain, gain_vector, nested
+from ._tick import Layout
 from .base import Controller, ControlOutput, Measurement
-from .kinematic import KINEMATIC_LAWS, KanayamaGains, KinematicLaw, KinematicOutput, TsaiGains
+from .kinematic import (
+    KINEMATIC_LAWS,
+    KanayamaGains,
+    KinematicLaw,
+    KinematicOutput,
+    TsaiGains,
+    alpha_bound_error,
+)
 
 __all__ = [
     "TrackingController",
@@ -42,6 +67,13 @@ __all__ = [
 ]
 
 TP = TypeVar("TP", bound="TrackingParams")
+
+_F64 = np.dtype(np.float64)
+_INTERPRETED = _tick.Interpreted()  # the reference path's ticks
+#: methods of the nominal model the ticks replace by their own Pinocchio calls
+_NOMINAL_METHODS = ("velocity", "mass", "bias", "gravity", "coriolis", "terms", "mass_and_bias")
+#: hooks of a controller the ticks replace
+_TICK_HOOKS = ("_control", "_integrate", "_reset_states")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -160,12 +192,24 @@ class TrackingController(Controller, abc.ABC):
     clear their states in :meth:`_reset_states`, advance them in :meth:`_integrate`
     (forward Euler, see the module docstring) and compute the torque in
     :meth:`_control`.
+
+    ``fast`` selects the path of the built-in controllers' ticks as for
+    :class:`~mmctrl.dynamics.ReducedDynamics`: ``None`` (default) and ``True`` compile them
+    when numba is available, ``False`` runs the reference path; :attr:`path` tells which
+    implementation is in use and :attr:`fast` whether it is compiled.
     """
 
     params_class: ClassVar[type[TrackingParams]] = TrackingParams
+    #: name of the controller's tick in :mod:`._tick`; ``None``: the numpy path only
+    _tick_kind: ClassVar[str | None] = None
 
     def __init__(
-        self, nominal: ReducedDynamics, params: TrackingParams | None = None, **overrides: Any
+        self,
+        nominal: ReducedDynamics,
+        params: TrackingParams | None = None,
+        *,
+        fast: bool | None = None,
+        **overrides: Any,
     ) -> None:
         super().__init__(nominal)
         cls = self.params_class
@@ -189,6 +233,16 @@ class TrackingController(Controller, abc.ABC):
         self._t_prev: float | None = None
         self._lyapunov: float | None = None
         self._setup()
+        self._ticks: Any = None  # the namespace of the tick functions, None on the numpy path
+        #: True when the tick runs compiled (numba) code
+        self.fast = False
+        if self._tick_applies():
+            kernels = accelerator(fast)
+            self._ticks = (
+                _INTERPRETED if kernels is None else kernels.compile_family(_tick, _tick.KERNELS)
+            )
+            self.fast = kernels is not None
+        self._build_buffers()
         self.reset()
 
     # ------------------------------------------------------------ to override
@@ -207,6 +261,14 @@ class TrackingController(Controller, abc.ABC):
     ) -> tuple[np.ndarray, dict[str, np.ndarray | float], float]:
         """``(tau, extra signals, lyapunov)``; store the state rates for the next tick."""
 
+    def _layout(self, lay: Layout) -> tuple[int, int]:
+        """Add the controller's entries to the tick buffers; ``(extra array entries, scalars)``.
+
+        Called once at construction by controllers with a tick (also on the numpy path,
+        where the buffers hold the states); the common entries are already in ``lay``.
+        """
+        return 0, 2
+
     # ------------------------------------------------------------ the interface
     def reset(self) -> None:
         self._t_prev = None
@@ -215,6 +277,13 @@ class TrackingController(Controller, abc.ABC):
 
     def lyapunov(self) -> float | None:
         return self._lyapunov
+
+    @property
+    def path(self) -> str:
+        """``"fast"``, ``"reference"`` or ``"numpy"``: see the module docstring."""
+        if self._ticks is None:
+            return "numpy"
+        return "fast" if self.fast else "reference"
 
     def _vector(self, name: str, size: int, what: str) -> np.ndarray:
         """Parameter ``name`` (scalar or per coordinate) as ``size`` entries (DimensionError)."""
@@ -231,19 +300,12 @@ class TrackingController(Controller, abc.ABC):
     def compute(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
         eta = np.asarray(state.eta, dtype=float)
         if eta.shape != (self.n,) or np.asarray(state.coords).shape != (self.robot.nv,):
-            raise DimensionError(
-                f"{self.name} on {self.robot.name}: measured eta has shape {eta.shape} and "
-                f"coords {np.asarray(state.coords).shape}, expected ({self.n},) and "
-                f"({self.robot.nv},)"
-            )
+            raise self._shape_error(eta, state)
         dt = None
         if self._t_prev is not None:
             dt = float(t) - self._t_prev
             if dt < 0:
-                raise ParameterError(
-                    f"{self.name}: time went back from {self._t_prev:g} s to {t:g} s; "
-                    "call reset() before a new run"
-                )
+                raise self._time_error(t)
             self._integrate(dt)
         self._t_prev = float(t)
         kin = self.kinematics(state.coords, eta, ref)
@@ -260,6 +322,210 @@ class TrackingController(Controller, abc.ABC):
             **extra,
         }
         return ControlOutput(np.asarray(tau, dtype=float), signals)
+
+    # ------------------------------------------------------- the tick paths' glue
+    def _shape_error(self, eta: np.ndarray, state: Measurement) -> DimensionError:
+        return DimensionError(
+            f"{self.name} on {self.robot.name}: measured eta has shape {eta.shape} and "
+            f"coords {np.asarray(state.coords).shape}, expected ({self.n},) and "
+            f"({self.robot.nv},)"
+        )
+
+    def _time_error(self, t: float) -> ParameterError:
+        return ParameterError(
+            f"{self.name}: time went back from {self._t_prev:g} s to {t:g} s; "
+            "call reset() before a new run"
+        )
+
+    def _tick_applies(self) -> bool:
+        """Whether this controller can run its tick (else the numpy path runs)."""
+        cls = type(self)
+        owner: Any = next(c for c in cls.__mro__ if "_tick_kind" in vars(c))
+        if owner._tick_kind is None or type(self.kinematics) is not KinematicLaw:
+            return False
+        if any(getattr(cls, hook) is not getattr(owner, hook) for hook in _TICK_HOOKS):
+            return False
+        nominal, robot = self.nominal, self.robot
+        return (
+            isinstance(nominal, ReducedDynamics)
+            and all(
+                getattr(type(nominal), m) is getattr(ReducedDynamics, m) for m in _NOMINAL_METHODS
+            )
+            and nominal.model.nq == robot.nq
+            and nominal.model.nv == robot.nv
+        )
+
+    def _build_buffers(self) -> None:
+        """The tick buffers ``ip``, ``w`` and the layout of the output vector."""
+        if type(self)._layout is TrackingController._layout:
+            return  # a controller without a tick
+        robot, n = self.robot, self.n
+        narm = len(robot.arm_joints)
+        lay = Layout()
+        lay.set(_tick.N, n)
+        lay.set(_tick.NV, robot.nv)
+        lay.set(_tick.NARM, narm)
+        lay.ints(_tick.I_ARM, robot.arm_coordinate_indices())
+        S = np.asarray(self.nominal.S)
+        colptr: list[int] = [0]
+        rows: list[int] = []
+        vals: list[float] = []
+        for a in range(n):
+            nz = np.flatnonzero(S[:, a])
+            rows.extend(int(i) for i in nz)
+            vals.extend(float(S[i, a]) for i in nz)
+            colptr.append(len(rows))
+        lay.set(_tick.NNZ, len(rows))
+        lay.ints(_tick.I_CP, colptr)
+        lay.ints(_tick.I_RW, rows)
+        lay.floats(_tick.W_SV, vals)
+        blocks = list(self.subsystems.values())  # base first
+        pointers = np.cumsum([0] + [len(b) for b in blocks]).tolist()
+        lay.set(_tick.NSUB, len(blocks))
+        lay.ints(_tick.I_SUB, pointers + [int(i) for b in blocks for i in b])
+        sid = np.zeros(n, dtype=int)
+        for k, b in enumerate(blocks):
+            sid[b] = k
+        lay.ints(_tick.I_SID, sid)
+        gains = self.kinematics.gains
+        if isinstance(gains, TsaiGains):
+            lay.set(_tick.LAW, _tick.TSAI)
+            lay.floats(_tick.W_GAIN, [gains.k1, gains.k2, gains.delta, gains.alpha])
+        else:
+            lay.set(_tick.LAW, _tick.KANAYAMA)
+            lay.floats(_tick.W_GAIN, [gains.k1, gains.k2, gains.k3, 0.0])
+        lay.floats(_tick.W_KARM, self.kinematics.K_arm)
+        lay.floats(_tick.W_BINV, self.Bbar_inv)
+        lay.floats(_tick.W_MBAR, n * n)
+        extra, scalars = self._layout(lay)
+        o_x = 4 * n + 3 + narm
+        lay.set(_tick.O_X, o_x)
+        lay.set(_tick.O_F, o_x + extra)
+        self._ip, self._w = lay.build()
+        self._out_size = o_x + extra + scalars
+        self._f0 = o_x + extra
+        self._slices = (
+            slice(0, n),  # tau
+            slice(n, n + 3),  # e
+            slice(n + 3, n + 3 + narm),  # z1
+            *(
+                slice(n + 3 + narm + i * n, n + 3 + narm + (i + 1) * n)
+                for i in range(3 + extra // n)
+            ),
+        )  # e_s, V_cd, V_cd_dot, then the extra arrays of n entries each
+        nominal = self.nominal
+        self._model, self._data = nominal.model, nominal.data
+        self._eta_shape, self._coords_shape, self._arm_shape = (n,), (robot.nv,), (narm,)
+
+    def _view(self, slot: int, start: int, size: int) -> np.ndarray:
+        """A view of ``size`` entries of ``w`` at ``start`` within the segment of ``slot``."""
+        o = int(self._ip[slot]) + start
+        return self._w[o : o + size]
+
+    def _measured(self, state: Measurement) -> tuple[np.ndarray, np.ndarray]:
+        """``(coords, eta)`` as float64 vectors; DimensionError as :meth:`compute`."""
+        eta = np.asarray(state.eta, dtype=float)
+        coords = np.asarray(state.coords, dtype=float)
+        if eta.shape != (self.n,) or coords.shape != (self.robot.nv,):
+            raise self._shape_error(eta, state)
+        return coords, eta
+
+    def _inputs(self, t: float, state: Measurement, ref: ReferenceSample) -> tuple[Any, ...]:
+        """The ticks' arguments after ``ip, w``; advances the clock as :meth:`compute` does.
+
+        ``(dt, coords, eta, pose, v_r, omega_r, v_r_dot, omega_r_dot, q_d, dq_d, ddq_d)``
+        with ``dt = -1`` on the first call after a reset, every array a float64 vector of
+        the size the kernels read (they do no bounds checking).
+        """
+        coords, eta = state.coords, state.eta
+        if not (
+            type(eta) is np.ndarray
+            and type(coords) is np.ndarray
+            and eta.dtype is _F64
+            and coords.dtype is _F64
+            and eta.shape == self._eta_shape
+            and coords.shape == self._coords_shape
+        ):
+            coords, eta = self._measured(state)
+        t = float(t)
+        t_prev = self._t_prev
+        if t_prev is None:
+            dt = -1.0
+        else:
+            dt = t - t_prev
+            if dt < 0:
+                raise self._time_error(t)
+        self._t_prev = t
+        base = ref.base
+        pose, q_d, dq_d, ddq_d = base.pose, ref.q_d, ref.dq_d, ref.ddq_d
+        arm = self._arm_shape
+        if not (
+            type(pose) is np.ndarray
+            and type(q_d) is np.ndarray
+            and type(dq_d) is np.ndarray
+            and type(ddq_d) is np.ndarray
+            and pose.dtype is _F64
+            and q_d.dtype is _F64
+            and dq_d.dtype is _F64
+            and ddq_d.dtype is _F64
+            and pose.shape == (3,)
+            and q_d.shape == arm
+            and dq_d.shape == arm
+            and ddq_d.shape == arm
+        ):
+            size = arm[0]
+            pose, q_d, dq_d = _vec(pose, 3), _vec(q_d, size), _vec(dq_d, size)
+            ddq_d = _vec(ddq_d, size)
+        return (
+            dt,
+            coords,
+            eta,
+            pose,
+            float(base.v),
+            float(base.omega),
+            float(base.v_dot),
+            float(base.omega_dot),
+            q_d,
+            dq_d,
+            ddq_d,
+        )
+
+    def _tick_signals(self, out: np.ndarray) -> tuple[dict[str, np.ndarray | float], list[float]]:
+        """The signals every controller logs, as views of a tick's output vector ``out``.
+
+        Returns them (in :meth:`compute`'s order, for the caller to extend) and the tick's
+        scalars ``(V_kin, lyapunov, ...)`` as floats; records the Lyapunov value.
+        """
+        scalars: list[float] = out[self._f0 :].tolist()
+        self._lyapunov = scalars[1]
+        _, s_e, s_z1, s_es, s_vc, s_vd = self._slices[:6]
+        signals: dict[str, np.ndarray | float] = {
+            "e": out[s_e],
+            "z1": out[s_z1],
+            "e_s": out[s_es],
+            "V_cd": out[s_vc],
+            "V_cd_dot": out[s_vd],
+            "V_kin": scalars[0],
+            "lyapunov": scalars[1],
+        }
+        return signals, scalars
+
+    def _failed(self, status: int, out: np.ndarray) -> Exception:
+        """The numpy path's exception for a tick's status."""
+        if status == _tick.ALPHA_BOUND:
+            gains = self.kinematics.gains
+            assert isinstance(gains, TsaiGains)
+            return alpha_bound_error(float(out[self.n]), gains.alpha)
+        if status == _tick.SINGULAR:
+            return np.linalg.LinAlgError("Singular matrix")
+        return RuntimeError(f"{self.name}: tick failed with status {status}")  # pragma: no cover
+
+
+def _vec(x: Any, size: int) -> np.ndarray:
+    """``x`` as a float64 vector of ``size`` entries (numpy broadcasting rules)."""
+    if type(x) is np.ndarray and x.dtype is _F64 and x.shape == (size,):
+        return x
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), (size,)))
 
 
 def _fields(params: Params) -> dict[str, Any]:

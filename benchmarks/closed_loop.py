@@ -1,0 +1,272 @@
+"""Closed-loop benchmark: each controller against the true plant, as a ratio to bare Pinocchio.
+
+For Case A (dual arm, circle) and Case B (base, line) of the bundled scenarios, every
+registered controller (Case A's file lists only HSMNN and BSC; the others run there with
+their robot defaults) is simulated for the scenario's horizon (20 s and 10 s at 1 kHz,
+classical RK4 plant; ``--duration`` shortens it) through the public API: the scenario's
+plant, nominal model and controller, and :func:`mmctrl.simulate` (what
+:func:`mmctrl.experiment.run_controller` does, minus the metrics). Reported per case and
+controller:
+
+* ``wall_s``: wall seconds of the simulation (median of ``--repeat`` runs);
+* ``realtime_factor``: simulated seconds per wall second (above 1: faster than real time);
+* ``us_per_step``: microseconds per control step (controller, reference, plant, logging);
+* ``pinocchio_ratio``: the step cost over the bare Pinocchio cost of the plant's dynamics
+  evaluations, ``wall / (bare * 4 * substeps * steps)``: ``bare`` is ``pin.crba`` plus
+  ``pin.nonLinearEffects`` on the plant's model from Python, measured in the same process
+  right before and after each run (the median of timeit loops; each run uses the mean of
+  the two), and a classical RK4 step evaluates the dynamics 4 times. The controller's own
+  evaluation of the nominal model (HSMNN: one crba) is not counted as an evaluation: the
+  ratio is conservative.
+
+    python benchmarks/closed_loop.py                # table, both cases, all controllers
+    python benchmarks/closed_loop.py --json         # {"case-a": {CONTROLLER: {...}}, "case-b": ...}
+    python benchmarks/closed_loop.py --cases case-a --controllers hsmnn ctc --repeat 5
+    python benchmarks/closed_loop.py --breakdown    # also: where a step goes (one extra run)
+    python benchmarks/closed_loop.py --paths fast reference --duration 2
+
+``--paths reference`` also times the controllers' reference path (``fast=False``: the same
+tick functions run by CPython; the plant stays on its fast path). ``--breakdown`` adds one
+instrumented run per case and controller that times ``controller.compute`` and
+``Reference.sample`` inside the loop; the rest is the plant and the simulator's own work
+(measurement, logs). ``--floor`` adds, per case, what a step costs without any controller
+maths: a controller that returns a constant zero torque and the signals of HSMNN's first
+tick (``floor/signals``, what the simulator logs per tick for HSMNN) or none
+(``floor/none``), on the scenario's reference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(1, str(Path(__file__).resolve().parents[1]))
+
+from _timing import bare_pinocchio_cost, machine_info, overhead_ratio  # noqa: E402
+
+from mmctrl.controllers import CONTROLLERS  # noqa: E402
+from mmctrl.controllers.base import Controller, ControlOutput, Measurement  # noqa: E402
+from mmctrl.dynamics import ReducedDynamics  # noqa: E402
+from mmctrl.plant import TruePlant  # noqa: E402
+from mmctrl.scenario import Scenario, load_scenario  # noqa: E402
+from mmctrl.simulate import simulate  # noqa: E402
+
+CASES = ("case-a", "case-b")
+PATHS = ("fast", "reference")
+FIELDS = ("wall_s", "realtime_factor", "us_per_step", "pinocchio_ratio")
+
+
+def scenario_for(case: str, controllers: list[str], duration: float | None) -> Scenario:
+    """The bundled scenario with every controller in ``controllers`` (defaults if absent)."""
+    scenario = load_scenario(case)
+    if duration is not None:
+        scenario = scenario.with_value("duration", duration)
+    for name in controllers:
+        if name not in scenario.controller_names:
+            scenario = scenario.with_value(f"controllers.{name}", {})
+    return scenario
+
+
+class _Timed:
+    """A controller or reference wrapped to add up the time of one method (``--breakdown``)."""
+
+    def __init__(self, inner: Any, method: str) -> None:
+        self._inner, self._method, self.seconds = inner, getattr(inner, method), 0.0
+        setattr(self, method, self._timed)
+
+    def _timed(self, *args: Any) -> Any:
+        start = time.perf_counter()
+        try:
+            return self._method(*args)
+        finally:
+            self.seconds += time.perf_counter() - start
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._inner, name)
+
+
+class _Constant(Controller):
+    """Zero torque and a fixed set of signals: the loop's cost without controller maths."""
+
+    name = "constant"
+
+    def __init__(self, nominal: ReducedDynamics, signals: dict[str, Any]) -> None:
+        super().__init__(nominal)
+        self._out = ControlOutput(np.zeros(nominal.robot.n), signals)
+
+    def reset(self) -> None:
+        pass
+
+    def compute(self, t: float, state: Any, ref: Any) -> ControlOutput:
+        return self._out
+
+
+def make(scenario: Scenario, name: str, path: str) -> Any:
+    """The controller of a row: ``name`` on ``path``, or a floor (``floor``, path the kind)."""
+    built = scenario.build()
+    nominal = ReducedDynamics(built.robot)
+    if name == "floor":
+        signals: dict[str, Any] = {}
+        if path == "signals":
+            hsmnn = scenario.make_controller("hsmnn", nominal)
+            state = Measurement(
+                0.0, built.coords0, built.robot.configuration(built.coords0), built.eta0
+            )
+            signals = dict(hsmnn.compute(0.0, state, built.reference.sample(0.0)).signals)
+        return _Constant(nominal, signals)
+    controller = scenario.make_controller(name, nominal)
+    if path == "reference":
+        controller = type(controller)(nominal, controller.params, fast=False)
+    return controller
+
+
+def run_case(
+    scenario: Scenario, name: str, *, path: str, repeat: int, breakdown: bool
+) -> dict[str, Any]:
+    """``repeat`` timed closed-loop runs of one controller, the bare cost around each."""
+    built = scenario.build()
+    robot = built.robot
+    controller = make(scenario, name, path)
+    plant = TruePlant(robot, built.events)
+    substeps = int(scenario.table.get("substeps", 1))
+    dt, duration = scenario.dt, scenario.duration
+
+    def simulate_with(ctrl: Any, reference: Any, seconds: float) -> int:
+        log = simulate(
+            plant,
+            ctrl,
+            reference,
+            built.coords0,
+            built.eta0,
+            duration=seconds,
+            dt=dt,
+            substeps=substeps,
+        )
+        if log.status != "ok":
+            raise RuntimeError(f"{scenario.name}/{name}: {log.meta['message']}")
+        return len(log) - 1
+
+    simulate_with(controller, built.reference, 10 * dt)  # warm-up: kernels loaded, first calls
+    q0 = robot.configuration(built.coords0)
+    v0 = plant.dynamics.S @ np.full(robot.n, 0.5)  # a generic velocity (cost does not depend)
+
+    def bare() -> tuple[float, float]:
+        return (
+            bare_pinocchio_cost(plant.model, q0, v0),
+            bare_pinocchio_cost(plant.model, q0, v0, timer=time.process_time),
+        )
+
+    steps: list[int] = []
+
+    def run() -> int:
+        steps.append(simulate_with(controller, built.reference, duration))
+        return 4 * substeps * steps[-1]
+
+    stats = overhead_ratio(run, bare, repeat=repeat)
+    wall = stats["wall_s"]
+    result: dict[str, Any] = {
+        "wall_s": wall,
+        "realtime_factor": steps[-1] * dt / wall,
+        "us_per_step": 1e6 * wall / steps[-1],
+        "pinocchio_ratio": stats["ratio"],
+        "ratio_all": stats["ratio_all"],
+        "ratio_cpu": stats["ratio_cpu"],
+        "bare_us_per_evaluation": 1e6 * stats["bare_s_per_evaluation"],
+        "steps": steps[-1],
+        "path": path,
+    }
+    if breakdown:
+        timed_ctrl = _Timed(controller, "compute")
+        timed_ref = _Timed(built.reference, "sample")
+        start = time.perf_counter()
+        n = simulate_with(timed_ctrl, timed_ref, duration)
+        total = time.perf_counter() - start
+        result["breakdown_us"] = {
+            "controller": 1e6 * timed_ctrl.seconds / (n + 1),
+            "reference": 1e6 * timed_ref.seconds / (n + 1),
+            "plant_and_loop": 1e6 * (total - timed_ctrl.seconds - timed_ref.seconds) / n,
+        }
+    return result
+
+
+def _table(results: dict[tuple[str, str, str], dict[str, Any]], breakdown: bool) -> str:
+    head = (
+        f"{'case':<7} {'controller':<10} {'path':<9} {'wall [s]':>9} {'RT factor':>9} "
+        f"{'us/step':>8} {'ratio':>6} {'(range)':>11} {'ratio cpu':>9} {'bare us':>8}"
+    )
+    if breakdown:
+        head += f" {'ctrl us':>8} {'ref us':>7} {'rest us':>8}"
+    lines = [head, "-" * len(head)]
+    for (case, name, path), r in results.items():
+        ratios = r["ratio_all"]
+        line = (
+            f"{case:<7} {name:<10} {path:<9} {r['wall_s']:>9.3f} {r['realtime_factor']:>9.2f} "
+            f"{r['us_per_step']:>8.1f} {r['pinocchio_ratio']:>6.2f} "
+            f"{min(ratios):>5.2f}-{max(ratios):<5.2f} {r['ratio_cpu']:>9.2f} "
+            f"{r['bare_us_per_evaluation']:>8.2f}"
+        )
+        if breakdown:
+            b = r["breakdown_us"]
+            line += f" {b['controller']:>8.1f} {b['reference']:>7.1f} {b['plant_and_loop']:>8.1f}"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES)
+    parser.add_argument(
+        "--controllers", nargs="+", default=list(CONTROLLERS), choices=list(CONTROLLERS)
+    )
+    parser.add_argument("--paths", nargs="+", default=["fast"], choices=PATHS)
+    parser.add_argument(
+        "--duration", type=float, default=None, help="simulated seconds [the scenario's]"
+    )
+    parser.add_argument("--repeat", type=int, default=3, help="timed runs, medians [3]")
+    parser.add_argument("--breakdown", action="store_true", help="time compute and sample too")
+    parser.add_argument("--floor", action="store_true", help="add the no-controller floor rows")
+    args = parser.parse_args(argv)
+
+    rows = [(name, path) for name in args.controllers for path in args.paths]
+    if args.floor:
+        rows += [("floor", "signals"), ("floor", "none")]
+    results: dict[tuple[str, str, str], dict[str, Any]] = {}
+    for case in args.cases:
+        scenario = scenario_for(case, args.controllers, args.duration)
+        for name, path in rows:
+            results[(case, name, path)] = run_case(
+                scenario, name, path=path, repeat=args.repeat, breakdown=args.breakdown
+            )
+    if args.json:
+        report: dict[str, Any] = {}
+        for (case, name, path), r in results.items():
+            key = name if path == "fast" else f"{name}/{path}"
+            report.setdefault(case, {})[key] = {k: r[k] for k in FIELDS}
+        print(json.dumps(report, indent=2))
+        return 0
+    m = machine_info()
+    print(
+        f"{m['cpu']}, {m['cores']} cores, load {m['load_average_1min']}, numpy {m['numpy']}, "
+        f"pin {m['pinocchio']}, numba {m['numba']}, python {m['python']}"
+    )
+    durations = {case: scenario_for(case, [], args.duration).duration for case in args.cases}
+    print(
+        "closed loop, "
+        + ", ".join(f"{case} {d:g} s" for case, d in durations.items())
+        + f" at 1 kHz, RK4 plant; medians of {args.repeat} runs; ratio = wall / (bare x 4 "
+        "x steps)\n"
+    )
+    print(_table(results, args.breakdown))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,418 @@
+"""The controllers' fast path (numba ticks) against their reference path and the numpy formulas.
+
+Three implementations of each controller's tick (see :mod:`mmctrl.controllers.tracking`):
+``fast`` (compiled from :mod:`mmctrl.controllers._tick`), ``reference`` (the same functions
+run by CPython: ``fast=False`` or ``MMCTRL_PURE_PYTHON=1``) and ``numpy`` (the plain numpy
+formulas of ``_control``, the specification). What is checked here:
+
+* closed loops of the bundled Case A and Case B, every controller, horizons shortened to
+  2 s (Case A: the large-error transient, where HSMNN is most sensitive, is over by 0.2 s
+  and the plant changes at 0.5 s; Case B: the plant changes at 1 s): fast and reference
+  paths give the same metrics to 1e-9 relative, and in fact bit-identical logs, on the
+  plant's fast path and (HSMNN) on its reference path too;
+* why bit for bit: HSMNN in Case A turns a one-ulp change of the initial velocity into a
+  metric change far above 1e-9, so no implementation that rounds differently could meet
+  the bound;
+* the reference path against the numpy formulas: per tick on random states (torque, every
+  signal and the adapted states to 1e-12), and in closed loop for the controllers whose
+  loop does not amplify rounding (CTC, BSC, NN: metrics to 1e-9), also with the plant on
+  its reference path (``MMCTRL_PURE_PYTHON=1`` for everything, through ``run_controller``);
+* the same errors on every path, and which path runs when.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import zlib
+from typing import Any
+
+import numpy as np
+import pytest
+
+import mmctrl.dynamics as dynamics
+from mmctrl.controllers import CONTROLLERS, HSMNN, TrackingController, _tick, make_controller
+from mmctrl.controllers.base import Measurement
+from mmctrl.dynamics import ReducedDynamics
+from mmctrl.errors import DimensionError, ParameterError
+from mmctrl.experiment import run_controller
+from mmctrl.log import SimulationLog
+from mmctrl.metrics import metrics
+from mmctrl.plant import TruePlant
+from mmctrl.reference import ArmSinusoids, Reference, ReferenceSample
+from mmctrl.robot import Robot
+from mmctrl.scenario import Built, Scenario, load_scenario
+from mmctrl.simulate import simulate
+
+NAMES = tuple(CONTROLLERS)
+CASES = ("case-a", "case-b")
+HORIZON = 2.0  # [s]
+METRICS = ("sse_position", "sse_velocity", "effort", "final_position_error")
+
+needs_numba = pytest.mark.skipif(
+    dynamics._import_kernels() is None, reason="numba is not installed: no fast path"
+)
+
+
+@pytest.fixture(autouse=True)
+def _no_forced_pure_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(dynamics.PURE_PYTHON_ENV, raising=False)
+
+
+@functools.cache
+def scenario(case: str) -> Scenario:
+    """The bundled scenario, 2 s, with every controller (defaults where the file has none)."""
+    sc = load_scenario(case).with_value("duration", HORIZON)
+    for name in NAMES:
+        if name not in sc.controller_names:
+            sc = sc.with_value(f"controllers.{name}", {})
+    return sc
+
+
+@functools.cache
+def objects(case: str) -> Built:
+    """The scenario's simulation objects, built once (the tests copy what they change)."""
+    return scenario(case).build()
+
+
+def numpy_path(cls: type[TrackingController]) -> type[TrackingController]:
+    """A subclass of ``cls`` without a tick: it runs the plain numpy formulas of ``_control``."""
+    return type(f"Numpy{cls.__name__}", (cls,), {"_tick_kind": None})
+
+
+def controller(case: str, name: str, path: str, nominal: ReducedDynamics | None = None) -> Any:
+    sc = scenario(case)
+    nominal = ReducedDynamics(objects(case).robot) if nominal is None else nominal
+    ctrl = sc.make_controller(name, nominal)
+    if path == "reference":
+        ctrl = type(ctrl)(nominal, ctrl.params, fast=False)
+    elif path == "numpy":
+        ctrl = numpy_path(type(ctrl))(nominal, ctrl.params)
+    assert ctrl.path == path
+    return ctrl
+
+
+def closed_loop(
+    case: str,
+    name: str,
+    path: str,
+    *,
+    plant_fast: bool | None = None,
+    coords0: np.ndarray | None = None,
+) -> SimulationLog:
+    """The scenario's run of ``name`` on the given controller path (and plant path)."""
+    sc = scenario(case)
+    built = objects(case)
+    plant = TruePlant(built.robot, built.events, fast=plant_fast)
+    ctrl = controller(case, name, path)
+    return simulate(
+        plant,
+        ctrl,
+        built.reference,
+        built.coords0 if coords0 is None else coords0,
+        built.eta0,
+        duration=sc.duration,
+        dt=sc.dt,
+    )
+
+
+def metrics_rel(a: SimulationLog, b: SimulationLog) -> float:
+    ma, mb = metrics(a), metrics(b)
+    assert ma["status"] == mb["status"] == "ok"
+    return max(abs(ma[k] - mb[k]) / abs(mb[k]) for k in METRICS)
+
+
+def assert_identical_logs(a: SimulationLog, b: SimulationLog) -> None:
+    for field in ("coords", "eta", "tau"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+    assert list(a.signals) == list(b.signals)
+    for key in a.signals:
+        np.testing.assert_array_equal(a.signals[key], b.signals[key], err_msg=key)
+
+
+def rel_err(a: Any, b: Any) -> float:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return float(np.max(np.abs(a - b), initial=0.0) / max(1.0, np.max(np.abs(b), initial=0.0)))
+
+
+# --------------------------------------------------------------- closed loops, bit for bit
+@needs_numba
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("name", NAMES)
+def test_fast_and_reference_paths_agree_in_closed_loop(case: str, name: str) -> None:
+    fast, ref = closed_loop(case, name, "fast"), closed_loop(case, name, "reference")
+    assert len(fast) == len(ref) == int(round(HORIZON / 1e-3)) + 1
+    assert metrics_rel(fast, ref) <= 1e-9
+    assert_identical_logs(fast, ref)
+
+
+@needs_numba
+@pytest.mark.parametrize("case", CASES)
+def test_fast_and_reference_paths_agree_on_the_plants_reference_path(case: str) -> None:
+    """The controllers' paths agree whatever path the plant takes (HSMNN, the sensitive one)."""
+    fast = closed_loop(case, "hsmnn", "fast", plant_fast=False)
+    ref = closed_loop(case, "hsmnn", "reference", plant_fast=False)
+    assert metrics_rel(fast, ref) <= 1e-9
+    assert_identical_logs(fast, ref)
+
+
+def test_hsmnn_case_a_amplifies_a_one_ulp_change() -> None:
+    """Why the paths must agree bit for bit: one ulp on the initial x of the platform
+    changes HSMNN's Case A metrics far beyond 1e-9 (its hidden-layer adaptation, eqs.
+    30-31, grows a perturbation about twofold per tick during the large-error transient)."""
+    coords0 = objects("case-a").coords0
+    nudged = coords0.copy()
+    nudged[0] = np.nextafter(coords0[0], 0.0)
+    a = closed_loop("case-a", "hsmnn", "fast" if dynamics._import_kernels() else "reference")
+    b = closed_loop(
+        "case-a", "hsmnn", "fast" if dynamics._import_kernels() else "reference", coords0=nudged
+    )
+    assert metrics_rel(a, b) > 1e-7
+
+
+# ---------------------------------------------------- the reference path against numpy
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("name", ["ctc", "bsc", "nn"])
+def test_reference_path_matches_the_numpy_formulas_in_closed_loop(case: str, name: str) -> None:
+    """Where the loop does not amplify rounding, the formulas agree in closed loop too."""
+    ref, spec = closed_loop(case, name, "reference"), closed_loop(case, name, "numpy")
+    assert metrics_rel(ref, spec) <= 1e-9
+    assert rel_err(ref.tau, spec.tau) <= 1e-9
+
+
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("name", ["ctc", "bsc", "nn"])
+def test_everything_on_the_reference_path_matches_through_the_public_api(
+    case: str, name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``run_controller`` with ``MMCTRL_PURE_PYTHON=1`` (plant and controller on their
+    reference paths) against the default run: metrics to 1e-9. (SMNN and HSMNN amplify
+    the last-bit differences between the plant's two paths; see the test above.)"""
+    fast = run_controller(scenario(case), name)
+    monkeypatch.setenv(dynamics.PURE_PYTHON_ENV, "1")
+    pure = run_controller(scenario(case), name)
+    assert fast.log.meta["status"] == pure.log.meta["status"] == "ok"
+    assert max(abs(fast.metrics[k] - pure.metrics[k]) / abs(pure.metrics[k]) for k in METRICS) <= (
+        1e-9
+    )
+
+
+def random_state(
+    robot: Robot, ref: ReferenceSample, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Coordinates within 1 m / 0.5 rad of the reference cart, random joints and velocities."""
+    coords = robot.neutral_coordinates()
+    coords[:3] = ref.base.pose + rng.uniform(-1.0, 1.0, 3) * (1.0, 1.0, 0.5)
+    coords[3:] = rng.uniform(-1.5, 1.5, robot.nv - 3)
+    return coords, rng.normal(0.0, 1.0, robot.n)
+
+
+VARIANTS = [
+    ("ctc", {}),
+    ("ctc", {"kinematic": "other"}),
+    ("bsc", {}),
+    ("bsc", {"cross_term": False, "interaction": False}),
+    ("nn", {}),
+    ("nn", {"kinematic": "other"}),
+    ("smnn", {}),
+    ("smnn", {"switching": "sgn", "kinematic_feedforward": False}),
+    ("hsmnn", {}),
+    ("hsmnn", {"switching": "tanh", "sampled_layer": False, "model_feedforward": True}),
+    ("hsmnn", {"kinematic": "other", "psi_init": 50.0}),
+]
+
+
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize(("name", "options"), VARIANTS)
+def test_reference_path_matches_the_numpy_formulas_per_tick(
+    case: str, name: str, options: dict[str, Any]
+) -> None:
+    """Five ticks from random states: torque, every signal and the states agree to 1e-12."""
+    built = objects(case)
+    robot = built.robot
+    if options.get("kinematic") == "other":
+        options = {**options, "kinematic": "kanayama" if robot.arm_joints else "tsai"}
+    nominal = ReducedDynamics(robot)
+    params = make_controller(name, nominal, **options).params
+    cls = type(make_controller(name, nominal))
+    ref_ctrl, spec_ctrl = cls(nominal, params, fast=False), numpy_path(cls)(nominal, params)
+    assert (ref_ctrl.path, spec_ctrl.path) == ("reference", "numpy")
+    rng = np.random.default_rng(zlib.crc32(repr((case, name, options)).encode()))
+    for k in range(5):
+        t = 0.3 + 1e-3 * k
+        ref = built.reference.sample(t)
+        coords, eta = random_state(robot, ref, rng)
+        state = Measurement(t, coords, robot.configuration(coords), eta)
+        a, b = ref_ctrl.compute(t, state, ref), spec_ctrl.compute(t, state, ref)
+        assert rel_err(a.tau, b.tau) <= 1e-12, k
+        assert list(a.signals) == list(b.signals)
+        for key in a.signals:
+            assert rel_err(a.signals[key], b.signals[key]) <= 1e-12, (k, key)
+        assert isinstance(a.signals["lyapunov"], float) and a.signals["lyapunov"] == (
+            ref_ctrl.lyapunov()
+        )
+    for attr in ("W", "V", "m", "c", "psi", "integral"):
+        if hasattr(spec_ctrl, attr):
+            assert rel_err(getattr(ref_ctrl, attr), getattr(spec_ctrl, attr)) <= 1e-12, attr
+
+
+def test_block_solve_is_gaussian_elimination() -> None:
+    rng = np.random.default_rng(5)
+    n = 6
+    for m in (1, 2, 3, 4):
+        idx = np.sort(rng.choice(n, m, replace=False))
+        A = rng.normal(size=(n, n))
+        b = rng.normal(size=m)
+        w = np.concatenate([A.ravel(), b, np.zeros(m * m)])
+        ip = np.asarray(idx, dtype=np.int64)
+        assert _tick._solve_block(w, 0, n, ip, 0, m, n * n, n * n + m) == _tick.OK
+        expected = np.linalg.solve(A[np.ix_(idx, idx)], b)
+        assert rel_err(w[n * n : n * n + m], expected) <= 1e-12
+    A = np.zeros((n, n))
+    w = np.concatenate([A.ravel(), np.ones(2), np.zeros(4)])
+    ip = np.array([0, 1], dtype=np.int64)
+    assert _tick._solve_block(w, 0, n, ip, 0, 2, n * n, n * n + 2) == _tick.SINGULAR
+
+
+def test_reference_samples_are_the_numpy_formulas() -> None:
+    """``Reference.sample`` (plain floats) gives the numpy formulas' values bit for bit."""
+    rng = np.random.default_rng(2)
+    case_a = objects("case-a").reference
+    random_arms = ArmSinusoids(*rng.uniform(-2.0, 2.0, (4, 5)))
+    for ref in (case_a, Reference(case_a.base, random_arms)):
+        arms = ref.arms
+        for t in np.concatenate([np.arange(0, 20, 0.0137), rng.uniform(-50, 500, 500)]):
+            t = float(t)
+            sample = ref.sample(t)
+            arg = arms.frequency * t + arms.phase
+            w = arms.frequency
+            expected = (
+                arms.offset + arms.amplitude * np.sin(arg),
+                arms.amplitude * w * np.cos(arg),
+                -arms.amplitude * w * w * np.sin(arg),
+            )
+            same_libm = all(np.sin(a) == math.sin(a) and np.cos(a) == math.cos(a) for a in arg)
+            for got, want in zip((sample.q_d, sample.dq_d, sample.ddq_d), expected):
+                if same_libm:  # numpy's sin and cos are the C library's here: bit for bit
+                    np.testing.assert_array_equal(got, want)
+                else:
+                    np.testing.assert_array_max_ulp(got, want, maxulp=2)
+            base = ref.base.sample(t)
+            np.testing.assert_array_equal(sample.base.pose, base.pose)
+            assert (sample.base.v, sample.base.omega) == (base.v, base.omega)
+    assert dataclasses.replace(sample, t=1.0).t == 1.0  # still a frozen dataclass
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        sample.t = 2.0  # type: ignore[misc]
+
+
+# ---------------------------------------------------------------- errors and switches
+def every_path(case: str, name: str, **params: Any) -> list[Any]:
+    nominal = ReducedDynamics(objects(case).robot)
+    base = make_controller(name, nominal, **params)
+    cls = type(base)
+    paths = [cls(nominal, base.params, fast=False), numpy_path(cls)(nominal, base.params)]
+    if dynamics._import_kernels() is not None:
+        paths.append(cls(nominal, base.params))
+    return paths
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_path_raises_the_same_errors(name: str, dual_arm: Robot) -> None:
+    built = objects("case-a")
+    coords, eta = built.coords0.copy(), np.zeros(dual_arm.n)
+    ref = built.reference.sample(0.0)
+    far = coords.copy()
+    far[:2] = ref.base.pose[:2] + 40.0 * np.array([math.cos(far[2]), math.sin(far[2])])
+    messages: dict[str, set[str]] = {"alpha": set(), "shape": set(), "time": set()}
+    for ctrl in every_path("case-a", name, kinematic="tsai", kinematic_gains={"alpha": 0.5}):
+        with pytest.raises(ParameterError, match="violates the bound") as info:
+            ctrl.compute(0.0, Measurement(0.0, far, dual_arm.configuration(far), eta), ref)
+        messages["alpha"].add(str(info.value))
+        ctrl.reset()
+        with pytest.raises(DimensionError, match="measured eta has shape") as shape:
+            ctrl.compute(
+                0.0, Measurement(0.0, coords, dual_arm.configuration(coords), eta[:2]), ref
+            )
+        messages["shape"].add(str(shape.value))
+        state = Measurement(0.0, coords, dual_arm.configuration(coords), eta)
+        ctrl.compute(0.5, state, ref)
+        with pytest.raises(ParameterError, match="time went back") as back:
+            ctrl.compute(0.1, state, ref)
+        messages["time"].add(str(back.value))
+    assert all(len(m) == 1 for m in messages.values()), messages
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_inputs_of_other_types_give_the_same_torque(name: str, dual_arm: Robot) -> None:
+    """Lists and integer arrays are converted, scalar arm references broadcast (as numpy)."""
+    built = objects("case-a")
+    ref = built.reference.sample(0.2)
+    coords = built.coords0.copy()
+    q = dual_arm.configuration(coords)
+    eta = np.arange(dual_arm.n, dtype=float) / 10
+    other = ReferenceSample(
+        ref.t,
+        dataclasses.replace(ref.base, pose=list(ref.base.pose), v=2),
+        ref.q_d.tolist(),
+        ref.dq_d,
+        np.float64(0.5),
+    )
+    plain = dataclasses.replace(other, q_d=ref.q_d, ddq_d=np.full(dual_arm.n - 2, 0.5))
+    plain = dataclasses.replace(plain, base=dataclasses.replace(ref.base, v=2.0))
+    for ctrl in every_path("case-a", name):
+        a = ctrl.compute(0.2, Measurement(0.2, coords, q, list(eta)), other).tau
+        ctrl.reset()
+        b = ctrl.compute(0.2, Measurement(0.2, coords, q, eta), plain).tau
+        assert rel_err(a, b) == 0.0, ctrl.path
+
+
+def test_which_path_runs(dual_arm: Robot, monkeypatch: pytest.MonkeyPatch) -> None:
+    nominal = ReducedDynamics(dual_arm)
+    has_numba = dynamics._import_kernels() is not None
+    ctrl = make_controller("hsmnn", nominal)
+    assert ctrl.path == ("fast" if has_numba else "reference") and ctrl.fast is has_numba
+    assert make_controller("hsmnn", nominal, fast=False).path == "reference"
+    monkeypatch.setenv(dynamics.PURE_PYTHON_ENV, "1")
+    assert make_controller("ctc", nominal).path == "reference"
+    monkeypatch.delenv(dynamics.PURE_PYTHON_ENV)
+    with monkeypatch.context() as m:
+        m.setattr(dynamics, "_kernels_module", None)  # as if `import numba` had failed
+        assert make_controller("nn", nominal).path == "reference"
+
+    class Custom(HSMNN):  # overrides a hook the tick replaces: the numpy formulas run
+        def _control(self, dt, state, ref, kin):  # type: ignore[no-untyped-def]
+            tau, extra, lyap = super()._control(dt, state, ref, kin)
+            return 2.0 * tau, extra, lyap
+
+    assert Custom(nominal).path == "numpy"
+
+    class Nominal(ReducedDynamics):  # a nominal model of its own: the numpy formulas run
+        def mass(self, q: np.ndarray) -> np.ndarray:
+            return 2.0 * super().mass(q)
+
+    assert make_controller("bsc", Nominal(dual_arm)).path == "numpy"
+    # the numpy path reads and adapts the same state buffers: reset and seeds behave alike
+    a, b = make_controller("hsmnn", nominal, fast=False), numpy_path(HSMNN)(nominal)
+    for attr in ("W", "V", "m", "c", "psi", "integral"):
+        np.testing.assert_array_equal(getattr(a, attr), getattr(b, attr))
+
+
+@pytest.mark.parametrize("path", ["fast", "reference"])
+def test_reset_replays_a_run(path: str) -> None:
+    if path == "fast" and dynamics._import_kernels() is None:
+        pytest.skip("numba is not installed")
+    built = objects("case-b")
+    ctrl = controller("case-b", "hsmnn", path)
+    logs = [
+        simulate(
+            TruePlant(built.robot, built.events),
+            ctrl,
+            built.reference,
+            built.coords0,
+            built.eta0,
+            duration=0.3,
+        )
+        for _ in range(2)
+    ]
+    assert_identical_logs(*logs)
