@@ -173,8 +173,7 @@ def _progress_factory(enabled: bool) -> Any:
 
         def update(k: int, n: int) -> None:
             if k % 100 == 0 or k == n:
-                bar.n = k
-                bar.refresh() if k == n else bar.update(0)
+                bar.update(k - bar.n)
                 if k == n:
                     bar.close()
 
