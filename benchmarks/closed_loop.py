@@ -26,13 +26,15 @@ controller:
     python benchmarks/closed_loop.py --paths fast reference --duration 2
 
 ``--paths reference`` also times the controllers' reference path (``fast=False``: the same
-tick functions run by CPython; the plant stays on its fast path). ``--breakdown`` adds one
-instrumented run per case and controller that times ``controller.compute`` and
-``Reference.sample`` inside the loop; the rest is the plant and the simulator's own work
-(measurement, logs). ``--floor`` adds, per case, what a step costs without any controller
-maths: a controller that returns a constant zero torque and the signals of HSMNN's first
-tick (``floor/signals``, what the simulator logs per tick for HSMNN) or none
-(``floor/none``), on the scenario's reference.
+tick functions run by CPython; the plant stays on its fast path); ``--paths pure`` runs
+everything on the reference path (controller and plant, as ``MMCTRL_PURE_PYTHON=1``).
+``--breakdown`` adds one instrumented run per case and controller that times the
+controller's ticks (the packed tick of the simulator's fused loop) and the reference
+table (built once per run, shown per step); the rest is the plant and the loop (logging
+the state, checking the torque). ``--floor`` adds, per case, what a step costs without any
+controller maths: a controller whose packed tick writes a zero torque into an output
+vector the size of HSMNN's, with HSMNN's signals (``floor/signals``) or none
+(``floor/none``).
 """
 
 from __future__ import annotations
@@ -52,14 +54,15 @@ sys.path.insert(1, str(Path(__file__).resolve().parents[1]))
 from _timing import bare_pinocchio_cost, machine_info, overhead_ratio  # noqa: E402
 
 from mmctrl.controllers import CONTROLLERS  # noqa: E402
-from mmctrl.controllers.base import Controller, ControlOutput, Measurement  # noqa: E402
+from mmctrl.controllers.base import Controller, ControlOutput, PackedTick  # noqa: E402
 from mmctrl.dynamics import ReducedDynamics  # noqa: E402
 from mmctrl.plant import TruePlant  # noqa: E402
+from mmctrl.reference import Reference  # noqa: E402
 from mmctrl.scenario import Scenario, load_scenario  # noqa: E402
 from mmctrl.simulate import simulate  # noqa: E402
 
 CASES = ("case-a", "case-b")
-PATHS = ("fast", "reference")
+PATHS = ("fast", "reference", "pure")
 FIELDS = ("wall_s", "realtime_factor", "us_per_step", "pinocchio_ratio")
 
 
@@ -74,38 +77,80 @@ def scenario_for(case: str, controllers: list[str], duration: float | None) -> S
     return scenario
 
 
-class _Timed:
-    """A controller or reference wrapped to add up the time of one method (``--breakdown``)."""
+class _Timed(Controller):
+    """A controller wrapped to add up the time of its ticks (``--breakdown``).
 
-    def __init__(self, inner: Any, method: str) -> None:
-        self._inner, self._method, self.seconds = inner, getattr(inner, method), 0.0
-        setattr(self, method, self._timed)
+    The packed tick (the simulator's fused loop) when the controller has one, else
+    ``compute``.
+    """
 
-    def _timed(self, *args: Any) -> Any:
+    def __init__(self, inner: Controller) -> None:
+        super().__init__(inner.nominal)
+        self.inner, self.seconds, self.name = inner, 0.0, inner.name
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def compute(self, t: float, state: Any, ref: Any) -> ControlOutput:
         start = time.perf_counter()
         try:
-            return self._method(*args)
+            return self.inner.compute(t, state, ref)
         finally:
             self.seconds += time.perf_counter() - start
 
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._inner, name)
+    def packed(self) -> PackedTick | None:
+        packed = self.inner.packed()
+        if packed is None:
+            return None
+        inner_tick, clock = packed.tick, time.perf_counter
+
+        def tick(*args: Any) -> None:
+            start = clock()
+            try:
+                inner_tick(*args)
+            finally:
+                self.seconds += clock() - start
+
+        return PackedTick(tick, packed.size, packed.signals)
+
+
+class _TimedReference(Reference):
+    """A reference whose table build is timed (``--breakdown``)."""
+
+    seconds: float
+
+    def table(self, t: np.ndarray) -> np.ndarray:
+        start = time.perf_counter()
+        try:
+            return super().table(t)
+        finally:
+            object.__setattr__(self, "seconds", time.perf_counter() - start)
 
 
 class _Constant(Controller):
-    """Zero torque and a fixed set of signals: the loop's cost without controller maths."""
+    """Zero torque on the fused loop, with the output vector (and signals) of another
+    controller: the loop's cost without controller maths (``--floor``)."""
 
     name = "constant"
 
-    def __init__(self, nominal: ReducedDynamics, signals: dict[str, Any]) -> None:
+    def __init__(self, nominal: ReducedDynamics, like: PackedTick | None) -> None:
         super().__init__(nominal)
-        self._out = ControlOutput(np.zeros(nominal.robot.n), signals)
+        n = nominal.robot.n
+        self._like = like or PackedTick(lambda *args: None, n, ())
 
     def reset(self) -> None:
         pass
 
     def compute(self, t: float, state: Any, ref: Any) -> ControlOutput:
-        return self._out
+        return ControlOutput(np.zeros(self.robot.n))
+
+    def packed(self) -> PackedTick:
+        n = self.robot.n
+
+        def tick(t: float, coords: Any, eta: Any, q: Any, ref: np.ndarray, out: np.ndarray) -> None:
+            out[:n] = 0.0
+
+        return PackedTick(tick, self._like.size, self._like.signals)
 
 
 def make(scenario: Scenario, name: str, path: str) -> Any:
@@ -113,16 +158,10 @@ def make(scenario: Scenario, name: str, path: str) -> Any:
     built = scenario.build()
     nominal = ReducedDynamics(built.robot)
     if name == "floor":
-        signals: dict[str, Any] = {}
-        if path == "signals":
-            hsmnn = scenario.make_controller("hsmnn", nominal)
-            state = Measurement(
-                0.0, built.coords0, built.robot.configuration(built.coords0), built.eta0
-            )
-            signals = dict(hsmnn.compute(0.0, state, built.reference.sample(0.0)).signals)
-        return _Constant(nominal, signals)
+        like = scenario.make_controller("hsmnn", nominal).packed() if path == "signals" else None
+        return _Constant(nominal, like)
     controller = scenario.make_controller(name, nominal)
-    if path == "reference":
+    if path in ("reference", "pure"):
         controller = type(controller)(nominal, controller.params, fast=False)
     return controller
 
@@ -134,7 +173,7 @@ def run_case(
     built = scenario.build()
     robot = built.robot
     controller = make(scenario, name, path)
-    plant = TruePlant(robot, built.events)
+    plant = TruePlant(robot, built.events, fast=False if path == "pure" else None)
     substeps = int(scenario.table.get("substeps", 1))
     dt, duration = scenario.dt, scenario.duration
 
@@ -183,8 +222,8 @@ def run_case(
         "path": path,
     }
     if breakdown:
-        timed_ctrl = _Timed(controller, "compute")
-        timed_ref = _Timed(built.reference, "sample")
+        timed_ctrl = _Timed(controller)
+        timed_ref = _TimedReference(built.reference.base, built.reference.arms)
         start = time.perf_counter()
         n = simulate_with(timed_ctrl, timed_ref, duration)
         total = time.perf_counter() - start

@@ -39,6 +39,7 @@ __all__ = [
     "interaction",
     "pure_python_forced",
     "selection_matrix",
+    "stepper_kernels",
 ]
 
 #: set to ``1`` to force the numpy reference path everywhere (even with ``fast=True``)
@@ -77,6 +78,27 @@ def accelerator(fast: bool | None = None) -> ModuleType | None:
     if fast is False or pure_python_forced():
         return None
     return _import_kernels()
+
+
+_interpreted: Any = None
+
+
+def stepper_kernels(fast: bool | None = None) -> Any:
+    """The plant's kernels: compiled (:mod:`mmctrl._kernels`) or run by CPython.
+
+    As :func:`accelerator`, but where that returns ``None`` this returns
+    :class:`mmctrl._stepper.Interpreted`: the same functions, uncompiled (the reference
+    path, bit for bit the same numbers).
+    """
+    kernels = accelerator(fast)
+    if kernels is not None:
+        return kernels
+    global _interpreted
+    if _interpreted is None:
+        from ._stepper import Interpreted
+
+        _interpreted = Interpreted()
+    return _interpreted
 
 
 def _is_vec(x: object, size: int) -> bool:
@@ -216,10 +238,15 @@ class ReducedDynamics:
         self.fast = self._kern is not None
         self._pack: Any = _make_pack(self._kern, robot, self.S, self.Bbar) if self.fast else None
         # the true plant may fuse mass_and_bias with its solve only if they are the stock ones
-        self._fused = self.fast and all(
-            getattr(type(self), name) is getattr(ReducedDynamics, name)
-            for name in ("mass", "bias", "mass_and_bias")
+        self._stock = (
+            self.model.nq == robot.nq
+            and self.model.nv == robot.nv
+            and all(
+                getattr(type(self), name) is getattr(ReducedDynamics, name)
+                for name in ("mass", "bias", "mass_and_bias")
+            )
         )
+        self._fused = self.fast and self._stock
 
     @property
     def n(self) -> int:

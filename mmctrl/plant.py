@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import cho_factor, cho_solve
 
-from .dynamics import ReducedDynamics, _is_vec, _make_pack, _solve_error
+from .dynamics import ReducedDynamics, _is_vec, _make_pack, _solve_error, stepper_kernels
 from .errors import DimensionError, ParameterError
 from .robot import Robot
 
@@ -76,8 +76,20 @@ class UncertaintyEvent:
 class TruePlant:
     """The simulated robot: its own Pinocchio model, perturbed by events over time.
 
-    ``fast`` is handed to its :class:`~mmctrl.dynamics.ReducedDynamics` (numba kernels
-    when available, else the numpy reference path; ``plant.dynamics.fast`` tells which).
+    ``fast`` is handed to its :class:`~mmctrl.dynamics.ReducedDynamics` and selects the
+    path of the integration (:attr:`path`):
+
+    * ``"fast"`` (``fast=None`` or ``True`` with numba installed): RK4 in place, the
+      reduced model, Cholesky solve and stage updates in kernels compiled from
+      :mod:`mmctrl._stepper`, around ``crba`` and ``nonLinearEffects``;
+    * ``"reference"`` (``fast=False``, ``MMCTRL_PURE_PYTHON=1`` or no numba): the same
+      functions run by CPython, bit for bit the same states;
+    * ``"numpy"``: the generic RK4 of :func:`mmctrl.simulate.rk4_step` over
+      :meth:`derivatives` (numpy and SciPy formulas on the reference path), for subclasses
+      that override :meth:`acceleration` or :meth:`derivatives`, or dynamics that are not
+      a stock :class:`~mmctrl.dynamics.ReducedDynamics`. The specification the other two
+      are tested against.
+
     A plant owns preallocated work buffers: it is not thread-safe, use one per thread.
     """
 
@@ -94,7 +106,7 @@ class TruePlant:
             self._validate(event)
         self._fast_request = fast
         self._pack: Any = None  # scratch of derivatives() on the fast path
-        self._rk4: _FastStepper | None = None  # scratch of simulate.rk4_step
+        self._rk4: _Stepper | None = None  # scratch of simulate.rk4_step
         self.reset()
 
     # ---------------------------------------------------------------- events
@@ -203,24 +215,33 @@ class TruePlant:
         coords_dot[1] = eta[0] * np.sin(coords[2])
         return coords_dot, self.acceleration(q, eta, tau)
 
-    def _fast_stepper(self, shared: bool = False) -> _FastStepper | None:
-        """An in-place RK4 integrator on the fast path, or ``None`` where it does not apply.
+    @property
+    def path(self) -> str:
+        """``"fast"``, ``"reference"`` or ``"numpy"``: how RK4 steps run (see the class)."""
+        if not self._steps_in_place():
+            return "numpy"
+        return "fast" if self.dynamics.fast else "reference"
 
-        It applies when the plant's dynamics run the fused kernels and neither
-        :meth:`acceleration` nor :meth:`derivatives` is overridden (the stepper bypasses
-        both). ``shared``: the plant's own stepper (used by ``rk4_step``); otherwise a new
-        one with its own buffers (the simulator holds views into them).
-        """
-        if not (
-            getattr(self.dynamics, "_fused", False)
+    def _steps_in_place(self) -> bool:
+        return bool(
+            isinstance(self.dynamics, ReducedDynamics)
+            and getattr(self.dynamics, "_stock", False)
             and type(self).acceleration is TruePlant.acceleration
             and type(self).derivatives is TruePlant.derivatives
-        ):
+        )
+
+    def _stepper(self, shared: bool = False) -> _Stepper | None:
+        """An in-place RK4 integrator (fast or reference path), ``None`` on the numpy path.
+
+        ``shared``: the plant's own stepper (used by ``rk4_step``); otherwise a new one
+        with its own buffers (the simulator holds views into them).
+        """
+        if not self._steps_in_place():
             return None
         if not shared:
-            return _FastStepper(self)
-        if self._rk4 is None:
-            self._rk4 = _FastStepper(self)
+            return _Stepper(self)
+        if self._rk4 is None or self._rk4.fast is not self.dynamics.fast:
+            self._rk4 = _Stepper(self)
         return self._rk4
 
     def energy(self, coords: np.ndarray, eta: np.ndarray) -> float:
@@ -229,8 +250,8 @@ class TruePlant:
         return self.dynamics.kinetic_energy(q, eta) + self.dynamics.potential_energy(q)
 
 
-class _FastStepper:
-    """Classical RK4 of a :class:`TruePlant` on its fast path, in place on a work pack.
+class _Stepper:
+    """Classical RK4 of a :class:`TruePlant` in place on a work pack (fast or reference path).
 
     The state lives in :attr:`coords` and :attr:`eta` (views into the pack): set it with
     :meth:`load`, advance it with :meth:`step`. Per stage: ``crba``, ``nonLinearEffects``
@@ -238,13 +259,16 @@ class _FastStepper:
     stage's ``q`` and ``v`` (the last stage prepares the next step's first, so that
     :attr:`q` is always the configuration of the current state). The plant's current
     model, data, friction and disturbance are read at every step, so events and
-    :meth:`TruePlant.reset` apply. Not thread-safe.
+    :meth:`TruePlant.reset` apply. The kernels are compiled when the plant's dynamics are
+    on their fast path, else the same functions run by CPython. Not thread-safe.
     """
 
     def __init__(self, plant: TruePlant) -> None:
         dyn = plant.dynamics
         self.plant = plant
-        self.kern: Any = dyn._kern
+        #: whether the kernels are compiled
+        self.fast: bool = dyn.fast
+        self.kern: Any = dyn._kern if dyn.fast else stepper_kernels(False)
         self.pack = _make_pack(self.kern, plant.robot, dyn.S, dyn.Bbar)
         self.coords: np.ndarray = self.pack.coords
         self.eta: np.ndarray = self.pack.eta

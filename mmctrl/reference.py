@@ -3,6 +3,14 @@
 The reference cart obeys the unicycle kinematics exactly
 (``xdot_r = v_r cos th_r``, ``ydot_r = v_r sin th_r``, ``thdot_r = omega_r``), so a
 perfect tracker has zero error. Units: m, rad, s.
+
+Two ways to read a reference: :meth:`Reference.sample` (one instant, as objects) and
+:meth:`Reference.table` (a whole time grid at once, one packed row per instant, see
+:data:`BASE_COLUMNS`), which the simulator uses. The built-in references compute the
+table with numpy in the same operations and order as ``sample``; where numpy's float64
+``sin`` and ``cos`` are the C library's (as on the x86-64 Linux wheels; the tests check
+it), the two agree bit for bit, elsewhere within an ulp. A reference that only defines
+``sample`` gets a table sampled instant by instant. A simulation reads only the table.
 """
 
 from __future__ import annotations
@@ -18,6 +26,7 @@ import numpy as np
 from .errors import DimensionError, ParameterError
 
 __all__ = [
+    "BASE_COLUMNS",
     "ArmSinusoids",
     "BaseReference",
     "BaseSample",
@@ -26,6 +35,7 @@ __all__ = [
     "Line",
     "Reference",
     "ReferenceSample",
+    "sample_row",
 ]
 
 
@@ -75,6 +85,48 @@ class ReferenceSample:
         d["dq_d"] = dq_d
         d["ddq_d"] = ddq_d
 
+    @classmethod
+    def from_row(cls, t: float, row: np.ndarray) -> ReferenceSample:
+        """The sample of a :meth:`Reference.table` row (its arrays are views of ``row``)."""
+        n_arm = (row.shape[0] - 7) // 3
+        base = BaseSample(row[:3], float(row[3]), float(row[4]), float(row[5]), float(row[6]))
+        return cls(
+            t, base, row[7 : 7 + n_arm], row[7 + n_arm : 7 + 2 * n_arm], row[7 + 2 * n_arm :]
+        )
+
+
+#: the columns of a base reference's table rows; a :meth:`Reference.table` row continues
+#: with ``q_d``, ``dq_d`` and ``ddq_d`` (n_arm entries each)
+BASE_COLUMNS = ("x", "y", "th", "v", "omega", "v_dot", "omega_dot")
+
+
+def _grid(t: np.ndarray) -> np.ndarray:
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1:
+        raise DimensionError(f"a reference table needs a 1-D array of times, got shape {t.shape}")
+    return t
+
+
+def _columns(*cols: np.ndarray | float, size: int) -> np.ndarray:
+    out = np.empty((size, len(cols)))
+    for j, col in enumerate(cols):
+        out[:, j] = col
+    return out
+
+
+def sample_row(sample: ReferenceSample) -> np.ndarray:
+    """A :class:`ReferenceSample` as one :meth:`Reference.table` row."""
+    base = sample.base
+    return np.concatenate(
+        [
+            np.asarray(base.pose, dtype=float).ravel(),
+            [base.v, base.omega, base.v_dot, base.omega_dot],
+            np.asarray(sample.q_d, dtype=float).ravel(),
+            np.asarray(sample.dq_d, dtype=float).ravel(),
+            np.asarray(sample.ddq_d, dtype=float).ravel(),
+        ]
+    )
+
 
 def _positive(name: str, value: float) -> float:
     value = float(value)
@@ -88,6 +140,23 @@ class BaseReference(abc.ABC):
 
     @abc.abstractmethod
     def sample(self, t: float) -> BaseSample: ...
+
+    def table(self, t: np.ndarray) -> np.ndarray:
+        """``(len(t), 7)``: one row per time, columns :data:`BASE_COLUMNS`.
+
+        This default samples instant by instant; the built-in references vectorise it.
+        """
+        t = _grid(t)
+        out = np.empty((t.size, len(BASE_COLUMNS)))
+        for i, ti in enumerate(t.tolist()):
+            b = self.sample(ti)
+            out[i, :3] = b.pose
+            out[i, 3:] = (b.v, b.omega, b.v_dot, b.omega_dot)
+        return out
+
+    def _own_sample(self, cls: type) -> bool:
+        """Whether ``sample`` is ``cls``'s (a subclass that overrides it gets the default table)."""
+        return type(self).sample is cls.sample  # type: ignore[attr-defined,no-any-return]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,6 +184,17 @@ class Circle(BaseReference):
         y = cy - radius * math.cos(th)
         return BaseSample(np.array([x, y, th]), self.speed, w, 0.0, 0.0)
 
+    def table(self, t: np.ndarray) -> np.ndarray:
+        if not self._own_sample(Circle):
+            return super().table(t)
+        t = _grid(t)
+        w = self.speed / self.radius
+        th = w * t + self.phase
+        radius, (cx, cy) = self.radius, self.center
+        x = cx + radius * np.sin(th)
+        y = cy - radius * np.cos(th)
+        return _columns(x, y, th, self.speed, w, 0.0, 0.0, size=t.size)
+
 
 @dataclasses.dataclass(frozen=True)
 class Line(BaseReference):
@@ -132,6 +212,15 @@ class Line(BaseReference):
         x = self.start[0] + s * math.cos(self.heading)
         y = self.start[1] + s * math.sin(self.heading)
         return BaseSample(np.array([x, y, self.heading]), self.speed, 0.0, 0.0, 0.0)
+
+    def table(self, t: np.ndarray) -> np.ndarray:
+        if not self._own_sample(Line):
+            return super().table(t)
+        t = _grid(t)
+        s = self.speed * t
+        x = self.start[0] + s * math.cos(self.heading)
+        y = self.start[1] + s * math.sin(self.heading)
+        return _columns(x, y, self.heading, self.speed, 0.0, 0.0, 0.0, size=t.size)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -168,6 +257,29 @@ class Lemniscate(BaseReference):
         omega_dot = (d_cross * v2 - cross * 2.0 * (dx * ddx + dy * ddy)) / (v2 * v2)
         th = math.atan2(dy, dx)  # in (-pi, pi]; the tracking error e3 is wrapped anyway
         return BaseSample(np.array([x, y, th]), v, omega, v_dot, omega_dot)
+
+    def table(self, t: np.ndarray) -> np.ndarray:
+        if not self._own_sample(Lemniscate):
+            return super().table(t)
+        t = _grid(t)
+        a, w = self.size, 2.0 * math.pi / self.period
+        u = w * t
+        su, cu = np.sin(u), np.cos(u)
+        c2, s2 = np.cos(2 * u), np.sin(2 * u)
+        x, y = self.center[0] + a * su, self.center[1] + 0.5 * a * s2
+        dx, dy = a * w * cu, a * w * c2
+        ddx, ddy = -a * w * w * su, -2.0 * a * w * w * s2
+        dddx, dddy = -a * w**3 * cu, -4.0 * a * w**3 * c2
+        v2 = dx * dx + dy * dy
+        v = np.sqrt(v2)
+        cross = dx * ddy - dy * ddx
+        omega = cross / v2
+        v_dot = (dx * ddx + dy * ddy) / v
+        d_cross = dx * dddy - dy * dddx
+        omega_dot = (d_cross * v2 - cross * 2.0 * (dx * ddx + dy * ddy)) / (v2 * v2)
+        # numpy's arctan2 is not the C library's atan2 (it differs in the last bit)
+        th = np.array([math.atan2(b, a) for a, b in zip(dx.tolist(), dy.tolist())])
+        return _columns(x, y, th, v, omega, v_dot, omega_dot, size=t.size)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -249,6 +361,19 @@ class ArmSinusoids:
         out = np.array(values)
         return out[:n], out[n : 2 * n], out[2 * n :]
 
+    def table(self, t: np.ndarray) -> np.ndarray:
+        """``(len(t), 3 n)``: per row ``q_d``, ``dq_d``, ``ddq_d`` (as :meth:`sample`)."""
+        t = _grid(t)
+        n = self.size
+        out = np.empty((t.size, 3 * n))
+        for i, (offset, amp, amp_w, amp_ww, w, phase) in enumerate(self._rows):
+            arg = w * t + phase
+            s = np.sin(arg)
+            out[:, i] = offset + amp * s
+            out[:, n + i] = amp_w * np.cos(arg)
+            out[:, 2 * n + i] = amp_ww * s
+        return out
+
 
 @dataclasses.dataclass(frozen=True)
 class Reference:
@@ -260,6 +385,27 @@ class Reference:
     def sample(self, t: float) -> ReferenceSample:
         q_d, dq_d, ddq_d = self.arms.sample(t)
         return ReferenceSample(t, self.base.sample(t), q_d, dq_d, ddq_d)
+
+    @property
+    def width(self) -> int:
+        """Entries of a :meth:`table` row: 7 (:data:`BASE_COLUMNS`) + 3 per arm joint."""
+        return len(BASE_COLUMNS) + 3 * self.arms.size
+
+    def table(self, t: np.ndarray) -> np.ndarray:
+        """The reference on the grid ``t``: ``(len(t), width)``, one row per time.
+
+        Row layout: :data:`BASE_COLUMNS` (pose, v, omega, v_dot, omega_dot), then
+        ``q_d``, ``dq_d``, ``ddq_d`` (eta order). The same numbers as :meth:`sample`
+        (see the module docstring); a subclass that overrides ``sample`` only is sampled
+        instant by instant.
+        """
+        t = _grid(t)
+        if type(self).sample is not Reference.sample:
+            out = np.empty((t.size, self.width))
+            for i, ti in enumerate(t.tolist()):
+                out[i] = sample_row(self.sample(ti))
+            return out
+        return np.hstack([self.base.table(t), self.arms.table(t)])
 
     def check_robot(self, n_arm_joints: int, robot_name: str = "robot") -> None:
         if self.arms.size != n_arm_joints:

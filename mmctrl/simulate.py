@@ -22,12 +22,12 @@ from typing import Any
 
 import numpy as np
 
-from .controllers.base import Controller, ControlOutput, Measurement
+from .controllers.base import Controller, ControlOutput, Measurement, PackedTick
 from .dynamics import _is_vec
 from .errors import DimensionError, ParameterError, SimulationDiverged
 from .log import SimulationLog
 from .plant import TruePlant
-from .reference import Reference
+from .reference import Reference, ReferenceSample
 
 __all__ = ["Bounds", "OpenLoop", "rk4_step", "simulate"]
 
@@ -56,17 +56,30 @@ class OpenLoop(Controller):
     def compute(self, t: float, state: Measurement, ref: Any) -> ControlOutput:
         return ControlOutput(self.tau)
 
+    def packed(self) -> PackedTick | None:
+        tau, n = self.tau, self.robot.n
+        if tau.shape != (n,):
+            return None  # compute() returns it, and the simulator says what is wrong
+
+        def tick(
+            t: float, coords: np.ndarray, eta: np.ndarray, q: np.ndarray, ref: Any, out: Any
+        ) -> None:
+            out[:n] = tau
+
+        return PackedTick(tick, n, ())
+
 
 def rk4_step(
     plant: TruePlant, coords: np.ndarray, eta: np.ndarray, tau: np.ndarray, h: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """One classical RK4 step of length ``h`` [s] with ``tau`` held constant.
 
-    On a :class:`TruePlant` whose dynamics take the fast path, the four stages run in
-    place in compiled kernels (same formulas, same order of operations); any other plant
-    (or input that is not a float64 vector) goes through ``plant.derivatives``.
+    On a :class:`TruePlant` on its fast or reference path (:attr:`TruePlant.path`), the
+    four stages run in place in the kernels of :mod:`mmctrl._stepper` (compiled, or run by
+    CPython); any other plant (or input that is not a float64 vector) goes through
+    ``plant.derivatives`` (the numpy formulas).
     """
-    stepper = plant._fast_stepper(shared=True) if isinstance(plant, TruePlant) else None
+    stepper = plant._stepper(shared=True) if isinstance(plant, TruePlant) else None
     if stepper is not None:
         robot = plant.robot
         if _is_vec(coords, robot.nv) and _is_vec(eta, robot.n) and _is_vec(tau, robot.n):
@@ -114,10 +127,17 @@ def simulate(
     live viewer reads the log as it grows; it must not change it). Returns the log; raises
     ``SimulationDiverged`` (with ``.log``) if the state blows up.
 
-    When ``plant.dynamics.fast`` (and the plant's ``acceleration``/``derivatives`` are the
-    stock ones), the state is integrated in place by compiled kernels and logged by one
-    kernel call per tick; otherwise through :func:`rk4_step`. Both give the same log (to
-    rounding) and the same errors.
+    The reference is read once, as :meth:`Reference.table` on the control grid (its rows
+    are logged, and handed to the controller). On a :class:`TruePlant` on its fast or
+    reference path the state is integrated in place by the stepper's kernels and logged by
+    one kernel call per tick; with a controller that has a packed tick
+    (:meth:`Controller.packed`: the built-in ones on their fast and reference paths) the
+    loop is fused: the tick writes torque and signals straight into row ``k`` of one
+    preallocated array (the log's signals are views of its columns), with no per-tick
+    objects. Otherwise ``controller.compute`` is called with a :class:`Measurement` and a
+    :class:`ReferenceSample` per tick, and the plant steps through :func:`rk4_step`. All
+    loops log the same numbers (bit for bit when the same kernels run) and raise the same
+    errors.
     """
     robot = plant.robot
     duration = _check_positive("duration", duration)
@@ -142,18 +162,32 @@ def simulate(
         raise ParameterError(f"duration {duration} s is shorter than one control period {dt} s")
     h = dt / substeps
 
-    n_arm = len(robot.arm_joints)
+    n, n_arm = robot.n, len(robot.arm_joints)
     rows = steps + 1
+    t_grid = np.arange(rows) * dt
+    table = _reference_table(reference, t_grid, robot.name)
+    plant.reset()
+    controller.reset()
+    # RK4 in place on the stepper's buffers (coords, eta are views into them), compiled or
+    # run by CPython; None on the plant's numpy path
+    stepper = plant._stepper() if isinstance(plant, TruePlant) else None
+    packed = controller.packed() if stepper is not None else None
+    signals: dict[str, np.ndarray] = {}
+    if packed is not None:
+        _check_packed(packed, controller.name, n)
+        out_rows = np.full((rows, packed.size), np.nan)
+        for name, start, stop, scalar in packed.signals:
+            signals[name] = out_rows[:, start] if scalar else out_rows[:, start:stop]
     log = SimulationLog(
-        t=np.arange(rows) * dt,
+        t=t_grid,
         coords=np.full((rows, robot.nv), np.nan),
         eta=np.full((rows, robot.n), np.nan),
         tau=np.full((rows, robot.n), np.nan),
-        ref_pose=np.full((rows, 3), np.nan),
-        ref_velocity=np.full((rows, 2), np.nan),
-        q_d=np.full((rows, n_arm), np.nan),
-        dq_d=np.full((rows, n_arm), np.nan),
-        signals={},
+        ref_pose=table[:, 0:3].copy(),
+        ref_velocity=table[:, 3:5].copy(),
+        q_d=table[:, 7 : 7 + n_arm].copy(),
+        dq_d=table[:, 7 + n_arm : 7 + 2 * n_arm].copy(),
+        signals=signals,
         meta={
             "robot": robot.name,
             "controller": controller.name,
@@ -168,18 +202,6 @@ def simulate(
             **(meta or {}),
         },
     )
-    plant.reset()
-    controller.reset()
-    # the fast path: RK4 in place on the stepper's buffers (coords, eta are views into them)
-    stepper = plant._fast_stepper() if isinstance(plant, TruePlant) else None
-    if stepper is not None:
-        stepper.load(coords, eta)
-        coords, eta, q_now = stepper.coords, stepper.eta, stepper.q
-        stepper.set_bounds(bounds.position, bounds.velocity)
-        kern, pack = stepper.kern, stepper.pack
-        record, ip, w = kern.record, pack.ip, pack.w
-        torque_bound = float(bounds.torque)
-        nonfinite, beyond = kern.STATE_NONFINITE, kern.STATE_BEYOND_BOUNDS
 
     def diverged(k: int, why: str) -> SimulationDiverged:
         log.meta["status"] = "diverged"
@@ -195,13 +217,51 @@ def simulate(
             f"|eta| <= {bounds.velocity:g}); eta = {np.round(eta, 3).tolist()}",
         )
 
-    n = robot.n
+    def bad_torque(k: int, tau: np.ndarray) -> SimulationDiverged:
+        return diverged(k, f"torque {np.round(tau, 3).tolist()} is not finite or beyond bounds")
+
     log_coords, log_eta, log_tau = log.coords, log.eta, log.tau
-    log_pose, log_vel, log_qd, log_dqd = log.ref_pose, log.ref_velocity, log.q_d, log.dq_d
+    if stepper is not None:
+        stepper.load(coords, eta)
+        coords, eta, q_now = stepper.coords, stepper.eta, stepper.q
+        stepper.set_bounds(bounds.position, bounds.velocity)
+        kern, pack = stepper.kern, stepper.pack
+        record, ip, w = kern.record, pack.ip, pack.w
+        torque_bound = float(bounds.torque)
+        nonfinite, beyond = kern.STATE_NONFINITE, kern.STATE_BEYOND_BOUNDS
+
+    if packed is not None:
+        # the fused loop: the controller writes torque and signals into row k of out_rows;
+        # one kernel call logs the state and checks the torque, one step of the plant
+        tick, step = packed.tick, stepper.step  # type: ignore[union-attr]
+        next_event = plant.next_event_time()
+        for k in range(rows):
+            t = k * dt
+            if next_event <= t + 1e-12:
+                plant.advance_to(t)
+                next_event = plant.next_event_time()
+            row = out_rows[k]
+            tick(t, coords, eta, q_now, table[k], row)
+            tau = row[:n]
+            if not record(k, tau, torque_bound, log_coords, log_eta, log_tau, ip, w):
+                raise bad_torque(k, tau)
+            if progress is not None:
+                progress(k, steps)
+            if observer is not None:
+                observer(k, log)
+            if k == steps:
+                break
+            status = step(tau, h, substeps)
+            if status == nonfinite:
+                raise diverged(k, "the state is not finite")
+            if status == beyond:
+                raise beyond_bounds(k)
+        return log
+
     for k in range(rows):
         t = k * dt
         plant.advance_to(t)
-        ref = reference.sample(t)
+        ref = ReferenceSample.from_row(t, table[k])
         q = q_now.copy() if stepper is not None else robot.configuration(coords)
         state = Measurement(t, coords.copy(), q, eta.copy())
         out = controller.compute(t, state, ref)
@@ -216,25 +276,18 @@ def simulate(
             log_coords[k] = coords
             log_eta[k] = eta
             log_tau[k] = tau
-        base = ref.base
-        log_pose[k] = base.pose
-        log_vel[k, 0] = base.v
-        log_vel[k, 1] = base.omega
-        log_qd[k] = ref.q_d
-        log_dqd[k] = ref.dq_d
-        if out.signals:
-            for key, value in out.signals.items():
-                buf = log.signals.get(key)
-                value = np.asarray(value, dtype=float)
-                if buf is None:
-                    buf = log.signals[key] = np.full((rows, *value.shape), np.nan)
-                buf[k] = value
-        if stepper is None:
             bad_tau = (
                 not np.all(np.isfinite(tau)) or np.max(np.abs(tau), initial=0.0) > bounds.torque
             )
+        if out.signals:
+            for key, value in out.signals.items():
+                buf = signals.get(key)
+                value = np.asarray(value, dtype=float)
+                if buf is None:
+                    buf = signals[key] = np.full((rows, *value.shape), np.nan)
+                buf[k] = value
         if bad_tau:
-            raise diverged(k, f"torque {np.round(tau, 3).tolist()} is not finite or beyond bounds")
+            raise bad_torque(k, tau)
         if progress is not None:
             progress(k, steps)
         if observer is not None:
@@ -255,3 +308,34 @@ def simulate(
         if np.max(np.abs(coords[:2])) > bounds.position or np.max(np.abs(eta)) > bounds.velocity:
             raise beyond_bounds(k)
     return log
+
+
+def _reference_table(reference: Reference, t: np.ndarray, robot_name: str) -> np.ndarray:
+    """``reference.table(t)``, checked (shape, finite) and read-only."""
+    table = np.array(reference.table(t), dtype=float)
+    width = reference.width
+    if table.shape != (t.size, width):
+        raise DimensionError(
+            f"{type(reference).__name__}.table returned shape {table.shape}, expected "
+            f"({t.size}, {width}) for {robot_name}"
+        )
+    bad = ~np.all(np.isfinite(table), axis=1)
+    if bad.any():
+        first = int(np.argmax(bad))
+        raise ParameterError(
+            f"the reference is not finite at t = {t[first]:.6g} s: {table[first].tolist()}"
+        )
+    table.setflags(write=False)
+    return table
+
+
+def _check_packed(packed: PackedTick, name: str, n: int) -> None:
+    """A controller's :class:`PackedTick` fits its output vector (else a clear error)."""
+    if packed.size < n:
+        raise DimensionError(f"{name}: packed tick has {packed.size} outputs, fewer than n = {n}")
+    for signal, start, stop, scalar in packed.signals:
+        if not (0 <= start <= stop <= packed.size) or (scalar and stop != start + 1):
+            raise DimensionError(
+                f"{name}: packed signal {signal!r} at [{start}, {stop}) does not fit "
+                f"its {packed.size} outputs"
+            )

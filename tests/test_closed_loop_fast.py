@@ -10,6 +10,10 @@ formulas of ``_control``, the specification). What is checked here:
   and the plant changes at 0.5 s; Case B: the plant changes at 1 s): fast and reference
   paths give the same metrics to 1e-9 relative, and in fact bit-identical logs, on the
   plant's fast path and (HSMNN) on its reference path too;
+* the whole system (plant and controller) compiled against the whole system run by
+  CPython (``MMCTRL_PURE_PYTHON=1``), through ``run_controller``: every controller over
+  2 s, and the scenarios' own controllers over their full horizons (20 s, 10 s); same
+  metrics to 1e-9, same logs bit for bit;
 * why bit for bit: HSMNN in Case A turns a one-ulp change of the initial velocity into a
   metric change far above 1e-9, so no implementation that rounds differently could meet
   the bound;
@@ -35,15 +39,25 @@ import mmctrl.dynamics as dynamics
 from mmctrl.controllers import CONTROLLERS, HSMNN, TrackingController, _tick, make_controller
 from mmctrl.controllers.base import Measurement
 from mmctrl.dynamics import ReducedDynamics
-from mmctrl.errors import DimensionError, ParameterError
+from mmctrl.errors import DimensionError, ParameterError, SimulationDiverged
 from mmctrl.experiment import run_controller
 from mmctrl.log import SimulationLog
 from mmctrl.metrics import metrics
 from mmctrl.plant import TruePlant
-from mmctrl.reference import ArmSinusoids, Reference, ReferenceSample
+from mmctrl.reference import (
+    ArmSinusoids,
+    BaseReference,
+    BaseSample,
+    Circle,
+    Lemniscate,
+    Line,
+    Reference,
+    ReferenceSample,
+    sample_row,
+)
 from mmctrl.robot import Robot
 from mmctrl.scenario import Built, Scenario, load_scenario
-from mmctrl.simulate import simulate
+from mmctrl.simulate import Bounds, simulate
 
 NAMES = tuple(CONTROLLERS)
 CASES = ("case-a", "case-b")
@@ -76,6 +90,11 @@ def objects(case: str) -> Built:
     return scenario(case).build()
 
 
+def compute_loop(cls: type[TrackingController]) -> type[TrackingController]:
+    """A subclass of ``cls`` without a packed tick: the simulator calls ``compute`` per tick."""
+    return type(f"Computed{cls.__name__}", (cls,), {"packed": lambda self: None})
+
+
 def numpy_path(cls: type[TrackingController]) -> type[TrackingController]:
     """A subclass of ``cls`` without a tick: it runs the plain numpy formulas of ``_control``."""
     return type(f"Numpy{cls.__name__}", (cls,), {"_tick_kind": None})
@@ -87,6 +106,10 @@ def controller(case: str, name: str, path: str, nominal: ReducedDynamics | None 
     ctrl = sc.make_controller(name, nominal)
     if path == "reference":
         ctrl = type(ctrl)(nominal, ctrl.params, fast=False)
+    elif path == "compute":  # the fast path's kernels, through compute() (no fused loop)
+        ctrl = compute_loop(type(ctrl))(nominal, ctrl.params)
+        assert ctrl.path == "fast" and ctrl.packed() is None
+        return ctrl
     elif path == "numpy":
         ctrl = numpy_path(type(ctrl))(nominal, ctrl.params)
     assert ctrl.path == path
@@ -157,6 +180,60 @@ def test_fast_and_reference_paths_agree_on_the_plants_reference_path(case: str) 
     assert_identical_logs(fast, ref)
 
 
+@needs_numba
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("name", NAMES)
+def test_fused_loop_is_the_compute_loop(case: str, name: str) -> None:
+    """The simulator's fused loop (packed ticks into one output row per tick) logs what the
+    per-tick ``compute`` loop logs, bit for bit: every signal, in the same order."""
+    fused, computed = closed_loop(case, name, "fast"), closed_loop(case, name, "compute")
+    assert_identical_logs(fused, computed)
+    for field in ("ref_pose", "ref_velocity", "q_d", "dq_d"):
+        np.testing.assert_array_equal(getattr(fused, field), getattr(computed, field))
+    for key, value in fused.signals.items():
+        assert value.shape == computed.signals[key].shape, key
+
+
+@needs_numba
+@pytest.mark.parametrize("name", NAMES)
+def test_fused_loop_leaves_the_controller_as_compute_does(name: str) -> None:
+    """After a run, states and ``lyapunov()`` are those the ``compute`` loop leaves."""
+    sc, built = scenario("case-a"), objects("case-a")
+    ctrls = [controller("case-a", name, path) for path in ("fast", "compute")]
+    for ctrl in ctrls:
+        plant = TruePlant(built.robot, built.events)
+        simulate(plant, ctrl, built.reference, built.coords0, built.eta0, duration=0.3, dt=sc.dt)
+    a, b = ctrls
+    assert a.lyapunov() == b.lyapunov() and isinstance(a.lyapunov(), float)
+    for attr in ("W", "V", "m", "c", "psi", "integral"):
+        if hasattr(a, attr):
+            np.testing.assert_array_equal(getattr(a, attr), getattr(b, attr), err_msg=attr)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fused_loop_divergence_keeps_the_log(name: str) -> None:
+    """A torque beyond the bounds stops the fused loop with the rows logged so far."""
+    sc, built = scenario("case-a"), objects("case-a")
+    ctrl = controller("case-a", name, "fast" if dynamics._import_kernels() else "reference")
+    assert ctrl.packed() is not None
+    plant = TruePlant(built.robot, built.events)
+    with pytest.raises(SimulationDiverged, match="torque") as info:
+        simulate(
+            plant,
+            ctrl,
+            built.reference,
+            built.coords0,
+            built.eta0,
+            duration=1.0,
+            dt=sc.dt,
+            bounds=Bounds(torque=1e-3),
+        )
+    log = info.value.log
+    assert len(log) == 1 and log.meta["status"] == "diverged"
+    assert set(log.signals) >= {"e", "e_s", "lyapunov"}
+    assert all(len(v) == 1 and np.all(np.isfinite(v)) for v in log.signals.values())
+
+
 def test_hsmnn_case_a_amplifies_a_one_ulp_change() -> None:
     """Why the paths must agree bit for bit: one ulp on the initial x of the platform
     changes HSMNN's Case A metrics far beyond 1e-9 (its hidden-layer adaptation, eqs.
@@ -181,14 +258,15 @@ def test_reference_path_matches_the_numpy_formulas_in_closed_loop(case: str, nam
     assert rel_err(ref.tau, spec.tau) <= 1e-9
 
 
+@needs_numba
 @pytest.mark.parametrize("case", CASES)
-@pytest.mark.parametrize("name", ["ctc", "bsc", "nn"])
+@pytest.mark.parametrize("name", NAMES)
 def test_everything_on_the_reference_path_matches_through_the_public_api(
     case: str, name: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """``run_controller`` with ``MMCTRL_PURE_PYTHON=1`` (plant and controller on their
-    reference paths) against the default run: metrics to 1e-9. (SMNN and HSMNN amplify
-    the last-bit differences between the plant's two paths; see the test above.)"""
+    reference paths: every kernel run by CPython) against the default run (everything
+    compiled): metrics to 1e-9, and in fact the same logs bit for bit."""
     fast = run_controller(scenario(case), name)
     monkeypatch.setenv(dynamics.PURE_PYTHON_ENV, "1")
     pure = run_controller(scenario(case), name)
@@ -196,6 +274,32 @@ def test_everything_on_the_reference_path_matches_through_the_public_api(
     assert max(abs(fast.metrics[k] - pure.metrics[k]) / abs(pure.metrics[k]) for k in METRICS) <= (
         1e-9
     )
+    assert_identical_logs(fast.log, pure.log)
+
+
+@needs_numba
+@pytest.mark.parametrize(
+    ("case", "name"),
+    [("case-a", n) for n in ("hsmnn", "bsc")]
+    + [("case-b", n) for n in ("ctc", "nn", "smnn", "hsmnn")],
+)
+def test_whole_scenarios_fast_and_reference_give_the_same_metrics(
+    case: str, name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The bundled scenarios at their full horizons (Case A 20 s, Case B 10 s) with the
+    controllers their files compare: everything compiled against everything run by
+    CPython, metrics to 1e-9 (bit for bit in fact)."""
+    sc = load_scenario(case)
+    assert name in sc.controller_names
+    fast = run_controller(sc, name)
+    monkeypatch.setenv(dynamics.PURE_PYTHON_ENV, "1")
+    pure = run_controller(sc, name)
+    assert fast.log.meta["status"] == pure.log.meta["status"] == "ok"
+    assert len(fast.log) == len(pure.log) == int(round(sc.duration / sc.dt)) + 1
+    assert max(abs(fast.metrics[k] - pure.metrics[k]) / abs(pure.metrics[k]) for k in METRICS) <= (
+        1e-9
+    )
+    assert_identical_logs(fast.log, pure.log)
 
 
 def random_state(
@@ -304,6 +408,69 @@ def test_reference_samples_are_the_numpy_formulas() -> None:
     assert dataclasses.replace(sample, t=1.0).t == 1.0  # still a frozen dataclass
     with pytest.raises(dataclasses.FrozenInstanceError):
         sample.t = 2.0  # type: ignore[misc]
+
+
+class Spiral(BaseReference):
+    """A reference defined by ``sample`` only: its table is sampled instant by instant."""
+
+    def sample(self, t: float) -> BaseSample:
+        return BaseSample(np.array([t, t * t, 0.5 * t]), 1.0 + t, 0.5, 1.0, 0.0)
+
+
+class Slower(Reference):
+    """A :class:`Reference` that overrides ``sample``: the table must follow it."""
+
+    def sample(self, t: float) -> ReferenceSample:
+        return super().sample(0.5 * t)
+
+
+def test_reference_tables_are_the_samples() -> None:
+    """``Reference.table`` (the simulator's reference) row by row against ``sample``."""
+    rng = np.random.default_rng(4)
+    t = np.concatenate([np.arange(0, 20.001, 1e-3), rng.uniform(-50, 500, 300)])
+    arms = ArmSinusoids(*rng.uniform(-2.0, 2.0, (4, 5)))
+    bases = [
+        objects("case-a").reference.base,
+        objects("case-b").reference.base,
+        Circle((1.0, -2.0), 0.7, 1.3, phase=0.4),
+        Line((0.5, 1.0), -2.0, 0.8),
+        Lemniscate((0.0, 1.0), 2.0, 9.0),
+        Spiral(),
+    ]
+    same_libm = np.array_equal(np.sin(t), [math.sin(x) for x in t.tolist()]) and np.array_equal(
+        np.cos(t), [math.cos(x) for x in t.tolist()]
+    )
+    for ref in [Reference(b, arms) for b in bases] + [Slower(bases[0], ArmSinusoids.zeros(2))]:
+        table = ref.table(t)
+        assert table.shape == (t.size, ref.width)
+        expected = np.array([sample_row(ref.sample(x)) for x in t.tolist()])
+        if same_libm:  # numpy's sin and cos are the C library's here: bit for bit
+            np.testing.assert_array_equal(table, expected, err_msg=repr(ref.base))
+        else:
+            np.testing.assert_array_max_ulp(table, expected, maxulp=2)
+        row = ReferenceSample.from_row(1.25, table[7])
+        np.testing.assert_array_equal(sample_row(row), table[7])
+        assert row.t == 1.25 and row.q_d.size == ref.arms.size
+
+
+def test_bad_reference_tables_are_clear_errors(base_only: Robot) -> None:
+    class Broken(Reference):
+        def __init__(self, table: np.ndarray) -> None:
+            super().__init__(Circle((0.0, 0.0), 1.0, 1.0), ArmSinusoids.zeros(0))
+            object.__setattr__(self, "_table", table)
+
+        def table(self, t: np.ndarray) -> np.ndarray:
+            return self._table  # type: ignore[attr-defined,no-any-return]
+
+    plant = TruePlant(base_only)
+    ctrl = make_controller("ctc", ReducedDynamics(base_only))
+    coords = base_only.neutral_coordinates()
+    rows = np.zeros((11, 7))
+    rows[4, 1] = np.nan
+    with pytest.raises(ParameterError, match=r"not finite at t = 0\.004 s"):
+        simulate(plant, ctrl, Broken(rows), coords, duration=0.01)
+    with pytest.raises(DimensionError, match=r"returned shape \(3, 7\), expected \(11, 7\)"):
+        simulate(plant, ctrl, Broken(np.zeros((3, 7))), coords, duration=0.01)
 
 
 # ---------------------------------------------------------------- errors and switches

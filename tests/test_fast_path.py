@@ -1,4 +1,10 @@
-"""The fast path (numba kernels, preallocated buffers) against the numpy reference path."""
+"""The plant's three paths: fast (numba kernels), reference (the same functions run by
+CPython) and numpy (the numpy/SciPy formulas, the specification).
+
+Fast and reference paths must agree bit for bit (same operations in the same order);
+both must agree with the numpy formulas to 1e-12 per evaluation and step, and to 1e-9
+over simulations.
+"""
 
 from __future__ import annotations
 
@@ -56,9 +62,25 @@ def start(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     return coords, np.array([1.0, 0.8, *(1.0 - 0.8 * i for i in range(len(robot.arm_joints)))])
 
 
+class NumpyPlant(TruePlant):
+    """The plant on its numpy path: overriding ``derivatives`` turns the in-place stepper off."""
+
+    def derivatives(
+        self, coords: np.ndarray, eta: np.ndarray, tau: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        return super().derivatives(coords, eta, tau)
+
+
+def make_plant(robot: Robot, path: str, events: tuple[UncertaintyEvent, ...] = ()) -> TruePlant:
+    cls = NumpyPlant if path == "numpy" else TruePlant
+    plant = cls(robot, events, fast=path == "fast")
+    assert plant.path == path
+    return plant
+
+
 def run(
     robot: Robot,
-    fast: bool,
+    path: str,
     duration: float,
     *,
     events: tuple[UncertaintyEvent, ...] = (),
@@ -66,10 +88,9 @@ def run(
     dt: float = 1e-3,
     substeps: int = 1,
 ) -> SimulationLog:
-    plant = TruePlant(robot, events, fast=fast)
-    assert plant.dynamics.fast is fast
+    plant = make_plant(robot, path, events)
     coords0, eta0 = start(robot)
-    ctrl = OpenLoop(ReducedDynamics(robot, fast=fast), tau=tau)
+    ctrl = OpenLoop(ReducedDynamics(robot), tau=tau)
     return simulate(
         plant, ctrl, still(robot), coords0, eta0, duration=duration, dt=dt, substeps=substeps
     )
@@ -113,11 +134,12 @@ def test_accelerations_and_steps_agree_on_random_states(
         disturbance=list(np.linspace(-4, 4, n)),
     )
     fast, pure = TruePlant(robot, [event], fast=True), TruePlant(robot, [event], fast=False)
+    spec = make_plant(robot, "numpy", (event,))
     rng = np.random.default_rng(11)
     for applied in (False, True):
         if applied:
-            fast.advance_to(0.0)
-            pure.advance_to(0.0)
+            for plant in (fast, pure, spec):
+                plant.advance_to(0.0)
         for _ in range(25):
             coords, q, eta, tau = random_state(robot, rng)
             assert rel_err(fast.acceleration(q, eta, tau), pure.acceleration(q, eta, tau)) <= 1e-12
@@ -126,8 +148,11 @@ def test_accelerations_and_steps_agree_on_random_states(
                 pure.derivatives(coords, eta, tau),
             )
             assert rel_err(fc, pc) <= 1e-12 and rel_err(fe, pe) <= 1e-12
-            (fc, fe), (pc, pe) = (rk4_step(p, coords, eta, tau, 1e-3) for p in (fast, pure))
-            assert rel_err(fc, pc) <= 1e-12 and rel_err(fe, pe) <= 1e-12
+            (fc, fe), (pc, pe), (sc, se) = (
+                rk4_step(p, coords, eta, tau, 1e-3) for p in (fast, pure, spec)
+            )
+            assert np.array_equal(fc, pc) and np.array_equal(fe, pe)  # fast, reference
+            assert rel_err(fc, sc) <= 1e-12 and rel_err(fe, se) <= 1e-12  # numpy
             # inputs the kernels do not take (lists) go through the reference path
             by_list = fast.acceleration(q, list(eta), list(tau))  # type: ignore[arg-type]
             assert rel_err(by_list, pure.acceleration(q, eta, tau)) <= 1e-12
@@ -136,13 +161,15 @@ def test_accelerations_and_steps_agree_on_random_states(
 @needs_numba
 @pytest.mark.parametrize("name", ["dual_arm", "base_only"])
 def test_passive_simulation_logs_agree(name: str, request: pytest.FixtureRequest) -> None:
-    """A 2 s passive run at 1 ms with RK4: the logs of both paths agree to 1e-9."""
+    """A 2 s passive run at 1 ms with RK4: fast and reference paths give the same log bit for
+    bit, the numpy path agrees to 1e-9."""
     robot: Robot = request.getfixturevalue(name)
-    fast, pure = run(robot, True, 2.0), run(robot, False, 2.0)
-    assert len(fast) == len(pure) == 2001
+    fast, pure, spec = (run(robot, path, 2.0) for path in ("fast", "reference", "numpy"))
+    assert len(fast) == len(pure) == len(spec) == 2001
     for field in ("t", "coords", "eta", "tau", "ref_pose", "ref_velocity", "q_d", "dq_d"):
-        assert rel_err(getattr(fast, field), getattr(pure, field)) <= 1e-9, field
-    assert fast.meta == pure.meta
+        assert np.array_equal(getattr(fast, field), getattr(pure, field)), field
+        assert rel_err(getattr(fast, field), getattr(spec, field)) <= 1e-9, field
+    assert fast.meta == pure.meta == spec.meta
 
 
 @needs_numba
@@ -151,11 +178,12 @@ def test_driven_simulation_with_events_and_substeps_agrees(base_only: Robot) -> 
         UncertaintyEvent(0.3, link_mass={"base_link": 5.0}, link_inertia={"base_link": 2.0}),
         UncertaintyEvent(0.6, friction=[2.0, 1.0], disturbance=[-3.0, 4.0]),
     )
-    fast, pure = (
-        run(base_only, fast, 1.0, events=events, tau=np.array([1.5, -0.5]), dt=2e-3, substeps=3)
-        for fast in (True, False)
+    fast, pure, spec = (
+        run(base_only, path, 1.0, events=events, tau=np.array([1.5, -0.5]), dt=2e-3, substeps=3)
+        for path in ("fast", "reference", "numpy")
     )
-    assert rel_err(fast.coords, pure.coords) <= 1e-9 and rel_err(fast.eta, pure.eta) <= 1e-9
+    assert np.array_equal(fast.coords, pure.coords) and np.array_equal(fast.eta, pure.eta)
+    assert rel_err(fast.coords, spec.coords) <= 1e-9 and rel_err(fast.eta, spec.eta) <= 1e-9
 
 
 @needs_numba
@@ -163,17 +191,18 @@ def test_both_paths_raise_the_same_errors(dual_arm: Robot) -> None:
     coords, eta = start(dual_arm)
     q = dual_arm.configuration(coords)
     tau = np.zeros(dual_arm.n)
-    messages = []
-    for fast in (True, False):
-        plant = TruePlant(dual_arm, fast=fast)
+    messages, step_messages = [], []
+    for path in ("fast", "reference", "numpy"):
+        plant = make_plant(dual_arm, path)
         inertia = plant.model.inertias[1]
         inertia.mass = -1e3  # a reduced inertia that is not positive definite
         plant.model.inertias[1] = inertia
         with pytest.raises(np.linalg.LinAlgError, match="leading minor") as info:
             plant.acceleration(q, eta, tau)
         messages.append(str(info.value))
-        with pytest.raises(np.linalg.LinAlgError):
+        with pytest.raises(np.linalg.LinAlgError, match="leading minor") as info:
             rk4_step(plant, coords, eta, tau, 1e-3)
+        step_messages.append(str(info.value))
         plant.reset()
         with pytest.raises(ValueError, match="infs or NaNs"):
             plant.acceleration(q, np.full(dual_arm.n, np.nan), tau)
@@ -181,7 +210,7 @@ def test_both_paths_raise_the_same_errors(dual_arm: Robot) -> None:
             plant.dynamics.bias(q, np.zeros(3))  # wrong size
         with pytest.raises(ValueError):
             plant.dynamics.mass(q[:5])
-    assert messages[0] == messages[1]
+    assert len(set(messages)) == 1 and len(set(step_messages)) == 1
 
 
 @needs_numba
@@ -195,7 +224,7 @@ def test_overridden_plant_methods_are_honoured(base_only: Robot) -> None:
     logs = []
     for fast in (True, False):
         plant = Braked(base_only, fast=fast)
-        assert plant._fast_stepper() is None
+        assert plant._stepper() is None and plant.path == "numpy"
         coords0, eta0 = start(base_only)
         ctrl = OpenLoop(ReducedDynamics(base_only))
         logs.append(simulate(plant, ctrl, still(base_only), coords0, eta0, duration=0.5))
@@ -236,8 +265,9 @@ def test_numba_missing_in_process_falls_back(
 ) -> None:
     monkeypatch.setattr(dynamics, "_kernels_module", None)  # as if `import numba` had failed
     plant = TruePlant(base_only, fast=True)
-    assert not plant.dynamics.fast and plant._fast_stepper() is None
-    log = run(base_only, False, 0.2)
+    assert not plant.dynamics.fast and plant.path == "reference"
+    assert plant._stepper() is not None and not plant._stepper().fast
+    log = run(base_only, "reference", 0.2)
     assert log.status == "ok" and np.all(np.isfinite(log.eta))
 
 

@@ -49,12 +49,12 @@ numpy path's exceptions.
 
 from __future__ import annotations
 
-import inspect
 import math
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
+
+from .._stepper import interpreted
 
 __all__ = [
     "ALPHA_BOUND",
@@ -215,17 +215,13 @@ def _kinematics(
     w: np.ndarray,
     coords: np.ndarray,
     eta: np.ndarray,
-    pose: np.ndarray,
-    vr: float,
-    wr: float,
-    vr_dot: float,
-    wr_dot: float,
-    q_d: np.ndarray,
-    dq_d: np.ndarray,
-    ddq_d: np.ndarray,
+    ref: np.ndarray,
     out: np.ndarray,
 ) -> int:
     """The kinematic step (eqs. 8-10, 13): e, z1, e_s, V_cd, V_cd_dot and V_kin into ``out``.
+
+    ``ref``: the reference row (:meth:`mmctrl.reference.Reference.table`: x, y, th, v,
+    omega, v_dot, omega_dot, then q_d, dq_d, ddq_d).
 
     :class:`~mmctrl.controllers.kinematic.KinematicLaw` term by term (``kanayama_law``,
     ``tsai_law`` with ``tsai_phi``, ``arm_law`` and their Lyapunov functions). Returns
@@ -237,14 +233,15 @@ def _kinematics(
     oes = oz + narm
     ovc = oes + n
     ovd = ovc + n
+    vr, wr, vr_dot, wr_dot = ref[3], ref[4], ref[5], ref[6]
     th = coords[2]
-    dx = pose[0] - coords[0]
-    dy = pose[1] - coords[1]
+    dx = ref[0] - coords[0]
+    dy = ref[1] - coords[1]
     c = math.cos(th)
     s = math.sin(th)
     e1 = c * dx + s * dy
     e2 = -s * dx + c * dy
-    e3 = _wrap(pose[2] - th)
+    e3 = _wrap(ref[2] - th)
     out[oe] = e1
     out[oe + 1] = e2
     out[oe + 2] = e3
@@ -306,12 +303,13 @@ def _kinematics(
     out[ovd + 1] = w_c_dot
     ia, ka = ip[I_ARM], ip[W_KARM]
     v_arm = 0.0
+    oq, odq, oddq = 7, 7 + narm, 7 + 2 * narm  # q_d, dq_d, ddq_d in the reference row
     for j in range(narm):
-        z = coords[ip[ia + j]] - q_d[j]
+        z = coords[ip[ia + j]] - ref[oq + j]
         K = w[ka + j]
         out[oz + j] = z
-        out[ovc + 2 + j] = -K * z + dq_d[j]
-        out[ovd + 2 + j] = -K * (eta[2 + j] - dq_d[j]) + ddq_d[j]
+        out[ovc + 2 + j] = -K * z + ref[odq + j]
+        out[ovd + 2 + j] = -K * (eta[2 + j] - ref[odq + j]) + ref[oddq + j]
         v_arm += z * z
     for i in range(n):
         out[oes + i] = out[ovc + i] - eta[i]
@@ -381,14 +379,7 @@ def ctc_accel(
     dt: float,
     coords: np.ndarray,
     eta: np.ndarray,
-    pose: np.ndarray,
-    vr: float,
-    wr: float,
-    vr_dot: float,
-    wr_dot: float,
-    q_d: np.ndarray,
-    dq_d: np.ndarray,
-    ddq_d: np.ndarray,
+    ref: np.ndarray,
     v: np.ndarray,
     a: np.ndarray,
     out: np.ndarray,
@@ -401,7 +392,7 @@ def ctc_accel(
     ``S^T`` is ``Mbar u + Cbar eta + Gbar`` (``Sdot = 0``): one Pinocchio call instead of
     crba, nonLinearEffects and a matrix product. ``out`` scalars: V_kin, lyapunov.
     """
-    status = _kinematics(ip, w, coords, eta, pose, vr, wr, vr_dot, wr_dot, q_d, dq_d, ddq_d, out)
+    status = _kinematics(ip, w, coords, eta, ref, out)
     if status != OK:
         return status
     n, narm = ip[N], ip[NARM]
@@ -434,14 +425,7 @@ def bsc_kinematics(
     dt: float,
     coords: np.ndarray,
     eta: np.ndarray,
-    pose: np.ndarray,
-    vr: float,
-    wr: float,
-    vr_dot: float,
-    wr_dot: float,
-    q_d: np.ndarray,
-    dq_d: np.ndarray,
-    ddq_d: np.ndarray,
+    ref: np.ndarray,
     v: np.ndarray,
     out: np.ndarray,
 ) -> int:
@@ -449,7 +433,7 @@ def bsc_kinematics(
 
     ``dt`` is not used (BSC has no states): the ticks all take the same leading arguments.
     """
-    status = _kinematics(ip, w, coords, eta, pose, vr, wr, vr_dot, wr_dot, q_d, dq_d, ddq_d, out)
+    status = _kinematics(ip, w, coords, eta, ref, out)
     if status != OK:
         return status
     _coupling(ip, w, out, ip[W_TMP])
@@ -543,14 +527,7 @@ def nn_tick(
     dt: float,
     coords: np.ndarray,
     eta: np.ndarray,
-    pose: np.ndarray,
-    vr: float,
-    wr: float,
-    vr_dot: float,
-    wr_dot: float,
-    q_d: np.ndarray,
-    dq_d: np.ndarray,
-    ddq_d: np.ndarray,
+    ref: np.ndarray,
     M: np.ndarray,
     out: np.ndarray,
 ) -> int:
@@ -566,7 +543,7 @@ def nn_tick(
     if dt >= 0.0 and ip[RATES] == 1:
         for i in range(hid * n + nx * hid):
             w[oW + i] = w[oW + i] + dt * w[dW + i]
-    status = _kinematics(ip, w, coords, eta, pose, vr, wr, vr_dot, wr_dot, q_d, dq_d, ddq_d, out)
+    status = _kinematics(ip, w, coords, eta, ref, out)
     if status != OK:
         return status
     oes = n + 3 + narm
@@ -643,14 +620,7 @@ def smnn_tick(
     dt: float,
     coords: np.ndarray,
     eta: np.ndarray,
-    pose: np.ndarray,
-    vr: float,
-    wr: float,
-    vr_dot: float,
-    wr_dot: float,
-    q_d: np.ndarray,
-    dq_d: np.ndarray,
-    ddq_d: np.ndarray,
+    ref: np.ndarray,
     M: np.ndarray,
     bias: np.ndarray,
     out: np.ndarray,
@@ -681,7 +651,7 @@ def smnn_tick(
                 cj = c_min
             w[oc + j] = cj
         w[ops] = w[ops] + dt * w[dI + ops - oI]
-    status = _kinematics(ip, w, coords, eta, pose, vr, wr, vr_dot, wr_dot, q_d, dq_d, ddq_d, out)
+    status = _kinematics(ip, w, coords, eta, ref, out)
     if status != OK:
         return status
     oes = n + 3 + narm
@@ -801,35 +771,15 @@ def smnn_tick(
 class Interpreted:
     """The ticks for the reference path: the functions above, run by CPython on lists.
 
-    Each call hands every 1-D array argument to the function as a Python list (element
-    access and arithmetic on Python floats are several times faster than on numpy
-    scalars, and give the same IEEE-754 results), leaves 2-D arrays (Pinocchio's
-    matrices, read only) as they are, and copies the lists of the arguments a tick writes
-    (``ip``, ``w``, ``v``, ``a``, ``out``) back into the arrays.
+    :func:`mmctrl._stepper.interpreted` wraps each: 1-D arrays become Python lists, and
+    those a tick writes (``ip``, ``w``, ``v``, ``a``, ``out``) are copied back.
     """
 
     TICKS = ("ctc_accel", "ctc_torque", "bsc_kinematics", "bsc_torque", "nn_tick", "smnn_tick")
-    _WRITTEN = ("ip", "w", "v", "a", "out")
 
     def __init__(self) -> None:
         for name in self.TICKS:
-            fn = globals()[name]
-            params = list(inspect.signature(fn).parameters)
-            written = tuple(i for i, p in enumerate(params) if p in self._WRITTEN)
-            setattr(self, name, self._wrap(fn, written))
-
-    @staticmethod
-    def _wrap(fn: Any, written: tuple[int, ...]) -> Any:
-        def call(*args: Any) -> int:
-            plain = [a.tolist() if isinstance(a, np.ndarray) and a.ndim == 1 else a for a in args]
-            status = int(fn(*plain))
-            for i in written:
-                args[i][:] = plain[i]
-            return status
-
-        call.__name__ = call.__qualname__ = fn.__name__
-        call.__doc__ = fn.__doc__
-        return call
+            setattr(self, name, interpreted(globals()[name], ("ip", "w", "v", "a", "out")))
 
 
 #: the functions :func:`mmctrl._kernels.compile_family` compiles (helpers first)

@@ -8,14 +8,14 @@ from __future__ import annotations
 
 import abc
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
 from ..dynamics import ReducedDynamics
 from ..reference import ReferenceSample
 
-__all__ = ["ControlOutput", "Controller", "Measurement"]
+__all__ = ["ControlOutput", "Controller", "Measurement", "PackedTick"]
 
 
 # Both are built once per control tick: their ``__init__`` is written out (``init=False``)
@@ -53,6 +53,26 @@ class ControlOutput:
         d["signals"] = {} if signals is None else signals
 
 
+@dataclasses.dataclass(frozen=True)
+class PackedTick:
+    """A controller's tick on flat arrays, for the simulator's fused loop.
+
+    ``tick(t, coords, eta, q, ref, out)`` does exactly what ``compute(t, Measurement(t,
+    coords, q, eta), ReferenceSample.from_row(t, ref))`` does (same states advanced,
+    same numbers bit for bit, same exceptions) but writes the torque into ``out[:n]`` and
+    every signal into ``out`` (``size`` entries) instead of returning them. ``t`` is a
+    float, ``coords`` (nv), ``eta`` (n), ``q`` (nq), ``ref`` (a
+    :meth:`~mmctrl.reference.Reference.table` row) and ``out`` float64 C-contiguous
+    vectors, valid only during the call (the tick keeps no reference to the inputs).
+    ``signals``: ``(name, start, stop, scalar)`` per signal, in ``compute``'s order;
+    ``scalar`` ones are logged as a single value ``out[start]``.
+    """
+
+    tick: Callable[[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
+    size: int
+    signals: tuple[tuple[str, int, int, bool], ...]
+
+
 class Controller(abc.ABC):
     """A torque-level tracking controller on the nominal reduced model."""
 
@@ -73,4 +93,9 @@ class Controller(abc.ABC):
 
     def lyapunov(self) -> float | None:
         """Value of the Lyapunov function of the controller's proof at the last call."""
+        return None
+
+    def packed(self) -> PackedTick | None:
+        """The tick in packed form, or ``None`` (the default): the simulator then calls
+        :meth:`compute`. Built-in controllers on their fast and reference paths have one."""
         return None

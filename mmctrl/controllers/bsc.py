@@ -54,7 +54,7 @@ from ..reference import ReferenceSample
 from . import _tick
 from ._params import flag, gain
 from ._tick import Layout
-from .base import ControlOutput, Measurement
+from .base import Measurement
 from .kinematic import KinematicOutput
 from .tracking import (
     TrackingController,
@@ -121,25 +121,26 @@ class BSC(TrackingController):
         self._v = np.zeros(self.robot.nv)  # S eta, handed to the Coriolis matrix
         return 0, 2
 
-    def compute(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
-        ticks = self._ticks
-        if ticks is None:
-            return super().compute(t, state, ref)
-        args = self._inputs(t, state, ref)
-        out = np.empty(self._out_size)
-        ip, w, v = self._ip, self._w, self._v
-        status = ticks.bsc_kinematics(ip, w, *args, v, out)
+    def _run_tick(
+        self,
+        dt: float,
+        coords: np.ndarray,
+        eta: np.ndarray,
+        q: np.ndarray,
+        ref: np.ndarray,
+        out: np.ndarray,
+    ) -> None:
+        ticks, ip, w, v = self._ticks, self._ip, self._w, self._v
+        status = ticks.bsc_kinematics(ip, w, dt, coords, eta, ref, v, out)
         if status:
             raise self._failed(status, out)
-        model, data, q = self._model, self._data, state.q
+        model, data = self._model, self._data
         M = pin.crba(model, data, q)
         C = pin.computeCoriolisMatrix(model, data, q, v)
         g = pin.computeGeneralizedGravity(model, data, q)
-        status = ticks.bsc_torque(ip, w, args[2], M, C, g, out)
+        status = ticks.bsc_torque(ip, w, eta, M, C, g, out)
         if status:
             raise self._failed(status, out)
-        signals, _ = self._tick_signals(out)
-        return ControlOutput(out[self._slices[0]], signals)
 
     def _control(
         self, dt: float | None, state: Measurement, ref: ReferenceSample, kin: KinematicOutput

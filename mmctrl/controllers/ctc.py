@@ -32,7 +32,7 @@ from ..reference import ReferenceSample
 from . import _tick
 from ._params import gain
 from ._tick import Layout
-from .base import ControlOutput, Measurement
+from .base import Measurement
 from .kinematic import KinematicOutput
 from .tracking import TrackingController, TrackingParams, is_case_a
 
@@ -73,19 +73,20 @@ class CTC(TrackingController):
         self._a = np.zeros(self.robot.nv)
         return 0, 2
 
-    def compute(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
-        ticks = self._ticks
-        if ticks is None:
-            return super().compute(t, state, ref)
-        args = self._inputs(t, state, ref)
-        out = np.empty(self._out_size)
-        ip, w, v, a = self._ip, self._w, self._v, self._a
-        status = ticks.ctc_accel(ip, w, *args, v, a, out)
+    def _run_tick(
+        self,
+        dt: float,
+        coords: np.ndarray,
+        eta: np.ndarray,
+        q: np.ndarray,
+        ref: np.ndarray,
+        out: np.ndarray,
+    ) -> None:
+        ticks, ip, w, v, a = self._ticks, self._ip, self._w, self._v, self._a
+        status = ticks.ctc_accel(ip, w, dt, coords, eta, ref, v, a, out)
         if status:
             raise self._failed(status, out)
-        ticks.ctc_torque(ip, w, _rnea(self._model, self._data, state.q, v, a), out)
-        signals, _ = self._tick_signals(out)
-        return ControlOutput(out[self._slices[0]], signals)
+        ticks.ctc_torque(ip, w, _rnea(self._model, self._data, q, v, a), out)
 
     def _control(
         self, dt: float | None, state: Measurement, ref: ReferenceSample, kin: KinematicOutput

@@ -59,7 +59,7 @@ from ..reference import ReferenceSample
 from . import _tick
 from ._params import gain, integer, number
 from ._tick import Layout
-from .base import ControlOutput, Measurement
+from .base import Measurement
 from .kinematic import KinematicOutput
 from .tracking import TrackingController, TrackingParams, frobenius, is_case_a, neutral_inertia
 
@@ -163,22 +163,26 @@ class NN(TrackingController):
             self.W += dt * W_dot
             self.V += dt * V_dot
 
-    def compute(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
-        ticks = self._ticks
-        if ticks is None:
-            return super().compute(t, state, ref)
-        args = self._inputs(t, state, ref)
-        M = _crba(self._model, self._data, state.q)
-        out = np.empty(self._out_size)
-        status = ticks.nn_tick(self._ip, self._w, *args, M, out)
+    def _run_tick(
+        self,
+        dt: float,
+        coords: np.ndarray,
+        eta: np.ndarray,
+        q: np.ndarray,
+        ref: np.ndarray,
+        out: np.ndarray,
+    ) -> None:
+        M = _crba(self._model, self._data, q)
+        status = self._ticks.nn_tick(self._ip, self._w, dt, coords, eta, ref, M, out)
         if status:
             raise self._failed(status, out)
-        signals, (_, _, W_norm, V_norm) = self._tick_signals(out)
-        slices = self._slices
-        signals["f_hat"] = out[slices[6]]
-        signals["W_norm"] = W_norm
-        signals["V_norm"] = V_norm
-        return ControlOutput(out[slices[0]], signals)
+
+    def _extra_slots(self) -> list[tuple[str, int, int, bool]]:
+        return [
+            self._array_slot("f_hat", 6),
+            self._scalar_slot("W_norm", 2),
+            self._scalar_slot("V_norm", 3),
+        ]
 
     def _control(
         self, dt: float | None, state: Measurement, ref: ReferenceSample, kin: KinematicOutput

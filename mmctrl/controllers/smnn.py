@@ -92,7 +92,7 @@ from ..reference import ReferenceSample
 from . import _tick
 from ._params import choice, flag, gain, integer, number
 from ._tick import Layout
-from .base import ControlOutput, Measurement
+from .base import Measurement
 from .kinematic import KinematicOutput
 from .tracking import (
     TrackingController,
@@ -271,31 +271,34 @@ class SMNN(TrackingController):
         self.c[...] = np.maximum(self.c + dt * dc, self.params.c_min)
         self.psi = self.psi + dt * dpsi
 
-    def compute(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
-        ticks = self._ticks
-        if ticks is None:
-            return super().compute(t, state, ref)
-        args = self._inputs(t, state, ref)
-        q = state.q
+    def _run_tick(
+        self,
+        dt: float,
+        coords: np.ndarray,
+        eta: np.ndarray,
+        q: np.ndarray,
+        ref: np.ndarray,
+        out: np.ndarray,
+    ) -> None:
         M = _crba(self._model, self._data, q)
-        bias = self.nominal.bias(q, args[2]) if self._model_ff else self._no_bias
-        out = np.empty(self._out_size)
-        status = ticks.smnn_tick(self._ip, self._w, *args, M, bias, out)
+        bias = self.nominal.bias(q, eta) if self._model_ff else self._no_bias
+        status = self._ticks.smnn_tick(self._ip, self._w, dt, coords, eta, ref, M, bias, out)
         if status:
             raise self._failed(status, out)
-        signals, (_, _, psi, W_norm, V_norm, m_norm, c_min, layer) = self._tick_signals(out)
-        slices = self._slices
-        s_tau, s_S, s_U, s_Us = slices[0], slices[6], slices[7], slices[8]
-        signals["S"] = out[s_S]
-        signals["psi"] = psi
-        signals["U_nn"] = out[s_U]
-        signals["U_s"] = out[s_Us]
-        signals["W_norm"] = W_norm
-        signals["V_norm"] = V_norm
-        signals["m_norm"] = m_norm
-        signals["c_min"] = c_min
-        signals["layer"] = layer
-        return ControlOutput(out[s_tau], signals)
+
+    def _extra_slots(self) -> list[tuple[str, int, int, bool]]:
+        scalar, array = self._scalar_slot, self._array_slot
+        return [
+            array("S", 6),
+            scalar("psi", 2),
+            array("U_nn", 7),
+            array("U_s", 8),
+            scalar("W_norm", 3),
+            scalar("V_norm", 4),
+            scalar("m_norm", 5),
+            scalar("c_min", 6),
+            scalar("layer", 7),
+        ]
 
     def _control(
         self, dt: float | None, state: Measurement, ref: ReferenceSample, kin: KinematicOutput

@@ -23,6 +23,10 @@ Three implementations of a tick, one formula (:attr:`TrackingController.path`):
 * ``"reference"`` (``fast=False``, ``MMCTRL_PURE_PYTHON=1``, or numba not installed): the
   same functions of :mod:`~mmctrl.controllers._tick` run by CPython, bit for bit the same
   numbers as ``"fast"`` (see that module for why this matters and how it holds);
+  On both paths the tick also comes packed (:meth:`TrackingController.packed`, a
+  :class:`~.base.PackedTick`): the simulator's fused loop hands it flat arrays (the
+  measured state, a reference-table row) and an output row to fill, and ``compute`` is
+  the same tick plus argument checks and the signal dictionary;
 * ``"numpy"``: the plain numpy formulas of :meth:`TrackingController._control`, the
   readable specification, which the tests check the other two against. It runs for
   controllers without a tick (any new :class:`TrackingController`), for subclasses that
@@ -40,13 +44,14 @@ from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
+from .._stepper import csc_columns
 from ..dynamics import ReducedDynamics, accelerator
 from ..errors import DimensionError, ParameterError
 from ..reference import ReferenceSample
 from . import _tick
 from ._params import Params, choice, gain, gain_vector, nested
 from ._tick import Layout
-from .base import Controller, ControlOutput, Measurement
+from .base import Controller, ControlOutput, Measurement, PackedTick
 from .kinematic import (
     KINEMATIC_LAWS,
     KanayamaGains,
@@ -273,9 +278,13 @@ class TrackingController(Controller, abc.ABC):
     def reset(self) -> None:
         self._t_prev = None
         self._lyapunov = None
+        self._last_out: np.ndarray | None = None  # the last tick's output (tick paths)
         self._reset_states()
 
     def lyapunov(self) -> float | None:
+        out = self._last_out
+        if out is not None:
+            return float(out[self._f0 + 1])
         return self._lyapunov
 
     @property
@@ -298,6 +307,8 @@ class TrackingController(Controller, abc.ABC):
         return f"arm joint of {self.robot.name} ({', '.join(self.robot.arm_joints)})"
 
     def compute(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
+        if self._ticks is not None:
+            return self._compute_tick(t, state, ref)
         eta = np.asarray(state.eta, dtype=float)
         if eta.shape != (self.n,) or np.asarray(state.coords).shape != (self.robot.nv,):
             raise self._shape_error(eta, state)
@@ -366,15 +377,7 @@ class TrackingController(Controller, abc.ABC):
         lay.set(_tick.NV, robot.nv)
         lay.set(_tick.NARM, narm)
         lay.ints(_tick.I_ARM, robot.arm_coordinate_indices())
-        S = np.asarray(self.nominal.S)
-        colptr: list[int] = [0]
-        rows: list[int] = []
-        vals: list[float] = []
-        for a in range(n):
-            nz = np.flatnonzero(S[:, a])
-            rows.extend(int(i) for i in nz)
-            vals.extend(float(S[i, a]) for i in nz)
-            colptr.append(len(rows))
+        colptr, rows, vals = csc_columns(np.asarray(self.nominal.S))
         lay.set(_tick.NNZ, len(rows))
         lay.ints(_tick.I_CP, colptr)
         lay.ints(_tick.I_RW, rows)
@@ -416,6 +419,7 @@ class TrackingController(Controller, abc.ABC):
         nominal = self.nominal
         self._model, self._data = nominal.model, nominal.data
         self._eta_shape, self._coords_shape, self._arm_shape = (n,), (robot.nv,), (narm,)
+        self._build_slots()
 
     def _view(self, slot: int, start: int, size: int) -> np.ndarray:
         """A view of ``size`` entries of ``w`` at ``start`` within the segment of ``slot``."""
@@ -430,13 +434,23 @@ class TrackingController(Controller, abc.ABC):
             raise self._shape_error(eta, state)
         return coords, eta
 
-    def _inputs(self, t: float, state: Measurement, ref: ReferenceSample) -> tuple[Any, ...]:
-        """The ticks' arguments after ``ip, w``; advances the clock as :meth:`compute` does.
+    def _ref_row(self, ref: ReferenceSample) -> np.ndarray:
+        """``ref`` as a reference-table row (numpy broadcasting rules for its arrays)."""
+        size = self._arm_shape[0]
+        base = ref.base
+        row = np.empty(7 + 3 * size)
+        row[:3] = _vec(base.pose, 3)
+        row[3] = float(base.v)
+        row[4] = float(base.omega)
+        row[5] = float(base.v_dot)
+        row[6] = float(base.omega_dot)
+        row[7 : 7 + size] = _vec(ref.q_d, size)
+        row[7 + size : 7 + 2 * size] = _vec(ref.dq_d, size)
+        row[7 + 2 * size :] = _vec(ref.ddq_d, size)
+        return row
 
-        ``(dt, coords, eta, pose, v_r, omega_r, v_r_dot, omega_r_dot, q_d, dq_d, ddq_d)``
-        with ``dt = -1`` on the first call after a reset, every array a float64 vector of
-        the size the kernels read (they do no bounds checking).
-        """
+    def _compute_tick(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
+        """:meth:`compute` on the fast and reference paths: checks, then :meth:`_packed_tick`."""
         coords, eta = state.coords, state.eta
         if not (
             type(eta) is np.ndarray
@@ -447,7 +461,21 @@ class TrackingController(Controller, abc.ABC):
             and coords.shape == self._coords_shape
         ):
             coords, eta = self._measured(state)
-        t = float(t)
+        out = np.empty(self._out_size)
+        self._packed_tick(float(t), coords, eta, state.q, self._ref_row(ref), out)
+        return ControlOutput(out[: self.n], self._signals_of(out))
+
+    def _packed_tick(
+        self,
+        t: float,
+        coords: np.ndarray,
+        eta: np.ndarray,
+        q: np.ndarray,
+        ref: np.ndarray,
+        out: np.ndarray,
+    ) -> None:
+        """One tick into ``out`` (the :class:`~.base.PackedTick` contract): clock, then the
+        controller's :meth:`_run_tick`."""
         t_prev = self._t_prev
         if t_prev is None:
             dt = -1.0
@@ -456,59 +484,56 @@ class TrackingController(Controller, abc.ABC):
             if dt < 0:
                 raise self._time_error(t)
         self._t_prev = t
-        base = ref.base
-        pose, q_d, dq_d, ddq_d = base.pose, ref.q_d, ref.dq_d, ref.ddq_d
-        arm = self._arm_shape
-        if not (
-            type(pose) is np.ndarray
-            and type(q_d) is np.ndarray
-            and type(dq_d) is np.ndarray
-            and type(ddq_d) is np.ndarray
-            and pose.dtype is _F64
-            and q_d.dtype is _F64
-            and dq_d.dtype is _F64
-            and ddq_d.dtype is _F64
-            and pose.shape == (3,)
-            and q_d.shape == arm
-            and dq_d.shape == arm
-            and ddq_d.shape == arm
-        ):
-            size = arm[0]
-            pose, q_d, dq_d = _vec(pose, 3), _vec(q_d, size), _vec(dq_d, size)
-            ddq_d = _vec(ddq_d, size)
-        return (
-            dt,
-            coords,
-            eta,
-            pose,
-            float(base.v),
-            float(base.omega),
-            float(base.v_dot),
-            float(base.omega_dot),
-            q_d,
-            dq_d,
-            ddq_d,
-        )
+        self._run_tick(dt, coords, eta, q, ref, out)
+        self._last_out = out
 
-    def _tick_signals(self, out: np.ndarray) -> tuple[dict[str, np.ndarray | float], list[float]]:
-        """The signals every controller logs, as views of a tick's output vector ``out``.
+    def _run_tick(
+        self,
+        dt: float,
+        coords: np.ndarray,
+        eta: np.ndarray,
+        q: np.ndarray,
+        ref: np.ndarray,
+        out: np.ndarray,
+    ) -> None:
+        """The controller's kernels for one tick (``dt = -1`` on the first after a reset):
+        torque and signals into ``out``; raises the numpy path's exceptions."""
+        raise NotImplementedError  # pragma: no cover (every controller with a tick has one)
 
-        Returns them (in :meth:`compute`'s order, for the caller to extend) and the tick's
-        scalars ``(V_kin, lyapunov, ...)`` as floats; records the Lyapunov value.
-        """
-        scalars: list[float] = out[self._f0 :].tolist()
-        self._lyapunov = scalars[1]
-        _, s_e, s_z1, s_es, s_vc, s_vd = self._slices[:6]
-        signals: dict[str, np.ndarray | float] = {
-            "e": out[s_e],
-            "z1": out[s_z1],
-            "e_s": out[s_es],
-            "V_cd": out[s_vc],
-            "V_cd_dot": out[s_vd],
-            "V_kin": scalars[0],
-            "lyapunov": scalars[1],
+    def packed(self) -> PackedTick | None:
+        if self._ticks is None:
+            return None
+        return PackedTick(self._packed_tick, self._out_size, tuple(self._slots))
+
+    def _extra_slots(self) -> list[tuple[str, int, int, bool]]:
+        """The controller's own signals after the common ones, as :attr:`PackedTick.signals`."""
+        return []
+
+    def _build_slots(self) -> None:
+        f0 = self._f0
+        slots = [
+            (name, sl.start, sl.stop, False)
+            for name, sl in zip(("e", "z1", "e_s", "V_cd", "V_cd_dot"), self._slices[1:6])
+        ]
+        slots += [("V_kin", f0, f0 + 1, True), ("lyapunov", f0 + 1, f0 + 2, True)]
+        self._slots = slots + self._extra_slots()
+
+    def _signals_of(self, out: np.ndarray) -> dict[str, np.ndarray | float]:
+        """The logged signals of a tick's output vector (arrays are views of ``out``)."""
+        return {
+            name: float(out[start]) if scalar else out[start:stop]
+            for name, start, stop, scalar in self._slots
         }
-        return signals, scalars
+
+    def _scalar_slot(self, name: str, index: int) -> tuple[str, int, int, bool]:
+        """Signal ``name`` at scalar ``index`` of the tick's output (0: V_kin, 1: lyapunov)."""
+        at = self._f0 + index
+        return (name, at, at + 1, True)
+
+    def _array_slot(self, name: str, index: int) -> tuple[str, int, int, bool]:
+        """Signal ``name`` at array ``index`` of :attr:`_slices` (6: the first extra array)."""
+        sl = self._slices[index]
+        return (name, sl.start, sl.stop, False)
 
     def _failed(self, status: int, out: np.ndarray) -> Exception:
         """The numpy path's exception for a tick's status."""
