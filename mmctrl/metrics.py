@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import cumulative_trapezoid
 
 from .log import SimulationLog
 
@@ -62,6 +61,8 @@ def velocity_error(log: SimulationLog) -> np.ndarray:
 
 def cumulative(log: SimulationLog, values: np.ndarray) -> np.ndarray:
     """Running time integral (trapezoidal) of a per-tick series, starting at 0."""
+    from scipy.integrate import cumulative_trapezoid  # 0.3 s to import: only when needed
+
     return np.asarray(cumulative_trapezoid(values, log.t, initial=0.0))
 
 

@@ -23,7 +23,6 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import cho_factor, cho_solve
 
 from .dynamics import ReducedDynamics, _is_vec, _make_pack, _solve_error, stepper_kernels
 from .errors import DimensionError, ParameterError
@@ -190,6 +189,8 @@ class TruePlant:
                 and _is_vec(disturbance, n)
             ):
                 return dyn._forward(q, eta, tau, friction, disturbance)  # type: ignore[no-any-return]
+        from scipy.linalg import cho_factor, cho_solve  # the numpy path only (0.15 s to import)
+
         Mbar, h = dyn.mass_and_bias(q, eta)
         rhs = dyn.Bbar @ tau - h - self.friction * eta - self.disturbance
         return np.asarray(cho_solve(cho_factor(Mbar), rhs))
