@@ -28,7 +28,10 @@ scenario table (a plain dict) and the sample's values, never a log back, only me
 Files in ``out``:
 
 * ``sweep.json``: the sweep's spec (scenario, its table's hash, vary, samples, seed,
-  controllers). A folder holding another spec is refused unless ``overwrite``.
+  controllers). A folder holding another spec is refused unless ``overwrite``; the same
+  spec with more samples or more controllers extends the sweep (sample ``i`` has the
+  same values whatever the number of samples, see :func:`plan_samples`), runs only the
+  new pairs and keeps every row done.
 * ``runs.csv``: the tidy table, one row per (sample, controller): ``sample``,
   ``controller``, each varied key's value, ``sse_position``, ``sse_velocity``,
   ``effort``, ``final_position_error``, ``t_end`` (the simulated time reached),
@@ -87,7 +90,7 @@ __all__ = [
 METRICS: tuple[str, ...] = ("sse_position", "sse_velocity", "effort", "final_position_error")
 _LEAD = ("sample", "controller")
 _TAIL = (*METRICS, "t_end", "status", "message", "wall_s")
-SPEC_VERSION = 1
+SPEC_VERSION = 2  # 2: one random stream per varied key (plans extend by prefix)
 
 
 class SweepError(MmctrlError, ValueError):
@@ -301,9 +304,10 @@ def plan_samples(
 ) -> list[dict[str, Any]]:
     """The values of each sample: ``samples`` dicts ``key -> value``, in ``vary`` order.
 
-    Every key is validated against ``scenario`` first (:func:`validate_key`). The draws
-    come from ``numpy.random.default_rng(seed)``, one key after the other, so a plan is
-    reproducible; every controller of a sweep runs on the same plan.
+    Every key is validated against ``scenario`` first (:func:`validate_key`). The k-th key
+    draws from its own stream, ``numpy.random.default_rng(SeedSequence(seed, spawn_key=(k,)))``,
+    so a plan is reproducible, and a plan of more samples starts with the plan of fewer
+    (a sweep can be extended); every controller of a sweep runs on the same plan.
     """
     dists = _normalise_vary(vary)
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
@@ -312,8 +316,12 @@ def plan_samples(
         raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
     for key, dist in dists.items():
         validate_key(scenario, key, dist)
-    rng = np.random.default_rng(seed)
-    columns = {key: dist.sample(rng, samples) for key, dist in dists.items()}
+    columns = {
+        key: dist.sample(
+            np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(k,))), samples
+        )
+        for k, (key, dist) in enumerate(dists.items())
+    }
     return [{key: columns[key][i] for key in dists} for i in range(samples)]
 
 
@@ -595,7 +603,7 @@ def _make_spec(
     }
 
 
-_SPEC_IDENTITY = ("version", "scenario", "scenario_sha256", "vary", "samples", "seed")
+_SPEC_IDENTITY = ("version", "scenario", "scenario_sha256", "vary", "seed")
 
 
 def _read_spec(path: Path) -> dict[str, Any] | None:
@@ -611,8 +619,22 @@ def _read_spec(path: Path) -> dict[str, Any] | None:
 
 
 def _spec_differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
+    """What keeps ``new`` from resuming ``old``: a different identity, fewer samples or
+    controllers (a resume may add samples and controllers, never drop rows)."""
     out: list[str] = []
-    for key in (*_SPEC_IDENTITY, "controllers"):
+    old_n, new_n = old.get("samples"), new.get("samples")
+    if not (isinstance(old_n, int) and isinstance(new_n, int) and new_n >= old_n):
+        out.append(f"samples {json.dumps(old_n)} > {json.dumps(new_n)}: ask for {old_n} or more")
+    old_c, new_c = old.get("controllers"), new.get("controllers")
+    dropped = (
+        [c for c in old_c or [] if c not in (new_c or [])] if isinstance(old_c, list) else None
+    )
+    if dropped is None or dropped:
+        out.append(
+            f"controllers {json.dumps(old_c)} not all in {json.dumps(new_c)}: "
+            "a resume may add controllers, not drop them"
+        )
+    for key in _SPEC_IDENTITY:
         a, b = old.get(key), new.get(key)
         if key == "vary" and isinstance(a, dict) and isinstance(b, dict):
             if list(a.items()) != list(b.items()):
@@ -647,7 +669,8 @@ def _prepare_out(
         if diff:
             raise SweepError(
                 f"{out} holds a different sweep ({'; '.join(diff)}); resume it with the same "
-                "arguments, or use --overwrite or another --out"
+                "arguments (more samples or controllers extend it), or use --overwrite or "
+                "another --out"
             )
     spec_path.write_text(json.dumps(spec, indent=2) + "\n", encoding="utf-8")
     if not runs.exists():
@@ -878,7 +901,13 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
-    p.add_argument("--samples", type=int, required=True, metavar="N", help="number of samples")
+    p.add_argument(
+        "--samples",
+        type=int,
+        required=True,
+        metavar="N",
+        help="number of samples (a larger N on an existing --out extends that sweep)",
+    )
     p.add_argument(
         "--vary",
         action="append",

@@ -8,6 +8,7 @@ import io
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -161,6 +162,8 @@ def test_plans_are_seeded() -> None:
     assert {s["controllers.ctc.kinematic"] for s in a} == {"kanayama", "tsai"}
     with pytest.raises(ParameterError, match="samples"):
         plan_samples(sc, vary, 0)
+    # a longer plan starts with the shorter one (a sweep can be extended)
+    assert plan_samples(sc, vary, 80, seed=3)[:50] == a
 
 
 # ------------------------------------------------------------------ the sweep itself
@@ -313,8 +316,12 @@ def _running(psutil: Any, process: Any) -> bool:
 
 def test_a_different_spec_is_refused(local_sweep: Any) -> None:
     out = local_sweep.out
-    with pytest.raises(SweepError, match=r"different sweep \(samples 20 != 21\)"):
-        run_sweep(scenario(), VARY, SAMPLES + 1, CONTROLLERS, out=out, seed=SEED, progress=False)
+    with pytest.raises(
+        SweepError, match=r"different sweep \(samples 20 > 19: ask for 20 or more\)"
+    ):
+        run_sweep(scenario(), VARY, SAMPLES - 1, CONTROLLERS, out=out, seed=SEED, progress=False)
+    with pytest.raises(SweepError, match="a resume may add controllers, not drop them"):
+        run_sweep(scenario(), VARY, SAMPLES, ["hsmnn"], out=out, seed=SEED, progress=False)
     with pytest.raises(SweepError, match="the scenario's values differ"):
         run_sweep(
             scenario().with_value("duration", 0.4), VARY, SAMPLES, CONTROLLERS, out=out, seed=SEED
@@ -328,6 +335,45 @@ def test_a_different_spec_is_refused(local_sweep: Any) -> None:
     )
     assert (again.ran, again.resumed) == (0, SAMPLES * len(CONTROLLERS))
     assert (out / "runs.csv").read_text() == before
+
+
+def test_a_sweep_is_extended_by_more_samples_and_controllers(
+    local_sweep: Any, tmp_path: Path
+) -> None:
+    """More samples and one more controller on the same folder: only the new pairs run,
+    every old row is kept as it was, and the new rows are those a fresh sweep would give."""
+    out = tmp_path / "extended"
+    shutil.copytree(local_sweep.out, out)
+    old = {(r["sample"], r["controller"]): r for r in read_rows(out / "runs.csv")}
+    more, names = SAMPLES + 4, [*CONTROLLERS, "smnn"]
+    grown = run_sweep(
+        scenario(), VARY, more, names, workers=2, out=out, seed=SEED, progress=False, figures=False
+    )
+    assert (grown.ran, grown.resumed) == (more * 3 - SAMPLES * 2, SAMPLES * 2)
+    rows = read_rows(out / "runs.csv")
+    assert [(int(r["sample"]), r["controller"]) for r in rows] == [
+        (i, c) for i in range(more) for c in names
+    ]
+    for r in rows:
+        if (r["sample"], r["controller"]) in old:
+            assert r == old[(r["sample"], r["controller"])]  # wall_s included: not rerun
+    plan = plan_samples(scenario(), VARY, more, SEED)
+    assert all(float(r[key]) == plan[int(r["sample"])][key] for r in rows for key in VARY)
+    assert json.loads((out / "sweep.json").read_text())["samples"] == more
+    fresh = run_sweep(
+        scenario(),
+        VARY,
+        more,
+        ["ctc"],
+        workers=1,
+        out=tmp_path / "fresh",
+        seed=SEED,
+        progress=False,
+        figures=False,
+    )
+    assert comparable([r for r in rows if r["controller"] == "ctc"]) == comparable(
+        read_rows(fresh.out / "runs.csv")
+    )
 
 
 def test_cli_refuses_a_different_spec(local_sweep: Any) -> None:
@@ -360,7 +406,7 @@ def test_diverged_and_failed_runs_are_rows(
             "--duration",
             "0.3",
             "--seed",
-            "1",
+            "3",  # a seed whose 6 draws give all three statuses
             "--workers",
             "1",
             "--out",
