@@ -1,7 +1,8 @@
 """Open-loop plant benchmark: how far the simulator is from the bare Pinocchio cost.
 
-For each robot (dual-arm, diff-drive-base) and each path (fast: numba kernels; pure: the
-numpy reference path), a passive simulation (zero torque, from a non-zero velocity) of
+For each robot (dual-arm, diff-drive-base) and each path of the plant (fast: numba kernels;
+pure: the same functions run by CPython, the reference path; numpy: the numpy and SciPy
+formulas, the specification), a passive simulation (zero torque, from a non-zero velocity) of
 ``--duration`` seconds at ``--dt`` with classical RK4, through :func:`mmctrl.simulate`
 with the ``OpenLoop`` controller. Reported: wall seconds, microseconds per control step,
 dynamics evaluations (4 per RK4 step), the bare Pinocchio cost per evaluation measured in
@@ -13,8 +14,9 @@ loops before and after the run) and the ratio ``wall / (bare * evaluations)``.
     python benchmarks/open_loop.py --calls    # also the per-call costs of the plant's methods
 
 ``ratio cpu`` is the same ratio in process CPU time (less sensitive to other processes);
-``ref us`` is what ``Reference.sample`` costs per control tick and ``w/o ref`` the ratio
-without it (the reference is not part of the plant).
+``ref us`` is what the reference costs per control tick (the simulator builds
+``Reference.table`` on the whole grid once; its cost divided by the ticks) and ``w/o ref``
+the ratio without it (the reference is not part of the plant).
 """
 
 from __future__ import annotations
@@ -46,7 +48,23 @@ from mmctrl.robot import Robot, load_robot  # noqa: E402
 from mmctrl.simulate import OpenLoop, rk4_step, simulate  # noqa: E402
 
 ROBOTS = ("dual-arm", "diff-drive-base")
-PATHS = ("fast", "pure")
+PATHS = ("fast", "pure", "numpy")
+
+
+class NumpyPlant(TruePlant):
+    """The plant's numpy path (the specification): overriding ``derivatives`` makes every
+    RK4 stage go through the numpy and SciPy formulas."""
+
+    def derivatives(
+        self, coords: np.ndarray, eta: np.ndarray, tau: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        return super().derivatives(coords, eta, tau)
+
+
+def make_plant(robot: Robot, path: str) -> TruePlant:
+    plant = (NumpyPlant if path == "numpy" else TruePlant)(robot, fast=path == "fast")
+    assert plant.path == {"pure": "reference"}.get(path, path)
+    return plant
 
 
 def initial_state(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
@@ -65,9 +83,8 @@ def run_case(
     robot: Robot, path: str, *, duration: float, dt: float, substeps: int, repeat: int
 ) -> dict[str, Any]:
     """``repeat`` timed open-loop runs, the bare cost measured before and after each."""
-    fast = path == "fast"
-    plant = TruePlant(robot, fast=fast)
-    controller = OpenLoop(ReducedDynamics(robot, fast=fast))
+    plant = make_plant(robot, path)
+    controller = OpenLoop(ReducedDynamics(robot))
     reference = still_reference(robot)
     coords0, eta0 = initial_state(robot)
     timings: dict[str, float] = {}
@@ -93,8 +110,10 @@ def run_case(
     stats = overhead_ratio(run, bare, repeat=repeat)
     log = logs[-1]
     steps = len(log) - 1
-    # what the reference costs per control tick (mmctrl.reference, not the plant)
-    ref_cost = median_time(lambda: reference.sample(0.123), number=1000, repeat=9)
+    # what the reference costs per control tick (mmctrl.reference, not the plant): the
+    # table the simulator builds once per run, per row
+    grid = log.t
+    ref_cost = median_time(lambda: reference.table(grid), number=3, repeat=5) / grid.size
     energy = [plant.energy(log.coords[k], log.eta[k]) for k in (0, steps)]
     evaluations = stats["evaluations"]
     return {
@@ -109,7 +128,7 @@ def run_case(
         "us_per_evaluation": 1e6 * stats["wall_s"] / evaluations,
         "bare_us_per_evaluation": 1e6 * stats["bare_s_per_evaluation"],
         "warmup_s": timings["warmup"],
-        "reference_sample_us": 1e6 * ref_cost,
+        "reference_us_per_step": 1e6 * ref_cost,
         "ratio_without_reference": (stats["wall_s"] - (steps + 1) * ref_cost)
         / (stats["bare_s_per_evaluation"] * evaluations),
         "relative_energy_drift": abs(energy[1] - energy[0]) / abs(energy[0]),
@@ -120,7 +139,7 @@ def run_case(
 def call_costs(robot: Robot, path: str) -> dict[str, float]:
     """Microseconds per call of the plant's and the reduced model's methods (median)."""
     fast = path == "fast"
-    plant = TruePlant(robot, fast=fast)
+    plant = make_plant(robot, path)
     dyn = plant.dynamics
     coords, eta = initial_state(robot)
     tau = np.linspace(-1.0, 1.0, robot.n)
@@ -152,7 +171,7 @@ def _table(results: list[dict[str, Any]]) -> str:
         lines.append(
             f"{r['robot']:<16} {r['path']:<5} {r['wall_s']:>9.3f} {r['us_per_control_step']:>9.1f} "
             f"{r['evaluations']:>8d} {r['bare_us_per_evaluation']:>13.2f} {r['ratio']:>7.2f} "
-            f"{r['ratio_cpu']:>10.2f} {r['reference_sample_us']:>7.2f} "
+            f"{r['ratio_cpu']:>10.2f} {r['reference_us_per_step']:>7.2f} "
             f"{r['ratio_without_reference']:>8.2f}"
         )
     return "\n".join(lines)
@@ -183,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
             duration=args.duration,
             dt=args.dt,
             substeps=args.substeps,
-            repeat=args.repeat if path == "fast" else args.pure_repeat,
+            repeat=args.repeat if path == "fast" else args.pure_repeat,  # pure, numpy
         )
         for name in args.robots
         for path in args.paths
