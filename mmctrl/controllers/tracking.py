@@ -447,6 +447,8 @@ class TrackingController(Controller, abc.ABC):
         row[7 : 7 + size] = _vec(ref.q_d, size)
         row[7 + size : 7 + 2 * size] = _vec(ref.dq_d, size)
         row[7 + 2 * size :] = _vec(ref.ddq_d, size)
+        # read-only like the simulator's table rows: one compiled signature for both callers
+        row.setflags(write=False)
         return row
 
     def _compute_tick(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
