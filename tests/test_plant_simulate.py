@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
+from mmctrl.controllers.base import Controller, ControlOutput, Measurement, PackedTick
 from mmctrl.dynamics import ReducedDynamics
 from mmctrl.errors import DimensionError, ParameterError, SimulationDiverged
 from mmctrl.plant import TruePlant, UncertaintyEvent
-from mmctrl.reference import ArmSinusoids, Circle, Reference
+from mmctrl.reference import ArmSinusoids, Circle, Reference, ReferenceSample
 from mmctrl.robot import Robot
 from mmctrl.simulate import OpenLoop, simulate
 
@@ -151,3 +154,61 @@ def test_log_round_trip(base_only: Robot, tmp_path) -> None:  # type: ignore[no-
     assert np.array_equal(back.coords, log.coords) and back.meta == log.meta
     csv = log.to_csv(tmp_path / "log.csv").read_text().splitlines()
     assert csv[0].startswith("t,q.x,q.y,q.theta") and len(csv) == len(log) + 1
+
+
+class _Damper(Controller):
+    """A user controller with a packed tick: tau = -k eta, logs the speed (an extension point)."""
+
+    name = "damper"
+
+    def __init__(self, nominal: ReducedDynamics, packed_ok: bool = True, slot: int = 2) -> None:
+        super().__init__(nominal)
+        self.packed_ok, self.slot = packed_ok, slot
+
+    def reset(self) -> None:
+        pass
+
+    def compute(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
+        tau = -3.0 * np.asarray(state.eta)
+        return ControlOutput(tau, {"speed": float(abs(state.eta[0])), "e_x": ref.base.pose[:1]})
+
+    def packed(self) -> PackedTick | None:
+        if not self.packed_ok:
+            return None
+        n = self.robot.n
+
+        def tick(t: float, coords: Any, eta: Any, q: Any, ref: Any, out: Any) -> None:
+            out[:n] = -3.0 * eta
+            out[n] = abs(eta[0])
+            out[n + 1] = ref[0]
+
+        return PackedTick(
+            tick, n + 2, (("speed", n, n + 1, True), ("e_x", n + 1, n + self.slot, False))
+        )
+
+
+def test_a_user_controller_with_a_packed_tick(base_only: Robot) -> None:
+    """``packed()`` is a public extension point: its loop logs what the ``compute`` loop logs,
+    and a layout that does not fit its output is a clear error."""
+    coords, eta0 = base_only.neutral_coordinates(), np.array([1.0, 0.5])
+    logs = [
+        simulate(
+            TruePlant(base_only),
+            _Damper(ReducedDynamics(base_only), ok),
+            _still(base_only),
+            coords,
+            eta0,
+            duration=0.3,
+        )
+        for ok in (True, False)
+    ]
+    for field in ("coords", "eta", "tau"):
+        np.testing.assert_array_equal(getattr(logs[0], field), getattr(logs[1], field))
+    assert list(logs[0].signals) == list(logs[1].signals) == ["speed", "e_x"]
+    for key in ("speed", "e_x"):
+        np.testing.assert_array_equal(logs[0].signals[key], logs[1].signals[key])
+    bad = _Damper(ReducedDynamics(base_only), slot=5)
+    with pytest.raises(
+        DimensionError, match="damper: packed signal 'e_x' at \\[3, 7\\) does not fit"
+    ):
+        simulate(TruePlant(base_only), bad, _still(base_only), coords, eta0, duration=0.1)
