@@ -270,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
         "--duration", type=float, default=None, help="simulated seconds [the scenario's]"
     )
     parser.add_argument("--repeat", type=int, default=3, help="timed runs, medians [3]")
-    parser.add_argument("--breakdown", action="store_true", help="time compute and sample too")
+    parser.add_argument("--breakdown", action="store_true", help="time the ticks and the table too")
     parser.add_argument("--floor", action="store_true", help="add the no-controller floor rows")
     args = parser.parse_args(argv)
 

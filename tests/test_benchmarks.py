@@ -1,0 +1,86 @@
+"""The benchmark scripts still run and print what they promise (no timing is asserted:
+speed targets live in the benchmarks, not in tests; see benchmarks/README.md)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def run_json(script: str, *args: str) -> Any:
+    done = subprocess.run(
+        [sys.executable, str(BENCH / script), "--json", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    return json.loads(done.stdout)
+
+
+def test_closed_loop_prints_the_issue_shape() -> None:
+    data = run_json(
+        "closed_loop.py", "--controllers", "ctc", "hsmnn", "--duration", "0.05", "--repeat", "1"
+    )
+    assert set(data) == {"case-a", "case-b"}
+    for case in data.values():
+        assert set(case) == {"ctc", "hsmnn"}
+        for row in case.values():
+            assert set(row) == {"wall_s", "realtime_factor", "us_per_step", "pinocchio_ratio"}
+            assert all(isinstance(v, float) and v > 0 for v in row.values())
+
+
+@pytest.mark.parametrize("extra", [["--breakdown", "--floor"], ["--paths", "reference", "pure"]])
+def test_closed_loop_options_run(extra: list[str]) -> None:
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(BENCH / "closed_loop.py"),
+            "--cases",
+            "case-b",
+            "--controllers",
+            "smnn",
+            "--duration",
+            "0.05",
+            "--repeat",
+            "1",
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "case-b  smnn" in done.stdout
+
+
+def test_open_loop_runs_on_every_plant_path() -> None:
+    data = run_json(
+        "open_loop.py", "--robots", "diff-drive-base", "--duration", "0.05", "--repeat", "1"
+    )
+    paths = {r["path"] for r in data["results"]}
+    assert paths == {"fast", "pure", "numpy"}
+    assert all(r["ratio"] > 0 and r["relative_energy_drift"] < 1e-6 for r in data["results"])
+
+
+def test_sweep_throughput_runs() -> None:
+    data = run_json(
+        "sweep_throughput.py",
+        "--scenario",
+        "case-b",
+        "--samples",
+        "2",
+        "--duration",
+        "0.05",
+        "--workers",
+        "1",
+    )
+    (row,) = data["results"]
+    assert row["runs"] == 4 and row["statuses"] == ["ok"] and row["ratio"] == 1.0
