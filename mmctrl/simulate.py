@@ -58,8 +58,8 @@ class OpenLoop(Controller):
 
     def packed(self) -> PackedTick | None:
         tau, n = self.tau, self.robot.n
-        if tau.shape != (n,):
-            return None  # compute() returns it, and the simulator says what is wrong
+        if tau.shape != (n,) or type(self).compute is not OpenLoop.compute:
+            return None  # compute() runs: it says what is wrong, or it is a subclass's own
 
         def tick(
             t: float, coords: np.ndarray, eta: np.ndarray, q: np.ndarray, ref: Any, out: Any

@@ -554,6 +554,27 @@ def test_which_path_runs(dual_arm: Robot, monkeypatch: pytest.MonkeyPatch) -> No
 
     assert Custom(nominal).path == "numpy"
 
+
+def test_a_subclass_that_overrides_compute_is_called(dual_arm: Robot) -> None:
+    """A subclass's own ``compute`` turns the packed tick off: the simulator calls it."""
+
+    class Halved(HSMNN):
+        def compute(self, t, state, ref):  # type: ignore[no-untyped-def]
+            out = super().compute(t, state, ref)
+            return dataclasses.replace(out, tau=0.5 * out.tau)
+
+    built = objects("case-a")
+    nominal = ReducedDynamics(dual_arm)
+    plain, halved = make_controller("hsmnn", nominal), Halved(nominal)
+    assert plain.packed() is not None and halved.packed() is None
+    logs = [
+        simulate(
+            TruePlant(built.robot), c, built.reference, built.coords0, built.eta0, duration=0.01
+        )
+        for c in (plain, halved)
+    ]
+    np.testing.assert_array_equal(logs[1].tau[0], 0.5 * logs[0].tau[0])
+
     class Nominal(ReducedDynamics):  # a nominal model of its own: the numpy formulas run
         def mass(self, q: np.ndarray) -> np.ndarray:
             return 2.0 * super().mass(q)

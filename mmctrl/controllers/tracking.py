@@ -503,8 +503,8 @@ class TrackingController(Controller, abc.ABC):
         raise NotImplementedError  # pragma: no cover (every controller with a tick has one)
 
     def packed(self) -> PackedTick | None:
-        if self._ticks is None:
-            return None
+        if self._ticks is None or type(self).compute is not TrackingController.compute:
+            return None  # the numpy path, or a subclass's own compute(): the simulator calls it
         return PackedTick(self._packed_tick, self._out_size, tuple(self._slots))
 
     def _extra_slots(self) -> list[tuple[str, int, int, bool]]:
