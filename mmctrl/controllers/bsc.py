@@ -59,6 +59,7 @@ from .kinematic import KinematicOutput
 from .tracking import (
     TrackingController,
     TrackingParams,
+    Vec,
     is_case_a,
     neutral_inertia,
     velocity_error_energy,
@@ -121,15 +122,7 @@ class BSC(TrackingController):
         self._v = np.zeros(self.robot.nv)  # S eta, handed to the Coriolis matrix
         return 0, 2
 
-    def _run_tick(
-        self,
-        dt: float,
-        coords: np.ndarray,
-        eta: np.ndarray,
-        q: np.ndarray,
-        ref: np.ndarray,
-        out: np.ndarray,
-    ) -> None:
+    def _run_tick(self, dt: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:
         ticks, ip, w, v = self._ticks, self._ip, self._w, self._v
         status = ticks.bsc_kinematics(ip, w, dt, coords, eta, ref, v, out)
         if status:

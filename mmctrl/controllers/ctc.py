@@ -34,7 +34,7 @@ from ._params import gain
 from ._tick import Layout
 from .base import Measurement
 from .kinematic import KinematicOutput
-from .tracking import TrackingController, TrackingParams, is_case_a
+from .tracking import TrackingController, TrackingParams, Vec, is_case_a
 
 _rnea = pin.rnea
 
@@ -73,15 +73,7 @@ class CTC(TrackingController):
         self._a = np.zeros(self.robot.nv)
         return 0, 2
 
-    def _run_tick(
-        self,
-        dt: float,
-        coords: np.ndarray,
-        eta: np.ndarray,
-        q: np.ndarray,
-        ref: np.ndarray,
-        out: np.ndarray,
-    ) -> None:
+    def _run_tick(self, dt: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:
         ticks, ip, w, v, a = self._ticks, self._ip, self._w, self._v, self._a
         status = ticks.ctc_accel(ip, w, dt, coords, eta, ref, v, a, out)
         if status:

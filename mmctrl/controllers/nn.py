@@ -61,7 +61,7 @@ from ._params import gain, integer, number
 from ._tick import Layout
 from .base import Measurement
 from .kinematic import KinematicOutput
-from .tracking import TrackingController, TrackingParams, frobenius, is_case_a, neutral_inertia
+from .tracking import TrackingController, TrackingParams, Vec, frobenius, is_case_a, neutral_inertia
 
 _crba = pin.crba
 
@@ -163,15 +163,7 @@ class NN(TrackingController):
             self.W += dt * W_dot
             self.V += dt * V_dot
 
-    def _run_tick(
-        self,
-        dt: float,
-        coords: np.ndarray,
-        eta: np.ndarray,
-        q: np.ndarray,
-        ref: np.ndarray,
-        out: np.ndarray,
-    ) -> None:
+    def _run_tick(self, dt: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:
         M = _crba(self._model, self._data, q)
         status = self._ticks.nn_tick(self._ip, self._w, dt, coords, eta, ref, M, out)
         if status:

@@ -97,6 +97,7 @@ from .kinematic import KinematicOutput
 from .tracking import (
     TrackingController,
     TrackingParams,
+    Vec,
     frobenius,
     is_case_a,
     velocity_error_energy,
@@ -271,15 +272,7 @@ class SMNN(TrackingController):
         self.c[...] = np.maximum(self.c + dt * dc, self.params.c_min)
         self.psi = self.psi + dt * dpsi
 
-    def _run_tick(
-        self,
-        dt: float,
-        coords: np.ndarray,
-        eta: np.ndarray,
-        q: np.ndarray,
-        ref: np.ndarray,
-        out: np.ndarray,
-    ) -> None:
+    def _run_tick(self, dt: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:
         M = _crba(self._model, self._data, q)
         bias = self.nominal.bias(q, eta) if self._model_ff else self._no_bias
         status = self._ticks.smnn_tick(self._ip, self._w, dt, coords, eta, ref, M, bias, out)

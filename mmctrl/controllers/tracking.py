@@ -72,6 +72,8 @@ __all__ = [
 ]
 
 TP = TypeVar("TP", bound="TrackingParams")
+#: a float64 vector (the ticks' flat arguments)
+Vec = np.ndarray
 
 _F64 = np.dtype(np.float64)
 _INTERPRETED = _tick.Interpreted()  # the reference path's ticks
@@ -467,15 +469,7 @@ class TrackingController(Controller, abc.ABC):
         self._packed_tick(float(t), coords, eta, state.q, self._ref_row(ref), out)
         return ControlOutput(out[: self.n], self._signals_of(out))
 
-    def _packed_tick(
-        self,
-        t: float,
-        coords: np.ndarray,
-        eta: np.ndarray,
-        q: np.ndarray,
-        ref: np.ndarray,
-        out: np.ndarray,
-    ) -> None:
+    def _packed_tick(self, t: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:
         """One tick into ``out`` (the :class:`~.base.PackedTick` contract): clock, then the
         controller's :meth:`_run_tick`."""
         t_prev = self._t_prev
@@ -489,15 +483,7 @@ class TrackingController(Controller, abc.ABC):
         self._run_tick(dt, coords, eta, q, ref, out)
         self._last_out = out
 
-    def _run_tick(
-        self,
-        dt: float,
-        coords: np.ndarray,
-        eta: np.ndarray,
-        q: np.ndarray,
-        ref: np.ndarray,
-        out: np.ndarray,
-    ) -> None:
+    def _run_tick(self, dt: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:
         """The controller's kernels for one tick (``dt = -1`` on the first after a reset):
         torque and signals into ``out``; raises the numpy path's exceptions."""
         raise NotImplementedError  # pragma: no cover (every controller with a tick has one)
