@@ -39,6 +39,8 @@ Files in ``out``:
   appended (and flushed) as runs finish, so an interrupted sweep keeps them; running the
   same sweep again skips the pairs already done (a torn last line is dropped). At the
   end the table is rewritten sorted by (sample, controller order).
+* ``runs.parquet`` (with ``parquet=True`` / ``--parquet``): the same final table with
+  typed columns, for pandas, polars or DuckDB.
 * ``summary.json``, ``report.md`` and ``figures/``: see :mod:`mmctrl.sweep_report`.
 """
 
@@ -80,6 +82,7 @@ __all__ = [
     "parse_distribution",
     "parse_vary",
     "plan_samples",
+    "write_parquet",
     "read_table",
     "run_sweep",
     "run_task",
@@ -506,6 +509,36 @@ def _typed(cells: Mapping[str, str], keys: Sequence[str]) -> dict[str, Any]:
     return row
 
 
+def _pyarrow() -> Any:
+    try:
+        import pyarrow
+        import pyarrow.parquet
+    except ImportError:
+        raise ParameterError(
+            "writing runs.parquet needs pyarrow: pip install 'mmctrl[parquet]' (or pyarrow)"
+        ) from None
+    return pyarrow
+
+
+def write_parquet(rows: Sequence[Mapping[str, Any]], columns: Sequence[str], path: Path) -> Path:
+    """The typed rows (:attr:`SweepResult.rows`) as a Parquet file, columns in ``columns`` order.
+
+    Numbers stay numbers (``sample`` int64, metrics float64, missing values null); a varied
+    column whose values mix types (``choice(1, 'a')``) is stored as strings.
+    """
+    pa = _pyarrow()
+    arrays = {}
+    for name in columns:
+        values = [row.get(name) for row in rows]
+        try:
+            arrays[name] = pa.array(values)
+        except (pa.ArrowInvalid, pa.ArrowTypeError):
+            arrays[name] = pa.array([None if v is None else str(v) for v in values], pa.string())
+    table = pa.table(arrays)
+    pa.parquet.write_table(table, path)
+    return path
+
+
 def _columns(keys: Sequence[str]) -> list[str]:
     return [*_LEAD, *keys, *_TAIL]
 
@@ -745,6 +778,7 @@ def run_sweep(
     overwrite: bool = False,
     figures: bool = True,
     on_row: Callable[[dict[str, Any]], None] | None = None,
+    parquet: bool = False,
 ) -> SweepResult:
     """Run ``samples`` variants of ``scenario`` with every controller; write ``out``.
 
@@ -754,7 +788,11 @@ def run_sweep(
     with the same spec; another spec raises SweepError unless ``overwrite``.
     On Ctrl-C the finished rows stay in ``out/runs.csv`` and KeyboardInterrupt propagates.
     ``on_row(row)`` is called with each new row once it is written (monitoring, timing).
+    ``parquet``: also write the final table as ``runs.parquet`` (typed columns; needs
+    pyarrow, ``pip install 'mmctrl[parquet]'``).
     """
+    if parquet:
+        _pyarrow()  # a clear error now, not after the runs
     dists = _normalise_vary(vary)
     names = _controller_names(scenario, controllers)
     plan = plan_samples(scenario, dists, samples, seed)
@@ -777,6 +815,7 @@ def run_sweep(
             overwrite,
             figures,
             on_row,
+            parquet,
         )
 
 
@@ -792,6 +831,7 @@ def _sweep_locked(
     overwrite: bool,
     figures: bool,
     on_row: Callable[[dict[str, Any]], None] | None,
+    parquet: bool = False,
 ) -> SweepResult:
     """:func:`run_sweep` once it holds the folder's lock."""
     from .sweep_report import summarize, write_figures, write_report
@@ -825,6 +865,8 @@ def _sweep_locked(
     typed = [_typed(r, keys) for r in cells]
     summary = summarize(typed, spec)
     files: dict[str, Path] = {"runs.csv": out / "runs.csv", "sweep.json": out / "sweep.json"}
+    if parquet:
+        files["runs.parquet"] = write_parquet(typed, columns, out / "runs.parquet")
     path = out / "summary.json"
     path.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     files["summary.json"] = path
@@ -938,6 +980,7 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
         "--overwrite", action="store_true", help="discard a different sweep found in --out"
     )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--parquet", action="store_true", help="also write runs.parquet (needs pyarrow)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=_cli_sweep)
@@ -976,6 +1019,7 @@ def _cli_sweep(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         overwrite=args.overwrite,
         figures=not args.no_figures,
+        parquet=args.parquet,
     )
     summary = result.summary
     if args.json:
@@ -987,9 +1031,10 @@ def _cli_sweep(args: argparse.Namespace) -> int:
         print(line)
     resumed = f" ({result.resumed} resumed)" if result.resumed else ""
     figures = sum(name.endswith(".png") for name in result.files)
+    parquet = ", runs.parquet" if "runs.parquet" in result.files else ""
     print(
-        f"wrote {len(result.rows)} rows{resumed} to {result.table_path}, with summary.json, "
-        f"report.md and {figures} figures"
+        f"wrote {len(result.rows)} rows{resumed} to {result.table_path}, with summary.json"
+        f"{parquet}, report.md and {figures} figures"
     )
     print(f"report: {result.files['report.md']}")
     return 0

@@ -29,6 +29,7 @@ from mmctrl.sweep import (
     plan_samples,
     run_sweep,
     validate_key,
+    write_parquet,
 )
 
 SAMPLES = 20
@@ -468,3 +469,41 @@ def test_paired_comparison_edge_cases() -> None:
     assert clear == compare_paired("a", "b", "effort", [-1.0 - 0.1 * i for i in range(30)], seed=1)
     flipped = compare_paired("a", "b", "effort", [1.0 + 0.1 * i for i in range(30)])
     assert flipped["better"] == "b" and flipped["median_difference"] > 0
+
+
+def test_parquet_table_is_the_typed_table(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    pq = pytest.importorskip("pyarrow.parquet")  # a dev dependency: runs in CI
+    vary = {**VARY, "controllers.ctc.kinematic": "choice(kanayama, tsai)"}
+    result = run_sweep(
+        scenario(),
+        vary,
+        3,
+        ["ctc"],
+        workers=1,
+        out=tmp_path / "pq",
+        seed=SEED,
+        progress=False,
+        figures=False,
+        parquet=True,
+    )
+    table = pq.read_table(result.files["runs.parquet"])
+    assert table.column_names == list(read_rows(result.table_path)[0])
+    assert table.to_pylist() == result.rows
+    types = {f.name: str(f.type) for f in table.schema}
+    assert types["sample"] == "int64" and types["sse_position"] == "double"
+    assert types["controllers.ctc.kinematic"] == "string"
+    # a column of mixed types is stored as strings; missing values stay null
+    path = write_parquet(
+        [{"sample": 0, "k": 1.5}, {"sample": 1, "k": "a"}, {"sample": 2, "k": None}],
+        ["sample", "k"],
+        tmp_path / "mixed.parquet",
+    )
+    assert pq.read_table(path).to_pylist() == [
+        {"sample": 0, "k": "1.5"},
+        {"sample": 1, "k": "a"},
+        {"sample": 2, "k": None},
+    ]
+    monkeypatch.setitem(sys.modules, "pyarrow", None)  # as if pyarrow were not installed
+    with pytest.raises(ParameterError, match="needs pyarrow"):
+        run_sweep(scenario(), VARY, 2, ["ctc"], out=tmp_path / "none", parquet=True)
+    assert not (tmp_path / "none").exists()  # refused before anything ran
