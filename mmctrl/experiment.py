@@ -64,6 +64,7 @@ def run_controller(
     meta = {
         "scenario": scenario.name,
         "scenario_source": scenario.source,
+        "scenario_overrides": dict(scenario.overrides),
         "controller": name,
         "robot_spec": scenario.robot_spec(),
         "controller_params": _plain(dataclasses.asdict(params))
@@ -137,6 +138,7 @@ def summary(scenario: Scenario, results: dict[str, RunResult]) -> dict[str, Any]
         "scenario": scenario.name,
         "duration": scenario.duration,
         "dt": scenario.dt,
+        "overrides": dict(scenario.overrides),
         "controllers": {
             name: {k: result.metrics[k] for k in keys} for name, result in results.items()
         },

@@ -7,16 +7,28 @@ reported as holding or not, with the numbers: a report never hides a failed clai
 
 from __future__ import annotations
 
-import base64
-import html
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from .document import (
+    Banner,
+    Block,
+    Bullets,
+    Figure,
+    Heading,
+    Inline,
+    Link,
+    Paragraph,
+    Span,
+    Table,
+    render_html,
+    render_markdown,
+)
 from .errors import ScenarioError
 
-__all__ = ["check_claims", "write_report"]
+__all__ = ["check_claims", "report_document", "write_report"]
 
 _METRICS = ("sse_position", "sse_velocity", "effort", "final_position_error")
 _CLAIM = re.compile(
@@ -69,14 +81,6 @@ def _table(results: Mapping[str, Any]) -> list[list[str]]:
     return rows
 
 
-def _html_table(rows: Sequence[Sequence[str]]) -> str:
-    head = "<tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in rows[0]) + "</tr>"
-    body = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows[1:]
-    )
-    return f"<table>{head}{body}</table>"
-
-
 def _study_table(
     study: Any, rows: Sequence[tuple[Any, Mapping[str, Any]]]
 ) -> tuple[str, list[list[str]]]:
@@ -107,6 +111,97 @@ def _parameters(results: Mapping[str, Any]) -> dict[str, str]:
     return out
 
 
+def report_document(
+    scenario: Any,
+    results: Mapping[str, Any],
+    figures: Mapping[str, Path],
+    *,
+    replay: Path | None = None,
+    notes: Sequence[str] = (),
+    studies: Sequence[tuple[Any, Sequence[tuple[Any, Mapping[str, Any]]]]] = (),
+) -> list[Block]:
+    """The report as a list of blocks, rendered to ``report.md`` and ``report.html``."""
+    from .plotting import FIGURES
+
+    claims = check_claims(scenario.table.get("report", {}).get("claims", []), results)
+    overrides = scenario.override_lines()
+    banner = (
+        Banner(
+            f"overrides in force: {'; '.join(overrides)}; notes written for the shipped "
+            "defaults may not apply"
+        )
+        if overrides
+        else None
+    )
+    doc: list[Block] = [Heading(1, f"mmctrl report: {scenario.name}")]
+    if banner is not None:
+        doc.append(banner)
+    description = str(scenario.table.get("description", "")).strip()
+    if description:
+        doc.append(Paragraph(description))
+    doc.append(
+        Paragraph(
+            f"Scenario {scenario.source}: {scenario.duration:g} s at dt = {scenario.dt:g} s. "
+            "SSEs are time integrals of the squared overall position error (e1, e2, e3 and "
+            "every arm joint error) and of the squared velocity error e_s; effort is the time "
+            "integral of sum |tau|."
+        )
+    )
+    doc.append(Table(_table(results)))
+    if overrides:
+        doc += [
+            Heading(2, "Scenario overrides"),
+            Paragraph(
+                "Values changed from the scenario file (--set, --duration) for every run and "
+                "study of this report:"
+            ),
+            Bullets([[("code", line)] for line in overrides]),
+        ]
+    if claims:
+        items: list[Inline] = []
+        for c in claims:
+            verdict: Span = {
+                True: ("", "holds"),
+                False: ("fail", "does not hold"),
+                None: ("", "not checked"),
+            }[c["holds"]]
+            nums = f" ({c['left']:.4g} vs {c['right']:.4g})" if "left" in c else ""
+            items.append([("code", c["claim"]), ("", ": "), verdict, ("", nums)])
+        doc += [Heading(2, "The paper's claims"), Bullets(items)]
+    if notes:
+        doc.append(Heading(2, "Notes"))
+        if banner is not None:
+            doc.append(banner)
+        doc.append(Bullets(list(notes)))
+    if studies:
+        doc.append(Heading(2, "Studies"))
+        if overrides:
+            doc.append(
+                Paragraph(
+                    "Each study varies one parameter; every other value is as in force "
+                    "above, overrides included."
+                )
+            )
+        for study, rows in studies:
+            study_title, table = _study_table(study, rows)
+            doc += [Heading(3, study_title), Table(table)]
+    params = _parameters(results)
+    if params:
+        doc += [
+            Heading(2, "Controller parameters (as resolved on the robot)"),
+            Bullets([[("strong", name), ("", f": {text}")] for name, text in params.items()]),
+        ]
+    if replay is not None:
+        doc.append(Link("3-D replay (meshcat, opens offline): ", replay.name, replay.as_posix()))
+    if figures:
+        doc.append(Heading(2, "Figures"))
+        for name, path in figures.items():
+            key = Path(name).stem
+            caption = FIGURES.get(key, (None, key))[1]
+            doc.append(Figure(caption, Path(path), Path(path).name))
+    return doc
+
+
 def write_report(
     scenario: Any,
     results: Mapping[str, Any],
@@ -119,112 +214,16 @@ def write_report(
 ) -> tuple[Path, Path]:
     """Write ``report.md`` and ``report.html`` (figures embedded) into ``out``.
 
-    ``studies`` are the results of :func:`mmctrl.studies.run_studies`; every run's
-    controller parameters (as resolved on the robot) are listed from its log.
+    Both render one document (:func:`report_document`), so they carry the same sections,
+    tables and lists. ``studies`` are the results of :func:`mmctrl.studies.run_studies`;
+    every run's controller parameters (as resolved on the robot) are listed from its log;
+    the scenario's overrides (:attr:`mmctrl.scenario.Scenario.overrides`) are listed, and
+    flagged before the notes, which are written for the shipped defaults.
     """
-    from .plotting import FIGURES
-
     out = Path(out)
-    claims = check_claims(scenario.table.get("report", {}).get("claims", []), results)
-    title = f"mmctrl report: {scenario.name}"
-    description = str(scenario.table.get("description", "")).strip()
-    rows = _table(results)
-
-    md = [f"# {title}", ""]
-    if description:
-        md += [description, ""]
-    intro = (
-        f"Scenario {scenario.source}: {scenario.duration:g} s at dt = {scenario.dt:g} s. "
-        "SSEs are time integrals of the squared overall position error (e1, e2, e3 and every "
-        "arm joint error) and of the squared velocity error e_s; effort is the time integral "
-        "of sum |tau|."
-    )
-    md += [
-        intro,
-        "",
-        "| " + " | ".join(rows[0]) + " |",
-        "|" + "---|" * len(rows[0]),
-    ]
-    md += ["| " + " | ".join(r) + " |" for r in rows[1:]]
-    md.append("")
-    if claims:
-        md += ["## The paper's claims", ""]
-        for c in claims:
-            verdict = {True: "holds", False: "**does not hold**", None: "not checked"}[c["holds"]]
-            nums = f" ({c['left']:.4g} vs {c['right']:.4g})" if "left" in c else ""
-            md.append(f"- `{c['claim']}`: {verdict}{nums}")
-        md.append("")
-    if notes:
-        md += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
-    study_tables = [_study_table(study, rows) for study, rows in studies]
-    if study_tables:
-        md += ["## Studies", ""]
-        for title, table in study_tables:
-            md += [
-                f"### {title}",
-                "",
-                "| " + " | ".join(table[0]) + " |",
-                "|" + "---|" * len(table[0]),
-            ]
-            md += ["| " + " | ".join(r) + " |" for r in table[1:]]
-            md.append("")
-    params = _parameters(results)
-    if params:
-        md += ["## Controller parameters (as resolved on the robot)", ""]
-        md += [f"- **{name}**: {text}" for name, text in params.items()] + [""]
-    if replay is not None:
-        md += [f"3-D replay (meshcat, opens offline): [{replay.name}]({replay.name})", ""]
-    md += ["## Figures", ""]
-    for name, path in figures.items():
-        key = Path(name).stem
-        caption = FIGURES.get(key, (None, key))[1]
-        md += [f"![{caption}]({Path(path).name})", "", f"*{caption}*", ""]
+    doc = report_document(scenario, results, figures, replay=replay, notes=notes, studies=studies)
     md_path = out / "report.md"
-    md_path.write_text("\n".join(md))
-
-    h = [
-        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
-        f"<title>{html.escape(title)}</title>",
-        "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto;padding:0 1em}"
-        "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:.3em .6em;"
-        "text-align:right}td:first-child{text-align:left}img{max-width:100%}"
-        ".fail{color:#b00;font-weight:bold}</style></head><body>",
-        f"<h1>{html.escape(title)}</h1>",
-    ]
-    if description:
-        h.append(f"<p>{html.escape(description)}</p>")
-    h.append(f"<p>{html.escape(intro)}</p>")
-    h.append(_html_table(rows))
-    if claims:
-        h.append("<h2>The paper's claims</h2><ul>")
-        for c in claims:
-            cls = "" if c["holds"] else " class='fail'"
-            verdict = {True: "holds", False: "does not hold", None: "not checked"}[c["holds"]]
-            nums = f" ({c['left']:.4g} vs {c['right']:.4g})" if "left" in c else ""
-            h.append(
-                f"<li><code>{html.escape(c['claim'])}</code>: "
-                f"<span{cls}>{verdict}</span>{nums}</li>"
-            )
-        h.append("</ul>")
-    if notes:
-        h.append(
-            "<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes) + "</ul>"
-        )
-    if replay is not None:
-        h.append(
-            f"<p>3-D replay: <a href='{html.escape(str(replay))}'>"
-            f"{html.escape(replay.name)}</a></p>"
-        )
-    h.append("<h2>Figures</h2>")
-    for name, path in figures.items():
-        key = Path(name).stem
-        caption = FIGURES.get(key, (None, key))[1]
-        data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
-        h.append(
-            f"<figure><img alt='{html.escape(caption)}' src='data:image/png;base64,{data}'>"
-            f"<figcaption>{html.escape(caption)}</figcaption></figure>"
-        )
-    h.append("</body></html>")
+    md_path.write_text(render_markdown(doc), encoding="utf-8")
     html_path = out / "report.html"
-    html_path.write_text("\n".join(h))
+    html_path.write_text(render_html(doc), encoding="utf-8")
     return md_path, html_path

@@ -46,12 +46,15 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
 Unknown keys, wrong types and missing values raise :class:`ScenarioError` naming the
 key and the file. A :class:`Scenario` keeps the validated table, so a copy with one
 value changed (``with_value("controllers.hsmnn.k_v", 5.0)``) is cheap: the sweeps use it.
+The copy records what changed (:attr:`Scenario.overrides`), so reports can say which
+values differ from the file's (``--set`` and ``--duration`` on the command line).
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
+import json
 import math
 import os
 import sys
@@ -200,6 +203,9 @@ class Scenario:
     table: dict[str, Any]
     source: str = "<scenario>"
     base_dir: Path = dataclasses.field(default_factory=Path.cwd)
+    #: the values changed by :meth:`with_value` since the file was read, in order
+    #: (dotted key -> value; a key changed twice keeps its last value)
+    overrides: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         self._check_static()
@@ -246,7 +252,12 @@ class Scenario:
             node[last] = value
         else:
             raise ScenarioError(f"{self.source}: {key}: {parts[-2]} holds no keys")
-        return Scenario(table, self.source, self.base_dir)
+        overrides = (*((k, v) for k, v in self.overrides if k != key), (key, value))
+        return Scenario(table, self.source, self.base_dir, overrides)
+
+    def override_lines(self) -> list[str]:
+        """The overrides as ``key = value`` lines (values as TOML literals)."""
+        return [f"{key} = {json.dumps(value, default=str)}" for key, value in self.overrides]
 
     def value(self, key: str) -> Any:
         node: Any = self.table

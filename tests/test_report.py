@@ -1,0 +1,142 @@
+"""report.md and report.html carry the same content; overrides are listed and flagged."""
+
+from __future__ import annotations
+
+import json
+import re
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+
+from mmctrl.cli import main
+from mmctrl.scenario import load_scenario
+
+
+class _Collect(HTMLParser):
+    """Headings, table rows, list items, paragraphs and figure captions of a page."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.title = ""
+        self.headings: list[tuple[int, str]] = []
+        self.rows: list[list[str]] = []
+        self.items: list[str] = []
+        self.paragraphs: list[str] = []
+        self.captions: list[str] = []
+        self.images = 0
+        self._stack: list[str] = []
+        self._text: list[str] = []
+        self._row: list[str] | None = None
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        if tag in ("title", "h1", "h2", "h3", "li", "p", "td", "th", "figcaption"):
+            self._stack.append(tag)
+            self._text = []
+        elif tag == "tr":
+            self._row = []
+        elif tag == "img" and (dict(attrs).get("src") or "").startswith("data:image/png"):
+            self.images += 1
+
+    def handle_data(self, data: str) -> None:
+        if self._stack:
+            self._text.append(data)
+
+    def handle_endtag(self, tag: str) -> None:
+        if tag == "tr" and self._row is not None:
+            self.rows.append(self._row)
+            self._row = None
+        if not self._stack or self._stack[-1] != tag:
+            return
+        self._stack.pop()
+        text = "".join(self._text).strip()
+        if tag == "title":
+            self.title = text
+        elif tag[0] == "h" and tag[1:].isdigit():
+            self.headings.append((int(tag[1:]), text))
+        elif tag in ("td", "th") and self._row is not None:
+            self._row.append(text)
+        elif tag == "li":
+            self.items.append(text)
+        elif tag == "p":
+            self.paragraphs.append(text)
+        elif tag == "figcaption":
+            self.captions.append(text)
+
+
+def _markdown(text: str) -> dict[str, list]:  # type: ignore[type-arg]
+    out: dict[str, list] = {"headings": [], "rows": [], "items": [], "quotes": [], "figs": []}  # type: ignore[type-arg]
+    for line in text.splitlines():
+        if m := re.match(r"^(#+) (.*)$", line):
+            out["headings"].append((len(m[1]), m[2]))
+        elif line.startswith("|") and not line.startswith("|---"):
+            cells = re.split(r"(?<!\\)\|", line.strip()[1:-1])
+            out["rows"].append([c.strip().replace("\\|", "|") for c in cells])
+        elif line.startswith("- "):
+            out["items"].append(re.sub(r"\*\*|`", "", line[2:]))
+        elif line.startswith("> "):
+            out["quotes"].append(line[2:].strip("* "))
+        elif m := re.match(r"^!\[(.*)\]\((.*)\)$", line):
+            out["figs"].append(m[1])
+    return out
+
+
+@pytest.fixture(scope="module")
+def case_b_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("report") / "b"
+    argv = ["compare", "case-b", "--controllers", "ctc,hsmnn", "--duration", "0.1"]
+    argv += ["--set", "controllers.hsmnn.k_v=5", "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    return out
+
+
+def test_html_carries_everything_of_the_markdown(case_b_report: Path) -> None:
+    md = _markdown((case_b_report / "report.md").read_text(encoding="utf-8"))
+    page = _Collect()
+    page.feed((case_b_report / "report.html").read_text(encoding="utf-8"))
+    assert page.title == "mmctrl report: case-b"
+    assert md["headings"][0] == (1, "mmctrl report: case-b")
+    assert page.headings == md["headings"]
+    titles = [h for _, h in md["headings"]]
+    for section in ("Scenario overrides", "The paper's claims", "Notes", "Studies"):
+        assert section in titles
+    assert "Controller parameters (as resolved on the robot)" in titles
+    assert any(t.startswith("HSMNN: proportional gain k_v") for t in titles)
+    # every table row of the markdown (runs and both studies, 5 values each) is in the page
+    assert len(md["rows"]) == 3 + 2 * 6
+    assert page.rows == md["rows"]
+    # every list item: overrides, claims, notes, parameters
+    assert page.items == md["items"]
+    assert "controllers.hsmnn.k_v = 5" in page.items and "duration = 0.1" in page.items
+    params = [i for i in page.items if i.startswith("hsmnn: ")]
+    assert len(params) == 1 and "k_v = 5" in params[0]
+    # the banner: before the content and again before the notes written for the defaults
+    banner = [p for p in page.paragraphs if p.startswith("overrides in force:")]
+    assert len(banner) == 2 and md["quotes"] == banner
+    assert "controllers.hsmnn.k_v = 5" in banner[0] and "shipped defaults" in banner[0]
+    assert page.captions == md["figs"] and page.images == len(md["figs"]) >= 8
+
+
+def test_overrides_are_recorded_everywhere(case_b_report: Path) -> None:
+    metrics = json.loads((case_b_report / "metrics.json").read_text())
+    assert metrics["overrides"] == {"controllers.hsmnn.k_v": 5, "duration": 0.1}
+    scenario = load_scenario("case-b")
+    assert scenario.overrides == () and scenario.override_lines() == []
+    changed = scenario.with_value("duration", 2.0).with_value("dt", 0.002)
+    changed = changed.with_value("duration", 3.0)
+    assert changed.overrides == (("dt", 0.002), ("duration", 3.0))
+    assert changed.override_lines() == ["dt = 0.002", "duration = 3.0"]
+
+
+def test_no_banner_without_overrides(tmp_path: Path) -> None:
+    from mmctrl.experiment import run_scenario
+    from mmctrl.report import write_report
+    from mmctrl.scenario import Scenario
+
+    base = load_scenario("case-b").with_value("duration", 0.05)
+    scenario = Scenario(base.table, base.source, base.base_dir)  # as if read from the file
+    results = run_scenario(scenario, ["ctc"])
+    md, page = write_report(scenario, results, tmp_path, {}, notes=["a note"])
+    text = md.read_text()
+    assert "overrides in force" not in text and "Scenario overrides" not in text
+    assert "<title>mmctrl report: case-b</title>" in page.read_text()
