@@ -2,6 +2,8 @@
 
 The paper's Fig. 3 (Case A) is ``xy``, ``sse`` and ``effort``; its Fig. 4 (Case B) is
 ``xy``, ``performance``, ``errors``, ``velocities``, ``torques`` and ``sliding``.
+``arm_errors`` and ``arm_torques`` show every arm joint (one column per arm); a robot
+without arms has neither (the function returns ``None`` and writes nothing).
 Every function reads logs only.
 """
 
@@ -18,6 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .metrics import (  # noqa: E402
+    arm_error,
     cumulative,
     effort_rate,
     platform_error,
@@ -174,7 +177,97 @@ def figure_sliding(results: Mapping[str, Any], path: Path) -> Path:
     return _save(fig, path)
 
 
-#: name -> (function, caption)
+def _arm_groups(log: Any) -> dict[str, list[str]]:
+    """Arm -> its joints (eta order) from a log; older logs without ``arms``: one group."""
+    joints = list(log.meta.get("eta_names", []))[2:]
+    arms = log.meta.get("arms")
+    if not arms:
+        return {"arm": joints} if joints else {}
+    return {str(arm): [j for j in names if j in joints] for arm, names in arms.items()}
+
+
+def _symlog_if_spiky(ax: Any, series: list[np.ndarray]) -> None:
+    """A symmetric log scale when a start-up spike would flatten the rest of the curve."""
+    values = np.abs(np.concatenate(series))
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return
+    typical = float(np.percentile(values, 95.0))
+    if typical > 0 and float(values.max()) > 10.0 * typical:
+        ax.set_yscale("symlog", linthresh=float(10.0 ** np.ceil(np.log10(typical))))
+
+
+def _figure_arms(results: Mapping[str, Any], path: Path, what: str) -> Path | None:
+    first = next(iter(results.values())).log
+    groups = {arm: joints for arm, joints in _arm_groups(first).items() if joints}
+    if not groups:
+        return None
+    units = first.meta.get("joint_units", {})
+    # per controller, one column per eta entry (the base's two unused)
+    series = {
+        name: np.column_stack([np.zeros((len(r.log), 2)), arm_error(r.log)])
+        if what == "errors"
+        else r.log.tau
+        for name, r in results.items()
+    }
+    rows = max(len(j) for j in groups.values())
+    fig, axes = plt.subplots(
+        rows,
+        len(groups),
+        figsize=(3.6 * len(groups) + 1.0, 1.7 * rows + 1.0),
+        sharex=True,
+        squeeze=False,
+    )
+    for col, (arm, joints) in enumerate(groups.items()):
+        for row in range(rows):
+            ax = axes[row, col]
+            if row >= len(joints):
+                ax.set_visible(False)
+                continue
+            joint = joints[row]
+            unit = units.get(joint, "rad")
+            for i, (name, r) in enumerate(results.items()):
+                y = series[name][:, list(r.log.meta["eta_names"]).index(joint)]
+                ax.plot(r.log.t, y, color=colour(name, i), lw=0.9, label=name)
+            if what == "errors":
+                ax.set_ylabel(f"z {joint} [{unit}]", fontsize=8)
+            else:
+                ax.set_ylabel(f"tau {joint} [{'N' if unit == 'm' else 'N m'}]", fontsize=8)
+            if what == "torques":
+                _symlog_if_spiky(
+                    ax,
+                    [
+                        series[n][:, list(r.log.meta["eta_names"]).index(joint)]
+                        for n, r in results.items()
+                    ],
+                )
+            ax.grid(alpha=0.3)
+            ax.tick_params(labelsize=8)
+            if row == 0:
+                ax.set_title(f"arm {arm}", fontsize=10)
+            if row == len(joints) - 1:
+                ax.set_xlabel("t [s]")
+                ax.xaxis.set_tick_params(labelbottom=True)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(
+        "Arm joint tracking errors z = q - q_d"
+        if what == "errors"
+        else "Arm joint torques (inputs applied)"
+    )
+    return _save(fig, path)
+
+
+def figure_arm_errors(results: Mapping[str, Any], path: Path) -> Path | None:
+    """Per arm and joint, ``z = q - q_d`` for every controller; ``None`` without arms."""
+    return _figure_arms(results, path, "errors")
+
+
+def figure_arm_torques(results: Mapping[str, Any], path: Path) -> Path | None:
+    """Per arm and joint, the applied torque for every controller; ``None`` without arms."""
+    return _figure_arms(results, path, "torques")
+
+
+#: name -> (function, caption); a function returns None where the figure does not apply
 FIGURES = {
     "xy": (figure_xy, "x-y paths of the platform against the reference"),
     "sse": (figure_sse, "running SSE of the overall position and velocity errors"),
@@ -184,10 +277,17 @@ FIGURES = {
     "velocities": (figure_velocities, "platform velocities"),
     "torques": (figure_torques, "wheel torques"),
     "sliding": (figure_sliding, "sliding surfaces"),
+    "arm_errors": (figure_arm_errors, "arm joint tracking errors z = q - q_d, per arm"),
+    "arm_torques": (figure_arm_torques, "arm joint torques, per arm"),
 }
 
 
 def all_figures(results: Mapping[str, Any], out: Path) -> dict[str, Path]:
-    """Write every figure as ``out/<name>.png``."""
+    """Write every figure that applies as ``out/<name>.png`` (no arm figures without arms)."""
     out = Path(out)
-    return {f"{key}.png": fn(results, out / f"{key}.png") for key, (fn, _) in FIGURES.items()}
+    written: dict[str, Path] = {}
+    for key, (fn, _) in FIGURES.items():
+        path = fn(results, out / f"{key}.png")
+        if path is not None:
+            written[f"{key}.png"] = path
+    return written

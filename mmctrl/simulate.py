@@ -104,6 +104,16 @@ def _check_positive(name: str, value: float) -> float:
     return value
 
 
+def _joint_units(robot: Any) -> dict[str, str]:
+    """Arm joint -> the unit of its coordinate: ``"m"`` (prismatic) or ``"rad"``."""
+    out = {}
+    for name in robot.arm_joints:
+        kind = robot.model.joints[robot.model.getJointId(name)].shortname()
+        prismatic = kind.startswith("JointModelP") and not kind.startswith("JointModelPlanar")
+        out[name] = "m" if prismatic else "rad"
+    return out
+
+
 def simulate(
     plant: TruePlant,
     controller: Controller,
@@ -197,6 +207,8 @@ def simulate(
             "coordinate_names": list(robot.coordinate_names),
             "eta_names": list(robot.eta_names),
             "tau_names": list(robot.tau_names),
+            "arms": {arm: list(joints) for arm, joints in robot.arms.items()},
+            "joint_units": _joint_units(robot),
             "status": "ok",
             "message": "",
             **(meta or {}),

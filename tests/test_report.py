@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 from html.parser import HTMLParser
@@ -140,3 +141,81 @@ def test_no_banner_without_overrides(tmp_path: Path) -> None:
     text = md.read_text()
     assert "overrides in force" not in text and "Scenario overrides" not in text
     assert "<title>mmctrl report: case-b</title>" in page.read_text()
+
+
+def test_arm_figures_per_arm_with_units(
+    tmp_path: Path, case_b_report: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import mmctrl.plotting as plotting
+
+    labels: dict[str, list[str]] = {}
+    save = plotting._save
+
+    def spy(fig, path):  # type: ignore[no-untyped-def]
+        labels[Path(path).stem] = [ax.get_ylabel() for ax in fig.axes if ax.get_visible()]
+        labels[Path(path).stem + ".titles"] = [ax.get_title() for ax in fig.axes]
+        return save(fig, path)
+
+    monkeypatch.setattr(plotting, "_save", spy)
+    out = tmp_path / "a"
+    argv = ["compare", "case-a", "--duration", "0.05", "--no-studies", "--out", str(out)]
+    assert main([*argv, "--quiet"]) == 0
+    for key in ("arm_errors", "arm_torques"):
+        assert (out / f"{key}.png").is_file()
+    joints = ["right_arm_joint1", "right_arm_joint2", "left_arm_joint1", "left_arm_joint2"]
+    assert sorted(labels["arm_errors"]) == sorted(f"z {j} [rad]" for j in joints)
+    assert sorted(labels["arm_torques"]) == sorted(f"tau {j} [N m]" for j in joints)
+    assert {"arm right", "arm left"} <= set(labels["arm_errors.titles"])
+    md = (out / "report.md").read_text()
+    assert "(arm_errors.png)" in md and "(arm_torques.png)" in md
+    # every controller of the run is drawn in each panel
+    meta = json.loads((out / "metrics.json").read_text())
+    assert len(meta["controllers"]) >= 2
+    # Case B has no arms: no arm figure, none in the report
+    assert not list(case_b_report.glob("arm_*.png"))
+    assert "arm_" not in (case_b_report / "report.md").read_text()
+
+
+def test_arm_figures_prismatic_units(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import numpy as np
+
+    import mmctrl.plotting as plotting
+    from mmctrl.experiment import RunResult
+    from mmctrl.log import SimulationLog
+    from mmctrl.plotting import figure_arm_errors, figure_arm_torques
+
+    n = 5
+    meta = {
+        "coordinate_names": ["x", "y", "theta", "w_r", "w_l", "lift"],
+        "eta_names": ["v", "omega", "lift"],
+        "arms": {"torso": ["lift"]},
+        "joint_units": {"lift": "m"},
+    }
+    log = SimulationLog(
+        t=np.linspace(0, 1, n),
+        coords=np.zeros((n, 6)),
+        eta=np.zeros((n, 3)),
+        tau=np.ones((n, 3)),
+        ref_pose=np.zeros((n, 3)),
+        ref_velocity=np.zeros((n, 2)),
+        q_d=np.ones((n, 1)),
+        dq_d=np.zeros((n, 1)),
+        signals={},
+        meta=meta,
+    )
+    results = {"ctc": RunResult("ctc", log, {})}
+    labels: list[str] = []
+    save = plotting._save
+
+    def spy(fig, path):  # type: ignore[no-untyped-def]
+        labels.extend(ax.get_ylabel() for ax in fig.axes)
+        return save(fig, path)
+
+    monkeypatch.setattr(plotting, "_save", spy)
+    assert figure_arm_errors(results, tmp_path / "e.png") == tmp_path / "e.png"
+    assert figure_arm_torques(results, tmp_path / "t.png") == tmp_path / "t.png"
+    assert labels == ["z lift [m]", "tau lift [N]"]
+    no_arms = dict(meta, eta_names=["v", "omega"], arms={}, joint_units={})
+    log2 = dataclasses.replace(log, eta=np.zeros((n, 2)), q_d=np.zeros((n, 0)), meta=no_arms)
+    assert figure_arm_errors({"ctc": RunResult("ctc", log2, {})}, tmp_path / "x.png") is None
+    assert not (tmp_path / "x.png").exists()
