@@ -28,10 +28,11 @@ scenario table (a plain dict) and the sample's values, never a log back, only me
 Files in ``out``:
 
 * ``sweep.json``: the sweep's spec (scenario, its table's hash, vary, samples, seed,
-  controllers). A folder holding another spec is refused unless ``overwrite``; the same
-  spec with more samples or more controllers extends the sweep (sample ``i`` has the
-  same values whatever the number of samples, see :func:`plan_samples`), runs only the
-  new pairs and keeps every row done.
+  controllers; for the record also its duration, dt and ``overrides``, the values fixed
+  by ``--set`` and ``--duration``). A folder holding another spec is refused unless
+  ``overwrite``; the same spec with more samples or more controllers extends the sweep
+  (sample ``i`` has the same values whatever the number of samples, see
+  :func:`plan_samples`), runs only the new pairs and keeps every row done.
 * ``runs.csv``: the tidy table, one row per (sample, controller): ``sample``,
   ``controller``, each varied key's value, ``sse_position``, ``sse_velocity``,
   ``effort``, ``final_position_error``, ``t_end`` (the simulated time reached),
@@ -41,7 +42,8 @@ Files in ``out``:
   end the table is rewritten sorted by (sample, controller order).
 * ``runs.parquet`` (with ``parquet=True`` / ``--parquet``): the same final table with
   typed columns, for pandas, polars or DuckDB.
-* ``summary.json``, ``report.md`` and ``figures/``: see :mod:`mmctrl.sweep_report`.
+* ``summary.json``, ``report.md``, ``report.html`` and ``figures/``: see
+  :mod:`mmctrl.sweep_report`.
 """
 
 from __future__ import annotations
@@ -633,6 +635,9 @@ def _make_spec(
         "seed": seed,
         "controllers": list(controllers),
         "columns": _columns(list(vary)),
+        "duration": scenario.duration,
+        "dt": scenario.dt,
+        "overrides": dict(scenario.overrides),
     }
 
 
@@ -874,6 +879,7 @@ def _sweep_locked(
         files.update(write_figures(typed, spec, out / "figures"))
     figs = {k: v for k, v in files.items() if k.endswith(".png")}
     files["report.md"] = write_report(summary, out, figs)
+    files["report.html"] = out / "report.html"
     return SweepResult(out, spec, typed, summary, files, len(tasks), len(done))
 
 
@@ -1034,7 +1040,7 @@ def _cli_sweep(args: argparse.Namespace) -> int:
     parquet = ", runs.parquet" if "runs.parquet" in result.files else ""
     print(
         f"wrote {len(result.rows)} rows{resumed} to {result.table_path}, with summary.json"
-        f"{parquet}, report.md and {figures} figures"
+        f"{parquet}, report.md, report.html and {figures} figures"
     )
-    print(f"report: {result.files['report.md']}")
+    print(f"report: {result.files['report.html']}")
     return 0

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import warnings
 from collections.abc import Mapping, Sequence
@@ -24,19 +25,78 @@ from typing import Any
 
 import numpy as np
 
+from .document import (
+    Block,
+    Bullets,
+    Figure,
+    Heading,
+    Paragraph,
+    Table,
+    render_html,
+    render_markdown,
+)
 from .palette import controller_colour
 
-__all__ = ["ALPHA", "compare_paired", "summarize", "summary_lines", "write_figures", "write_report"]
+__all__ = [
+    "ALPHA",
+    "compare_paired",
+    "key_label",
+    "report_document",
+    "summarize",
+    "summary_lines",
+    "write_figures",
+    "write_report",
+]
 
 #: the significance level of the verdicts
 ALPHA = 0.05
 _METRICS = ("sse_position", "sse_velocity", "effort", "final_position_error")
-_UNITS = {
-    "sse_position": "SSE position",
-    "sse_velocity": "SSE velocity",
+#: metric -> its label with units (table headers and figure axes); the position error
+#: mixes the platform's metres with the heading's and the joints' radians
+_LABELS = {
+    "sse_position": "SSE position [m² s, rad² s]",
+    "sse_velocity": "SSE velocity [(m/s)² s, (rad/s)² s]",
     "effort": "effort [N m s]",
-    "final_position_error": "final |p_e|",
+    "final_position_error": "final |p_e| [m, rad]",
 }
+
+#: scenario key patterns (fnmatch, first match wins) -> unit, for the axes of the varied keys
+_KEY_UNITS = (
+    ("duration", "s"),
+    ("dt", "s"),
+    ("uncertainty.*.time", "s"),
+    ("uncertainty.*.link_mass.*", "kg"),
+    ("uncertainty.*.link_inertia.*", "kg m²"),
+    ("uncertainty.*.friction*", "N m s/rad"),
+    ("uncertainty.*.disturbance*", "N m"),
+    ("initial.pose.0", "m"),
+    ("initial.pose.1", "m"),
+    ("initial.pose.2", "deg"),
+    ("initial.arms.*", "rad"),
+    ("initial.velocity*", "m/s, rad/s"),
+    ("reference.base.heading_deg", "deg"),
+    ("reference.base.phase", "rad"),
+    ("reference.base.speed", "m/s"),
+    ("reference.base.period", "s"),
+    ("reference.base.type", "-"),
+    ("reference.base.*", "m"),
+    ("reference.arms.*.frequency*", "rad/s"),
+    ("reference.arms.*", "rad"),
+    ("robot.*", "m"),
+)
+
+
+def key_label(key: str) -> str:
+    """An axis label for a varied scenario key, with its unit; a controller parameter's
+    unit is that of its law in SI (``controllers.hsmnn.k_v [SI]``)."""
+    import fnmatch
+
+    for pattern, unit in _KEY_UNITS:
+        if fnmatch.fnmatchcase(key, pattern):
+            return f"{key} [{unit}]"
+    if key.startswith("controllers."):
+        return f"{key} [SI]"
+    return f"{key} [as in the scenario]"
 
 
 def _finite(values: Sequence[float]) -> np.ndarray:
@@ -161,6 +221,9 @@ def summarize(rows: Sequence[Mapping[str, Any]], spec: Mapping[str, Any]) -> dic
         "samples": spec.get("samples"),
         "seed": seed,
         "vary": dict(spec.get("vary", {})),
+        "duration": spec.get("duration"),
+        "dt": spec.get("dt"),
+        "overrides": dict(spec.get("overrides", {})),
         "controllers": controllers,
         "rows": len(rows),
         "expected_rows": int(spec.get("samples", 0)) * len(names),
@@ -186,29 +249,62 @@ def summary_lines(summary: Mapping[str, Any]) -> list[str]:
     return lines
 
 
-def write_report(
+def _setup_lines(summary: Mapping[str, Any]) -> list[str]:
+    """Duration, dt and the overrides of the sweep (older sweep folders may lack them)."""
+    out = []
+    if summary.get("duration") is not None:
+        out.append(f"{summary['duration']:g} s at dt = {summary['dt']:g} s per run")
+    return out
+
+
+def _caption(name: str, summary: Mapping[str, Any]) -> str:
+    stem = Path(name).stem
+    if stem in _LABELS:
+        return f"{_LABELS[stem]} per controller (box: quartiles and median; points: ok runs)"
+    for key in summary.get("vary", {}):
+        if stem == f"vs_{_safe(key)}":
+            return f"the metrics against {key_label(key)}, one point per ok run"
+    return stem
+
+
+def report_document(
     summary: Mapping[str, Any], out: Path, figures: Mapping[str, Path] | None = None
-) -> Path:
-    """``out/report.md``: the spec, the per-controller table, the verdicts, the figures."""
-    lines = [
-        f"# Sweep of {summary['scenario']}",
-        "",
-        f"Scenario `{summary['scenario_source']}`, {summary['samples']} samples "
-        f"(seed {summary['seed']}), {summary['rows']} of {summary['expected_rows']} runs.",
-        "",
-        "Varied values:",
-        "",
+) -> list[Block]:
+    """The sweep report as blocks (rendered to ``report.md`` and ``report.html``)."""
+    setup = _setup_lines(summary)
+    doc: list[Block] = [
+        Heading(1, f"Sweep of {summary['scenario']}"),
+        Paragraph(
+            [
+                ("", "Scenario "),
+                ("code", str(summary["scenario_source"])),
+                (
+                    "",
+                    f", {summary['samples']} samples (seed {summary['seed']}), "
+                    f"{summary['rows']} of {summary['expected_rows']} runs"
+                    + "".join(f"; {line}" for line in setup)
+                    + ".",
+                ),
+            ]
+        ),
     ]
-    lines += [f"* `{key}` ~ `{dist}`" for key, dist in summary["vary"].items()]
-    lines += [
-        "",
-        "## Per controller",
-        "",
-        "Median and 5-95 % band over the runs that stayed ok.",
-        "",
-        "| controller | ok | diverged | error | " + " | ".join(_UNITS[m] for m in _METRICS) + " |",
-        "|---|---:|---:|---:|" + "---|" * len(_METRICS),
+    overrides = summary.get("overrides") or {}
+    if overrides:
+        doc += [
+            Paragraph("Values fixed for every sample (--set, --duration):"),
+            Bullets(
+                [[("code", f"{k} = {json.dumps(v, default=str)}")] for k, v in overrides.items()]
+            ),
+        ]
+    doc += [
+        Paragraph("Varied values:"),
+        Bullets(
+            [[("code", key), ("", " ~ "), ("code", dist)] for key, dist in summary["vary"].items()]
+        ),
+        Heading(2, "Per controller"),
+        Paragraph("Median and 5-95 % band over the runs that stayed ok."),
     ]
+    table = [["controller", "ok", "diverged", "error", *(_LABELS[m] for m in _METRICS)]]
     for name, c in summary["controllers"].items():
         cells = []
         for m in _METRICS:
@@ -218,25 +314,33 @@ def write_report(
                 if band["median"] is None
                 else f"{band['median']:.4g} [{band['p05']:.3g}, {band['p95']:.3g}]"
             )
-        lines.append(
-            f"| {name} | {c['ok']} | {c['diverged']} | {c['error']} | " + " | ".join(cells) + " |"
-        )
-    lines += [
-        "",
-        "## Paired comparisons",
-        "",
-        f"Over the samples where both ran ok; lower is better; a difference is called at "
-        f"Wilcoxon p < {ALPHA:g}; the 95 % interval of the median difference is a bootstrap.",
-        "",
+        table.append([name, str(c["ok"]), str(c["diverged"]), str(c["error"]), *cells])
+    doc += [
+        Table(table),
+        Heading(2, "Paired comparisons"),
+        Paragraph(
+            "Over the samples where both ran ok; lower is better; a difference is called at "
+            f"Wilcoxon p < {ALPHA:g}; the 95 % interval of the median difference is a bootstrap."
+        ),
+        Bullets([c["verdict"] for c in summary["comparisons"]] or ["one controller only"]),
     ]
-    lines += [f"* {c['verdict']}" for c in summary["comparisons"]] or ["* one controller only"]
     if figures:
-        lines += ["", "## Figures", ""]
+        doc.append(Heading(2, "Figures"))
         for name, path in figures.items():
             rel = path.relative_to(out) if path.is_relative_to(out) else path
-            lines += [f"![{name}]({rel.as_posix()})", ""]
+            doc.append(Figure(_caption(name, summary), path, rel.as_posix()))
+    return doc
+
+
+def write_report(
+    summary: Mapping[str, Any], out: Path, figures: Mapping[str, Path] | None = None
+) -> Path:
+    """``out/report.md`` and ``out/report.html`` (figures embedded): the spec, the
+    per-controller table, the verdicts, the figures; returns the Markdown file's path."""
+    doc = report_document(summary, out, figures)
+    (out / "report.html").write_text(render_html(doc), encoding="utf-8")
     path = out / "report.md"
-    path.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
+    path.write_text(render_markdown(doc), encoding="utf-8")
     return path
 
 
@@ -281,7 +385,7 @@ def write_figures(
             ax.plot(x, d, "o", ms=3, alpha=0.6, color=controller_colour(name, i))
         ax.set_xticks(range(1, len(names) + 1), names)
         ax.set_xlabel("controller")
-        ax.set_ylabel(metric)
+        ax.set_ylabel(_LABELS[metric])
         if _log_scale(np.concatenate(data) if data else np.array([])):
             ax.set_yscale("log")
         ax.set_title(f"{metric} over {spec['samples']} samples")
@@ -300,8 +404,8 @@ def write_figures(
                 ax.plot(
                     xs, ys, "o", ms=3.5, alpha=0.7, color=controller_colour(name, i), label=name
                 )
-            ax.set_xlabel(key)
-            ax.set_ylabel(metric)
+            ax.set_xlabel(key_label(key))
+            ax.set_ylabel(_LABELS[metric])
             if _log_scale(np.asarray(values, dtype=float)):
                 ax.set_yscale("log")
             ax.grid(alpha=0.3)

@@ -219,3 +219,53 @@ def test_arm_figures_prismatic_units(tmp_path: Path, monkeypatch: pytest.MonkeyP
     log2 = dataclasses.replace(log, eta=np.zeros((n, 2)), q_d=np.zeros((n, 0)), meta=no_arms)
     assert figure_arm_errors({"ctc": RunResult("ctc", log2, {})}, tmp_path / "x.png") is None
     assert not (tmp_path / "x.png").exists()
+
+
+def test_sweep_report_html_units_and_setup(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import mmctrl.sweep_report as sweep_report
+
+    labels: list[str] = []
+    save = sweep_report._save
+
+    def spy(fig, path, plt):  # type: ignore[no-untyped-def]
+        labels.extend(lab for ax in fig.axes for lab in (ax.get_xlabel(), ax.get_ylabel()))
+        return save(fig, path, plt)
+
+    monkeypatch.setattr(sweep_report, "_save", spy)
+    out = tmp_path / "sweep"
+    argv = ["sweep", "case-b", "--samples", "3", "--controllers", "ctc,hsmnn", "--workers", "1"]
+    argv += ["--vary", "uncertainty.0.link_mass.base_link=uniform(0,40)"]
+    argv += ["--set", "uncertainty.0.time=0.05", "--duration", "0.1", "--out", str(out)]
+    assert main([*argv, "--quiet"]) == 0
+    assert f"report: {out / 'report.html'}" in capsys.readouterr().out
+    expected = {"uncertainty.0.time": 0.05, "duration": 0.1}
+    spec = json.loads((out / "sweep.json").read_text())
+    summary = json.loads((out / "summary.json").read_text())
+    for record in (spec, summary):
+        assert (record["duration"], record["dt"], record["overrides"]) == (0.1, 0.001, expected)
+    md_text = (out / "report.md").read_text()
+    assert "0.1 s at dt = 0.001 s per run" in md_text
+    assert "- `uncertainty.0.time = 0.05`" in md_text and "- `duration = 0.1`" in md_text
+    md = _markdown(md_text)
+    page = _Collect()
+    page.feed((out / "report.html").read_text())
+    assert page.title == "Sweep of case-b" and page.headings == md["headings"]
+    assert page.rows == md["rows"] and page.items == md["items"]
+    assert page.captions == md["figs"] and page.images == len(md["figs"]) == 5
+    assert any("0.1 s at dt = 0.001 s" in p for p in page.paragraphs)
+    # every axis carries a unit, but the box plots' categorical controller axis
+    assert labels and all("[" in lab for lab in labels if lab != "controller")
+    assert "uncertainty.0.link_mass.base_link [kg]" in labels
+    assert "SSE position [m² s, rad² s]" in labels
+
+
+def test_varied_key_labels_have_units() -> None:
+    from mmctrl.sweep_report import key_label
+
+    assert key_label("initial.pose.2") == "initial.pose.2 [deg]"
+    assert key_label("reference.base.center.0") == "reference.base.center.0 [m]"
+    assert key_label("reference.arms.right.frequency") == "reference.arms.right.frequency [rad/s]"
+    assert key_label("uncertainty.1.link_inertia.base_link").endswith("[kg m²]")
+    assert key_label("controllers.hsmnn.k_v") == "controllers.hsmnn.k_v [SI]"
