@@ -173,6 +173,16 @@ def report_document(
         if banner is not None:
             doc.append(banner)
         doc.append(Bullets(list(notes)))
+    planned = scenario.table.get("report", {}).get("study", [])
+    if planned and not studies:
+        doc += [
+            Heading(2, "Studies"),
+            Paragraph(
+                f"The scenario's {len(planned)} studies were not run for this report "
+                "(mmctrl compare --no-studies, or write_report without studies); notes that "
+                "cite a study refer to a report with them."
+            ),
+        ]
     if studies:
         doc.append(Heading(2, "Studies"))
         if overrides:

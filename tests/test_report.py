@@ -269,3 +269,12 @@ def test_varied_key_labels_have_units() -> None:
     assert key_label("reference.arms.right.frequency") == "reference.arms.right.frequency [rad/s]"
     assert key_label("uncertainty.1.link_inertia.base_link").endswith("[kg m²]")
     assert key_label("controllers.hsmnn.k_v") == "controllers.hsmnn.k_v [SI]"
+
+
+def test_skipped_studies_are_said(tmp_path: Path) -> None:
+    from mmctrl.experiment import run_scenario
+    from mmctrl.report import write_report
+
+    scenario = load_scenario("case-b").with_value("duration", 0.05)
+    md, _ = write_report(scenario, run_scenario(scenario, ["ctc"]), tmp_path, {})
+    assert "## Studies" in md.read_text() and "studies were not run" in md.read_text()
