@@ -64,7 +64,7 @@ def run_controller(
     meta = {
         "scenario": scenario.name,
         "scenario_source": scenario.source,
-        "scenario_overrides": dict(scenario.overrides),
+        "scenario_overrides": scenario.override_dict(),
         "controller": name,
         "robot_spec": scenario.robot_spec(),
         "controller_params": _plain(dataclasses.asdict(params))
@@ -138,7 +138,7 @@ def summary(scenario: Scenario, results: dict[str, RunResult]) -> dict[str, Any]
         "scenario": scenario.name,
         "duration": scenario.duration,
         "dt": scenario.dt,
-        "overrides": dict(scenario.overrides),
+        "overrides": scenario.override_dict(),
         "controllers": {
             name: {k: result.metrics[k] for k in keys} for name, result in results.items()
         },

@@ -255,6 +255,10 @@ class Scenario:
         overrides = (*((k, v) for k, v in self.overrides if k != key), (key, value))
         return Scenario(table, self.source, self.base_dir, overrides)
 
+    def override_dict(self) -> dict[str, Any]:
+        """The overrides as a JSON-ready mapping (a value JSON cannot hold as its text)."""
+        return {key: json.loads(json.dumps(v, default=str)) for key, v in self.overrides}
+
     def override_lines(self) -> list[str]:
         """The overrides as ``key = value`` lines (values as TOML literals)."""
         return [f"{key} = {json.dumps(value, default=str)}" for key, value in self.overrides]

@@ -637,7 +637,7 @@ def _make_spec(
         "columns": _columns(list(vary)),
         "duration": scenario.duration,
         "dt": scenario.dt,
-        "overrides": dict(scenario.overrides),
+        "overrides": scenario.override_dict(),
     }
 
 

@@ -123,6 +123,7 @@ def test_overrides_are_recorded_everywhere(case_b_report: Path) -> None:
     assert metrics["overrides"] == {"controllers.hsmnn.k_v": 5, "duration": 0.1}
     scenario = load_scenario("case-b")
     assert scenario.overrides == () and scenario.override_lines() == []
+    assert scenario.with_value("name", "x").override_dict() == {"name": "x"}
     changed = scenario.with_value("duration", 2.0).with_value("dt", 0.002)
     changed = changed.with_value("duration", 3.0)
     assert changed.overrides == (("dt", 0.002), ("duration", 3.0))
