@@ -1,12 +1,23 @@
 """The ``mmctrl`` command line.
 
-Every error mmctrl raises on bad input ends the program with a one-line message on
-stderr and exit code 2 (no traceback).
+Exit codes:
+
+* 0: done;
+* 2: bad input, or an output mmctrl will not write (a one-line message on stderr, no
+  traceback): an error mmctrl raises, another command writing to the same ``--out``
+  folder, a file there mmctrl did not write or an input of the command (``--force``
+  overwrites it);
+* 3: ``run`` or ``compare`` finished and wrote its results, but a run diverged: its
+  scored metrics are ``null`` in JSON and "—" in tables, and the claims involving it
+  read ``not comparable (...)``;
+* 130: interrupted (Ctrl-C); ``run`` and ``compare`` first write the results of the
+  controllers that had finished and list the others as ``interrupted`` in ``metrics.json``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -18,7 +29,15 @@ import numpy as np
 
 from .errors import MmctrlError
 
-__all__ = ["main"]
+__all__ = ["EXIT_DIVERGED", "EXIT_INTERRUPTED", "main"]
+
+EXIT_DIVERGED = 3
+EXIT_INTERRUPTED = 130
+EXIT_CODES = (
+    "exit codes: 0 done; 2 bad input or an output mmctrl will not overwrite (one line on "
+    "stderr); 3 (run, compare) results written but a run diverged; 130 interrupted "
+    "(run, compare: the finished controllers' results are written)."
+)
 
 
 def _parse_assignments(items: Sequence[str], what: str) -> dict[str, float]:
@@ -191,58 +210,150 @@ def _split_names(text: str | None) -> list[str] | None:
     return names
 
 
+def _inputs(scenario: Any) -> list[Path]:
+    """The files a run reads (never overwritten without --force)."""
+    paths = [Path(scenario.source)]
+    with contextlib.suppress(MmctrlError, KeyError, TypeError, ValueError):
+        paths.append(Path(str(scenario.robot_spec()["source"])))
+    return [p for p in paths if p.is_file()]
+
+
+def _metric(value: Any, width: int, spec: str) -> str:
+    from .report import MISSING
+
+    return f"{MISSING:>{width}}" if value is None else f"{value:{width}{spec}}"
+
+
+def _status(m: dict[str, Any]) -> str:
+    if m["status"] == "diverged" and m.get("t_end") is not None:
+        return f"diverged at t = {m['t_end']:.6g} s: {m.get('cause') or ''}".rstrip(": ")
+    return str(m["status"])
+
+
+def _print_summary(data: dict[str, Any]) -> None:
+    for name, m in data["controllers"].items():
+        print(
+            f"{name:>6}: SSE position {_metric(m['sse_position'], 10, '.4g')}  SSE velocity "
+            f"{_metric(m['sse_velocity'], 10, '.4g')}  effort {_metric(m['effort'], 10, '.4g')}"
+            f"  final |p_e| {_metric(m['final_position_error'], 9, '.3g')}  {_status(m)}"
+        )
+
+
 def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bool) -> int:
-    from .experiment import run_scenario, summary, write_results
+    from .experiment import RunInterrupted, run_scenario, summary, write_results
+    from .outputs import OutputFolder, record_written
 
     scenario = _scenario(args)
     progress = _progress_factory(not args.json and not args.quiet)
-    if getattr(args, "live", False):
-        results = _run_live(args, scenario, names, progress)
-    else:
-        results = run_scenario(scenario, names, progress=progress)
     out = Path(args.out) if args.out else Path("results") / scenario.name
-    written = write_results(scenario, results, out, figures=not args.no_figures)
-    replay = None
-    if args.replay:
-        from .viz.runs import replay_results
+    replay_path = Path(args.replay) if args.replay else None
+    planned_names = names or list(scenario.controller_names)
+    with OutputFolder(out, force=args.force, inputs=_inputs(scenario), what=args.command) as folder:
+        # refuse before simulating: every file this command will write
+        planned = [f"{n}.{ext}" for n in planned_names for ext in ("npz", "csv")]
+        planned.append("metrics.json")
+        if not args.no_figures:
+            from .plotting import FIGURES
 
-        replay = replay_results(results, Path(args.replay), fps=args.fps)
-    if report:
-        from .report import write_report
-
-        figures = {k: v for k, v in written.items() if k.endswith(".png")}
-        rel_replay = None
-        if replay is not None:
-            rel_replay = Path(os.path.relpath(replay, out))
-        notes = scenario.table.get("report", {}).get("notes", [])
-        studies: list[Any] = []
-        if not getattr(args, "no_studies", True):
-            from .studies import parse_studies, run_studies
-
-            planned = parse_studies(scenario)
-            if planned and not args.quiet and not args.json:
-                count = sum(len(s.values) for s in planned)
-                print(f"running {count} study variants ({len(planned)} studies)", file=sys.stderr)
-            studies = run_studies(scenario, planned, workers=min(2, os.cpu_count() or 1))
-        md, html_path = write_report(
-            scenario, results, out, figures, replay=rel_replay, notes=notes, studies=studies
+            planned += [f"{key}.png" for key in FIGURES]
+        if report:
+            planned += ["report.md", "report.html"]
+        folder.plan(planned)
+        if replay_path is not None:
+            folder.plan_file(replay_path)
+        interrupted: list[str] = []
+        try:
+            if getattr(args, "live", False):
+                results = _run_live(args, scenario, names, progress)
+            else:
+                results = run_scenario(scenario, names, progress=progress)
+        except RunInterrupted as exc:
+            results, interrupted = exc.results, exc.interrupted
+        folder.begin()  # from here on no previous report, replay or metrics is left
+        written = write_results(
+            scenario,
+            results,
+            out,
+            figures=not args.no_figures and not interrupted,
+            interrupted=interrupted,
         )
-        written["report.html"] = html_path
-    data = summary(scenario, results)
+        for path in written.values():
+            folder.wrote(path)
+        data = summary(scenario, results, interrupted)
+        if interrupted:
+            folder.finish()
+            if args.json:
+                print(json.dumps(data))
+            else:
+                _print_summary(data)
+            done = ", ".join(results) or "none"
+            print(
+                f"mmctrl: interrupted: wrote the results of {done} to {out} "
+                f"({', '.join(interrupted)}: interrupted; no figures, replay or report)",
+                file=sys.stderr,
+            )
+            return EXIT_INTERRUPTED
+        replay = None
+        if replay_path is not None:
+            from .viz.runs import replay_results
+
+            replay = replay_results(results, replay_path, fps=args.fps)
+            folder.wrote(replay)
+            if folder.name(replay) is None:
+                record_written([replay])
+        claims = None
+        if report:
+            from .report import check_claims, claim_verdict, write_report
+
+            figures = {k: v for k, v in written.items() if k.endswith(".png")}
+            rel_replay = None
+            if replay is not None:
+                rel_replay = Path(os.path.relpath(replay, out))
+            notes = scenario.table.get("report", {}).get("notes", [])
+            studies: list[Any] = []
+            if not getattr(args, "no_studies", True):
+                from .studies import parse_studies, run_studies
+
+                planned_studies = parse_studies(scenario)
+                if planned_studies and not args.quiet and not args.json:
+                    count = sum(len(s.values) for s in planned_studies)
+                    print(
+                        f"running {count} study variants ({len(planned_studies)} studies)",
+                        file=sys.stderr,
+                    )
+                studies = run_studies(
+                    scenario, planned_studies, workers=min(2, os.cpu_count() or 1)
+                )
+            md, html_path = write_report(
+                scenario, results, out, figures, replay=rel_replay, notes=notes, studies=studies
+            )
+            folder.wrote(md)
+            folder.wrote(html_path)
+            written["report.html"] = html_path
+            claims = [
+                {**c, "verdict": claim_verdict(c)}
+                for c in check_claims(scenario.table.get("report", {}).get("claims", []), results)
+            ]
+        folder.finish()
+    if claims is not None:
+        data["claims"] = claims
     if args.json:
         print(json.dumps(data))
     else:
-        for name, m in data["controllers"].items():
-            print(
-                f"{name:>6}: SSE position {m['sse_position']:10.4g}  SSE velocity "
-                f"{m['sse_velocity']:10.4g}  effort {m['effort']:10.4g}  final |p_e| "
-                f"{m['final_position_error']:9.3g}  {m['status']}"
-            )
+        _print_summary(data)
         print(f"wrote {len(written)} files to {out}")
         if report:
             print(f"report: {written['report.html']}")
         if replay is not None:
             print(f"replay: {replay}")
+    diverged = [name for name, r in results.items() if r.status == "diverged"]
+    if diverged:
+        print(
+            f"mmctrl: {', '.join(diverged)} diverged: metrics not comparable (exit code "
+            f"{EXIT_DIVERGED})",
+            file=sys.stderr,
+        )
+        return EXIT_DIVERGED
     return 0
 
 
@@ -314,9 +425,13 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
+    from .outputs import check_target, record_written
     from .viz.runs import replay_logs
 
-    path = replay_logs([Path(p) for p in args.logs], Path(args.output), fps=args.fps)
+    logs = [Path(p) for p in args.logs]
+    check_target(Path(args.output), inputs=logs, force=args.force)
+    path = replay_logs(logs, Path(args.output), fps=args.fps)
+    record_written([path])
     print(f"replay: {path}")
     return 0
 
@@ -337,12 +452,18 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--replay", metavar="FILE.html", help="also write a meshcat HTML replay")
     p.add_argument("--fps", type=float, default=30.0, help="replay frame rate [1/s]")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite output files mmctrl did not write, or inputs of the run",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mmctrl",
         description="Model-based control of wheeled mobile manipulators.",
+        epilog=EXIT_CODES,
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -362,7 +483,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_inspect)
 
-    p = sub.add_parser("run", help="run one or all controllers of a scenario")
+    p = sub.add_parser("run", help="run one or all controllers of a scenario", epilog=EXIT_CODES)
     _add_scenario_options(p)
     p.add_argument("--controller", help="run only this controller")
     p.add_argument(
@@ -384,7 +505,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_run)
 
-    p = sub.add_parser("compare", help="run controllers side by side and write a report")
+    p = sub.add_parser(
+        "compare", help="run controllers side by side and write a report", epilog=EXIT_CODES
+    )
     _add_scenario_options(p)
     p.add_argument("--controllers", metavar="A,B,...", help="controllers to compare")
     p.add_argument(
@@ -399,6 +522,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("logs", nargs="+", help="simulation logs (.npz) written by mmctrl run")
     p.add_argument("-o", "--output", required=True, help="the HTML file to write")
     p.add_argument("--fps", type=float, default=30.0, help="replay frame rate [1/s]")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite the output even if mmctrl did not write it or it is one of the logs",
+    )
     p.set_defaults(func=_replay)
 
     from .sweep import add_sweep_parser

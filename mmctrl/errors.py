@@ -41,3 +41,7 @@ class SimulationDiverged(MmctrlError, RuntimeError):
     def __init__(self, message: str, log: Any = None) -> None:
         super().__init__(message)
         self.log = log
+
+
+class OutputError(MmctrlError, RuntimeError):
+    """An output file or folder cannot be written safely (in use, or not mmctrl's to replace)."""

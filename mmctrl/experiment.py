@@ -18,12 +18,13 @@ from typing import Any
 from .dynamics import ReducedDynamics
 from .errors import ScenarioError, SimulationDiverged
 from .log import SimulationLog
-from .metrics import metrics
+from .metrics import metrics, not_run
+from .outputs import atomic_write_text
 from .plant import TruePlant
 from .scenario import Built, Scenario
 from .simulate import simulate
 
-__all__ = ["RunResult", "run_controller", "run_scenario", "write_results"]
+__all__ = ["RunInterrupted", "RunResult", "run_controller", "run_scenario", "write_results"]
 
 #: ``progress(controller_name, steps)`` returns a per-tick callback ``(k, steps)``
 ProgressFactory = Callable[[str, int], Callable[[int, int], None]]
@@ -40,6 +41,16 @@ class RunResult:
     @property
     def status(self) -> str:
         return str(self.metrics["status"])
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`run_scenario`: ``results`` holds the runs that had finished,
+    ``interrupted`` the names of the one that was running and of those not started."""
+
+    def __init__(self, results: dict[str, RunResult], interrupted: Sequence[str]) -> None:
+        super().__init__(f"interrupted: {', '.join(interrupted)}")
+        self.results = results
+        self.interrupted = list(interrupted)
 
 
 def run_controller(
@@ -113,6 +124,7 @@ def run_scenario(
     """Run several controllers of a scenario (all of its ``[controllers]`` by default).
 
     ``observer(k, log)`` sees every logged tick of every run (e.g. a live viewer).
+    A Ctrl-C raises :class:`RunInterrupted` (a ``KeyboardInterrupt``) with the finished runs.
     """
     names = list(controllers) if controllers else scenario.controller_names
     if not names:
@@ -122,24 +134,47 @@ def run_scenario(
     built = scenario.build() if built is None else built
     steps = int(round(scenario.duration / scenario.dt))
     results: dict[str, RunResult] = {}
-    for name in names:
+    for i, name in enumerate(names):
         callback = progress(name, steps) if progress is not None else None
-        results[name] = run_controller(
-            scenario, name, built=built, progress=callback, observer=observer
-        )
+        try:
+            results[name] = run_controller(
+                scenario, name, built=built, progress=callback, observer=observer
+            )
+        except KeyboardInterrupt:
+            raise RunInterrupted(results, names[i:]) from None
     return results
 
 
-def summary(scenario: Scenario, results: dict[str, RunResult]) -> dict[str, Any]:
-    """The metrics of every run as one JSON-ready object."""
-    keys = ("sse_position", "sse_velocity", "effort", "final_position_error", "status")
+#: the per-controller keys of :func:`summary` (``metrics.json``, ``--json``)
+SUMMARY_KEYS = (
+    "sse_position",
+    "sse_velocity",
+    "effort",
+    "final_position_error",
+    "status",
+    "t_end",
+    "cause",
+)
+
+
+def summary(
+    scenario: Scenario, results: dict[str, RunResult], interrupted: Sequence[str] = ()
+) -> dict[str, Any]:
+    """The metrics of every run as one JSON-ready object.
+
+    A run that did not finish (status ``diverged``, or ``interrupted`` for the names in
+    ``interrupted``) has ``null`` scored metrics, its ``t_end`` and its ``cause``.
+    """
+    controllers = {
+        name: {k: result.metrics.get(k) for k in SUMMARY_KEYS} for name, result in results.items()
+    }
+    for name in interrupted:
+        controllers.setdefault(name, {k: not_run().get(k) for k in SUMMARY_KEYS})
     return {
         "scenario": scenario.name,
         "duration": scenario.duration,
         "dt": scenario.dt,
-        "controllers": {
-            name: {k: result.metrics[k] for k in keys} for name, result in results.items()
-        },
+        "controllers": controllers,
     }
 
 
@@ -150,8 +185,14 @@ def write_results(
     *,
     figures: bool = True,
     csv_every: int = 10,
+    interrupted: Sequence[str] = (),
 ) -> dict[str, Path]:
-    """Write logs (``.npz`` and a tidy CSV), ``metrics.json`` and figures to ``out``."""
+    """Write logs (``.npz`` and a tidy CSV), ``metrics.json`` and figures to ``out``.
+
+    Each file is written to a temporary name and renamed into place, logs first, then
+    ``metrics.json``, then the figures. ``interrupted`` names runs listed in
+    ``metrics.json`` as ``interrupted`` (no log).
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
@@ -159,9 +200,9 @@ def write_results(
         written[f"{name}.npz"] = result.log.save(out / f"{name}.npz")
         written[f"{name}.csv"] = result.log.to_csv(out / f"{name}.csv", every=csv_every)
     path = out / "metrics.json"
-    path.write_text(json.dumps(summary(scenario, results), indent=2) + "\n")
+    atomic_write_text(path, json.dumps(summary(scenario, results, interrupted), indent=2) + "\n")
     written["metrics.json"] = path
-    if figures:
+    if figures and results:
         from .plotting import all_figures
 
         written.update(all_figures(results, out))

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .errors import MmctrlError
+from .outputs import atomic_path
 
 __all__ = ["SimulationLog"]
 
@@ -59,7 +60,7 @@ class SimulationLog:
 
     # ------------------------------------------------------------------- I/O
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the log as a compressed ``.npz``."""
+        """Write the log as a compressed ``.npz`` (atomically: a temporary file, then a rename)."""
         path = Path(path)
         arrays = {
             f.name: getattr(self, f.name)
@@ -67,7 +68,8 @@ class SimulationLog:
             if f.name not in ("signals", "meta")
         }
         arrays.update({f"signal__{k}": v for k, v in self.signals.items()})
-        np.savez_compressed(path, meta=np.array(json.dumps(self.meta)), **arrays)
+        with atomic_path(path) as tmp, tmp.open("wb") as fh:
+            np.savez_compressed(fh, meta=np.array(json.dumps(self.meta)), **arrays)
         return path
 
     @classmethod
@@ -123,7 +125,7 @@ class SimulationLog:
         cols = self.columns()
         names = list(cols)
         table = np.column_stack([cols[n] for n in names])[:: max(1, int(every))]
-        with path.open("w", newline="") as fh:
+        with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(names)
             writer.writerows(table.tolist())

@@ -8,6 +8,12 @@
   ``effort = int sum_i |tau_i| dt``. The SSEs are integrated by the trapezoidal rule over
   the logged ticks; the effort exactly, as ``sum_k sum_i |tau_i,k| dt`` over the applied
   (zero-order-hold) inputs; ``final_position_error = |p_e(t_end)|``.
+
+Every run also carries ``status`` (``"ok"``, ``"diverged"``; ``"interrupted"`` for a run a
+Ctrl-C stopped, see :func:`not_run`), ``t_end`` (the last logged time [s]) and ``cause`` (why
+a run did not finish: the divergence message, ``""`` if ok). A run that did not finish is
+scored on a truncated log, which is not comparable with a finished run (a run that diverged
+at t = 0 has SSE 0): its scored metrics (:data:`SCORED`) are ``None``.
 """
 
 from __future__ import annotations
@@ -17,8 +23,10 @@ import numpy as np
 from .log import SimulationLog
 
 __all__ = [
+    "SCORED",
     "cumulative",
     "metrics",
+    "not_run",
     "position_error",
     "velocity_error",
     "wrap_angle",
@@ -75,17 +83,43 @@ def effort_rate(log: SimulationLog) -> np.ndarray:
     return np.asarray(np.sum(np.abs(log.tau), axis=1))
 
 
-def metrics(log: SimulationLog) -> dict[str, float | str]:
+#: the metrics that score a run; ``None`` unless its status is ``"ok"``
+SCORED = ("sse_position", "sse_velocity", "effort", "final_position_error")
+
+
+def _cause(message: str) -> str:
+    """The cause in a divergence message ``"diverged at t = 0.012 s: <cause>"``."""
+    head, sep, tail = str(message).partition(" s: ")
+    return tail.strip() if sep and head.startswith("diverged at t") else str(message).strip()
+
+
+def metrics(log: SimulationLog) -> dict[str, float | str | None]:
     """The scalar metrics of a run (see the module docstring)."""
-    p = position_error(log)
-    es = velocity_error(log)
     t = log.t
-    applied = np.sum(np.abs(log.tau[:-1]), axis=1) * np.diff(t)
-    return {
-        "sse_position": _trapezoid(np.sum(p**2, axis=1), t),
-        "sse_velocity": _trapezoid(np.sum(es**2, axis=1), t),
-        "effort": float(np.sum(applied)),
-        "final_position_error": float(np.linalg.norm(p[-1])),
-        "duration": float(t[-1]) if len(t) else 0.0,
-        "status": log.status,
-    }
+    t_end = float(t[-1]) if len(t) else 0.0
+    status = log.status
+    out: dict[str, float | str | None] = dict.fromkeys(SCORED)
+    if status == "ok":
+        p = position_error(log)
+        es = velocity_error(log)
+        applied = np.sum(np.abs(log.tau[:-1]), axis=1) * np.diff(t)
+        out.update(
+            sse_position=_trapezoid(np.sum(p**2, axis=1), t),
+            sse_velocity=_trapezoid(np.sum(es**2, axis=1), t),
+            effort=float(np.sum(applied)),
+            final_position_error=float(np.linalg.norm(p[-1])),
+        )
+    out.update(
+        duration=t_end,
+        status=status,
+        t_end=t_end,
+        cause="" if status == "ok" else _cause(log.meta.get("message", "")),
+    )
+    return out
+
+
+def not_run(status: str = "interrupted", cause: str = "") -> dict[str, float | str | None]:
+    """The metrics of a run that produced no log (e.g. stopped by Ctrl-C)."""
+    out: dict[str, float | str | None] = dict.fromkeys(SCORED)
+    out.update(duration=None, status=status, t_end=None, cause=cause or status)
+    return out

@@ -24,6 +24,7 @@ from .metrics import (  # noqa: E402
     position_error,
     velocity_error,
 )
+from .outputs import atomic_path  # noqa: E402
 from .palette import controller_colour  # noqa: E402
 
 __all__ = ["FIGURES", "all_figures"]
@@ -33,8 +34,11 @@ colour = controller_colour
 
 def _save(fig: Any, path: Path) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -86,6 +90,10 @@ def figure_effort(results: Mapping[str, Any], path: Path) -> Path:
     return _save(fig, path)
 
 
+def _value(x: Any) -> float:
+    return float("nan") if x is None else float(x)
+
+
 def figure_performance(results: Mapping[str, Any], path: Path) -> Path:
     names = list(results)
     keys = [
@@ -95,7 +103,8 @@ def figure_performance(results: Mapping[str, Any], path: Path) -> Path:
     ]
     fig, axes = plt.subplots(1, 3, figsize=(9.0, 3.5))
     for ax, (key, label) in zip(axes, keys):
-        values = [float(results[n].metrics[key]) for n in names]
+        # a diverged run has no comparable value (None): no bar
+        values = [_value(results[n].metrics[key]) for n in names]
         ax.bar(names, values, color=[colour(n, i) for i, n in enumerate(names)])
         ax.set_title(label)
         ax.set_ylabel(label)

@@ -3,6 +3,9 @@
 Claims a scenario makes (its ``[report] claims`` list, e.g.
 ``"hsmnn.sse_position < bsc.sse_position"``) are evaluated against the runs and
 reported as holding or not, with the numbers: a report never hides a failed claim.
+A claim involving a run that did not finish (diverged, interrupted) is not judged:
+it reads ``not comparable (ctc diverged at t = 0.012 s: <cause>)``, and the metrics of
+such a run show as "—" in the tables.
 """
 
 from __future__ import annotations
@@ -15,8 +18,12 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ScenarioError
+from .outputs import atomic_write_text
 
-__all__ = ["check_claims", "write_report"]
+__all__ = ["check_claims", "claim_verdict", "write_report"]
+
+#: a table cell for a metric that is not comparable (a run that did not finish)
+MISSING = "\u2014"
 
 _METRICS = ("sse_position", "sse_velocity", "effort", "final_position_error")
 _CLAIM = re.compile(
@@ -43,11 +50,41 @@ def check_claims(claims: Sequence[str], results: Mapping[str, Any]) -> list[dict
         if a not in results or b not in results:
             out.append({"claim": claim, "holds": None, "why": "controller not run"})
             continue
+        unfinished = [_unfinished(n, results[n].metrics) for n in dict.fromkeys((a, b))]
+        reasons = [r for r in unfinished if r]
+        if reasons:
+            why = f"not comparable ({'; '.join(reasons)})"
+            out.append({"claim": claim, "holds": None, "why": why, "left": None, "right": None})
+            continue
         va = float(results[a].metrics[m["ma"]])
         vb = float(results[b].metrics[m["mb"]]) * float(m["factor"] or 1.0)
         holds = {"<": va < vb, "<=": va <= vb, ">": va > vb, ">=": va >= vb}[m["op"]]
         out.append({"claim": claim, "holds": bool(holds), "left": va, "right": vb})
     return out
+
+
+def _unfinished(name: str, m: Mapping[str, Any]) -> str:
+    """Why a run's metrics are not comparable (``""`` if it finished)."""
+    status = str(m.get("status", "ok"))
+    if status == "ok":
+        return ""
+    cause = str(m.get("cause") or "")
+    if status == "diverged" and m.get("t_end") is not None:
+        text = f"{name} diverged at t = {float(m['t_end']):.6g} s"
+        return f"{text}: {cause}" if cause else text
+    return f"{name} {status}" + (f": {cause}" if cause and cause != status else "")
+
+
+def claim_verdict(claim: Mapping[str, Any]) -> str:
+    """``holds``, ``does not hold`` or why it was not judged (``not comparable (...)``)."""
+    if claim["holds"] is None:
+        return str(claim.get("why") or "not checked")
+    return "holds" if claim["holds"] else "does not hold"
+
+
+def _cell(value: Any, spec: str) -> str:
+    """A metric in a table: ``MISSING`` for a run whose metrics are not comparable."""
+    return MISSING if value is None else format(float(value), spec)
 
 
 def _table(results: Mapping[str, Any]) -> list[list[str]]:
@@ -59,10 +96,10 @@ def _table(results: Mapping[str, Any]) -> list[list[str]]:
         rows.append(
             [
                 name,
-                f"{mt['sse_position']:.4g}",
-                f"{mt['sse_velocity']:.4g}",
-                f"{mt['effort']:.4g}",
-                f"{mt['final_position_error']:.3g}",
+                _cell(mt["sse_position"], ".4g"),
+                _cell(mt["sse_velocity"], ".4g"),
+                _cell(mt["effort"], ".4g"),
+                _cell(mt["final_position_error"], ".3g"),
                 str(mt["status"]),
             ]
         )
@@ -88,10 +125,10 @@ def _study_table(
         table.append(
             [
                 str(value),
-                f"{m['sse_position']:.4g}",
-                f"{m['sse_velocity']:.4g}",
-                f"{m['effort']:.4g}",
-                f"{m['final_position_error']:.3g}",
+                _cell(m["sse_position"], ".4g"),
+                _cell(m["sse_velocity"], ".4g"),
+                _cell(m["effort"], ".4g"),
+                _cell(m["final_position_error"], ".3g"),
                 str(m["status"]),
             ]
         )
@@ -150,8 +187,8 @@ def write_report(
     if claims:
         md += ["## The paper's claims", ""]
         for c in claims:
-            verdict = {True: "holds", False: "**does not hold**", None: "not checked"}[c["holds"]]
-            nums = f" ({c['left']:.4g} vs {c['right']:.4g})" if "left" in c else ""
+            verdict = "**does not hold**" if c["holds"] is False else claim_verdict(c)
+            nums = f" ({c['left']:.4g} vs {c['right']:.4g})" if c.get("left") is not None else ""
             md.append(f"- `{c['claim']}`: {verdict}{nums}")
         md.append("")
     if notes:
@@ -180,7 +217,7 @@ def write_report(
         caption = FIGURES.get(key, (None, key))[1]
         md += [f"![{caption}]({Path(path).name})", "", f"*{caption}*", ""]
     md_path = out / "report.md"
-    md_path.write_text("\n".join(md))
+    atomic_write_text(md_path, "\n".join(md))
 
     h = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",
@@ -199,11 +236,11 @@ def write_report(
         h.append("<h2>The paper's claims</h2><ul>")
         for c in claims:
             cls = "" if c["holds"] else " class='fail'"
-            verdict = {True: "holds", False: "does not hold", None: "not checked"}[c["holds"]]
-            nums = f" ({c['left']:.4g} vs {c['right']:.4g})" if "left" in c else ""
+            verdict = claim_verdict(c)
+            nums = f" ({c['left']:.4g} vs {c['right']:.4g})" if c.get("left") is not None else ""
             h.append(
                 f"<li><code>{html.escape(c['claim'])}</code>: "
-                f"<span{cls}>{verdict}</span>{nums}</li>"
+                f"<span{cls}>{html.escape(verdict)}</span>{nums}</li>"
             )
         h.append("</ul>")
     if notes:
@@ -226,5 +263,5 @@ def write_report(
         )
     h.append("</body></html>")
     html_path = out / "report.html"
-    html_path.write_text("\n".join(h))
+    atomic_write_text(html_path, "\n".join(h))
     return md_path, html_path

@@ -364,7 +364,8 @@ def run_task(task: SweepTask) -> dict[str, Any]:
             scenario = scenario.with_value(key, value)
         result = run_controller(scenario, task.controller)
         m = result.metrics
-        row.update({k: float(m[k]) for k in METRICS})
+        # a diverged run's metrics are None (not comparable), as for an error row
+        row.update({k: None if m[k] is None else float(m[k]) for k in METRICS})
         row["t_end"] = float(m["duration"])
         row["status"] = str(m["status"])
         row["message"] = (

@@ -1,7 +1,8 @@
 """The summary, report and figures of a sweep (:mod:`mmctrl.sweep`).
 
 * Per controller: how many runs were ok, diverged or failed, and the median and the
-  5-95 % band of each metric over its ok runs.
+  5-95 % band of each metric over its ok runs; diverged and failed runs are skipped
+  (their metrics are not comparable) and the summary says how many (``skipped``).
 * Per pair of controllers and metric (lower is better for every metric), over the
   samples where both ran ok: the fraction of samples where each is lower, the median
   paired difference ``A - B`` with a seeded bootstrap 95 % confidence interval, and the
@@ -144,6 +145,7 @@ def summarize(rows: Sequence[Mapping[str, Any]], spec: Mapping[str, Any]) -> dic
             "ok": len(ok),
             "diverged": sum(r["status"] == "diverged" for r in runs),
             "error": sum(r["status"] == "error" for r in runs),
+            "skipped": len(runs) - len(ok),
             "wall_s_median": float(np.median(walls)) if walls else None,
             "metrics": {m: _band([r[m] for r in ok]) for m in _METRICS},
         }
@@ -172,14 +174,19 @@ def _fmt(x: float | None) -> str:
     return "-" if x is None else f"{x:.4g}"
 
 
+def _skipped(c: Mapping[str, Any]) -> str:
+    skipped = c["diverged"] + c["error"]
+    return f"{skipped} skipped (not comparable), " if skipped else ""
+
+
 def summary_lines(summary: Mapping[str, Any]) -> list[str]:
     """A few lines for the terminal: per controller medians, then the verdicts."""
     lines = []
     for name, c in summary["controllers"].items():
         m = c["metrics"]
         lines.append(
-            f"{name:>6}: {c['ok']} ok, {c['diverged']} diverged, {c['error']} error; median "
-            f"SSE position {_fmt(m['sse_position']['median'])}, SSE velocity "
+            f"{name:>6}: {c['ok']} ok, {c['diverged']} diverged, {c['error']} error; "
+            f"{_skipped(c)}median SSE position {_fmt(m['sse_position']['median'])}, SSE velocity "
             f"{_fmt(m['sse_velocity']['median'])}, effort {_fmt(m['effort']['median'])}"
         )
     lines.extend(c["verdict"] for c in summary["comparisons"])
@@ -204,7 +211,15 @@ def write_report(
         "",
         "## Per controller",
         "",
-        "Median and 5-95 % band over the runs that stayed ok.",
+        "Median and 5-95 % band over the runs that stayed ok; diverged and failed runs are "
+        "skipped (their metrics are not comparable): "
+        + (
+            ", ".join(
+                f"{name} {c['diverged'] + c['error']}" for name, c in summary["controllers"].items()
+            )
+            or "none"
+        )
+        + " skipped.",
         "",
         "| controller | ok | diverged | error | " + " | ".join(_UNITS[m] for m in _METRICS) + " |",
         "|---|---:|---:|---:|" + "---|" * len(_METRICS),

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..errors import MmctrlError
 from ..log import SimulationLog
+from ..outputs import atomic_path
 from ..palette import controller_colour
 
 __all__ = ["replay_logs", "replay_results", "robot_for_log"]
@@ -66,7 +67,9 @@ def replay_results(
     ]
     title = f"mmctrl: {first.meta.get('scenario', robot.name)} ({', '.join(logs)})"
     path.parent.mkdir(parents=True, exist_ok=True)
-    return Path(write_replay(path, scenes, fps=fps, title=title))
+    with atomic_path(path) as tmp:  # a killed replay leaves no truncated page under its name
+        write_replay(tmp, scenes, fps=fps, title=title)
+    return path
 
 
 def replay_logs(paths: Sequence[Path], out: Path, *, fps: float = 30.0) -> Path:
