@@ -126,7 +126,15 @@ def test_run_json_and_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     data = json.loads(capsys.readouterr().out)
     assert data["scenario"] == "case-b"
     m = data["controllers"]["hsmnn"]
-    assert set(m) == {"sse_position", "sse_velocity", "effort", "final_position_error", "status"}
+    assert set(m) == {
+        "sse_position",
+        "sse_velocity",
+        "effort",
+        "final_position_error",
+        "status",
+        "t_end",
+        "cause",
+    }
     assert m["status"] == "ok"
     for name in ("hsmnn.npz", "hsmnn.csv", "metrics.json", "xy.png", "sse.png", "effort.png"):
         assert (out / name).is_file(), name
