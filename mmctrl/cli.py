@@ -248,6 +248,8 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
     out = Path(args.out) if args.out else Path("results") / scenario.name
     replay_path = Path(args.replay) if args.replay else None
     planned_names = names or list(scenario.controller_names)
+    for name in planned_names:
+        scenario.controller_params(name)  # unknown names: refused before --out is created
     with OutputFolder(out, force=args.force, inputs=_inputs(scenario), what=args.command) as folder:
         # refuse before simulating: every file this command will write
         planned = [f"{n}.{ext}" for n in planned_names for ext in ("npz", "csv")]

@@ -168,7 +168,10 @@ def record_written(paths: Iterable[str | os.PathLike[str]]) -> None:
 @contextlib.contextmanager
 def folder_lock(folder: Path, what: str = "command") -> Iterator[None]:
     """Hold ``folder/.lock`` (advisory, dropped by the OS if the process dies); refuse if held."""
-    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{folder}: cannot create the folder ({exc.strerror})") from None
     try:
         import fcntl
     except ImportError:  # pragma: no cover - not on POSIX
