@@ -250,7 +250,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
     planned_names = names or list(scenario.controller_names)
     for name in planned_names:
         scenario.controller_params(name)  # unknown names: refused before --out is created
-    with OutputFolder(out, force=args.force, inputs=_inputs(scenario), what=args.command) as folder:
+    with OutputFolder(out, force=args.force, inputs=_inputs(scenario)) as folder:
         # refuse before simulating: every file this command will write
         planned = [f"{n}.{ext}" for n in planned_names for ext in ("npz", "csv")]
         planned.append("metrics.json")
@@ -323,9 +323,18 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
                         f"running {count} study variants ({len(planned_studies)} studies)",
                         file=sys.stderr,
                     )
-                studies = run_studies(
-                    scenario, planned_studies, workers=min(2, os.cpu_count() or 1)
-                )
+                try:
+                    studies = run_studies(
+                        scenario, planned_studies, workers=min(2, os.cpu_count() or 1)
+                    )
+                except KeyboardInterrupt:
+                    folder.finish()
+                    print(
+                        f"mmctrl: interrupted during the studies: the runs' results are in "
+                        f"{out}, the report was not written",
+                        file=sys.stderr,
+                    )
+                    return EXIT_INTERRUPTED
             md, html_path = write_report(
                 scenario, results, out, figures, replay=rel_replay, notes=notes, studies=studies
             )

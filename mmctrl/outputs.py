@@ -166,7 +166,7 @@ def record_written(paths: Iterable[str | os.PathLike[str]]) -> None:
 
 
 @contextlib.contextmanager
-def folder_lock(folder: Path, what: str = "command") -> Iterator[None]:
+def folder_lock(folder: Path) -> Iterator[None]:
     """Hold ``folder/.lock`` (advisory, dropped by the OS if the process dies); refuse if held."""
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -186,8 +186,8 @@ def folder_lock(folder: Path, what: str = "command") -> Iterator[None]:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             raise OutputError(
-                f"{folder}: another mmctrl {what} is writing to this folder; "
-                "wait for it or choose another --out"
+                f"{folder}: another mmctrl command (run, compare or sweep) is writing to "
+                "this folder; wait for it or choose another --out"
             ) from None
         yield
 
@@ -220,12 +220,10 @@ class OutputFolder:
         *,
         force: bool = False,
         inputs: Iterable[str | os.PathLike[str]] = (),
-        what: str = "command",
     ) -> None:
         self.path = Path(path)
         self.force = force
         self.inputs = [Path(p) for p in inputs]
-        self.what = what
         self.previous: set[str] = set()
         self.planned: set[str] = set()
         self.written: set[str] = set()
@@ -233,7 +231,7 @@ class OutputFolder:
 
     def __enter__(self) -> OutputFolder:
         stack = contextlib.ExitStack()
-        stack.enter_context(folder_lock(self.path, self.what))
+        stack.enter_context(folder_lock(self.path))
         self._stack = stack
         self.previous = _read_manifest(self.path)
         self._remove_temporaries()

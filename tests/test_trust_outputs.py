@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 
 from mmctrl.cli import main
-from mmctrl.outputs import MANIFEST, atomic_path, folder_lock
+from mmctrl.outputs import MANIFEST, atomic_path
 from mmctrl.report import MISSING
 
 DIVERGE = ["--set", "uncertainty.0.time=0", "--set", "uncertainty.0.disturbance=[-1e9, 1e9]"]
@@ -152,7 +152,7 @@ def test_second_concurrent_compare_on_one_out_is_refused(
             first.send_signal(signal.SIGCONT)
         assert code == 2
         line = _one_line_error(capsys.readouterr().err)
-        assert "another mmctrl compare is writing to this folder" in line
+        assert "another mmctrl command (run, compare or sweep) is writing to this folder" in line
         _, err = first.communicate(timeout=60)
         assert first.returncode == 0, err
     finally:
@@ -166,7 +166,9 @@ def test_second_concurrent_compare_on_one_out_is_refused(
 def test_run_refuses_a_folder_a_sweep_holds(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    with folder_lock(tmp_path, "sweep"):
+    from mmctrl.sweep import _locked  # the lock a sweep holds on its --out
+
+    with _locked(tmp_path):
         code = main(["run", "case-b", "--controller", "ctc", "--out", str(tmp_path), *FAST])
     assert code == 2
     assert "is writing to this folder" in _one_line_error(capsys.readouterr().err)
@@ -339,3 +341,40 @@ def test_sweep_summary_says_how_many_rows_it_skipped(tmp_path: Path) -> None:
     assert "2 skipped (not comparable)" in summary_lines(summary)[0]
     text = write_report(summary, tmp_path).read_text()
     assert "skipped (their metrics are not comparable): ctc 2 skipped" in text
+
+
+def test_claims_and_study_tables_with_unfinished_runs() -> None:
+    from types import SimpleNamespace
+
+    from mmctrl.metrics import not_run
+    from mmctrl.report import _study_table, check_claims, claim_verdict
+
+    ok = {"sse_position": 1.0, "status": "ok", "t_end": 1.0, "cause": ""}
+    diverged = {
+        "sse_position": None,
+        "status": "diverged",
+        "t_end": 0.012,
+        "cause": "torque [nan] is not finite",
+    }
+    results = {
+        "a": SimpleNamespace(metrics=ok),
+        "ctc": SimpleNamespace(metrics=diverged),
+        "b": SimpleNamespace(metrics=not_run()),
+    }
+    c1, c2, c3 = check_claims(
+        [
+            "a.sse_position < ctc.sse_position",
+            "b.sse_position < a.sse_position",
+            "a.effort < x.effort",
+        ],
+        results,
+    )
+    assert claim_verdict(c1) == (
+        "not comparable (ctc diverged at t = 0.012 s: torque [nan] is not finite)"
+    )
+    assert claim_verdict(c2) == "not comparable (b interrupted)"
+    assert claim_verdict(c3) == "controller not run"
+    study = SimpleNamespace(title="", controller="ctc", parameter="k", values=(1, 2))
+    m = {**dict.fromkeys(("sse_velocity", "effort", "final_position_error")), **diverged}
+    _, table = _study_table(study, [(1, m)])
+    assert table[1] == ["1", MISSING, MISSING, MISSING, MISSING, "diverged"]
