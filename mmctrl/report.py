@@ -3,6 +3,9 @@
 Claims a scenario makes (its ``[report] claims`` list, e.g.
 ``"hsmnn.sse_position < bsc.sse_position"``) are evaluated against the runs and
 reported as holding or not, with the numbers: a report never hides a failed claim.
+A claim involving a run that did not finish (diverged, interrupted) is not judged:
+it reads ``not comparable (ctc diverged at t = 0.012 s: <cause>)``, and the metrics of
+such a run show as "—" in the tables.
 """
 
 from __future__ import annotations
@@ -27,8 +30,12 @@ from .document import (
     render_markdown,
 )
 from .errors import ScenarioError
+from .outputs import atomic_write_text
 
-__all__ = ["check_claims", "report_document", "write_report"]
+__all__ = ["check_claims", "claim_verdict", "report_document", "write_report"]
+
+#: a table cell for a metric that is not comparable (a run that did not finish)
+MISSING = "\u2014"
 
 _METRICS = ("sse_position", "sse_velocity", "effort", "final_position_error")
 _CLAIM = re.compile(
@@ -55,11 +62,41 @@ def check_claims(claims: Sequence[str], results: Mapping[str, Any]) -> list[dict
         if a not in results or b not in results:
             out.append({"claim": claim, "holds": None, "why": "controller not run"})
             continue
+        unfinished = [_unfinished(n, results[n].metrics) for n in dict.fromkeys((a, b))]
+        reasons = [r for r in unfinished if r]
+        if reasons:
+            why = f"not comparable ({'; '.join(reasons)})"
+            out.append({"claim": claim, "holds": None, "why": why, "left": None, "right": None})
+            continue
         va = float(results[a].metrics[m["ma"]])
         vb = float(results[b].metrics[m["mb"]]) * float(m["factor"] or 1.0)
         holds = {"<": va < vb, "<=": va <= vb, ">": va > vb, ">=": va >= vb}[m["op"]]
         out.append({"claim": claim, "holds": bool(holds), "left": va, "right": vb})
     return out
+
+
+def _unfinished(name: str, m: Mapping[str, Any]) -> str:
+    """Why a run's metrics are not comparable (``""`` if it finished)."""
+    status = str(m.get("status", "ok"))
+    if status == "ok":
+        return ""
+    cause = str(m.get("cause") or "")
+    if status == "diverged" and m.get("t_end") is not None:
+        text = f"{name} diverged at t = {float(m['t_end']):.6g} s"
+        return f"{text}: {cause}" if cause else text
+    return f"{name} {status}" + (f": {cause}" if cause and cause != status else "")
+
+
+def claim_verdict(claim: Mapping[str, Any]) -> str:
+    """``holds``, ``does not hold`` or why it was not judged (``not comparable (...)``)."""
+    if claim["holds"] is None:
+        return str(claim.get("why") or "not checked")
+    return "holds" if claim["holds"] else "does not hold"
+
+
+def _cell(value: Any, spec: str) -> str:
+    """A metric in a table: ``MISSING`` for a run whose metrics are not comparable."""
+    return MISSING if value is None else format(float(value), spec)
 
 
 def _table(results: Mapping[str, Any]) -> list[list[str]]:
@@ -71,10 +108,10 @@ def _table(results: Mapping[str, Any]) -> list[list[str]]:
         rows.append(
             [
                 name,
-                f"{mt['sse_position']:.4g}",
-                f"{mt['sse_velocity']:.4g}",
-                f"{mt['effort']:.4g}",
-                f"{mt['final_position_error']:.3g}",
+                _cell(mt["sse_position"], ".4g"),
+                _cell(mt["sse_velocity"], ".4g"),
+                _cell(mt["effort"], ".4g"),
+                _cell(mt["final_position_error"], ".3g"),
                 str(mt["status"]),
             ]
         )
@@ -92,10 +129,10 @@ def _study_table(
         table.append(
             [
                 str(value),
-                f"{m['sse_position']:.4g}",
-                f"{m['sse_velocity']:.4g}",
-                f"{m['effort']:.4g}",
-                f"{m['final_position_error']:.3g}",
+                _cell(m["sse_position"], ".4g"),
+                _cell(m["sse_velocity"], ".4g"),
+                _cell(m["effort"], ".4g"),
+                _cell(m["final_position_error"], ".3g"),
                 str(m["status"]),
             ]
         )
@@ -160,12 +197,8 @@ def report_document(
     if claims:
         items: list[Inline] = []
         for c in claims:
-            verdict: Span = {
-                True: ("", "holds"),
-                False: ("fail", "does not hold"),
-                None: ("", "not checked"),
-            }[c["holds"]]
-            nums = f" ({c['left']:.4g} vs {c['right']:.4g})" if "left" in c else ""
+            verdict: Span = ("fail" if c["holds"] is False else "", claim_verdict(c))
+            nums = f" ({c['left']:.4g} vs {c['right']:.4g})" if c.get("left") is not None else ""
             items.append([("code", c["claim"]), ("", ": "), verdict, ("", nums)])
         doc += [Heading(2, "The paper's claims"), Bullets(items)]
     if notes:
@@ -233,7 +266,7 @@ def write_report(
     out = Path(out)
     doc = report_document(scenario, results, figures, replay=replay, notes=notes, studies=studies)
     md_path = out / "report.md"
-    md_path.write_text(render_markdown(doc), encoding="utf-8")
+    atomic_write_text(md_path, render_markdown(doc))
     html_path = out / "report.html"
-    html_path.write_text(render_html(doc), encoding="utf-8")
+    atomic_write_text(html_path, render_html(doc))
     return md_path, html_path
