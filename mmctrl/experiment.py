@@ -135,14 +135,14 @@ def run_scenario(
     built = scenario.build() if built is None else built
     steps = int(round(scenario.duration / scenario.dt))
     results: dict[str, RunResult] = {}
-    for i, name in enumerate(names):
-        callback = progress(name, steps) if progress is not None else None
-        try:
+    try:
+        for name in names:
+            callback = progress(name, steps) if progress is not None else None
             results[name] = run_controller(
                 scenario, name, built=built, progress=callback, observer=observer
             )
-        except KeyboardInterrupt:
-            raise RunInterrupted(results, names[i:]) from None
+    except KeyboardInterrupt:
+        raise RunInterrupted(results, [n for n in names if n not in results]) from None
     return results
 
 
