@@ -72,12 +72,12 @@ def _neutral(model) -> np.ndarray:
 
 def test_live_server_listens_on_loopback_only_and_goes_away(robot):
     model, visual = robot
-    with LiveViewer(model, visual, zmq_port=0, web_port=0, quiet=True) as viewer:
+    with LiveViewer(model, visual, web_port=0, quiet=True) as viewer:
         pid = viewer.server_pid
         assert viewer.url == f"http://127.0.0.1:{viewer.web_port_in_use}/static/"
         listening = _listening(pid)
-        ports = {port for _, port in listening}
-        assert {viewer.web_port_in_use, viewer.zmq_port_in_use} <= ports
+        # one listening socket, the page's: commands go through pipes, no ZMQ port
+        assert [port for _, port in listening] == [viewer.web_port_in_use], listening
         assert all(ip == "127.0.0.1" for ip, _ in listening), listening
         assert psutil.Process(pid).children(recursive=True) == []
         assert os.getpgid(pid) == pid  # own process group
@@ -89,14 +89,13 @@ def test_live_server_listens_on_loopback_only_and_goes_away(robot):
         viewer.set_reference_path(np.column_stack([np.linspace(0, 1, 50), np.zeros(50)]))
         viewer.flush_trail()
         assert viewer.frames_sent == 21
-        web, zmq_port = viewer.web_port_in_use, viewer.zmq_port_in_use
+        web = viewer.web_port_in_use
     assert _gone(pid)
     assert not psutil.pid_exists(pid) or psutil.Process(pid).status() == psutil.STATUS_ZOMBIE
-    assert not _port_listened(web) and not _port_listened(zmq_port)
-    for port in (web, zmq_port):  # and they can be bound again
-        with socket.socket() as s:
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            s.bind(("127.0.0.1", port))
+    assert not _port_listened(web)
+    with socket.socket() as s:  # and it can be bound again
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind(("127.0.0.1", web))
 
 
 def test_live_server_is_stopped_when_the_block_raises(robot):
@@ -104,7 +103,7 @@ def test_live_server_is_stopped_when_the_block_raises(robot):
     pid = None
     with (
         pytest.raises(RuntimeError, match="boom"),
-        LiveViewer(model, visual, zmq_port=0, web_port=0, quiet=True) as viewer,
+        LiveViewer(model, visual, web_port=0, quiet=True) as viewer,
     ):
         pid = viewer.server_pid
         viewer.show(_neutral(model))
@@ -116,21 +115,16 @@ def test_port_in_use_moves_to_the_next_free_port_or_raises_when_strict(robot):
     model, visual = robot
     blockers = []
     try:
-        for _ in range(2):  # a listening socket on each requested port
-            s = socket.socket()
-            s.bind(("127.0.0.1", 0))
-            s.listen()
-            blockers.append(s)
+        s = socket.socket()  # a listening socket on the requested port
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        blockers.append(s)
         web_busy = blockers[0].getsockname()[1]
-        zmq_busy = blockers[1].getsockname()[1]
-        with LiveViewer(
-            model, visual, web_port=web_busy, zmq_port=zmq_busy, max_port_tries=20, quiet=True
-        ) as viewer:
+        with LiveViewer(model, visual, web_port=web_busy, max_port_tries=20, quiet=True) as viewer:
             assert web_busy < viewer.web_port_in_use < web_busy + 20
-            assert zmq_busy < viewer.zmq_port_in_use < zmq_busy + 20
             viewer.show(_neutral(model))
         with pytest.raises(PortInUseError, match=str(web_busy)):
-            LiveViewer(model, visual, web_port=web_busy, zmq_port=0, strict=True).start()
+            LiveViewer(model, visual, web_port=web_busy, strict=True).start()
     finally:
         for s in blockers:
             s.close()
@@ -138,7 +132,7 @@ def test_port_in_use_moves_to_the_next_free_port_or_raises_when_strict(robot):
 
 def test_requests_time_out_when_the_server_hangs(robot):
     model, visual = robot
-    viewer = LiveViewer(model, visual, zmq_port=0, web_port=0, timeout=0.5, quiet=True).start()
+    viewer = LiveViewer(model, visual, web_port=0, timeout=0.5, quiet=True).start()
     pid = viewer.server_pid
     try:
         os.kill(pid, signal.SIGSTOP)
@@ -155,9 +149,7 @@ def test_realtime_pacing(robot):
     model, visual = robot
     t = np.linspace(0.0, 1.0, 11)
     q = np.tile(_neutral(model), (11, 1))
-    with LiveViewer(
-        model, visual, zmq_port=0, web_port=0, realtime_factor=2.0, quiet=True
-    ) as viewer:
+    with LiveViewer(model, visual, web_port=0, realtime_factor=2.0, quiet=True) as viewer:
         start = time.monotonic()
         sent = viewer.play(t, q, fps=10.0)
         elapsed = time.monotonic() - start
@@ -177,7 +169,7 @@ def test_server_exits_when_its_parent_is_killed(tmp_path):
             from pathlib import Path
             from mmctrl.viz.live import LiveViewer
             model, visual = load_mini_robot(Path({str(tmp_path)!r}))
-            v = LiveViewer(model, visual, zmq_port=0, web_port=0, quiet=True).start()
+            v = LiveViewer(model, visual, web_port=0, quiet=True).start()
             print(v.server_pid, flush=True)
             time.sleep(60)
             """
@@ -200,9 +192,7 @@ def test_server_exits_when_its_parent_is_killed(tmp_path):
 def test_live_page_shows_the_robot(robot, tmp_path):
     """Chromium loads the page from the 127.0.0.1 server and draws the streamed robot."""
     model, visual = robot
-    with LiveViewer(
-        model, visual, colour=PROBE_RGB, tint=1.0, zmq_port=0, web_port=0, quiet=True
-    ) as viewer:
+    with LiveViewer(model, visual, colour=PROBE_RGB, tint=1.0, web_port=0, quiet=True) as viewer:
         q = _neutral(model)
         q[0], q[1] = 1.0, -0.8
         viewer.show(q)
@@ -245,7 +235,7 @@ def test_frames_reach_a_connected_page(robot):
         conn.close()
         return scene, frame
 
-    with LiveViewer(model, visual, zmq_port=0, web_port=0, quiet=True) as viewer:
+    with LiveViewer(model, visual, web_port=0, quiet=True) as viewer:
         scene, frame = asyncio.run(session(viewer))
     assert sum(c["type"] == "set_object" for c in scene) >= len(visual.geometryObjects)
     base = [c for c in frame if c["type"] == "set_transform" and c["path"].endswith("base_link_0")]
@@ -256,9 +246,108 @@ def test_frames_reach_a_connected_page(robot):
 
 def test_wait_for_browser_times_out_without_wedging_the_server(robot):
     model, visual = robot
-    with LiveViewer(model, visual, zmq_port=0, web_port=0, timeout=2.0, quiet=True) as viewer:
+    with LiveViewer(model, visual, web_port=0, timeout=2.0, quiet=True) as viewer:
         start = time.monotonic()
         with pytest.raises(ServerTimeoutError, match="no browser"):
             viewer.wait_for_browser(timeout=0.3)
         assert time.monotonic() - start < 2.0
         viewer.show(_neutral(model))  # the server still answers
+
+
+def _ws_session(port: int, headers: dict[str, str]) -> tuple[int | None, list[dict]]:
+    """Open ``ws://127.0.0.1:port/`` with ``headers``; (HTTP error code or None, messages)."""
+    import asyncio
+
+    import umsgpack
+    from tornado.httpclient import HTTPClientError, HTTPRequest
+    from tornado.websocket import websocket_connect
+
+    async def run() -> tuple[int | None, list[dict]]:
+        request = HTTPRequest(f"ws://127.0.0.1:{port}/", headers=headers, request_timeout=5)
+        try:
+            conn = await asyncio.wait_for(websocket_connect(request), 5)
+        except HTTPClientError as exc:
+            return exc.code, []
+        got = []
+        while True:
+            try:
+                msg = await asyncio.wait_for(conn.read_message(), 0.5)
+            except asyncio.TimeoutError:
+                break
+            if msg is None:
+                break
+            got.append(umsgpack.unpackb(msg))
+        conn.close()
+        return None, got
+
+    return asyncio.run(run())
+
+
+def _http_get(port: int, host: str, path: str = "/static/") -> int:
+    import http.client
+
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
+    try:
+        conn.putrequest("GET", path, skip_host=True)
+        conn.putheader("Host", host)
+        conn.endheaders()
+        resp = conn.getresponse()
+        resp.read()
+        return resp.status
+    finally:
+        conn.close()
+
+
+def test_foreign_host_or_origin_is_refused_loopback_gets_the_scene(robot):
+    """DNS rebinding: a page on attacker.example resolving to 127.0.0.1 gets nothing."""
+    model, visual = robot
+    with LiveViewer(model, visual, web_port=0, quiet=True) as viewer:
+        viewer.show(_neutral(model))
+        port = viewer.web_port_in_use
+        refused = [
+            {"Host": "attacker.example:7000"},
+            {"Host": f"attacker.example:{port}", "Origin": f"http://attacker.example:{port}"},
+            {"Host": f"127.0.0.1:{port}", "Origin": "http://attacker.example:7000"},
+            {"Host": f"127.0.0.1:{port}", "Origin": f"http://127.0.0.1:{port + 1}"},
+            {"Host": f"localhost:{port + 1}"},
+        ]
+        for headers in refused:
+            code, got = _ws_session(port, headers)
+            assert code == 403 and got == [], headers
+        assert _http_get(port, "attacker.example:7000") == 403
+        assert _http_get(port, f"attacker.example:{port}", "/static/main.min.js") == 403
+        assert _http_get(port, "127.0.0.1") == 403  # the port is part of the check
+        for host in (f"127.0.0.1:{port}", f"localhost:{port}", f"[::1]:{port}"):
+            assert _http_get(port, host) == 200, host
+        for headers in (
+            {"Host": f"localhost:{port}", "Origin": f"http://localhost:{port}"},
+            {"Host": f"127.0.0.1:{port}"},  # no Origin: not a browser page
+        ):
+            code, got = _ws_session(port, headers)
+            assert code is None, headers
+            assert sum(c["type"] == "set_object" for c in got) >= len(visual.geometryObjects)
+        viewer.show(_neutral(model))  # still answering
+
+
+def test_pages_cannot_talk_back_and_there_is_no_command_port(robot):
+    """Messages from a page never reach the viewer's reply channel; only the web port listens."""
+    import asyncio
+
+    from tornado.websocket import websocket_connect
+
+    model, visual = robot
+    with LiveViewer(model, visual, web_port=0, quiet=True) as viewer:
+        port = viewer.web_port_in_use
+        assert [p for _, p in _listening(viewer.server_pid)] == [port]
+
+        async def chatter() -> None:
+            conn = await websocket_connect(f"ws://127.0.0.1:{port}/")
+            for _ in range(5):
+                await conn.write_message('{"data": "data:image/png;base64,AAAA"}')
+            await asyncio.sleep(0.2)
+            conn.close()
+
+        asyncio.run(chatter())
+        assert viewer._window is not None
+        assert viewer._window.request_web_url() == viewer.url
+        viewer.show(_neutral(model))

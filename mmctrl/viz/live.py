@@ -8,8 +8,11 @@
 
 The server is :mod:`mmctrl.viz._server` run as a subprocess in its own process group; it is
 terminated (and waited for) on exit, on an exception inside the ``with`` block, at interpreter
-exit, and it stops by itself if this process dies. Every ZMQ request times out instead of
-blocking forever (meshcat's own client waits without limit).
+exit, and it stops by itself if this process dies. Commands reach it through its stdin and
+replies come back on its stdout (no ZMQ port: nothing another process could connect to); every
+request times out instead of blocking forever (meshcat's own client waits without limit). The
+page only answers requests whose ``Host`` (and a WebSocket's ``Origin``) name the loopback
+server itself, which defeats DNS rebinding.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import os
+import select
 import selectors
 import signal
 import subprocess
@@ -30,6 +34,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from ..errors import MmctrlError
 from ._scene import (
     DEFAULT_TRAIL_COLOUR,
     REFERENCE_COLOUR,
@@ -49,7 +54,7 @@ _PACKAGE_ROOT = Path(__file__).resolve().parents[2]
 _ROOT = "mmctrl/live"
 
 
-class LiveViewerError(RuntimeError):
+class LiveViewerError(MmctrlError, RuntimeError):
     """The live viewer's server could not be started or stopped answering."""
 
 
@@ -61,43 +66,85 @@ class ServerTimeoutError(LiveViewerError, TimeoutError):
     """The meshcat server did not answer a request in time."""
 
 
-class _TimeoutWindow:
-    """meshcat's ``ViewerWindow`` protocol (``send``) over a REQ socket with time-outs."""
+class _PipeWindow:
+    """meshcat's ``ViewerWindow`` protocol (``send``) over the server's stdin/stdout, with
+    time-outs.
 
-    def __init__(self, zmq_url: str, web_url: str, timeout_s: float, proc: Any) -> None:
-        import zmq
+    Each request carries a sequence number and its reply echoes it, so a late reply to a
+    request that timed out is recognised and dropped; bytes of a request that could not be
+    written in time are kept and written first next time, so the stream never loses framing.
+    """
 
-        self.zmq_url = zmq_url
+    def __init__(
+        self, proc: subprocess.Popen[bytes], web_url: str, timeout_s: float, pending: bytes
+    ) -> None:
+        assert proc.stdin is not None and proc.stdout is not None
         self.web_url = web_url
+        self.zmq_url = ""  # meshcat's Visualizer reads it; there is no ZMQ socket
         self.server_proc = proc
-        self.timeout_ms = max(1, int(round(timeout_s * 1000)))
-        self.context = zmq.Context()
-        sock = self.context.socket(zmq.REQ)
-        sock.setsockopt(zmq.RCVTIMEO, self.timeout_ms)
-        sock.setsockopt(zmq.SNDTIMEO, self.timeout_ms)
-        sock.setsockopt(zmq.LINGER, 0)
-        # After a time-out a plain REQ socket is stuck (it must receive before it may send).
-        sock.setsockopt(zmq.REQ_RELAXED, 1)
-        sock.setsockopt(zmq.REQ_CORRELATE, 1)
-        sock.connect(zmq_url)
-        self.zmq_socket: Any = sock
+        self.timeout_s = float(timeout_s)
+        self._wfd: int | None = proc.stdin.fileno()
+        self._rfd = proc.stdout.fileno()
+        os.set_blocking(self._wfd, False)
+        self._inbuf = pending
+        self._outbuf = b""
+        self._seq = 0
 
-    def _request(self, frames: list[bytes]) -> bytes:
-        import zmq
+    def _dead_or_timeout(self, what: str, limit: float) -> LiveViewerError:
+        code = self.server_proc.poll()
+        if code is not None:
+            return LiveViewerError(f"the meshcat server exited (status {code})")
+        return ServerTimeoutError(f"the meshcat server did not {what} within {limit:.1f} s")
 
-        if self.zmq_socket is None:
+    def _request(self, frames: list[bytes], limit_s: float | None = None) -> bytes:
+        from ._server import pack_frame
+
+        if self._wfd is None:
             raise LiveViewerError("the live viewer is closed")
+        limit = self.timeout_s if limit_s is None else limit_s
+        deadline = time.monotonic() + limit
+        self._seq += 1
+        seq = self._seq
+        self._outbuf += pack_frame([seq, *frames])
         try:
-            self.zmq_socket.send_multipart(frames)
-            return self.zmq_socket.recv()
-        except zmq.Again:
-            code = self.server_proc.poll() if self.server_proc is not None else None
-            if code is not None:
-                raise LiveViewerError(f"the meshcat server exited (status {code})") from None
-            raise ServerTimeoutError(
-                f"the meshcat server at {self.zmq_url} did not answer within "
-                f"{self.timeout_ms / 1000:.1f} s"
-            ) from None
+            while self._outbuf:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise self._dead_or_timeout("take a request", limit)
+                _, writable, _ = select.select([], [self._wfd], [], remaining)
+                if writable:
+                    n = os.write(self._wfd, self._outbuf[: 1 << 20])
+                    self._outbuf = self._outbuf[n:]
+            while True:
+                reply = self._next_reply(deadline, limit)
+                if reply[0] == seq:
+                    return reply[1]
+        except (BrokenPipeError, ConnectionResetError):
+            raise self._dead_or_timeout("answer", limit) from None
+
+    def _next_reply(self, deadline: float, limit: float) -> tuple[int, bytes]:
+        import umsgpack
+
+        from ._server import _HEADER
+
+        while True:
+            if len(self._inbuf) >= _HEADER.size:
+                (size,) = _HEADER.unpack(self._inbuf[: _HEADER.size])
+                end = _HEADER.size + size
+                if len(self._inbuf) >= end:
+                    items = umsgpack.unpackb(self._inbuf[_HEADER.size : end])
+                    self._inbuf = self._inbuf[end:]
+                    return int(items[0]), bytes(items[1])
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise self._dead_or_timeout("answer", limit)
+            readable, _, _ = select.select([self._rfd], [], [], remaining)
+            if readable:
+                chunk = os.read(self._rfd, 1 << 16)
+                if not chunk:
+                    self.server_proc.wait(timeout=5)
+                    raise self._dead_or_timeout("answer", limit)
+                self._inbuf += chunk
 
     def send(self, command: Any) -> None:
         """Send one meshcat command (anything with ``lower()``) and wait for the ``ok``."""
@@ -117,36 +164,22 @@ class _TimeoutWindow:
     def wait(self, limit_s: float | None = None) -> str:
         """Block until a browser is connected (``"ok"``) or ``limit_s`` passed (``"timeout"``).
 
-        The server answers by itself once ``limit_s`` is over, so a REQ time-out (which would
-        leave the server's REP socket waiting to reply, and every later request stuck) never
-        happens while the server is healthy.
+        The server answers by itself once ``limit_s`` is over.
         """
-        limit = self.timeout_ms / 1000 if limit_s is None else float(limit_s)
-        sock = self.zmq_socket
-        old = sock.getsockopt(_zmq().RCVTIMEO) if sock is not None else self.timeout_ms
-        if sock is not None:
-            sock.setsockopt(_zmq().RCVTIMEO, int(limit * 1000) + self.timeout_ms)
-        try:
-            return self._request([b"wait", repr(limit).encode()]).decode("utf-8")
-        finally:
-            if self.zmq_socket is not None:
-                self.zmq_socket.setsockopt(_zmq().RCVTIMEO, old)
+        limit = self.timeout_s if limit_s is None else float(limit_s)
+        return self._request([b"wait", repr(limit).encode()], limit + self.timeout_s).decode()
 
-    def open(self) -> _TimeoutWindow:
+    def open(self) -> _PipeWindow:
         webbrowser.open(self.web_url, new=2)
         return self
 
     def close(self) -> None:
-        if self.zmq_socket is not None:
-            self.zmq_socket.close(linger=0)
-            self.zmq_socket = None
-        self.context.term()
-
-
-def _zmq() -> Any:
-    import zmq
-
-    return zmq
+        """Close our end of the command pipe (the server exits when it sees that)."""
+        if self._wfd is not None:
+            self._wfd = None
+            assert self.server_proc.stdin is not None
+            with contextlib.suppress(OSError):
+                self.server_proc.stdin.close()
 
 
 def _terminate(proc: subprocess.Popen[bytes], grace_s: float = 3.0) -> None:
@@ -166,8 +199,10 @@ def _terminate(proc: subprocess.Popen[bytes], grace_s: float = 3.0) -> None:
                 continue
     with contextlib.suppress(subprocess.TimeoutExpired):
         proc.wait(timeout=grace_s)
-    if proc.stdout is not None:
-        proc.stdout.close()
+    for pipe in (proc.stdin, proc.stdout):
+        if pipe is not None:
+            with contextlib.suppress(OSError):
+                pipe.close()
 
 
 class LiveViewer:
@@ -177,7 +212,7 @@ class LiveViewer:
         model, visual_model: Pinocchio model (planar root) and visual geometry model.
         colour, tint: optional rgb (or ``"#rrggbb"``) tint, as in replays.
         host: loopback address to bind (IPv4 127.x.x.x only).
-        zmq_port, web_port: first ports to try; ``0`` lets the OS choose.
+        web_port: first port to try; ``0`` lets the OS choose.
         strict: raise :class:`PortInUseError` instead of trying the next ports.
         max_port_tries: how many successive ports to try when not strict.
         timeout: seconds any request to the server may take before
@@ -198,7 +233,6 @@ class LiveViewer:
         colour: Any = None,
         tint: float = 0.8,
         host: str = "127.0.0.1",
-        zmq_port: int = 6000,
         web_port: int = 7000,
         strict: bool = False,
         max_port_tries: int = 100,
@@ -220,7 +254,6 @@ class LiveViewer:
         self.colour = None if colour is None else to_rgb(colour)
         self.tint = float(tint)
         self.host = host
-        self.zmq_port = int(zmq_port)
         self.web_port = int(web_port)
         self.strict = bool(strict)
         self.max_port_tries = int(max_port_tries)
@@ -234,10 +267,10 @@ class LiveViewer:
         self.quiet = bool(quiet)
 
         self.proc: subprocess.Popen[bytes] | None = None
-        self.zmq_url: str = ""
+        self._pending = b""
         self.url: str = ""
         self.visualizer: Any = None
-        self._window: _TimeoutWindow | None = None
+        self._window: _PipeWindow | None = None
         self._stderr: IO[bytes] | None = None
         self._scene: RobotScene | None = None
         self._atexit: Any = None
@@ -258,11 +291,6 @@ class LiveViewer:
         """The port the page is served on."""
         return int(self.url.rsplit(":", 1)[1].split("/", 1)[0]) if self.url else 0
 
-    @property
-    def zmq_port_in_use(self) -> int:
-        """The port the ZMQ command socket listens on."""
-        return int(self.zmq_url.rsplit(":", 1)[1]) if self.zmq_url else 0
-
     def start(self) -> LiveViewer:
         """Start the server, connect, load the robot; returns ``self``."""
         if self.proc is not None:
@@ -272,7 +300,7 @@ class LiveViewer:
         self._start_server()
         try:
             assert self.proc is not None
-            self._window = _TimeoutWindow(self.zmq_url, self.url, self.timeout, self.proc)
+            self._window = _PipeWindow(self.proc, self.url, self.timeout, self._pending)
             self.visualizer = meshcat.Visualizer(window=self._window)
             vis = self.visualizer
             if not self.show_axes:
@@ -298,8 +326,6 @@ class LiveViewer:
             "mmctrl.viz._server",
             "--host",
             self.host,
-            "--zmq-port",
-            str(self.zmq_port),
             "--web-port",
             str(self.web_port),
             "--max-tries",
@@ -317,7 +343,7 @@ class LiveViewer:
         self._stderr = tempfile.TemporaryFile(prefix="mmctrl-meshcat-")  # noqa: SIM115
         proc = subprocess.Popen(
             cmd,
-            stdin=subprocess.DEVNULL,
+            stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=self._stderr,
             env=env,
@@ -331,7 +357,6 @@ class LiveViewer:
         except BaseException:
             self.close()
             raise
-        self.zmq_url = info["zmq_url"]
         self.url = info["web_url"]
 
     def _read_handshake(self, proc: subprocess.Popen[bytes]) -> dict[str, str]:
@@ -349,7 +374,8 @@ class LiveViewer:
                     text = line.decode("utf-8", "replace").strip()
                     key, _, value = text.partition("=")
                     if text == "ready":
-                        if "zmq_url" in info and "web_url" in info:
+                        if "web_url" in info:
+                            self._pending = buf  # the start of the framed replies, if any
                             return info
                         raise LiveViewerError(f"incomplete handshake from the server: {info}")
                     if key == "error":
@@ -357,7 +383,7 @@ class LiveViewer:
                         if "no free" in value:
                             raise PortInUseError(msg)
                         raise LiveViewerError(msg)
-                    if key in ("zmq_url", "web_url"):
+                    if key == "web_url":
                         info[key] = value
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
@@ -385,7 +411,8 @@ class LiveViewer:
             text = self._stderr.read()[-2000:].decode("utf-8", "replace").strip()
         except (OSError, ValueError):
             return ""
-        return f"\n--- server stderr ---\n{text}" if text else ""
+        lines = text.splitlines()
+        return f" (server: {lines[-1].strip()})" if lines else ""
 
     def close(self) -> None:
         """Disconnect, terminate the server's process group and wait for it. Idempotent."""
