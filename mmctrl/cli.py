@@ -249,8 +249,20 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
 def _run_live(
     args: argparse.Namespace, scenario: Any, names: list[str] | None, progress: Any
 ) -> Any:
-    """Run while streaming the motion to a meshcat server on 127.0.0.1 (closed on exit)."""
+    """Run while streaming the motion to a meshcat server on 127.0.0.1 (closed on exit).
+
+    No browser within ``--wait-for-browser`` seconds is an error (one line, exit 2).
+    """
+    import math
+
     import numpy as np
+
+    if not (math.isfinite(args.wait_for_browser) and 0 <= args.wait_for_browser <= 3600):
+        raise MmctrlError(f"--wait-for-browser {args.wait_for_browser}: expected 0 to 3600 s")
+    if not (math.isfinite(args.realtime) and args.realtime >= 0):
+        raise MmctrlError(f"--realtime {args.realtime}: expected a finite number >= 0")
+    if not 0 <= args.port <= 65535:
+        raise MmctrlError(f"--port {args.port}: expected 0 to 65535")
 
     from .experiment import run_scenario
     from .viz.live import LiveViewer

@@ -73,3 +73,54 @@ def test_live_run_serves_on_loopback_and_cleans_up(tmp_path) -> None:  # type: i
     assert "ctc" in out
     time.sleep(0.5)
     assert not [p for p in _server_processes() if p.pid not in before and p.is_running()]
+    assert not _port_listened(port)
+
+
+def _port_listened(port: int) -> bool:
+    return any(
+        c.status == psutil.CONN_LISTEN and c.laddr and c.laddr.port == port
+        for c in psutil.net_connections(kind="inet")
+    )
+
+
+def test_no_browser_within_the_wait_is_one_line_and_exit_2(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    before = {p.pid for p in _server_processes()}
+    start = time.monotonic()
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mmctrl.cli",
+            "run",
+            "case-b",
+            "--controller",
+            "ctc",
+            "--duration",
+            "0.5",
+            "--live",
+            "--wait-for-browser",
+            "2",
+            "--port",
+            "0",
+            "--out",
+            str(tmp_path / "out"),
+            "--quiet",
+            "--no-figures",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert "Traceback" not in run.stderr
+    assert len(lines) == 2, lines  # where to look, then the one-line error
+    match = re.search(r"http://127\.0\.0\.1:(\d+)/static/", lines[0])
+    assert match, lines
+    assert lines[1].startswith("mmctrl: error: no browser opened"), lines
+    assert "2.0 s" in lines[1]
+    assert time.monotonic() - start < 60
+    time.sleep(0.3)
+    assert not [p for p in _server_processes() if p.pid not in before and p.is_running()]
+    assert not _port_listened(int(match.group(1)))
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
