@@ -364,3 +364,39 @@ def test_autoplay_runs_to_the_end_and_holds_the_last_frame(robot, tmp_path: Path
     end = red_mask(screenshot(f"{out.as_uri()}#t=2", tmp_path / "end.png"))
     assert played.sum() > 300
     assert np.linalg.norm(centroid(played) - centroid(end)) < 3.0
+
+
+def test_robots_on_one_path_are_layered_not_z_fighting(robot, tmp_path: Path):
+    """Two robots 0.3 mm apart: without layering their faces interleave in stripes of both
+    colours; with it, the second is see-through and drawn over the first everywhere."""
+    from mmctrl.viz.replay import SHARED_PATH_OPACITY
+
+    model, visual = robot
+    t, q, ref = circle_trajectory(model, duration=6.0, rate_hz=100.0)
+    nudge = np.zeros(q.shape[1])
+    nudge[:2] = (3e-4, 2e-4)
+    runs = [
+        ReplayRobot("a", model, visual, t, q, colour=PROBE_RGB, tint=1.0, reference_xy=ref),
+        ReplayRobot("b", model, visual, t, q + nudge, colour=MAGENTA, tint=1.0),
+        ReplayRobot("c", model, visual, t, q, colour="#00ffff", offset_xy=(0.0, 3.0)),
+    ]
+    build = build_replay(runs, fps=10.0)
+    assert [(ly["path"][2:], ly["opacity"], ly["rank"]) for ly in build.layers] == [
+        (["b", "visuals"], SHARED_PATH_OPACITY, 1),
+        (["b", "overlays"], 1.0, 1),
+    ]  # "c" is shown elsewhere: nothing to layer
+    out = write_replay(tmp_path / "same-path.html", runs[:2], fps=10.0)
+    img = screenshot(f"{out.as_uri()}#t=3", tmp_path / "same.png", extra=OFFLINE_FLAGS)
+    scene = img.copy()
+    scene[:, 550:] = 0  # meshcat's control panel has reddish bars
+    red, magenta = red_mask(scene), colour_mask(scene, MAGENTA)
+    blend_rgb = tuple(
+        (1 - SHARED_PATH_OPACITY) * a + SHARED_PATH_OPACITY * b
+        for a, b in zip(PROBE_RGB, MAGENTA, strict=True)
+    )
+    blended = colour_mask(scene, blend_rgb)
+    print(f"\nred {red.sum()}, magenta {magenta.sum()}, blend {blended.sum()} pixels")
+    # Unlayered, this scene is about 1300 red and 1200 magenta pixels in stripes, no blend.
+    assert blended.sum() > 500
+    assert red.sum() < 60, "the first robot shows through the second in stripes"
+    assert magenta.sum() < 0.2 * blended.sum()

@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from ..palette import CYCLE, controller_colour
 from ._scene import (
     CART_COLOUR,
     DEFAULT_TRAIL_COLOUR,
-    PALETTE,
     REFERENCE_COLOUR,
     RobotScene,
     blend,
@@ -56,6 +56,8 @@ ROOT = "mmctrl"
 REFERENCE_Z = 0.001
 TRAIL_Z = 0.002
 MAX_TRAIL_CHUNKS = 300
+#: Opacity of every robot after the first on one path (see :func:`build_replay`).
+SHARED_PATH_OPACITY = 0.55
 #: msgpack extension code that meshcat's viewer (msgpack-lite) decodes as a Float32Array.
 FLOAT32_ARRAY_EXT = 0x17
 
@@ -152,6 +154,7 @@ class ReplayBuild:
     t0: float
     legend: list[tuple[str, str]] = field(default_factory=list)
     camera: dict[str, list[float]] = field(default_factory=dict)
+    layers: list[dict[str, Any]] = field(default_factory=list)
 
 
 def frame_indices(t: np.ndarray, frame_times: np.ndarray) -> np.ndarray:
@@ -212,9 +215,21 @@ def build_replay(
         anim.clips[path] = clip
         return clip
 
+    layers: list[dict[str, Any]] = []
+    earlier_at: dict[tuple[float, float], int] = {}
     for robot, colour in zip(robots, colours, strict=True):
         slug = _slug(robot.label, slugs)
         root = f"{ROOT}/{slug}"
+        rank = earlier_at.get(robot.offset_xy, 0)
+        earlier_at[robot.offset_xy] = rank + 1
+        if rank:
+            # Robots on one path coincide: identical surfaces at (nearly) one depth z-fight
+            # into stripes. Every robot after the first is drawn see-through, and each one's
+            # surfaces (robot and overlays) a little closer to the camera than the previous
+            # one's (a polygon offset: no stripes, and no visible shift).
+            for part, opacity in (("visuals", SHARED_PATH_OPACITY), ("overlays", 1.0)):
+                path = ["meshcat", *root.split("/"), part]
+                layers.append({"path": path, "opacity": opacity, "rank": rank})
         scene = RobotScene(
             rec,
             robot.model,
@@ -316,6 +331,7 @@ def build_replay(
         t0=t0,
         legend=legend,
         camera={"target": target, "position": position},
+        layers=layers,
     )
 
 
@@ -367,6 +383,7 @@ def write_replay(
         t0=build.t0,
         autoplay=autoplay,
         controls_open=controls_open,
+        layers=build.layers,
     )
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -394,12 +411,14 @@ def render_html(
     t0: float = 0.0,
     autoplay: bool = True,
     controls_open: bool = True,
+    layers: Sequence[dict[str, Any]] = (),
 ) -> str:
     """The replay page: inlined viewer, commands (base64 msgpack, one per line), loader script.
 
     The loader decodes and applies the commands one after the other in the given order, inside
     one synchronous script (no ``fetch``, no promises), so the last command (the animation) sees
-    every object it animates.
+    every object it animates. ``layers`` (``{"path", "opacity", "rank"}``) then make the
+    materials under a scene path see-through and offset toward the camera by ``rank``.
     """
     js = _script_safe(meshcat_viewer_js())
     lines = "\n".join(base64.b64encode(c).decode("ascii") for c in packed_commands)
@@ -409,6 +428,14 @@ def render_html(
         "t0": float(t0),
         "autoplay": bool(autoplay),
         "controls_open": bool(controls_open),
+        "layers": [
+            {
+                "path": [str(p) for p in layer["path"]],
+                "opacity": float(layer["opacity"]),
+                "rank": int(layer["rank"]),
+            }
+            for layer in layers
+        ],
     }
     legend_rows = "\n".join(
         f'<div class="row"><span class="sw" style="background:{html.escape(c)}"></span>'
@@ -480,10 +507,14 @@ def _as_list(scenes: ReplayRobot | Sequence[ReplayRobot]) -> list[ReplayRobot]:
 
 
 def _assign_colours(robots: list[ReplayRobot]) -> list[tuple[float, float, float] | None]:
+    """Robots without a colour get the palette's, never the reference path's green."""
     if len(robots) == 1:
         return [robots[0].colour]
+    palette = [to_rgb(controller_colour(r.label)) for r in robots]
+    palette += [to_rgb(c) for c in CYCLE]
     taken = {r.colour for r in robots if r.colour is not None}
-    free = iter([c for c in PALETTE if c not in taken] + list(PALETTE) * len(robots))
+    ordered = list(dict.fromkeys(palette))
+    free = iter([c for c in ordered if c not in taken] + ordered * len(robots))
     return [r.colour if r.colour is not None else next(free) for r in robots]
 
 
@@ -592,6 +623,25 @@ _LOADER_JS = r"""
       if (window.console) { console.error("mmctrl replay: command", i, "failed:", err); }
     }
   }
+
+  // Robots sharing a path: see-through, and pulled toward the camera so none z-fights.
+  (config.layers || []).forEach(function (layer) {
+    var node = viewer.scene_tree.find(layer.path);
+    if (!node || !node.object) { return; }
+    node.object.traverse(function (o) {
+      var mats = !o.material ? [] : (Array.isArray(o.material) ? o.material : [o.material]);
+      mats.forEach(function (m) {
+        m.polygonOffset = true;
+        m.polygonOffsetFactor = -layer.rank;
+        m.polygonOffsetUnits = -4 * layer.rank;
+        if (layer.opacity < 1) {
+          m.transparent = true;
+          m.opacity = Math.min(m.opacity, layer.opacity);
+        }
+        m.needsUpdate = true;
+      });
+    });
+  });
 
   var cam = config.camera || {};
   if (cam.target && cam.position && viewer.controls) {
