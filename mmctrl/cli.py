@@ -408,7 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_list)
 
     p = sub.add_parser("replay", help="write a meshcat HTML replay of saved logs")
-    p.add_argument("logs", nargs="+", help="simulation logs (.npz) written by mmctrl run")
+    p.add_argument(
+        "logs", nargs="+", help="simulation logs (.npz) written by mmctrl run, of one scenario"
+    )
     p.add_argument("-o", "--output", required=True, help="the HTML file to write")
     p.add_argument("--fps", type=float, default=30.0, help="replay frame rate [1/s]")
     p.set_defaults(func=_replay)

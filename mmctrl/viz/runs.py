@@ -12,7 +12,7 @@ from ..errors import MmctrlError
 from ..log import SimulationLog
 from ..palette import controller_colour
 
-__all__ = ["replay_logs", "replay_results", "robot_for_log"]
+__all__ = ["check_one_scenario", "replay_logs", "replay_results", "robot_for_log"]
 
 
 def robot_for_log(log: SimulationLog) -> Any:
@@ -69,8 +69,27 @@ def replay_results(
     return Path(write_replay(path, scenes, fps=fps, title=title))
 
 
+def check_one_scenario(logs: Sequence[tuple[Path, SimulationLog]]) -> None:
+    """Refuse logs of different scenarios: one page shows one scenario's reference path and is
+    titled after it, so mixing them would mislabel some of the robots."""
+
+    def scenario_of(log: SimulationLog) -> str:
+        name = log.meta.get("scenario")
+        if not name:
+            return "(no scenario recorded)"
+        text = "".join(c if c.isprintable() else "?" for c in str(name))  # one line, always
+        return text if len(text) <= 60 else text[:57] + "..."
+
+    if len({scenario_of(log) for _, log in logs}) > 1:
+        which = "; ".join(f"{path.name}: {scenario_of(log)}" for path, log in logs)
+        raise MmctrlError(
+            f"replay: the logs come from different scenarios ({which}); "
+            "a replay shows one scenario, so replay them separately"
+        )
+
+
 def replay_logs(paths: Sequence[Path], out: Path, *, fps: float = 30.0) -> Path:
-    """Write a replay of saved ``.npz`` logs (all recorded on the same robot)."""
+    """Write a replay of saved ``.npz`` logs (one scenario, so one robot; else MmctrlError)."""
     from dataclasses import dataclass
 
     @dataclass
@@ -78,8 +97,9 @@ def replay_logs(paths: Sequence[Path], out: Path, *, fps: float = 30.0) -> Path:
         log: SimulationLog
 
     runs: dict[str, Any] = {}
-    for path in paths:
-        log = SimulationLog.load(path)
+    loaded = [(Path(path), SimulationLog.load(path)) for path in paths]
+    check_one_scenario(loaded)
+    for path, log in loaded:
         name = str(log.meta.get("controller", Path(path).stem))
         while name in runs:
             name += "'"
