@@ -113,7 +113,10 @@ class _PipeWindow:
                     raise self._dead_or_timeout("take a request", limit)
                 _, writable, _ = select.select([], [self._wfd], [], remaining)
                 if writable:
-                    n = os.write(self._wfd, self._outbuf[: 1 << 20])
+                    try:
+                        n = os.write(self._wfd, self._outbuf[: 1 << 20])
+                    except BlockingIOError:
+                        continue
                     self._outbuf = self._outbuf[n:]
             while True:
                 reply = self._next_reply(deadline, limit)
