@@ -355,7 +355,8 @@ def write_replay(
         path: output ``.html`` file (parent directories are created).
         scenes: one :class:`ReplayRobot` (a single replay) or several (a comparison: one robot
             per controller in the same scene, each tinted its own colour and listed in the
-            legend).
+            legend; robots after the first on one path are drawn see-through, and so never
+            z-fight with it).
         fps: animation frame rate; the logs are decimated to it (nearest sample per frame).
         title: page title, also shown in the legend.
         autoplay: start playing when opened (a ``#t=...`` in the URL seeks and pauses instead).
