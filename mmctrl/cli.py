@@ -371,8 +371,20 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
 def _run_live(
     args: argparse.Namespace, scenario: Any, names: list[str] | None, progress: Any
 ) -> Any:
-    """Run while streaming the motion to a meshcat server on 127.0.0.1 (closed on exit)."""
+    """Run while streaming the motion to a meshcat server on 127.0.0.1 (closed on exit).
+
+    No browser within ``--wait-for-browser`` seconds is an error (one line, exit 2).
+    """
+    import math
+
     import numpy as np
+
+    if not (math.isfinite(args.wait_for_browser) and 0 <= args.wait_for_browser <= 3600):
+        raise MmctrlError(f"--wait-for-browser {args.wait_for_browser}: expected 0 to 3600 s")
+    if not (math.isfinite(args.realtime) and args.realtime >= 0):
+        raise MmctrlError(f"--realtime {args.realtime}: expected a finite number >= 0")
+    if not 0 <= args.port <= 65535:
+        raise MmctrlError(f"--port {args.port}: expected 0 to 65535")
 
     from .experiment import run_scenario
     from .viz.live import LiveViewer
@@ -530,7 +542,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_list)
 
     p = sub.add_parser("replay", help="write a meshcat HTML replay of saved logs")
-    p.add_argument("logs", nargs="+", help="simulation logs (.npz) written by mmctrl run")
+    p.add_argument(
+        "logs", nargs="+", help="simulation logs (.npz) written by mmctrl run, of one scenario"
+    )
     p.add_argument("-o", "--output", required=True, help="the HTML file to write")
     p.add_argument("--fps", type=float, default=30.0, help="replay frame rate [1/s]")
     p.add_argument(
