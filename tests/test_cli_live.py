@@ -123,4 +123,6 @@ def test_no_browser_within_the_wait_is_one_line_and_exit_2(tmp_path) -> None:  #
     time.sleep(0.3)
     assert not [p for p in _server_processes() if p.pid not in before and p.is_running()]
     assert not _port_listened(int(match.group(1)))
-    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+    out = tmp_path / "out"
+    # no results: at most the folder's lock file (mmctrl's bookkeeping) is there
+    assert not out.exists() or {p.name for p in out.iterdir()} <= {".lock"}
