@@ -10,6 +10,7 @@ import argparse
 import json
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -63,7 +64,15 @@ def _add_robot_options(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="lock a joint at a value [rad or m] (repeatable)",
+        help="lock a joint, or every joint a glob pattern matches ('caster_*=0'), at a "
+        "value [rad or m] (repeatable)",
+    )
+    p.add_argument(
+        "--no-auto-lock-casters",
+        action="store_true",
+        help="do not lock the detected passive casters (a vertical swivel and a caster "
+        "wheel on the base); naming a caster joint in --lock, --arm or --wheels also "
+        "overrides it",
     )
     p.add_argument(
         "--arm",
@@ -88,6 +97,7 @@ def _inspect(args: argparse.Namespace) -> int:
         radius=args.radius,
         half_track=args.half_track,
         visuals=False,
+        auto_lock_casters=not args.no_auto_lock_casters,
     )
     joints = _parse_assignments(args.joint, "--joint")
     coords = robot.coordinates((0.0, 0.0, 0.0), joints)
@@ -113,6 +123,8 @@ def _inspect(args: argparse.Namespace) -> int:
         "eta": list(robot.eta_names),
         "tau": list(robot.tau_names),
         "locked": robot.locked,
+        "casters": [list(c) for c in robot.casters],
+        "extra_arm_joints": list(robot.extra_joints),
         "joint_values": joints,
         "Mbar": terms.Mbar.tolist(),
         "Bbar": terms.Bbar.tolist(),
@@ -126,10 +138,18 @@ def _inspect(args: argparse.Namespace) -> int:
     print(f"  source: {robot.source}")
     print(f"  eta = ({', '.join(robot.eta_names)})")
     print(f"  tau = ({', '.join(robot.tau_names)})")
+    if robot.casters:
+        from .robot import name_list
+
+        casters = [j for chain in robot.casters for j in chain]
+        print(f"  casters: {len(robot.casters)} detected and locked ({name_list(casters)})")
     if robot.locked:
         print(f"  locked: {len(robot.locked)} joints")
+    where = "the neutral configuration"
+    if joints:
+        where = ", ".join(f"{k} = {v:g}" for k, v in joints.items()) + " (other joints at 0)"
     with np.printoptions(precision=4, suppress=True, linewidth=120):
-        print(f"  Mbar at the neutral configuration:\n{terms.Mbar}")
+        print(f"  Mbar at {where}:\n{terms.Mbar}")
         print(f"  Bbar:\n{terms.Bbar}")
         print(f"  Gbar: {terms.Gbar}")
     print(
@@ -293,7 +313,7 @@ def _first_line(text: Any) -> str:
 def _list(args: argparse.Namespace) -> int:
     from .controllers import CONTROLLERS
     from .robot import BUNDLED_ROBOTS
-    from .robots_erd import example_robot_names
+    from .robots_erd import wheeled_example_robot_names
     from .scenario import BUILTIN_SCENARIOS, load_scenario
 
     print("scenarios:")
@@ -307,9 +327,14 @@ def _list(args: argparse.Namespace) -> int:
     print("robots (bundled):")
     for name, (filename, _) in BUNDLED_ROBOTS.items():
         print(f"  {name:<20} urdf/{filename}")
-    erd = example_robot_names()
+    erd, four_wheel = wheeled_example_robot_names()
     if erd:
-        print(f"robots (example-robot-data): {', '.join(erd)}")
+        print(f"robots (example-robot-data, wheeled): {', '.join(erd)}")
+    if four_wheel:
+        print(
+            "robots (example-robot-data, several driving axles; need --wheels RIGHT,LEFT and "
+            f"--lock on the other wheels): {', '.join(four_wheel)}"
+        )
     return 0
 
 
@@ -344,6 +369,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="mmctrl",
         description="Model-based control of wheeled mobile manipulators.",
     )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"mmctrl {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("inspect", help="load a robot and print its reduced model")
@@ -407,11 +435,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: Any = None,
+    line: str | None = None,
+) -> None:
+    """mmctrl's own warnings as one line on stderr; others as Python prints them."""
+    from .errors import RobotWarning
+
+    if issubclass(category, RobotWarning):
+        print(f"mmctrl: warning: {message}", file=sys.stderr)
+    else:
+        _PYTHON_SHOWWARNING(message, category, filename, lineno, file, line)
+
+
+_PYTHON_SHOWWARNING = warnings.showwarning
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args))
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            return int(args.func(args))
     except MmctrlError as exc:
         print(f"mmctrl: error: {exc}", file=sys.stderr)
         return 2

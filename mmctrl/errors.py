@@ -8,6 +8,8 @@ the file, the joint, the parameter and its allowed range.
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Iterable
 from typing import Any
 
 
@@ -41,3 +43,20 @@ class SimulationDiverged(MmctrlError, RuntimeError):
     def __init__(self, message: str, log: Any = None) -> None:
         super().__init__(message)
         self.log = log
+
+
+class RobotWarning(UserWarning):
+    """A robot loaded, but with a choice the user should know about (one line).
+
+    The command line prints it as ``mmctrl: warning: ...`` on stderr.
+    """
+
+
+def did_you_mean(name: str, choices: Iterable[str]) -> str:
+    """``"; did you mean 'x'?"`` for the close matches of ``name`` among ``choices``, or ``""``."""
+    close = difflib.get_close_matches(name, list(choices), n=3, cutoff=0.6)
+    if not close:
+        return ""
+    quoted = [repr(c) for c in close]
+    listed = quoted[0] if len(quoted) == 1 else f"{', '.join(quoted[:-1])} or {quoted[-1]}"
+    return f"; did you mean {listed}?"

@@ -22,9 +22,12 @@ projection needs (wheel radius, half-track, axis directions) and groups the arm 
 from __future__ import annotations
 
 import dataclasses
+import difflib
+import fnmatch
 import os
 import re
 import sys
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -32,7 +35,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .errors import RobotDescriptionError
+from .errors import RobotDescriptionError, RobotWarning, did_you_mean
 from .urdf_check import check_urdf
 
 __all__ = [
@@ -40,6 +43,8 @@ __all__ = [
     "Robot",
     "Wheel",
     "bundled_urdf",
+    "extra_arm_joints",
+    "find_casters",
     "load_robot",
     "load_robot_spec",
 ]
@@ -124,6 +129,13 @@ class Robot:
     link_inertials: dict[str, tuple[float, np.ndarray]] = dataclasses.field(default_factory=dict)
     #: invalid URDF inertias replaced by the nearest valid ones (``repair_inertia``)
     inertia_repairs: tuple[Any, ...] = ()
+    #: passive casters detected and locked (see :func:`find_casters`): each (swivel, wheel)
+    casters: tuple[tuple[str, ...], ...] = ()
+    #: joints that became arm joints although no detected arm chain holds them
+    #: (see :func:`extra_arm_joints`); a warning lists them when the model is built
+    extra_joints: tuple[str, ...] = ()
+    #: the warnings issued while loading (one line each)
+    notes: tuple[str, ...] = ()
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -184,9 +196,11 @@ class Robot:
 
     def joint_coordinate_index(self, name: str) -> int:
         if not self.model.existJointName(name) or name == "root_joint":
-            known = name_list([self.model.names[j] for j in range(2, self.model.njoints)])
+            names = [self.model.names[j] for j in range(2, self.model.njoints)]
+            locked = " (it is locked)" if name in self.locked else ""
             raise RobotDescriptionError(
-                f"{self.name}: no joint {name!r} in the model; joints: {known}"
+                f"{self.name}: no joint {name!r} in the model{locked}"
+                f"{did_you_mean(name, names)}; joints: {name_list(names)}"
             )
         return int(self.model.joints[self.model.getJointId(name)].idx_v)
 
@@ -254,21 +268,26 @@ class Robot:
 
 def _resolve_source(
     source: str | os.PathLike[str],
-) -> tuple[Path, str, dict[str, Any]]:
-    """URDF path, robot name and defaults (arms, lock, package dirs) of a source."""
+) -> tuple[Path, str | None, dict[str, Any]]:
+    """URDF path, robot name and defaults (arms, lock, package dirs) of a source.
+
+    The name is the bundled or example-robot-data name; ``None`` for a URDF file, whose
+    robot is named after its ``<robot name="...">``.
+    """
     text = os.fspath(source)
     if text in BUNDLED_ROBOTS:
         return bundled_urdf(text), text, {"arms": BUNDLED_ROBOTS[text][1]}
     path = Path(text)
     if path.suffix.lower() in (".urdf", ".xml") or path.exists() or os.sep in text:
-        return path, path.stem, {}
-    from .robots_erd import example_robot  # example-robot-data names
+        return path, None, {}
+    from .robots_erd import example_robot, example_robot_names
 
     found = example_robot(text)
     if found is None:
+        hint = did_you_mean(text, [*BUNDLED_ROBOTS, *example_robot_names()])
         raise RobotDescriptionError(
             f"{text!r} is neither a URDF file, a bundled robot ({', '.join(BUNDLED_ROBOTS)}) "
-            "nor an example-robot-data robot"
+            f"nor an example-robot-data robot (mmctrl list shows them){hint}"
         )
     return found.urdf, text, found.defaults()
 
@@ -284,6 +303,7 @@ def load_robot(
     package_dirs: Sequence[str | os.PathLike[str]] = (),
     visuals: bool = True,
     repair_inertia: bool | None = None,
+    auto_lock_casters: bool = True,
 ) -> Robot:
     """Load a mobile manipulator.
 
@@ -291,16 +311,26 @@ def load_robot(
     ----------
     source:
         a URDF path, a bundled name (``dual-arm``, ``diff-drive-base``) or an
-        example-robot-data robot name (``tiago_dual``).
+        example-robot-data robot name (``tiago_dual``). A URDF file's robot is named after
+        its ``<robot name="...">``; the others keep the name they were loaded by.
     wheels:
-        ``(right, left)`` driving-wheel joint names; detected when omitted (two coaxial
-        ``continuous`` joints on the base whose links carry cylinders).
+        ``(right, left)`` driving-wheel joint names; detected when omitted (the one coaxial
+        pair of ``continuous`` joints on the base whose links carry cylinders or spheres).
+        Two or more such pairs (four-wheel, skid-steer drive) are refused: the model has
+        one differential pair on a common axle. Name one pair and lock the other to load
+        such a robot as an approximation.
     arms:
         arm name -> joint names in chain order; the remaining actuated chains, grouped by
-        branch, when omitted.
+        branch, when omitted. Chains that do not look like arms (see
+        :func:`extra_arm_joints`) still become arms then, with a :class:`RobotWarning`
+        listing them. When ``arms`` is given, such joints left out of every arm are locked
+        at 0 (clipped into their limits), with a warning; any other joint left out is an
+        error.
     lock:
-        joint name -> value [rad or m]: joints frozen when the model is built (casters,
-        suspension, fingers); their mass stays on the parent link.
+        joint name or glob pattern (:mod:`fnmatch`: ``caster_*``, ``hand_?_joint``) ->
+        value [rad or m]: joints frozen when the model is built (casters, suspension,
+        fingers); their mass stays on the parent link. A pattern must match at least one
+        joint; an exact name wins over a pattern that also matches it.
     radius, half_track:
         override the wheel radius r and half-track b read from the URDF geometry [m].
     repair_inertia:
@@ -308,23 +338,19 @@ def load_robot(
         the triangle inequality) by the nearest valid ones instead of refusing the file;
         the repairs are listed in ``robot.inertia_repairs``. Off for URDF files, on for
         example-robot-data robots (some of which ship such inertias), unless given.
+    auto_lock_casters:
+        lock the passive casters found by :func:`find_casters` at 0 (the default). A caster
+        any of whose joints is named in ``wheels``, ``arms`` or ``lock`` is left to that
+        choice; ``False`` leaves every caster to the caller (unlocked casters become arm
+        joints, which no controller can drive: lock them yourself).
     """
     path, name, defaults = _resolve_source(source)
     if repair_inertia is None:
         repair_inertia = bool(defaults.get("repair_inertia", False))
     summary = check_urdf(path, repair_inertia=repair_inertia)
+    name = name or summary.name or path.stem
     inertials = _link_inertials(path)
-    lock_values = dict(defaults.get("lock", {}))
-    lock_values.update(lock or {})
-    if arms is None and defaults.get("arms"):
-        # default arm groups, minus the joints the caller locked
-        arms = {
-            arm: tuple(j for j in joints if j not in lock_values)
-            for arm, joints in defaults["arms"].items()
-        }
-        arms = {arm: joints for arm, joints in arms.items() if joints}
-    if wheels is None:
-        wheels = defaults.get("wheels")
+    mimics, transmitted = _urdf_actuation(path)
     dirs = [os.fspath(d) for d in (*package_dirs, *defaults.get("package_dirs", ()))]
 
     full = _build_model(path)
@@ -332,31 +358,86 @@ def load_robot(
     geometries = [_build_geometry(full, path, dirs, pin.GeometryType.COLLISION)]
     if visuals:
         geometries.append(_build_geometry(full, path, dirs, pin.GeometryType.VISUAL))
-    model, geometries = _lock_joints(path, full, geometries, lock_values)
-    visual = geometries[1] if visuals else None
-    _check_joint_types(path, model)
+    movable = [full.names[j] for j in range(2, full.njoints)]
+    lock_values = _expand_locks(path, movable, dict(defaults.get("lock", {})))
+    user_lock = _expand_locks(path, movable, dict(lock or {}))
+    lock_values.update(user_lock)
+
+    named = set(user_lock) | set(wheels or ())
+    named |= {j for joints in (arms or {}).values() for j in joints}
+    casters: tuple[tuple[str, ...], ...] = ()
+    if auto_lock_casters:
+        casters = tuple(
+            c for c in find_casters(full, geometries, transmitted) if not set(c) & named
+        )
+        for chain in casters:
+            for joint in chain:
+                lock_values.setdefault(joint, 0.0)
+    explicit_arms = arms is not None
+    if arms is None and defaults.get("arms"):
+        # default arm groups, minus the joints locked
+        arms = {
+            arm: tuple(j for j in joints if j not in lock_values)
+            for arm, joints in defaults["arms"].items()
+        }
+        arms = {arm: joints for arm, joints in arms.items() if joints}
+    if wheels is None:
+        wheels = defaults.get("wheels")
+
+    notes: list[str] = []
+
+    def reduce(values: Mapping[str, float]) -> tuple[Any, ...]:
+        model, geoms = _lock_joints(path, full, geometries, values)
+        _check_joint_types(path, model)
+        found = _find_wheels(
+            path,
+            model,
+            geoms,
+            wheels,
+            radius,
+            lambda joint: _mesh_wheel_radius(path, summary, joint, dirs),
+        )
+        return model, geoms, found
+
     if radius is not None:
         radius = _positive(path, "radius", radius)
-    right, left, r, b, p0 = _find_wheels(
-        path,
-        model,
-        geometries,
-        wheels,
-        radius,
-        lambda joint: _mesh_wheel_radius(path, summary, joint, dirs),
-    )
+    model, geometries, (right, left, r, b, p0) = reduce(lock_values)
+    driving = {right.joint, left.joint}
+    extras = extra_arm_joints(model, geometries, driving, mimics)
+    if arms is not None:
+        listed = {j for joints in arms.values() for j in joints}
+        left_out = [j for j in extras if j not in listed]
+        if left_out:
+            for joint in left_out:
+                lock_values[joint] = _zero_in_limits(full, joint)
+            model, geometries, (right, left, r, b, p0) = reduce(lock_values)
+            which = "named" if explicit_arms else "default"
+            notes.append(
+                f"{name}: locked {len(left_out)} joints outside the {which} arms "
+                f"({name_list(left_out)}): they are not on a detected arm chain"
+            )
+        extras = []
+    elif extras:
+        notes.append(
+            f"{name}: {len(extras)} joints become arm joints although no detected arm chain "
+            f"holds them: {name_list(extras)}; lock them (--lock 'PATTERN=0' or [robot.lock]) "
+            "or name the arms (--arm NAME=J1,J2,... or [robot.arms]), which locks the rest"
+        )
     if half_track is not None:
         b = _positive(path, "half_track", half_track)
         right = dataclasses.replace(right, y_offset=-b)
         left = dataclasses.replace(left, y_offset=b)
     ground = p0 - np.array([0.0, 0.0, r])
     _move_root(model, geometries, ground)
+    visual = geometries[1] if visuals else None
 
     arm_groups = _group_arms(path, model, {right.joint, left.joint}, arms)
     arm_ids = sorted(
         (model.getJointId(j) for joints in arm_groups.values() for j in joints),
         key=lambda jid: model.joints[jid].idx_v,
     )
+    for note in notes:
+        warnings.warn(note, RobotWarning, stacklevel=2)
     return Robot(
         name=name,
         source=path.resolve(),
@@ -373,7 +454,233 @@ def load_robot(
         package_dirs=tuple(dirs),
         link_inertials={k: (v[0], v[1].translation.copy()) for k, v in inertials.items()},
         inertia_repairs=summary.inertia_repairs,
+        casters=casters,
+        extra_joints=tuple(extras),
+        notes=tuple(notes),
     )
+
+
+_GLOB = re.compile(r"[*?\[]")
+
+
+def _expand_locks(path: Path, joints: Sequence[str], lock: Mapping[str, float]) -> dict[str, float]:
+    """Joint name -> value from names and :mod:`fnmatch` patterns (exact names win)."""
+    out: dict[str, float] = {}
+    exact: dict[str, float] = {}
+    for key, value in lock.items():
+        if not _GLOB.search(key):
+            if key not in joints:
+                hint = _close_joints(key, joints)
+                raise RobotDescriptionError(
+                    f"{path}: cannot lock joint {key!r}: no such joint; {hint}"
+                )
+            exact[key] = value
+            continue
+        matched = [j for j in joints if fnmatch.fnmatchcase(j, key)]
+        if not matched:
+            raise RobotDescriptionError(
+                f"{path}: lock pattern {key!r} matches no joint; {_close_joints(key, joints)}"
+            )
+        for joint in matched:
+            out[joint] = value
+    out.update(exact)
+    return out
+
+
+def _close_joints(name: str, joints: Sequence[str]) -> str:
+    """``close joint names: a, b`` (by :mod:`difflib`) or ``joints: ...`` when none is close."""
+    plain = _GLOB.sub("", name)
+    close = difflib.get_close_matches(plain, list(joints), n=5, cutoff=0.5)
+    prefix = plain.split("_")[0]
+    if not close and prefix:
+        close = [j for j in joints if j.startswith(prefix)][:5]
+    if close:
+        return f"close joint names: {', '.join(close)}"
+    return f"joints: {name_list(joints)}"
+
+
+def _zero_in_limits(model: pin.Model, joint: str) -> float:
+    """0 clipped into a one-coordinate joint's position limits (continuous joints: 0)."""
+    j = model.joints[model.getJointId(joint)]
+    if j.nq != 1:
+        return 0.0
+    lower = float(model.lowerPositionLimit[j.idx_q])
+    upper = float(model.upperPositionLimit[j.idx_q])
+    return float(min(max(0.0, lower), upper)) if lower <= upper else 0.0
+
+
+def _urdf_actuation(path: Path) -> tuple[frozenset[str], frozenset[str]]:
+    """The ``<mimic>`` joints and the joints named in a ``<transmission>`` of a URDF."""
+    from lxml import etree
+
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
+    root = etree.parse(str(path), parser).getroot()
+    mimics = frozenset(
+        j.get("name", "") for j in root.findall("joint") if j.find("mimic") is not None
+    )
+    transmitted = frozenset(
+        j.get("name", "") for t in root.findall("transmission") for j in t.findall("joint")
+    )
+    return mimics, transmitted
+
+
+_VERTICAL = 1.0 - 1e-3  # [-] |a_z| of a vertical axis, at least
+_HORIZONTAL = 1e-3  # [-] |a_z| of a horizontal axis, at most
+
+
+def _world_axes(model: pin.Model) -> dict[int, np.ndarray]:
+    """Unit axis of each 1-DoF revolute joint in the base frame at ``q = neutral``."""
+    data = model.createData()
+    q = pin.neutral(model)
+    pin.computeJointJacobians(model, data, q)
+    out = {}
+    for j in range(2, model.njoints):
+        joint = model.joints[j]
+        if joint.nv == 1 and _joint_kind(joint) in ("revolute", "continuous"):
+            J = pin.getJointJacobian(model, data, j, pin.ReferenceFrame.WORLD)
+            out[j] = np.asarray(J[3:, joint.idx_v], dtype=float)
+    return out
+
+
+def find_casters(
+    model: pin.Model,
+    geometries: Sequence[pin.GeometryModel],
+    actuated: frozenset[str] | set[str] = frozenset(),
+) -> tuple[tuple[str, str], ...]:
+    """The passive casters of a model built with a planar root: ``(swivel, wheel)`` pairs.
+
+    A *caster* is a chain of exactly two joints hanging from the base (the root link and
+    every link fixed to it), with no joint below it:
+
+    1. the swivel, a ``revolute`` or ``continuous`` joint whose axis is vertical
+       (``|a_z| >= 0.999`` in the base frame at the neutral configuration);
+    2. the caster wheel, a ``continuous`` joint whose axis is horizontal
+       (``|a_z| <= 0.001``) and whose link carries a cylinder or sphere (collision or
+       visual geometry), like a driving wheel;
+    3. unactuated: when the URDF has ``<transmission>`` elements (``actuated`` holds the
+       joints they name), neither joint is named in one.
+
+    A driving wheel is a single continuous joint on the base, so it is never part of a
+    caster. Not detected: a caster whose wheel is a mesh only, or a fixed-direction idler
+    wheel without a swivel; lock those by name or pattern. :func:`load_robot` locks the
+    casters at 0 unless ``auto_lock_casters=False`` (``--no-auto-lock-casters``,
+    ``[robot] auto_lock_casters = false``) or one of their joints is named in ``wheels``,
+    ``arms`` or ``lock``.
+    """
+    axes = _world_axes(model)
+    children: dict[int, list[int]] = {j: [] for j in range(model.njoints)}
+    for j in range(2, model.njoints):
+        children[model.parents[j]].append(j)
+    found = []
+    for swivel in children[1]:
+        if len(children[swivel]) != 1 or swivel not in axes:
+            continue
+        wheel = children[swivel][0]
+        if children[wheel] or wheel not in axes:
+            continue
+        names = (str(model.names[swivel]), str(model.names[wheel]))
+        if (
+            abs(axes[swivel][2]) >= _VERTICAL
+            and _is_continuous(model.joints[wheel])
+            and abs(axes[wheel][2]) <= _HORIZONTAL
+            and _wheel_radius(geometries, wheel) is not None
+            and not set(names) & set(actuated)
+        ):
+            found.append(names)
+    return tuple(found)
+
+
+def extra_arm_joints(
+    model: pin.Model,
+    geometries: Sequence[pin.GeometryModel],
+    wheels: set[str],
+    mimics: frozenset[str] | set[str] = frozenset(),
+) -> list[str]:
+    """Joints that the automatic arm grouping would make arm joints but that look like none.
+
+    The automatic grouping splits every joint that is neither a driving wheel nor locked
+    into chains at branch points. A chain is *not* an arm chain when
+
+    * it is a single ``continuous`` joint on the base whose link carries a cylinder or
+      sphere: a wheel that is not one of the driving pair (e.g. the rear pair of a
+      four-wheel base);
+    * it is a passive caster left unlocked (:func:`find_casters`);
+    * one of its joints is a ``<mimic>`` joint (it follows another joint: no input of its
+      own);
+    * it starts on a link that carries two or more chains and is moved by a chain longer
+      than itself: a hand's fingers at the tip of an arm (a one-joint torso lift carrying
+      two arms and a head is no hand).
+
+    Returns the joints of those chains in model order.
+    """
+    actuated = [j for j in range(2, model.njoints) if model.names[j] not in wheels]
+    chains = _auto_chains(model, actuated)
+    chain_of = {j: k for k, chain in enumerate(chains) for j in chain}
+    starts: dict[int, int] = {}
+    for chain in chains:
+        starts[model.parents[chain[0]]] = starts.get(model.parents[chain[0]], 0) + 1
+    casters = {j for pair in find_casters(model, geometries) for j in pair}
+    extra: list[int] = []
+    for chain in chains:
+        first = chain[0]
+        parent = model.parents[first]
+        names = {str(model.names[j]) for j in chain}
+        lone_wheel = (
+            len(chain) == 1
+            and parent == 1
+            and _is_continuous(model.joints[first])
+            and _wheel_radius(geometries, first) is not None
+        )
+        hand = (
+            starts.get(parent, 0) >= 2
+            and parent in chain_of
+            and len(chains[chain_of[parent]]) > len(chain)
+        )
+        if lone_wheel or hand or names & casters or names & set(mimics):
+            extra.extend(chain)
+    return [str(model.names[j]) for j in sorted(extra, key=lambda j: model.joints[j].idx_v)]
+
+
+def _auto_chains(model: pin.Model, ids: Sequence[int]) -> list[list[int]]:
+    """Split joints into chains at branch points (a chain ends where its link branches)."""
+    children: dict[int, list[int]] = {j: [] for j in range(model.njoints)}
+    for j in ids:
+        children[model.parents[j]].append(j)
+    chains: list[list[int]] = []
+    for j in ids:
+        parent = model.parents[j]
+        if parent in ids and len(children[parent]) == 1:
+            continue
+        chain = [j]
+        while len(children[chain[-1]]) == 1:
+            chain.append(children[chain[-1]][0])
+        chains.append(chain)
+    return chains
+
+
+def _joint_kind(joint: Any) -> str:
+    """A Pinocchio joint model in URDF words: continuous, revolute, prismatic, ..."""
+    short = joint.shortname()
+    if _is_continuous(joint):
+        return "continuous"
+    for key, word in (
+        ("Planar", "planar"),
+        ("FreeFlyer", "floating"),
+        ("Spherical", "spherical"),
+        ("Helical", "helical"),
+        ("Translation", "translation"),
+        ("Mimic", "mimic"),
+        ("Composite", "composite"),
+        ("Prismatic", "prismatic"),
+        ("Revolute", "revolute"),
+    ):
+        if key in short:
+            return word
+    if re.fullmatch(r"JointModelR[XYZ]", short):
+        return "revolute"
+    if re.fullmatch(r"JointModelP[XYZ]", short):
+        return "prismatic"
+    return short.removeprefix("JointModel").lower()
 
 
 def _link_inertials(path: Path) -> dict[str, tuple[float, pin.SE3]]:
@@ -454,6 +761,7 @@ def load_robot_spec(spec: Mapping[str, Any]) -> Robot:
         lock=spec.get("lock"),
         radius=spec.get("radius"),
         half_track=spec.get("half_track"),
+        auto_lock_casters=spec.get("auto_lock_casters", True),
     )
 
 
@@ -508,7 +816,7 @@ def _lock_joints(
             raise RobotDescriptionError(f"{path}: lock value of {name!r} must be finite")
         if joint.nv != 1:
             raise RobotDescriptionError(
-                f"{path}: cannot lock joint {name!r} of type {joint.shortname()} at a scalar"
+                f"{path}: cannot lock the {_joint_kind(joint)} joint {name!r} at one value"
             )
         if joint.nq == 2:
             q[joint.idx_q : joint.idx_q + 2] = (np.cos(value), np.sin(value))
@@ -524,8 +832,8 @@ def _check_joint_types(path: Path, model: pin.Model) -> None:
         joint = model.joints[j]
         if joint.nv != 1:
             raise RobotDescriptionError(
-                f"{path}: joint {model.names[j]!r} is a {joint.shortname()} joint; only "
-                "1-DoF joints (revolute, continuous, prismatic) can sit on the base: lock it"
+                f"{path}: joint {model.names[j]!r} is a {_joint_kind(joint)} joint; only "
+                "one-coordinate joints (revolute, continuous, prismatic) are supported"
             )
 
 
@@ -580,17 +888,19 @@ def _find_wheels(
             )
         ids = []
         for name in names:
-            if not model.existJointName(name):
+            if not model.existJointName(name) or name == "root_joint":
                 cands = name_list([model.names[j] for j in on_base])
+                hint = did_you_mean(name, [model.names[j] for j in range(2, model.njoints)])
                 raise RobotDescriptionError(
-                    f"{path}: no wheel joint {name!r}; continuous joints on the base: {cands}"
+                    f"{path}: no wheel joint {name!r}{hint}; continuous joints on the base: {cands}"
                 )
             jid = model.getJointId(name)
             if jid not in on_base:
+                parent = model.parents[jid]
+                where = "the base" if parent == 1 else f"the link moved by {model.names[parent]!r}"
                 raise RobotDescriptionError(
                     f"{path}: wheel {name!r} must be a continuous joint attached to the base "
-                    f"(it is a {model.joints[jid].shortname()} on "
-                    f"{model.names[model.parents[jid]]!r})"
+                    f"(it is a {_joint_kind(model.joints[jid])} joint on {where})"
                 )
             ids.append(jid)
         right_id, left_id = ids
@@ -602,20 +912,35 @@ def _find_wheels(
             for b in with_cylinder[i + 1 :]
             if _coaxial(model, a, b)
         ]
-        if len(pairs) != 1:
-            cands = name_list([model.names[j] for j in on_base])
-            why = "no coaxial pair" if not pairs else f"{len(pairs)} coaxial pairs"
+        if len(pairs) > 1:
+            listed = "; ".join(f"{model.names[a]} / {model.names[b]}" for a, b in pairs)
+            other = " ".join(f"--lock {model.names[j]}=0" for j in pairs[1])
             raise RobotDescriptionError(
-                f"{path}: cannot detect the driving wheels ({why} of continuous joints with "
-                f"cylinder or sphere geometry on the base); candidates: {cands}; pass "
-                "wheels=(right, left)"
+                f"{path}: {2 * len(pairs)} driving-wheel candidates in {len(pairs)} coaxial "
+                f"pairs ({listed}): four-wheel (skid-steer) drive is not supported, the model "
+                "assumes one differential pair on a common axle with every other wheel "
+                "passive; a skid-steer model would be needed. To approximate, choose one "
+                "pair with --wheels RIGHT,LEFT (or [robot] wheels in a scenario) and lock "
+                f"the other ({other}, or [robot.lock])"
+            )
+        if not pairs:
+            cands = name_list([model.names[j] for j in on_base])
+            raise RobotDescriptionError(
+                f"{path}: cannot detect the driving wheels (no coaxial pair of continuous "
+                f"joints with cylinder or sphere geometry on the base); candidates: {cands}; "
+                "name them with --wheels RIGHT,LEFT (or [robot] wheels in a scenario)"
             )
         a, b = pairs[0]
         ya = model.jointPlacements[a].translation[1]
         right_id, left_id = (a, b) if ya < model.jointPlacements[b].translation[1] else (b, a)
 
-    if any(model.parents[j] in (right_id, left_id) for j in range(2, model.njoints)):
-        raise RobotDescriptionError(f"{path}: a joint is attached to a driving wheel; lock it")
+    on_wheel = [
+        model.names[j] for j in range(2, model.njoints) if model.parents[j] in (right_id, left_id)
+    ]
+    if on_wheel:
+        raise RobotDescriptionError(
+            f"{path}: joint(s) {name_list(on_wheel)} are attached to a driving wheel; lock them"
+        )
     axes, positions = [], []
     for jid in (right_id, left_id):
         placement = model.jointPlacements[jid]
@@ -637,7 +962,7 @@ def _find_wheels(
         raise RobotDescriptionError(
             f"{path}: the right wheel {model.names[right_id]!r} (y = {positions[0][1]:g} m) "
             f"must lie right of the left wheel {model.names[left_id]!r} "
-            f"(y = {positions[1][1]:g} m); give wheels as (right, left)"
+            f"(y = {positions[1][1]:g} m); give the wheels as RIGHT,LEFT"
         )
     p0 = 0.5 * (positions[0] + positions[1])
     b = 0.5 * (positions[1][1] - positions[0][1])
@@ -650,8 +975,7 @@ def _find_wheels(
     if missing and radius_override is None:
         raise RobotDescriptionError(
             f"{path}: wheel(s) {', '.join(missing)} carry no cylinder or sphere geometry to "
-            "read the "
-            "radius from; pass radius="
+            "read the radius from; give it with --radius R (or [robot] radius in a scenario)"
         )
     r = radius_override if radius_override is not None else float(np.mean(list(radii.values())))
     wheels = [
@@ -785,20 +1109,10 @@ def _group_arms(
             )
         return groups
     # automatic: split the joint tree into chains at branch points
-    children: dict[int, list[int]] = {j: [] for j in range(model.njoints)}
-    ids = [model.getJointId(n) for n in actuated]
-    for j in ids:
-        children[model.parents[j]].append(j)
-    chains: list[list[str]] = []
-    for j in ids:
-        parent = model.parents[j]
-        starts_chain = parent not in ids or len(children[parent]) != 1
-        if not starts_chain:
-            continue
-        chain = [j]
-        while len(children[chain[-1]]) == 1:
-            chain.append(children[chain[-1]][0])
-        chains.append([model.names[k] for k in chain])
+    chains = [
+        [model.names[k] for k in chain]
+        for chain in _auto_chains(model, [model.getJointId(n) for n in actuated])
+    ]
     groups = {}
     for chain in chains:
         key = _chain_name(chain)

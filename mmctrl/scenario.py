@@ -16,7 +16,9 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     half_track = 0.75
     [robot.arms]               # optional where detectable: arm -> joints in chain order
     right = ["right_arm_joint1", "right_arm_joint2"]
-    [robot.lock]               # optional: joint -> value [rad or m]
+    auto_lock_casters = true   # optional: lock the detected passive casters at 0
+    [robot.lock]               # optional: joint name or glob pattern -> value [rad or m]
+    "caster_*" = 0.0           # (quote patterns; an exact name wins over a pattern)
 
     [reference.base]
     type = "circle"            # circle: center, radius, speed, phase (optional, rad)
@@ -61,7 +63,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import MmctrlError, ScenarioError
+from .errors import MmctrlError, ScenarioError, did_you_mean
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -90,7 +92,7 @@ def builtin_scenario_path(name: str) -> Path:
     if found is None:
         raise ScenarioError(
             f"unknown scenario {name!r}: not a file and not a built-in scenario "
-            f"({', '.join(_builtin())})"
+            f"({', '.join(_builtin())}){did_you_mean(name, _builtin())}"
         )
     return found
 
@@ -182,7 +184,7 @@ _TOP = (
     "controllers",
     "report",
 )
-_ROBOT = ("urdf", "wheels", "arms", "lock", "radius", "half_track")
+_ROBOT = ("urdf", "wheels", "arms", "lock", "radius", "half_track", "auto_lock_casters")
 _BASE_TYPES = {
     "circle": (("center", "radius", "speed"), ("phase",)),
     "line": (("start", "heading_deg", "speed"), ()),
@@ -281,6 +283,8 @@ class Scenario:
             arms = c.table(robot["arms"], "robot.arms", list(robot["arms"]))
             for arm, joints in arms.items():
                 c.names(joints, f"robot.arms.{arm}")
+        if "auto_lock_casters" in robot and not isinstance(robot["auto_lock_casters"], bool):
+            raise c.fail("robot.auto_lock_casters", "must be true or false")
         if "lock" in robot:
             lock = c.table(robot["lock"], "robot.lock", list(robot["lock"]))
             for joint, value in lock.items():
@@ -434,9 +438,13 @@ class Scenario:
     def controller_params(self, name: str) -> dict[str, Any]:
         controllers = self.table.get("controllers", {})
         if name not in controllers:
+            from .controllers import CONTROLLERS
+
+            known = "" if name in CONTROLLERS else " and no controller of mmctrl"
             raise ScenarioError(
-                f"{self.source}: controllers.{name}: not in this scenario; "
-                f"controllers: {', '.join(controllers) or 'none'}"
+                f"controller {name!r} is not in this scenario{known}"
+                f"{did_you_mean(name, controllers)}; the scenario's controllers: "
+                f"{', '.join(controllers) or 'none'} ({self.source})"
             )
         return dict(controllers[name])
 

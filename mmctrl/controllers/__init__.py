@@ -28,7 +28,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..dynamics import ReducedDynamics
-from ..errors import ParameterError
+from ..errors import ParameterError, did_you_mean
 from .base import Controller, ControlOutput, Measurement
 from .bsc import BSC, BSCParams
 from .ctc import CTC, CTCParams
@@ -82,6 +82,9 @@ def make_controller(
     path).
     """
     if name not in CONTROLLERS:
-        raise ParameterError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+        raise ParameterError(
+            f"unknown controller {name!r}{did_you_mean(name, CONTROLLERS)}; "
+            f"known: {', '.join(CONTROLLERS)}"
+        )
     cls, params_cls = CONTROLLERS[name]
     return cls(nominal, params_cls.from_mapping(params), fast=fast)
