@@ -413,15 +413,16 @@ def load_robot(
             model, geometries, (right, left, r, b, p0) = reduce(lock_values)
             which = "named" if explicit_arms else "default"
             notes.append(
-                f"{name}: locked {len(left_out)} joints outside the {which} arms "
+                f"{name}: locked {_count(left_out, 'joint', 'joints')} outside the {which} arms "
                 f"({name_list(left_out)}): they are not on a detected arm chain"
             )
         extras = []
     elif extras:
         notes.append(
-            f"{name}: {len(extras)} joints become arm joints although no detected arm chain "
-            f"holds them: {name_list(extras)}; lock them (--lock 'PATTERN=0' or [robot.lock]) "
-            "or name the arms (--arm NAME=J1,J2,... or [robot.arms]), which locks the rest"
+            f"{name}: {_count(extras, 'joint becomes an arm joint', 'joints become arm joints')}"
+            f" although no detected arm chain holds them: {name_list(extras)}; lock them "
+            "(--lock 'PATTERN=0' or [robot.lock]) or name the arms "
+            "(--arm NAME=J1,J2,... or [robot.arms]), which locks the rest"
         )
     if half_track is not None:
         b = _positive(path, "half_track", half_track)
@@ -458,6 +459,10 @@ def load_robot(
         extra_joints=tuple(extras),
         notes=tuple(notes),
     )
+
+
+def _count(items: Sequence[Any], one: str, many: str) -> str:
+    return f"{len(items)} {one if len(items) == 1 else many}"
 
 
 _GLOB = re.compile(r"[*?\[]")
