@@ -199,8 +199,8 @@ class Robot:
             names = [self.model.names[j] for j in range(2, self.model.njoints)]
             locked = " (it is locked)" if name in self.locked else ""
             raise RobotDescriptionError(
-                f"{self.name}: no joint {name!r} in the model{locked}"
-                f"{did_you_mean(name, names)}; joints: {name_list(names)}"
+                f"{self.name}: no joint {name!r} in the model{locked}; joints: "
+                f"{name_list(names)}{did_you_mean(name, names)}"
             )
         return int(self.model.joints[self.model.getJointId(name)].idx_v)
 
@@ -897,7 +897,7 @@ def _find_wheels(
                 cands = name_list([model.names[j] for j in on_base])
                 hint = did_you_mean(name, [model.names[j] for j in range(2, model.njoints)])
                 raise RobotDescriptionError(
-                    f"{path}: no wheel joint {name!r}{hint}; continuous joints on the base: {cands}"
+                    f"{path}: no wheel joint {name!r}; continuous joints on the base: {cands}{hint}"
                 )
             jid = model.getJointId(name)
             if jid not in on_base:

@@ -442,9 +442,9 @@ class Scenario:
 
             known = "" if name in CONTROLLERS else " and no controller of mmctrl"
             raise ScenarioError(
-                f"controller {name!r} is not in this scenario{known}"
-                f"{did_you_mean(name, controllers)}; the scenario's controllers: "
-                f"{', '.join(controllers) or 'none'} ({self.source})"
+                f"controller {name!r} is not in this scenario{known} (its controllers: "
+                f"{', '.join(controllers) or 'none'}; {self.source})"
+                f"{did_you_mean(name, controllers)}"
             )
         return dict(controllers[name])
 

@@ -83,8 +83,8 @@ def make_controller(
     """
     if name not in CONTROLLERS:
         raise ParameterError(
-            f"unknown controller {name!r}{did_you_mean(name, CONTROLLERS)}; "
-            f"known: {', '.join(CONTROLLERS)}"
+            f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}"
+            f"{did_you_mean(name, CONTROLLERS)}"
         )
     cls, params_cls = CONTROLLERS[name]
     return cls(nominal, params_cls.from_mapping(params), fast=fast)
