@@ -17,6 +17,22 @@ Conventions (fixed; everything downstream relies on them). SI units throughout.
 
 Pinocchio does all dynamics; this module only reads the geometry that the constraint
 projection needs (wheel radius, half-track, axis directions) and groups the arm joints.
+
+Passive joints. Every joint that is neither a driving wheel nor locked gets an input in
+``tau``, and no controller can drive a joint that has no actuator, so:
+
+* passive casters (:func:`find_casters`: a vertical swivel and a caster wheel on the base)
+  are locked at 0 by default; ``auto_lock_casters=False`` (``--no-auto-lock-casters``,
+  ``[robot] auto_lock_casters = false``) or naming a caster joint in ``lock``, ``arms``
+  or ``wheels`` overrides that;
+* ``lock`` takes exact names and glob patterns (``caster_*``);
+* joints the automatic arm grouping would add beyond the arm chains
+  (:func:`extra_arm_joints`: spare wheels, mimic joints, fingers) are listed in a
+  :class:`~mmctrl.errors.RobotWarning`; naming the arms locks them instead;
+* a base with two or more coaxial wheel pairs (four-wheel, skid-steer drive) is refused:
+  the model has one differential pair on a common axle. Choosing one pair with ``wheels``
+  and locking the other loads it as an approximation (the locked pair's ground contact is
+  ignored, as the casters' is).
 """
 
 from __future__ import annotations
