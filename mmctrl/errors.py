@@ -45,6 +45,10 @@ class SimulationDiverged(MmctrlError, RuntimeError):
         self.log = log
 
 
+class OutputError(MmctrlError, RuntimeError):
+    """An output file or folder cannot be written safely (in use, or not mmctrl's to replace)."""
+
+
 class RobotWarning(UserWarning):
     """A robot loaded, but with a choice the user should know about (one line).
 
