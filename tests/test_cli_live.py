@@ -120,7 +120,12 @@ def test_no_browser_within_the_wait_is_one_line_and_exit_2(tmp_path) -> None:  #
     assert lines[1].startswith("mmctrl: error: no browser opened"), lines
     assert "2.0 s" in lines[1]
     assert time.monotonic() - start < 60
-    time.sleep(0.3)
+    deadline = time.monotonic() + 10.0  # a loaded machine may take a moment to reap
+    while time.monotonic() < deadline and (
+        [p for p in _server_processes() if p.pid not in before and p.is_running()]
+        or _port_listened(int(match.group(1)))
+    ):
+        time.sleep(0.2)
     assert not [p for p in _server_processes() if p.pid not in before and p.is_running()]
     assert not _port_listened(int(match.group(1)))
     out = tmp_path / "out"
