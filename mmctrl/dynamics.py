@@ -366,7 +366,7 @@ def mass_derivative(
 def invariant_checks(
     dyn: ReducedDynamics, q: np.ndarray, eta: np.ndarray
 ) -> dict[str, float | bool]:
-    """The invariants every reduction must pass (MODEL.md 2), at one state.
+    """The invariants every reduction must pass (docs/model.md section 2.3), at one state.
 
     ``AS_max_abs``: max |A S|; ``Mbar_spd``: Mbar symmetric positive definite;
     ``passivity_max_abs``: max |N + N^T| for ``N = dMbar/dt - 2 Cbar`` (zero when N is

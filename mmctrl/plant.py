@@ -1,7 +1,7 @@
 """The true plant: a perturbed copy of the nominal model with an event schedule.
 
 Controllers are designed on the nominal model (``robot.model``). The plant simulated
-against them is a *separate* copy that changes at given times (MODEL.md section 3):
+against them is a *separate* copy that changes at given times (docs/model.md section 3):
 
 * inertial steps on named links: added mass ``dm`` [kg] at the link's mass centre and
   added rotational inertia ``dI`` [kg m^2] on all three principal moments (so the body

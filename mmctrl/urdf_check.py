@@ -1,6 +1,6 @@
 """Strict reading and validation of URDF files, before Pinocchio or yourdfpy see them.
 
-Why we validate ourselves (see ``/work/shared/spec/PITFALLS.md``):
+Why we validate ourselves:
 
 * Pinocchio's ``buildModelFromUrdf`` does not validate physics. A negative or zero mass, a
   non-positive-definite inertia, an inertia that breaks the triangle inequality and a ``0 0 0``

@@ -5,7 +5,7 @@
   Frames: x forward, y left, z up. base_link's origin is the axle midpoint P0 at axle
   height r above the ground.
 
-  Numbers and sources (docs/robots.md, ../shared/spec/MODEL.md 1.2):
+  Numbers and sources (docs/robots.md, docs/model.md section 1.2):
     m = 10 kg, I = 5 kg m^2 (yaw, about P0), b = 0.5 m, r = 0.05 m ........ paper (citing [14])
     d = 0 (mass centre on the axle) ...................................... ours
     roll/pitch inertia 2.6 kg m^2 each (valid: 2.6 + 2.6 >= 5) ........... ours

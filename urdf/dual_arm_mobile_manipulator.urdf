@@ -6,7 +6,7 @@
   axle, at axle height (r = 0.15 m above the ground). mmctrl puts its planar root joint
   at the ground projection of P0.
 
-  Every number, with its source (see docs/robots.md and ../shared/spec/MODEL.md 1.1):
+  Every number, with its source (see docs/robots.md and docs/model.md section 1.1):
     lit  = standard in the cited literature (Yamamoto-Yun-style defaults), not confirmed
            as the paper's reference [3];  ours = our choice, not in any source.
     half-track b = 0.75 m ............................ lit

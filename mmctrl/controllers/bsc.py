@@ -7,7 +7,7 @@ Per subsystem (base ``v``, each arm ``i``) with the kinematic command of eq. (13
   .. math:: \bar B_v\tau_v = K_4 e_v + \bar M_{vv}\dot V_c + \bar C_{vv} V_c + \bar F_v
             + \bar G_v + c(e) + \bar f_{vr} + \bar f_{vl}
 
-* arm ``i``, eq. (12) with its typo fixed (MODEL.md 7): ``z_i2 = qdot_i - alpha_i`` and
+* arm ``i``, eq. (12) with its typo fixed (docs/model.md section 7): ``z_i2 = qdot_i - alpha_i`` and
 
   .. math:: \tau_i = f_{iv} + \bar C_{ii}\alpha_i + F_i + G_i + \bar M_{ii}\dot\alpha_i
             - z_{i1} - K_{bi} z_{i2},\qquad \dot\alpha_i = \ddot q_{id} - K_i \dot z_{i1}
@@ -75,10 +75,10 @@ class BSCParams(TrackingParams):
     ``K4`` [N s/m, N m s/rad]: base velocity gain of eq. (11), scalar or 2 values (v,
     omega). ``None`` gives 20 s^-1 (with arms, Case A) or 10 s^-1 (base-only, Case B)
     times the diagonal of the nominal ``Mbar_vv`` at the neutral configuration: (1049,
-    783) for the dual-arm robot, (100, 50) for Case B. (MODEL.md's K4 = 20 I, read as a
+    783) for the dual-arm robot, (100, 50) for Case B. (A K4 of 20 I, read as a
     force gain on the 52 kg platform, is a 0.4 rad/s velocity loop, slower than the
     kinematic loop: the nominal Case A error is still 3e-2 at 12 s.) ``K_b``: the arms'
-    K_bi of eq. (12) [N m s/rad], scalar or one per arm joint (MODEL.md: 20).
+    K_bi of eq. (12) [N m s/rad], scalar or one per arm joint (docs/model.md section 7.2).
     """
 
     K4: float | tuple[float, ...] | None = gain(None, optional=True)

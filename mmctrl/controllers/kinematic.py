@@ -26,7 +26,7 @@ closed loops at once.
 
 * :func:`kanayama_law`: Kanayama / Fierro-Lewis law (gains ``k1, k2, k3``), used in Case B.
 * :func:`tsai_law`: the paper's eq. (9) with its typo corrected (``sin e3`` for the
-  printed ``sin e1``) in the smooth form of MODEL.md section 4 (gains ``k1, k2, delta,
+  printed ``sin e1``) in the smooth form of docs/model.md section 4 (gains ``k1, k2, delta,
   alpha``), used in Case A.
 * :func:`arm_law`: the arms' eq. (10), ``alpha_i = -K_i z_i1 + qdot_id``.
 * :class:`KinematicLaw`: base law plus arm law, giving ``V_cd`` of eq. (13) and its
@@ -84,7 +84,7 @@ class KanayamaGains(Params):
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class TsaiGains(Params):
-    """Gains of Tsai's law, eq. (9); defaults are our Case A values (MODEL.md 6).
+    """Gains of Tsai's law, eq. (9); defaults are our Case A values (docs/model.md section 6).
 
     ``alpha >= 0``; at run time ``1 + alpha e1 > 0`` must hold strictly (the paper's
     bound ``alpha < 1 / max|e1|``), which :func:`tsai_law` checks at every call.
@@ -260,7 +260,7 @@ def _check_alpha_bound(e1: Any, alpha: float) -> Any:
 def tsai_law(
     e: np.ndarray, eta_v: np.ndarray, ref: BaseSample, gains: TsaiGains
 ) -> tuple[np.ndarray, np.ndarray]:
-    r"""Tsai's law, eq. (9) corrected (MODEL.md 4), and its time derivative.
+    r"""Tsai's law, eq. (9) corrected (docs/model.md section 4), and its time derivative.
 
     .. math::
 

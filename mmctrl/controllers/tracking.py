@@ -88,7 +88,7 @@ class TrackingParams(Params):
     """Kinematic-level parameters shared by every controller.
 
     ``kinematic``: the base law, ``"kanayama"`` or ``"tsai"`` (eq. 9). ``None`` picks the
-    MODEL.md 6 default for the robot: Tsai for a robot with arms (Case A), Kanayama for
+    docs/model.md section 6 default for the robot: Tsai for a robot with arms (Case A), Kanayama for
     a base-only robot (Case B). ``kinematic_gains``: a :class:`KanayamaGains` /
     :class:`TsaiGains` or a plain mapping of their fields; ``None`` gives the law's
     defaults (Case B: k1 = 10, k2 = 16, k3 = 8; Case A: k1 = 2, k2 = 4, delta = 2,
