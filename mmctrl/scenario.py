@@ -1,7 +1,8 @@
 """Scenarios: a robot, a reference, an initial state, uncertainty events and controllers.
 
 A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
-``mmctrl/scenarios/``). Its keys::
+``mmctrl/scenarios/``). Every key, with its type, unit, default and allowed range, is in
+``docs/scenarios.md`` (the validator's own list is :data:`SCENARIO_KEYS`). In short::
 
     name = "case-a"            # text
     duration = 20.0            # [s]
@@ -70,8 +71,10 @@ else:  # pragma: no cover
 
 __all__ = [
     "BUILTIN_SCENARIOS",
+    "SCENARIO_KEYS",
     "Scenario",
     "builtin_scenario_path",
+    "keys_under",
     "load_scenario",
 ]
 
@@ -168,29 +171,104 @@ class _Checker:
         return list(value)
 
 
-_TOP = (
+#: Every key a scenario may hold, by dotted path: ``*`` stands for a name the file chooses
+#: (a joint, link, arm or controller), ``[]`` for each table of an array of tables
+#: (``[[uncertainty]]``, ``[[report.study]]``). The validator's allowed keys are read from
+#: this one table (:func:`keys_under`), and ``docs/scenarios.md`` documents exactly these
+#: (``tests/test_docs.py`` fails when the two differ). A new key goes here, in the
+#: validator and in the docs page. Controller parameters (``controllers.*.*``) are checked by
+#: each controller's parameter dataclass and documented per controller.
+SCENARIO_KEYS: tuple[str, ...] = (
     "name",
     "description",
     "duration",
     "dt",
     "substeps",
     "seed",
+    # [robot]
     "robot",
+    "robot.urdf",
+    "robot.wheels",
+    "robot.radius",
+    "robot.half_track",
+    "robot.arms",
+    "robot.arms.*",
+    "robot.lock",
+    "robot.lock.*",
+    # [reference]
     "reference",
+    "reference.base",
+    "reference.base.type",
+    "reference.base.center",
+    "reference.base.radius",
+    "reference.base.speed",
+    "reference.base.phase",
+    "reference.base.start",
+    "reference.base.heading_deg",
+    "reference.base.size",
+    "reference.base.period",
+    "reference.arms",
+    "reference.arms.*",
+    "reference.arms.*.offset",
+    "reference.arms.*.amplitude",
+    "reference.arms.*.frequency",
+    "reference.arms.*.phase",
+    # [initial]
     "initial",
+    "initial.pose",
+    "initial.arms",
+    "initial.arms.*",
+    "initial.velocity",
+    # [[uncertainty]]
     "uncertainty",
+    "uncertainty[].time",
+    "uncertainty[].link_mass",
+    "uncertainty[].link_mass.*",
+    "uncertainty[].link_inertia",
+    "uncertainty[].link_inertia.*",
+    "uncertainty[].friction",
+    "uncertainty[].disturbance",
+    # [controllers.NAME]
     "controllers",
+    "controllers.*",
+    "controllers.*.*",
+    # [report]
     "report",
+    "report.claims",
+    "report.notes",
+    "report.study",
+    "report.study[].controller",
+    "report.study[].parameter",
+    "report.study[].values",
+    "report.study[].title",
 )
-_ROBOT = ("urdf", "wheels", "arms", "lock", "radius", "half_track")
+
+
+def keys_under(prefix: str) -> tuple[str, ...]:
+    """The keys directly under ``prefix`` of :data:`SCENARIO_KEYS` (``""``: the top level)."""
+    head = f"{prefix}." if prefix else ""
+    return tuple(
+        k[len(head) :] for k in SCENARIO_KEYS if k.startswith(head) and "." not in k[len(head) :]
+    )
+
+
+_TOP = keys_under("")
+_ROBOT = keys_under("robot")
+#: reference.base types: (required keys, optional keys)
 _BASE_TYPES = {
     "circle": (("center", "radius", "speed"), ("phase",)),
     "line": (("start", "heading_deg", "speed"), ()),
     "lemniscate": (("center", "size", "period"), ()),
 }
-_ARM_REF = ("offset", "amplitude", "frequency", "phase")
-_INITIAL = ("pose", "arms", "velocity")
-_EVENT = ("time", "link_mass", "link_inertia", "friction", "disturbance")
+_ARM_REF = keys_under("reference.arms.*")
+_INITIAL = keys_under("initial")
+_EVENT = keys_under("uncertainty[]")
+_REPORT = keys_under("report")
+#: the keys of one [[report.study]] table (checked by :func:`mmctrl.studies.parse_studies`)
+STUDY_KEYS = keys_under("report.study[]")
+assert {k for r, o in _BASE_TYPES.values() for k in (*r, *o)} == set(
+    keys_under("reference.base")
+) - {"type"}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -285,11 +363,11 @@ class Scenario:
             lock = c.table(robot["lock"], "robot.lock", list(robot["lock"]))
             for joint, value in lock.items():
                 c.number(value, f"robot.lock.{joint}")
-        ref = c.table(t["reference"], "reference", ("base", "arms"), ("base",))
+        ref = c.table(t["reference"], "reference", keys_under("reference"), ("base",))
         base = c.table(
             ref["base"],
             "reference.base",
-            ("type", *{k for r, o in _BASE_TYPES.values() for k in (*r, *o)}),
+            keys_under("reference.base"),
             ("type",),
         )
         kind = c.text(base["type"], "reference.base.type", list(_BASE_TYPES))
@@ -315,7 +393,7 @@ class Scenario:
                     ).items():
                         c.number(value, f"uncertainty.{i}.{key}.{link}")
         if "report" in t:
-            rep = c.table(t["report"], "report", ("claims", "notes", "study"))
+            rep = c.table(t["report"], "report", _REPORT)
             for key in ("claims", "notes"):
                 if key in rep:
                     c.names(rep[key], f"report.{key}")

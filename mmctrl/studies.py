@@ -15,11 +15,11 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from .errors import ScenarioError
-from .scenario import Scenario
+from .scenario import STUDY_KEYS, Scenario
 
 __all__ = ["Study", "parse_studies", "run_studies"]
 
-_KEYS = ("controller", "parameter", "values", "title")
+_KEYS = STUDY_KEYS
 _METRICS = ("sse_position", "sse_velocity", "effort", "final_position_error", "status")
 
 

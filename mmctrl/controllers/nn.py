@@ -20,25 +20,25 @@ the base alone, 19 for the dual-arm robot). With arms ``f`` also depends on the 
 angles; adding them to ``x`` changed nothing measurable in Case A (along the reference
 they are functions of ``V_c`` already), so the input stays Fierro-Lewis's.
 
-Defaults (ours; docs/model.md section 7.2: 10 hidden, F = G = 10, K4 = 10 in force units were too slow):
-kappa = 0.1, K_Z = 0.1, Z_M = 10, F = 300, G = 100; ``K4`` = 10 s^-1 (base-only) or
-20 s^-1 (with arms) times the diagonal of the nominal ``Mbar`` at the neutral pose;
-10 hidden neurons base-only, 80 with arms. Why: ``K4 e_c`` is a generalized force, so
-K4 = 10 on the 52 kg dual-arm platform is a 0.2 rad/s velocity loop, far slower than the
-kinematic loop, and the run oscillates (Case B) or never settles (Case A). Near the
-equilibrium the weight update acts as an integrator of gain ``~F |sigma|^2``, which adds
-a slow pole ``~F |sigma|^2 / K4``; F = 10 left a ~0.25 s^-1 tail (Case B still 2e-3
-off at 10 s). With arms the tracking
-error is ultimately bounded by approximation error / K4 (the law is UUB), and 10 sigmoid
-neurons leave ~1e-2 on the arm joints; 80 bring it below 1e-3 in the nominal Case A.
+Defaults (ours; docs/model.md section 7.2 says why 10 hidden, F = G = 10 and K4 = 10 in
+force units were too slow): kappa = 0.1, K_Z = 0.1, Z_M = 10, F = 300, G = 100; ``K4`` =
+10 s^-1 (base-only) or 20 s^-1 (with arms) times the diagonal of the nominal ``Mbar`` at
+the neutral pose; 10 hidden neurons base-only, 80 with arms. Why: ``K4 e_c`` is a
+generalized force, so K4 = 10 on the 52 kg dual-arm platform is a 0.2 rad/s velocity loop,
+far slower than the kinematic loop, and the run oscillates (Case B) or never settles (Case
+A). Near the equilibrium the weight update acts as an integrator of gain ``~F |sigma|^2``,
+which adds a slow pole ``~F |sigma|^2 / K4``; F = 10 left a ~0.25 s^-1 tail (Case B still
+2e-3 off at 10 s). With arms the tracking error is ultimately bounded by approximation
+error / K4 (the law is UUB), and 10 sigmoid neurons leave ~1e-2 on the arm joints; 80
+bring it below 1e-3 in the nominal Case A.
 
-Initialisation: ``W = 0`` so the network output starts at zero (docs/model.md section 7.2:
-the output layer starts at zero). ``V`` starts small and random (uniform ``+-V_init``, seeded): with ``V = 0``
-too, every hidden neuron gets the same input and the same update forever, so the
-network could never use more than one neuron (the usual practice of Lewis et al.).
-``V_init = 0`` gives the literal all-zero start. Weights advance by forward Euler once
-per control tick (see :mod:`~mmctrl.controllers.tracking`); ``W`` and ``V`` are views of
-the controller's state buffer, updated in place.
+Initialisation: ``W = 0`` so the network output starts at zero (docs/model.md section
+7.2). ``V`` starts small and random (uniform ``+-V_init``, seeded): with ``V = 0`` too,
+every hidden neuron gets the same input and the same update forever, so the network could
+never use more than one neuron (the usual practice of Lewis et al.). ``V_init = 0`` gives
+the literal all-zero start. Weights advance by forward Euler once per control tick (see
+:mod:`~mmctrl.controllers.tracking`); ``W`` and ``V`` are views of the controller's state
+buffer, updated in place.
 
 Lyapunov monitor: the computable part ``V_kin + e_c^T Mbar0 e_c / 2`` of the proof's
 function (its weight-error terms need the unknown ideal weights), not guaranteed to be

@@ -33,8 +33,9 @@ the literal eq. (21)/(22), where the network must learn them too.
 Gbar_0)``, i.e. ``tau += Bbar^-1 (Cbar_0 eta + Gbar_0)``; off by default because it makes
 the controller a computed-torque law plus corrections.
 
-Adaptation, eqs. (29)-(31) with the dimensions of docs/model.md section 5, ``sigma_v = diag(-2 (u - m) sigma
-/ c^2)``, ``sigma_m = -sigma_v``, ``sigma_c = diag(2 (u - m)^2 sigma / c^3)``:
+Adaptation, eqs. (29)-(31) with the dimensions of docs/model.md section 5, ``sigma_v =
+diag(-2 (u - m) sigma / c^2)``, ``sigma_m = -sigma_v``, ``sigma_c = diag(2 (u - m)^2 sigma
+/ c^3)``:
 
 .. math::
 
@@ -57,8 +58,8 @@ oscillation in Case A: psi = 570 and an error of 1e-2 at 12 s).
 
 Defaults (ours unless marked): eta1..eta5 = 50, 50, 10, 10, 40 (paper, Case B);
 ``hidden`` 10 with arms (net 6-10-6), 6 base-only (2-6-2, paper); ``lambda = 20`` s^-1,
-``k_v = 10`` s^-1 (HSMNN), ``sat`` with ``phi = 0.1``. lambda = 2 (a first guess) is too low; the
-network's only input is ``e_s``, so it cannot represent the configuration-dependent
+``k_v = 10`` s^-1 (HSMNN), ``sat`` with ``phi = 0.1``. lambda = 2 (a first guess) is too
+low; the network's only input is ``e_s``, so it cannot represent the configuration-dependent
 gravity of the light distal arm links and acts as an adaptive bias; the residual leaves
 ``e_s ~ S s / (s + lambda)`` at the arms' 1 rad/s, i.e. a periodic floor on
 ``z_i1`` (max over the last 2 s of 12 s) of 3.5e-3 rad with lambda = 2 and 5.6e-4 with
