@@ -31,7 +31,24 @@ ProgressFactory = Callable[[str, int], Callable[[int, int], None]]
 
 @dataclasses.dataclass(frozen=True)
 class RunResult:
-    """One controller's run of a scenario."""
+    """One controller's run of a scenario.
+
+    Fields
+    ------
+    controller:
+        the controller's name in the scenario (``"hsmnn"``).
+    log:
+        the :class:`~mmctrl.log.SimulationLog` of the run (partial if it diverged).
+    metrics:
+        :func:`mmctrl.metrics.metrics` of the log (docs/model.md section 6):
+        ``sse_position`` (the integral of ``|p_e|^2``, metres and radians mixed as in the
+        paper), ``sse_velocity`` (the integral of ``|e_s|^2``), ``effort`` [N m s] (the
+        integral of ``sum_i |tau_i|``), ``final_position_error`` (``|p_e(t_end)|``),
+        ``duration`` [s] (the logged time, shorter than the scenario's if it diverged) and
+        ``status`` (``"ok"``, or why the run stopped, e.g. ``"diverged"``).
+
+    ``status`` is ``metrics["status"]``.
+    """
 
     controller: str
     log: SimulationLog

@@ -17,12 +17,57 @@ import numpy as np
 
 from .errors import MmctrlError
 
-__all__ = ["SimulationLog"]
+__all__ = ["SimulationLog", "thinning_note"]
+
+
+def thinning_note(log: SimulationLog, every: int) -> str:
+    """What a CSV thinned to every ``every``-th tick holds, in words (its first line)."""
+    dt = log.meta.get("dt")
+    if dt is None and len(log.t) > 1:
+        dt = float(log.t[1] - log.t[0])
+    if not dt:
+        return f"one row every {every} control ticks; the full log (.npz) has every tick"
+    return (
+        f"one row every {every} control ticks: {1.0 / (every * float(dt)):g} Hz "
+        f"(dt = {float(dt):g} s); the full log (.npz) has every tick"
+    )
 
 
 @dataclasses.dataclass
 class SimulationLog:
-    """The record of one closed-loop run."""
+    """The record of one closed-loop run: one row per control tick ``t_k = k dt``.
+
+    Shapes use N control periods, ``nv`` coordinates, ``n`` reduced velocities and ``n_arm``
+    arm joints; the orders and names are in ``meta``.
+
+    Fields
+    ------
+    t:
+        ``(N+1,)`` tick times [s].
+    coords:
+        ``(N+1, nv)`` x, y [m], theta [rad] of P0, then every joint coordinate [rad or m]
+        (``meta["coordinate_names"]``).
+    eta:
+        ``(N+1, n)`` reduced velocity ``(v [m/s], omega [rad/s], arm joint rates [rad/s])``
+        (``meta["eta_names"]``).
+    tau:
+        ``(N+1, n)`` input applied over ``[t_k, t_k+1)``: wheel torques (right, left) then
+        arm torques [N m] (``meta["tau_names"]``); the last row is not applied.
+    ref_pose, ref_velocity:
+        ``(N+1, 3)`` reference cart pose ``(x_r, y_r, theta_r)`` and ``(N+1, 2)`` its
+        ``(v_r, omega_r)``.
+    q_d, dq_d:
+        ``(N+1, n_arm)`` desired arm joint positions [rad] and velocities [rad/s], eta order.
+    signals:
+        what the controller reports per tick, name -> ``(N+1, ...)`` array (``e_s``,
+        ``lyapunov``, sliding surface, adaptive states ...).
+    meta:
+        JSON-ready facts of the run: scenario, controller and its parameters, robot,
+        the names above, ``dt``, ``status`` and ``message``.
+
+    :meth:`save` / :meth:`load` keep everything (``.npz``); :meth:`to_csv` writes the flat
+    :meth:`columns`, optionally thinned.
+    """
 
     t: np.ndarray  # (N+1,) [s]
     coords: np.ndarray  # (N+1, nv) pose of P0 then joint coordinates
@@ -118,12 +163,20 @@ class SimulationLog:
         return cols
 
     def to_csv(self, path: str | os.PathLike[str], every: int = 1) -> Path:
-        """Tidy CSV: one row per logged tick (every ``every``-th), one column per series."""
+        """Tidy CSV: one row per logged tick (every ``every``-th), one column per series.
+
+        A thinned file (``every > 1``) begins with one comment line that says so
+        (:func:`thinning_note`, e.g. ``# one row every 10 control ticks: 100 Hz (dt = 0.001
+        s) ...``); read it with ``pandas.read_csv(path, comment="#")`` or ``numpy.loadtxt``.
+        """
         path = Path(path)
         cols = self.columns()
         names = list(cols)
-        table = np.column_stack([cols[n] for n in names])[:: max(1, int(every))]
+        every = max(1, int(every))
+        table = np.column_stack([cols[n] for n in names])[::every]
         with path.open("w", newline="") as fh:
+            if every > 1:
+                fh.write(f"# {thinning_note(self, every)}\n")
             writer = csv.writer(fh)
             writer.writerow(names)
             writer.writerows(table.tolist())

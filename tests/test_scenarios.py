@@ -130,7 +130,9 @@ def test_run_json_and_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert m["status"] == "ok"
     for name in ("hsmnn.npz", "hsmnn.csv", "metrics.json", "xy.png", "sse.png", "effort.png"):
         assert (out / name).is_file(), name
-    header = (out / "hsmnn.csv").read_text().splitlines()[0].split(",")
+    note, header_line = (out / "hsmnn.csv").read_text().splitlines()[:2]
+    assert note.startswith("# one row every 10 control ticks: 100 Hz (dt = 0.001 s)")
+    header = header_line.split(",")
     assert header[:4] == ["t", "q.x", "q.y", "q.theta"] and "tau.wheel_right_joint" in header
 
 
