@@ -164,22 +164,9 @@ def _scenario(args: argparse.Namespace) -> Any:
 
 
 def _progress_factory(enabled: bool) -> Any:
-    if not enabled:
-        return None
-    from tqdm import tqdm
+    from .progress import progress_factory
 
-    def factory(name: str, steps: int) -> Any:
-        bar = tqdm(total=steps, desc=f"{name:>6}", unit="step", leave=False, mininterval=0.5)
-
-        def update(k: int, n: int) -> None:
-            if k % 100 == 0 or k == n:
-                bar.update(k - bar.n)
-                if k == n:
-                    bar.close()
-
-        return update
-
-    return factory
+    return progress_factory(enabled)
 
 
 def _split_names(text: str | None) -> list[str] | None:
@@ -193,13 +180,15 @@ def _split_names(text: str | None) -> list[str] | None:
 
 def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bool) -> int:
     from .experiment import run_scenario, summary, write_results
+    from .progress import compile_notice
 
     scenario = _scenario(args)
     progress = _progress_factory(not args.json and not args.quiet)
-    if getattr(args, "live", False):
-        results = _run_live(args, scenario, names, progress)
-    else:
-        results = run_scenario(scenario, names, progress=progress)
+    with compile_notice(enabled=not args.quiet):
+        if getattr(args, "live", False):
+            results = _run_live(args, scenario, names, progress)
+        else:
+            results = run_scenario(scenario, names, progress=progress)
     out = Path(args.out) if args.out else Path("results") / scenario.name
     written = write_results(scenario, results, out, figures=not args.no_figures)
     replay = None
