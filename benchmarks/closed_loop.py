@@ -4,7 +4,7 @@ For Case A (dual arm, circle) and Case B (base, line) of the bundled scenarios, 
 registered controller (Case A's file lists only HSMNN and BSC; the others run there with
 their robot defaults) is simulated for the scenario's horizon (20 s and 10 s at 1 kHz,
 classical RK4 plant; ``--duration`` shortens it) through the public API: the scenario's
-plant, nominal model and controller, and :func:`mmctrl.simulate` (what
+plant, nominal model and controller, and :func:`mmctrl.run_simulation` (what
 :func:`mmctrl.experiment.run_controller` does, minus the metrics). Reported per case and
 controller:
 

@@ -3,7 +3,7 @@
 For each robot (dual-arm, diff-drive-base) and each path of the plant (fast: numba kernels;
 pure: the same functions run by CPython, the reference path; numpy: the numpy and SciPy
 formulas, the specification), a passive simulation (zero torque, from a non-zero velocity) of
-``--duration`` seconds at ``--dt`` with classical RK4, through :func:`mmctrl.simulate`
+``--duration`` seconds at ``--dt`` with classical RK4, through :func:`mmctrl.run_simulation`
 with the ``OpenLoop`` controller. Reported: wall seconds, microseconds per control step,
 dynamics evaluations (4 per RK4 step), the bare Pinocchio cost per evaluation measured in
 the same process (``crba`` + ``nonLinearEffects`` at the initial state, median of timeit

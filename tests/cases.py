@@ -1,4 +1,4 @@
-"""The paper's two simulation cases (MODEL.md 6), built with the public API.
+"""The paper's two simulation cases (docs/model.md section 6), built with the public API.
 
 Fixture module for the controller tests; the scenario files will replace it. Each
 function returns a :class:`Case` whose fields are (robot, plant, reference, coords0,

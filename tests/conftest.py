@@ -30,7 +30,7 @@ def edit_urdf(source: Path, target: Path, edit: Callable[[etree._Element], None]
 
 
 def strip_arms(root: etree._Element) -> None:
-    """Remove every arm joint and link: the platform alone (MODEL.md 1.1 closed form)."""
+    """Remove every arm joint and link: the platform alone (docs/model.md 1.1 closed form)."""
     for element in list(root):
         name = element.get("name", "")
         if element.tag in ("joint", "link") and "arm" in name:

@@ -1,8 +1,8 @@
 """The torque-level controllers: parameters, sizes, and closed-loop behaviour.
 
 Closed-loop runs use the paper's cases (``tests/cases.py``) with dt = 1 ms and shortened
-horizons where the claim already holds: nominal Case B 8 s (MODEL.md: 10 s), nominal
-Case A 12 s (MODEL.md: 20 s). Each run is made once per module and shared by the tests.
+horizons where the claim already holds: nominal Case B 8 s (scenario: 10 s), nominal
+Case A 12 s (scenario: 20 s). Each run is made once per module and shared by the tests.
 """
 
 from __future__ import annotations
@@ -308,7 +308,7 @@ def test_lyapunov_monitor_does_not_increase_in_the_nominal_case(which: str, name
 
 
 def test_case_b_uncertainty_hsmnn_beats_ctc_and_stays_bounded() -> None:
-    """MODEL.md 6 Case B (10 s, changes at 1 s): HSMNN ends closer than CTC, weights bounded."""
+    """Case B (10 s, changes at 1 s): HSMNN ends closer than CTC, weights bounded."""
     hsmnn, ctc = run("B", "hsmnn", uncertain=True), run("B", "ctc", uncertain=True)
     e_h, e_c = position_error(hsmnn)[-1], position_error(ctc)[-1]
     assert e_h < e_c

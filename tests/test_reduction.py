@@ -25,7 +25,7 @@ def rel_close(a: np.ndarray, b: np.ndarray, rtol: float = 1e-9) -> bool:
     return bool(np.max(np.abs(np.asarray(a) - np.asarray(b))) <= rtol * max(1.0, np.max(np.abs(b))))
 
 
-# ------------------------------------------------------------- closed forms (MODEL.md 1)
+# ------------------------------------------------------------- closed forms (docs/model.md 1)
 
 
 def test_platform_matches_closed_form_of_model_1_1(platform_urdf: Path) -> None:
@@ -146,7 +146,7 @@ def test_subsystem_blocks_and_interaction(dual_arm: Robot) -> None:
         assert np.allclose(own + others, rhs[idx], atol=1e-12)
 
 
-# -------------------------------------------------------------- invariants (MODEL.md 2)
+# -------------------------------------------------------------- invariants (docs/model.md 2)
 
 angles = st.floats(-np.pi, np.pi, allow_nan=False)
 rates = st.floats(-3.0, 3.0, allow_nan=False)
