@@ -44,6 +44,14 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     [controllers.hsmnn]        # one table per controller, keys = its parameters
     kinematic = "tsai"
 
+    [report]                   # optional: what the report checks and says
+    claims = ["hsmnn.sse_position < bsc.sse_position"]
+    notes = ["The SSE claims hold ..."]
+    [[report.study]]           # one-parameter studies behind the verdicts
+    controller = "hsmnn"
+    parameter = "k_v"
+    values = [2.0, 5.0, 10.0]
+
 Unknown keys, wrong types and missing values raise :class:`ScenarioError` naming the
 key and the file. A :class:`Scenario` keeps the validated table, so a copy with one
 value changed (``with_value("controllers.hsmnn.k_v", 5.0)``) is cheap: the sweeps use it.
@@ -195,6 +203,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "robot.arms.*",
     "robot.lock",
     "robot.lock.*",
+    # (further [robot] keys go here, each with its row in docs/scenarios.md)
     # [reference]
     "reference",
     "reference.base",
