@@ -188,3 +188,20 @@ def test_nothing_points_outside_the_repository():
             if word.encode() in data:
                 hits.append(f"{path.relative_to(ROOT)}: {word}")
     assert not hits, "files that cite documents outside the repository:\n" + "\n".join(hits)
+
+
+@pytest.mark.parametrize("path", MARKDOWN, ids=lambda p: str(p.relative_to(ROOT)))
+def test_tables_are_well_formed(path):
+    """Every row of a table has the header's cell count (a bare | in a cell breaks it)."""
+    bad = []
+    width = None
+    for number, line in enumerate(_without_code_blocks(path.read_text()).splitlines(), 1):
+        if not line.startswith("|"):
+            width = None
+            continue
+        cells = len(re.split(r"(?<!\\)\|", line.strip().strip("|")))
+        if width is None:
+            width = cells
+        elif cells != width:
+            bad.append(f"line {number}: {cells} cells, header {width}")
+    assert not bad, f"{path.relative_to(ROOT)}: {bad}"
