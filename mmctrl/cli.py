@@ -203,22 +203,9 @@ def _scenario(args: argparse.Namespace) -> Any:
 
 
 def _progress_factory(enabled: bool) -> Any:
-    if not enabled:
-        return None
-    from tqdm import tqdm
+    from .progress import progress_factory
 
-    def factory(name: str, steps: int) -> Any:
-        bar = tqdm(total=steps, desc=f"{name:>6}", unit="step", leave=False, mininterval=0.5)
-
-        def update(k: int, n: int) -> None:
-            if k % 100 == 0 or k == n:
-                bar.update(k - bar.n)
-                if k == n:
-                    bar.close()
-
-        return update
-
-    return factory
+    return progress_factory(enabled)
 
 
 def _split_names(text: str | None) -> list[str] | None:
@@ -262,6 +249,7 @@ def _print_summary(data: dict[str, Any]) -> None:
 def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bool) -> int:
     from .experiment import RunInterrupted, run_scenario, summary, write_results
     from .outputs import OutputFolder, record_written
+    from .progress import compile_notice
 
     scenario = _scenario(args)
     progress = _progress_factory(not args.json and not args.quiet)
@@ -285,10 +273,11 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
             folder.plan_file(replay_path)
         interrupted: list[str] = []
         try:
-            if getattr(args, "live", False):
-                results = _run_live(args, scenario, names, progress)
-            else:
-                results = run_scenario(scenario, names, progress=progress)
+            with compile_notice(enabled=not args.quiet):
+                if getattr(args, "live", False):
+                    results = _run_live(args, scenario, names, progress)
+                else:
+                    results = run_scenario(scenario, names, progress=progress)
         except RunInterrupted as exc:
             results, interrupted = exc.results, exc.interrupted
         folder.begin()  # from here on no previous report, replay or metrics is left
