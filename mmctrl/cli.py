@@ -88,6 +88,8 @@ def _inspect(args: argparse.Namespace) -> int:
         radius=args.radius,
         half_track=args.half_track,
         visuals=False,
+        max_joints=args.max_joints,
+        max_depth=args.max_depth,
     )
     joints = _parse_assignments(args.joint, "--joint")
     coords = robot.coordinates((0.0, 0.0, 0.0), joints)
@@ -193,8 +195,11 @@ def _split_names(text: str | None) -> list[str] | None:
 
 def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bool) -> int:
     from .experiment import run_scenario, summary, write_results
+    from .limits import check_fps
 
     scenario = _scenario(args)
+    # the frame rate is checked (and capped at the control rate) before anything runs
+    args.fps = check_fps(args.fps, scenario.dt, refuse=True)
     progress = _progress_factory(not args.json and not args.quiet)
     if getattr(args, "live", False):
         results = _run_live(args, scenario, names, progress)
@@ -314,8 +319,10 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
+    from .limits import check_fps
     from .viz.runs import replay_logs
 
+    check_fps(args.fps)
     path = replay_logs([Path(p) for p in args.logs], Path(args.output), fps=args.fps)
     print(f"replay: {path}")
     return 0
@@ -336,7 +343,12 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--replay", metavar="FILE.html", help="also write a meshcat HTML replay")
-    p.add_argument("--fps", type=float, default=30.0, help="replay frame rate [1/s]")
+    p.add_argument(
+        "--fps",
+        type=float,
+        default=30.0,
+        help="replay and live frame rate [1/s], > 0; at most the control rate 1/dt",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -358,6 +370,18 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="NAME=VALUE",
         help="joint value for the evaluated configuration (repeatable)",
+    )
+    p.add_argument(
+        "--max-joints",
+        type=int,
+        metavar="N",
+        help="accept a URDF with up to N joints (default 256; memory grows with N^3)",
+    )
+    p.add_argument(
+        "--max-depth",
+        type=int,
+        metavar="N",
+        help="accept a kinematic tree up to N joints deep (default 256, at most 1000)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_inspect)

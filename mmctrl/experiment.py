@@ -80,6 +80,8 @@ def run_controller(
             duration=scenario.duration,
             dt=scenario.dt,
             substeps=int(scenario.table.get("substeps", 1)),
+            memory_budget=scenario.memory_budget,
+            max_substeps=scenario.max_substeps,
             progress=progress,
             meta=meta,
             observer=observer,
@@ -120,7 +122,7 @@ def run_scenario(
     for name in names:
         scenario.controller_params(name)  # fail early on unknown names
     built = scenario.build() if built is None else built
-    steps = int(round(scenario.duration / scenario.dt))
+    steps = scenario.check_run_size(built.robot, len(names))  # all logs, before any run
     results: dict[str, RunResult] = {}
     for name in names:
         callback = progress(name, steps) if progress is not None else None

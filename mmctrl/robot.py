@@ -284,6 +284,8 @@ def load_robot(
     package_dirs: Sequence[str | os.PathLike[str]] = (),
     visuals: bool = True,
     repair_inertia: bool | None = None,
+    max_joints: int | None = None,
+    max_depth: int | None = None,
 ) -> Robot:
     """Load a mobile manipulator.
 
@@ -308,11 +310,17 @@ def load_robot(
         the triangle inequality) by the nearest valid ones instead of refusing the file;
         the repairs are listed in ``robot.inertia_repairs``. Off for URDF files, on for
         example-robot-data robots (some of which ship such inertias), unless given.
+    max_joints, max_depth:
+        the largest number of URDF joints and kinematic-tree depth accepted (defaults
+        :data:`mmctrl.limits.MAX_JOINTS` and :data:`mmctrl.limits.MAX_DEPTH`, 256 each),
+        checked before Pinocchio reads the file.
     """
     path, name, defaults = _resolve_source(source)
     if repair_inertia is None:
         repair_inertia = bool(defaults.get("repair_inertia", False))
-    summary = check_urdf(path, repair_inertia=repair_inertia)
+    summary = check_urdf(
+        path, repair_inertia=repair_inertia, max_joints=max_joints, max_depth=max_depth
+    )
     inertials = _link_inertials(path)
     lock_values = dict(defaults.get("lock", {}))
     lock_values.update(lock or {})
@@ -454,6 +462,8 @@ def load_robot_spec(spec: Mapping[str, Any]) -> Robot:
         lock=spec.get("lock"),
         radius=spec.get("radius"),
         half_track=spec.get("half_track"),
+        max_joints=spec.get("max_joints"),
+        max_depth=spec.get("max_depth"),
     )
 
 

@@ -17,6 +17,12 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     [robot.arms]               # optional where detectable: arm -> joints in chain order
     right = ["right_arm_joint1", "right_arm_joint2"]
     [robot.lock]               # optional: joint -> value [rad or m]
+    max_joints = 256           # optional: raise the URDF size limits (see mmctrl.limits)
+    max_depth = 256
+
+    [limits]                   # optional: raise a run's resource limits (mmctrl.limits)
+    memory = 2e9               # bytes the logs of a run (all controllers) may take
+    substeps = 1000            # largest number of RK4 substeps per control period
 
     [reference.base]
     type = "circle"            # circle: center, radius, speed, phase (optional, rad)
@@ -181,8 +187,10 @@ _TOP = (
     "uncertainty",
     "controllers",
     "report",
+    "limits",
 )
-_ROBOT = ("urdf", "wheels", "arms", "lock", "radius", "half_track")
+_ROBOT = ("urdf", "wheels", "arms", "lock", "radius", "half_track", "max_joints", "max_depth")
+_LIMITS = ("memory", "substeps")
 _BASE_TYPES = {
     "circle": (("center", "radius", "speed"), ("phase",)),
     "line": (("start", "heading_deg", "speed"), ()),
@@ -277,6 +285,21 @@ class Scenario:
         for key in ("radius", "half_track"):
             if key in robot:
                 c.number(robot[key], f"robot.{key}", positive=True)
+        for key in ("max_joints", "max_depth"):
+            if key in robot and (
+                isinstance(robot[key], bool) or not isinstance(robot[key], int) or robot[key] < 1
+            ):
+                raise c.fail(f"robot.{key}", f"must be an integer >= 1, got {robot[key]!r}")
+        if "limits" in t:
+            lim = c.table(t["limits"], "limits", _LIMITS)
+            if "memory" in lim:
+                c.number(lim["memory"], "limits.memory", positive=True)
+            if "substeps" in lim and (
+                isinstance(lim["substeps"], bool)
+                or not isinstance(lim["substeps"], int)
+                or lim["substeps"] < 1
+            ):
+                raise c.fail("limits.substeps", f"must be an integer >= 1, got {lim['substeps']!r}")
         if "arms" in robot:
             arms = c.table(robot["arms"], "robot.arms", list(robot["arms"]))
             for arm, joints in arms.items():
@@ -337,6 +360,40 @@ class Scenario:
             source = str(candidate)
         return {"source": source, **spec}
 
+    @property
+    def memory_budget(self) -> float:
+        """``[limits] memory`` [bytes], default :data:`mmctrl.limits.MEMORY_BUDGET`."""
+        from .limits import MEMORY_BUDGET
+
+        return float(self.table.get("limits", {}).get("memory", MEMORY_BUDGET))
+
+    @property
+    def max_substeps(self) -> int:
+        """``[limits] substeps``, default :data:`mmctrl.limits.MAX_SUBSTEPS`."""
+        from .limits import MAX_SUBSTEPS
+
+        return int(self.table.get("limits", {}).get("substeps", MAX_SUBSTEPS))
+
+    def check_run_size(self, robot: Any, controllers: int = 1) -> int:
+        """Refuse a run whose logs (``controllers`` of them) would exceed ``[limits]
+        memory`` or whose substeps exceed ``[limits] substeps``, before anything is
+        allocated; return the number of control steps."""
+        from .limits import check_run_size
+
+        return check_run_size(
+            duration=self.duration,
+            dt=self.dt,
+            substeps=int(self.table.get("substeps", 1)),
+            nv=robot.nv,
+            n=robot.n,
+            n_arm=len(robot.arm_joints),
+            controllers=controllers,
+            memory_budget=self.memory_budget,
+            max_substeps=self.max_substeps,
+            where=self.source,
+            how="scenario",
+        )
+
     def load_robot(self) -> Any:
         from .robot import load_robot_spec
 
@@ -352,6 +409,7 @@ class Scenario:
 
         c = _Checker(self.source)
         robot = self.load_robot() if robot is None else robot
+        self.check_run_size(robot)  # before the reference or a log is allocated
         t = self.table
         subsystems = robot.subsystems()
         n_arm = len(robot.arm_joints)

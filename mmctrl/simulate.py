@@ -25,6 +25,7 @@ import numpy as np
 from .controllers.base import Controller, ControlOutput, Measurement, PackedTick
 from .dynamics import _is_vec
 from .errors import DimensionError, ParameterError, SimulationDiverged
+from .limits import MAX_SUBSTEPS, MEMORY_BUDGET, check_run_size
 from .log import SimulationLog
 from .plant import TruePlant
 from .reference import Reference, ReferenceSample
@@ -115,6 +116,8 @@ def simulate(
     dt: float = 1e-3,
     substeps: int = 1,
     bounds: Bounds = Bounds(),
+    memory_budget: float = MEMORY_BUDGET,
+    max_substeps: int = MAX_SUBSTEPS,
     progress: Callable[[int, int], None] | None = None,
     meta: dict[str, Any] | None = None,
     observer: Callable[[int, SimulationLog], None] | None = None,
@@ -126,6 +129,11 @@ def simulate(
     control tick. ``observer(k, log)`` is called once row ``k`` of the log is written (a
     live viewer reads the log as it grows; it must not change it). Returns the log; raises
     ``SimulationDiverged`` (with ``.log``) if the state blows up.
+
+    Before anything is allocated the run is checked against the limits of
+    :mod:`mmctrl.limits`: ``substeps <= max_substeps`` (default 1,000) and the log's
+    estimated memory (:func:`~mmctrl.limits.estimate_log_bytes`) within ``memory_budget``
+    bytes (default 2 GB); beyond them ParameterError names the limit.
 
     The reference is read once, as :meth:`Reference.table` on the control grid (its rows
     are logged, and handed to the controller). On a :class:`TruePlant` on its fast or
@@ -157,7 +165,15 @@ def simulate(
             f"({', '.join(robot.eta_names)})"
         )
     reference.check_robot(len(robot.arm_joints), robot.name)
-    steps = int(round(duration / dt))
+    size: dict[str, Any] = {"nv": robot.nv, "n": robot.n, "n_arm": len(robot.arm_joints)}
+    steps = check_run_size(
+        duration=duration,
+        dt=dt,
+        substeps=substeps,
+        memory_budget=memory_budget,
+        max_substeps=max_substeps,
+        **size,
+    )
     if steps < 1:
         raise ParameterError(f"duration {duration} s is shorter than one control period {dt} s")
     h = dt / substeps
@@ -175,6 +191,15 @@ def simulate(
     signals: dict[str, np.ndarray] = {}
     if packed is not None:
         _check_packed(packed, controller.name, n)
+        check_run_size(  # again with the controller's own signal count
+            duration=duration,
+            dt=dt,
+            substeps=substeps,
+            memory_budget=memory_budget,
+            max_substeps=max_substeps,
+            signals=packed.size,
+            **size,
+        )
         out_rows = np.full((rows, packed.size), np.nan)
         for name, start, stop, scalar in packed.signals:
             signals[name] = out_rows[:, start] if scalar else out_rows[:, start:stop]

@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from lxml import etree
 
+from mmctrl import limits
 from mmctrl.errors import RobotDescriptionError
 
 __all__ = [
@@ -297,7 +298,12 @@ def _decode(path: pathlib.Path, data: bytes) -> str:
 
 
 def check_urdf(
-    path: str | os.PathLike[str], text: str | None = None, *, repair_inertia: bool = False
+    path: str | os.PathLike[str],
+    text: str | None = None,
+    *,
+    repair_inertia: bool = False,
+    max_joints: int | None = None,
+    max_depth: int | None = None,
 ) -> UrdfSummary:
     """Strictly parse and validate a URDF and return its :class:`UrdfSummary`.
 
@@ -305,7 +311,16 @@ def check_urdf(
     ``path`` is otherwise only used in messages and in the summary. Entities are never expanded,
     the network is never used, XML errors are never recovered from. Every problem raises
     RobotDescriptionError with a one-line message that starts with the path.
+
+    ``max_joints`` (default :data:`mmctrl.limits.MAX_JOINTS`, 256) bounds the number of
+    ``<joint>`` elements and ``max_depth`` (default :data:`mmctrl.limits.MAX_DEPTH`, 256, at
+    most :data:`mmctrl.limits.HARD_MAX_DEPTH`) the depth of the kinematic tree; both are
+    checked right after parsing, before any per-link work, so an oversized file never
+    reaches Pinocchio (whose memory grows with the cube of the joints and whose parser
+    recurses once per level).
     """
+    joint_cap = _limit_argument("max_joints", max_joints, limits.MAX_JOINTS, None)
+    depth_cap = _limit_argument("max_depth", max_depth, limits.MAX_DEPTH, limits.HARD_MAX_DEPTH)
     if text is None:
         file_path, text = read_urdf_text(path)
     else:
@@ -313,9 +328,22 @@ def check_urdf(
     try:
         data = _screen_text(text)
         root = _parse_xml(data)
-        return _check_tree(file_path, root, repair_inertia)
+        return _check_tree(file_path, root, repair_inertia, joint_cap, depth_cap)
     except _CheckError as exc:
         raise _error(file_path, str(exc)) from None
+
+
+def _limit_argument(name: str, value: int | None, default: int, hard: int | None) -> int:
+    if value is None:
+        return default
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise RobotDescriptionError(f"{name} must be an integer >= 1, got {value!r}")
+    if hard is not None and value > hard:
+        raise RobotDescriptionError(
+            f"{name} {value} is over the hard limit of {hard} (Pinocchio's URDF parser "
+            "recurses once per tree level and would crash)"
+        )
+    return value
 
 
 # --------------------------------------------------------------------------------------------
@@ -858,6 +886,46 @@ def _check_reachable(root: str, links: list[str], joints: list[JointInfo]) -> No
         )
 
 
+def _check_depth(root: etree._Element, joint_els: list[etree._Element], max_depth: int) -> None:
+    """Refuse a kinematic tree deeper than ``max_depth`` joints (cheap: names only).
+
+    Runs before the full checks; a malformed tree (missing names, cycles) is left to them,
+    and a cycle never loops here (each link is visited at most once)."""
+    children: dict[str, list[str]] = {}
+    has_parent: set[str] = set()
+    for joint in joint_els:
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is None or child is None:
+            continue
+        p, c = parent.get("link"), child.get("link")
+        if p is None or c is None:
+            continue
+        children.setdefault(p, []).append(c)
+        has_parent.add(c)
+    level = [str(el.get("name")) for el in root.findall("link") if el.get("name") not in has_parent]
+    seen = set(level)
+    depth = 0
+    while level:
+        nxt = [c for link in level for c in children.get(link, ()) if c not in seen]
+        if not nxt:
+            break
+        seen.update(nxt)
+        depth += 1
+        if depth > max_depth:
+            hard = limits.HARD_MAX_DEPTH
+            how = (
+                f"raise it (at most {hard}) with [robot] max_depth, --max-depth or "
+                "load_robot(max_depth=...)"
+                if max_depth < hard
+                else "Pinocchio's URDF parser recurses once per level and would crash"
+            )
+            raise _CheckError(
+                f"its kinematic tree is more than {max_depth} joints deep, over the limit of "
+                f"{max_depth}; {how}"
+            )
+        level = nxt
+
+
 def _check_mimics(mimics: dict[str, str], joint_names: set[str]) -> None:
     for joint, target in mimics.items():
         if target not in joint_names:
@@ -869,7 +937,11 @@ def _check_mimics(mimics: dict[str, str], joint_names: set[str]) -> None:
 
 
 def _check_tree(
-    path: pathlib.Path, root: etree._Element, repair_inertia: bool = False
+    path: pathlib.Path,
+    root: etree._Element,
+    repair_inertia: bool = False,
+    max_joints: int = limits.MAX_JOINTS,
+    max_depth: int = limits.MAX_DEPTH,
 ) -> UrdfSummary:
     robot_name = _check_root_element(root)
     link_els = root.findall("link")
@@ -877,6 +949,13 @@ def _check_tree(
     for kind, count in (("links", len(link_els)), ("joints", len(joint_els))):
         if count > MAX_ELEMENTS:
             raise _CheckError(f"has {count} {kind}, over the limit of {MAX_ELEMENTS}")
+    if len(joint_els) > max_joints:
+        raise _CheckError(
+            f"has {len(joint_els)} joints, over the limit of {max_joints}; raise it with "
+            f"[robot] max_joints = {len(joint_els)} in the scenario, --max-joints "
+            f"{len(joint_els)} or load_robot(max_joints={len(joint_els)})"
+        )
+    _check_depth(root, joint_els, max_depth)
     if not link_els:
         raise _CheckError("<robot> has no <link>")
     _check_color(root, "robot")

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import MmctrlError
+from ..limits import check_fps
 from ..log import SimulationLog
 from ..palette import controller_colour
 
@@ -48,6 +49,16 @@ def _replay_robot(robot: Any, log: SimulationLog, label: str, colour: Any, fps: 
     )
 
 
+def _smallest_dt(logs: Any) -> float | None:
+    dts = []
+    for log in logs:
+        try:
+            dts.append(float(log.meta.get("dt")))
+        except (TypeError, ValueError):
+            continue
+    return min(dts) if dts else None
+
+
 def replay_results(
     results: Mapping[str, Any], path: Path, *, fps: float = 30.0, robot: Any = None
 ) -> Path:
@@ -58,6 +69,7 @@ def replay_results(
         raise MmctrlError("nothing to replay")
     logs = {name: r.log for name, r in results.items()}
     first = next(iter(logs.values()))
+    fps = check_fps(fps, _smallest_dt(logs.values()), "fps")  # at most the control rate
     robot = robot_for_log(first) if robot is None else robot
     single = len(logs) == 1
     scenes = [
