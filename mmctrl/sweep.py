@@ -38,7 +38,12 @@ Files in ``out``:
   ``status`` (``ok``, ``diverged`` or ``error``), ``message`` and ``wall_s``. Rows are
   appended (and flushed) as runs finish, so an interrupted sweep keeps them; running the
   same sweep again skips the pairs already done (a torn last line is dropped). At the
-  end the table is rewritten sorted by (sample, controller order).
+  end the table is rewritten sorted by (sample, controller order). A run whose worker
+  process dies (the out-of-memory killer, a signal; a Dask ``KilledWorker``) is an
+  ``error`` row naming the cause, and the sweep goes on; a resume does not run error
+  rows again unless ``retry_errors`` (``--retry-errors``). Test hook:
+  ``MMCTRL_SWEEP_TEST_KILL=SAMPLE:CONTROLLER`` in the environment makes the worker running
+  that task kill itself (for the tests of this path only).
 * ``runs.parquet`` (with ``parquet=True`` / ``--parquet``): the same final table with
   typed columns, for pandas, polars or DuckDB.
 * ``summary.json``, ``report.md`` and ``figures/``: see :mod:`mmctrl.sweep_report`.
@@ -62,7 +67,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Generator, Iterator, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
@@ -81,6 +86,7 @@ __all__ = [
     "add_sweep_parser",
     "parse_distribution",
     "parse_vary",
+    "iter_samples",
     "plan_samples",
     "write_parquet",
     "read_table",
@@ -311,21 +317,53 @@ def plan_samples(
     draws from its own stream, ``numpy.random.default_rng(SeedSequence(seed, spawn_key=(k,)))``,
     so a plan is reproducible, and a plan of more samples starts with the plan of fewer
     (a sweep can be extended); every controller of a sweep runs on the same plan.
+    ``samples`` is at most :data:`mmctrl.limits.MAX_SAMPLES`. A sweep itself draws the
+    same values lazily (:func:`iter_samples`), so its memory does not grow with ``samples``.
     """
+    return list(iter_samples(scenario, vary, samples, seed))
+
+
+#: samples drawn at a time by :func:`iter_samples` (draws in chunks equal one big draw)
+_CHUNK = 4096
+
+
+def iter_samples(
+    scenario: Scenario,
+    vary: Mapping[str, Distribution | str],
+    samples: int,
+    seed: int = 0,
+) -> Iterator[dict[str, Any]]:
+    """:func:`plan_samples` as an iterator: the same values, drawn ``4096`` samples at a
+    time (numpy's generators give the same stream in chunks), so memory stays flat
+    whatever ``samples``. The arguments are checked now, not at the first draw."""
+    from .limits import MAX_SAMPLES
+
     dists = _normalise_vary(vary)
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise ParameterError(f"samples must be an integer >= 1, got {samples!r}")
+    if samples > MAX_SAMPLES:
+        raise ParameterError(
+            f"samples {samples} is over the limit of {MAX_SAMPLES} samples per sweep "
+            "(mmctrl.limits.MAX_SAMPLES); run fewer, or split the sweep over several --out "
+            "folders with different --seed"
+        )
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
     for key, dist in dists.items():
         validate_key(scenario, key, dist)
-    columns = {
-        key: dist.sample(
-            np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(k,))), samples
-        )
-        for k, (key, dist) in enumerate(dists.items())
-    }
-    return [{key: columns[key][i] for key in dists} for i in range(samples)]
+    return _draw(dists, samples, seed)
+
+
+def _draw(dists: dict[str, Distribution], samples: int, seed: int) -> Iterator[dict[str, Any]]:
+    rngs = [
+        np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(k,)))
+        for k in range(len(dists))
+    ]
+    for start in range(0, samples, _CHUNK):
+        size = min(_CHUNK, samples - start)
+        columns = [dist.sample(rng, size) for rng, dist in zip(rngs, dists.values(), strict=True)]
+        for i in range(size):
+            yield {key: column[i] for key, column in zip(dists, columns, strict=True)}
 
 
 # ------------------------------------------------------------------ one task
@@ -347,6 +385,11 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+#: test hook: ``MMCTRL_SWEEP_TEST_KILL=SAMPLE:CONTROLLER`` makes the worker running that
+#: task kill itself with SIGKILL (as the out-of-memory killer would); for tests only
+_TEST_KILL = "MMCTRL_SWEEP_TEST_KILL"
+
+
 def run_task(task: SweepTask) -> dict[str, Any]:
     """Run one task; returns its row (metrics only, no log).
 
@@ -358,6 +401,8 @@ def run_task(task: SweepTask) -> dict[str, Any]:
 
     start = time.perf_counter()
     row: dict[str, Any] = {"sample": task.sample, "controller": task.controller, **task.values}
+    if os.environ.get(_TEST_KILL) == f"{task.sample}:{task.controller}":
+        os.kill(os.getpid(), signal.SIGKILL)  # test hook: stands in for the OOM killer
     try:
         scenario = Scenario.from_dict(task.table, source=task.source, base_dir=task.base_dir)
         for key, value in task.values.items():
@@ -403,36 +448,115 @@ def _default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def _local_rows(tasks: Sequence[SweepTask], workers: int) -> Generator[dict[str, Any], None, None]:
+def _death_cause(exitcode: int | None) -> str:
+    """What killed a worker process, from its exit code."""
+    if exitcode is None:
+        return "its worker process died"
+    if exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        oom = " (out of memory?)" if -exitcode == signal.SIGKILL else ""
+        return f"its worker process was killed by {name}{oom}"
+    return f"its worker process exited with code {exitcode}"
+
+
+def _died_row(task: SweepTask, cause: str) -> dict[str, Any]:
+    """The error row of a task whose worker died under it."""
+    row: dict[str, Any] = {"sample": task.sample, "controller": task.controller, **task.values}
+    row.update(dict.fromkeys(METRICS))
+    row.update(t_end=None, status="error", wall_s=None)
+    row["message"] = _one_line(
+        f"{cause}; not retried on resume unless --retry-errors (retry_errors=True)"
+    )
+    return row
+
+
+def _local_rows(tasks: Iterator[SweepTask], workers: int) -> Generator[dict[str, Any], None, None]:
+    """Rows of ``tasks`` run on ``workers`` local processes, as they finish.
+
+    At most ``2 workers`` tasks are queued at a time, so memory does not grow with the
+    number of tasks. A worker that dies (the out-of-memory killer, a signal) breaks the
+    pool: the pool is restarted, the tasks that were in flight run again one at a time in
+    a one-worker pool, and one that kills its worker even alone becomes an error row
+    naming the cause; the sweep goes on.
+    """
+    while True:
+        lost: list[SweepTask] = []
+        cause = yield from _pool_rows(tasks, workers, lost)
+        if cause is None:
+            return
+        for task in lost:
+            again: list[SweepTask] = []
+            alone = yield from _pool_rows(iter([task]), 1, again)
+            if alone is not None:
+                yield _died_row(task, alone)
+
+
+def _pool_rows(
+    tasks: Iterator[SweepTask], workers: int, lost: list[SweepTask]
+) -> Generator[dict[str, Any], None, str | None]:
+    """Run ``tasks`` on one process pool; None when all ran, or the cause of a worker's
+    death, with the tasks it took down appended to ``lost`` (the rest stay in ``tasks``)."""
     executor = ProcessPoolExecutor(
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
         initializer=_worker_init,
         initargs=(os.getpid(),),
     )
+    inflight: dict[Future[dict[str, Any]], SweepTask] = {}
+    processes: list[Any] = []
     finished = False
     try:
-        futures = [executor.submit(run_task, task) for task in tasks]
-        for future in as_completed(futures):
-            yield future.result()
-        finished = True
-    except BrokenProcessPool as exc:
-        raise SweepError(
-            f"a local worker process died ({exc}); the finished runs are kept: run the same "
-            "sweep again to resume"
-        ) from None
+        while True:
+            broken = False
+            while len(inflight) < 2 * workers:
+                task = next(tasks, None)
+                if task is None:
+                    break
+                try:
+                    inflight[executor.submit(run_task, task)] = task
+                except BrokenProcessPool:
+                    lost.append(task)
+                    broken = True
+                    break
+            if not inflight and not broken:
+                finished = True
+                return None
+            processes = list((getattr(executor, "_processes", None) or {}).values()) or processes
+            if not broken:
+                done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+                for future in done:
+                    if isinstance(future.exception(), BrokenProcessPool):
+                        broken = True
+                        continue
+                    inflight.pop(future)
+                    yield future.result()
+            if broken:
+                wait(list(inflight))  # a broken pool fails every task it holds at once
+                for future, task in inflight.items():
+                    if future.exception() is None:
+                        yield future.result()
+                    else:
+                        lost.append(task)
+                inflight.clear()
+                codes = [p.exitcode for p in processes if p.exitcode not in (None, 0)]
+                return _death_cause(codes[0] if codes else None)
     finally:
         if finished:
             executor.shutdown(wait=True)
-        else:  # interrupted or failed: drop the queue, stop the running tasks
-            processes = list((getattr(executor, "_processes", None) or {}).values())
+        else:  # interrupted or broken: drop the queue, stop the running tasks
+            alive = list((getattr(executor, "_processes", None) or {}).values()) or processes
             executor.shutdown(wait=False, cancel_futures=True)
-            for process in processes:
+            for process in alive:
                 with contextlib.suppress(Exception):
                     process.terminate()
 
 
-def _dask_rows(tasks: Sequence[SweepTask], address: str) -> Generator[dict[str, Any], None, None]:
+def _dask_rows(tasks: Iterator[SweepTask], address: str) -> Generator[dict[str, Any], None, None]:
+    """Rows of ``tasks`` run on a Dask cluster; a bounded number in flight at a time. A
+    task whose workers the scheduler saw die (KilledWorker) is an error row."""
     try:
         from distributed import Client
         from distributed import as_completed as dask_completed
@@ -444,18 +568,39 @@ def _dask_rows(tasks: Sequence[SweepTask], address: str) -> Generator[dict[str, 
         client = Client(address, set_as_default=False, timeout=15)
     except (OSError, TimeoutError, ValueError) as exc:
         raise SweepError(f"cannot connect to the Dask scheduler {address}: {exc}") from None
-    futures: list[Any] = []
+    futures: dict[Any, SweepTask] = {}
     try:
-        futures = client.map(run_task, list(tasks), pure=False)
-        for future in dask_completed(futures, loop=client.loop):
+        try:
+            threads = int(sum(client.nthreads().values()))
+        except Exception:  # an old or odd scheduler: a fixed window
+            threads = 4
+        window = max(8, 2 * threads)
+
+        def submit() -> Any:
+            task = next(tasks, None)
+            if task is None:
+                return None
+            future = client.submit(run_task, task, pure=False)
+            futures[future] = task
+            return future
+
+        first = [f for f in (submit() for _ in range(window)) if f is not None]
+        queue = dask_completed(first, loop=client.loop)
+        for future in queue:
+            task = futures.pop(future)
             try:
                 row = future.result()
-            except Exception as exc:  # KilledWorker, CancelledError: the cluster failed
-                raise SweepError(
-                    f"the Dask cluster at {address} lost a task ({type(exc).__name__}: {exc}); "
-                    "the finished runs are kept: run the same sweep again to resume"
-                ) from None
+            except Exception as exc:  # KilledWorker: the task's workers died under it
+                if type(exc).__name__ != "KilledWorker":  # CancelledError: the cluster failed
+                    raise SweepError(
+                        f"the Dask cluster at {address} lost a task ({type(exc).__name__}: "
+                        f"{exc}); the finished runs are kept: run the same sweep again to resume"
+                    ) from None
+                row = _died_row(task, _one_line(f"KilledWorker: {exc}"))
             future.release()
+            nxt = submit()
+            if nxt is not None:
+                queue.add(nxt)
             yield row
     finally:
         with contextlib.suppress(Exception):
@@ -681,9 +826,10 @@ def _spec_differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[st
 
 
 def _prepare_out(
-    out: Path, spec: Mapping[str, Any], overwrite: bool
+    out: Path, spec: Mapping[str, Any], overwrite: bool, retry_errors: bool = False
 ) -> tuple[list[dict[str, str]], int]:
-    """Check or write ``sweep.json``; the rows already done (a resume) and lines dropped."""
+    """Check or write ``sweep.json``; the rows already done (a resume) and lines dropped.
+    With ``retry_errors`` the rows with status ``error`` are dropped, so they run again."""
     out.mkdir(parents=True, exist_ok=True)
     spec_path, runs = out / "sweep.json", out / "runs.csv"
     columns = spec["columns"]
@@ -710,8 +856,14 @@ def _prepare_out(
         _write_cells(runs, columns, [])
         return [], 0
     rows, dropped = _read_cells(runs, columns)
-    wanted = {(i, c) for i in range(spec["samples"]) for c in spec["controllers"]}
-    kept = [r for r in rows if (int(r["sample"]), r["controller"]) in wanted]
+    samples, names = int(spec["samples"]), set(spec["controllers"])
+    kept = [
+        r
+        for r in rows
+        if int(r["sample"]) < samples
+        and r["controller"] in names
+        and not (retry_errors and r["status"] == "error")
+    ]
     _write_cells(runs, columns, kept)  # a clean file to append to
     return kept, dropped
 
@@ -779,6 +931,7 @@ def run_sweep(
     figures: bool = True,
     on_row: Callable[[dict[str, Any]], None] | None = None,
     parquet: bool = False,
+    retry_errors: bool = False,
 ) -> SweepResult:
     """Run ``samples`` variants of ``scenario`` with every controller; write ``out``.
 
@@ -790,12 +943,18 @@ def run_sweep(
     ``on_row(row)`` is called with each new row once it is written (monitoring, timing).
     ``parquet``: also write the final table as ``runs.parquet`` (typed columns; needs
     pyarrow, ``pip install 'mmctrl[parquet]'``).
+
+    The samples are drawn lazily (:func:`iter_samples`) and tasks are queued a few at a
+    time, so memory does not grow with ``samples`` (at most
+    :data:`mmctrl.limits.MAX_SAMPLES`). A run whose worker dies (out of memory, a signal;
+    on Dask a KilledWorker) is an error row naming the cause and the sweep goes on; a
+    resume keeps error rows as they are unless ``retry_errors``.
     """
     if parquet:
         _pyarrow()  # a clear error now, not after the runs
     dists = _normalise_vary(vary)
     names = _controller_names(scenario, controllers)
-    plan = plan_samples(scenario, dists, samples, seed)
+    plan = iter_samples(scenario, dists, samples, seed)  # checked now, drawn lazily
     if workers is not None and scheduler is not None:
         raise ParameterError("give workers or scheduler, not both")
     if workers is not None and (isinstance(workers, bool) or workers < 1):
@@ -816,12 +975,14 @@ def run_sweep(
             figures,
             on_row,
             parquet,
+            samples,
+            retry_errors,
         )
 
 
 def _sweep_locked(
     scenario: Scenario,
-    plan: list[dict[str, Any]],
+    plan: Iterator[dict[str, Any]],
     names: list[str],
     spec: dict[str, Any],
     out: Path,
@@ -832,13 +993,15 @@ def _sweep_locked(
     figures: bool,
     on_row: Callable[[dict[str, Any]], None] | None,
     parquet: bool = False,
+    samples: int = 0,
+    retry_errors: bool = False,
 ) -> SweepResult:
     """:func:`run_sweep` once it holds the folder's lock."""
     from .sweep_report import summarize, write_figures, write_report
 
     columns: list[str] = spec["columns"]
     keys = list(spec["vary"])
-    done, dropped = _prepare_out(out, spec, overwrite)
+    done, dropped = _prepare_out(out, spec, overwrite, retry_errors)
     if dropped:
         print(
             f"mmctrl sweep: dropped {dropped} incomplete line(s) of {out / 'runs.csv'}",
@@ -846,18 +1009,19 @@ def _sweep_locked(
         )
     finished = {(int(r["sample"]), r["controller"]): r for r in done}
     base_dir = str(scenario.base_dir)
-    tasks = [
+    tasks = (  # lazily: memory does not grow with the number of samples
         SweepTask(i, name, values, scenario.table, scenario.source, base_dir)
         for i, values in enumerate(plan)
         for name in names
         if (i, name) not in finished
-    ]
-    total = len(plan) * len(names)
-    if tasks:
+    )
+    total = samples * len(names)
+    todo = total - len(finished)
+    if todo > 0:
         if scheduler is not None:
             rows = _dask_rows(tasks, scheduler)
         else:
-            rows = _local_rows(tasks, min(workers or _default_workers(), len(tasks)))
+            rows = _local_rows(tasks, min(workers or _default_workers(), todo))
         _stream(rows, out / "runs.csv", columns, finished, total, progress, on_row)
     order = {name: i for i, name in enumerate(names)}
     cells = sorted(finished.values(), key=lambda r: (int(r["sample"]), order[r["controller"]]))
@@ -874,7 +1038,7 @@ def _sweep_locked(
         files.update(write_figures(typed, spec, out / "figures"))
     figs = {k: v for k, v in files.items() if k.endswith(".png")}
     files["report.md"] = write_report(summary, out, figs)
-    return SweepResult(out, spec, typed, summary, files, len(tasks), len(done))
+    return SweepResult(out, spec, typed, summary, files, max(todo, 0), len(done))
 
 
 def _stream(
@@ -948,7 +1112,8 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
         type=int,
         required=True,
         metavar="N",
-        help="number of samples (a larger N on an existing --out extends that sweep)",
+        help="number of samples, at most 1000000 (a larger N on an existing --out extends "
+        "that sweep)",
     )
     p.add_argument(
         "--vary",
@@ -981,6 +1146,11 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--parquet", action="store_true", help="also write runs.parquet (needs pyarrow)")
+    p.add_argument(
+        "--retry-errors",
+        action="store_true",
+        help="on a resume, run again the rows with status error (a worker that died, ...)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=_cli_sweep)
@@ -1020,6 +1190,7 @@ def _cli_sweep(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
         figures=not args.no_figures,
         parquet=args.parquet,
+        retry_errors=args.retry_errors,
     )
     summary = result.summary
     if args.json:

@@ -58,9 +58,21 @@ def gain(default: float | tuple[float, ...] | None, *, optional: bool = False) -
     return dataclasses.field(default=default, metadata=_meta("gain", optional=optional))
 
 
-def integer(default: int | None, *, low: int = 1, optional: bool = False) -> Any:
-    """An integer ``>= low``."""
-    return dataclasses.field(default=default, metadata=_meta("integer", low=low, optional=optional))
+def integer(
+    default: int | None, *, low: int = 1, high: str | None = None, optional: bool = False
+) -> Any:
+    """An integer ``>= low``; ``high`` names a size limit of :mod:`mmctrl.limits` (e.g.
+    ``"MAX_HIDDEN"``), read when a value is checked, that bounds it from above."""
+    return dataclasses.field(
+        default=default, metadata=_meta("integer", low=low, high=high, optional=optional)
+    )
+
+
+def _high(spec: Mapping[str, Any]) -> int | None:
+    from .. import limits
+
+    name = spec.get("high")
+    return None if name is None else int(getattr(limits, name))
 
 
 def choice(default: str | None, choices: Sequence[str], *, optional: bool = False) -> Any:
@@ -88,6 +100,11 @@ def _range_text(spec: Mapping[str, Any]) -> str:
     if kind == "gain":
         return "a finite number > 0, or a list of such numbers (one per coordinate)"
     if kind == "integer":
+        high = _high(spec)
+        if high is not None:
+            return (
+                f"an integer from {spec['low']} to {high} (the limit mmctrl.limits.{spec['high']})"
+            )
         return f"an integer >= {spec['low']}"
     if kind == "choice":
         return "one of " + ", ".join(repr(c) for c in spec["choices"])
@@ -142,6 +159,9 @@ def _coerce(owner: str, name: str, spec: Mapping[str, Any], value: Any) -> Any:
         if isinstance(value, (float, np.floating)) and float(value).is_integer():
             value = int(value)
         if not isinstance(value, (int, np.integer)) or value < spec["low"]:
+            raise bad
+        high = _high(spec)
+        if high is not None and value > high:
             raise bad
         return int(value)
     if kind == "choice":

@@ -84,7 +84,7 @@ class NNParams(TrackingParams):
     they must be ``3 n + 1`` and ``n`` for the robot.
     """
 
-    hidden: int | None = integer(None, optional=True)
+    hidden: int | None = integer(None, high="MAX_HIDDEN", optional=True)
     F: float = number(300.0)  # output-layer learning rate
     G: float = number(100.0)  # input-layer learning rate
     kappa: float = number(0.1, strict=False)  # e-modification gain

@@ -158,7 +158,7 @@ class SMNNParams(TrackingParams):
     eta3: float = number(10.0)
     eta4: float = number(10.0)
     eta5: float = number(40.0)
-    hidden: int | None = integer(None, optional=True)
+    hidden: int | None = integer(None, high="MAX_HIDDEN", optional=True)
     n_inputs: int | None = integer(None, optional=True)
     n_outputs: int | None = integer(None, optional=True)
     switching: str = choice("sat", SWITCHING)
