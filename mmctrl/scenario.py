@@ -243,6 +243,8 @@ class Scenario:
         """A copy with the value at a dotted ``key`` replaced (``initial.pose.2``)."""
         table = copy.deepcopy(self.table)
         parts = key.split(".")
+        if parts[0] == "limits" and len(parts) == 2:
+            table.setdefault("limits", {})  # --set limits.memory=... needs no [limits] table
         node: Any = table
         for i, part in enumerate(parts[:-1]):
             node = _child(node, part, ".".join(parts[: i + 1]), self.source)

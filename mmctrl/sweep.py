@@ -462,6 +462,17 @@ def _death_cause(exitcode: int | None) -> str:
     return f"its worker process exited with code {exitcode}"
 
 
+def _exit_code(processes: Sequence[Any]) -> int | None:
+    """The first non-zero exit code among a broken pool's processes (the pool's own thread
+    may be reaping them at the same moment: look again for up to a second)."""
+    for _ in range(50):
+        codes = [p.exitcode for p in processes if p.exitcode not in (None, 0)]
+        if codes:
+            return int(codes[0])
+        time.sleep(0.02)
+    return None
+
+
 def _died_row(task: SweepTask, cause: str) -> dict[str, Any]:
     """The error row of a task whose worker died under it."""
     row: dict[str, Any] = {"sample": task.sample, "controller": task.controller, **task.values}
@@ -541,8 +552,7 @@ def _pool_rows(
                     else:
                         lost.append(task)
                 inflight.clear()
-                codes = [p.exitcode for p in processes if p.exitcode not in (None, 0)]
-                return _death_cause(codes[0] if codes else None)
+                return _death_cause(_exit_code(processes))
     finally:
         if finished:
             executor.shutdown(wait=True)

@@ -1,0 +1,258 @@
+"""Limits checked before anything is allocated (mmctrl.limits): each oversized input is
+refused from a subprocess with exit 2, one line on stderr, within 5 s and under 1 GB of
+resident memory; a sweep run whose worker dies is an error row and the sweep goes on."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+import time
+import tracemalloc
+from itertools import islice
+from pathlib import Path
+from typing import Any
+
+import psutil
+import pytest
+
+from mmctrl import limits
+from mmctrl.errors import ParameterError, RobotDescriptionError
+from mmctrl.scenario import load_scenario
+from mmctrl.sweep import iter_samples, plan_samples, read_table, run_sweep
+
+WALL_S = 5.0
+RSS_BYTES = 1_000_000_000
+
+_INERTIAL = (
+    '<inertial><mass value="1"/>'
+    '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>'
+)
+
+
+def chain_urdf(path: Path, links: int) -> Path:
+    """A differential-drive base carrying one revolute chain of ``links`` links."""
+    parts = [
+        '<?xml version="1.0"?>',
+        '<robot name="chain">',
+        f'<link name="base_link">{_INERTIAL}</link>',
+    ]
+    for side, y in (("right", -0.3), ("left", 0.3)):
+        cyl = '<geometry><cylinder radius="0.1" length="0.05"/></geometry>'
+        parts.append(
+            f'<link name="wheel_{side}">{_INERTIAL}<visual>{cyl}</visual>'
+            f"<collision>{cyl}</collision></link>"
+        )
+        parts.append(
+            f'<joint name="wheel_{side}_joint" type="continuous"><parent link="base_link"/>'
+            f'<child link="wheel_{side}"/><origin xyz="0 {y} 0" rpy="-1.5707963 0 0"/>'
+            '<axis xyz="0 0 1"/></joint>'
+        )
+    parent = "base_link"
+    for i in range(links):
+        parts.append(f'<link name="l{i}">{_INERTIAL}</link>')
+        parts.append(
+            f'<joint name="j{i}" type="revolute"><parent link="{parent}"/>'
+            f'<child link="l{i}"/><origin xyz="0 0 0.1"/><axis xyz="0 1 0"/>'
+            '<limit lower="-1" upper="1" effort="10" velocity="1"/></joint>'
+        )
+        parent = f"l{i}"
+    parts.append("</robot>")
+    path.write_text("\n".join(parts))
+    return path
+
+
+def run_cli(args: list[str], cwd: Path) -> tuple[int, str, float, int]:
+    """Run ``mmctrl`` in a subprocess: exit code, stderr, wall time [s], peak RSS [bytes]
+    (polled every 10 ms; a child killed at 3x the time budget fails the test)."""
+    err = cwd / "stderr.txt"
+    start = time.perf_counter()
+    with err.open("w") as fh:
+        proc = psutil.Popen(
+            [sys.executable, "-m", "mmctrl.cli", *args],
+            stdout=subprocess.DEVNULL,
+            stderr=fh,
+            stdin=subprocess.DEVNULL,
+            cwd=cwd,
+        )
+        peak = 0
+        while proc.poll() is None:
+            with contextlib.suppress(psutil.Error):
+                peak = max(peak, proc.memory_info().rss)
+            if time.perf_counter() - start > 3 * WALL_S:
+                proc.kill()
+            time.sleep(0.01)
+    wall = time.perf_counter() - start
+    return proc.returncode, err.read_text(), wall, peak
+
+
+def assert_refused(args: list[str], cwd: Path, *needles: str) -> str:
+    code, err, wall, peak = run_cli(args, cwd)
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert len(lines) == 1 and lines[0].startswith("mmctrl: error: "), err
+    assert "Traceback" not in err
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    assert wall < WALL_S, f"{wall:.1f} s"
+    assert peak < RSS_BYTES, f"{peak / 1e6:.0f} MB"
+    return lines[0]
+
+
+# ------------------------------------------------------------------ URDF size
+
+
+def test_10000_link_chain_refused_before_pinocchio(tmp_path: Path) -> None:
+    urdf = chain_urdf(tmp_path / "chain.urdf", 10_000)
+    line = assert_refused(["inspect", str(urdf)], tmp_path, "10002 joints", "limit of 256")
+    assert "--max-joints" in line and "max_joints" in line  # says how to raise it
+
+
+def test_400_link_chain_refused_by_default(tmp_path: Path) -> None:
+    urdf = chain_urdf(tmp_path / "chain.urdf", 400)
+    assert_refused(["inspect", str(urdf), "--json"], tmp_path, "402 joints")
+
+
+def test_oversized_urdf_never_reaches_pinocchio(tmp_path: Path, monkeypatch: Any) -> None:
+    import mmctrl.robot as robot_module
+
+    def boom(*args: Any, **kwargs: Any) -> Any:
+        raise AssertionError("Pinocchio was called")
+
+    monkeypatch.setattr(robot_module.pin, "buildModelFromUrdf", boom)
+    urdf = chain_urdf(tmp_path / "chain.urdf", 10_000)
+    with pytest.raises(RobotDescriptionError, match="over the limit of 256"):
+        robot_module.load_robot(urdf)
+    # raising the joint limit leaves the depth limit, which never exceeds the hard one
+    with pytest.raises(RobotDescriptionError, match="more than 256 joints deep"):
+        robot_module.load_robot(urdf, max_joints=20_000)
+    with pytest.raises(RobotDescriptionError, match="hard limit of 1000"):
+        robot_module.load_robot(urdf, max_joints=20_000, max_depth=5000)
+
+
+def test_depth_limit_and_raising_it(tmp_path: Path) -> None:
+    from mmctrl.robot import load_robot
+
+    urdf = chain_urdf(tmp_path / "chain.urdf", 12)
+    with pytest.raises(RobotDescriptionError, match="more than 8 joints deep.*max_depth"):
+        load_robot(urdf, max_depth=8, visuals=False)
+    with pytest.raises(RobotDescriptionError, match="has 14 joints, over the limit of 10"):
+        load_robot(urdf, max_joints=10, visuals=False)
+    robot = load_robot(urdf, max_joints=14, max_depth=12, visuals=False)
+    assert len(robot.arm_joints) == 12
+
+
+# ------------------------------------------------------------------ run size
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--duration", "1e9"], "over the memory budget of 2 GB"),
+        (["--duration", "1e300"], "over the memory budget"),
+        (["--set", "dt=1e-12"], "over the memory budget"),
+        (["--duration", "3e4"], "limits.memory="),
+        (["--set", "substeps=1000000000"], "limits.substeps="),
+        (["--fps", "1e9", "--replay", "r.html"], "over the control rate"),
+        (["--controller", "hsmnn", "--set", "controllers.hsmnn.hidden=100000000"], "MAX_HIDDEN"),
+        (["--controller", "nn", "--set", "controllers.nn.hidden=1e308"], "MAX_HIDDEN"),
+    ],
+)
+def test_oversized_run_refused(tmp_path: Path, extra: list[str], needle: str) -> None:
+    args = ["run", "case-b", "--quiet", "--no-figures", "--out", str(tmp_path / "out"), *extra]
+    assert_refused(args, tmp_path, needle)
+    assert not (tmp_path / "out" / "metrics.json").exists()
+
+
+def test_compare_budget_counts_every_controller() -> None:
+    from mmctrl.experiment import run_scenario
+
+    # one log of 2000 s at 1 kHz fits 2 GB, four of them do not
+    sc = load_scenario("case-b").with_value("duration", 2000.0)
+    robot = sc.load_robot()
+    assert sc.check_run_size(robot, 1) == 2_000_000
+    with pytest.raises(ParameterError, match=r"\(4 controllers\)"):
+        run_scenario(sc)
+    # the budget is raisable by a key
+    assert sc.with_value("limits.memory", 1e10).check_run_size(robot, 4) == 2_000_000
+
+
+def test_simulate_checks_before_allocating() -> None:
+    from mmctrl.dynamics import ReducedDynamics
+    from mmctrl.plant import TruePlant
+    from mmctrl.simulate import OpenLoop, simulate
+
+    sc = load_scenario("case-b")
+    built = sc.build()
+    plant = TruePlant(built.robot, ())
+    ctrl = OpenLoop(ReducedDynamics(built.robot))
+    kw: dict[str, Any] = {"duration": 1e300, "dt": 1e-12}
+    with pytest.raises(ParameterError, match="memory_budget="):
+        simulate(plant, ctrl, built.reference, built.coords0, **kw)
+    with pytest.raises(ParameterError, match="max_substeps=2000"):
+        simulate(plant, ctrl, built.reference, built.coords0, duration=0.01, substeps=2000)
+    with pytest.raises(ParameterError, match="memory budget of 1 kB"):
+        simulate(plant, ctrl, built.reference, built.coords0, duration=0.1, memory_budget=1e3)
+
+
+def test_fps_checked_and_capped() -> None:
+    assert limits.check_fps(30.0, 1e-3) == 30.0
+    assert limits.check_fps(1e9, 1e-3) == 1000.0  # a replay of saved logs: lowered
+    for bad in (0.0, -5.0, float("nan"), float("inf")):
+        with pytest.raises(ParameterError, match="finite number > 0"):
+            limits.check_fps(bad)
+    with pytest.raises(ParameterError, match="at most 1000"):
+        limits.check_fps(1e9, 1e-3, refuse=True)
+
+
+def test_hidden_limit_raisable_in_python(monkeypatch: Any) -> None:
+    from mmctrl.controllers.hsmnn import HSMNNParams
+
+    with pytest.raises(ParameterError, match="from 1 to 10000"):
+        HSMNNParams(hidden=10_001)
+    monkeypatch.setattr(limits, "MAX_HIDDEN", 20_000)
+    assert HSMNNParams(hidden=10_001).hidden == 10_001
+
+
+# ------------------------------------------------------------------ sweeps
+
+
+def test_sweep_huge_samples_refused(tmp_path: Path) -> None:
+    args = ["sweep", "case-b", "--samples", "1000000000", "--out", str(tmp_path / "s")]
+    args += ["--vary", "controllers.hsmnn.k_v=uniform(2,20)", "--quiet", "--no-figures"]
+    assert_refused(args, tmp_path, "limit of 1000000 samples")
+    assert not (tmp_path / "s" / "runs.csv").exists()
+
+
+def test_samples_drawn_lazily() -> None:
+    sc = load_scenario("case-b")
+    vary = {"controllers.hsmnn.k_v": "uniform(2, 20)", "seed": "choice(1, 2, 3)"}
+    tracemalloc.start()
+    first = list(islice(iter_samples(sc, vary, limits.MAX_SAMPLES, seed=3), 5000))
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert peak < 20_000_000  # a chunk of draws, not a million samples
+    # chunked draws are the plan of one big draw (sweeps resume on the same values)
+    assert first == plan_samples(sc, vary, 5000, seed=3)
+    assert first[:4097] == plan_samples(sc, vary, 4097, seed=3)
+
+
+def test_sweep_worker_killed_is_an_error_row(tmp_path: Path, monkeypatch: Any) -> None:
+    sc = load_scenario("case-b").with_value("duration", 0.05).with_value("uncertainty.0.time", 0.01)
+    vary = {"controllers.ctc.kinematic": "choice('kanayama')"}
+    kw: dict[str, Any] = {"out": tmp_path / "s", "workers": 2, "progress": False}
+    kw["figures"] = False
+    monkeypatch.setenv("MMCTRL_SWEEP_TEST_KILL", "1:ctc")  # the OOM killer's stand-in
+    result = run_sweep(sc, vary, 3, ["ctc"], **kw)
+    status = {(r["sample"], r["controller"]): r for r in result.rows}
+    assert [status[(i, "ctc")]["status"] for i in range(3)] == ["ok", "error", "ok"]
+    assert "killed by SIGKILL" in status[(1, "ctc")]["message"]
+    # a resume keeps the error row; --retry-errors runs it again
+    again = run_sweep(sc, vary, 3, ["ctc"], **kw)
+    assert again.ran == 0 and again.resumed == 3
+    monkeypatch.delenv("MMCTRL_SWEEP_TEST_KILL")
+    retried = run_sweep(sc, vary, 3, ["ctc"], retry_errors=True, **kw)
+    assert retried.ran == 1
+    assert [r["status"] for r in read_table(tmp_path / "s")] == ["ok", "ok", "ok"]
+    assert os.environ.get("MMCTRL_SWEEP_TEST_KILL") is None
