@@ -755,17 +755,24 @@ def test_too_many_links_are_refused_quickly() -> None:
 
 
 def test_long_chain_passes() -> None:
-    """A deep (10,000-link) chain: no recursion limit, linear time."""
-    count = 10_000
-    parts = ['<robot name="chain"><link name="l0"/>']
-    for i in range(1, count):
-        parts.append(
-            f'<link name="l{i}"/><joint name="j{i}" type="continuous"><parent link="l{i - 1}"/>'
-            f'<child link="l{i}"/><axis xyz="0 0 1"/></joint>'
-        )
-    parts.append("</robot>")
+    """A chain as deep as the hard depth limit passes (no recursion limit, linear time);
+    a 10,000-link chain is refused by the default joint limit (mmctrl.limits), fast."""
+
+    def chain(count: int) -> str:
+        parts = ['<robot name="chain"><link name="l0"/>']
+        for i in range(1, count):
+            parts.append(
+                f'<link name="l{i}"/><joint name="j{i}" type="continuous">'
+                f'<parent link="l{i - 1}"/><child link="l{i}"/><axis xyz="0 0 1"/></joint>'
+            )
+        parts.append("</robot>")
+        return "".join(parts)
+
     start = time.perf_counter()
-    summary = check_urdf(FAKE_PATH, "".join(parts))
+    with pytest.raises(RobotDescriptionError, match="9999 joints, over the limit of 256"):
+        check_urdf(FAKE_PATH, chain(10_000))
+    count = 1001  # 1000 joints deep: the hard limit
+    summary = check_urdf(FAKE_PATH, chain(count), max_joints=count, max_depth=count - 1)
     assert time.perf_counter() - start < 5.0
     assert summary.root_link == "l0" and len(summary.joints) == count - 1
     assert summary.children_of(f"l{count - 2}") == (f"l{count - 1}",)
