@@ -211,7 +211,11 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
     if args.replay:
         from .viz.runs import replay_results
 
-        replay = replay_results(results, Path(args.replay), fps=args.fps)
+        # a log's robot_spec cannot raise the URDF size limits: a scenario that does
+        # hands its own robot to the replay
+        raised = {"max_joints", "max_depth"} & set(scenario.table["robot"])
+        robot = scenario.load_robot() if raised else None
+        replay = replay_results(results, Path(args.replay), fps=args.fps, robot=robot)
     if report:
         from .report import write_report
 

@@ -256,3 +256,23 @@ def test_sweep_worker_killed_is_an_error_row(tmp_path: Path, monkeypatch: Any) -
     assert retried.ran == 1
     assert [r["status"] for r in read_table(tmp_path / "s")] == ["ok", "ok", "ok"]
     assert os.environ.get("MMCTRL_SWEEP_TEST_KILL") is None
+
+
+def test_scenario_key_raises_the_joint_limit(tmp_path: Path) -> None:
+    urdf = chain_urdf(tmp_path / "chain.urdf", 12)
+    sc = load_scenario("case-b").with_value("robot.urdf", str(urdf))
+    with pytest.raises(Exception, match=r"14 joints, over the limit of 10.*max_joints"):
+        sc.with_value("robot.max_joints", 10).load_robot()
+    assert len(sc.with_value("robot.max_joints", 14).load_robot().arm_joints) == 12
+
+
+def test_a_log_cannot_raise_the_joint_limit(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from mmctrl.viz.runs import robot_for_log
+
+    urdf = chain_urdf(tmp_path / "chain.urdf", 400)
+    spec = {"source": str(urdf), "max_joints": 100_000, "max_depth": 1000}
+    log: Any = SimpleNamespace(meta={"robot_spec": spec})
+    with pytest.raises(RobotDescriptionError, match="402 joints, over the limit of 256"):
+        robot_for_log(log)

@@ -23,6 +23,8 @@ def robot_for_log(log: SimulationLog) -> Any:
     spec = log.meta.get("robot_spec")
     if not spec:
         raise MmctrlError("the log does not say which robot it was recorded on (no robot_spec)")
+    if isinstance(spec, dict):  # a log cannot raise the URDF size limits (mmctrl.limits)
+        spec = {k: v for k, v in spec.items() if k not in ("max_joints", "max_depth")}
     return load_robot_spec(spec)
 
 
