@@ -276,3 +276,39 @@ def test_a_log_cannot_raise_the_joint_limit(tmp_path: Path) -> None:
     log: Any = SimpleNamespace(meta={"robot_spec": spec})
     with pytest.raises(RobotDescriptionError, match="402 joints, over the limit of 256"):
         robot_for_log(log)
+
+
+def test_dask_killed_worker_is_an_error_row(tmp_path: Path, monkeypatch: Any) -> None:
+    distributed = pytest.importorskip("distributed")
+    import dask
+
+    sc = load_scenario("case-b").with_value("duration", 0.05).with_value("uncertainty.0.time", 0.01)
+    vary = {"controllers.ctc.kinematic": "choice('kanayama')"}
+    monkeypatch.setenv("MMCTRL_SWEEP_TEST_KILL", "0:ctc")
+    with (
+        dask.config.set(  # one retry: the task killing its worker twice is KilledWorker
+            {
+                "distributed.scheduler.allowed-failures": 1,
+                "distributed.scheduler.worker-saturation": 1.0,
+            }
+        ),
+        distributed.LocalCluster(
+            n_workers=1,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        ) as cluster,
+    ):
+        result = run_sweep(
+            sc,
+            vary,
+            2,
+            ["ctc"],
+            scheduler=cluster.scheduler_address,
+            out=tmp_path / "s",
+            progress=False,
+            figures=False,
+        )
+    assert [r["status"] for r in result.rows] == ["error", "ok"]
+    assert "KilledWorker" in result.rows[0]["message"]
