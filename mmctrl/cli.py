@@ -198,8 +198,10 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
     from .limits import check_fps
 
     scenario = _scenario(args)
-    # the frame rate is checked (and capped at the control rate) before anything runs
-    args.fps = check_fps(args.fps, scenario.dt, refuse=True)
+    # the frame rate is checked before anything runs: a given --fps beyond the control
+    # rate is refused, the default (30) is lowered to it
+    given = args.fps is not None
+    args.fps = check_fps(args.fps if given else 30.0, scenario.dt, refuse=given)
     progress = _progress_factory(not args.json and not args.quiet)
     if getattr(args, "live", False):
         results = _run_live(args, scenario, names, progress)
@@ -350,8 +352,8 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--fps",
         type=float,
-        default=30.0,
-        help="replay and live frame rate [1/s], > 0; at most the control rate 1/dt",
+        help="replay and live frame rate [1/s], > 0, at most the control rate 1/dt "
+        "(default 30, or 1/dt if lower)",
     )
 
 
