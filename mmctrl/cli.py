@@ -117,6 +117,8 @@ def _inspect(args: argparse.Namespace) -> int:
         half_track=args.half_track,
         visuals=False,
         auto_lock_casters=not args.no_auto_lock_casters,
+        max_joints=args.max_joints,
+        max_depth=args.max_depth,
     )
     joints = _parse_assignments(args.joint, "--joint")
     coords = robot.coordinates((0.0, 0.0, 0.0), joints)
@@ -248,10 +250,15 @@ def _print_summary(data: dict[str, Any]) -> None:
 
 def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bool) -> int:
     from .experiment import RunInterrupted, run_scenario, summary, write_results
+    from .limits import check_fps
     from .outputs import OutputFolder, record_written
     from .progress import compile_notice
 
     scenario = _scenario(args)
+    # the frame rate is checked before anything runs: a given --fps beyond the control
+    # rate is refused, the default (30) is lowered to it
+    given = args.fps is not None
+    args.fps = check_fps(args.fps if given else 30.0, scenario.dt, refuse=given)
     progress = _progress_factory(not args.json and not args.quiet)
     out = Path(args.out) if args.out else Path("results") / scenario.name
     replay_path = Path(args.replay) if args.replay else None
@@ -308,7 +315,11 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
         if replay_path is not None:
             from .viz.runs import replay_results
 
-            replay = replay_results(results, replay_path, fps=args.fps)
+            # a log's robot_spec cannot raise the URDF size limits: a scenario that does
+            # hands its own robot to the replay
+            raised = {"max_joints", "max_depth"} & set(scenario.table["robot"])
+            robot = scenario.load_robot() if raised else None
+            replay = replay_results(results, replay_path, fps=args.fps, robot=robot)
             folder.wrote(replay)
             if folder.name(replay) is None:
                 record_written([replay])
@@ -462,9 +473,11 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
+    from .limits import check_fps
     from .outputs import check_target, record_written
     from .viz.runs import replay_logs
 
+    check_fps(args.fps)
     logs = [Path(p) for p in args.logs]
     check_target(Path(args.output), inputs=logs, force=args.force)
     path = replay_logs(logs, Path(args.output), fps=args.fps)
@@ -488,7 +501,12 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--replay", metavar="FILE.html", help="also write a meshcat HTML replay")
-    p.add_argument("--fps", type=float, default=30.0, help="replay frame rate [1/s]")
+    p.add_argument(
+        "--fps",
+        type=float,
+        help="replay and live frame rate [1/s], > 0, at most the control rate 1/dt "
+        "(default 30, or 1/dt if lower)",
+    )
     p.add_argument(
         "--force",
         action="store_true",
@@ -519,6 +537,18 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="NAME=VALUE",
         help="joint value for the evaluated configuration (repeatable)",
+    )
+    p.add_argument(
+        "--max-joints",
+        type=int,
+        metavar="N",
+        help="accept a URDF with up to N joints (default 256; memory grows with N^3)",
+    )
+    p.add_argument(
+        "--max-depth",
+        type=int,
+        metavar="N",
+        help="accept a kinematic tree up to N joints deep (default 256, at most 1000)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_inspect)

@@ -109,6 +109,8 @@ def run_controller(
             duration=scenario.duration,
             dt=scenario.dt,
             substeps=int(scenario.table.get("substeps", 1)),
+            memory_budget=scenario.memory_budget,
+            max_substeps=scenario.max_substeps,
             progress=progress,
             meta=meta,
             observer=observer,
@@ -150,7 +152,7 @@ def run_scenario(
     for name in names:
         scenario.controller_params(name)  # fail early on unknown names
     built = scenario.build() if built is None else built
-    steps = int(round(scenario.duration / scenario.dt))
+    steps = scenario.check_run_size(built.robot, len(names))  # all logs, before any run
     results: dict[str, RunResult] = {}
     try:
         for name in names:

@@ -320,6 +320,8 @@ def load_robot(
     visuals: bool = True,
     repair_inertia: bool | None = None,
     auto_lock_casters: bool = True,
+    max_joints: int | None = None,
+    max_depth: int | None = None,
 ) -> Robot:
     """Load a mobile manipulator.
 
@@ -359,11 +361,17 @@ def load_robot(
         any of whose joints is named in ``wheels``, ``arms`` or ``lock`` is left to that
         choice; ``False`` leaves every caster to the caller (unlocked casters become arm
         joints, which no controller can drive: lock them yourself).
+    max_joints, max_depth:
+        the largest number of URDF joints and kinematic-tree depth accepted (defaults
+        :data:`mmctrl.limits.MAX_JOINTS` and :data:`mmctrl.limits.MAX_DEPTH`, 256 each),
+        checked before Pinocchio reads the file.
     """
     path, name, defaults = _resolve_source(source)
     if repair_inertia is None:
         repair_inertia = bool(defaults.get("repair_inertia", False))
-    summary = check_urdf(path, repair_inertia=repair_inertia)
+    summary = check_urdf(
+        path, repair_inertia=repair_inertia, max_joints=max_joints, max_depth=max_depth
+    )
     name = name or summary.name or path.stem
     inertials = _link_inertials(path)
     mimics, transmitted = _urdf_actuation(path)
@@ -783,6 +791,8 @@ def load_robot_spec(spec: Mapping[str, Any]) -> Robot:
         radius=spec.get("radius"),
         half_track=spec.get("half_track"),
         auto_lock_casters=spec.get("auto_lock_casters", True),
+        max_joints=spec.get("max_joints"),
+        max_depth=spec.get("max_depth"),
     )
 
 

@@ -18,8 +18,14 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     [robot.arms]               # optional where detectable: arm -> joints in chain order
     right = ["right_arm_joint1", "right_arm_joint2"]
     auto_lock_casters = true   # optional: lock the detected passive casters at 0
+    max_joints = 256           # optional: raise the URDF size limits (see mmctrl.limits)
+    max_depth = 256
     [robot.lock]               # optional: joint name or glob pattern -> value [rad or m]
     "caster_*" = 0.0           # (quote patterns; an exact name wins over a pattern)
+
+    [limits]                   # optional: raise a run's resource limits (mmctrl.limits)
+    memory = 2e9               # bytes the logs of a run (all controllers) may take
+    substeps = 1000            # largest number of RK4 substeps per control period
 
     [reference.base]
     type = "circle"            # circle: center, radius, speed, phase (optional, rad)
@@ -209,6 +215,8 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "robot.lock",
     "robot.lock.*",
     "robot.auto_lock_casters",
+    "robot.max_joints",
+    "robot.max_depth",
     # (further [robot] keys go here, each with its row in docs/scenarios.md)
     # [reference]
     "reference",
@@ -256,6 +264,10 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "report.study[].parameter",
     "report.study[].values",
     "report.study[].title",
+    # [limits]
+    "limits",
+    "limits.memory",
+    "limits.substeps",
 )
 
 
@@ -269,6 +281,7 @@ def keys_under(prefix: str) -> tuple[str, ...]:
 
 _TOP = keys_under("")
 _ROBOT = keys_under("robot")
+_LIMITS = keys_under("limits")
 #: reference.base types: (required keys, optional keys)
 _BASE_TYPES = {
     "circle": (("center", "radius", "speed"), ("phase",)),
@@ -331,6 +344,8 @@ class Scenario:
         """A copy with the value at a dotted ``key`` replaced (``initial.pose.2``)."""
         table = copy.deepcopy(self.table)
         parts = key.split(".")
+        if parts[0] == "limits" and len(parts) == 2:
+            table.setdefault("limits", {})  # --set limits.memory=... needs no [limits] table
         node: Any = table
         for i, part in enumerate(parts[:-1]):
             node = _child(node, part, ".".join(parts[: i + 1]), self.source)
@@ -382,6 +397,21 @@ class Scenario:
         for key in ("radius", "half_track"):
             if key in robot:
                 c.number(robot[key], f"robot.{key}", positive=True)
+        for key in ("max_joints", "max_depth"):
+            if key in robot and (
+                isinstance(robot[key], bool) or not isinstance(robot[key], int) or robot[key] < 1
+            ):
+                raise c.fail(f"robot.{key}", f"must be an integer >= 1, got {robot[key]!r}")
+        if "limits" in t:
+            lim = c.table(t["limits"], "limits", _LIMITS)
+            if "memory" in lim:
+                c.number(lim["memory"], "limits.memory", positive=True)
+            if "substeps" in lim and (
+                isinstance(lim["substeps"], bool)
+                or not isinstance(lim["substeps"], int)
+                or lim["substeps"] < 1
+            ):
+                raise c.fail("limits.substeps", f"must be an integer >= 1, got {lim['substeps']!r}")
         if "arms" in robot:
             arms = c.table(robot["arms"], "robot.arms", list(robot["arms"]))
             for arm, joints in arms.items():
@@ -444,6 +474,40 @@ class Scenario:
             source = str(candidate)
         return {"source": source, **spec}
 
+    @property
+    def memory_budget(self) -> float:
+        """``[limits] memory`` [bytes], default :data:`mmctrl.limits.MEMORY_BUDGET`."""
+        from .limits import MEMORY_BUDGET
+
+        return float(self.table.get("limits", {}).get("memory", MEMORY_BUDGET))
+
+    @property
+    def max_substeps(self) -> int:
+        """``[limits] substeps``, default :data:`mmctrl.limits.MAX_SUBSTEPS`."""
+        from .limits import MAX_SUBSTEPS
+
+        return int(self.table.get("limits", {}).get("substeps", MAX_SUBSTEPS))
+
+    def check_run_size(self, robot: Any, controllers: int = 1) -> int:
+        """Refuse a run whose logs (``controllers`` of them) would exceed ``[limits]
+        memory`` or whose substeps exceed ``[limits] substeps``, before anything is
+        allocated; return the number of control steps."""
+        from .limits import check_run_size
+
+        return check_run_size(
+            duration=self.duration,
+            dt=self.dt,
+            substeps=int(self.table.get("substeps", 1)),
+            nv=robot.nv,
+            n=robot.n,
+            n_arm=len(robot.arm_joints),
+            controllers=controllers,
+            memory_budget=self.memory_budget,
+            max_substeps=self.max_substeps,
+            where=self.source,
+            how="scenario",
+        )
+
     def load_robot(self) -> Any:
         from .robot import load_robot_spec
 
@@ -459,6 +523,7 @@ class Scenario:
 
         c = _Checker(self.source)
         robot = self.load_robot() if robot is None else robot
+        self.check_run_size(robot)  # before the reference or a log is allocated
         t = self.table
         subsystems = robot.subsystems()
         n_arm = len(robot.arm_joints)

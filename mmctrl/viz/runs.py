@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import MmctrlError
+from ..limits import check_fps
 from ..log import SimulationLog
 from ..outputs import atomic_path
 from ..palette import controller_colour
@@ -23,6 +24,8 @@ def robot_for_log(log: SimulationLog) -> Any:
     spec = log.meta.get("robot_spec")
     if not spec:
         raise MmctrlError("the log does not say which robot it was recorded on (no robot_spec)")
+    if isinstance(spec, dict):  # a log cannot raise the URDF size limits (mmctrl.limits)
+        spec = {k: v for k, v in spec.items() if k not in ("max_joints", "max_depth")}
     return load_robot_spec(spec)
 
 
@@ -49,6 +52,16 @@ def _replay_robot(robot: Any, log: SimulationLog, label: str, colour: Any, fps: 
     )
 
 
+def _smallest_dt(logs: Any) -> float | None:
+    dts = []
+    for log in logs:
+        try:
+            dts.append(float(log.meta.get("dt")))
+        except (TypeError, ValueError):
+            continue
+    return min(dts) if dts else None
+
+
 def replay_results(
     results: Mapping[str, Any], path: Path, *, fps: float = 30.0, robot: Any = None
 ) -> Path:
@@ -59,6 +72,7 @@ def replay_results(
         raise MmctrlError("nothing to replay")
     logs = {name: r.log for name, r in results.items()}
     first = next(iter(logs.values()))
+    fps = check_fps(fps, _smallest_dt(logs.values()), "fps")  # at most the control rate
     robot = robot_for_log(first) if robot is None else robot
     single = len(logs) == 1
     scenes = [
