@@ -442,7 +442,7 @@ def test_engine_options_are_checked() -> None:
         run_sweep(sc, VARY, 2, workers=2, scheduler="tcp://127.0.0.1:1", out="unused")
     with pytest.raises(ParameterError, match="workers"):
         run_sweep(sc, VARY, 2, workers=0, out="unused")
-    with pytest.raises(ScenarioError, match="controllers.bsc"):
+    with pytest.raises(ScenarioError, match="'bsc' is not in this scenario"):
         run_sweep(sc, VARY, 2, ["bsc"], out="unused")
     assert issubclass(SweepError, MmctrlError)
 
