@@ -116,8 +116,12 @@ def test_robot_dependent_defaults(dual_arm, base_only) -> None:
 @pytest.mark.parametrize(
     ("name", "params", "message"),
     [
-        ("ctc", {"K4": -1.0}, r"CTCParams.K4 must be a finite number > 0, or a list"),
-        ("ctc", {"K4": [1.0, 0.0]}, r"CTCParams.K4 must be a finite number > 0, or a list"),
+        ("ctc", {"K4": -1.0}, r"CTCParams.K4 must be a finite number > 0 and <= 1e\+09, or a list"),
+        (
+            "ctc",
+            {"K4": [1.0, 0.0]},
+            r"CTCParams.K4 must be a finite number > 0 and <= 1e\+09, or a list",
+        ),
         ("ctc", {"K_arm": True}, r"CTCParams.K_arm must be a finite number > 0"),
         (
             "ctc",

@@ -16,12 +16,12 @@ that depend on the robot (per-joint gains, network sizes) are checked at that po
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
+from .._ranges import INVALID, MAX_INT, MAX_MAGNITUDE, Range
 from ..errors import DimensionError, ParameterError
 
 __all__ = [
@@ -45,22 +45,43 @@ def _meta(kind: str, **extra: Any) -> dict[str, Any]:
 
 
 def number(
-    default: float | None, *, low: float = 0.0, strict: bool = True, optional: bool = False
+    default: float | None,
+    *,
+    low: float = 0.0,
+    strict: bool = True,
+    high: float = MAX_MAGNITUDE,
+    optional: bool = False,
 ) -> Any:
-    """A finite real scalar ``> low`` (``>= low`` when ``strict`` is False)."""
+    """A finite real scalar ``> low`` (``>= low`` when ``strict`` is False) and ``<= high``."""
+    spec = Range(low, high, open_low=strict)
     return dataclasses.field(
-        default=default, metadata=_meta("number", low=low, strict=strict, optional=optional)
+        default=default, metadata=_meta("number", range=spec, optional=optional)
     )
 
 
-def gain(default: float | tuple[float, ...] | None, *, optional: bool = False) -> Any:
-    """A positive gain: a scalar, or one value > 0 per coordinate (a list or tuple)."""
-    return dataclasses.field(default=default, metadata=_meta("gain", optional=optional))
+def gain(
+    default: float | tuple[float, ...] | None,
+    *,
+    high: float = MAX_MAGNITUDE,
+    optional: bool = False,
+) -> Any:
+    """A positive gain: a scalar, or one value in (0, high] per coordinate (a list or tuple)."""
+    spec = Range(0.0, high, open_low=True)
+    return dataclasses.field(default=default, metadata=_meta("gain", range=spec, optional=optional))
 
 
-def integer(default: int | None, *, low: int = 1, optional: bool = False) -> Any:
-    """An integer ``>= low``."""
-    return dataclasses.field(default=default, metadata=_meta("integer", low=low, optional=optional))
+def integer(
+    default: int | None, *, low: int = 1, high: int = MAX_INT, optional: bool = False
+) -> Any:
+    """An integer in ``[low, high]`` (an integer-valued float such as ``3.0`` is accepted).
+
+    ``high`` defaults to what a 64-bit integer holds; sizes that cost memory (network
+    sizes) take their maximum from the caller.
+    """
+    spec = Range(low, high, integer=True, integer_floats=True)
+    return dataclasses.field(
+        default=default, metadata=_meta("integer", range=spec, optional=optional)
+    )
 
 
 def choice(default: str | None, choices: Sequence[str], *, optional: bool = False) -> Any:
@@ -82,13 +103,10 @@ def nested(default: Any = None) -> Any:
 
 def _range_text(spec: Mapping[str, Any]) -> str:
     kind = spec["kind"]
-    if kind == "number":
-        op = ">" if spec["strict"] else ">="
-        return f"a finite number {op} {spec['low']:g}"
+    if kind in ("number", "integer"):
+        return str(spec["range"].describe())
     if kind == "gain":
-        return "a finite number > 0, or a list of such numbers (one per coordinate)"
-    if kind == "integer":
-        return f"an integer >= {spec['low']}"
+        return f"{spec['range'].describe()}, or a list of such numbers (one per coordinate)"
     if kind == "choice":
         return "one of " + ", ".join(repr(c) for c in spec["choices"])
     if kind == "flag":
@@ -102,27 +120,30 @@ def _is_real(value: Any) -> bool:
     )
 
 
+def _bad(where: str, name: str, spec: Mapping[str, Any], value: Any) -> ParameterError:
+    exc = ParameterError(f"{where} must be {_range_text(spec)}, got {value!r}")
+    exc.field = name  # type: ignore[attr-defined]  # the scenario names its --set key
+    return exc
+
+
 def _coerce(owner: str, name: str, spec: Mapping[str, Any], value: Any) -> Any:
     """``value`` converted to the field's type, or ParameterError."""
     where = f"{owner}.{name}"
     if value is None:
         if spec.get("optional"):
             return None
-        raise ParameterError(f"{where} must be {_range_text(spec)}, got None")
+        raise _bad(where, name, spec, None)
     kind = spec["kind"]
-    bad = ParameterError(f"{where} must be {_range_text(spec)}, got {value!r}")
-    if kind == "number":
-        if not _is_real(value):
-            raise bad
-        x = float(value)
-        low = spec["low"]
-        if not math.isfinite(x) or x < low or (spec["strict"] and x == low):
+    bad = _bad(where, name, spec, value)
+    if kind in ("number", "integer"):
+        x = spec["range"].coerce(value)
+        if x is INVALID:
             raise bad
         return x
     if kind == "gain":
         if _is_real(value):
-            x = float(value)
-            if not math.isfinite(x) or x <= 0:
+            x = spec["range"].coerce(value)
+            if x is INVALID:
                 raise bad
             return x
         if isinstance(value, (str, bytes, Mapping)) or not isinstance(
@@ -130,20 +151,10 @@ def _coerce(owner: str, name: str, spec: Mapping[str, Any], value: Any) -> Any:
         ):
             raise bad
         items = list(np.asarray(value, dtype=object).ravel())
-        if not items or not all(_is_real(v) for v in items):
-            raise bad
-        xs = tuple(float(v) for v in items)
-        if not all(math.isfinite(x) and x > 0 for x in xs):
+        xs = tuple(spec["range"].coerce(v) for v in items)
+        if not xs or any(x is INVALID for x in xs):
             raise bad
         return xs
-    if kind == "integer":
-        if isinstance(value, (bool, np.bool_)):
-            raise bad
-        if isinstance(value, (float, np.floating)) and float(value).is_integer():
-            value = int(value)
-        if not isinstance(value, (int, np.integer)) or value < spec["low"]:
-            raise bad
-        return int(value)
     if kind == "choice":
         if not isinstance(value, str) or value not in spec["choices"]:
             raise bad
