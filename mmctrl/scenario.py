@@ -44,8 +44,11 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     kinematic = "tsai"
 
 Unknown keys, wrong types and missing values raise :class:`ScenarioError` naming the
-key and the file. A :class:`Scenario` keeps the validated table, so a copy with one
-value changed (``with_value("controllers.hsmnn.k_v", 5.0)``) is cheap: the sweeps use it.
+key and the file (or the ``--set KEY=VALUE`` that changed it). Every number is checked
+against its entry in :data:`NUMERIC_KEYS` (finite, its sign, at most 1e9 in magnitude,
+integers are integers); the controllers' tables against their parameter dataclasses.
+A :class:`Scenario` keeps the validated table, so a copy with one value changed
+(``with_value("controllers.hsmnn.k_v", 5.0)``) is cheap: the sweeps use it.
 """
 
 from __future__ import annotations
@@ -61,6 +64,7 @@ from typing import Any
 
 import numpy as np
 
+from ._ranges import ANY, NON_NEGATIVE, POSITIVE, Range
 from .errors import MmctrlError, ScenarioError
 
 if sys.version_info >= (3, 11):
@@ -70,9 +74,12 @@ else:  # pragma: no cover
 
 __all__ = [
     "BUILTIN_SCENARIOS",
+    "NUMERIC_KEYS",
     "Scenario",
+    "apply_overrides",
     "builtin_scenario_path",
     "load_scenario",
+    "toml_literal",
 ]
 
 _HERE = Path(__file__).resolve().parent / "scenarios"
@@ -99,15 +106,110 @@ def builtin_scenario_path(name: str) -> Path:
 
 Number = (int, float)
 
+#: every numeric key of a scenario (``*``: any name or list index) -> (allowed range,
+#: shape: ``"scalar"``, ``"vector"`` (a list of numbers) or ``"either"`` (a number applies
+#: to every entry)). The one table the checks (and the tests) walk.
+NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
+    "duration": (Range(0.0, None, open_low=True), "scalar"),  # maximum: the run's budget
+    "dt": (Range(0.0, None, open_low=True), "scalar"),  # and dt <= duration
+    "substeps": (Range(1, None, integer=True), "scalar"),  # maximum: the run's budget
+    "seed": (Range(0, None, integer=True), "scalar"),
+    "robot.radius": (POSITIVE, "scalar"),
+    "robot.half_track": (POSITIVE, "scalar"),
+    "robot.lock.*": (ANY, "scalar"),
+    "reference.base.center": (ANY, "vector"),
+    "reference.base.start": (ANY, "vector"),
+    "reference.base.radius": (POSITIVE, "scalar"),
+    "reference.base.speed": (POSITIVE, "scalar"),
+    "reference.base.phase": (ANY, "scalar"),
+    "reference.base.heading_deg": (ANY, "scalar"),
+    "reference.base.size": (POSITIVE, "scalar"),
+    "reference.base.period": (POSITIVE, "scalar"),
+    "reference.arms.*.offset": (ANY, "either"),
+    "reference.arms.*.amplitude": (ANY, "either"),
+    "reference.arms.*.frequency": (ANY, "either"),
+    "reference.arms.*.phase": (ANY, "either"),
+    "initial.pose": (ANY, "vector"),
+    "initial.arms.*": (ANY, "either"),
+    "initial.velocity": (ANY, "vector"),
+    "uncertainty.*.time": (NON_NEGATIVE, "scalar"),
+    "uncertainty.*.link_mass.*": (ANY, "scalar"),  # and the link's mass stays >= 0
+    "uncertainty.*.link_inertia.*": (NON_NEGATIVE, "scalar"),
+    "uncertainty.*.friction": (NON_NEGATIVE, "either"),
+    "uncertainty.*.disturbance": (ANY, "either"),
+}
+
+
+def _pattern_of(key: str) -> str | None:
+    """The :data:`NUMERIC_KEYS` pattern a concrete key (``initial.pose[2]``) falls under."""
+    parts = key.split("[")[0].split(".")
+    for pattern in NUMERIC_KEYS:
+        pp = pattern.split(".")
+        if len(pp) == len(parts) and all(a in ("*", b) for a, b in zip(pp, parts)):
+            return pattern
+    return None
+
+
+def _expand(node: Any, parts: Sequence[str], prefix: str) -> list[tuple[str, Any]]:
+    """The concrete ``(key, value)`` pairs under ``node`` matching the pattern ``parts``."""
+    if not parts:
+        return [(prefix, node)]
+    head, rest = parts[0], parts[1:]
+    if isinstance(node, Mapping):
+        items = list(node.items())
+    elif isinstance(node, list) and head == "*":
+        items = [(str(i), v) for i, v in enumerate(node)]
+    else:
+        return []
+    out: list[tuple[str, Any]] = []
+    for k, v in items:
+        if head in ("*", k):
+            out += _expand(v, rest, f"{prefix}.{k}" if prefix else str(k))
+    return out
+
+
+def numeric_values(table: Mapping[str, Any]) -> list[tuple[str, Any, Range, str]]:
+    """Every numeric value present in ``table``: ``(key, value, range, shape)``."""
+    out = []
+    for pattern, (rng, shape) in NUMERIC_KEYS.items():
+        for key, value in _expand(table, pattern.split("."), ""):
+            out.append((key, value, rng, shape))
+    return out
+
+
+def _origin_key(key: str) -> str:
+    """``initial.pose[2]`` -> ``initial.pose.2`` (the spelling of ``--set`` keys)."""
+    return key.replace("[", ".").replace("]", "")
+
 
 class _Checker:
-    """Walks a TOML table, checking keys and types; errors name the key and file."""
+    """Walks a TOML table, checking keys and types; errors name the key and file.
 
-    def __init__(self, source: str) -> None:
+    ``origins`` maps the dotted keys changed after loading (``--set``) to how they were
+    given (``"--set dt=abc"``): an error about such a key names that rather than the file.
+    """
+
+    def __init__(self, source: str, origins: Mapping[str, str] | None = None) -> None:
         self.source = source
+        self.origins = dict(origins or {})
+
+    def _found(self, key: str) -> dict[str, str]:
+        k = _origin_key(key)
+        return {
+            o: label
+            for o, label in self.origins.items()
+            if k == o or k.startswith(o + ".") or (k and o.startswith(k + "."))
+        }
+
+    def where(self, key: str) -> str:
+        """What an error about ``key`` is prefixed with: the file or the ``--set``."""
+        found = self._found(key)
+        return ", ".join(dict.fromkeys(found.values())) if found else self.source
 
     def fail(self, key: str, problem: str) -> ScenarioError:
-        return ScenarioError(f"{self.source}: {key}: {problem}")
+        if list(self._found(key)) == [_origin_key(key)]:  # "--set dt=abc: must be ..."
+            return ScenarioError(f"{self.where(key)}: {problem}")
+        return ScenarioError(f"{self.where(key)}: {key}: {problem}")
 
     def table(
         self, value: Any, key: str, allowed: Sequence[str], required: Sequence[str] = ()
@@ -125,30 +227,29 @@ class _Checker:
                 raise self.fail(f"{key}.{k}" if key else k, "missing value")
         return dict(value)
 
-    def number(
-        self, value: Any, key: str, *, positive: bool = False, minimum: float | None = None
-    ) -> float:
-        if isinstance(value, bool) or not isinstance(value, Number):
-            raise self.fail(key, f"must be a number, got {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.fail(key, f"must be finite, got {value}")
-        if positive and value <= 0:
-            raise self.fail(key, f"must be > 0, got {value:g}")
-        if minimum is not None and value < minimum:
-            raise self.fail(key, f"must be >= {minimum:g}, got {value:g}")
-        return value
+    def number(self, value: Any, key: str, rng: Range | None = None) -> Any:
+        """``value`` checked against ``rng`` (default: the key's :data:`NUMERIC_KEYS` entry)."""
+        if rng is None:
+            pattern = _pattern_of(key)
+            rng = NUMERIC_KEYS[pattern][0] if pattern is not None else ANY
+        problem = rng.problem(value)
+        if problem is not None:
+            raise self.fail(key, problem)
+        return rng.coerce(value)
 
     def vector(
         self, value: Any, key: str, size: int | None = None, broadcast: bool = False
     ) -> np.ndarray:
-        if broadcast and isinstance(value, Number) and not isinstance(value, bool):
+        if broadcast and not isinstance(value, (list, tuple)):
+            number = float(self.number(value, key))
             if size is None:
                 raise self.fail(key, "a single number needs a known size")
-            return np.full(size, self.number(value, key))
+            return np.full(size, number)
         if not isinstance(value, (list, tuple)):
             raise self.fail(key, f"must be a list of numbers, got {value!r}")
-        out = np.array([self.number(v, f"{key}[{i}]") for i, v in enumerate(value)], dtype=float)
+        out = np.array(
+            [float(self.number(v, f"{key}[{i}]")) for i, v in enumerate(value)], dtype=float
+        )
         if size is not None and out.size != size:
             raise self.fail(key, f"must have {size} entries, got {out.size}")
         return out
@@ -200,6 +301,8 @@ class Scenario:
     table: dict[str, Any]
     source: str = "<scenario>"
     base_dir: Path = dataclasses.field(default_factory=Path.cwd)
+    #: dotted key -> how it was changed after loading (``"--set dt=0.01"``), for errors
+    origins: Mapping[str, str] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self._check_static()
@@ -231,22 +334,30 @@ class Scenario:
     def controller_names(self) -> list[str]:
         return list(self.table.get("controllers", {}))
 
-    def with_value(self, key: str, value: Any) -> Scenario:
-        """A copy with the value at a dotted ``key`` replaced (``initial.pose.2``)."""
+    def with_value(self, key: str, value: Any, origin: str | None = None) -> Scenario:
+        """A copy with the value at a dotted ``key`` replaced (``initial.pose.2``).
+
+        ``origin`` (e.g. ``"--set dt=0.01"``) is what errors about this key name instead
+        of the scenario file.
+        """
         table = copy.deepcopy(self.table)
         parts = key.split(".")
+        source = origin or self.source
         node: Any = table
         for i, part in enumerate(parts[:-1]):
-            node = _child(node, part, ".".join(parts[: i + 1]), self.source)
+            node = _child(node, part, ".".join(parts[: i + 1]), source)
         last = parts[-1]
         if isinstance(node, list):
-            index = _index(node, last, key, self.source)
+            index = _index(node, last, key, source)
             node[index] = value
         elif isinstance(node, dict):
             node[last] = value
         else:
-            raise ScenarioError(f"{self.source}: {key}: {parts[-2]} holds no keys")
-        return Scenario(table, self.source, self.base_dir)
+            raise ScenarioError(f"{source}: {key}: {parts[-2]} holds no keys")
+        origins = dict(self.origins)
+        if origin is not None:
+            origins[key] = origin
+        return Scenario(table, self.source, self.base_dir, origins)
 
     def value(self, key: str) -> Any:
         node: Any = self.table
@@ -256,35 +367,25 @@ class Scenario:
         return node
 
     # --------------------------------------------------------------- checking
+    def _checker(self) -> _Checker:
+        return _Checker(self.source, self.origins)
+
     def _check_static(self) -> None:
-        c = _Checker(self.source)
+        c = self._checker()
         t = c.table(
             self.table, "", _TOP, ("name", "duration", "dt", "robot", "reference", "initial")
         )
         c.text(t["name"], "name")
-        c.number(t["duration"], "duration", positive=True)
-        dt = c.number(t["dt"], "dt", positive=True)
-        if dt > float(t["duration"]):
-            raise c.fail("dt", f"control period {dt:g} s exceeds the duration")
-        if "substeps" in t and (not isinstance(t["substeps"], int) or t["substeps"] < 1):
-            raise c.fail("substeps", f"must be an integer >= 1, got {t['substeps']!r}")
-        if "seed" in t and (not isinstance(t["seed"], int) or isinstance(t["seed"], bool)):
-            raise c.fail("seed", f"must be an integer, got {t['seed']!r}")
         robot = c.table(t["robot"], "robot", _ROBOT, ("urdf",))
         c.text(robot["urdf"], "robot.urdf")
         if "wheels" in robot:
             c.names(robot["wheels"], "robot.wheels", 2)
-        for key in ("radius", "half_track"):
-            if key in robot:
-                c.number(robot[key], f"robot.{key}", positive=True)
         if "arms" in robot:
             arms = c.table(robot["arms"], "robot.arms", list(robot["arms"]))
             for arm, joints in arms.items():
                 c.names(joints, f"robot.arms.{arm}")
         if "lock" in robot:
-            lock = c.table(robot["lock"], "robot.lock", list(robot["lock"]))
-            for joint, value in lock.items():
-                c.number(value, f"robot.lock.{joint}")
+            c.table(robot["lock"], "robot.lock", list(robot["lock"]))
         ref = c.table(t["reference"], "reference", ("base", "arms"), ("base",))
         base = c.table(
             ref["base"],
@@ -307,13 +408,9 @@ class Scenario:
             raise c.fail("uncertainty", "must be an array of tables ([[uncertainty]])")
         for i, event in enumerate(events):
             e = c.table(event, f"uncertainty.{i}", _EVENT, ("time",))
-            c.number(e["time"], f"uncertainty.{i}.time", minimum=0.0)
             for key in ("link_mass", "link_inertia"):
                 if key in e:
-                    for link, value in c.table(
-                        e[key], f"uncertainty.{i}.{key}", list(e[key])
-                    ).items():
-                        c.number(value, f"uncertainty.{i}.{key}.{link}")
+                    c.table(e[key], f"uncertainty.{i}.{key}", list(e[key]))
         if "report" in t:
             rep = c.table(t["report"], "report", ("claims", "notes", "study"))
             for key in ("claims", "notes"):
@@ -323,6 +420,33 @@ class Scenario:
         c.table(controllers, "controllers", list(controllers))
         for name, params in controllers.items():
             c.table(params, f"controllers.{name}", list(params))
+        for key, value, rng, shape in numeric_values(t):
+            if shape == "vector" or (shape == "either" and isinstance(value, (list, tuple))):
+                c.vector(value, key)
+            else:
+                c.number(value, key, rng)
+        dt, duration = float(t["dt"]), float(t["duration"])
+        if dt > duration:
+            raise c.fail("dt", f"control period {dt:g} s exceeds the duration {duration:g} s")
+        self._check_controllers(c, controllers)
+
+    def _check_controllers(self, c: _Checker, controllers: Mapping[str, Any]) -> None:
+        """Each known controller's table against its parameter dataclass (no robot needed)."""
+        from .controllers import CONTROLLERS
+
+        for name, params in controllers.items():
+            entry = CONTROLLERS.get(name)
+            if entry is None:
+                continue  # named when the controller is made
+            try:
+                entry[1].from_mapping(params)
+            except MmctrlError as exc:
+                raise self._controller_error(c, name, exc) from None
+
+    def _controller_error(self, c: _Checker, name: str, exc: MmctrlError) -> ScenarioError:
+        field = getattr(exc, "field", None)
+        key = f"controllers.{name}" + (f".{field}" if field else "")
+        return ScenarioError(f"{c.where(key)}: controllers.{name}: {exc}")
 
     # --------------------------------------------------------------- building
     def robot_spec(self) -> dict[str, Any]:
@@ -343,14 +467,14 @@ class Scenario:
         try:
             return load_robot_spec(self.robot_spec())
         except MmctrlError as exc:
-            raise ScenarioError(f"{self.source}: robot: {exc}") from None
+            raise ScenarioError(f"{self._checker().where('robot')}: robot: {exc}") from None
 
     def build(self, robot: Any = None) -> Built:
         """Robot, reference, initial state and events, checked against the robot."""
         from .plant import UncertaintyEvent
         from .reference import ArmSinusoids, Circle, Lemniscate, Line, Reference
 
-        c = _Checker(self.source)
+        c = self._checker()
         robot = self.load_robot() if robot is None else robot
         t = self.table
         subsystems = robot.subsystems()
@@ -361,21 +485,21 @@ class Scenario:
         if kind == "circle":
             base_ref: Any = Circle(
                 tuple(c.vector(base["center"], "reference.base.center", 2)),  # type: ignore[arg-type]
-                c.number(base["radius"], "reference.base.radius", positive=True),
-                c.number(base["speed"], "reference.base.speed", positive=True),
+                c.number(base["radius"], "reference.base.radius"),
+                c.number(base["speed"], "reference.base.speed"),
                 c.number(base.get("phase", 0.0), "reference.base.phase"),
             )
         elif kind == "line":
             base_ref = Line(
                 tuple(c.vector(base["start"], "reference.base.start", 2)),  # type: ignore[arg-type]
                 math.radians(c.number(base["heading_deg"], "reference.base.heading_deg")),
-                c.number(base["speed"], "reference.base.speed", positive=True),
+                c.number(base["speed"], "reference.base.speed"),
             )
         else:
             base_ref = Lemniscate(
                 tuple(c.vector(base["center"], "reference.base.center", 2)),  # type: ignore[arg-type]
-                c.number(base["size"], "reference.base.size", positive=True),
-                c.number(base["period"], "reference.base.period", positive=True),
+                c.number(base["size"], "reference.base.size"),
+                c.number(base["period"], "reference.base.period"),
             )
 
         params = {k: np.zeros(n_arm) for k in _ARM_REF}
@@ -420,7 +544,7 @@ class Scenario:
 
             TruePlant(robot, events)  # checks link names and sizes against the robot
         except MmctrlError as exc:
-            raise ScenarioError(f"{self.source}: uncertainty: {exc}") from None
+            raise ScenarioError(f"{c.where('uncertainty')}: uncertainty: {exc}") from None
         return Built(robot, reference, coords, eta0, tuple(events))
 
     def _arm_indices(
@@ -451,7 +575,7 @@ class Scenario:
         try:
             return make_controller(name, nominal, **params)
         except MmctrlError as exc:
-            raise ScenarioError(f"{self.source}: controllers.{name}: {exc}") from None
+            raise self._controller_error(self._checker(), name, exc) from None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -487,6 +611,34 @@ def _child(node: Any, part: str, key: str, source: str) -> Any:
     raise ScenarioError(f"{source}: {key}: {type(node).__name__} value holds no keys")
 
 
+def toml_literal(text: str) -> Any:
+    """A ``--set`` value: a TOML literal (number, string, array, boolean) or bare text."""
+    try:
+        return tomllib.loads(f"value = {text}")["value"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(
+    scenario: Scenario, items: Sequence[str], duration: float | None = None
+) -> Scenario:
+    """``scenario`` with each ``KEY=VALUE`` of ``--set`` (and ``--duration``) applied.
+
+    Errors about these values name the ``--set`` they came from, not the file.
+    """
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ScenarioError(f"--set {item!r}: expected KEY=VALUE")
+        key = key.strip()
+        scenario = scenario.with_value(
+            key, toml_literal(value.strip()), origin=f"--set {key}={value.strip()}"
+        )
+    if duration is not None:
+        scenario = scenario.with_value("duration", duration, origin=f"--duration {duration:g}")
+    return scenario
+
+
 def load_scenario(source: str | os.PathLike[str]) -> Scenario:
     """A scenario from a TOML file path or a built-in name (``case-a``, ``case-b``)."""
     text = os.fspath(source)
@@ -496,7 +648,7 @@ def load_scenario(source: str | os.PathLike[str]) -> Scenario:
             raise ScenarioError(f"{text}: scenario file does not exist")
         path = builtin_scenario_path(text)
     try:
-        table = tomllib.loads(path.read_text(encoding="utf-8"))
+        table = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a BOM is dropped
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{path}: cannot read the scenario ({exc})") from None
     except tomllib.TOMLDecodeError as exc:

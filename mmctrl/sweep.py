@@ -69,8 +69,10 @@ from typing import Any
 
 import numpy as np
 
+from ._ranges import COUNT, DURATION, SEED
 from .errors import MmctrlError, ParameterError, ScenarioError
-from .scenario import Scenario, load_scenario, tomllib
+from .scenario import Scenario, apply_overrides, load_scenario
+from .scenario import toml_literal as _literal
 
 __all__ = [
     "METRICS",
@@ -185,14 +187,6 @@ def _split_args(text: str) -> list[str]:
     if len(parts) == 1 and not parts[0].strip():
         return []
     return [p.strip() for p in parts]
-
-
-def _literal(text: str) -> Any:
-    """A TOML literal (number, quoted text, array, boolean), else the bare text."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
 
 
 def parse_distribution(text: str) -> Distribution:
@@ -945,7 +939,7 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
     p.add_argument(
         "--samples",
-        type=int,
+        type=COUNT.argtype(),  # maximum: the sweep's budget
         required=True,
         metavar="N",
         help="number of samples (a larger N on an existing --out extends that sweep)",
@@ -961,13 +955,18 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--controllers", metavar="A,B,...", help="controllers (default: all)")
     engine = p.add_mutually_exclusive_group()
     engine.add_argument(
-        "--workers", type=int, metavar="K", help="local worker processes (default: all cores)"
+        "--workers",
+        type=COUNT.argtype(),
+        metavar="K",
+        help="local worker processes (default: all cores)",
     )
     engine.add_argument(
         "--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask distributed scheduler"
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the samples (default 0)")
-    p.add_argument("--duration", type=float, help="override the scenario's duration [s]")
+    p.add_argument("--seed", type=SEED.argtype(), default=0, help="seed of the samples (default 0)")
+    p.add_argument(
+        "--duration", type=DURATION.argtype(), help="override the scenario's duration [s]"
+    )
     p.add_argument(
         "--set",
         action="append",
@@ -988,14 +987,7 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def _cli_sweep(args: argparse.Namespace) -> int:
-    scenario = load_scenario(args.scenario)
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise MmctrlError(f"--set {item!r}: expected KEY=VALUE")
-        scenario = scenario.with_value(key.strip(), _literal(value.strip()))
-    if args.duration is not None:
-        scenario = scenario.with_value("duration", args.duration)
+    scenario = apply_overrides(load_scenario(args.scenario), args.set, args.duration)
     vary: dict[str, Distribution] = {}
     for item in args.vary:
         key, dist = parse_vary(item)

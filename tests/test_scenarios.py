@@ -49,8 +49,11 @@ GOOD = (ROOT / "mmctrl" / "scenarios" / "case-b.toml").read_text()
     ("edit", "message"),
     [
         (lambda s: s.replace("duration = 10.0", "duraton = 10.0"), r"duraton: unknown key"),
-        (lambda s: s.replace("duration = 10.0", 'duration = "ten"'), r"duration: must be a number"),
-        (lambda s: s.replace("dt = 0.001", "dt = -0.001"), r"dt: must be > 0"),
+        (
+            lambda s: s.replace("duration = 10.0", 'duration = "ten"'),
+            r"duration: must be a finite number > 0, got .ten.",
+        ),
+        (lambda s: s.replace("dt = 0.001", "dt = -0.001"), r"dt: must be a finite number > 0"),
         (
             lambda s: s.replace('type = "line"', 'type = "spiral"'),
             r"reference.base.type: must be one of",
