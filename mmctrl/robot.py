@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ._ranges import one_line
 from .errors import RobotDescriptionError
 from .urdf_check import check_urdf
 
@@ -469,7 +470,7 @@ def _build_model(path: Path) -> pin.Model:
         return pin.buildModelFromUrdf(str(path), pin.JointModelPlanar())
     except (ValueError, RuntimeError) as exc:
         raise RobotDescriptionError(
-            f"{path}: Pinocchio could not build the model ({exc})"
+            f"{path}: Pinocchio could not build the model ({one_line(exc)})"
         ) from None
 
 
@@ -479,8 +480,9 @@ def _build_geometry(
     try:
         return pin.buildGeomFromUrdf(model, str(path), kind, package_dirs=dirs)
     except (ValueError, RuntimeError, OSError) as exc:
+        what = str(kind).split(".")[-1].lower()
         raise RobotDescriptionError(
-            f"{path}: cannot load the {str(kind).split('.')[-1].lower()} geometry ({exc}); "
+            f"{path}: cannot load the {what} geometry ({one_line(exc)}); "
             "pass package_dirs= for package:// meshes"
         ) from None
 
