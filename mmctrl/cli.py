@@ -1,7 +1,10 @@
 """The ``mmctrl`` command line.
 
 Every error mmctrl raises on bad input ends the program with a one-line message on
-stderr and exit code 2 (no traceback).
+stderr and exit code 2 (no traceback); so does a bad command line (argparse's usage text
+is left to ``--help``). Numbers are checked as they are parsed, scenarios as they are
+loaded and output paths before anything runs. Anything else that escapes is a bug: one
+line, ``internal error: ... please report``, exit code 1.
 """
 
 from __future__ import annotations
@@ -10,27 +13,37 @@ import argparse
 import json
 import os
 import sys
+import tempfile
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
+from ._ranges import ANY, DURATION, FPS, PORT, POSITIVE, SECONDS, one_line
 from .errors import MmctrlError
 
 __all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (``mmctrl run: error: ...``) and exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _parse_assignments(items: Sequence[str], what: str) -> dict[str, float]:
     out: dict[str, float] = {}
     for item in items:
         name, sep, value = item.partition("=")
-        if not sep or not name:
+        if not sep or not name.strip():
             raise MmctrlError(f"{what} {item!r}: expected NAME=VALUE")
         try:
-            out[name.strip()] = float(value)
+            out[name.strip()] = ANY.check(float(value))
         except ValueError:
-            raise MmctrlError(f"{what} {item!r}: {value!r} is not a number") from None
+            raise MmctrlError(f"{what} {item!r}: {ANY.problem(value.strip())}") from None
     return out
 
 
@@ -72,8 +85,8 @@ def _add_robot_options(p: argparse.ArgumentParser) -> None:
         metavar="NAME=J1,J2,...",
         help="an arm and its joints in chain order (repeatable; default: detected)",
     )
-    p.add_argument("--radius", type=float, help="override the wheel radius [m]")
-    p.add_argument("--half-track", type=float, help="override the half axle width [m]")
+    p.add_argument("--radius", type=POSITIVE.argtype(), help="override the wheel radius [m]")
+    p.add_argument("--half-track", type=POSITIVE.argtype(), help="override the half axle width [m]")
 
 
 def _inspect(args: argparse.Namespace) -> int:
@@ -139,28 +152,41 @@ def _inspect(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parse_toml_value(text: str) -> Any:
-    """A ``--set`` value: a TOML literal (number, string, array, boolean) or bare text."""
-    from .scenario import tomllib
-
-    try:
-        return tomllib.loads(f"value = {text}")["value"]
-    except tomllib.TOMLDecodeError:
-        return text
-
-
 def _scenario(args: argparse.Namespace) -> Any:
-    from .scenario import load_scenario
+    from .scenario import apply_overrides, load_scenario
 
-    scenario = load_scenario(args.scenario)
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise MmctrlError(f"--set {item!r}: expected KEY=VALUE")
-        scenario = scenario.with_value(key.strip(), _parse_toml_value(value.strip()))
-    if args.duration is not None:
-        scenario = scenario.with_value("duration", args.duration)
-    return scenario
+    return apply_overrides(load_scenario(args.scenario), args.set, args.duration)
+
+
+def _writable_target(path: Path, what: str, *, folder: bool) -> None:
+    """Refuse, before anything runs, an output ``path`` that cannot be written.
+
+    ``folder``: ``path`` is a folder to create or reuse (``--out``), else a file to write
+    (``--replay``, ``-o``). The nearest existing ancestor must be a writable folder
+    (probed with a temporary entry, removed at once).
+    """
+    if path.is_dir() and not folder:
+        raise MmctrlError(f"{what} {path}: is a folder; give a file name")
+    if path.exists() and not path.is_dir() and folder:
+        raise MmctrlError(f"{what} {path}: exists and is not a folder")
+    ancestor = path if folder else path.parent
+    ancestor = Path(os.path.abspath(ancestor))
+    while not ancestor.exists() and not ancestor.is_symlink() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise MmctrlError(f"{what} {path}: {ancestor} is not a folder")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".mmctrl-probe-", dir=ancestor))
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise MmctrlError(f"{what} {path}: cannot write in {ancestor} ({reason})") from None
+
+
+def _preflight_outputs(args: argparse.Namespace, out: Path) -> None:
+    """The output checks of run and compare, before the scenario runs."""
+    _writable_target(out, "--out", folder=True)
+    if args.replay:
+        _writable_target(Path(args.replay), "--replay", folder=False)
 
 
 def _progress_factory(enabled: bool) -> Any:
@@ -195,12 +221,13 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
     from .experiment import run_scenario, summary, write_results
 
     scenario = _scenario(args)
+    out = Path(args.out) if args.out else Path("results") / scenario.name
+    _preflight_outputs(args, out)
     progress = _progress_factory(not args.json and not args.quiet)
     if getattr(args, "live", False):
         results = _run_live(args, scenario, names, progress)
     else:
         results = run_scenario(scenario, names, progress=progress)
-    out = Path(args.out) if args.out else Path("results") / scenario.name
     written = write_results(scenario, results, out, figures=not args.no_figures)
     replay = None
     if args.replay:
@@ -316,6 +343,11 @@ def _list(args: argparse.Namespace) -> int:
 def _replay(args: argparse.Namespace) -> int:
     from .viz.runs import replay_logs
 
+    for log in args.logs:
+        if not Path(log).is_file():
+            problem = "is a folder" if Path(log).is_dir() else "does not exist"
+            raise MmctrlError(f"replay: {log}: {problem}; give a log (.npz) written by mmctrl")
+    _writable_target(Path(args.output), "-o", folder=False)
     path = replay_logs([Path(p) for p in args.logs], Path(args.output), fps=args.fps)
     print(f"replay: {path}")
     return 0
@@ -326,7 +358,9 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", help="output folder (default results/<scenario>)")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--duration", type=float, help="override the scenario's duration [s]")
+    p.add_argument(
+        "--duration", type=DURATION.argtype(), help="override the scenario's duration [s]"
+    )
     p.add_argument(
         "--set",
         action="append",
@@ -336,11 +370,13 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--replay", metavar="FILE.html", help="also write a meshcat HTML replay")
-    p.add_argument("--fps", type=float, default=30.0, help="replay frame rate [1/s]")
+    p.add_argument(  # maximum: the replay's budget
+        "--fps", type=FPS.argtype(), default=30.0, help="replay frame rate [1/s]"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="mmctrl",
         description="Model-based control of wheeled mobile manipulators.",
     )
@@ -370,14 +406,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--realtime",
-        type=float,
+        type=SECONDS.argtype(),
         default=1.0,
         help="with --live: pace at this multiple of real time (0 = as fast as possible)",
     )
-    p.add_argument("--port", type=int, default=7000, help="with --live: first web port to try")
+    p.add_argument(
+        "--port", type=PORT.argtype(), default=7000, help="with --live: first web port to try"
+    )
     p.add_argument(
         "--wait-for-browser",
-        type=float,
+        type=SECONDS.argtype(),
         default=0.0,
         metavar="SECONDS",
         help="with --live: wait up to this long for a browser to connect before running",
@@ -398,7 +436,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("replay", help="write a meshcat HTML replay of saved logs")
     p.add_argument("logs", nargs="+", help="simulation logs (.npz) written by mmctrl run")
     p.add_argument("-o", "--output", required=True, help="the HTML file to write")
-    p.add_argument("--fps", type=float, default=30.0, help="replay frame rate [1/s]")
+    p.add_argument(  # maximum: the replay's budget
+        "--fps", type=FPS.argtype(), default=30.0, help="replay frame rate [1/s]"
+    )
     p.set_defaults(func=_replay)
 
     from .sweep import add_sweep_parser
@@ -408,16 +448,39 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one command; 0 on success, 2 on bad input, 1 on a bug (one line on stderr)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return int(args.func(args))
-    except MmctrlError as exc:
-        print(f"mmctrl: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("mmctrl: interrupted", file=sys.stderr)
-        return 130
+    held: list[warnings.WarningMessage] = []
+    with warnings.catch_warnings():
+        show = warnings.showwarning
+
+        def hold(message: Any, category: Any, *rest: Any, **kw: Any) -> None:
+            # numerical RuntimeWarnings (overflow, invalid value) wait for the outcome:
+            # an error replaces them, a success shows them at the end
+            if issubclass(category, RuntimeWarning):
+                held.append(warnings.WarningMessage(message, category, *rest, **kw))
+            else:
+                show(message, category, *rest, **kw)
+
+        warnings.showwarning = hold
+        try:
+            code = int(args.func(args))
+        except MmctrlError as exc:
+            print(f"mmctrl: error: {one_line(exc)}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print("mmctrl: interrupted", file=sys.stderr)
+            return 130
+        except Exception as exc:  # a bug: one line, not a traceback (MMCTRL_DEBUG=1: both)
+            if os.environ.get("MMCTRL_DEBUG"):
+                raise
+            what = f"{type(exc).__name__}: {one_line(exc)}"
+            print(f"mmctrl: internal error: {what} (please report)", file=sys.stderr)
+            return 1
+    for w in dict.fromkeys((str(w.message), w.category) for w in held):
+        print(f"mmctrl: warning: {w[1].__name__}: {w[0]}", file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover
