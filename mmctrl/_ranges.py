@@ -128,6 +128,11 @@ INVALID: Any = object()
 ANY = Range()
 POSITIVE = Range(0.0, open_low=True)
 NON_NEGATIVE = Range(0.0)
+#: a length of the robot (wheel radius, half track) [m]: its inverse enters Bbar
+LENGTH = Range(1e-6, MAX_MAGNITUDE)
+#: the most control steps a run can count (integers exact in double precision); how many
+#: fit in memory is the run's budget
+MAX_STEPS = 2**53
 #: command-line numbers (their maxima, where memory is at stake, are budgets)
 DURATION = Range(0.0, None, open_low=True)  # [s]
 FPS = Range(0.0, None, open_low=True)  # [1/s]

@@ -21,7 +21,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from ._ranges import ANY, DURATION, FPS, PORT, POSITIVE, SECONDS, one_line
+from ._ranges import ANY, DURATION, FPS, LENGTH, PORT, SECONDS, one_line
 from .errors import MmctrlError
 
 __all__ = ["main"]
@@ -85,8 +85,8 @@ def _add_robot_options(p: argparse.ArgumentParser) -> None:
         metavar="NAME=J1,J2,...",
         help="an arm and its joints in chain order (repeatable; default: detected)",
     )
-    p.add_argument("--radius", type=POSITIVE.argtype(), help="override the wheel radius [m]")
-    p.add_argument("--half-track", type=POSITIVE.argtype(), help="override the half axle width [m]")
+    p.add_argument("--radius", type=LENGTH.argtype(), help="override the wheel radius [m]")
+    p.add_argument("--half-track", type=LENGTH.argtype(), help="override the half axle width [m]")
 
 
 def _inspect(args: argparse.Namespace) -> int:
@@ -465,6 +465,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         warnings.showwarning = hold
         try:
+            if args.command == "sweep":
+                _writable_target(Path(args.out), "--out", folder=True)
             code = int(args.func(args))
         except MmctrlError as exc:
             print(f"mmctrl: error: {one_line(exc)}", file=sys.stderr)

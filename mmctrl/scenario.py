@@ -64,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from ._ranges import ANY, NON_NEGATIVE, POSITIVE, Range
+from ._ranges import ANY, LENGTH, MAX_STEPS, NON_NEGATIVE, POSITIVE, Range
 from .errors import MmctrlError, ScenarioError
 
 if sys.version_info >= (3, 11):
@@ -114,8 +114,8 @@ NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
     "dt": (Range(0.0, None, open_low=True), "scalar"),  # and dt <= duration
     "substeps": (Range(1, None, integer=True), "scalar"),  # maximum: the run's budget
     "seed": (Range(0, None, integer=True), "scalar"),
-    "robot.radius": (POSITIVE, "scalar"),
-    "robot.half_track": (POSITIVE, "scalar"),
+    "robot.radius": (LENGTH, "scalar"),
+    "robot.half_track": (LENGTH, "scalar"),
     "robot.lock.*": (ANY, "scalar"),
     "reference.base.center": (ANY, "vector"),
     "reference.base.start": (ANY, "vector"),
@@ -428,6 +428,12 @@ class Scenario:
         dt, duration = float(t["dt"]), float(t["duration"])
         if dt > duration:
             raise c.fail("dt", f"control period {dt:g} s exceeds the duration {duration:g} s")
+        if not duration / dt <= MAX_STEPS:  # a budget on memory comes on top of this
+            raise c.fail(
+                "dt" if "dt" in c.origins else "duration",
+                f"duration {duration:g} s at dt = {dt:g} s is {duration / dt:.3g} control steps, "
+                f"more than 2^53 (= {MAX_STEPS:.3g}) can be counted",
+            )
         self._check_controllers(c, controllers)
 
     def _check_controllers(self, c: _Checker, controllers: Mapping[str, Any]) -> None:
