@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import tempfile
 import warnings
@@ -28,7 +29,17 @@ __all__ = ["main"]
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with a one-line error (``mmctrl run: error: ...``) and exit code 2."""
+    """argparse with a one-line error (``mmctrl run: error: ...``) and exit code 2.
+
+    Negative numbers in any spelling (``-1e308``, ``-inf``) are values, not options, so
+    ``--duration -inf`` is refused by the range check rather than as a missing value.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE
+        )
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
