@@ -262,8 +262,30 @@ def validate_key(scenario: Scenario, key: str, dist: Distribution | None = None)
     ``controllers.<name>.<param>`` may be absent from the table (a default) if
     ``<param>`` is a field of that controller's parameters. A key holding a table is
     refused, and so is a key holding a list when ``dist`` draws numbers (address one
-    entry, ``initial.pose.2``).
+    entry, ``initial.pose.2``). The values ``dist`` can draw must be valid for the key
+    (:func:`_check_support`).
     """
+    _check_address(scenario, key, dist)
+    if dist is not None:
+        _check_support(scenario, key, dist)
+
+
+def _check_support(scenario: Scenario, key: str, dist: Distribution) -> None:
+    """The scenario's own checks on the values ``dist`` draws: both ends of a uniform
+    (just inside them), the mean of a normal (whose tails are the user's choice), every
+    value of a choice. So a range no run could use is refused before the sweep."""
+    if dist.kind == "uniform":
+        a, b = dist.args
+        values: tuple[Any, ...] = (float(np.nextafter(a, b)), float(np.nextafter(b, a)))
+    elif dist.kind == "normal":
+        values = (dist.args[0],)
+    else:
+        values = dist.args
+    for value in values:
+        scenario.with_value(key, value, origin=f"--vary {key}={dist}")
+
+
+def _check_address(scenario: Scenario, key: str, dist: Distribution | None) -> None:
     parts = key.split(".")
     if not key or any(not p for p in parts):
         raise ScenarioError(f"{scenario.source}: {key!r}: not a dotted key")

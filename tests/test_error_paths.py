@@ -388,3 +388,22 @@ def test_warnings_wait_for_the_outcome_and_bugs_are_one_line(
     monkeypatch.setattr("mmctrl.cli._list", overflow_then_ok)
     code, err = _call(["list"], capsys)
     assert code == 0 and err == "mmctrl: warning: RuntimeWarning: overflow encountered\n"
+
+
+def test_sweep_refuses_distributions_no_run_could_use() -> None:
+    from mmctrl.errors import ScenarioError
+    from mmctrl.sweep import parse_distribution, validate_key
+
+    sc = load_scenario("case-b")
+    validate_key(sc, "controllers.hsmnn.k_v", parse_distribution("uniform(0, 20)"))
+    validate_key(sc, "controllers.hsmnn.hidden", parse_distribution("choice(4, 8)"))
+    for key, dist, message in [
+        ("controllers.hsmnn.k_v", "uniform(2, 1e308)", "k_v must be a finite number > 0"),
+        ("controllers.hsmnn.hidden", "choice(4, 1e308)", "hidden must be an integer"),
+        ("controllers.hsmnn.hidden", "uniform(2, 5)", "hidden must be an integer"),
+        ("uncertainty.0.friction.0", "uniform(-5, -1)", "must be a finite number >= 0"),
+        ("dt", "normal(-1, 0.1)", "must be a finite number > 0"),
+    ]:
+        with pytest.raises(ScenarioError, match=message) as info:
+            validate_key(sc, key, parse_distribution(dist))
+        assert str(info.value).startswith(f"--vary {key}=")
