@@ -291,7 +291,7 @@ def _run_live(
     import numpy as np
 
     from .experiment import run_scenario
-    from .viz.live import LiveViewer
+    from .viz.live import LiveViewer, LiveViewerError
 
     built = scenario.build()
     robot = built.robot
@@ -305,14 +305,22 @@ def _run_live(
             q = robot.configuration(log.coords[k])
             viewer.update(float(log.t[k]), q, log.ref_pose[k, :2], float(log.ref_pose[k, 2]))
 
-    with LiveViewer(
-        robot.model, robot.visual_model, web_port=args.port, realtime_factor=realtime, quiet=True
-    ) as viewer:
-        print(f"live view: {viewer.url} (serving on 127.0.0.1 only)", file=sys.stderr, flush=True)
-        viewer.set_reference_path(path)
-        if args.wait_for_browser:
-            viewer.wait_for_browser(timeout=args.wait_for_browser)
-        return run_scenario(scenario, names, progress=progress, observer=observer, built=built)
+    try:
+        with LiveViewer(
+            robot.model,
+            robot.visual_model,
+            web_port=args.port,
+            realtime_factor=realtime,
+            quiet=True,
+        ) as viewer:
+            url = viewer.url
+            print(f"live view: {url} (serving on 127.0.0.1 only)", file=sys.stderr, flush=True)
+            viewer.set_reference_path(path)
+            if args.wait_for_browser:
+                viewer.wait_for_browser(timeout=args.wait_for_browser)
+            return run_scenario(scenario, names, progress=progress, observer=observer, built=built)
+    except LiveViewerError as exc:  # no browser in time, port taken, server gone
+        raise MmctrlError(f"--live: {one_line(exc)}") from None
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -407,3 +407,29 @@ def test_sweep_refuses_distributions_no_run_could_use() -> None:
         with pytest.raises(ScenarioError, match=message) as info:
             validate_key(sc, key, parse_distribution(dist))
         assert str(info.value).startswith(f"--vary {key}=")
+
+
+def test_live_without_a_browser_is_a_one_line_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mmctrl.viz import live
+
+    class NoBrowser:  # the viewer's interface, without starting a server
+        url = "http://127.0.0.1:7000/static/"
+
+        def __init__(self, *args: Any, **kwargs: Any) -> None: ...
+        def __enter__(self) -> NoBrowser:
+            return self
+
+        def __exit__(self, *exc: Any) -> None: ...
+        def set_reference_path(self, path: Any) -> None: ...
+        def wait_for_browser(self, timeout: float) -> None:
+            raise live.ServerTimeoutError(f"no browser opened {self.url} within {timeout} s")
+
+    monkeypatch.setattr(live, "LiveViewer", NoBrowser)
+    argv = [*RUN, "--out", str(tmp_path / "o"), "--live", "--wait-for-browser", "2"]
+    code, err = _call(argv, capsys)
+    assert code == 2 and "Traceback" not in err
+    assert err.splitlines()[-1] == (
+        "mmctrl: error: --live: no browser opened http://127.0.0.1:7000/static/ within 2.0 s"
+    )
