@@ -193,6 +193,17 @@ def _writable_target(path: Path, what: str, *, folder: bool) -> None:
         raise MmctrlError(f"{what} {path}: cannot write in {ancestor} ({reason})") from None
 
 
+#: a Dask scheduler's address: [scheme://]HOST:PORT (HOST may be a bracketed IPv6 address)
+_SCHEDULER = re.compile(r"^(?:[a-z]+://)?(?:\[[0-9A-Fa-f:.]+\]|[^\s:/\[\]]+):\d{1,5}$")
+
+
+def _preflight_sweep(args: argparse.Namespace) -> None:
+    """The checks of sweep before it plans anything: its folder and scheduler address."""
+    _writable_target(Path(args.out), "--out", folder=True)
+    if args.scheduler is not None and not _SCHEDULER.match(args.scheduler):
+        raise MmctrlError(f"--scheduler {args.scheduler!r}: expected tcp://HOST:PORT")
+
+
 def _preflight_outputs(args: argparse.Namespace, out: Path) -> None:
     """The output checks of run and compare, before the scenario runs."""
     _writable_target(out, "--out", folder=True)
@@ -485,7 +496,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.showwarning = hold
         try:
             if args.command == "sweep":
-                _writable_target(Path(args.out), "--out", folder=True)
+                _preflight_sweep(args)
             code = int(args.func(args))
         except MmctrlError as exc:
             print(f"mmctrl: error: {one_line(exc)}", file=sys.stderr)

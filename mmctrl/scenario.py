@@ -212,12 +212,13 @@ class _Checker:
         return ScenarioError(f"{self.where(key)}: {key}: {problem}")
 
     def table(
-        self, value: Any, key: str, allowed: Sequence[str], required: Sequence[str] = ()
+        self, value: Any, key: str, allowed: Sequence[str] | None, required: Sequence[str] = ()
     ) -> dict[str, Any]:
+        """``value`` as a table; ``allowed``: its keys (``None``: any names)."""
         if not isinstance(value, Mapping):
             raise self.fail(key, f"must be a table, got {type(value).__name__}")
         for k in value:
-            if k not in allowed:
+            if allowed is not None and k not in allowed:
                 raise self.fail(
                     f"{key}.{k}" if key else k,
                     f"unknown key; allowed: {', '.join(allowed)}",
@@ -376,16 +377,18 @@ class Scenario:
             self.table, "", _TOP, ("name", "duration", "dt", "robot", "reference", "initial")
         )
         c.text(t["name"], "name")
+        if "description" in t:
+            c.text(t["description"], "description")
         robot = c.table(t["robot"], "robot", _ROBOT, ("urdf",))
         c.text(robot["urdf"], "robot.urdf")
         if "wheels" in robot:
             c.names(robot["wheels"], "robot.wheels", 2)
         if "arms" in robot:
-            arms = c.table(robot["arms"], "robot.arms", list(robot["arms"]))
+            arms = c.table(robot["arms"], "robot.arms", None)
             for arm, joints in arms.items():
                 c.names(joints, f"robot.arms.{arm}")
         if "lock" in robot:
-            c.table(robot["lock"], "robot.lock", list(robot["lock"]))
+            c.table(robot["lock"], "robot.lock", None)
         ref = c.table(t["reference"], "reference", ("base", "arms"), ("base",))
         base = c.table(
             ref["base"],
@@ -397,12 +400,12 @@ class Scenario:
         required, optional = _BASE_TYPES[kind]
         c.table(base, "reference.base", ("type", *required, *optional), required)
         if "arms" in ref:
-            for arm, spec in c.table(ref["arms"], "reference.arms", list(ref["arms"])).items():
+            for arm, spec in c.table(ref["arms"], "reference.arms", None).items():
                 c.table(spec, f"reference.arms.{arm}", _ARM_REF)
         initial = c.table(t["initial"], "initial", _INITIAL, ("pose",))
         c.vector(initial["pose"], "initial.pose", 3)
         if "arms" in initial:
-            c.table(initial["arms"], "initial.arms", list(initial["arms"]))
+            c.table(initial["arms"], "initial.arms", None)
         events = t.get("uncertainty", [])
         if not isinstance(events, list):
             raise c.fail("uncertainty", "must be an array of tables ([[uncertainty]])")
@@ -410,16 +413,16 @@ class Scenario:
             e = c.table(event, f"uncertainty.{i}", _EVENT, ("time",))
             for key in ("link_mass", "link_inertia"):
                 if key in e:
-                    c.table(e[key], f"uncertainty.{i}.{key}", list(e[key]))
+                    c.table(e[key], f"uncertainty.{i}.{key}", None)
         if "report" in t:
             rep = c.table(t["report"], "report", ("claims", "notes", "study"))
             for key in ("claims", "notes"):
                 if key in rep:
                     c.names(rep[key], f"report.{key}")
         controllers = t.get("controllers", {})
-        c.table(controllers, "controllers", list(controllers))
+        c.table(controllers, "controllers", None)
         for name, params in controllers.items():
-            c.table(params, f"controllers.{name}", list(params))
+            c.table(params, f"controllers.{name}", None)
         for key, value, rng, shape in numeric_values(t):
             if shape == "vector" or (shape == "either" and isinstance(value, (list, tuple))):
                 c.vector(value, key)

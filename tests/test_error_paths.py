@@ -86,7 +86,7 @@ def _refused(rng: Any, shape: str, value: Any) -> bool:
 
 def _argv(scenario: str, key: str, text: str, out: Path) -> list[str]:
     parts = key.split(".")
-    controller = parts[1] if parts[0] == "controllers" else "ctc"
+    controller = parts[1] if parts[0] == "controllers" and len(parts) > 1 else "ctc"
     return ["run", scenario, "--controller", controller, *SHORT, "--out", str(out)] + [
         "--set",
         f"{key}={text}",
@@ -433,3 +433,36 @@ def test_live_without_a_browser_is_a_one_line_error(
     assert err.splitlines()[-1] == (
         "mmctrl: error: --live: no browser opened http://127.0.0.1:7000/static/ within 2.0 s"
     )
+
+
+def test_every_key_with_a_value_of_the_wrong_kind(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Tables, texts and lists given a number, a text, a list or a boolean: no bug."""
+    from mmctrl import scenario as sc
+
+    monkeypatch.setenv("MMCTRL_PURE_PYTHON", "1")
+    keys = [
+        *sc._TOP,
+        *(f"robot.{k}" for k in sc._ROBOT),
+        *(f"reference.{k}" for k in ("base", "arms")),
+        "reference.base.type",
+        *(f"initial.{k}" for k in sc._INITIAL),
+        "uncertainty.0",
+        *(f"uncertainty.0.{k}" for k in sc._EVENT),
+        "controllers.ctc",
+        *(f"controllers.ctc.{f.name}" for f in dataclasses.fields(CONTROLLERS["ctc"][1])),
+        "report.claims",
+    ]
+    for key in keys:
+        for text in ("1", '"x"', "[1]", "true", "{a = 1}"):
+            code, err = _call(_argv("case-b", key, text, tmp_path / "o"), capsys)
+            _assert_clean(code, err, False, f"--set {key}={text}")
+
+
+def test_sweep_checks_its_scheduler_address_before_connecting(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sweep = ["sweep", "case-b", "--samples", "1", "--vary", "dt=uniform(0.001, 0.002)"]
+    code, err = _call([*sweep, "--out", str(tmp_path), "--scheduler", "bogus"], capsys)
+    assert code == 2 and err == "mmctrl: error: --scheduler 'bogus': expected tcp://HOST:PORT\n"
