@@ -55,11 +55,13 @@ def _scenario_keys() -> list[tuple[str, str, Any, str]]:
             if isinstance(value, list):
                 out.append((name, f"{key}.0", rng, "scalar"))
             out.append((name, key, rng, shape))
-    seen = {key for _, key, _, _ in out}
-    for pattern, (rng, shape) in NUMERIC_KEYS.items():  # keys no built-in scenario holds
-        key = pattern.replace("robot.lock.*", "robot.lock.wheel_right_joint").replace("*", "0")
-        if key not in seen and key != "duration":
-            out.append(("case-b", key, rng, shape))
+    seen = {(name, key) for name, key, _, _ in out}
+    for pattern, (rng, shape) in NUMERIC_KEYS.items():  # keys the scenarios do not hold
+        if "*" in pattern or pattern == "duration":
+            continue  # robot.lock.*: --lock below takes the same range
+        for name in ("case-a", "case-b"):  # (a key a table does not allow: exit 2)
+            if (name, pattern) not in seen:
+                out.append((name, pattern, rng, shape))
     return out
 
 
@@ -86,7 +88,10 @@ def _refused(rng: Any, shape: str, value: Any) -> bool:
 
 def _argv(scenario: str, key: str, text: str, out: Path) -> list[str]:
     parts = key.split(".")
-    controller = parts[1] if parts[0] == "controllers" and len(parts) > 1 else "ctc"
+    if parts[0] == "controllers" and len(parts) > 1:
+        controller = parts[1]
+    else:
+        controller = load_scenario(scenario).controller_names[0]  # ctc in case-b
     return ["run", scenario, "--controller", controller, *SHORT, "--out", str(out)] + [
         "--set",
         f"{key}={text}",
