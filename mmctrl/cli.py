@@ -245,6 +245,10 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
     scenario = _scenario(args)
     out = Path(args.out) if args.out else Path("results") / scenario.name
     _preflight_outputs(args, out)
+    if report and not getattr(args, "no_studies", True):
+        from .studies import parse_studies
+
+        parse_studies(scenario)  # a study value the scenario refuses: before any run
     progress = _progress_factory(not args.json and not args.quiet)
     if getattr(args, "live", False):
         results = _run_live(args, scenario, names, progress)

@@ -57,6 +57,9 @@ def parse_studies(scenario: Scenario) -> list[Study]:
         values = table["values"]
         if not isinstance(values, list) or not values:
             raise ScenarioError(f"{where}.values: must be a non-empty list")
+        for value in values:  # each variant passes the scenario's checks, before any run
+            key = f"controllers.{table['controller']}.{table['parameter']}"
+            scenario.with_value(key, value, origin=f"{where}.values")
         out.append(
             Study(
                 str(table["controller"]),

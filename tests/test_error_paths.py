@@ -471,3 +471,15 @@ def test_sweep_checks_its_scheduler_address_before_connecting(
     sweep = ["sweep", "case-b", "--samples", "1", "--vary", "dt=uniform(0.001, 0.002)"]
     code, err = _call([*sweep, "--out", str(tmp_path), "--scheduler", "bogus"], capsys)
     assert code == 2 and err == "mmctrl: error: --scheduler 'bogus': expected tcp://HOST:PORT\n"
+
+
+def test_a_study_value_the_controller_refuses_stops_compare_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = Path(load_scenario("case-b").source).read_text(encoding="utf-8")
+    path = tmp_path / "study.toml"
+    path.write_text(text.replace("values = [2.0, 5.0, 10.0, 20.0, 40.0]", "values = [2, 1e308]", 1))
+    code, err = _call(["compare", str(path), "--out", str(tmp_path / "o"), *SHORT], capsys)
+    _assert_clean(code, err, True, "study 1e308")
+    assert "report.study.0.values: controllers.hsmnn: HSMNNParams.k_v must be" in err
+    assert not (tmp_path / "o").exists()
