@@ -483,3 +483,31 @@ def test_a_study_value_the_controller_refuses_stops_compare_before_any_run(
     _assert_clean(code, err, True, "study 1e308")
     assert "report.study.0.values: controllers.hsmnn: HSMNNParams.k_v must be" in err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        [],
+        ["nope"],
+        ["list", "extra"],
+        ["inspect"],
+        ["inspect", "no-such-robot"],
+        ["run"],
+        ["run", "no-such-scenario"],
+        ["run", "case-b", "--bogus"],
+        ["compare", "case-b", "--controllers", ","],
+        ["replay", "log.npz"],
+        ["sweep", "case-b", "--out", "o"],
+        ["sweep", "case-b", "--samples", "2", "--out", "o", "--vary", "dt"],
+    ],
+)
+def test_usage_errors_of_every_subcommand_are_one_line(
+    argv: list[str],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    code, err = _call(argv, capsys)
+    _assert_clean(code, err, True, " ".join(argv))
