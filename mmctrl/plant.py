@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ._ranges import ANY, NON_NEGATIVE
 from .dynamics import ReducedDynamics, _is_vec, _make_pack, _solve_error, stepper_kernels
 from .errors import DimensionError, ParameterError
 from .robot import Robot
@@ -31,13 +32,22 @@ from .robot import Robot
 __all__ = ["TruePlant", "UncertaintyEvent"]
 
 
+#: what each event value may be (the scenario keys take the same ranges)
+_EVENT_RANGES = {
+    "link_mass": ANY,  # and the link's mass stays >= 0 (checked against the robot)
+    "link_inertia": NON_NEGATIVE,  # added on the principal moments: never below the link's
+    "friction": NON_NEGATIVE,
+    "disturbance": ANY,
+}
+
+
 def _frozen_mapping(values: Mapping[str, float] | None, what: str) -> dict[str, float]:
     out: dict[str, float] = {}
     for name, value in (values or {}).items():
-        value = float(value)
-        if not np.isfinite(value):
-            raise ParameterError(f"{what}[{name!r}] must be finite, got {value}")
-        out[str(name)] = value
+        problem = _EVENT_RANGES[what].problem(value)
+        if problem is not None:
+            raise ParameterError(f"{what}[{name!r}] {problem}")
+        out[str(name)] = float(value)
     return out
 
 
@@ -58,16 +68,18 @@ class UncertaintyEvent:
     disturbance: Sequence[float] | None = None
 
     def __post_init__(self) -> None:
-        if not np.isfinite(self.time) or self.time < 0:
-            raise ParameterError(f"event time must be finite and >= 0, got {self.time}")
+        if NON_NEGATIVE.problem(self.time) is not None:
+            raise ParameterError(f"event time {NON_NEGATIVE.problem(self.time)}")
         object.__setattr__(self, "link_mass", _frozen_mapping(self.link_mass, "link_mass"))
         object.__setattr__(self, "link_inertia", _frozen_mapping(self.link_inertia, "link_inertia"))
         for name in ("friction", "disturbance"):
             value = getattr(self, name)
             if value is not None:
                 arr = np.array(value, dtype=float).ravel()
-                if not np.all(np.isfinite(arr)):
-                    raise ParameterError(f"event {name} must be finite, got {arr.tolist()}")
+                bad = [x for x in arr.tolist() if _EVENT_RANGES[name].problem(x) is not None]
+                if bad:
+                    problem = _EVENT_RANGES[name].problem(bad[0])
+                    raise ParameterError(f"event {name} entries {problem} (in {arr.tolist()})")
                 arr.setflags(write=False)
                 object.__setattr__(self, name, arr)
 
