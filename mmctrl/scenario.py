@@ -61,8 +61,11 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     values = [2.0, 5.0, 10.0]
 
 Unknown keys, wrong types and missing values raise :class:`ScenarioError` naming the
-key and the file. A :class:`Scenario` keeps the validated table, so a copy with one
-value changed (``with_value("controllers.hsmnn.k_v", 5.0)``) is cheap: the sweeps use it.
+key and the file (or the ``--set KEY=VALUE`` that changed it). Every number is checked
+against its entry in :data:`NUMERIC_KEYS` (finite, its sign, at most 1e9 in magnitude,
+integers are integers); the controllers' tables against their parameter dataclasses.
+A :class:`Scenario` keeps the validated table, so a copy with one value changed
+(``with_value("controllers.hsmnn.k_v", 5.0)``) is cheap: the sweeps use it.
 The copy records what changed (:attr:`Scenario.overrides`), so reports can say which
 values differ from the file's (``--set`` and ``--duration`` on the command line).
 """
@@ -81,6 +84,7 @@ from typing import Any
 
 import numpy as np
 
+from ._ranges import ANY, LENGTH, MAX_STEPS, NON_NEGATIVE, POSITIVE, Range
 from .errors import MmctrlError, ScenarioError, did_you_mean
 
 if sys.version_info >= (3, 11):
@@ -90,11 +94,14 @@ else:  # pragma: no cover
 
 __all__ = [
     "BUILTIN_SCENARIOS",
+    "NUMERIC_KEYS",
     "SCENARIO_KEYS",
     "Scenario",
+    "apply_overrides",
     "builtin_scenario_path",
     "keys_under",
     "load_scenario",
+    "toml_literal",
 ]
 
 _HERE = Path(__file__).resolve().parent / "scenarios"
@@ -121,23 +128,123 @@ def builtin_scenario_path(name: str) -> Path:
 
 Number = (int, float)
 
+#: every numeric key of a scenario (``*``: any name or list index) -> (allowed range,
+#: shape: ``"scalar"``, ``"vector"`` (a list of numbers) or ``"either"`` (a number applies
+#: to every entry)). The one table the checks (and the tests) walk.
+NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
+    "duration": (Range(0.0, None, open_low=True), "scalar"),  # maximum: the run's budget
+    "dt": (Range(0.0, None, open_low=True), "scalar"),  # and dt <= duration
+    "substeps": (Range(1, None, integer=True), "scalar"),  # maximum: the run's budget
+    "seed": (Range(0, None, integer=True), "scalar"),
+    "robot.radius": (LENGTH, "scalar"),
+    "robot.half_track": (LENGTH, "scalar"),
+    "robot.lock.*": (ANY, "scalar"),
+    "robot.max_joints": (Range(1, None, integer=True), "scalar"),
+    "robot.max_depth": (Range(1, None, integer=True), "scalar"),  # at most HARD_MAX_DEPTH
+    "limits.memory": (Range(0.0, None, open_low=True), "scalar"),  # bytes
+    "limits.substeps": (Range(1, None, integer=True), "scalar"),
+    "reference.base.center": (ANY, "vector"),
+    "reference.base.start": (ANY, "vector"),
+    "reference.base.radius": (POSITIVE, "scalar"),
+    "reference.base.speed": (POSITIVE, "scalar"),
+    "reference.base.phase": (ANY, "scalar"),
+    "reference.base.heading_deg": (ANY, "scalar"),
+    "reference.base.size": (POSITIVE, "scalar"),
+    "reference.base.period": (POSITIVE, "scalar"),
+    "reference.arms.*.offset": (ANY, "either"),
+    "reference.arms.*.amplitude": (ANY, "either"),
+    "reference.arms.*.frequency": (ANY, "either"),
+    "reference.arms.*.phase": (ANY, "either"),
+    "initial.pose": (ANY, "vector"),
+    "initial.arms.*": (ANY, "either"),
+    "initial.velocity": (ANY, "vector"),
+    "uncertainty.*.time": (NON_NEGATIVE, "scalar"),
+    "uncertainty.*.link_mass.*": (ANY, "scalar"),  # and the link's mass stays >= 0
+    "uncertainty.*.link_inertia.*": (NON_NEGATIVE, "scalar"),
+    "uncertainty.*.friction": (NON_NEGATIVE, "either"),
+    "uncertainty.*.disturbance": (ANY, "either"),
+}
+
+
+def _pattern_of(key: str) -> str | None:
+    """The :data:`NUMERIC_KEYS` pattern a concrete key (``initial.pose[2]``) falls under."""
+    parts = key.split("[")[0].split(".")
+    for pattern in NUMERIC_KEYS:
+        pp = pattern.split(".")
+        if len(pp) == len(parts) and all(a in ("*", b) for a, b in zip(pp, parts)):
+            return pattern
+    return None
+
+
+def _expand(node: Any, parts: Sequence[str], prefix: str) -> list[tuple[str, Any]]:
+    """The concrete ``(key, value)`` pairs under ``node`` matching the pattern ``parts``."""
+    if not parts:
+        return [(prefix, node)]
+    head, rest = parts[0], parts[1:]
+    if isinstance(node, Mapping):
+        items = list(node.items())
+    elif isinstance(node, list) and head == "*":
+        items = [(str(i), v) for i, v in enumerate(node)]
+    else:
+        return []
+    out: list[tuple[str, Any]] = []
+    for k, v in items:
+        if head in ("*", k):
+            out += _expand(v, rest, f"{prefix}.{k}" if prefix else str(k))
+    return out
+
+
+def numeric_values(table: Mapping[str, Any]) -> list[tuple[str, Any, Range, str]]:
+    """Every numeric value present in ``table``: ``(key, value, range, shape)``."""
+    out = []
+    for pattern, (rng, shape) in NUMERIC_KEYS.items():
+        for key, value in _expand(table, pattern.split("."), ""):
+            out.append((key, value, rng, shape))
+    return out
+
+
+def _origin_key(key: str) -> str:
+    """``initial.pose[2]`` -> ``initial.pose.2`` (the spelling of ``--set`` keys)."""
+    return key.replace("[", ".").replace("]", "")
+
 
 class _Checker:
-    """Walks a TOML table, checking keys and types; errors name the key and file."""
+    """Walks a TOML table, checking keys and types; errors name the key and file.
 
-    def __init__(self, source: str) -> None:
+    ``origins`` maps the dotted keys changed after loading (``--set``) to how they were
+    given (``"--set dt=abc"``): an error about such a key names that rather than the file.
+    """
+
+    def __init__(self, source: str, origins: Mapping[str, str] | None = None) -> None:
         self.source = source
+        self.origins = dict(origins or {})
+
+    def _found(self, key: str) -> dict[str, str]:
+        k = _origin_key(key)
+        return {
+            o: label
+            for o, label in self.origins.items()
+            if k == o or k.startswith(o + ".") or (k and o.startswith(k + "."))
+        }
+
+    def where(self, key: str) -> str:
+        """What an error about ``key`` is prefixed with: the file or the ``--set``."""
+        found = self._found(key)
+        return ", ".join(dict.fromkeys(found.values())) if found else self.source
 
     def fail(self, key: str, problem: str) -> ScenarioError:
-        return ScenarioError(f"{self.source}: {key}: {problem}")
+        if list(self._found(key)) == [_origin_key(key)]:  # "--set dt=abc: must be ..."
+            return ScenarioError(f"{self.where(key)}: {problem}")
+        return ScenarioError(f"{self.where(key)}: {key}: {problem}")
 
     def table(
-        self, value: Any, key: str, allowed: Sequence[str], required: Sequence[str] = ()
+        self, value: Any, key: str, allowed: Sequence[str] | None, required: Sequence[str] = ()
     ) -> dict[str, Any]:
+        """``value`` as a table; ``allowed``: its keys (``None``: any names)."""
         if not isinstance(value, Mapping):
             raise self.fail(key, f"must be a table, got {type(value).__name__}")
         for k in value:
-            if k not in allowed:
+            if allowed is not None and k not in allowed:
                 raise self.fail(
                     f"{key}.{k}" if key else k,
                     f"unknown key; allowed: {', '.join(allowed)}",
@@ -147,30 +254,29 @@ class _Checker:
                 raise self.fail(f"{key}.{k}" if key else k, "missing value")
         return dict(value)
 
-    def number(
-        self, value: Any, key: str, *, positive: bool = False, minimum: float | None = None
-    ) -> float:
-        if isinstance(value, bool) or not isinstance(value, Number):
-            raise self.fail(key, f"must be a number, got {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.fail(key, f"must be finite, got {value}")
-        if positive and value <= 0:
-            raise self.fail(key, f"must be > 0, got {value:g}")
-        if minimum is not None and value < minimum:
-            raise self.fail(key, f"must be >= {minimum:g}, got {value:g}")
-        return value
+    def number(self, value: Any, key: str, rng: Range | None = None) -> Any:
+        """``value`` checked against ``rng`` (default: the key's :data:`NUMERIC_KEYS` entry)."""
+        if rng is None:
+            pattern = _pattern_of(key)
+            rng = NUMERIC_KEYS[pattern][0] if pattern is not None else ANY
+        problem = rng.problem(value)
+        if problem is not None:
+            raise self.fail(key, problem)
+        return rng.coerce(value)
 
     def vector(
         self, value: Any, key: str, size: int | None = None, broadcast: bool = False
     ) -> np.ndarray:
-        if broadcast and isinstance(value, Number) and not isinstance(value, bool):
+        if broadcast and not isinstance(value, (list, tuple)):
+            number = float(self.number(value, key))
             if size is None:
                 raise self.fail(key, "a single number needs a known size")
-            return np.full(size, self.number(value, key))
+            return np.full(size, number)
         if not isinstance(value, (list, tuple)):
             raise self.fail(key, f"must be a list of numbers, got {value!r}")
-        out = np.array([self.number(v, f"{key}[{i}]") for i, v in enumerate(value)], dtype=float)
+        out = np.array(
+            [float(self.number(v, f"{key}[{i}]")) for i, v in enumerate(value)], dtype=float
+        )
         if size is not None and out.size != size:
             raise self.fail(key, f"must have {size} entries, got {out.size}")
         return out
@@ -309,6 +415,8 @@ class Scenario:
     #: the values changed by :meth:`with_value` since the file was read, in order
     #: (dotted key -> value; a key changed twice keeps its last value)
     overrides: tuple[tuple[str, Any], ...] = ()
+    #: dotted key -> how it was changed after loading (``"--set dt=0.01"``), for errors
+    origins: Mapping[str, str] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self._check_static()
@@ -340,25 +448,33 @@ class Scenario:
     def controller_names(self) -> list[str]:
         return list(self.table.get("controllers", {}))
 
-    def with_value(self, key: str, value: Any) -> Scenario:
-        """A copy with the value at a dotted ``key`` replaced (``initial.pose.2``)."""
+    def with_value(self, key: str, value: Any, origin: str | None = None) -> Scenario:
+        """A copy with the value at a dotted ``key`` replaced (``initial.pose.2``).
+
+        ``origin`` (e.g. ``"--set dt=0.01"``) is what errors about this key name instead
+        of the scenario file.
+        """
         table = copy.deepcopy(self.table)
         parts = key.split(".")
         if parts[0] == "limits" and len(parts) == 2:
             table.setdefault("limits", {})  # --set limits.memory=... needs no [limits] table
+        source = origin or self.source
         node: Any = table
         for i, part in enumerate(parts[:-1]):
-            node = _child(node, part, ".".join(parts[: i + 1]), self.source)
+            node = _child(node, part, ".".join(parts[: i + 1]), source)
         last = parts[-1]
         if isinstance(node, list):
-            index = _index(node, last, key, self.source)
+            index = _index(node, last, key, source)
             node[index] = value
         elif isinstance(node, dict):
             node[last] = value
         else:
-            raise ScenarioError(f"{self.source}: {key}: {parts[-2]} holds no keys")
+            raise ScenarioError(f"{source}: {key}: {parts[-2]} holds no keys")
         overrides = (*((k, v) for k, v in self.overrides if k != key), (key, value))
-        return Scenario(table, self.source, self.base_dir, overrides)
+        origins = dict(self.origins)
+        if origin is not None:
+            origins[key] = origin
+        return dataclasses.replace(self, table=table, overrides=overrides, origins=origins)
 
     def override_dict(self) -> dict[str, Any]:
         """The overrides as a JSON-ready mapping (a value JSON cannot hold as its text)."""
@@ -376,52 +492,31 @@ class Scenario:
         return node
 
     # --------------------------------------------------------------- checking
+    def _checker(self) -> _Checker:
+        return _Checker(self.source, self.origins)
+
     def _check_static(self) -> None:
-        c = _Checker(self.source)
+        c = self._checker()
         t = c.table(
             self.table, "", _TOP, ("name", "duration", "dt", "robot", "reference", "initial")
         )
         c.text(t["name"], "name")
-        c.number(t["duration"], "duration", positive=True)
-        dt = c.number(t["dt"], "dt", positive=True)
-        if dt > float(t["duration"]):
-            raise c.fail("dt", f"control period {dt:g} s exceeds the duration")
-        if "substeps" in t and (not isinstance(t["substeps"], int) or t["substeps"] < 1):
-            raise c.fail("substeps", f"must be an integer >= 1, got {t['substeps']!r}")
-        if "seed" in t and (not isinstance(t["seed"], int) or isinstance(t["seed"], bool)):
-            raise c.fail("seed", f"must be an integer, got {t['seed']!r}")
+        if "description" in t:
+            c.text(t["description"], "description")
         robot = c.table(t["robot"], "robot", _ROBOT, ("urdf",))
         c.text(robot["urdf"], "robot.urdf")
         if "wheels" in robot:
             c.names(robot["wheels"], "robot.wheels", 2)
-        for key in ("radius", "half_track"):
-            if key in robot:
-                c.number(robot[key], f"robot.{key}", positive=True)
-        for key in ("max_joints", "max_depth"):
-            if key in robot and (
-                isinstance(robot[key], bool) or not isinstance(robot[key], int) or robot[key] < 1
-            ):
-                raise c.fail(f"robot.{key}", f"must be an integer >= 1, got {robot[key]!r}")
         if "limits" in t:
-            lim = c.table(t["limits"], "limits", _LIMITS)
-            if "memory" in lim:
-                c.number(lim["memory"], "limits.memory", positive=True)
-            if "substeps" in lim and (
-                isinstance(lim["substeps"], bool)
-                or not isinstance(lim["substeps"], int)
-                or lim["substeps"] < 1
-            ):
-                raise c.fail("limits.substeps", f"must be an integer >= 1, got {lim['substeps']!r}")
+            c.table(t["limits"], "limits", _LIMITS)  # numbers: NUMERIC_KEYS
         if "arms" in robot:
-            arms = c.table(robot["arms"], "robot.arms", list(robot["arms"]))
+            arms = c.table(robot["arms"], "robot.arms", None)
             for arm, joints in arms.items():
                 c.names(joints, f"robot.arms.{arm}")
         if "auto_lock_casters" in robot and not isinstance(robot["auto_lock_casters"], bool):
             raise c.fail("robot.auto_lock_casters", "must be true or false")
         if "lock" in robot:
-            lock = c.table(robot["lock"], "robot.lock", list(robot["lock"]))
-            for joint, value in lock.items():
-                c.number(value, f"robot.lock.{joint}")
+            c.table(robot["lock"], "robot.lock", None)
         ref = c.table(t["reference"], "reference", keys_under("reference"), ("base",))
         base = c.table(
             ref["base"],
@@ -433,33 +528,62 @@ class Scenario:
         required, optional = _BASE_TYPES[kind]
         c.table(base, "reference.base", ("type", *required, *optional), required)
         if "arms" in ref:
-            for arm, spec in c.table(ref["arms"], "reference.arms", list(ref["arms"])).items():
+            for arm, spec in c.table(ref["arms"], "reference.arms", None).items():
                 c.table(spec, f"reference.arms.{arm}", _ARM_REF)
         initial = c.table(t["initial"], "initial", _INITIAL, ("pose",))
         c.vector(initial["pose"], "initial.pose", 3)
         if "arms" in initial:
-            c.table(initial["arms"], "initial.arms", list(initial["arms"]))
+            c.table(initial["arms"], "initial.arms", None)
         events = t.get("uncertainty", [])
         if not isinstance(events, list):
             raise c.fail("uncertainty", "must be an array of tables ([[uncertainty]])")
         for i, event in enumerate(events):
             e = c.table(event, f"uncertainty.{i}", _EVENT, ("time",))
-            c.number(e["time"], f"uncertainty.{i}.time", minimum=0.0)
             for key in ("link_mass", "link_inertia"):
                 if key in e:
-                    for link, value in c.table(
-                        e[key], f"uncertainty.{i}.{key}", list(e[key])
-                    ).items():
-                        c.number(value, f"uncertainty.{i}.{key}.{link}")
+                    c.table(e[key], f"uncertainty.{i}.{key}", None)
         if "report" in t:
             rep = c.table(t["report"], "report", _REPORT)
             for key in ("claims", "notes"):
                 if key in rep:
                     c.names(rep[key], f"report.{key}")
         controllers = t.get("controllers", {})
-        c.table(controllers, "controllers", list(controllers))
+        c.table(controllers, "controllers", None)
         for name, params in controllers.items():
-            c.table(params, f"controllers.{name}", list(params))
+            c.table(params, f"controllers.{name}", None)
+        for key, value, rng, shape in numeric_values(t):
+            if shape == "vector" or (shape == "either" and isinstance(value, (list, tuple))):
+                c.vector(value, key)
+            else:
+                c.number(value, key, rng)
+        dt, duration = float(t["dt"]), float(t["duration"])
+        if dt > duration:
+            raise c.fail("dt", f"control period {dt:g} s exceeds the duration {duration:g} s")
+        if not duration / dt <= MAX_STEPS:  # a budget on memory comes on top of this
+            raise c.fail(
+                "dt" if "dt" in c.origins else "duration",
+                f"duration {duration:g} s at dt = {dt:g} s is {duration / dt:.3g} control steps, "
+                f"more than 2^53 (= {MAX_STEPS:.3g}) can be counted",
+            )
+        self._check_controllers(c, controllers)
+
+    def _check_controllers(self, c: _Checker, controllers: Mapping[str, Any]) -> None:
+        """Each known controller's table against its parameter dataclass (no robot needed)."""
+        from .controllers import CONTROLLERS
+
+        for name, params in controllers.items():
+            entry = CONTROLLERS.get(name)
+            if entry is None:
+                continue  # named when the controller is made
+            try:
+                entry[1].from_mapping(params)
+            except MmctrlError as exc:
+                raise self._controller_error(c, name, exc) from None
+
+    def _controller_error(self, c: _Checker, name: str, exc: MmctrlError) -> ScenarioError:
+        field = getattr(exc, "field", None)
+        key = f"controllers.{name}" + (f".{field}" if field else "")
+        return ScenarioError(f"{c.where(key)}: controllers.{name}: {exc}")
 
     # --------------------------------------------------------------- building
     def robot_spec(self) -> dict[str, Any]:
@@ -514,14 +638,14 @@ class Scenario:
         try:
             return load_robot_spec(self.robot_spec())
         except MmctrlError as exc:
-            raise ScenarioError(f"{self.source}: robot: {exc}") from None
+            raise ScenarioError(f"{self._checker().where('robot')}: robot: {exc}") from None
 
     def build(self, robot: Any = None) -> Built:
         """Robot, reference, initial state and events, checked against the robot."""
         from .plant import UncertaintyEvent
         from .reference import ArmSinusoids, Circle, Lemniscate, Line, Reference
 
-        c = _Checker(self.source)
+        c = self._checker()
         robot = self.load_robot() if robot is None else robot
         self.check_run_size(robot)  # before the reference or a log is allocated
         t = self.table
@@ -533,21 +657,21 @@ class Scenario:
         if kind == "circle":
             base_ref: Any = Circle(
                 tuple(c.vector(base["center"], "reference.base.center", 2)),  # type: ignore[arg-type]
-                c.number(base["radius"], "reference.base.radius", positive=True),
-                c.number(base["speed"], "reference.base.speed", positive=True),
+                c.number(base["radius"], "reference.base.radius"),
+                c.number(base["speed"], "reference.base.speed"),
                 c.number(base.get("phase", 0.0), "reference.base.phase"),
             )
         elif kind == "line":
             base_ref = Line(
                 tuple(c.vector(base["start"], "reference.base.start", 2)),  # type: ignore[arg-type]
                 math.radians(c.number(base["heading_deg"], "reference.base.heading_deg")),
-                c.number(base["speed"], "reference.base.speed", positive=True),
+                c.number(base["speed"], "reference.base.speed"),
             )
         else:
             base_ref = Lemniscate(
                 tuple(c.vector(base["center"], "reference.base.center", 2)),  # type: ignore[arg-type]
-                c.number(base["size"], "reference.base.size", positive=True),
-                c.number(base["period"], "reference.base.period", positive=True),
+                c.number(base["size"], "reference.base.size"),
+                c.number(base["period"], "reference.base.period"),
             )
 
         params = {k: np.zeros(n_arm) for k in _ARM_REF}
@@ -592,7 +716,7 @@ class Scenario:
 
             TruePlant(robot, events)  # checks link names and sizes against the robot
         except MmctrlError as exc:
-            raise ScenarioError(f"{self.source}: uncertainty: {exc}") from None
+            raise ScenarioError(f"{c.where('uncertainty')}: uncertainty: {exc}") from None
         return Built(robot, reference, coords, eta0, tuple(events))
 
     def _arm_indices(
@@ -627,7 +751,7 @@ class Scenario:
         try:
             return make_controller(name, nominal, **params)
         except MmctrlError as exc:
-            raise ScenarioError(f"{self.source}: controllers.{name}: {exc}") from None
+            raise self._controller_error(self._checker(), name, exc) from None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -663,6 +787,34 @@ def _child(node: Any, part: str, key: str, source: str) -> Any:
     raise ScenarioError(f"{source}: {key}: {type(node).__name__} value holds no keys")
 
 
+def toml_literal(text: str) -> Any:
+    """A ``--set`` value: a TOML literal (number, string, array, boolean) or bare text."""
+    try:
+        return tomllib.loads(f"value = {text}")["value"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(
+    scenario: Scenario, items: Sequence[str], duration: float | None = None
+) -> Scenario:
+    """``scenario`` with each ``KEY=VALUE`` of ``--set`` (and ``--duration``) applied.
+
+    Errors about these values name the ``--set`` they came from, not the file.
+    """
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ScenarioError(f"--set {item!r}: expected KEY=VALUE")
+        key = key.strip()
+        scenario = scenario.with_value(
+            key, toml_literal(value.strip()), origin=f"--set {key}={value.strip()}"
+        )
+    if duration is not None:
+        scenario = scenario.with_value("duration", duration, origin=f"--duration {duration:g}")
+    return scenario
+
+
 def load_scenario(source: str | os.PathLike[str]) -> Scenario:
     """A scenario from a TOML file path or a built-in name (``case-a``, ``case-b``)."""
     text = os.fspath(source)
@@ -672,7 +824,7 @@ def load_scenario(source: str | os.PathLike[str]) -> Scenario:
             raise ScenarioError(f"{text}: scenario file does not exist")
         path = builtin_scenario_path(text)
     try:
-        table = tomllib.loads(path.read_text(encoding="utf-8"))
+        table = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a BOM is dropped
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{path}: cannot read the scenario ({exc})") from None
     except tomllib.TOMLDecodeError as exc:

@@ -76,8 +76,10 @@ from typing import Any
 
 import numpy as np
 
+from ._ranges import COUNT, DURATION, SEED
 from .errors import MmctrlError, ParameterError, ScenarioError
-from .scenario import Scenario, load_scenario, tomllib
+from .scenario import Scenario, apply_overrides, load_scenario
+from .scenario import toml_literal as _literal
 
 __all__ = [
     "METRICS",
@@ -195,14 +197,6 @@ def _split_args(text: str) -> list[str]:
     return [p.strip() for p in parts]
 
 
-def _literal(text: str) -> Any:
-    """A TOML literal (number, quoted text, array, boolean), else the bare text."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-
-
 def parse_distribution(text: str) -> Distribution:
     """``uniform(a,b)``, ``normal(mu,sigma)`` or ``choice(a,b,...)`` from text.
 
@@ -276,8 +270,30 @@ def validate_key(scenario: Scenario, key: str, dist: Distribution | None = None)
     ``controllers.<name>.<param>`` may be absent from the table (a default) if
     ``<param>`` is a field of that controller's parameters. A key holding a table is
     refused, and so is a key holding a list when ``dist`` draws numbers (address one
-    entry, ``initial.pose.2``).
+    entry, ``initial.pose.2``). The values ``dist`` can draw must be valid for the key
+    (:func:`_check_support`).
     """
+    _check_address(scenario, key, dist)
+    if dist is not None:
+        _check_support(scenario, key, dist)
+
+
+def _check_support(scenario: Scenario, key: str, dist: Distribution) -> None:
+    """The scenario's own checks on the values ``dist`` draws: both ends of a uniform
+    (just inside them), the mean of a normal (whose tails are the user's choice), every
+    value of a choice. So a range no run could use is refused before the sweep."""
+    if dist.kind == "uniform":
+        a, b = dist.args
+        values: tuple[Any, ...] = (float(np.nextafter(a, b)), float(np.nextafter(b, a)))
+    elif dist.kind == "normal":
+        values = (dist.args[0],)
+    else:
+        values = dist.args
+    for value in values:
+        scenario.with_value(key, value, origin=f"--vary {key}={dist}")
+
+
+def _check_address(scenario: Scenario, key: str, dist: Distribution | None) -> None:
     parts = key.split(".")
     if not key or any(not p for p in parts):
         raise ScenarioError(f"{scenario.source}: {key!r}: not a dotted key")
@@ -1126,7 +1142,7 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
     p.add_argument(
         "--samples",
-        type=int,
+        type=COUNT.argtype(),  # maximum: the sweep's budget
         required=True,
         metavar="N",
         help="number of samples, at most 1000000 (a larger N on an existing --out extends "
@@ -1143,13 +1159,18 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--controllers", metavar="A,B,...", help="controllers (default: all)")
     engine = p.add_mutually_exclusive_group()
     engine.add_argument(
-        "--workers", type=int, metavar="K", help="local worker processes (default: all cores)"
+        "--workers",
+        type=COUNT.argtype(),
+        metavar="K",
+        help="local worker processes (default: all cores)",
     )
     engine.add_argument(
         "--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask distributed scheduler"
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the samples (default 0)")
-    p.add_argument("--duration", type=float, help="override the scenario's duration [s]")
+    p.add_argument("--seed", type=SEED.argtype(), default=0, help="seed of the samples (default 0)")
+    p.add_argument(
+        "--duration", type=DURATION.argtype(), help="override the scenario's duration [s]"
+    )
     p.add_argument(
         "--set",
         action="append",
@@ -1175,14 +1196,7 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def _cli_sweep(args: argparse.Namespace) -> int:
-    scenario = load_scenario(args.scenario)
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise MmctrlError(f"--set {item!r}: expected KEY=VALUE")
-        scenario = scenario.with_value(key.strip(), _literal(value.strip()))
-    if args.duration is not None:
-        scenario = scenario.with_value("duration", args.duration)
+    scenario = apply_overrides(load_scenario(args.scenario), args.set, args.duration)
     vary: dict[str, Distribution] = {}
     for item in args.vary:
         key, dist = parse_vary(item)

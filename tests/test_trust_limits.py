@@ -209,7 +209,7 @@ def test_fps_checked_and_capped() -> None:
 def test_hidden_limit_raisable_in_python(monkeypatch: Any) -> None:
     from mmctrl.controllers.hsmnn import HSMNNParams
 
-    with pytest.raises(ParameterError, match="from 1 to 10000"):
+    with pytest.raises(ParameterError, match=r"in \[1, 10000\]"):
         HSMNNParams(hidden=10_001)
     monkeypatch.setattr(limits, "MAX_HIDDEN", 20_000)
     assert HSMNNParams(hidden=10_001).hidden == 10_001
