@@ -138,7 +138,7 @@ DURATION = Range(0.0, None, open_low=True)  # [s]
 FPS = Range(0.0, None, open_low=True)  # [1/s]
 COUNT = Range(1, None, integer=True)  # samples, workers
 SEED = Range(0, None, integer=True)
-PORT = Range(1, 65535, integer=True)
+PORT = Range(0, 65535, integer=True)  # 0: any free port
 SECONDS = Range(0.0, None)  # a wait [s]
 
 

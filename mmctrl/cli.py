@@ -637,7 +637,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --live: pace at this multiple of real time (0 = as fast as possible)",
     )
     p.add_argument(
-        "--port", type=PORT.argtype(), default=7000, help="with --live: first web port to try"
+        "--port",
+        type=PORT.argtype(),
+        default=7000,
+        help="with --live: first web port to try (0: any free port)",
     )
     p.add_argument(
         "--wait-for-browser",

@@ -117,7 +117,7 @@ def test_no_browser_within_the_wait_is_one_line_and_exit_2(tmp_path) -> None:  #
     assert len(lines) == 2, lines  # where to look, then the one-line error
     match = re.search(r"http://127\.0\.0\.1:(\d+)/static/", lines[0])
     assert match, lines
-    assert lines[1].startswith("mmctrl: error: no browser opened"), lines
+    assert lines[1].startswith("mmctrl: error: --live: no browser opened"), lines
     assert "2.0 s" in lines[1]
     assert time.monotonic() - start < 60
     deadline = time.monotonic() + 10.0  # a loaded machine may take a moment to reap

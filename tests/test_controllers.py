@@ -139,7 +139,7 @@ def test_robot_dependent_defaults(dual_arm, base_only) -> None:
             {"kinematic_gains": {"k1": -1.0, "k3": 1.0}},
             r"KanayamaGains.k1 must be a finite number > 0",
         ),
-        ("nn", {"hidden": 0}, r"NNParams.hidden must be an integer from 1 to 10000"),
+        ("nn", {"hidden": 0}, r"NNParams.hidden must be an integer in \[1, 10000\]"),
         ("nn", {"kappa": float("nan")}, r"NNParams.kappa must be a finite number >= 0"),
         ("smnn", {"eta1": 0}, r"SMNNParams.eta1 must be a finite number > 0"),
         (

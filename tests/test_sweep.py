@@ -399,7 +399,7 @@ def test_diverged_and_failed_runs_are_rows(
             "--vary",
             "uncertainty.0.disturbance.1=choice(50, 1e9)",
             "--vary",
-            "controllers.hsmnn.k_v=choice(5, -1)",
+            "controllers.hsmnn.k_v=normal(2, 4)",  # a choice of an invalid value is refused
             "--controllers",
             "hsmnn",
             "--set",
@@ -407,7 +407,7 @@ def test_diverged_and_failed_runs_are_rows(
             "--duration",
             "0.3",
             "--seed",
-            "3",  # a seed whose 6 draws give all three statuses
+            "0",  # a seed whose 6 draws give all three statuses
             "--workers",
             "1",
             "--out",

@@ -150,7 +150,7 @@ def test_depth_limit_and_raising_it(tmp_path: Path) -> None:
     ("extra", "needle"),
     [
         (["--duration", "1e9"], "over the memory budget of 2 GB"),
-        (["--duration", "1e300"], "over the memory budget"),
+        (["--duration", "1e300"], "more than 2^53"),  # not even countable
         (["--set", "dt=1e-12"], "over the memory budget"),
         (["--duration", "3e4"], "limits.memory="),
         (["--set", "substeps=1000000000"], "limits.substeps="),
