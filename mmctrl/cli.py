@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .errors import MmctrlError
+from .log import MAX_LOG_BYTES
 
 __all__ = ["main"]
 
@@ -56,7 +57,18 @@ def _parse_wheels(text: str | None) -> tuple[str, str] | None:
     return parts[0], parts[1]
 
 
+def _add_package_dir_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--package-dir",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="a folder of package:// meshes, trusted for the robot's files (repeatable)",
+    )
+
+
 def _add_robot_options(p: argparse.ArgumentParser) -> None:
+    _add_package_dir_option(p)
     p.add_argument("--wheels", metavar="RIGHT,LEFT", help="driving-wheel joint names")
     p.add_argument(
         "--lock",
@@ -87,6 +99,7 @@ def _inspect(args: argparse.Namespace) -> int:
         lock=_parse_assignments(args.lock, "--lock"),
         radius=args.radius,
         half_track=args.half_track,
+        package_dirs=args.package_dir,
         visuals=False,
     )
     joints = _parse_assignments(args.joint, "--joint")
@@ -152,7 +165,7 @@ def _parse_toml_value(text: str) -> Any:
 def _scenario(args: argparse.Namespace) -> Any:
     from .scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario).with_package_dirs(args.package_dir)
     for item in args.set:
         key, sep, value = item.partition("=")
         if not sep or not key:
@@ -196,17 +209,21 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
 
     scenario = _scenario(args)
     progress = _progress_factory(not args.json and not args.quiet)
+    built = None
     if getattr(args, "live", False):
         results = _run_live(args, scenario, names, progress)
     else:
-        results = run_scenario(scenario, names, progress=progress)
+        # visual meshes are loaded (and checked, before the runs) only when something draws
+        built = scenario.build(visuals=True) if args.replay else None
+        results = run_scenario(scenario, names, progress=progress, built=built)
     out = Path(args.out) if args.out else Path("results") / scenario.name
     written = write_results(scenario, results, out, figures=not args.no_figures)
     replay = None
     if args.replay:
         from .viz.runs import replay_results
 
-        replay = replay_results(results, Path(args.replay), fps=args.fps)
+        robot = built.robot if built is not None else None
+        replay = replay_results(results, Path(args.replay), fps=args.fps, robot=robot)
     if report:
         from .report import write_report
 
@@ -255,7 +272,7 @@ def _run_live(
     from .experiment import run_scenario
     from .viz.live import LiveViewer
 
-    built = scenario.build()
+    built = scenario.build(visuals=True)
     robot = built.robot
     every = max(1, int(round(1.0 / (args.fps * scenario.dt))))
     realtime = None if args.realtime <= 0 else args.realtime
@@ -316,13 +333,20 @@ def _list(args: argparse.Namespace) -> int:
 def _replay(args: argparse.Namespace) -> int:
     from .viz.runs import replay_logs
 
-    path = replay_logs([Path(p) for p in args.logs], Path(args.output), fps=args.fps)
+    path = replay_logs(
+        [Path(p) for p in args.logs],
+        Path(args.output),
+        fps=args.fps,
+        package_dirs=args.package_dir,
+        max_bytes=args.max_log_mb * 2**20,
+    )
     print(f"replay: {path}")
     return 0
 
 
 def _add_scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
+    _add_package_dir_option(p)
     p.add_argument("--out", help="output folder (default results/<scenario>)")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -399,6 +423,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("logs", nargs="+", help="simulation logs (.npz) written by mmctrl run")
     p.add_argument("-o", "--output", required=True, help="the HTML file to write")
     p.add_argument("--fps", type=float, default=30.0, help="replay frame rate [1/s]")
+    _add_package_dir_option(p)
+    p.add_argument(
+        "--max-log-mb",
+        type=float,
+        default=MAX_LOG_BYTES / 2**20,
+        metavar="MB",
+        help=f"refuse a log that unpacks to more than this (default {MAX_LOG_BYTES >> 20})",
+    )
     p.set_defaults(func=_replay)
 
     from .sweep import add_sweep_parser
@@ -407,7 +439,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warnings() -> None:
+    """mmctrl's own warnings (a dropped texture) as one line on stderr."""
+    import warnings
+
+    from .resources import AssetWarning
+
+    shown = warnings.showwarning
+    if getattr(shown, "__name__", "") == "_mmctrl_show":
+        return
+
+    def _mmctrl_show(message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
+        if issubclass(category, AssetWarning):
+            print(f"mmctrl: warning: {message}", file=sys.stderr)
+        else:
+            shown(message, category, *args, **kwargs)
+
+    warnings.showwarning = _mmctrl_show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    _one_line_warnings()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -2,6 +2,13 @@
 
 Every array has one row per control tick ``t_k = k dt``, ``k = 0..N`` (the last row is
 the final state; its ``tau`` is what the controller would apply next, not applied).
+
+A log read back may come from anyone (``mmctrl replay`` of a file sent by mail), so
+:meth:`SimulationLog.load` checks the archive's directory before anything is decompressed:
+at most :data:`MAX_LOG_MEMBERS` members, each named like a log array (``t.npy``,
+``signal__s.npy``), stored or deflated, at most :data:`MAX_LOG_BYTES` unpacked in all
+(``meta`` at most :data:`MAX_META_BYTES`); each array's header must declare a plain numeric
+type (text for ``meta``) whose size fits the member. Nothing is unpickled.
 """
 
 from __future__ import annotations
@@ -9,7 +16,10 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 import os
+import re
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +27,77 @@ import numpy as np
 
 from .errors import MmctrlError
 
-__all__ = ["SimulationLog"]
+__all__ = ["MAX_LOG_BYTES", "MAX_LOG_MEMBERS", "MAX_META_BYTES", "SimulationLog"]
+
+#: [B] the most a log may unpack to (``mmctrl replay --max-log-mb`` raises it).
+MAX_LOG_BYTES = 1 << 30
+#: the most arrays a log may hold.
+MAX_LOG_MEMBERS = 256
+#: [B] the most its JSON metadata may unpack to.
+MAX_META_BYTES = 4 << 20
+_MEMBER = re.compile(r"[A-Za-z0-9_]{1,120}\.npy")
+_ARRAYS = ("t", "coords", "eta", "tau", "ref_pose", "ref_velocity", "q_d", "dq_d")
+
+
+def _refuse(path: Any, problem: str) -> MmctrlError:
+    return MmctrlError(f"{path}: not a usable mmctrl simulation log: {problem}")
+
+
+def _check_archive(path: str | os.PathLike[str], max_bytes: float) -> None:
+    """Check a log's zip directory and array headers against the limits, unpacking nothing
+    but the headers."""
+    try:
+        archive = zipfile.ZipFile(path)
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise _refuse(path, f"not an .npz archive ({exc})") from None
+    with archive:
+        infos = archive.infolist()
+        if len(infos) > MAX_LOG_MEMBERS:
+            raise _refuse(path, f"{len(infos)} members (at most {MAX_LOG_MEMBERS})")
+        names = [info.filename for info in infos]
+        if len(set(names)) != len(names):
+            raise _refuse(path, "a member name appears twice")
+        total = 0
+        for info in infos:
+            name = info.filename
+            if not _MEMBER.fullmatch(name):
+                raise _refuse(path, f"unexpected member {name[:80]!r}")
+            if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+                raise _refuse(path, f"{name}: unsupported compression")
+            total += info.file_size
+            if name == "meta.npy" and info.file_size > MAX_META_BYTES:
+                raise _refuse(
+                    path, f"meta unpacks to {info.file_size} B (at most {MAX_META_BYTES})"
+                )
+            if total > max_bytes:
+                raise _refuse(
+                    path,
+                    f"unpacks to more than {max_bytes / 2**20:g} MB ({name} alone declares "
+                    f"{info.file_size / 2**20:.0f} MB); if you trust the file, raise the limit "
+                    "with --max-log-mb",
+                )
+        for info in infos:
+            _check_header(path, archive, info)
+
+
+def _check_header(path: Any, archive: zipfile.ZipFile, info: zipfile.ZipInfo) -> None:
+    fmt = np.lib.format
+    try:
+        with archive.open(info) as fh:
+            version = fmt.read_magic(fh)
+            if version == (1, 0):
+                shape, _, dtype = fmt.read_array_header_1_0(fh)
+            elif version == (2, 0):
+                shape, _, dtype = fmt.read_array_header_2_0(fh)
+            else:
+                raise ValueError(f"unsupported .npy version {version}")
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise _refuse(path, f"{info.filename}: bad array header ({exc})") from None
+    kinds = "U" if info.filename == "meta.npy" else "fiub"
+    if dtype.hasobject or dtype.fields is not None or dtype.kind not in kinds:
+        raise _refuse(path, f"{info.filename}: unexpected array type {dtype.str}")
+    if math.prod(shape) * dtype.itemsize > info.file_size:
+        raise _refuse(path, f"{info.filename}: shape {shape} does not fit the member")
 
 
 @dataclasses.dataclass
@@ -71,7 +151,16 @@ class SimulationLog:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> SimulationLog:
+    def load(
+        cls, path: str | os.PathLike[str], *, max_bytes: float = MAX_LOG_BYTES
+    ) -> SimulationLog:
+        """Read a log written by :meth:`save`, checked against the limits of the module
+        docstring before anything is unpacked (``max_bytes``: the unpacked size limit)."""
+        if not (math.isfinite(max_bytes) and max_bytes > 0):
+            raise MmctrlError(f"the log size limit must be a number > 0, got {max_bytes:g} B")
+        if Path(path).is_dir():
+            raise MmctrlError(f"{path}: is a folder, not a simulation log (.npz)")
+        _check_archive(path, max_bytes)
         try:
             with np.load(path, allow_pickle=False) as data:
                 meta = json.loads(str(data["meta"]))
@@ -85,8 +174,10 @@ class SimulationLog:
                     for f in dataclasses.fields(cls)
                     if f.name not in ("signals", "meta")
                 }
-        except (OSError, KeyError, ValueError) as exc:
-            raise MmctrlError(f"{path}: not an mmctrl simulation log ({exc})") from None
+        except (OSError, KeyError, ValueError, RecursionError, zipfile.BadZipFile) as exc:
+            reason = " ".join(str(exc).split())[:200]
+            raise MmctrlError(f"{path}: not an mmctrl simulation log ({reason})") from None
+        _check_shapes(path, meta, fields, signals)
         return cls(signals=signals, meta=meta, **fields)
 
     def columns(self) -> dict[str, np.ndarray]:
@@ -128,3 +219,28 @@ class SimulationLog:
             writer.writerow(names)
             writer.writerows(table.tolist())
         return path
+
+
+def _check_shapes(
+    path: Any, meta: Any, fields: dict[str, np.ndarray], signals: dict[str, np.ndarray]
+) -> None:
+    """One row per tick in every array, the widths a log has, finite non-decreasing times."""
+    if not isinstance(meta, dict):
+        raise _refuse(path, "meta is not a JSON object")
+    t = fields["t"]
+    if t.ndim != 1 or t.size == 0:
+        raise _refuse(path, f"t has shape {t.shape}, expected (N,) with N >= 1")
+    n = t.size
+    widths = {"ref_pose": 3, "ref_velocity": 2}
+    for name in _ARRAYS[1:]:
+        a = fields[name]
+        if a.ndim != 2 or a.shape[0] != n or a.shape[1] != widths.get(name, a.shape[1]):
+            raise _refuse(path, f"{name} has shape {a.shape}, expected ({n}, ...)")
+    for first, second in (("eta", "tau"), ("q_d", "dq_d")):
+        if fields[first].shape != fields[second].shape:
+            raise _refuse(path, f"{first} and {second} differ in shape")
+    for key, value in signals.items():
+        if value.ndim == 0 or value.shape[0] != n:
+            raise _refuse(path, f"signal {key!r} has {value.shape[:1]} rows, expected {n}")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
+        raise _refuse(path, "t must be finite and non-decreasing")

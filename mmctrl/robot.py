@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import RobotDescriptionError
+from .resources import AssetRoots, asset_roots, confined_geometry_xml, resolve_mesh
 from .urdf_check import check_urdf
 
 __all__ = [
@@ -329,9 +330,12 @@ def load_robot(
 
     full = _build_model(path)
     _apply_inertia_repairs(full, summary.inertia_repairs, inertials)
-    geometries = [_build_geometry(full, path, dirs, pin.GeometryType.COLLISION)]
-    if visuals:
-        geometries.append(_build_geometry(full, path, dirs, pin.GeometryType.VISUAL))
+    roots = asset_roots(path, dirs)
+    # visual meshes are opened only when something draws (primitives always stay)
+    geometries = [
+        _build_geometry(full, roots, pin.GeometryType.COLLISION, meshes=True),
+        _build_geometry(full, roots, pin.GeometryType.VISUAL, meshes=visuals),
+    ]
     model, geometries = _lock_joints(path, full, geometries, lock_values)
     visual = geometries[1] if visuals else None
     _check_joint_types(path, model)
@@ -343,7 +347,7 @@ def load_robot(
         geometries,
         wheels,
         radius,
-        lambda joint: _mesh_wheel_radius(path, summary, joint, dirs),
+        lambda joint: _mesh_wheel_radius(path, summary, joint, roots),
     )
     if half_track is not None:
         b = _positive(path, "half_track", half_track)
@@ -444,9 +448,9 @@ def name_list(names: Sequence[str], limit: int = 12) -> str:
     return shown if len(names) <= limit else f"{shown} and {len(names) - limit} more"
 
 
-def load_robot_spec(spec: Mapping[str, Any]) -> Robot:
+def load_robot_spec(spec: Mapping[str, Any], *, visuals: bool = False) -> Robot:
     """:func:`load_robot` from a scenario's ``[robot]`` table with its ``source`` resolved
-    (the form logs keep as ``robot_spec``)."""
+    (the form logs keep as ``robot_spec``); visual meshes only if ``visuals``."""
     return load_robot(
         spec["source"],
         wheels=spec.get("wheels"),
@@ -454,6 +458,8 @@ def load_robot_spec(spec: Mapping[str, Any]) -> Robot:
         lock=spec.get("lock"),
         radius=spec.get("radius"),
         half_track=spec.get("half_track"),
+        package_dirs=spec.get("package_dirs", ()),
+        visuals=visuals,
     )
 
 
@@ -474,14 +480,16 @@ def _build_model(path: Path) -> pin.Model:
 
 
 def _build_geometry(
-    model: pin.Model, path: Path, dirs: list[str], kind: pin.GeometryType
+    model: pin.Model, roots: AssetRoots, kind: pin.GeometryType, *, meshes: bool
 ) -> pin.GeometryModel:
+    name = str(kind).split(".")[-1].lower()
+    xml = confined_geometry_xml(roots, name, meshes=meshes)  # confined, resolved meshes
     try:
-        return pin.buildGeomFromUrdf(model, str(path), kind, package_dirs=dirs)
+        return pin.buildGeomFromUrdfString(model, xml, kind, package_dirs=[])
     except (ValueError, RuntimeError, OSError) as exc:
+        reason = " ".join(str(exc).split())
         raise RobotDescriptionError(
-            f"{path}: cannot load the {str(kind).split('.')[-1].lower()} geometry ({exc}); "
-            "pass package_dirs= for package:// meshes"
+            f"{roots.urdf}: cannot load the {name} geometry ({reason})"
         ) from None
 
 
@@ -667,7 +675,7 @@ def _find_wheels(
     return wheels[0], wheels[1], r, float(b), p0
 
 
-def _mesh_wheel_radius(path: Path, summary: Any, joint: str, dirs: Sequence[str]) -> float | None:
+def _mesh_wheel_radius(path: Path, summary: Any, joint: str, roots: AssetRoots) -> float | None:
     """Wheel radius from the wheel link's mesh (largest distance of a vertex from the axis).
 
     yourdfpy reads the link's visual and collision geometry (the file was already checked
@@ -683,12 +691,7 @@ def _mesh_wheel_radius(path: Path, summary: Any, joint: str, dirs: Sequence[str]
     axis = axis / np.linalg.norm(axis)
 
     def resolve(name: str) -> str:
-        relative = name.replace("package://", "").replace("file://", "")
-        for folder in (*dirs, str(path.parent)):
-            candidate = Path(folder) / relative
-            if candidate.is_file():
-                return str(candidate)
-        return name
+        return str(resolve_mesh(name, roots))  # confined like every mesh
 
     try:
         urdf = yourdfpy.URDF.load(

@@ -12,6 +12,8 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     [robot]
     urdf = "dual-arm"          # a path (relative to this file), bundled or example-robot-data name
     wheels = ["wheel_right_joint", "wheel_left_joint"]   # optional where detectable
+    package_dirs = ["../ros_ws/src"]   # optional: folders of package:// meshes (relative
+                               # to this file); meshes come only from trusted folders
     radius = 0.15              # optional overrides [m]
     half_track = 0.75
     [robot.arms]               # optional where detectable: arm -> joints in chain order
@@ -182,7 +184,7 @@ _TOP = (
     "controllers",
     "report",
 )
-_ROBOT = ("urdf", "wheels", "arms", "lock", "radius", "half_track")
+_ROBOT = ("urdf", "wheels", "arms", "lock", "radius", "half_track", "package_dirs")
 _BASE_TYPES = {
     "circle": (("center", "radius", "speed"), ("phase",)),
     "line": (("start", "heading_deg", "speed"), ()),
@@ -274,6 +276,8 @@ class Scenario:
         c.text(robot["urdf"], "robot.urdf")
         if "wheels" in robot:
             c.names(robot["wheels"], "robot.wheels", 2)
+        if "package_dirs" in robot:
+            c.names(robot["package_dirs"], "robot.package_dirs")
         for key in ("radius", "half_track"):
             if key in robot:
                 c.number(robot[key], f"robot.{key}", positive=True)
@@ -334,24 +338,42 @@ class Scenario:
         source = urdf
         candidate = Path(urdf) if Path(urdf).is_absolute() else self.base_dir / urdf
         if urdf not in BUNDLED_ROBOTS and (candidate.exists() or urdf.endswith(".urdf")):
-            source = str(candidate)
+            source = os.path.abspath(candidate)  # logs keep it: valid from any folder
+        if "package_dirs" in spec:  # relative to the scenario file
+            spec["package_dirs"] = [
+                os.path.abspath(self.base_dir / d) for d in spec["package_dirs"]
+            ]
         return {"source": source, **spec}
 
-    def load_robot(self) -> Any:
+    def with_package_dirs(self, folders: Sequence[str | os.PathLike[str]]) -> Scenario:
+        """A copy whose ``[robot] package_dirs`` starts with ``folders`` (made absolute)."""
+        if not folders:
+            return self
+        table = copy.deepcopy(self.table)
+        robot = table["robot"]
+        robot["package_dirs"] = [
+            *(os.path.abspath(f) for f in folders),
+            *robot.get("package_dirs", []),
+        ]
+        return Scenario(table, self.source, self.base_dir)
+
+    def load_robot(self, *, visuals: bool = False) -> Any:
+        """The robot; its visual meshes are loaded only if ``visuals`` (something draws)."""
         from .robot import load_robot_spec
 
         try:
-            return load_robot_spec(self.robot_spec())
+            return load_robot_spec(self.robot_spec(), visuals=visuals)
         except MmctrlError as exc:
             raise ScenarioError(f"{self.source}: robot: {exc}") from None
 
-    def build(self, robot: Any = None) -> Built:
-        """Robot, reference, initial state and events, checked against the robot."""
+    def build(self, robot: Any = None, *, visuals: bool = False) -> Built:
+        """Robot, reference, initial state and events, checked against the robot (its visual
+        meshes loaded only if ``visuals``)."""
         from .plant import UncertaintyEvent
         from .reference import ArmSinusoids, Circle, Lemniscate, Line, Reference
 
         c = _Checker(self.source)
-        robot = self.load_robot() if robot is None else robot
+        robot = self.load_robot(visuals=visuals) if robot is None else robot
         t = self.table
         subsystems = robot.subsystems()
         n_arm = len(robot.arm_joints)

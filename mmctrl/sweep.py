@@ -944,6 +944,13 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
     p.add_argument(
+        "--package-dir",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="a folder of package:// meshes, trusted for the robot's files (repeatable)",
+    )
+    p.add_argument(
         "--samples",
         type=int,
         required=True,
@@ -988,7 +995,7 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def _cli_sweep(args: argparse.Namespace) -> int:
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario).with_package_dirs(args.package_dir)
     for item in args.set:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():

@@ -177,6 +177,11 @@ class RobotScene:
     ``colour`` (rgb) tints every visual geometry: ``tint`` = 1 paints it flat, smaller values
     blend with the URDF colour (link shapes stay distinguishable). ``colour=None`` keeps the
     URDF colours.
+
+    ``asset_roots``: the real folders the robot's files may come from (its URDF's folder and
+    package folders); a mesh outside them raises :class:`~mmctrl.resources.UntrustedFileError`
+    and a COLLADA texture outside them is dropped with a warning. ``None``: textures only from
+    each mesh's own folder tree.
     """
 
     def __init__(
@@ -188,9 +193,9 @@ class RobotScene:
         *,
         colour: tuple[float, float, float] | None = None,
         tint: float = 0.8,
+        asset_roots: Sequence[Any] | None = None,
     ) -> None:
         import pinocchio as pin
-        from pinocchio.visualize import MeshcatVisualizer
 
         self.pin = pin
         self.model = model
@@ -199,7 +204,7 @@ class RobotScene:
         if colour is not None:
             vm = tinted_visual_model(visual_model, colour, tint)
         self.visual_model = vm
-        self.viz = MeshcatVisualizer(model, None, vm)
+        self.viz = confined_visualizer(model, vm, asset_roots)
         with warnings.catch_warnings():
             # A recorder has no get_image(); Pinocchio warns about it (harmless here).
             warnings.filterwarnings("ignore", message=".*get_image.*")
@@ -259,3 +264,47 @@ def has_planar_root(model: Any) -> bool:
     if model.njoints < 2:
         return False
     return model.joints[1].shortname() == "JointModelPlanar"
+
+
+def confined_visualizer(model: Any, visual_model: Any, asset_roots: Sequence[Any] | None) -> Any:
+    """Pinocchio's meshcat visualizer, reading only trusted files.
+
+    Every mesh file must lie inside ``asset_roots`` (real folders; not checked when ``None``);
+    COLLADA textures are read by :func:`mmctrl.resources.dae_with_textures`, which drops any
+    outside the roots (Pinocchio's own loader embeds whatever file a texture names).
+    """
+    import os
+    from pathlib import Path
+
+    import meshcat.geometry as mg
+    from pinocchio.visualize import MeshcatVisualizer
+    from pinocchio.visualize.meshcat_visualizer import DaeMeshGeometry
+
+    from ..resources import PACKAGE_HINT, UntrustedFileError, dae_with_textures, inside
+
+    roots = None if asset_roots is None else [Path(os.path.realpath(r)) for r in asset_roots]
+    if roots is not None:
+        for go in visual_model.geometryObjects:
+            mesh = str(go.meshPath)
+            if mesh and Path(mesh).suffix.lower() in (".dae", ".obj", ".stl"):
+                real = Path(os.path.realpath(mesh))
+                if not inside(real, roots):
+                    raise UntrustedFileError(
+                        f"visual {go.name!r}: mesh {mesh} lies outside the trusted folders "
+                        f"({PACKAGE_HINT})"
+                    )
+
+    class _Confined(MeshcatVisualizer):  # type: ignore[misc]
+        def loadMeshFromFile(self, geometry_object: Any) -> Any:  # noqa: N802 (Pinocchio's name)
+            path = str(geometry_object.meshPath)
+            if not path.lower().endswith(".dae"):
+                return super().loadMeshFromFile(geometry_object)
+            obj = DaeMeshGeometry.__new__(DaeMeshGeometry)
+            mg.ReferenceSceneElement.__init__(obj)
+            obj.path = None
+            obj.material = None
+            obj.intrinsic_transform = mg.tf.identity_matrix()
+            obj.dae_raw, obj.img_resources = dae_with_textures(path, roots)
+            return obj
+
+    return _Confined(model, None, visual_model)

@@ -81,6 +81,8 @@ class ReplayRobot:
             it (a cone pointing along +x when omitted).
         offset_xy: display offset of this robot and its overlays (e.g. to set runs side by
             side); the legend lists it.
+        asset_roots: folders the meshes' textures may be read from (real paths); ``None``:
+            each mesh's own folder tree. Anything else is dropped with a warning.
     """
 
     label: str
@@ -96,6 +98,7 @@ class ReplayRobot:
     cart_xy: np.ndarray | None = None
     cart_heading: np.ndarray | None = None
     offset_xy: tuple[float, float] = (0.0, 0.0)
+    asset_roots: Sequence[Any] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.label, str) or not self.label.strip():
@@ -222,6 +225,7 @@ def build_replay(
             root,
             colour=colour,
             tint=robot.tint,
+            asset_roots=robot.asset_roots,
         )
         offset = np.array([*robot.offset_xy, 0.0])
         if np.any(offset != 0.0):

@@ -1,7 +1,15 @@
-"""Replays of simulation logs: one robot per run, in one self-contained HTML page."""
+"""Replays of simulation logs: one robot per run, in one self-contained HTML page.
+
+A saved log may come from anyone. :func:`replay_logs` opens the robot it names only if that is
+a bundled or example-robot-data robot, or a URDF inside the log's own folder tree or a trusted
+folder (``package_dirs``, ``ROS_PACKAGE_PATH``); package folders the log lists must lie in the
+same places. The robot's meshes are then confined as for any URDF (:mod:`mmctrl.resources`).
+"""
 
 from __future__ import annotations
 
+import math
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -9,20 +17,95 @@ from typing import Any
 import numpy as np
 
 from ..errors import MmctrlError
-from ..log import SimulationLog
+from ..log import MAX_LOG_BYTES, SimulationLog
 from ..palette import controller_colour
 
 __all__ = ["replay_logs", "replay_results", "robot_for_log"]
 
 
-def robot_for_log(log: SimulationLog) -> Any:
-    """Reload the robot a log was recorded on (from the ``robot_spec`` in its metadata)."""
+#: The most frames a replay may have (its duration times ``fps``).
+MAX_FRAMES = 1_000_000
+_SPEC_KEYS = ("source", "wheels", "arms", "lock", "radius", "half_track", "package_dirs")
+
+
+def robot_for_log(
+    log: SimulationLog, *, trusted: Sequence[str | os.PathLike[str]] | None = None
+) -> Any:
+    """Reload the robot a log was recorded on (from the ``robot_spec`` in its metadata), with
+    its visual meshes.
+
+    ``trusted``: the log is untrusted; the robot and its package folders must lie in these
+    folders (or ``ROS_PACKAGE_PATH``) unless it is a bundled or example-robot-data robot.
+    """
     from ..robot import load_robot_spec
 
     spec = log.meta.get("robot_spec")
     if not spec:
         raise MmctrlError("the log does not say which robot it was recorded on (no robot_spec)")
-    return load_robot_spec(spec)
+    if trusted is not None:
+        spec = _trusted_spec(spec, trusted)
+    return load_robot_spec(spec, visuals=True)
+
+
+def _trusted_spec(spec: Any, trusted: Sequence[str | os.PathLike[str]]) -> dict[str, Any]:
+    """``spec`` checked for shape, its robot and package folders confined to ``trusted``."""
+    from ..resources import inside, real_folders, ros_package_path
+    from ..robot import BUNDLED_ROBOTS
+
+    def bad(problem: str) -> MmctrlError:
+        return MmctrlError(f"the log's robot_spec: {problem}")
+
+    if not isinstance(spec, Mapping) or not isinstance(spec.get("source"), str):
+        raise bad("expected a table with a text 'source'")
+    unknown = [str(k) for k in spec if k not in _SPEC_KEYS]
+    if unknown:
+        raise bad(f"unknown key {unknown[0][:40]!r}")
+    for key, kinds in (("wheels", (list, tuple)), ("arms", Mapping), ("lock", Mapping)):
+        if key in spec and spec[key] is not None and not isinstance(spec[key], kinds):
+            raise bad(f"{key} has the wrong type")
+    arms, lock = spec.get("arms") or {}, spec.get("lock") or {}
+    if not all(
+        isinstance(j, list | tuple) and all(isinstance(n, str) for n in j) for j in arms.values()
+    ):
+        raise bad("arms must map names to lists of joint names")
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in lock.values()):
+        raise bad("lock must map joint names to numbers")
+    for key in ("radius", "half_track"):
+        value = spec.get(key)
+        if value is not None and (
+            isinstance(value, bool) or not isinstance(value, int | float) or not value > 0
+        ):
+            raise bad(f"{key} must be a number > 0")
+    dirs = spec.get("package_dirs", [])
+    if not isinstance(dirs, list | tuple) or not all(isinstance(d, str) for d in dirs):
+        raise bad("package_dirs must be a list of folder names")
+    roots = real_folders(trusted) + real_folders(ros_package_path(), strict=False)
+
+    def confine(text: str, what: str) -> None:
+        real = Path(os.path.realpath(text))
+        if not inside(real, roots):
+            raise bad(
+                f"{what} {text!r} lies outside the log's folder and the trusted folders; "
+                "a log opens only files you trust: name a folder that holds it (--package-dir DIR "
+                "or ROS_PACKAGE_PATH)"
+            )
+
+    source = spec["source"]
+    path_like = Path(source).suffix.lower() in (".urdf", ".xml") or os.sep in source
+    if source not in BUNDLED_ROBOTS and (path_like or os.path.lexists(source)):
+        confine(source, "robot URDF")
+    for folder in dirs:
+        confine(folder, "package folder")
+    return dict(spec)
+
+
+def _asset_folders(robot: Any) -> tuple[Path, ...] | None:
+    """The folders the robot's files may come from (its URDF's and its package folders)."""
+    from ..resources import asset_roots
+
+    if getattr(robot, "source", None) is None:
+        return None
+    return asset_roots(robot.source, getattr(robot, "package_dirs", ())).folders
 
 
 def _replay_robot(robot: Any, log: SimulationLog, label: str, colour: Any, fps: float) -> Any:
@@ -30,6 +113,21 @@ def _replay_robot(robot: Any, log: SimulationLog, label: str, colour: Any, fps: 
 
     if robot.visual_model is None:
         raise MmctrlError(f"{robot.name}: loaded without visual geometry; cannot render it")
+    if log.coords.shape[1] != robot.nv:
+        raise MmctrlError(
+            f"{label}: the log has {log.coords.shape[1]} coordinates; robot {robot.name} has "
+            f"{robot.nv}"
+        )
+    if not (np.all(np.isfinite(log.coords)) and np.all(np.isfinite(log.ref_pose))):
+        raise MmctrlError(f"{label}: the log holds non-finite poses or coordinates")
+    if not (math.isfinite(fps) and fps > 0):
+        raise MmctrlError(f"--fps must be a finite number > 0, got {fps:g}")
+    count = (float(log.t[-1]) - float(log.t[0])) * fps + 1
+    if count > MAX_FRAMES:
+        raise MmctrlError(
+            f"{label}: the replay would have {count:.3g} frames (duration x --fps; at most "
+            f"{MAX_FRAMES}); lower --fps"
+        )
     # decimate to the display rate before forming configurations
     frames = np.arange(0.0, float(log.t[-1]) + 0.5 / fps, 1.0 / fps)
     idx = np.unique(frame_indices(log.t, frames))
@@ -38,6 +136,7 @@ def _replay_robot(robot: Any, log: SimulationLog, label: str, colour: Any, fps: 
         label=label,
         model=robot.model,
         visual_model=robot.visual_model,
+        asset_roots=_asset_folders(robot),
         t=log.t[idx],
         q=q,
         colour=colour,
@@ -69,8 +168,21 @@ def replay_results(
     return Path(write_replay(path, scenes, fps=fps, title=title))
 
 
-def replay_logs(paths: Sequence[Path], out: Path, *, fps: float = 30.0) -> Path:
-    """Write a replay of saved ``.npz`` logs (all recorded on the same robot)."""
+def replay_logs(
+    paths: Sequence[Path],
+    out: Path,
+    *,
+    fps: float = 30.0,
+    package_dirs: Sequence[str | os.PathLike[str]] = (),
+    max_bytes: float = MAX_LOG_BYTES,
+) -> Path:
+    """Write a replay of saved ``.npz`` logs (all recorded on the same robot).
+
+    The logs are untrusted: each is checked against the size limits of
+    :meth:`SimulationLog.load` (``max_bytes`` unpacked), and the robot the first names is
+    opened only from a trusted place (see the module docstring): the logs' folders,
+    ``package_dirs`` and ``ROS_PACKAGE_PATH``.
+    """
     from dataclasses import dataclass
 
     @dataclass
@@ -79,9 +191,11 @@ def replay_logs(paths: Sequence[Path], out: Path, *, fps: float = 30.0) -> Path:
 
     runs: dict[str, Any] = {}
     for path in paths:
-        log = SimulationLog.load(path)
-        name = str(log.meta.get("controller", Path(path).stem))
+        log = SimulationLog.load(path, max_bytes=max_bytes)
+        name = str(log.meta.get("controller", Path(path).stem))[:80]
         while name in runs:
             name += "'"
         runs[name] = _Run(log)
-    return replay_results(runs, out, fps=fps)
+    trusted = [*package_dirs, *{os.path.dirname(os.path.abspath(p)) for p in paths}]
+    robot = robot_for_log(next(iter(runs.values())).log, trusted=trusted)
+    return replay_results(runs, out, fps=fps, robot=robot)
