@@ -29,13 +29,17 @@ _SPEC_KEYS = ("source", "wheels", "arms", "lock", "radius", "half_track", "packa
 
 
 def robot_for_log(
-    log: SimulationLog, *, trusted: Sequence[str | os.PathLike[str]] | None = None
+    log: SimulationLog,
+    *,
+    trusted: Sequence[str | os.PathLike[str]] | None = None,
+    package_dirs: Sequence[str | os.PathLike[str]] = (),
 ) -> Any:
     """Reload the robot a log was recorded on (from the ``robot_spec`` in its metadata), with
-    its visual meshes.
+    its visual meshes; ``package_dirs`` are searched first for ``package://`` meshes.
 
     ``trusted``: the log is untrusted; the robot and its package folders must lie in these
-    folders (or ``ROS_PACKAGE_PATH``) unless it is a bundled or example-robot-data robot.
+    folders, ``package_dirs`` or ``ROS_PACKAGE_PATH``, unless it is a bundled or
+    example-robot-data robot.
     """
     from ..robot import load_robot_spec
 
@@ -43,7 +47,12 @@ def robot_for_log(
     if not spec:
         raise MmctrlError("the log does not say which robot it was recorded on (no robot_spec)")
     if trusted is not None:
-        spec = _trusted_spec(spec, trusted)
+        spec = _trusted_spec(spec, [*trusted, *package_dirs])
+    if package_dirs:
+        spec = {
+            **spec,
+            "package_dirs": [*map(os.fspath, package_dirs), *spec.get("package_dirs", [])],
+        }
     return load_robot_spec(spec, visuals=True)
 
 
@@ -196,6 +205,7 @@ def replay_logs(
         while name in runs:
             name += "'"
         runs[name] = _Run(log)
-    trusted = [*package_dirs, *{os.path.dirname(os.path.abspath(p)) for p in paths}]
-    robot = robot_for_log(next(iter(runs.values())).log, trusted=trusted)
+    folders = sorted({os.path.dirname(os.path.abspath(p)) for p in paths})
+    first = next(iter(runs.values())).log
+    robot = robot_for_log(first, trusted=folders, package_dirs=package_dirs)
     return replay_results(runs, out, fps=fps, robot=robot)
