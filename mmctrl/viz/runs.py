@@ -51,7 +51,7 @@ def robot_for_log(
     if package_dirs:
         spec = {
             **spec,
-            "package_dirs": [*map(os.fspath, package_dirs), *spec.get("package_dirs", [])],
+            "package_dirs": [*(os.fspath(d) for d in package_dirs), *spec.get("package_dirs", [])],
         }
     return load_robot_spec(spec, visuals=True)
 
