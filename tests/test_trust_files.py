@@ -557,3 +557,17 @@ def test_log_headers_and_pickles_are_checked_before_loading(world: Path) -> None
                 dst.writestr(name, payload)
         with pytest.raises(MmctrlError, match="not a usable mmctrl simulation log"):
             SimulationLog.load(bad)
+
+
+def test_run_with_package_dir_draws_the_package_mesh(world: Path, package: Path) -> None:
+    (world / "robot" / "sc.toml").write_text(_scenario_text("mm.urdf"), encoding="utf-8")
+    argv = [sys.executable, "-m", "mmctrl.cli", "run", "robot/sc.toml", "--no-figures"]
+    argv += ["--quiet", "--out", "out/run", "--replay", "out/run/r.html"]
+    result = subprocess.run(argv, cwd=world, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and "--package-dir" in one_line_error(result.stderr)
+    result = subprocess.run(
+        [*argv, "--package-dir", "pkgs"], cwd=world, capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr
+    assert leaked(world / "out", b"INSIDE-MARKER-4411") == [str(world / "out" / "run" / "r.html")]
+    assert leaked(world / "out") == []
