@@ -24,6 +24,7 @@ from __future__ import annotations
 import base64
 import dataclasses
 import os
+import re
 import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -40,6 +41,7 @@ __all__ = [
     "confined_geometry_xml",
     "dae_with_textures",
     "inside",
+    "loader_reason",
     "real_folders",
     "resolve_mesh",
     "ros_package_path",
@@ -163,6 +165,16 @@ def resolve_mesh(filename: str, roots: AssetRoots) -> Path:
     if not os.path.lexists(path):
         raise UntrustedFileError(f"{roots.urdf}: {what}: {path} does not exist")
     return roots.confine(path, what)
+
+
+_CPP_WHERE = re.compile(r"From file: .*? at line: \d+ message: ")
+
+
+def loader_reason(exc: BaseException) -> str:
+    """A mesh loader's error as one short line (no C++ file and line, no stale hint)."""
+    text = " ".join(str(exc).split())
+    text = _CPP_WHERE.sub("", text).replace(" Hint: the mesh directory may be wrong.", "")
+    return re.sub(r"Could not load resource (\S+) ", r"\1: ", text)
 
 
 def _xml_parser() -> Any:

@@ -33,7 +33,13 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import RobotDescriptionError
-from .resources import AssetRoots, asset_roots, confined_geometry_xml, resolve_mesh
+from .resources import (
+    AssetRoots,
+    asset_roots,
+    confined_geometry_xml,
+    loader_reason,
+    resolve_mesh,
+)
 from .urdf_check import check_urdf
 
 __all__ = [
@@ -487,7 +493,7 @@ def _build_geometry(
     try:
         return pin.buildGeomFromUrdfString(model, xml, kind, package_dirs=[])
     except (ValueError, RuntimeError, OSError) as exc:
-        reason = " ".join(str(exc).split())
+        reason = loader_reason(exc)
         raise RobotDescriptionError(
             f"{roots.urdf}: cannot load the {name} geometry ({reason})"
         ) from None

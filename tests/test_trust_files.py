@@ -571,3 +571,13 @@ def test_run_with_package_dir_draws_the_package_mesh(world: Path, package: Path)
     assert result.returncode == 0, result.stderr
     assert leaked(world / "out", b"INSIDE-MARKER-4411") == [str(world / "out" / "run" / "r.html")]
     assert leaked(world / "out") == []
+
+
+def test_an_unreadable_mesh_is_one_line_without_cpp_details(world: Path) -> None:
+    (world / "robot" / "bad.stl").write_text("solid x\n garbage\n", encoding="utf-8")
+    urdf = write_urdf(world / "robot", "bad.stl")
+    with pytest.raises(MmctrlError) as info:
+        load_robot(urdf)
+    message = str(info.value)
+    assert "bad.stl" in message and "\n" not in message
+    assert "From file" not in message and ".cpp" not in message and "Hint" not in message
