@@ -35,7 +35,7 @@ MAX_LOG_BYTES = 1 << 30
 MAX_LOG_MEMBERS = 256
 #: [B] the most its JSON metadata may unpack to.
 MAX_META_BYTES = 4 << 20
-_MEMBER = re.compile(r"[A-Za-z0-9_]{1,120}\.npy")
+_MEMBER = re.compile(r"(?!.*\.\.)[A-Za-z0-9_.\-]{1,120}\.npy")
 _ARRAYS = ("t", "coords", "eta", "tau", "ref_pose", "ref_velocity", "q_d", "dq_d")
 
 
