@@ -63,7 +63,8 @@ def _add_package_dir_option(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="DIR",
-        help="a folder of package:// meshes, trusted for the robot's files (repeatable)",
+        help="a folder of package:// meshes, trusted for the robot's files (repeatable; "
+        "ROS_PACKAGE_PATH is searched too)",
     )
 
 

@@ -163,7 +163,10 @@ def resolve_mesh(filename: str, roots: AssetRoots) -> Path:
     if not path.is_absolute():
         path = roots.urdf.parent / path
     if not os.path.lexists(path):
-        raise UntrustedFileError(f"{roots.urdf}: {what}: {path} does not exist")
+        raise UntrustedFileError(
+            f"{roots.urdf}: {what}: {path} does not exist (a relative name is read beside the "
+            f"URDF; for package://NAME/... name the package's folder: {PACKAGE_HINT})"
+        )
     return roots.confine(path, what)
 
 

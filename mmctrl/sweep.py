@@ -948,7 +948,8 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="DIR",
-        help="a folder of package:// meshes, trusted for the robot's files (repeatable)",
+        help="a folder of package:// meshes, trusted for the robot's files (repeatable; "
+        "ROS_PACKAGE_PATH is searched too)",
     )
     p.add_argument(
         "--samples",

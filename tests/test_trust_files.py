@@ -251,7 +251,8 @@ def test_run_without_a_replay_does_not_need_the_visual_meshes(world: Path) -> No
         timeout=120,
     )
     assert result.returncode == 2
-    assert "missing.obj" in one_line_error(result.stderr)
+    line = one_line_error(result.stderr)
+    assert "missing.obj" in line and "--package-dir" in line
     assert not (world / "out" / "run2" / "metrics.json").exists()  # refused before running
 
 
