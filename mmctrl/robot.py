@@ -315,6 +315,12 @@ def load_robot(
         the triangle inequality) by the nearest valid ones instead of refusing the file;
         the repairs are listed in ``robot.inertia_repairs``. Off for URDF files, on for
         example-robot-data robots (some of which ship such inertias), unless given.
+    package_dirs:
+        folders searched for ``package://`` meshes; with the URDF's own folder tree and
+        ``ROS_PACKAGE_PATH``, the only folders meshes are read from (:mod:`mmctrl.resources`).
+    visuals:
+        load the visual meshes (for drawing); without, none is opened and ``visual_model`` is
+        None (primitives still count for the wheel radius, so the model is the same).
     """
     path, name, defaults = _resolve_source(source)
     if repair_inertia is None:
