@@ -101,8 +101,8 @@ def inside(real: Path, roots: Iterable[Path]) -> bool:
 class AssetRoots:
     """The folders a robot's files may come from (all real paths).
 
-    ``urdf`` is the URDF file; ``packages`` the package folders in search order (the user's,
-    then ``ROS_PACKAGE_PATH``, then a known robot's own).
+    ``urdf`` is the URDF file; ``packages`` the package folders in search order (those given
+    to :func:`asset_roots`, then ``ROS_PACKAGE_PATH``).
     """
 
     urdf: Path
