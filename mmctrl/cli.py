@@ -37,8 +37,9 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from ._ranges import ANY, DURATION, FPS, LENGTH, PORT, SECONDS, one_line
+from ._ranges import ANY, DURATION, FPS, LENGTH, PORT, POSITIVE, SECONDS, one_line
 from .errors import MmctrlError
+from .log import MAX_LOG_BYTES
 
 __all__ = ["EXIT_DIVERGED", "EXIT_INTERRUPTED", "main"]
 
@@ -103,7 +104,19 @@ def _parse_wheels(text: str | None) -> tuple[str, str] | None:
     return parts[0], parts[1]
 
 
+def _add_package_dir_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--package-dir",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="a folder of package:// meshes, trusted for the robot's files (repeatable; "
+        "ROS_PACKAGE_PATH is searched too)",
+    )
+
+
 def _add_robot_options(p: argparse.ArgumentParser) -> None:
+    _add_package_dir_option(p)
     p.add_argument("--wheels", metavar="RIGHT,LEFT", help="driving-wheel joint names")
     p.add_argument(
         "--lock",
@@ -142,6 +155,7 @@ def _inspect(args: argparse.Namespace) -> int:
         lock=_parse_assignments(args.lock, "--lock"),
         radius=args.radius,
         half_track=args.half_track,
+        package_dirs=args.package_dir,
         visuals=False,
         auto_lock_casters=not args.no_auto_lock_casters,
         max_joints=args.max_joints,
@@ -210,7 +224,8 @@ def _inspect(args: argparse.Namespace) -> int:
 def _scenario(args: argparse.Namespace) -> Any:
     from .scenario import apply_overrides, load_scenario
 
-    return apply_overrides(load_scenario(args.scenario), args.set, args.duration)
+    scenario = load_scenario(args.scenario).with_package_dirs(args.package_dir)
+    return apply_overrides(scenario, args.set, args.duration)
 
 
 def _writable_target(path: Path, what: str, *, folder: bool) -> None:
@@ -335,12 +350,16 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
         if replay_path is not None:
             folder.plan_file(replay_path)
         interrupted: list[str] = []
+        built = None
         try:
             with compile_notice(enabled=not args.quiet):
                 if getattr(args, "live", False):
                     results = _run_live(args, scenario, names, progress)
                 else:
-                    results = run_scenario(scenario, names, progress=progress)
+                    # visual meshes are loaded (and checked, before the runs) only when
+                    # something draws
+                    built = scenario.build(visuals=True) if replay_path is not None else None
+                    results = run_scenario(scenario, names, progress=progress, built=built)
         except RunInterrupted as exc:
             results, interrupted = exc.results, exc.interrupted
         folder.begin()  # from here on no previous report, replay or metrics is left
@@ -373,8 +392,9 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
 
             # a log's robot_spec cannot raise the URDF size limits: a scenario that does
             # hands its own robot to the replay
-            raised = {"max_joints", "max_depth"} & set(scenario.table["robot"])
-            robot = scenario.load_robot() if raised else None
+            # the replay draws the robot this run loaded (a log's robot_spec could not
+            # raise the URDF size limits, and needs no second loading)
+            robot = built.robot if built is not None else None
             replay = replay_results(results, replay_path, fps=args.fps, robot=robot)
             folder.wrote(replay)
             if folder.name(replay) is None:
@@ -465,7 +485,7 @@ def _run_live(
     from .experiment import run_scenario
     from .viz.live import LiveViewer, LiveViewerError
 
-    built = scenario.build()
+    built = scenario.build(visuals=True)
     robot = built.robot
     every = max(1, int(round(1.0 / (args.fps * scenario.dt))))
     realtime = None if args.realtime <= 0 else args.realtime
@@ -549,7 +569,13 @@ def _replay(args: argparse.Namespace) -> int:
     check_fps(args.fps)
     logs = [Path(p) for p in args.logs]
     check_target(Path(args.output), inputs=logs, force=args.force)
-    path = replay_logs(logs, Path(args.output), fps=args.fps)
+    path = replay_logs(
+        logs,
+        Path(args.output),
+        fps=args.fps,
+        package_dirs=args.package_dir,
+        max_bytes=args.max_log_mb * 2**20,
+    )
     record_written([path])
     print(f"replay: {path}")
     return 0
@@ -557,6 +583,7 @@ def _replay(args: argparse.Namespace) -> int:
 
 def _add_scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
+    _add_package_dir_option(p)
     p.add_argument("--out", help="output folder (default results/<scenario>)")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -675,6 +702,14 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="overwrite the output even if mmctrl did not write it or it is one of the logs",
     )
+    _add_package_dir_option(p)
+    p.add_argument(
+        "--max-log-mb",
+        type=POSITIVE.argtype(),
+        default=MAX_LOG_BYTES / 2**20,
+        metavar="MB",
+        help=f"refuse a log that unpacks to more than this (default {MAX_LOG_BYTES >> 20})",
+    )
     p.set_defaults(func=_replay)
 
     from .sweep import add_sweep_parser
@@ -693,8 +728,9 @@ def _show_warning(
 ) -> None:
     """mmctrl's own warnings as one line on stderr; others as Python prints them."""
     from .errors import RobotWarning
+    from .resources import AssetWarning
 
-    if issubclass(category, RobotWarning):
+    if issubclass(category, (RobotWarning, AssetWarning)):
         print(f"mmctrl: warning: {message}", file=sys.stderr)
     else:
         _PYTHON_SHOWWARNING(message, category, filename, lineno, file, line)

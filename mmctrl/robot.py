@@ -53,6 +53,13 @@ import pinocchio as pin
 
 from ._ranges import one_line
 from .errors import RobotDescriptionError, RobotWarning, did_you_mean
+from .resources import (
+    AssetRoots,
+    asset_roots,
+    confined_geometry_xml,
+    loader_reason,
+    resolve_mesh,
+)
 from .urdf_check import check_urdf
 
 __all__ = [
@@ -366,6 +373,12 @@ def load_robot(
         the largest number of URDF joints and kinematic-tree depth accepted (defaults
         :data:`mmctrl.limits.MAX_JOINTS` and :data:`mmctrl.limits.MAX_DEPTH`, 256 each),
         checked before Pinocchio reads the file.
+    package_dirs:
+        folders searched for ``package://`` meshes; with the URDF's own folder tree and
+        ``ROS_PACKAGE_PATH``, the only folders meshes are read from (:mod:`mmctrl.resources`).
+    visuals:
+        load the visual meshes (for drawing); without, none is opened and ``visual_model`` is
+        None (primitives still count for the wheel radius, so the model is the same).
     """
     path, name, defaults = _resolve_source(source)
     if repair_inertia is None:
@@ -380,9 +393,12 @@ def load_robot(
 
     full = _build_model(path)
     _apply_inertia_repairs(full, summary.inertia_repairs, inertials)
-    geometries = [_build_geometry(full, path, dirs, pin.GeometryType.COLLISION)]
-    if visuals:
-        geometries.append(_build_geometry(full, path, dirs, pin.GeometryType.VISUAL))
+    roots = asset_roots(path, dirs)
+    # visual meshes are opened only when something draws (primitives always stay)
+    geometries = [
+        _build_geometry(full, roots, pin.GeometryType.COLLISION, meshes=True),
+        _build_geometry(full, roots, pin.GeometryType.VISUAL, meshes=visuals),
+    ]
     movable = [full.names[j] for j in range(2, full.njoints)]
     lock_values = _expand_locks(path, movable, dict(defaults.get("lock", {})))
     user_lock = _expand_locks(path, movable, dict(lock or {}))
@@ -420,7 +436,7 @@ def load_robot(
             geoms,
             wheels,
             radius,
-            lambda joint: _mesh_wheel_radius(path, summary, joint, dirs),
+            lambda joint: _mesh_wheel_radius(path, summary, joint, roots),
         )
         return model, geoms, found
 
@@ -781,9 +797,9 @@ def name_list(names: Sequence[str], limit: int = 12) -> str:
     return shown if len(names) <= limit else f"{shown} and {len(names) - limit} more"
 
 
-def load_robot_spec(spec: Mapping[str, Any]) -> Robot:
+def load_robot_spec(spec: Mapping[str, Any], *, visuals: bool = False) -> Robot:
     """:func:`load_robot` from a scenario's ``[robot]`` table with its ``source`` resolved
-    (the form logs keep as ``robot_spec``)."""
+    (the form logs keep as ``robot_spec``); visual meshes only if ``visuals``."""
     return load_robot(
         spec["source"],
         wheels=spec.get("wheels"),
@@ -794,6 +810,8 @@ def load_robot_spec(spec: Mapping[str, Any]) -> Robot:
         auto_lock_casters=spec.get("auto_lock_casters", True),
         max_joints=spec.get("max_joints"),
         max_depth=spec.get("max_depth"),
+        package_dirs=spec.get("package_dirs", ()),
+        visuals=visuals,
     )
 
 
@@ -814,15 +832,16 @@ def _build_model(path: Path) -> pin.Model:
 
 
 def _build_geometry(
-    model: pin.Model, path: Path, dirs: list[str], kind: pin.GeometryType
+    model: pin.Model, roots: AssetRoots, kind: pin.GeometryType, *, meshes: bool
 ) -> pin.GeometryModel:
+    name = str(kind).split(".")[-1].lower()
+    xml = confined_geometry_xml(roots, name, meshes=meshes)  # confined, resolved meshes
     try:
-        return pin.buildGeomFromUrdf(model, str(path), kind, package_dirs=dirs)
+        return pin.buildGeomFromUrdfString(model, xml, kind, package_dirs=[])
     except (ValueError, RuntimeError, OSError) as exc:
-        what = str(kind).split(".")[-1].lower()
+        reason = loader_reason(exc)
         raise RobotDescriptionError(
-            f"{path}: cannot load the {what} geometry ({one_line(exc)}); "
-            "pass package_dirs= for package:// meshes"
+            f"{roots.urdf}: cannot load the {name} geometry ({reason})"
         ) from None
 
 
@@ -1024,7 +1043,7 @@ def _find_wheels(
     return wheels[0], wheels[1], r, float(b), p0
 
 
-def _mesh_wheel_radius(path: Path, summary: Any, joint: str, dirs: Sequence[str]) -> float | None:
+def _mesh_wheel_radius(path: Path, summary: Any, joint: str, roots: AssetRoots) -> float | None:
     """Wheel radius from the wheel link's mesh (largest distance of a vertex from the axis).
 
     yourdfpy reads the link's visual and collision geometry (the file was already checked
@@ -1040,12 +1059,7 @@ def _mesh_wheel_radius(path: Path, summary: Any, joint: str, dirs: Sequence[str]
     axis = axis / np.linalg.norm(axis)
 
     def resolve(name: str) -> str:
-        relative = name.replace("package://", "").replace("file://", "")
-        for folder in (*dirs, str(path.parent)):
-            candidate = Path(folder) / relative
-            if candidate.is_file():
-                return str(candidate)
-        return name
+        return str(resolve_mesh(name, roots))  # confined like every mesh
 
     try:
         urdf = yourdfpy.URDF.load(

@@ -13,6 +13,8 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     [robot]
     urdf = "dual-arm"          # a path (relative to this file), bundled or example-robot-data name
     wheels = ["wheel_right_joint", "wheel_left_joint"]   # optional where detectable
+    package_dirs = ["../ros_ws/src"]   # optional: folders of package:// meshes (relative
+                               # to this file); meshes come only from trusted folders
     radius = 0.15              # optional overrides [m]
     half_track = 0.75
     [robot.arms]               # optional where detectable: arm -> joints in chain order
@@ -323,6 +325,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "robot.auto_lock_casters",
     "robot.max_joints",
     "robot.max_depth",
+    "robot.package_dirs",
     # (further [robot] keys go here, each with its row in docs/scenarios.md)
     # [reference]
     "reference",
@@ -509,6 +512,8 @@ class Scenario:
             c.names(robot["wheels"], "robot.wheels", 2)
         if "limits" in t:
             c.table(t["limits"], "limits", _LIMITS)  # numbers: NUMERIC_KEYS
+        if "package_dirs" in robot:
+            c.names(robot["package_dirs"], "robot.package_dirs")
         if "arms" in robot:
             arms = c.table(robot["arms"], "robot.arms", None)
             for arm, joints in arms.items():
@@ -595,7 +600,11 @@ class Scenario:
         source = urdf
         candidate = Path(urdf) if Path(urdf).is_absolute() else self.base_dir / urdf
         if urdf not in BUNDLED_ROBOTS and (candidate.exists() or urdf.endswith(".urdf")):
-            source = str(candidate)
+            source = os.path.abspath(candidate)  # logs keep it: valid from any folder
+        if "package_dirs" in spec:  # relative to the scenario file
+            spec["package_dirs"] = [
+                os.path.abspath(self.base_dir / d) for d in spec["package_dirs"]
+            ]
         return {"source": source, **spec}
 
     @property
@@ -632,21 +641,35 @@ class Scenario:
             how="scenario",
         )
 
-    def load_robot(self) -> Any:
+    def with_package_dirs(self, folders: Sequence[str | os.PathLike[str]]) -> Scenario:
+        """A copy whose ``[robot] package_dirs`` starts with ``folders`` (made absolute)."""
+        if not folders:
+            return self
+        table = copy.deepcopy(self.table)
+        robot = table["robot"]
+        robot["package_dirs"] = [
+            *(os.path.abspath(f) for f in folders),
+            *robot.get("package_dirs", []),
+        ]
+        return dataclasses.replace(self, table=table)
+
+    def load_robot(self, *, visuals: bool = False) -> Any:
+        """The robot; its visual meshes are loaded only if ``visuals`` (something draws)."""
         from .robot import load_robot_spec
 
         try:
-            return load_robot_spec(self.robot_spec())
+            return load_robot_spec(self.robot_spec(), visuals=visuals)
         except MmctrlError as exc:
             raise ScenarioError(f"{self._checker().where('robot')}: robot: {exc}") from None
 
-    def build(self, robot: Any = None) -> Built:
-        """Robot, reference, initial state and events, checked against the robot."""
+    def build(self, robot: Any = None, *, visuals: bool = False) -> Built:
+        """Robot, reference, initial state and events, checked against the robot (its visual
+        meshes loaded only if ``visuals``)."""
         from .plant import UncertaintyEvent
         from .reference import ArmSinusoids, Circle, Lemniscate, Line, Reference
 
         c = self._checker()
-        robot = self.load_robot() if robot is None else robot
+        robot = self.load_robot(visuals=visuals) if robot is None else robot
         self.check_run_size(robot)  # before the reference or a log is allocated
         t = self.table
         subsystems = robot.subsystems()

@@ -1141,6 +1141,14 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
     p.add_argument(
+        "--package-dir",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="a folder of package:// meshes, trusted for the robot's files (repeatable; "
+        "ROS_PACKAGE_PATH is searched too)",
+    )
+    p.add_argument(
         "--samples",
         type=COUNT.argtype(),  # maximum: the sweep's budget
         required=True,
@@ -1196,7 +1204,9 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def _cli_sweep(args: argparse.Namespace) -> int:
-    scenario = apply_overrides(load_scenario(args.scenario), args.set, args.duration)
+    scenario = apply_overrides(
+        load_scenario(args.scenario).with_package_dirs(args.package_dir), args.set, args.duration
+    )
     vary: dict[str, Distribution] = {}
     for item in args.vary:
         key, dist = parse_vary(item)
