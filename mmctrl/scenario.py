@@ -627,6 +627,10 @@ class Scenario:
         allocated; return the number of control steps."""
         from .limits import check_run_size
 
+        c = self._checker()
+        # the --set/--duration that made the run this large, else the file
+        given = [c.where(k) for k in ("duration", "dt", "substeps", "limits")]
+        where = ", ".join(dict.fromkeys(w for w in given if w != self.source)) or self.source
         return check_run_size(
             duration=self.duration,
             dt=self.dt,
@@ -637,7 +641,7 @@ class Scenario:
             controllers=controllers,
             memory_budget=self.memory_budget,
             max_substeps=self.max_substeps,
-            where=self.source,
+            where=where,
             how="scenario",
         )
 
