@@ -160,6 +160,11 @@ class Robot:
     extra_joints: tuple[str, ...] = ()
     #: the warnings issued while loading (one line each)
     notes: tuple[str, ...] = ()
+    #: joint name -> (effort, velocity) of its URDF ``<limit>`` as written (None: no
+    #: ``<limit>``); :func:`mmctrl.actuators.actuator_limits` reads the actuated ones
+    urdf_limits: dict[str, tuple[float | None, float | None]] = dataclasses.field(
+        default_factory=dict
+    )
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -499,6 +504,7 @@ def load_robot(
         casters=casters,
         extra_joints=tuple(extras),
         notes=tuple(notes),
+        urdf_limits={j.name: (j.limit_effort, j.limit_velocity) for j in summary.joints},
     )
 
 
