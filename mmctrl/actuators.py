@@ -474,5 +474,17 @@ class Actuators:
                 f"{cmd.shape} and {rates.shape}"
             )
         result = np.empty(self.n) if out is None else out
-        actuator_step(cmd, rates, *self.kernel_args(), result, self.active)
+        actuator_step(
+            cmd,
+            rates,
+            self.effort,
+            self.velocity,
+            self.max_step,
+            self.lag_a,
+            self.fifo,
+            self.head,
+            self.y,
+            result,
+            self.active,
+        )
         return result

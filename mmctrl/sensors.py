@@ -358,5 +358,21 @@ class Sensors:
             if wheels.shape != (2,):
                 raise ParameterError(f"wheel_angles must be (right, left), got {wheels.shape}")
         out_c, out_e = np.empty(self.nv), np.empty(self.n)
-        sensor_step(c, e, wheels, self.normals(), *self.kernel_args(), out_c, out_e)
+        sensor_step(
+            c,
+            e,
+            wheels,
+            self.normals(),
+            self.sigma,
+            self.arm_index,
+            self.wheel_index,
+            self.delta,
+            self.enc,
+            self.prev,
+            self.started,
+            self.fifo,
+            self.head,
+            out_c,
+            out_e,
+        )
         return out_c, out_e
