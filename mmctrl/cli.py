@@ -145,6 +145,7 @@ def _add_robot_options(p: argparse.ArgumentParser) -> None:
 
 
 def _inspect(args: argparse.Namespace) -> int:
+    from .actuators import unlimited_joints
     from .dynamics import ReducedDynamics, invariant_checks
     from .robot import load_robot
 
@@ -184,6 +185,7 @@ def _inspect(args: argparse.Namespace) -> int:
         "arm_joints": list(robot.arm_joints),
         "eta": list(robot.eta_names),
         "tau": list(robot.tau_names),
+        "unlimited": {k: list(v) for k, v in unlimited_joints(robot).items()},
         "locked": robot.locked,
         "casters": [list(c) for c in robot.casters],
         "extra_arm_joints": list(robot.extra_joints),
@@ -200,6 +202,10 @@ def _inspect(args: argparse.Namespace) -> int:
     print(f"  source: {robot.source}")
     print(f"  eta = ({', '.join(robot.eta_names)})")
     print(f"  tau = ({', '.join(robot.tau_names)})")
+    print(
+        "  unlimited (no URDF <limit>): "
+        + "; ".join(f"{k} {', '.join(v) or 'none'}" for k, v in info["unlimited"].items())
+    )
     if robot.casters:
         from .robot import name_list
 

@@ -202,3 +202,17 @@ def test_compiled_kernel_is_bit_identical_to_interpreted() -> None:
         assert np.array_equal(a.active, b.active)
         seen |= int(np.bitwise_or.reduce(a.active))
     assert seen == EFFORT | RATE | VELOCITY  # every branch ran
+
+
+def test_inspect_names_the_joints_without_limits(capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from mmctrl.cli import main
+
+    assert main(["inspect", "dual-arm", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    wheels = ["wheel_right_joint", "wheel_left_joint"]
+    assert info["unlimited"] == {"effort": wheels, "velocity": wheels}
+    assert main(["inspect", "dual-arm"]) == 0
+    out = capsys.readouterr().out
+    assert f"unlimited (no URDF <limit>): effort {', '.join(wheels)}; velocity" in out
