@@ -54,8 +54,9 @@ from typing import Any
 
 import numpy as np
 
-from ._ranges import NON_NEGATIVE, Range
+from ._ranges import NON_NEGATIVE, POSITIVE, Range
 from .errors import ParameterError, did_you_mean
+from .limits import MAX_LATENCY
 
 __all__ = [
     "KERNELS",
@@ -84,11 +85,11 @@ VELOCITY = 4  # the velocity limit cut the torque to 0
 LIMIT_SOURCES = ("urdf", "none")
 
 #: a limit [N m, rad/s, N m/s]: > 0 (0 would lock the joint or forbid any change)
-LIMIT_RANGE = Range(0.0, None, open_low=True)
+LIMIT_RANGE = POSITIVE
 #: a lag time constant [s] (0: no lag)
 LAG_RANGE = NON_NEGATIVE
-#: control periods of latency (sizes the FIFO: at most a million periods)
-LATENCY_RANGE = Range(0, 1_000_000, integer=True)
+#: control periods of latency (sizes the FIFO: mmctrl.limits.MAX_LATENCY)
+LATENCY_RANGE = Range(0, MAX_LATENCY, integer=True)
 
 
 # ------------------------------------------------------------------------------ kernels

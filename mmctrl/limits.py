@@ -20,6 +20,8 @@ RK4 substeps per control tick  1,000        ``[limits] substeps``, e.g.
                                             ``--set limits.substeps=5000``;
                                             ``simulate(max_substeps=...)``
 hidden neurons of a network    10,000       :data:`MAX_HIDDEN` (Python only)
+actuator and sensor latency    10,000       :data:`MAX_LATENCY` (Python only)
+(control periods)
 sweep samples                  1,000,000    :data:`MAX_SAMPLES` (Python only)
 =============================  ===========  ==============================================
 
@@ -43,6 +45,7 @@ __all__ = [
     "MAX_DEPTH",
     "MAX_HIDDEN",
     "MAX_JOINTS",
+    "MAX_LATENCY",
     "MAX_SAMPLES",
     "MAX_SUBSTEPS",
     "MEMORY_BUDGET",
@@ -73,6 +76,10 @@ MAX_HIDDEN = 10_000
 
 MAX_SAMPLES = 1_000_000
 """Largest number of samples of one sweep."""
+
+MAX_LATENCY = 10_000
+"""Largest actuator or sensor latency [control periods]: each sizes a FIFO of that many
+torques or readings (``[plant.actuators] latency``, ``[plant.sensors] latency``)."""
 
 _FLOAT = 8  # bytes per logged number (float64)
 

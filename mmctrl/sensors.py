@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from ._ranges import NON_NEGATIVE, Range
+from .actuators import LATENCY_RANGE
 from .errors import ParameterError
 
 __all__ = ["BLOCK", "KERNELS", "Sensors", "quantise", "sensor_step"]
@@ -61,8 +62,6 @@ BLOCK = 256
 
 #: encoder counts per revolution (a 32-bit encoder at most)
 COUNTS_RANGE = Range(1, 2**32, integer=True)
-#: control periods of latency (sizes the FIFO)
-LATENCY_RANGE = Range(0, 1_000_000, integer=True)
 SEED_RANGE = Range(0, None, integer=True)
 
 
