@@ -87,7 +87,9 @@ from typing import Any
 import numpy as np
 
 from ._ranges import ANY, LENGTH, MAX_STEPS, NON_NEGATIVE, POSITIVE, Range
+from .actuators import LATENCY_RANGE, LIMIT_SOURCES
 from .errors import MmctrlError, ScenarioError, did_you_mean
+from .sensors import COUNTS_RANGE
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -131,8 +133,9 @@ def builtin_scenario_path(name: str) -> Path:
 Number = (int, float)
 
 #: every numeric key of a scenario (``*``: any name or list index) -> (allowed range,
-#: shape: ``"scalar"``, ``"vector"`` (a list of numbers) or ``"either"`` (a number applies
-#: to every entry)). The one table the checks (and the tests) walk.
+#: shape: ``"scalar"``, ``"vector"`` (a list of numbers), ``"either"`` (a number applies
+#: to every entry) or ``"table"`` (a number, or a table of names whose numbers the key's
+#: ``.*`` entry checks)). The one table the checks (and the tests) walk.
 NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
     "duration": (Range(0.0, None, open_low=True), "scalar"),  # maximum: the run's budget
     "dt": (Range(0.0, None, open_low=True), "scalar"),  # and dt <= duration
@@ -165,6 +168,20 @@ NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
     "uncertainty.*.link_inertia.*": (NON_NEGATIVE, "scalar"),
     "uncertainty.*.friction": (NON_NEGATIVE, "either"),
     "uncertainty.*.disturbance": (ANY, "either"),
+    "plant.actuators.effort.*": (POSITIVE, "scalar"),
+    "plant.actuators.velocity.*": (POSITIVE, "scalar"),
+    "plant.actuators.rate": (POSITIVE, "table"),
+    "plant.actuators.rate.*": (POSITIVE, "scalar"),
+    "plant.actuators.lag": (NON_NEGATIVE, "table"),
+    "plant.actuators.lag.*": (NON_NEGATIVE, "scalar"),
+    "plant.actuators.latency": (LATENCY_RANGE, "scalar"),
+    "plant.sensors.seed": (Range(0, None, integer=True), "scalar"),
+    "plant.sensors.noise.pose": (NON_NEGATIVE, "vector"),
+    "plant.sensors.noise.arms": (NON_NEGATIVE, "either"),
+    "plant.sensors.noise.eta": (NON_NEGATIVE, "either"),
+    "plant.sensors.encoder_counts.wheels": (COUNTS_RANGE, "scalar"),
+    "plant.sensors.encoder_counts.arms": (COUNTS_RANGE, "scalar"),
+    "plant.sensors.latency": (LATENCY_RANGE, "scalar"),
 }
 
 
@@ -377,6 +394,29 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "limits",
     "limits.memory",
     "limits.substeps",
+    # [plant.actuators], [plant.sensors] (mmctrl.actuators, mmctrl.sensors)
+    "plant",
+    "plant.actuators",
+    "plant.actuators.limits",
+    "plant.actuators.effort",
+    "plant.actuators.effort.*",
+    "plant.actuators.velocity",
+    "plant.actuators.velocity.*",
+    "plant.actuators.rate",
+    "plant.actuators.rate.*",
+    "plant.actuators.lag",
+    "plant.actuators.lag.*",
+    "plant.actuators.latency",
+    "plant.sensors",
+    "plant.sensors.seed",
+    "plant.sensors.noise",
+    "plant.sensors.noise.pose",
+    "plant.sensors.noise.arms",
+    "plant.sensors.noise.eta",
+    "plant.sensors.encoder_counts",
+    "plant.sensors.encoder_counts.wheels",
+    "plant.sensors.encoder_counts.arms",
+    "plant.sensors.latency",
 )
 
 
@@ -514,6 +554,8 @@ class Scenario:
             c.table(t["limits"], "limits", _LIMITS)  # numbers: NUMERIC_KEYS
         if "package_dirs" in robot:
             c.names(robot["package_dirs"], "robot.package_dirs")
+        if "plant" in t:
+            self._check_plant(c, t["plant"])
         if "arms" in robot:
             arms = c.table(robot["arms"], "robot.arms", None)
             for arm, joints in arms.items():
@@ -557,6 +599,8 @@ class Scenario:
         for name, params in controllers.items():
             c.table(params, f"controllers.{name}", None)
         for key, value, rng, shape in numeric_values(t):
+            if shape == "table" and isinstance(value, Mapping):
+                continue  # its entries are the key's ".*" values
             if shape == "vector" or (shape == "either" and isinstance(value, (list, tuple))):
                 c.vector(value, key)
             else:
@@ -571,6 +615,25 @@ class Scenario:
                 f"more than 2^53 (= {MAX_STEPS:.3g}) can be counted",
             )
         self._check_controllers(c, controllers)
+
+    def _check_plant(self, c: _Checker, value: Any) -> None:
+        """``[plant.actuators]`` and ``[plant.sensors]``: keys and types (numbers: the
+        :data:`NUMERIC_KEYS` loop; joint names: :meth:`actuators`, against the robot)."""
+        plant = c.table(value, "plant", keys_under("plant"))
+        if "actuators" in plant:
+            act = c.table(plant["actuators"], "plant.actuators", keys_under("plant.actuators"))
+            if "limits" in act:
+                c.text(act["limits"], "plant.actuators.limits", LIMIT_SOURCES)
+            for key in ("effort", "velocity"):
+                if key in act:
+                    c.table(act[key], f"plant.actuators.{key}", None)
+        if "sensors" in plant:
+            sen = c.table(plant["sensors"], "plant.sensors", keys_under("plant.sensors"))
+            for key in ("noise", "encoder_counts"):
+                if key in sen:
+                    c.table(sen[key], f"plant.sensors.{key}", keys_under(f"plant.sensors.{key}"))
+            if "pose" in sen.get("noise", {}):
+                c.vector(sen["noise"]["pose"], "plant.sensors.noise.pose", 3)
 
     def _check_controllers(self, c: _Checker, controllers: Mapping[str, Any]) -> None:
         """Each known controller's table against its parameter dataclass (no robot needed)."""
@@ -741,6 +804,53 @@ class Scenario:
         except MmctrlError as exc:
             raise ScenarioError(f"{c.where('uncertainty')}: uncertainty: {exc}") from None
         return Built(robot, reference, coords, eta0, tuple(events))
+
+    def actuators(self, robot: Any) -> Any:
+        """The :class:`~mmctrl.actuators.Actuators` of ``[plant.actuators]`` for ``robot``
+        (``limits`` default ``"urdf"``; not applied by :func:`mmctrl.simulate.simulate` yet).
+        """
+        from .actuators import Actuators
+
+        spec = self.table.get("plant", {}).get("actuators", {})
+        try:
+            return Actuators.for_robot(
+                robot,
+                self.dt,
+                limits=spec.get("limits", "urdf"),
+                effort=spec.get("effort"),
+                velocity=spec.get("velocity"),
+                rate=spec.get("rate"),
+                lag=spec.get("lag"),
+                latency=spec.get("latency", 0),
+            )
+        except MmctrlError as exc:
+            where = self._checker().where("plant.actuators")
+            raise ScenarioError(f"{where}: plant.actuators: {exc}") from None
+
+    def sensors(self, robot: Any) -> Any:
+        """The :class:`~mmctrl.sensors.Sensors` of ``[plant.sensors]`` for ``robot`` (``seed``
+        default: the scenario's ``seed``, else 0; not applied by
+        :func:`mmctrl.simulate.simulate` yet)."""
+        from .sensors import Sensors
+
+        spec = self.table.get("plant", {}).get("sensors", {})
+        noise = spec.get("noise", {})
+        counts = spec.get("encoder_counts", {})
+        try:
+            return Sensors.for_robot(
+                robot,
+                self.dt,
+                noise_pose=noise.get("pose"),
+                noise_arms=noise.get("arms"),
+                noise_eta=noise.get("eta"),
+                counts_wheels=counts.get("wheels"),
+                counts_arms=counts.get("arms"),
+                latency=spec.get("latency", 0),
+                seed=spec.get("seed", self.table.get("seed", 0)),
+            )
+        except MmctrlError as exc:
+            where = self._checker().where("plant.sensors")
+            raise ScenarioError(f"{where}: plant.sensors: {exc}") from None
 
     def _arm_indices(
         self, c: _Checker, subsystems: Mapping[str, np.ndarray], arm: str, key: str

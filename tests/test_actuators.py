@@ -4,6 +4,7 @@ limits and their overrides, and the kernel compiled against interpreted bit for 
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -216,3 +217,101 @@ def test_inspect_names_the_joints_without_limits(capsys: pytest.CaptureFixture[s
     assert main(["inspect", "dual-arm"]) == 0
     out = capsys.readouterr().out
     assert f"unlimited (no URDF <limit>): effort {', '.join(wheels)}; velocity" in out
+
+
+# ------------------------------------------------------------------ scenario tables
+
+PLANT = {
+    "actuators": {
+        "limits": "urdf",
+        "effort": {"wheel_right_joint": 60.0, "right_arm_*": 150.0},
+        "velocity": {"wheel_*": 20.0},
+        "rate": 5000.0,
+        "lag": {"wheel_*": 0.01, "left_arm_joint1": 0.005},
+        "latency": 1,
+    },
+    "sensors": {
+        "seed": 1,
+        "noise": {"pose": [0.001, 0.001, 0.002], "arms": 0.0005, "eta": 0.01},
+        "encoder_counts": {"wheels": 4096, "arms": 65536},
+        "latency": 2,
+    },
+}
+
+
+def _case_a(plant=None):  # type: ignore[no-untyped-def]
+    from mmctrl.scenario import Scenario, load_scenario
+
+    table = load_scenario("case-a").table
+    if plant is not None:
+        table = {**table, "plant": plant}
+    return Scenario.from_dict(table, source="s.toml")
+
+
+def test_scenario_tables_build_the_models(dual_arm) -> None:
+    scenario = _case_a(PLANT)
+    act = scenario.actuators(dual_arm)
+    assert act.latency == 1 and act.dt == scenario.dt
+    assert act.effort.tolist() == [60.0, math.inf, 500.0, 500.0, 150.0, 150.0]
+    assert act.velocity.tolist() == [20.0, 20.0, 10.0, 10.0, 10.0, 10.0]
+    assert act.rate.tolist() == [5000.0] * 6
+    assert act.lag.tolist() == [0.01, 0.01, 0.005, 0.0, 0.0, 0.0]
+    sen = scenario.sensors(dual_arm)
+    assert sen.latency == 2 and sen.seed == 1 and not sen.is_identity
+    assert sen.delta.tolist() == [2 * math.pi / 4096, 2 * math.pi / 65536]
+    # without [plant]: URDF limits, exact readings (and nothing of it is in a run yet)
+    assert _case_a().actuators(dual_arm).effort.tolist()[2:] == [500.0] * 4
+    assert _case_a().sensors(dual_arm).is_identity
+    none = _case_a({"actuators": {"limits": "none"}}).actuators(dual_arm)
+    assert none.is_identity
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("actuators.limits", "soft", "plant.actuators.limits: must be one of urdf, none"),
+        ("actuators.effort", 5.0, "plant.actuators.effort: must be a table"),
+        (
+            "actuators.effort.wheel_right_joint",
+            -1.0,
+            "plant.actuators.effort.wheel_right_joint: must be",
+        ),
+        ("actuators.rate", [1.0], "plant.actuators.rate: must be a finite number"),
+        ("actuators.lag.x", math.nan, "plant.actuators.lag.x: must be"),
+        ("actuators.latency", 10001, "plant.actuators.latency: must be an integer in [0, 10000]"),
+        ("actuators.slew", 1.0, "plant.actuators.slew: unknown key"),
+        ("sensors.noise.pose", [0.1, 0.1], "plant.sensors.noise.pose: must have 3 entries"),
+        ("sensors.noise.eta", -0.1, "plant.sensors.noise.eta: must be"),
+        ("sensors.noise.theta", 0.1, "plant.sensors.noise.theta: unknown key"),
+        (
+            "sensors.encoder_counts.wheels",
+            0,
+            "plant.sensors.encoder_counts.wheels: must be an integer",
+        ),
+        ("sensors.seed", 1.5, "plant.sensors.seed: must be an integer"),
+    ],
+)
+def test_scenario_tables_are_validated(key: str, value: object, message: str) -> None:
+    import copy
+
+    from mmctrl.errors import ScenarioError
+
+    plant = copy.deepcopy(PLANT)
+    *path, last = key.split(".")
+    node = plant
+    for part in path:
+        node = node[part]
+    node[last] = value
+    with pytest.raises(ScenarioError, match="^s.toml: " + re.escape(message)):
+        _case_a(plant)
+
+
+def test_scenario_joint_names_are_checked_against_the_robot(dual_arm) -> None:
+    from mmctrl.errors import ScenarioError
+
+    bad = {"actuators": {"effort": {"wheel_middle_joint": 1.0}}}
+    with pytest.raises(ScenarioError, match="s.toml: plant.actuators: effort: no actuated joint"):
+        _case_a(bad).actuators(dual_arm)
+    bad = {"sensors": {"noise": {"arms": [0.1, 0.2]}}}
+    with pytest.raises(ScenarioError, match="s.toml: plant.sensors: noise arms must have 4"):
+        _case_a(bad).sensors(dual_arm)
