@@ -1,5 +1,7 @@
 """The actuator model: what the plant receives when a controller commands a torque.
 
+docs/model.md section 8.1 states the model; this docstring is the same, in code terms.
+
 One actuator per entry of ``tau`` (``robot.tau_names``: right wheel, left wheel, then the
 arm joints in eta order), each acting on its URDF joint about the joint's own axis. SI
 units: torques [N m] (forces [N] on a prismatic joint), velocities [rad/s] ([m/s]), time

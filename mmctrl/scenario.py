@@ -51,6 +51,14 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     friction = 4.0             # viscous, reduced coordinates (number or list of n)
     disturbance = [-5, 10, 10, 10, 10, 10]
 
+    [plant.actuators]          # optional (docs/model.md section 8; not applied by runs yet)
+    limits = "urdf"            # "urdf" (default) or "none"; effort/velocity override by glob
+    effort = { "right_arm_*" = 150.0 }   # [N m]; velocity = {...} [rad/s]
+    rate = 5000.0              # slew limit [N m/s]; lag = 0.005 [s]: number or table
+    latency = 1                # control periods
+    [plant.sensors]            # optional: seed, noise = {pose, arms, eta} (std devs, SI),
+    encoder_counts = { wheels = 4096, arms = 65536 }   # counts/rev; latency = 2
+
     [controllers.hsmnn]        # one table per controller, keys = its parameters
     kinematic = "tsai"
 

@@ -1,5 +1,7 @@
 """The measurement model: what a controller reads of the true state.
 
+docs/model.md section 8.2 states the model; this docstring is the same, in code terms.
+
 The plant integrates ``coords`` (x, y, theta of P0, then one angle per joint in model
 order, the wheel angles included: docs/model.md section 2.1) and ``eta``. At control tick
 ``j`` the sensors turn the true ``(coords, eta)`` into a reading ``(coords_m, eta_m)``;
@@ -10,7 +12,8 @@ rad/s, s. In this order:
    wheels and for the arm joints; none when not set): an angle ``q`` reads as
    ``Q(q) = delta * floor(q / delta + 1/2)``, the nearest multiple of ``delta = 2 pi / N``
    (so ``|Q(q) - q| <= delta / 2``). The reading's wheel angles are ``Q(theta_R)``,
-   ``Q(theta_L)``; its arm angles ``Q(q_a)``.
+   ``Q(theta_L)``; its arm angles ``Q(q_a)`` (a prismatic arm joint's coordinate gets the
+   same step, in m: a linear encoder's resolution is not modelled separately).
 2. **Gaussian noise**, standard deviations ``sigma``, from the sensors' own
    :class:`numpy.random.Generator` (``seed``): ``x, y, theta`` of P0 get
    ``sigma_pose = (s_x, s_y, s_theta)``, each arm angle ``sigma_arms`` (after

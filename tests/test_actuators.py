@@ -35,7 +35,7 @@ def test_nothing_configured_is_the_identity() -> None:
     act = Actuators(NAMES, 0.001)
     assert act.is_identity
     cmd = np.random.default_rng(0).normal(0.0, 1e3, (50, 4))
-    assert np.array_equal(_run(act, cmd), cmd)
+    assert _run(act, cmd).tobytes() == cmd.tobytes()  # bit for bit
 
 
 def test_saturation_is_never_exceeded() -> None:
