@@ -73,6 +73,7 @@ __all__ = [
     "joint_rates",
     "per_joint",
     "unlimited_joints",
+    "wheel_rows",
 ]
 
 #: the plain-Python kernels of this module (compiled as a family by numba)

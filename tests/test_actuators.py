@@ -315,3 +315,28 @@ def test_scenario_joint_names_are_checked_against_the_robot(dual_arm) -> None:
     bad = {"sensors": {"noise": {"arms": [0.1, 0.2]}}}
     with pytest.raises(ScenarioError, match="s.toml: plant.sensors: noise arms must have 4"):
         _case_a(bad).sensors(dual_arm)
+
+
+def test_a_urdf_with_low_wheel_limits(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from conftest import edit_urdf
+    from lxml import etree
+
+    from mmctrl.robot import bundled_urdf, load_robot
+
+    def edit(root) -> None:  # type: ignore[no-untyped-def]
+        for joint in root.iter("joint"):
+            name = joint.get("name")
+            if name.startswith("wheel_"):
+                etree.SubElement(joint, "limit", effort="20", velocity="15")
+            elif name == "left_arm_joint2":
+                joint.find("limit").set("effort", "0")  # 0: not specified, unlimited
+
+    robot = load_robot(edit_urdf(bundled_urdf("dual-arm"), tmp_path / "low.urdf", edit))
+    lim = actuator_limits(robot).as_dict()
+    assert lim["wheel_right_joint"] == lim["wheel_left_joint"] == {"effort": 20.0, "velocity": 15.0}
+    assert lim["left_arm_joint2"] == {"effort": None, "velocity": 10.0}
+    assert unlimited_joints(robot) == {"effort": ("left_arm_joint2",), "velocity": ()}
+    act = Actuators.for_robot(robot, 0.001, lag=0.002)
+    cmd = np.random.default_rng(7).normal(0.0, 200.0, (500, robot.n))  # 24.4 N m and more
+    out = _run(act, cmd)
+    assert np.all(np.abs(out[:, :2]) <= 20.0) and np.abs(out[:, :2]).max() > 19.0
