@@ -811,6 +811,9 @@ class Scenario:
             TruePlant(robot, events)  # checks link names and sizes against the robot
         except MmctrlError as exc:
             raise ScenarioError(f"{c.where('uncertainty')}: uncertainty: {exc}") from None
+        if "plant" in t:  # joint names and sizes against the robot (not applied yet)
+            self.actuators(robot)
+            self.sensors(robot)
         return Built(robot, reference, coords, eta0, tuple(events))
 
     def actuators(self, robot: Any) -> Any:

@@ -312,9 +312,12 @@ def test_scenario_joint_names_are_checked_against_the_robot(dual_arm) -> None:
     bad = {"actuators": {"effort": {"wheel_middle_joint": 1.0}}}
     with pytest.raises(ScenarioError, match="s.toml: plant.actuators: effort: no actuated joint"):
         _case_a(bad).actuators(dual_arm)
+    with pytest.raises(ScenarioError, match="s.toml: plant.actuators: effort: no actuated joint"):
+        _case_a(bad).build(dual_arm)  # build checks them too
     bad = {"sensors": {"noise": {"arms": [0.1, 0.2]}}}
     with pytest.raises(ScenarioError, match="s.toml: plant.sensors: noise arms must have 4"):
         _case_a(bad).sensors(dual_arm)
+    _case_a(PLANT).build(dual_arm)
 
 
 def test_a_urdf_with_low_wheel_limits(tmp_path) -> None:  # type: ignore[no-untyped-def]
