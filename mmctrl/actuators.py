@@ -396,7 +396,6 @@ class Actuators:
         self.head = np.zeros(1, dtype=np.int64)
         self.y = np.zeros(n)
         self.active = np.zeros(n, dtype=np.int64)
-        self._rates = np.zeros(n)
 
     @classmethod
     def for_robot(

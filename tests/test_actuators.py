@@ -36,6 +36,8 @@ def test_nothing_configured_is_the_identity() -> None:
     assert act.is_identity
     cmd = np.random.default_rng(0).normal(0.0, 1e3, (50, 4))
     assert _run(act, cmd).tobytes() == cmd.tobytes()  # bit for bit
+    limited = Actuators(NAMES, 0.001, effort=1.0, lag=0.01, rate=1.0, velocity=1.0)
+    assert math.isnan(limited.step(np.full(4, math.nan), np.zeros(4))[0])  # NaN passes
 
 
 def test_saturation_is_never_exceeded() -> None:
