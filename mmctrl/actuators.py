@@ -58,7 +58,6 @@ import numpy as np
 
 from ._ranges import NON_NEGATIVE, POSITIVE, Range
 from .errors import ParameterError, did_you_mean
-from .limits import MAX_LATENCY
 
 __all__ = [
     "KERNELS",
@@ -70,6 +69,7 @@ __all__ = [
     "VELOCITY",
     "actuator_limits",
     "actuator_step",
+    "check_latency",
     "joint_rates",
     "per_joint",
     "unlimited_joints",
@@ -91,8 +91,20 @@ LIMIT_SOURCES = ("urdf", "none")
 LIMIT_RANGE = POSITIVE
 #: a lag time constant [s] (0: no lag)
 LAG_RANGE = NON_NEGATIVE
-#: control periods of latency (sizes the FIFO: mmctrl.limits.MAX_LATENCY)
-LATENCY_RANGE = Range(0, MAX_LATENCY, integer=True)
+#: control periods of latency: an integer >= 0 (its maximum, :data:`mmctrl.limits.MAX_LATENCY`,
+#: is read when a value is checked, :func:`check_latency`: it sizes a FIFO)
+LATENCY_RANGE = Range(0, None, integer=True)
+
+
+def check_latency(value: Any) -> int:
+    """``value`` as a latency [control periods]: 0 to :data:`mmctrl.limits.MAX_LATENCY`
+    (read now, so raising it there raises the bound); ParameterError otherwise."""
+    from . import limits
+
+    problem = Range(0, int(limits.MAX_LATENCY), integer=True).problem(value)
+    if problem is not None:
+        raise ParameterError(f"latency {problem} (the limit mmctrl.limits.MAX_LATENCY)")
+    return int(value)
 
 
 # ------------------------------------------------------------------------------ kernels
@@ -378,10 +390,7 @@ class Actuators:
         if problem is not None:
             raise ParameterError(f"dt {problem}")
         self.dt = float(dt)
-        problem = LATENCY_RANGE.problem(latency)
-        if problem is not None:
-            raise ParameterError(f"latency {problem}")
-        self.latency = int(latency)
+        self.latency = check_latency(latency)
         self.effort = _readonly(_vector(effort, self.names, "effort", LIMIT_RANGE, math.inf))
         self.velocity = _readonly(_vector(velocity, self.names, "velocity", LIMIT_RANGE, math.inf))
         self.rate = _readonly(_vector(rate, self.names, "rate", LIMIT_RANGE, math.inf))

@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 
 from ._ranges import NON_NEGATIVE, Range
-from .actuators import LATENCY_RANGE
+from .actuators import check_latency
 from .errors import ParameterError
 
 __all__ = ["BLOCK", "KERNELS", "Sensors", "quantise", "sensor_step"]
@@ -246,11 +246,10 @@ class Sensors:
         if problem is not None:
             raise ParameterError(f"dt {problem}")
         self.dt = float(dt)
-        for what, value, rng in (("latency", latency, LATENCY_RANGE), ("seed", seed, SEED_RANGE)):
-            problem = rng.problem(value)
-            if problem is not None:
-                raise ParameterError(f"{what} {problem}")
-        self.latency, self.seed = int(latency), int(seed)
+        problem = SEED_RANGE.problem(seed)
+        if problem is not None:
+            raise ParameterError(f"seed {problem}")
+        self.latency, self.seed = check_latency(latency), int(seed)
         self.wheel_index = np.array(
             [-1, -1] if wheel_index is None else list(wheel_index), dtype=np.int64
         )

@@ -280,7 +280,7 @@ def test_scenario_tables_build_the_models(dual_arm) -> None:
         ),
         ("actuators.rate", [1.0], "plant.actuators.rate: must be a finite number"),
         ("actuators.lag.x", math.nan, "plant.actuators.lag.x: must be"),
-        ("actuators.latency", 10001, "plant.actuators.latency: must be an integer in [0, 10000]"),
+        ("actuators.latency", -1, "plant.actuators.latency: must be an integer >= 0"),
         ("actuators.slew", 1.0, "plant.actuators.slew: unknown key"),
         ("sensors.noise.pose", [0.1, 0.1], "plant.sensors.noise.pose: must have 3 entries"),
         ("sensors.noise.eta", -0.1, "plant.sensors.noise.eta: must be"),
@@ -320,6 +320,18 @@ def test_scenario_joint_names_are_checked_against_the_robot(dual_arm) -> None:
     with pytest.raises(ScenarioError, match="s.toml: plant.sensors: noise arms must have 4"):
         _case_a(bad).sensors(dual_arm)
     _case_a(PLANT).build(dual_arm)
+    long = {"sensors": {"latency": 10001}}
+    with pytest.raises(ScenarioError, match=r"latency must be .*\[0, 10000\].*MAX_LATENCY"):
+        _case_a(long).build(dual_arm)
+
+
+def test_latency_limit_is_raisable_in_python(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mmctrl import limits
+
+    with pytest.raises(ParameterError, match="MAX_LATENCY"):
+        Actuators(NAMES, 0.001, latency=20_000)
+    monkeypatch.setattr(limits, "MAX_LATENCY", 20_000)
+    assert Actuators(NAMES, 0.001, latency=20_000).fifo.size == 20_000 * 4
 
 
 def test_a_urdf_with_low_wheel_limits(tmp_path) -> None:  # type: ignore[no-untyped-def]
