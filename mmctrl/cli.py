@@ -17,6 +17,10 @@ Exit codes:
 * 3: ``run`` or ``compare`` finished and wrote its results, but a run diverged: its
   scored metrics are ``null`` in JSON and "—" in tables, and the claims involving it
   read ``not comparable (...)``;
+* 4: ``sweep`` finished and wrote its table, summary and report, but some runs were
+  refused (a drawn value invalid for its key, e.g. a ``normal()`` tail giving a negative
+  gain) or failed (status ``error`` in ``runs.csv``); the summary counts them
+  (``invalid_draws``, ``failed``) and the last lines printed say so;
 * 130: interrupted (Ctrl-C); ``run`` and ``compare`` first write the results of the
   controllers that had finished and list the others as ``interrupted`` in ``metrics.json``.
 """
@@ -37,13 +41,15 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from ._ranges import ANY, DURATION, FPS, LENGTH, PORT, POSITIVE, SECONDS, one_line
+from ._ranges import ANY, COUNT, DURATION, FPS, LENGTH, PORT, POSITIVE, SECONDS, SEED, one_line
 from .errors import MmctrlError
 from .log import MAX_LOG_BYTES
 
-__all__ = ["EXIT_DIVERGED", "EXIT_INTERRUPTED", "main"]
+__all__ = ["EXIT_DIVERGED", "EXIT_INTERRUPTED", "EXIT_REFUSED", "build_parser", "main"]
 
 EXIT_DIVERGED = 3
+#: ``sweep``: results written, but some runs were refused (an invalid draw) or failed
+EXIT_REFUSED = 4
 EXIT_INTERRUPTED = 130
 EXIT_CODES = (
     "exit codes: 0 done; 2 bad input or an output mmctrl will not overwrite (one line on "
@@ -581,12 +587,9 @@ def _replay(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_scenario_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
-    _add_package_dir_option(p)
-    p.add_argument("--out", help="output folder (default results/<scenario>)")
-    p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+def _add_override_options(p: argparse.ArgumentParser, what: str) -> None:
+    """``--duration`` and ``--set`` (both read by :func:`_scenario`, the one place they are
+    parsed: :func:`mmctrl.scenario.apply_overrides`)."""
     p.add_argument(
         "--duration", type=DURATION.argtype(), help="override the scenario's duration [s]"
     )
@@ -595,8 +598,17 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a scenario value, e.g. controllers.hsmnn.k_v=5 (repeatable)",
+        help=f"{what} (repeatable)",
     )
+
+
+def _add_scenario_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
+    _add_package_dir_option(p)
+    p.add_argument("--out", help="output folder (default results/<scenario>)")
+    p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_override_options(p, "override a scenario value, e.g. controllers.hsmnn.k_v=5")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--replay", metavar="FILE.html", help="also write a meshcat HTML replay")
     p.add_argument(
@@ -712,10 +724,124 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_replay)
 
-    from .sweep import add_sweep_parser
-
-    add_sweep_parser(sub)
+    _add_sweep_parser(sub)
     return parser
+
+
+def _add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
+    """Add ``mmctrl sweep`` to the subparsers (:mod:`mmctrl.sweep` runs it)."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "sweep",
+        epilog=EXIT_CODES,
+        help="Monte Carlo sweep: random variants of a scenario, every controller on each",
+        description=(
+            "Run SAMPLES random variants of a scenario (values drawn for each --vary KEY) "
+            "with every controller, on local worker processes or a Dask cluster; write a "
+            "tidy table (runs.csv), summary.json, report.md and figures to --out. Running "
+            "the same command again resumes an interrupted sweep."
+        ),
+    )
+    p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
+    _add_package_dir_option(p)
+    p.add_argument(
+        "--samples",
+        type=COUNT.argtype(),  # maximum: the sweep's budget
+        required=True,
+        metavar="N",
+        help="number of samples, at most 1000000 (a larger N on an existing --out extends "
+        "that sweep)",
+    )
+    p.add_argument(
+        "--vary",
+        action="append",
+        required=True,
+        metavar="KEY=DIST",
+        help="a scenario value and its distribution: uniform(a,b), normal(mu,sigma) or "
+        "choice(a,b,...), e.g. controllers.hsmnn.k_v=uniform(2,20) (repeatable)",
+    )
+    p.add_argument("--controllers", metavar="A,B,...", help="controllers (default: all)")
+    engine = p.add_mutually_exclusive_group()
+    engine.add_argument(
+        "--workers",
+        type=COUNT.argtype(),
+        metavar="K",
+        help="local worker processes (default: all cores)",
+    )
+    engine.add_argument(
+        "--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask distributed scheduler"
+    )
+    p.add_argument("--seed", type=SEED.argtype(), default=0, help="seed of the samples (default 0)")
+    _add_override_options(p, "fix a scenario value for every sample, e.g. dt=0.002")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument(
+        "--overwrite", action="store_true", help="discard a different sweep found in --out"
+    )
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--parquet", action="store_true", help="also write runs.parquet (needs pyarrow)")
+    p.add_argument(
+        "--retry-errors",
+        action="store_true",
+        help="on a resume, run again the rows with status error (a worker that died, ...)",
+    )
+    p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress bar and no summary: one line at the end, only if some runs were "
+        "refused or failed",
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=_sweep)
+    return p
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from .sweep import Distribution, parse_vary, run_sweep
+    from .sweep.report import problem_line, summary_lines
+
+    scenario = _scenario(args)
+    vary: dict[str, Distribution] = {}
+    for item in args.vary:
+        key, dist = parse_vary(item)
+        if key in vary:
+            raise MmctrlError(f"--vary {key}: given twice")
+        vary[key] = dist
+    result = run_sweep(
+        scenario,
+        vary,
+        args.samples,
+        _split_names(args.controllers),
+        workers=args.workers,
+        scheduler=args.scheduler,
+        out=args.out,
+        seed=args.seed,
+        progress=not args.quiet,
+        overwrite=args.overwrite,
+        figures=not args.no_figures,
+        parquet=args.parquet,
+        retry_errors=args.retry_errors,
+    )
+    summary = result.summary
+    problems = problem_line(summary)
+    code = EXIT_REFUSED if problems else 0
+    if args.json:
+        print(json.dumps(summary))
+    elif args.quiet:
+        if problems:
+            print(f"mmctrl sweep: {problems}; report: {result.files['report.html']}")
+    else:
+        for line in summary_lines(summary):
+            print(line)
+        resumed = f" ({result.resumed} resumed)" if result.resumed else ""
+        figures = sum(name.endswith(".png") for name in result.files)
+        parquet = ", runs.parquet" if "runs.parquet" in result.files else ""
+        print(
+            f"wrote {len(result.rows)} rows{resumed} to {result.table_path}, with summary.json"
+            f"{parquet}, report.md, report.html and {figures} figures"
+        )
+        print(f"report: {result.files['report.html']}")
+    if problems:
+        print(f"mmctrl sweep: exit code {code}: {problems}", file=sys.stderr)
+    return code
 
 
 def _show_warning(

@@ -1,7 +1,7 @@
 """A report as one structured document, rendered to Markdown and to self-contained HTML.
 
 The comparison report (:mod:`mmctrl.report`) and the sweep report
-(:mod:`mmctrl.sweep_report`) build a list of blocks once and render it twice, so
+(:mod:`mmctrl.sweep.report`) build a list of blocks once and render it twice, so
 ``report.md`` and ``report.html`` carry the same sections, tables, lists and figures.
 
 Inline text is a string or a sequence of spans ``(style, text)`` with style ``""``

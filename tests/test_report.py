@@ -225,7 +225,7 @@ def test_arm_figures_prismatic_units(tmp_path: Path, monkeypatch: pytest.MonkeyP
 def test_sweep_report_html_units_and_setup(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import mmctrl.sweep_report as sweep_report
+    import mmctrl.sweep.report as sweep_report
 
     labels: list[str] = []
     save = sweep_report._save
@@ -240,7 +240,8 @@ def test_sweep_report_html_units_and_setup(
     argv += ["--vary", "uncertainty.0.link_mass.base_link=uniform(0,40)"]
     argv += ["--set", "uncertainty.0.time=0.05", "--duration", "0.1", "--out", str(out)]
     assert main([*argv, "--quiet"]) == 0
-    assert f"report: {out / 'report.html'}" in capsys.readouterr().out
+    assert capsys.readouterr().out == ""  # --quiet: nothing when every run is fine
+    assert (out / "report.html").is_file()
     expected = {"uncertainty.0.time": 0.05, "duration": 0.1}
     spec = json.loads((out / "sweep.json").read_text())
     summary = json.loads((out / "summary.json").read_text())
@@ -263,7 +264,7 @@ def test_sweep_report_html_units_and_setup(
 
 
 def test_varied_key_labels_have_units() -> None:
-    from mmctrl.sweep_report import key_label
+    from mmctrl.sweep.report import key_label
 
     assert key_label("initial.pose.2") == "initial.pose.2 [deg]"
     assert key_label("reference.base.center.0") == "reference.base.center.0 [m]"

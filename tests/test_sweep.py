@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from mmctrl.cli import EXIT_REFUSED
 from mmctrl.errors import MmctrlError, ParameterError, ScenarioError
 from mmctrl.scenario import load_scenario
 from mmctrl.sweep import (
@@ -323,9 +324,14 @@ def test_a_different_spec_is_refused(local_sweep: Any) -> None:
         run_sweep(scenario(), VARY, SAMPLES - 1, CONTROLLERS, out=out, seed=SEED, progress=False)
     with pytest.raises(SweepError, match="a resume may add controllers, not drop them"):
         run_sweep(scenario(), VARY, SAMPLES, ["hsmnn"], out=out, seed=SEED, progress=False)
-    with pytest.raises(SweepError, match="the scenario's values differ"):
+    with pytest.raises(SweepError, match=r"the scenario.s values differ at duration, dt\)"):
         run_sweep(
-            scenario().with_value("duration", 0.4), VARY, SAMPLES, CONTROLLERS, out=out, seed=SEED
+            scenario().with_value("duration", 0.4).with_value("dt", 0.002),
+            VARY,
+            SAMPLES,
+            CONTROLLERS,
+            out=out,
+            seed=SEED,
         )
     with pytest.raises(SweepError, match="seed 7 != 8"):
         run_sweep(scenario(), VARY, SAMPLES, CONTROLLERS, out=out, seed=8, progress=False)
@@ -415,14 +421,18 @@ def test_diverged_and_failed_runs_are_rows(
             "--quiet",
         ]
     )
-    assert code == 0
-    text = capsys.readouterr().out
-    assert "wrote 6 rows to" in text and "6 figures" in text
+    assert code == EXIT_REFUSED == 4  # results written, some runs refused
+    captured = capsys.readouterr()
+    # --quiet: one line, naming the refused runs
+    assert captured.out.count("\n") == 1 and "run(s) refused" in captured.out, captured.out
+    assert "exit code 4" in captured.err and captured.err.count("\n") == 1, captured.err
+    assert (tmp_path / "report.html").is_file() and len(list(tmp_path.glob("figures/*"))) == 6
     rows = read_rows(tmp_path / "runs.csv")
     assert len(rows) == 6
     for r in rows:
         if float(r["controllers.hsmnn.k_v"]) < 0:
-            assert r["status"] == "error" and "k_v" in r["message"], r
+            assert r["status"] == "error", r
+            assert r["message"].startswith("invalid draw: --vary controllers.hsmnn.k_v: "), r
             assert r["sse_position"] == ""
         elif float(r["uncertainty.0.disturbance.1"]) > 1e6:
             assert r["status"] == "diverged" and "diverged at t =" in r["message"], r
@@ -433,7 +443,34 @@ def test_diverged_and_failed_runs_are_rows(
     summary = json.loads((tmp_path / "summary.json").read_text())
     c = summary["controllers"]["hsmnn"]
     assert c["ok"] + c["diverged"] + c["error"] == 6 and c["diverged"] >= 1 and c["error"] >= 1
+    assert summary["invalid_draws"] == c["invalid_draws"] == c["error"] and summary["failed"] == 0
     assert summary["comparisons"] == []
+    refused = f"{c['error']} run(s) refused: a drawn value was invalid"
+    assert refused in (tmp_path / "report.md").read_text()
+    assert refused in (tmp_path / "report.html").read_text()
+
+
+def test_quiet_prints_nothing_when_every_run_is_fine(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mmctrl.cli import main
+
+    args = ["sweep", "case-b", "--samples", "2", "--vary", "controllers.ctc.K4=uniform(5, 6)"]
+    args += ["--controllers", "ctc,hsmnn", "--duration", "0.05", "--workers", "1"]
+    assert main([*args, "--out", str(tmp_path), "--quiet", "--no-figures"]) == 0
+    assert capsys.readouterr() == ("", "")
+
+
+def test_vary_key_errors_name_the_argument_not_the_file() -> None:
+    from mmctrl.scenario import builtin_scenario_path
+
+    sc = load_scenario("case-b")
+    path = str(builtin_scenario_path("case-b"))
+    for key in ("foo.bar", "controllers.hsmnn.kv", "uncertainty.0.link_mass", "initial.pose.9"):
+        with pytest.raises(ScenarioError) as info:
+            plan_samples(sc, {key: "uniform(0, 1)"}, 2)
+        assert str(info.value).startswith(f"--vary {key}=uniform(0.0, 1.0): "), info.value
+        assert not str(info.value).startswith(path)
 
 
 def test_engine_options_are_checked() -> None:
@@ -457,7 +494,7 @@ def test_one_sweep_at_a_time_per_folder(tmp_path: Path) -> None:
 
 
 def test_paired_comparison_edge_cases() -> None:
-    from mmctrl.sweep_report import compare_paired
+    from mmctrl.sweep.report import compare_paired
 
     none = compare_paired("a", "b", "effort", [])
     assert none["n"] == 0 and none["better"] is None and "no sample" in none["verdict"]

@@ -166,7 +166,7 @@ def test_second_concurrent_compare_on_one_out_is_refused(
 def test_run_refuses_a_folder_a_sweep_holds(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from mmctrl.sweep import _locked  # the lock a sweep holds on its --out
+    from mmctrl.sweep.spec import locked as _locked  # the lock a sweep holds on its --out
 
     with _locked(tmp_path):
         code = main(["run", "case-b", "--controller", "ctc", "--out", str(tmp_path), *FAST])
@@ -321,7 +321,7 @@ def test_diverged_runs_are_not_scored_and_claims_on_them_not_judged(
 
 
 def test_sweep_summary_says_how_many_rows_it_skipped(tmp_path: Path) -> None:
-    from mmctrl.sweep_report import summarize, summary_lines, write_report
+    from mmctrl.sweep.report import summarize, summary_lines, write_report
 
     def row(sample: int, status: str) -> dict[str, object]:
         value = 1.0 + sample if status == "ok" else None

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .document import (
+from ..document import (
     Block,
     Bullets,
     Figure,
@@ -36,13 +36,15 @@ from .document import (
     render_html,
     render_markdown,
 )
-from .outputs import atomic_write_text
-from .palette import controller_colour
+from ..outputs import atomic_write_text
+from ..palette import controller_colour
+from .table import METRICS, is_invalid_draw
 
 __all__ = [
     "ALPHA",
     "compare_paired",
     "key_label",
+    "problem_line",
     "report_document",
     "summarize",
     "summary_lines",
@@ -52,7 +54,7 @@ __all__ = [
 
 #: the significance level of the verdicts
 ALPHA = 0.05
-_METRICS = ("sse_position", "sse_velocity", "effort", "final_position_error")
+_METRICS = METRICS
 #: metric -> its label with units (table headers and figure axes); the position error
 #: mixes the platform's metres with the heading's and the joints' radians
 _LABELS = {
@@ -206,6 +208,7 @@ def summarize(rows: Sequence[Mapping[str, Any]], spec: Mapping[str, Any]) -> dic
             "ok": len(ok),
             "diverged": sum(r["status"] == "diverged" for r in runs),
             "error": sum(r["status"] == "error" for r in runs),
+            "invalid_draws": sum(is_invalid_draw(r) for r in runs),
             "skipped": len(runs) - len(ok),
             "wall_s_median": float(np.median(walls)) if walls else None,
             "metrics": {m: _band([r[m] for r in ok]) for m in _METRICS},
@@ -230,6 +233,9 @@ def summarize(rows: Sequence[Mapping[str, Any]], spec: Mapping[str, Any]) -> dic
         "controllers": controllers,
         "rows": len(rows),
         "expected_rows": int(spec.get("samples", 0)) * len(names),
+        # runs refused because a drawn value was invalid, and the other error rows
+        "invalid_draws": sum(c["invalid_draws"] for c in controllers.values()),
+        "failed": sum(c["error"] - c["invalid_draws"] for c in controllers.values()),
         "comparisons": comparisons,
     }
 
@@ -254,7 +260,28 @@ def summary_lines(summary: Mapping[str, Any]) -> list[str]:
             f"{_fmt(m['sse_velocity']['median'])}, effort {_fmt(m['effort']['median'])}"
         )
     lines.extend(c["verdict"] for c in summary["comparisons"])
+    problems = problem_line(summary)
+    if problems:
+        lines.append(problems)
     return lines
+
+
+def problem_line(summary: Mapping[str, Any]) -> str:
+    """One line on the runs refused (an invalid drawn value) or failed, ``""`` if none
+    (``summary``: of :func:`summarize`; an older summary without the counts gives ``""``)."""
+    invalid, failed = int(summary.get("invalid_draws") or 0), int(summary.get("failed") or 0)
+    if not invalid and not failed:
+        return ""
+    parts = []
+    if invalid:
+        parts.append(
+            f"{invalid} run(s) refused: a drawn value was invalid for its key (runs.csv rows "
+            "with status error and a message beginning 'invalid draw:'; narrow the "
+            "distribution or use uniform bounds inside the valid range)"
+        )
+    if failed:
+        parts.append(f"{failed} run(s) failed (status error; see their message in runs.csv)")
+    return "; ".join(parts)
 
 
 def _setup_lines(summary: Mapping[str, Any]) -> list[str]:
@@ -343,6 +370,9 @@ def report_document(
         ),
         Bullets([c["verdict"] for c in summary["comparisons"]] or ["one controller only"]),
     ]
+    problems = problem_line(summary)
+    if problems:
+        doc[2:2] = [Heading(2, "Runs refused or failed"), Paragraph(problems + ".")]
     if figures:
         doc.append(Heading(2, "Figures"))
         for name, path in figures.items():

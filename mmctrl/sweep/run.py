@@ -1,0 +1,224 @@
+"""Running a sweep: the plan drawn lazily, the pairs not done yet sent to an engine, each
+row appended to ``runs.csv`` as it comes, then the sorted table, summary, report and
+figures (:func:`run_sweep`)."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import os
+import sys
+from collections.abc import Callable, Generator, Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from ..errors import ParameterError, ScenarioError
+from ..scenario import Scenario
+from .distributions import Distribution
+from .engines import SweepTask, dask_rows, default_workers, local_rows
+from .plan import iter_samples, normalise_vary
+from .spec import locked, make_spec, prepare_out
+from .table import append_row, pyarrow_module, typed_row, write_cells, write_parquet
+
+__all__ = ["SweepResult", "run_sweep"]
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepResult:
+    """A finished sweep: its typed rows (sorted), summary and files."""
+
+    out: Path
+    spec: dict[str, Any]
+    rows: list[dict[str, Any]]
+    summary: dict[str, Any]
+    files: dict[str, Path]
+    ran: int  #: tasks run by this call
+    resumed: int  #: rows found done in ``out`` and kept
+
+    @property
+    def table_path(self) -> Path:
+        return self.out / "runs.csv"
+
+
+def _controller_names(scenario: Scenario, controllers: Sequence[str] | None) -> list[str]:
+    names = list(controllers) if controllers else scenario.controller_names
+    if not names:
+        raise ScenarioError(f"{scenario.source}: no controllers to run")
+    if len(set(names)) != len(names):
+        raise ParameterError(f"controllers: each name once, got {', '.join(names)}")
+    for name in names:
+        scenario.controller_params(name)
+    return names
+
+
+def run_sweep(
+    scenario: Scenario,
+    vary: Mapping[str, Distribution | str],
+    samples: int,
+    controllers: Sequence[str] | None = None,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    out: str | os.PathLike[str],
+    seed: int = 0,
+    progress: bool = True,
+    overwrite: bool = False,
+    figures: bool = True,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+    parquet: bool = False,
+    retry_errors: bool = False,
+) -> SweepResult:
+    """Run ``samples`` variants of ``scenario`` with every controller; write ``out``.
+
+    ``vary``: key -> :class:`Distribution` (or its text); ``controllers``: default all of
+    the scenario's. ``workers``: local worker processes (default: all cores);
+    ``scheduler``: a Dask scheduler address instead. Resumes a sweep found in ``out``
+    with the same spec; another spec raises SweepError unless ``overwrite``.
+    On Ctrl-C the finished rows stay in ``out/runs.csv`` and KeyboardInterrupt propagates.
+    ``on_row(row)`` is called with each new row once it is written (monitoring, timing).
+    ``parquet``: also write the final table as ``runs.parquet`` (typed columns; needs
+    pyarrow, ``pip install 'mmctrl[parquet]'``).
+
+    The samples are drawn lazily (:func:`iter_samples`) and tasks are queued a few at a
+    time, so memory does not grow with ``samples`` (at most
+    :data:`mmctrl.limits.MAX_SAMPLES`). A run whose worker dies (out of memory, a signal;
+    on Dask a KilledWorker) is an error row naming the cause and the sweep goes on; a
+    resume keeps error rows as they are unless ``retry_errors``.
+    """
+    if parquet:
+        pyarrow_module()  # a clear error now, not after the runs
+    dists = normalise_vary(vary)
+    names = _controller_names(scenario, controllers)
+    plan = iter_samples(scenario, dists, samples, seed)  # checked now, drawn lazily
+    if workers is not None and scheduler is not None:
+        raise ParameterError("give workers or scheduler, not both")
+    if workers is not None and (isinstance(workers, bool) or workers < 1):
+        raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
+    out = Path(out)
+    spec = make_spec(scenario, dists, samples, seed, names)
+    with locked(out):
+        return _sweep_locked(
+            scenario,
+            plan,
+            names,
+            spec,
+            out,
+            workers,
+            scheduler,
+            progress,
+            overwrite,
+            figures,
+            on_row,
+            parquet,
+            samples,
+            retry_errors,
+        )
+
+
+def _sweep_locked(
+    scenario: Scenario,
+    plan: Iterator[dict[str, Any]],
+    names: list[str],
+    spec: dict[str, Any],
+    out: Path,
+    workers: int | None,
+    scheduler: str | None,
+    progress: bool,
+    overwrite: bool,
+    figures: bool,
+    on_row: Callable[[dict[str, Any]], None] | None,
+    parquet: bool = False,
+    samples: int = 0,
+    retry_errors: bool = False,
+) -> SweepResult:
+    """:func:`run_sweep` once it holds the folder's lock."""
+    from .report import summarize, write_figures, write_report
+
+    columns: list[str] = spec["columns"]
+    keys = list(spec["vary"])
+    done, dropped = prepare_out(out, spec, overwrite, retry_errors)
+    if dropped:
+        print(
+            f"mmctrl sweep: dropped {dropped} incomplete line(s) of {out / 'runs.csv'}",
+            file=sys.stderr,
+        )
+    finished = {(int(r["sample"]), r["controller"]): r for r in done}
+    base_dir = str(scenario.base_dir)
+    tasks = (  # lazily: memory does not grow with the number of samples
+        SweepTask(i, name, values, scenario.table, scenario.source, base_dir)
+        for i, values in enumerate(plan)
+        for name in names
+        if (i, name) not in finished
+    )
+    total = samples * len(names)
+    todo = total - len(finished)
+    if todo > 0:
+        if scheduler is not None:
+            rows = dask_rows(tasks, scheduler)
+        else:
+            rows = local_rows(tasks, min(workers or default_workers(), todo))
+        _stream(rows, out / "runs.csv", columns, finished, total, progress, on_row)
+    order = {name: i for i, name in enumerate(names)}
+    cells = sorted(finished.values(), key=lambda r: (int(r["sample"]), order[r["controller"]]))
+    write_cells(out / "runs.csv", columns, cells)
+    typed = [typed_row(r, keys) for r in cells]
+    summary = summarize(typed, spec)
+    files: dict[str, Path] = {"runs.csv": out / "runs.csv", "sweep.json": out / "sweep.json"}
+    if parquet:
+        files["runs.parquet"] = write_parquet(typed, columns, out / "runs.parquet")
+    path = out / "summary.json"
+    path.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    files["summary.json"] = path
+    if figures:
+        files.update(write_figures(typed, spec, out / "figures"))
+    figs = {k: v for k, v in files.items() if k.endswith(".png")}
+    files["report.md"] = write_report(summary, out, figs)
+    files["report.html"] = out / "report.html"
+    return SweepResult(out, spec, typed, summary, files, max(todo, 0), len(done))
+
+
+def _stream(
+    rows: Generator[dict[str, Any], None, None],
+    path: Path,
+    columns: Sequence[str],
+    finished: dict[tuple[int, str], dict[str, str]],
+    total: int,
+    progress: bool,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+) -> None:
+    """Append each row to ``path`` as it comes (one write and a flush per row)."""
+    from tqdm import tqdm
+
+    counts = {"diverged": 0, "error": 0}
+    bar = tqdm(
+        total=total,
+        initial=len(finished),
+        desc="sweep",
+        unit="run",
+        file=sys.stderr,
+        disable=not progress,
+        mininterval=0.5,
+        dynamic_ncols=True,
+    )
+    try:
+        with path.open("a", encoding="utf-8", newline="") as f, contextlib.closing(rows):
+            for row in rows:
+                cells = append_row(f, columns, row)
+                finished[(int(row["sample"]), str(row["controller"]))] = cells
+                if row["status"] in counts:
+                    counts[row["status"]] += 1
+                    bar.set_postfix(counts, refresh=False)
+                bar.update(1)
+                if on_row is not None:
+                    on_row(row)
+    except KeyboardInterrupt:
+        bar.close()
+        print(
+            f"mmctrl sweep: interrupted: {len(finished)} of {total} runs kept in {path}; "
+            "run the same sweep again to resume",
+            file=sys.stderr,
+        )
+        raise
+    finally:
+        bar.close()
