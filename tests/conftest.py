@@ -1,7 +1,13 @@
-"""Shared fixtures: the bundled robots and URDF variants written on the fly."""
+"""Shared fixtures: the bundled robots and URDF variants written on the fly; the markers'
+behaviour (declared in pyproject.toml, ``--strict-markers``).
+
+``@pytest.mark.needs_numba`` (or ``needs_numba`` below, the one definition) skips a test
+when numba is not installed: without it only the interpreted path exists.
+"""
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Callable
 from pathlib import Path
 
@@ -9,6 +15,15 @@ import pytest
 from lxml import etree
 
 from mmctrl.robot import Robot, bundled_urdf, load_robot
+
+HAS_NUMBA = importlib.util.find_spec("numba") is not None
+#: the compiled fast path is needed: skipped when numba is not installed
+needs_numba = pytest.mark.needs_numba
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    if item.get_closest_marker("needs_numba") is not None and not HAS_NUMBA:
+        pytest.skip("numba is not installed: only the interpreted path exists")
 
 
 @pytest.fixture(scope="session")

@@ -277,6 +277,7 @@ def test_everything_on_the_reference_path_matches_through_the_public_api(
     assert_identical_logs(fast.log, pure.log)
 
 
+@pytest.mark.slow
 @needs_numba
 @pytest.mark.parametrize(
     ("case", "name"),

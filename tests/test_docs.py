@@ -100,12 +100,42 @@ def test_scenarios_md_documents_every_controller_parameter():
         assert documented[name] == owners, f"{name}: documented for {documented[name]}"
 
 
-def test_every_example_key_of_the_builtin_scenarios_is_declared():
-    """The shipped scenarios use only declared keys (the validator checks it too)."""
-    from mmctrl.scenario import BUILTIN_SCENARIOS, load_scenario
+def _segments_match(pattern: list[str], path: list[str]) -> bool:
+    return len(pattern) == len(path) and all(p in ("*", k) for p, k in zip(pattern, path))
 
+
+def _declared_paths(table: dict, prefix: list[str], patterns: list[list[str]]) -> list[str]:  # type: ignore[type-arg]
+    """The dotted keys of ``table`` that no pattern of SCENARIO_KEYS matches (``*`` one key,
+    ``NAME[]`` an array of tables); descends only where a pattern goes deeper."""
+    bad = []
+    for key, value in table.items():
+        path = [*prefix, key]
+        if not any(_segments_match(p, path) for p in patterns):
+            bad.append(".".join(path))
+            continue
+        if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            array = [*prefix, f"{key}[]"]
+            for item in value:
+                bad += _declared_paths(item, array, patterns)
+        elif isinstance(value, dict) and any(
+            len(p) > len(path) and _segments_match(p[: len(path)], path) for p in patterns
+        ):
+            bad += _declared_paths(value, path, patterns)
+    return bad
+
+
+def test_every_example_key_of_the_builtin_scenarios_is_declared():
+    """The shipped scenarios use only keys of SCENARIO_KEYS (the table docs/scenarios.md is
+    checked against), key by key, and each loads under its own name."""
+    from mmctrl.scenario import BUILTIN_SCENARIOS, builtin_scenario_path, load_scenario
+
+    patterns = [k.split(".") for k in SCENARIO_KEYS]
+    assert _declared_paths({"controllers": {"x": {"y": 1}}, "bogus": 1}, [], patterns) == ["bogus"]
+    assert BUILTIN_SCENARIOS
     for name in BUILTIN_SCENARIOS:
-        load_scenario(name)
+        scenario = load_scenario(name)
+        assert scenario.name == name == builtin_scenario_path(name).stem
+        assert _declared_paths(scenario.table, [], patterns) == [], name
 
 
 # ------------------------------------------------------------------------------- links

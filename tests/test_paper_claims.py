@@ -13,6 +13,8 @@ import pytest
 from mmctrl.experiment import run_controller, run_scenario
 from mmctrl.scenario import load_scenario
 
+pytestmark = pytest.mark.slow  # full horizons of Case A and Case B
+
 
 @pytest.fixture(scope="module")
 def case_a() -> dict:  # type: ignore[type-arg]

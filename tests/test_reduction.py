@@ -192,4 +192,11 @@ def test_constraint_rows_are_no_slip_and_rolling(dual_arm: Robot) -> None:
     assert v[1] == 0.0  # no side slip
     assert v[dual_arm.right_wheel.v_index] == pytest.approx(1 / 0.15)
     assert np.allclose(A @ v, 0.0)
-    assert pin.Model  # Pinocchio imported as the dynamics backend
+    # and Pinocchio's own kinematics of that velocity: the base moves at 1 m/s along its
+    # heading, without side slip or rotation (the root joint's velocity in its frame)
+    data = dual_arm.model.createData()
+    q = dual_arm.configuration(dual_arm.neutral_coordinates())
+    pin.forwardKinematics(dual_arm.model, data, q, v)
+    assert dual_arm.model.names[1] == "root_joint"
+    assert np.allclose(data.v[1].linear, [1.0, 0.0, 0.0], atol=1e-12)
+    assert np.allclose(data.v[1].angular, 0.0, atol=1e-12)

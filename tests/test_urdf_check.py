@@ -272,7 +272,17 @@ def test_real_robots_pass_and_pinocchio_sees_the_same(relative: str) -> None:
     ],
 )
 def test_valid_variants_pass(text: str) -> None:
-    check_urdf(FAKE_PATH, text)
+    """Accepted, and summarised as a plain XML parse of the same document reads it."""
+    import xml.etree.ElementTree as ET
+
+    summary = check_urdf(FAKE_PATH, text)
+    root = ET.fromstring(text.lstrip("\ufeff").replace("<!DOCTYPE robot>", ""))
+    assert summary.name == root.get("name")
+    assert summary.links == tuple(link.get("name") for link in root.iter("link"))
+    assert tuple(j.name for j in summary.joints) == tuple(j.get("name") for j in root.iter("joint"))
+    masses = [float(m.get("value")) for m in root.iter("mass")]
+    assert summary.total_mass == pytest.approx(sum(masses))
+    assert not summary.inertia_repairs
 
 
 @pytest.mark.parametrize(
