@@ -866,7 +866,11 @@ _PYTHON_SHOWWARNING = warnings.showwarning
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one command; 0 on success, 2 on bad input, 1 on a bug (one line on stderr)."""
+    """Run one command; 0 on success, 2 on bad input, 1 on a bug (one line on stderr).
+
+    ``argv``: the arguments after ``mmctrl`` (default ``sys.argv[1:]``). Exit codes: see
+    the module docstring.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     held: list[warnings.WarningMessage] = []

@@ -107,6 +107,7 @@ def _md_cell(text: str) -> str:
 
 
 def render_markdown(blocks: Sequence[Block]) -> str:
+    """The ``blocks`` as one Markdown document (figures as links relative to the report)."""
     lines: list[str] = []
     for b in blocks:
         if isinstance(b, Heading):
@@ -155,7 +156,10 @@ _STYLE = (
 
 
 def render_html(blocks: Sequence[Block]) -> str:
-    """One HTML page, figures embedded as data URIs; the title is the first heading's."""
+    """One HTML page, figures embedded as data URIs; the title is the first heading's.
+
+    ``blocks``: the document (:data:`Block` items, in order).
+    """
     title = next((b.text for b in blocks if isinstance(b, Heading)), "mmctrl report")
     h = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",

@@ -82,6 +82,10 @@ def run_controller(
 
     A diverged run is not an error here: its partial log is kept and its status is
     ``"diverged"``.
+
+    ``name``: a controller of the scenario's ``[controllers]``; ``built``: the scenario's
+    objects if already built (:meth:`Scenario.build`); ``progress(k, steps)`` is called per
+    tick; ``observer(k, log)`` sees every logged tick (a live viewer).
     """
     built = scenario.build() if built is None else built
     robot = built.robot
@@ -145,6 +149,10 @@ def run_scenario(
 
     ``observer(k, log)`` sees every logged tick of every run (e.g. a live viewer).
     A Ctrl-C raises :class:`RunInterrupted` (a ``KeyboardInterrupt``) with the finished runs.
+
+    ``controllers``: the names to run; ``progress``: a factory ``(name, steps) -> callback``
+    (:func:`mmctrl.progress.progress_factory`); ``built``: the scenario's objects if already
+    built.
     """
     names = list(controllers) if controllers else scenario.controller_names
     if not names:
@@ -213,6 +221,10 @@ def write_results(
     Each file is written to a temporary name and renamed into place, logs first, then
     ``metrics.json``, then the figures. ``interrupted`` names runs listed in
     ``metrics.json`` as ``interrupted`` (no log).
+
+    ``scenario`` and ``results`` (name -> :class:`RunResult`) are what :func:`run_scenario`
+    took and gave; ``figures``: also the PNG figures; ``csv_every``: the CSV keeps every
+    ``csv_every``-th tick.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

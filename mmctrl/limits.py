@@ -78,7 +78,10 @@ _FLOAT = 8  # bytes per logged number (float64)
 
 
 def format_bytes(value: float) -> str:
-    """``2.1 GB`` style text of a byte count."""
+    """``2.1 GB`` style text of a byte count.
+
+    ``value``: a number of bytes.
+    """
     for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
         if abs(value) >= size:
             return f"{value / size:.3g} {unit}"
@@ -90,7 +93,10 @@ def check_fps(
 ) -> float:
     """A replay or live frame rate [1/s]: a finite number > 0, at most the control rate
     ``1/dt`` when ``dt`` is given (a log holds no more frames than that): a faster rate
-    is refused when ``refuse`` (the command line, before running), else lowered to it."""
+    is refused when ``refuse`` (the command line, before running), else lowered to it.
+
+    ``fps`` is the rate to check; ``what`` names it in errors (``--fps``).
+    """
     try:
         value = float(fps)
     except (TypeError, ValueError):
@@ -144,6 +150,10 @@ def check_run_size(
     runs (:func:`estimate_log_bytes`) exceed ``memory_budget``. ``how`` is the text that
     says how to raise a limit: ``"scenario"`` names the scenario keys, otherwise the
     keyword arguments of :func:`~mmctrl.simulate.simulate`.
+
+    The run: ``duration`` and ``dt`` [s], ``substeps`` per period, ``nv`` velocity
+    coordinates, ``n`` reduced coordinates, ``n_arm`` arm joints, ``signals`` logged signal
+    columns (default: an estimate); ``where`` begins the error messages.
     """
     budget = MEMORY_BUDGET if memory_budget is None else float(memory_budget)
     cap = MAX_SUBSTEPS if max_substeps is None else int(max_substeps)

@@ -32,7 +32,10 @@ __all__ = ["MAX_LOG_BYTES", "MAX_LOG_MEMBERS", "MAX_META_BYTES", "SimulationLog"
 
 
 def thinning_note(log: SimulationLog, every: int) -> str:
-    """What a CSV thinned to every ``every``-th tick holds, in words (its first line)."""
+    """What a CSV thinned to every ``every``-th tick holds, in words (its first line).
+
+    ``log``: the log written (its ``dt`` gives the rate).
+    """
     dt = log.meta.get("dt")
     if dt is None and len(log.t) > 1:
         dt = float(log.t[1] - log.t[0])

@@ -80,7 +80,10 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str, encoding: str = "utf-8") -> Path:
-    """Write ``text`` to ``path`` through a temporary file and a rename."""
+    """Write ``text`` to ``path`` through a temporary file and a rename.
+
+    ``encoding``: of the file (default UTF-8).
+    """
     return atomic_write_bytes(path, text.encode(encoding))
 
 
@@ -129,6 +132,9 @@ def check_target(
 
     ``known`` is a manifest that lists the file as ``key`` (default: the manifest of the
     file's own folder, listing it by name).
+
+    ``path``: the file to write; ``inputs``: the files the command reads; ``force``: allow
+    both.
     """
     target = Path(path)
     if force:
@@ -153,7 +159,10 @@ def check_target(
 
 
 def record_written(paths: Iterable[str | os.PathLike[str]]) -> None:
-    """Add files to the manifests of their folders (for files written outside a locked folder)."""
+    """Add files to the manifests of their folders (for files written outside a locked folder).
+
+    ``paths``: the files written.
+    """
     by_folder: dict[Path, set[str]] = {}
     for p in paths:
         path = Path(p)

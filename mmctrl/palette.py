@@ -38,7 +38,11 @@ MIN_DELTA_E_REFERENCE = 40.0
 
 
 def controller_colour(name: str, index: int = 0) -> str:
-    """``#rrggbb`` of a controller (a fixed colour for the built-in ones)."""
+    """``#rrggbb`` of a controller (a fixed colour for the built-in ones).
+
+    ``name``: the controller; ``index``: its position among the runs, which picks a
+    colour for a controller that has no fixed one.
+    """
     return CONTROLLER_COLOURS.get(name, CYCLE[index % len(CYCLE)])
 
 
@@ -62,6 +66,9 @@ def hex_to_lab(colour: str) -> tuple[float, float, float]:
 
 
 def delta_e(a: str, b: str) -> float:
-    """CIE76 colour difference between two ``#rrggbb`` colours."""
+    """CIE76 colour difference between two ``#rrggbb`` colours.
+
+    ``a`` and ``b``: the two colours.
+    """
     la, lb = hex_to_lab(a), hex_to_lab(b)
     return sum((p - q) ** 2 for p, q in zip(la, lb, strict=True)) ** 0.5

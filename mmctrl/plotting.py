@@ -292,7 +292,10 @@ FIGURES = {
 
 
 def all_figures(results: Mapping[str, Any], out: Path) -> dict[str, Path]:
-    """Write every figure that applies as ``out/<name>.png`` (no arm figures without arms)."""
+    """Write every figure that applies as ``out/<name>.png`` (no arm figures without arms).
+
+    ``results``: name -> :class:`~mmctrl.experiment.RunResult`.
+    """
     out = Path(out)
     written: dict[str, Path] = {}
     for key, (fn, _) in FIGURES.items():

@@ -45,7 +45,11 @@ def _compiling(thread_id: int) -> bool:
 def compile_notice(
     enabled: bool = True, *, stream: TextIO | None = None, poll: float = 0.2
 ) -> Iterator[None]:
-    """Print :data:`COMPILE_NOTICE` once if numba compiles in this thread meanwhile."""
+    """Print :data:`COMPILE_NOTICE` once if numba compiles in this thread meanwhile.
+
+    ``enabled``: print at all; ``stream``: where (default stderr); ``poll``: how often [s]
+    the thread's stack is looked at.
+    """
     if not enabled or _printed.is_set():
         yield
         return
@@ -76,6 +80,8 @@ def progress_factory(
 
     The bar opens at the first callback after tick 0, so neither compiling nor loading the
     kernels counts in its rate or ETA. ``bar`` replaces ``tqdm.tqdm`` (tests).
+
+    ``enabled``: False gives None (no bars).
     """
     if not enabled:
         return None

@@ -45,7 +45,10 @@ _CLAIM = re.compile(
 
 
 def check_claims(claims: Sequence[str], results: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """Evaluate claims ``"A.metric OP [k *] B.metric"`` on the runs."""
+    """Evaluate claims ``"A.metric OP [k *] B.metric"`` on the runs.
+
+    ``claims``: the scenario's ``[report] claims``; ``results``: name -> run result.
+    """
     out: list[dict[str, Any]] = []
     for claim in claims:
         m = _CLAIM.match(claim)
@@ -88,7 +91,10 @@ def _unfinished(name: str, m: Mapping[str, Any]) -> str:
 
 
 def claim_verdict(claim: Mapping[str, Any]) -> str:
-    """``holds``, ``does not hold`` or why it was not judged (``not comparable (...)``)."""
+    """``holds``, ``does not hold`` or why it was not judged (``not comparable (...)``).
+
+    ``claim``: one item of :func:`check_claims`.
+    """
     if claim["holds"] is None:
         return str(claim.get("why") or "not checked")
     return "holds" if claim["holds"] else "does not hold"
@@ -157,7 +163,12 @@ def report_document(
     notes: Sequence[str] = (),
     studies: Sequence[tuple[Any, Sequence[tuple[Any, Mapping[str, Any]]]]] = (),
 ) -> list[Block]:
-    """The report as a list of blocks, rendered to ``report.md`` and ``report.html``."""
+    """The report as a list of blocks, rendered to ``report.md`` and ``report.html``.
+
+    ``scenario``, ``results`` and ``figures`` (name -> PNG path) as for
+    :func:`write_report`, like ``replay`` (an HTML replay to link), ``notes`` (the scenario's
+    report notes) and ``studies``.
+    """
     from .plotting import FIGURES
 
     claims = check_claims(scenario.table.get("report", {}).get("claims", []), results)
@@ -262,6 +273,9 @@ def write_report(
     every run's controller parameters (as resolved on the robot) are listed from its log;
     the scenario's overrides (:attr:`mmctrl.scenario.Scenario.overrides`) are listed, and
     flagged before the notes, which are written for the shipped defaults.
+
+    ``replay``: an HTML replay to link from the report; ``notes``: the scenario's report
+    notes.
     """
     out = Path(out)
     doc = report_document(scenario, results, figures, replay=replay, notes=notes, studies=studies)

@@ -129,7 +129,10 @@ class AssetRoots:
 def asset_roots(
     urdf: str | os.PathLike[str], package_dirs: Sequence[str | os.PathLike[str]] = ()
 ) -> AssetRoots:
-    """The roots of a URDF: its real folder, ``package_dirs`` (must exist), ``ROS_PACKAGE_PATH``."""
+    """The roots of a URDF: its real folder, ``package_dirs`` (must exist), ``ROS_PACKAGE_PATH``.
+
+    ``urdf``: the URDF file.
+    """
     packages = real_folders(package_dirs)
     for extra in real_folders(ros_package_path(), strict=False):
         if extra not in packages:
@@ -138,7 +141,10 @@ def asset_roots(
 
 
 def resolve_mesh(filename: str, roots: AssetRoots) -> Path:
-    """The real, confined path of a URDF ``<mesh filename>`` (see the module docstring)."""
+    """The real, confined path of a URDF ``<mesh filename>`` (see the module docstring).
+
+    ``filename`` as written in the URDF; ``roots``: the URDF's :class:`AssetRoots`.
+    """
     name = filename.strip()
     what = f"mesh {filename!r}"
     if name.startswith("package://"):
@@ -174,7 +180,10 @@ _CPP_WHERE = re.compile(r"From file: .*? at line: \d+ message: ")
 
 
 def loader_reason(exc: BaseException) -> str:
-    """A mesh loader's error as one short line (no C++ file and line, no stale hint)."""
+    """A mesh loader's error as one short line (no C++ file and line, no stale hint).
+
+    ``exc``: the loader's exception.
+    """
     text = " ".join(str(exc).split())
     text = _CPP_WHERE.sub("", text).replace(" Hint: the mesh directory may be wrong.", "")
     return re.sub(r"Could not load resource (\S+) ", r"\1: ", text)
@@ -195,6 +204,8 @@ def confined_geometry_xml(roots: AssetRoots, kind: str, *, meshes: bool = True) 
     ``meshes=False``: the ``kind`` elements holding meshes are removed instead (nothing is
     opened; primitives such as wheel cylinders stay). URDF ``<texture>`` elements are removed
     (nothing draws them).
+
+    ``roots``: the URDF's :class:`AssetRoots` (:func:`asset_roots`).
     """
     from lxml import etree
 
@@ -258,6 +269,8 @@ def dae_with_textures(
     Textures are read only from inside ``roots`` (real folders; default: the DAE's own folder
     tree), after resolving symlinks; any other ``<library_images>`` entry is removed from the
     text and dropped with one :class:`AssetWarning` (the mesh keeps its colour).
+
+    ``dae``: the COLLADA file.
     """
     from lxml import etree
 

@@ -98,7 +98,10 @@ def _urdf_dirs() -> list[Path]:
 
 
 def bundled_urdf(name: str) -> Path:
-    """Path of a bundled robot's URDF (``dual-arm``, ``diff-drive-base``)."""
+    """Path of a bundled robot's URDF (``dual-arm``, ``diff-drive-base``).
+
+    ``name``: the bundled robot's name.
+    """
     if name not in BUNDLED_ROBOTS:
         raise RobotDescriptionError(
             f"unknown bundled robot {name!r}; bundled robots: {', '.join(BUNDLED_ROBOTS)}"
@@ -612,6 +615,8 @@ def find_casters(
     casters at 0 unless ``auto_lock_casters=False`` (``--no-auto-lock-casters``,
     ``[robot] auto_lock_casters = false``) or one of their joints is named in ``wheels``,
     ``arms`` or ``lock``.
+
+    ``model`` and its ``geometries`` (collision and visual models) are searched.
     """
     axes = _world_axes(model)
     children: dict[int, list[int]] = {j: [] for j in range(model.njoints)}
@@ -658,6 +663,9 @@ def extra_arm_joints(
       two arms and a head is no hand).
 
     Returns the joints of those chains in model order.
+
+    ``model`` and its ``geometries`` (collision and visual models); ``wheels``: the driving
+    wheels' joint names; ``mimics``: the joints with a ``<mimic>`` element.
     """
     actuated = [j for j in range(2, model.njoints) if model.names[j] not in wheels]
     chains = _auto_chains(model, actuated)
@@ -799,7 +807,10 @@ def name_list(names: Sequence[str], limit: int = 12) -> str:
 
 def load_robot_spec(spec: Mapping[str, Any], *, visuals: bool = False) -> Robot:
     """:func:`load_robot` from a scenario's ``[robot]`` table with its ``source`` resolved
-    (the form logs keep as ``robot_spec``); visual meshes only if ``visuals``."""
+    (the form logs keep as ``robot_spec``); visual meshes only if ``visuals``.
+
+    ``spec``: that table.
+    """
     return load_robot(
         spec["source"],
         wheels=spec.get("wheels"),

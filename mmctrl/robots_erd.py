@@ -158,6 +158,8 @@ def wheel_axles(urdf: Path) -> int:
     link fixed or prismatic, e.g. a suspension) whose axis is horizontal in the root link's
     frame (all joints at 0); an axle is a set of two or more candidates on one common axis
     line. Cheap (no Pinocchio model): ``mmctrl list`` uses it to show the wheeled robots.
+
+    ``urdf``: the URDF file.
     """
     from lxml import etree
 

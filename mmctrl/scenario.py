@@ -117,6 +117,9 @@ BUILTIN_SCENARIOS: tuple[str, ...] = tuple(_builtin())
 
 
 def builtin_scenario_path(name: str) -> Path:
+    """The TOML file of the built-in scenario ``name`` (``case-a``, ...), or a ScenarioError
+    listing the built-in names.
+    """
     found = _builtin().get(name)
     if found is None:
         raise ScenarioError(
@@ -824,6 +827,9 @@ def apply_overrides(
     """``scenario`` with each ``KEY=VALUE`` of ``--set`` (and ``--duration``) applied.
 
     Errors about these values name the ``--set`` they came from, not the file.
+
+    ``items``: the ``--set`` arguments (the one parser of ``--set`` for every command: an
+    item without ``=`` or with a blank key is refused); ``duration``: ``--duration`` [s].
     """
     for item in items:
         key, sep, value = item.partition("=")
@@ -839,7 +845,10 @@ def apply_overrides(
 
 
 def load_scenario(source: str | os.PathLike[str]) -> Scenario:
-    """A scenario from a TOML file path or a built-in name (``case-a``, ``case-b``)."""
+    """A scenario from a TOML file path or a built-in name (``case-a``, ``case-b``).
+
+    ``source``: the file path or the name.
+    """
     text = os.fspath(source)
     path = Path(text)
     if not path.is_file():

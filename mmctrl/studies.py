@@ -85,7 +85,10 @@ def _variant(args: tuple[dict[str, Any], str, str, str, Any]) -> dict[str, Any]:
 def run_studies(
     scenario: Scenario, studies: Sequence[Study], *, workers: int = 1
 ) -> list[tuple[Study, list[tuple[Any, dict[str, Any]]]]]:
-    """Run every variant of every study; ``workers`` > 1 runs them in parallel processes."""
+    """Run every variant of every study; ``workers`` > 1 runs them in parallel processes.
+
+    ``scenario``: the scenario run; ``studies``: :func:`parse_studies` of it.
+    """
     jobs = []
     for study in studies:
         for value in study.values:

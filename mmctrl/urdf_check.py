@@ -318,6 +318,9 @@ def check_urdf(
     checked right after parsing, before any per-link work, so an oversized file never
     reaches Pinocchio (whose memory grows with the cube of the joints and whose parser
     recurses once per level).
+
+    ``repair_inertia``: replace invalid inertias by the nearest valid ones (recorded in
+    ``inertia_repairs``) instead of refusing them.
     """
     joint_cap = _limit_argument("max_joints", max_joints, limits.MAX_JOINTS, None)
     depth_cap = _limit_argument("max_depth", max_depth, limits.MAX_DEPTH, limits.HARD_MAX_DEPTH)

@@ -80,6 +80,9 @@ def make_controller(
     values out of range raise ParameterError, sizes that do not fit the robot
     DimensionError. ``fast``: see :class:`TrackingController` (``False``: the reference
     path).
+
+    ``params``: the parameters' fields as keywords (plain values or nested tables), e.g.
+    ``k_v=5`` or ``kinematic_gains={"k_x": 2}``.
     """
     if name not in CONTROLLERS:
         raise ParameterError(

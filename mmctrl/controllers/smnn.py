@@ -113,7 +113,11 @@ SWITCHING = ("sgn", "tanh", "sat")
 
 
 def switch(S: np.ndarray, kind: str, boundary_layer: float) -> np.ndarray:
-    """``sgn(S)``, ``tanh(S/phi)`` or ``sat(S/phi)`` element-wise."""
+    """``sgn(S)``, ``tanh(S/phi)`` or ``sat(S/phi)`` element-wise.
+
+    ``kind`` is ``"sgn"``, ``"tanh"`` or ``"sat"``; ``boundary_layer`` is phi > 0 (unused by
+    ``sgn``).
+    """
     if kind == "sgn":
         return np.sign(S)
     if kind == "tanh":

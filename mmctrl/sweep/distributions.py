@@ -79,6 +79,7 @@ class Distribution:
 
 
 def is_number(value: Any) -> bool:
+    """Whether ``value`` is an int or a float (a bool is not a number here)."""
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
@@ -135,7 +136,10 @@ def parse_distribution(text: str) -> Distribution:
 
 
 def parse_vary(item: str) -> tuple[str, Distribution]:
-    """``KEY=DIST`` (a ``--vary`` argument) as ``(key, distribution)``."""
+    """``KEY=DIST`` (a ``--vary`` argument) as ``(key, distribution)``.
+
+    ``item``: the argument. Raises ParameterError naming it.
+    """
     key, sep, dist = item.partition("=")
     key = key.strip()
     if not sep or not key or not dist.strip():

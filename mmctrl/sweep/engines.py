@@ -246,7 +246,10 @@ def _pool_rows(
 
 def dask_rows(tasks: Iterator[SweepTask], address: str) -> Generator[dict[str, Any], None, None]:
     """Rows of ``tasks`` run on a Dask cluster; a bounded number in flight at a time. A
-    task whose workers the scheduler saw die (KilledWorker) is an error row."""
+    task whose workers the scheduler saw die (KilledWorker) is an error row.
+
+    ``address``: the scheduler's, ``tcp://HOST:PORT``.
+    """
     try:
         from distributed import Client
         from distributed import as_completed as dask_completed

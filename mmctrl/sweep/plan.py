@@ -163,7 +163,10 @@ def iter_samples(
 ) -> Iterator[dict[str, Any]]:
     """:func:`plan_samples` as an iterator: the same values, drawn ``4096`` samples at a
     time (numpy's generators give the same stream in chunks), so memory stays flat
-    whatever ``samples``. The arguments are checked now, not at the first draw."""
+    whatever ``samples``. The arguments are checked now, not at the first draw.
+
+    ``scenario``, ``vary`` and ``seed``: as for :func:`plan_samples`.
+    """
     from ..limits import MAX_SAMPLES
 
     dists = normalise_vary(vary)

@@ -123,7 +123,10 @@ def _g(x: float) -> str:
 def compare_paired(
     a: str, b: str, metric: str, diffs: Sequence[float], *, seed: int = 0, n_boot: int = 2000
 ) -> dict[str, Any]:
-    """The paired comparison of ``a`` and ``b`` on ``metric`` from ``diffs = A - B``."""
+    """The paired comparison of ``a`` and ``b`` on ``metric`` from ``diffs = A - B``.
+
+    ``seed`` seeds the bootstrap of ``n_boot`` resamples.
+    """
     d = _finite(diffs)
     n = int(d.size)
     out: dict[str, Any] = {"a": a, "b": b, "metric": metric, "n": n}
@@ -192,7 +195,10 @@ def compare_paired(
 
 
 def summarize(rows: Sequence[Mapping[str, Any]], spec: Mapping[str, Any]) -> dict[str, Any]:
-    """The summary of a sweep's typed rows (JSON-ready)."""
+    """The summary of a sweep's typed rows (JSON-ready).
+
+    ``rows``: typed rows; ``spec``: the sweep's spec (``sweep.json``).
+    """
     names: list[str] = list(spec["controllers"])
     seed = int(spec.get("seed", 0))
     by: dict[str, list[Mapping[str, Any]]] = {name: [] for name in names}
@@ -250,7 +256,11 @@ def _skipped(c: Mapping[str, Any]) -> str:
 
 
 def summary_lines(summary: Mapping[str, Any]) -> list[str]:
-    """A few lines for the terminal: per controller medians, then the verdicts."""
+    """A few lines for the terminal: per controller medians, then the verdicts.
+
+    ``summary``: of :func:`summarize`. A last line counts the refused and failed runs, if any
+    (:func:`problem_line`).
+    """
     lines = []
     for name, c in summary["controllers"].items():
         m = c["metrics"]
@@ -305,7 +315,11 @@ def _caption(name: str, summary: Mapping[str, Any]) -> str:
 def report_document(
     summary: Mapping[str, Any], out: Path, figures: Mapping[str, Path] | None = None
 ) -> list[Block]:
-    """The sweep report as blocks (rendered to ``report.md`` and ``report.html``)."""
+    """The sweep report as blocks (rendered to ``report.md`` and ``report.html``).
+
+    ``summary``: of :func:`summarize`; ``out``: the sweep folder (figure links are relative
+    to it); ``figures``: name -> PNG path.
+    """
     setup = _setup_lines(summary)
     doc: list[Block] = [
         Heading(1, f"Sweep of {summary['scenario']}"),
@@ -385,7 +399,10 @@ def write_report(
     summary: Mapping[str, Any], out: Path, figures: Mapping[str, Path] | None = None
 ) -> Path:
     """``out/report.md`` and ``out/report.html`` (figures embedded): the spec, the
-    per-controller table, the verdicts, the figures; returns the Markdown file's path."""
+    per-controller table, the verdicts, the figures; returns the Markdown file's path.
+
+    ``summary``: of :func:`summarize`; ``figures``: name -> PNG path.
+    """
     doc = report_document(summary, out, figures)
     atomic_write_text(out / "report.html", render_html(doc))
     path = out / "report.md"
@@ -408,7 +425,10 @@ def _safe(name: str) -> str:
 def write_figures(
     rows: Sequence[Mapping[str, Any]], spec: Mapping[str, Any], folder: Path
 ) -> dict[str, Path]:
-    """Per metric a distribution figure, per varied key a metric-against-value figure."""
+    """Per metric a distribution figure, per varied key a metric-against-value figure.
+
+    ``rows``: typed rows; ``spec``: the sweep's; ``folder``: where the PNG files go.
+    """
     import matplotlib
 
     matplotlib.use("Agg")

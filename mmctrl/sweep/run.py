@@ -85,6 +85,9 @@ def run_sweep(
     :data:`mmctrl.limits.MAX_SAMPLES`). A run whose worker dies (out of memory, a signal;
     on Dask a KilledWorker) is an error row naming the cause and the sweep goes on; a
     resume keeps error rows as they are unless ``retry_errors``.
+
+    ``seed``: of the draws (:func:`plan_samples`); ``progress``: a progress bar on stderr;
+    ``figures``: also write the PNG figures.
     """
     if parquet:
         pyarrow_module()  # a clear error now, not after the runs

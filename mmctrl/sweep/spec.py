@@ -120,7 +120,11 @@ def prepare_out(
     out: Path, spec: Mapping[str, Any], overwrite: bool, retry_errors: bool = False
 ) -> tuple[list[dict[str, str]], int]:
     """Check or write ``sweep.json``; the rows already done (a resume) and lines dropped.
-    With ``retry_errors`` the rows with status ``error`` are dropped, so they run again."""
+    With ``retry_errors`` the rows with status ``error`` are dropped, so they run again.
+
+    ``out``: the folder; ``spec``: this sweep's (:func:`make_spec`); ``overwrite``: discard
+    whatever sweep ``out`` holds.
+    """
     out.mkdir(parents=True, exist_ok=True)
     spec_path, runs = out / "sweep.json", out / "runs.csv"
     columns = spec["columns"]
@@ -200,7 +204,10 @@ def locked(out: Path) -> Iterator[None]:
 
 
 def read_table(out: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """The rows of a sweep folder's ``runs.csv`` with typed values."""
+    """The rows of a sweep folder's ``runs.csv`` with typed values.
+
+    ``out``: the sweep folder.
+    """
     out = Path(out)
     spec = read_spec(out / "sweep.json")
     if spec is None:

@@ -61,7 +61,10 @@ class SweepError(MmctrlError, ValueError):
 
 
 def cell(value: Any) -> str:
-    """A CSV cell: floats as repr (exact round trip), lists as JSON, None empty."""
+    """A CSV cell: floats as repr (exact round trip), lists as JSON, None empty.
+
+    ``value``: a typed value of a row.
+    """
     if value is None:
         return ""
     if isinstance(value, bool):
@@ -121,6 +124,8 @@ def write_parquet(rows: Sequence[Mapping[str, Any]], columns: Sequence[str], pat
 
     Numbers stay numbers (``sample`` int64, metrics float64, missing values null); a varied
     column whose values mix types (``choice(1, 'a')``) is stored as strings.
+
+    ``path``: the file written (and returned).
     """
     pa = pyarrow_module()
     arrays = {}
@@ -142,7 +147,10 @@ def columns_of(keys: Sequence[str]) -> list[str]:
 
 def read_cells(path: Path, columns: Sequence[str]) -> tuple[list[dict[str, str]], int]:
     """The complete, well-formed rows of a runs file (first of each pair) and how many
-    lines were dropped (a torn last line, malformed or duplicate rows)."""
+    lines were dropped (a torn last line, malformed or duplicate rows).
+
+    ``path``: the file; ``columns``: the sweep's (its header must be these).
+    """
     text = path.read_text(encoding="utf-8")
     if not text:
         return [], 0
@@ -184,7 +192,10 @@ def read_cells(path: Path, columns: Sequence[str]) -> tuple[list[dict[str, str]]
 
 
 def write_cells(path: Path, columns: Sequence[str], rows: Sequence[Mapping[str, str]]) -> None:
-    """Write a whole table atomically (a temporary file, then a rename)."""
+    """Write a whole table atomically (a temporary file, then a rename).
+
+    ``path``: the file; ``columns``: its header; ``rows``: text cells by column.
+    """
     tmp = path.with_name(path.name + ".tmp")
     with tmp.open("w", encoding="utf-8", newline="") as f:
         writer = csv.writer(f, lineterminator="\n")

@@ -161,7 +161,10 @@ class ReplayBuild:
 
 
 def frame_indices(t: np.ndarray, frame_times: np.ndarray) -> np.ndarray:
-    """Index of the logged sample nearest each frame time (ties go to the earlier sample)."""
+    """Index of the logged sample nearest each frame time (ties go to the earlier sample).
+
+    ``t``: the logged times (increasing); ``frame_times``: the frames'.
+    """
     t = np.asarray(t, dtype=float)
     ft = np.asarray(frame_times, dtype=float)
     if t.size == 1:
@@ -186,6 +189,11 @@ def build_replay(
 
     The animation runs on a common frame grid ``t0 + k / fps`` (``t0``: the earliest first
     sample); each robot shows, at each frame, its logged sample nearest that time.
+
+    ``scenes``: the robots and their logs; ``show_grid`` and ``show_axes``: meshcat's grid and
+    axes; ``loop``: the animation repeats; ``camera``: ``(position, target)`` [m] (default:
+    framed on the motion); ``trail_chunk_s``: the reference trails are drawn in pieces of
+    this length [s].
     """
     from meshcat.animation import Animation, AnimationClip
 
@@ -424,6 +432,10 @@ def render_html(
     one synchronous script (no ``fetch``, no promises), so the last command (the animation) sees
     every object it animates. ``layers`` (``{"path", "opacity", "rank"}``) then make the
     materials under a scene path see-through and offset toward the camera by ``rank``.
+
+    ``packed_commands``: the commands; ``title``: the page's; ``legend``: ``(label, colour)``
+    pairs; ``camera``: its start; ``duration`` and ``t0`` [s]: of the animation;
+    ``autoplay``: start playing; ``controls_open``: show the controls panel.
     """
     js = _script_safe(meshcat_viewer_js())
     lines = "\n".join(base64.b64encode(c).decode("ascii") for c in packed_commands)
@@ -467,6 +479,9 @@ def packed_track(name: str, jstype: str, frames: Sequence[float], values: np.nda
     meshcat lowers a track as a list of ``{"time", "value"}`` maps (about 80 bytes and a dozen
     msgpack objects per key); three.js' ``AnimationClip.parse`` also accepts flat ``times`` /
     ``values`` arrays, which msgpack carries as typed-array extensions (4 bytes per number).
+
+    ``name``: the animated object's path; ``jstype``: the three.js track type; ``frames``:
+    the key frames, ``values`` their values.
     """
     vals = np.asarray(values, dtype=float)
     if vals.ndim != 2 or vals.shape[0] != len(frames):

@@ -184,7 +184,11 @@ def _smallest_dt(logs: Any) -> float | None:
 def replay_results(
     results: Mapping[str, Any], path: Path, *, fps: float = 30.0, robot: Any = None
 ) -> Path:
-    """Write a replay of runs (``RunResult`` objects): one coloured robot per controller."""
+    """Write a replay of runs (``RunResult`` objects): one coloured robot per controller.
+
+    ``results``: name -> run; ``path``: the HTML file written; ``fps``: the frame rate
+    [1/s]; ``robot``: the robot if already loaded.
+    """
     from .replay import write_replay
 
     if not results:
@@ -238,6 +242,8 @@ def replay_logs(
     :meth:`SimulationLog.load` (``max_bytes`` unpacked), and the robot the first names is
     opened only from a trusted place (see the module docstring): the logs' folders,
     ``package_dirs`` and ``ROS_PACKAGE_PATH``.
+
+    ``paths``: the logs; ``out``: the HTML file written; ``fps``: the frame rate [1/s].
     """
     from dataclasses import dataclass
 
