@@ -823,13 +823,11 @@ def _sweep(args: argparse.Namespace) -> int:
     summary = result.summary
     problems = problem_line(summary)
     code = EXIT_REFUSED if problems else 0
+    report = result.files["report.html"]
     if args.json:
         print(json.dumps(summary))
-    elif args.quiet:
-        if problems:
-            print(f"mmctrl sweep: {problems}; report: {result.files['report.html']}")
-    else:
-        for line in summary_lines(summary):
+    elif not args.quiet:
+        for line in summary_lines(summary):  # the last one names the refused runs, if any
             print(line)
         resumed = f" ({result.resumed} resumed)" if result.resumed else ""
         figures = sum(name.endswith(".png") for name in result.files)
@@ -838,9 +836,9 @@ def _sweep(args: argparse.Namespace) -> int:
             f"wrote {len(result.rows)} rows{resumed} to {result.table_path}, with summary.json"
             f"{parquet}, report.md, report.html and {figures} figures"
         )
-        print(f"report: {result.files['report.html']}")
-    if problems:
-        print(f"mmctrl sweep: exit code {code}: {problems}", file=sys.stderr)
+        print(f"report: {report}")
+    if problems:  # one line, even with --quiet
+        print(f"mmctrl sweep: exit code {code}: {problems}; report: {report}", file=sys.stderr)
     return code
 
 

@@ -423,9 +423,9 @@ def test_diverged_and_failed_runs_are_rows(
     )
     assert code == EXIT_REFUSED == 4  # results written, some runs refused
     captured = capsys.readouterr()
-    # --quiet: one line, naming the refused runs
-    assert captured.out.count("\n") == 1 and "run(s) refused" in captured.out, captured.out
-    assert "exit code 4" in captured.err and captured.err.count("\n") == 1, captured.err
+    # --quiet: one line (stderr), naming the refused runs and the exit code
+    assert captured.out == "" and captured.err.count("\n") == 1, captured
+    assert captured.err.startswith("mmctrl sweep: exit code 4: ") and "refused" in captured.err
     assert (tmp_path / "report.html").is_file() and len(list(tmp_path.glob("figures/*"))) == 6
     rows = read_rows(tmp_path / "runs.csv")
     assert len(rows) == 6
@@ -445,7 +445,8 @@ def test_diverged_and_failed_runs_are_rows(
     assert c["ok"] + c["diverged"] + c["error"] == 6 and c["diverged"] >= 1 and c["error"] >= 1
     assert summary["invalid_draws"] == c["invalid_draws"] == c["error"] and summary["failed"] == 0
     assert summary["comparisons"] == []
-    refused = f"{c['error']} run(s) refused: a drawn value was invalid"
+    assert summary["invalid_samples"] == c["error"]  # one controller: one run per sample
+    refused = f"{c['error']} run(s) refused ({c['error']} of 6 samples): a drawn value"
     assert refused in (tmp_path / "report.md").read_text()
     assert refused in (tmp_path / "report.html").read_text()
 

@@ -241,6 +241,7 @@ def summarize(rows: Sequence[Mapping[str, Any]], spec: Mapping[str, Any]) -> dic
         "expected_rows": int(spec.get("samples", 0)) * len(names),
         # runs refused because a drawn value was invalid, and the other error rows
         "invalid_draws": sum(c["invalid_draws"] for c in controllers.values()),
+        "invalid_samples": len({r["sample"] for r in rows if is_invalid_draw(r)}),
         "failed": sum(c["error"] - c["invalid_draws"] for c in controllers.values()),
         "comparisons": comparisons,
     }
@@ -283,11 +284,13 @@ def problem_line(summary: Mapping[str, Any]) -> str:
     if not invalid and not failed:
         return ""
     parts = []
+    n = summary.get("invalid_samples")
+    samples = f" ({n} of {summary.get('samples')} samples)" if n else ""
     if invalid:
         parts.append(
-            f"{invalid} run(s) refused: a drawn value was invalid for its key (runs.csv rows "
-            "with status error and a message beginning 'invalid draw:'; narrow the "
-            "distribution or use uniform bounds inside the valid range)"
+            f"{invalid} run(s) refused{samples}: a drawn value was invalid for its key "
+            "(runs.csv rows with status error and a message beginning 'invalid draw:'; "
+            "narrow the distribution or use uniform bounds inside the valid range)"
         )
     if failed:
         parts.append(f"{failed} run(s) failed (status error; see their message in runs.csv)")
