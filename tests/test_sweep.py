@@ -545,3 +545,19 @@ def test_parquet_table_is_the_typed_table(tmp_path: Path, monkeypatch: pytest.Mo
     with pytest.raises(ParameterError, match="needs pyarrow"):
         run_sweep(scenario(), VARY, 2, ["ctc"], out=tmp_path / "none", parquet=True)
     assert not (tmp_path / "none").exists()  # refused before anything ran
+
+
+@pytest.mark.parametrize("command", ["run", "compare", "sweep"])
+def test_one_set_parser_for_every_command(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--set`` is parsed by mmctrl.scenario.apply_overrides on every path: a blank key is
+    refused, and an unknown key names the ``--set`` (not the built-in file)."""
+    from mmctrl.cli import main
+
+    extra = ["--samples", "1", "--vary", "controllers.ctc.K4=uniform(5, 6)"]
+    base = [command, "case-b", *(extra if command == "sweep" else []), "--out", str(tmp_path)]
+    for item, message in ((" =1", "--set ' =1': expected KEY=VALUE"), ("bogus=1", "--set bogus=1")):
+        assert main([*base, "--set", item]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"mmctrl: error: {message}"), err
