@@ -131,7 +131,7 @@ def test_unknown_scenario_keys_are_refused(key: str) -> None:
 def test_unknown_controller_parameters_are_refused(name: str, base_only: Any) -> None:
     from mmctrl.controllers import make_controller
     from mmctrl.dynamics import ReducedDynamics
-    from mmctrl.scenario import apply_overrides, load_scenario
+    from mmctrl.scenario import Scenario, apply_overrides, load_scenario
 
     nominal = ReducedDynamics(base_only)
     _refused(lambda: make_controller(name, nominal, bogus=1), ParameterError, "bogus")
@@ -141,11 +141,20 @@ def test_unknown_controller_parameters_are_refused(name: str, base_only: Any) ->
         "bogus",
     )
     scenario = load_scenario("case-b")
-    if name in scenario.controller_names:  # a TOML table, through --set
+    if name in scenario.controller_names:  # a TOML table, through --set and in a file
         _refused(
             lambda: apply_overrides(scenario, [f"controllers.{name}.bogus=1"]),
             ScenarioError,
             "unknown parameter",
+            "bogus",
+        )
+        data = copy.deepcopy(scenario.table)
+        data["controllers"][name]["bogus"] = 1
+        _refused(
+            lambda: Scenario.from_dict(data, source="bad.toml"),
+            ScenarioError,
+            "bad.toml",
+            f"controllers.{name}",
             "bogus",
         )
 
