@@ -1,7 +1,7 @@
 """A report as one structured document, rendered to Markdown and to self-contained HTML.
 
 The comparison report (:mod:`mmctrl.report`) and the sweep report
-(:mod:`mmctrl.sweep_report`) build a list of blocks once and render it twice, so
+(:mod:`mmctrl.sweep.report`) build a list of blocks once and render it twice, so
 ``report.md`` and ``report.html`` carry the same sections, tables, lists and figures.
 
 Inline text is a string or a sequence of spans ``(style, text)`` with style ``""``
@@ -107,6 +107,7 @@ def _md_cell(text: str) -> str:
 
 
 def render_markdown(blocks: Sequence[Block]) -> str:
+    """The ``blocks`` as one Markdown document (figures as links relative to the report)."""
     lines: list[str] = []
     for b in blocks:
         if isinstance(b, Heading):
@@ -155,7 +156,10 @@ _STYLE = (
 
 
 def render_html(blocks: Sequence[Block]) -> str:
-    """One HTML page, figures embedded as data URIs; the title is the first heading's."""
+    """One HTML page, figures embedded as data URIs; the title is the first heading's.
+
+    ``blocks``: the document (:data:`Block` items, in order).
+    """
     title = next((b.text for b in blocks if isinstance(b, Heading)), "mmctrl report")
     h = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .document import (
+from ..document import (
     Block,
     Bullets,
     Figure,
@@ -36,13 +36,15 @@ from .document import (
     render_html,
     render_markdown,
 )
-from .outputs import atomic_write_text
-from .palette import controller_colour
+from ..outputs import atomic_write_text
+from ..palette import controller_colour
+from .table import METRICS, is_invalid_draw
 
 __all__ = [
     "ALPHA",
     "compare_paired",
     "key_label",
+    "problem_line",
     "report_document",
     "summarize",
     "summary_lines",
@@ -52,7 +54,7 @@ __all__ = [
 
 #: the significance level of the verdicts
 ALPHA = 0.05
-_METRICS = ("sse_position", "sse_velocity", "effort", "final_position_error")
+_METRICS = METRICS
 #: metric -> its label with units (table headers and figure axes); the position error
 #: mixes the platform's metres with the heading's and the joints' radians
 _LABELS = {
@@ -121,7 +123,10 @@ def _g(x: float) -> str:
 def compare_paired(
     a: str, b: str, metric: str, diffs: Sequence[float], *, seed: int = 0, n_boot: int = 2000
 ) -> dict[str, Any]:
-    """The paired comparison of ``a`` and ``b`` on ``metric`` from ``diffs = A - B``."""
+    """The paired comparison of ``a`` and ``b`` on ``metric`` from ``diffs = A - B``.
+
+    ``seed`` seeds the bootstrap of ``n_boot`` resamples.
+    """
     d = _finite(diffs)
     n = int(d.size)
     out: dict[str, Any] = {"a": a, "b": b, "metric": metric, "n": n}
@@ -190,7 +195,10 @@ def compare_paired(
 
 
 def summarize(rows: Sequence[Mapping[str, Any]], spec: Mapping[str, Any]) -> dict[str, Any]:
-    """The summary of a sweep's typed rows (JSON-ready)."""
+    """The summary of a sweep's typed rows (JSON-ready).
+
+    ``rows``: typed rows; ``spec``: the sweep's spec (``sweep.json``).
+    """
     names: list[str] = list(spec["controllers"])
     seed = int(spec.get("seed", 0))
     by: dict[str, list[Mapping[str, Any]]] = {name: [] for name in names}
@@ -206,6 +214,7 @@ def summarize(rows: Sequence[Mapping[str, Any]], spec: Mapping[str, Any]) -> dic
             "ok": len(ok),
             "diverged": sum(r["status"] == "diverged" for r in runs),
             "error": sum(r["status"] == "error" for r in runs),
+            "invalid_draws": sum(is_invalid_draw(r) for r in runs),
             "skipped": len(runs) - len(ok),
             "wall_s_median": float(np.median(walls)) if walls else None,
             "metrics": {m: _band([r[m] for r in ok]) for m in _METRICS},
@@ -230,6 +239,10 @@ def summarize(rows: Sequence[Mapping[str, Any]], spec: Mapping[str, Any]) -> dic
         "controllers": controllers,
         "rows": len(rows),
         "expected_rows": int(spec.get("samples", 0)) * len(names),
+        # runs refused because a drawn value was invalid, and the other error rows
+        "invalid_draws": sum(c["invalid_draws"] for c in controllers.values()),
+        "invalid_samples": len({r["sample"] for r in rows if is_invalid_draw(r)}),
+        "failed": sum(c["error"] - c["invalid_draws"] for c in controllers.values()),
         "comparisons": comparisons,
     }
 
@@ -244,7 +257,11 @@ def _skipped(c: Mapping[str, Any]) -> str:
 
 
 def summary_lines(summary: Mapping[str, Any]) -> list[str]:
-    """A few lines for the terminal: per controller medians, then the verdicts."""
+    """A few lines for the terminal: per controller medians, then the verdicts.
+
+    ``summary``: of :func:`summarize`. A last line counts the refused and failed runs, if any
+    (:func:`problem_line`).
+    """
     lines = []
     for name, c in summary["controllers"].items():
         m = c["metrics"]
@@ -254,7 +271,30 @@ def summary_lines(summary: Mapping[str, Any]) -> list[str]:
             f"{_fmt(m['sse_velocity']['median'])}, effort {_fmt(m['effort']['median'])}"
         )
     lines.extend(c["verdict"] for c in summary["comparisons"])
+    problems = problem_line(summary)
+    if problems:
+        lines.append(problems)
     return lines
+
+
+def problem_line(summary: Mapping[str, Any]) -> str:
+    """One line on the runs refused (an invalid drawn value) or failed, ``""`` if none
+    (``summary``: of :func:`summarize`; an older summary without the counts gives ``""``)."""
+    invalid, failed = int(summary.get("invalid_draws") or 0), int(summary.get("failed") or 0)
+    if not invalid and not failed:
+        return ""
+    parts = []
+    n = summary.get("invalid_samples")
+    samples = f" ({n} of {summary.get('samples')} samples)" if n else ""
+    if invalid:
+        parts.append(
+            f"{invalid} run(s) refused{samples}: a drawn value was invalid for its key "
+            "(runs.csv rows with status error and a message beginning 'invalid draw:'; "
+            "narrow the distribution or use uniform bounds inside the valid range)"
+        )
+    if failed:
+        parts.append(f"{failed} run(s) failed (status error; see their message in runs.csv)")
+    return "; ".join(parts)
 
 
 def _setup_lines(summary: Mapping[str, Any]) -> list[str]:
@@ -278,7 +318,11 @@ def _caption(name: str, summary: Mapping[str, Any]) -> str:
 def report_document(
     summary: Mapping[str, Any], out: Path, figures: Mapping[str, Path] | None = None
 ) -> list[Block]:
-    """The sweep report as blocks (rendered to ``report.md`` and ``report.html``)."""
+    """The sweep report as blocks (rendered to ``report.md`` and ``report.html``).
+
+    ``summary``: of :func:`summarize`; ``out``: the sweep folder (figure links are relative
+    to it); ``figures``: name -> PNG path.
+    """
     setup = _setup_lines(summary)
     doc: list[Block] = [
         Heading(1, f"Sweep of {summary['scenario']}"),
@@ -343,6 +387,9 @@ def report_document(
         ),
         Bullets([c["verdict"] for c in summary["comparisons"]] or ["one controller only"]),
     ]
+    problems = problem_line(summary)
+    if problems:
+        doc[2:2] = [Heading(2, "Runs refused or failed"), Paragraph(problems + ".")]
     if figures:
         doc.append(Heading(2, "Figures"))
         for name, path in figures.items():
@@ -355,7 +402,10 @@ def write_report(
     summary: Mapping[str, Any], out: Path, figures: Mapping[str, Path] | None = None
 ) -> Path:
     """``out/report.md`` and ``out/report.html`` (figures embedded): the spec, the
-    per-controller table, the verdicts, the figures; returns the Markdown file's path."""
+    per-controller table, the verdicts, the figures; returns the Markdown file's path.
+
+    ``summary``: of :func:`summarize`; ``figures``: name -> PNG path.
+    """
     doc = report_document(summary, out, figures)
     atomic_write_text(out / "report.html", render_html(doc))
     path = out / "report.md"
@@ -378,7 +428,10 @@ def _safe(name: str) -> str:
 def write_figures(
     rows: Sequence[Mapping[str, Any]], spec: Mapping[str, Any], folder: Path
 ) -> dict[str, Path]:
-    """Per metric a distribution figure, per varied key a metric-against-value figure."""
+    """Per metric a distribution figure, per varied key a metric-against-value figure.
+
+    ``rows``: typed rows; ``spec``: the sweep's; ``folder``: where the PNG files go.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
