@@ -316,7 +316,8 @@ def actuator_limits(
 
 
 def unlimited_joints(robot: Any) -> dict[str, tuple[str, ...]]:
-    """The actuated joints whose URDF gives no effort / velocity limit (``mmctrl inspect``)."""
+    """The actuated joints of ``robot`` whose URDF gives no effort / velocity limit
+    (``mmctrl inspect`` lists them)."""
     return actuator_limits(robot, "urdf").unlimited()
 
 
