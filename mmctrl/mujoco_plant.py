@@ -1,0 +1,836 @@
+"""A second, independent plant: MuJoCo contact physics built from the robot's URDF.
+
+The reduced plant (:class:`mmctrl.plant.TruePlant`) integrates the controllers' own model
+class: wheels that roll without slipping and never leave the ground. :class:`MujocoPlant`
+simulates the same URDF with MuJoCo's soft contacts instead, so wheels can slip, lift off
+and the base can tip over (docs/plants.md describes the model and the cross-checks).
+
+The MuJoCo model (:func:`build_spec`) is imported from the URDF with ``mujoco.MjSpec``, then:
+
+* a free joint on the URDF root link, placed so that P0 lies on the ground (``z = r`` for a
+  root link at axle height): a plain URDF import would weld the root link to the world;
+* a ground plane and **explicit contact pairs** only: every URDF geom has its collisions off
+  (a URDF wheel cylinder touches at its rim and scrubs), mesh geoms are dropped (none is
+  needed for physics, so no ``package://`` file is opened);
+* a sphere of radius ``r`` in each driving-wheel body, paired with the ground with
+  ``condim = 3`` and friction ``wheel_friction`` (default 2);
+* massless, frictionless (``condim = 1``) support spheres on the base: one per passive caster
+  (:attr:`Robot.casters`), and for a robot without casters two on the base's centre line
+  (see :func:`support_points`), each with its own pair so it never takes the ground's
+  friction;
+* a ground pair (``condim = 3``, friction 1) for each primitive collision geom of the URDF
+  root link that clears the ground at rest: its contact is the *chassis contact* of
+  :meth:`MujocoPlant.validity`;
+* one motor per entry of ``robot.tau_names`` (unit gear, no control or force limit);
+* joints locked in mmctrl's model fixed at their lock values (the joint removed, the body
+  turned by it), URDF damping, friction, stiffness and armature zeroed, joint limits off
+  (the reduced plant has none; ``joint_limits=True`` keeps the URDF's), equality constraints
+  (``<mimic>``) removed, massless moving links given :data:`MASSLESS_LINK_FLOOR`, inertias
+  repaired by mmctrl replaced by the repaired ones, and
+  their diagonal raised by ``1e-12`` kg m^2 (the nearest valid inertia may be singular,
+  which MuJoCo refuses).
+
+Inertias come from the URDF's ``<inertial>`` elements only (never from geometry). SI units.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import DimensionError, MmctrlError, ParameterError, RobotDescriptionError
+from .plant import UncertaintyEvent
+from .robot import Robot
+
+__all__ = [
+    "MASSLESS_LINK_FLOOR",
+    "MujocoPlant",
+    "MujocoUnstable",
+    "MujocoSettings",
+    "build_model",
+    "build_spec",
+    "mujoco_available",
+    "support_points",
+]
+
+_INTEGRATORS = ("RK4", "implicitfast", "implicit", "Euler")
+_CONES = ("elliptic", "pyramidal")
+_PREFIX = "mmctrl_"  # names of everything this module adds to the model
+_INERTIA_FLOOR = 1e-12  # [kg m^2] added to the diagonal of a repaired inertia
+#: [kg, kg m^2] mass and principal moments MuJoCo gets for a massless link that a joint
+#: moves (the base robot's wheels): MuJoCo refuses massless moving bodies, and below about
+#: 1e-8 its solver's residual on such a wheel is an acceleration it reports as unstable
+MASSLESS_LINK_FLOOR = 1e-8
+
+
+class MujocoUnavailable(MmctrlError, ImportError):
+    """The ``mujoco`` package cannot be imported."""
+
+
+class MujocoUnstable(MmctrlError, RuntimeError):
+    """MuJoCo found a non-finite or huge acceleration (it would reset the state silently)."""
+
+
+def _mujoco() -> Any:
+    try:
+        import mujoco
+    except ImportError as exc:  # pragma: no cover - mujoco is a dependency
+        raise MujocoUnavailable(
+            f"the MuJoCo plant needs the mujoco package (pip install 'mujoco>=4.1'): {exc}"
+        ) from None
+    return mujoco
+
+
+def mujoco_available() -> bool:
+    """True when ``mujoco`` can be imported (the reduced plant never needs it)."""
+    try:
+        _mujoco()
+    except MujocoUnavailable:
+        return False
+    return True
+
+
+@dataclasses.dataclass(frozen=True)
+class MujocoSettings:
+    """Contact and integration settings of the MuJoCo plant (``[plant.mujoco]``).
+
+    * ``timestep`` h [s] and ``integrator`` (``RK4``; ``implicitfast`` needs h <= 1e-4 s
+      for the arms to follow the reduced model);
+    * ``cone`` (``elliptic``) and the solver ``tolerance``, ``iterations``,
+      ``noslip_iterations``, ``impratio``;
+    * ``solref`` ``(timeconst [s], dampratio)``, ``None`` for ``(2 h, 1)``, the stiffest
+      contact MuJoCo allows at h; ``solimp`` ``(dmin, dmax, width [m], midpoint, power)``;
+    * ``wheel_friction`` μ of the wheel-ground pairs (the supports are frictionless);
+    * ``settle_time`` [s]: the base settles on its contacts for this long before t = 0,
+      with the planar pose and the joints held (a zero-penetration start gives a slip
+      spike);
+    * ``tip_angle`` [rad]: roll or pitch beyond it counts as tipped over;
+    * ``joint_limits``: keep the URDF's joint limits (off: the reduced plant has none).
+    """
+
+    timestep: float = 1e-3
+    integrator: str = "RK4"
+    cone: str = "elliptic"
+    solref: tuple[float, float] | None = None
+    solimp: tuple[float, float, float, float, float] = (0.99, 0.999, 0.001, 0.5, 2.0)
+    tolerance: float = 1e-8
+    iterations: int = 100
+    noslip_iterations: int = 0
+    impratio: float = 1.0
+    wheel_friction: float = 2.0
+    settle_time: float = 0.1
+    tip_angle: float = 0.5
+    joint_limits: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("timestep", "tolerance", "impratio", "wheel_friction", "tip_angle"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ParameterError(f"[plant.mujoco] {name} must be a finite number > 0")
+        if not (math.isfinite(self.settle_time) and self.settle_time >= 0):
+            raise ParameterError("[plant.mujoco] settle_time must be a finite number >= 0")
+        if self.integrator not in _INTEGRATORS:
+            raise ParameterError(
+                f"[plant.mujoco] integrator must be one of {', '.join(_INTEGRATORS)}, "
+                f"got {self.integrator!r}"
+            )
+        if self.cone not in _CONES:
+            raise ParameterError(
+                f"[plant.mujoco] cone must be elliptic or pyramidal, got {self.cone!r}"
+            )
+        if self.iterations < 1 or self.noslip_iterations < 0:
+            raise ParameterError("[plant.mujoco] iterations >= 1 and noslip_iterations >= 0")
+        if self.solref is not None and (len(self.solref) != 2 or self.solref[0] <= 0):
+            raise ParameterError("[plant.mujoco] solref must be (timeconst > 0, dampratio)")
+        if len(self.solimp) != 5 or not 0 < self.solimp[0] <= self.solimp[1] < 1:
+            raise ParameterError(
+                "[plant.mujoco] solimp must be (dmin, dmax, width, midpoint, power) with "
+                "0 < dmin <= dmax < 1"
+            )
+
+    @property
+    def contact_solref(self) -> tuple[float, float]:
+        return self.solref if self.solref is not None else (2.0 * self.timestep, 1.0)
+
+
+# --------------------------------------------------------------------------- the model
+
+
+def _urdf_for_mujoco(path: Path) -> str:
+    """The URDF without visuals and mesh collision geoms (no file is opened by MuJoCo)."""
+    from lxml import etree
+
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
+    root = etree.parse(str(path), parser).getroot()
+    for element in list(root):
+        if element.tag not in ("link", "joint", "material"):
+            root.remove(element)  # transmissions, gazebo and mujoco extensions
+    for link in root.iter("link"):
+        for item in list(link):
+            if item.tag == "visual" or (
+                item.tag == "collision" and item.find("geometry/mesh") is not None
+            ):
+                link.remove(item)
+    return str(etree.tostring(root, encoding="unicode"))
+
+
+def _root_link(robot: Robot) -> str:
+    model = robot.model
+    for frame in model.frames:
+        if frame.parentJoint == 1 and frame.type.name == "BODY":
+            return str(frame.name)
+    raise RobotDescriptionError(f"{robot.name}: no root link in the model")  # pragma: no cover
+
+
+def _link_offset(robot: Robot) -> np.ndarray:
+    """Position of P0 in the root link frame: minus the root link's origin seen from P0."""
+    model = robot.model
+    frame = model.frames[model.getFrameId(_root_link(robot))]
+    return -np.asarray(frame.placement.translation, dtype=float)
+
+
+def support_points(robot: Robot) -> list[tuple[np.ndarray, float]]:
+    """Support spheres of the base: ``(centre relative to P0 [m], radius [m])`` each.
+
+    * One per passive caster of :attr:`Robot.casters`: centred on the caster wheel's axle
+      (its link frame at the locked configuration), with the axle's height above the ground
+      as radius, so the sphere touches the ground exactly where the caster does.
+    * A robot without casters (its URDF models none, as both bundled robots) needs them
+      too, or the base pitches about the axle: two spheres of radius ``r / 2`` on the base's
+      centre line (y = 0), at the front and rear ends of the root link's primitive
+      collision geometry (its footprint along x, less the radius), or at ``x = ±b`` when
+      the root link has none. With the spheres frictionless and massless the planar motion
+      is the reduced model's; their placement only sets the support polygon (which way
+      and how easily the robot tips) and how the weight is shared with the wheels.
+    """
+    model = robot.model
+    out: list[tuple[np.ndarray, float]] = []
+    for _swivel, wheel in robot.casters:
+        # a locked joint stays in the model as a fixed frame of its own name, placed at
+        # its lock value relative to the root (P0)
+        fid = model.getFrameId(wheel) if model.existFrame(wheel) else None
+        if fid is None:  # pragma: no cover - every locked joint keeps a frame
+            continue
+        centre = np.array(model.frames[fid].placement.translation, dtype=float)
+        if centre[2] > 1e-4:
+            out.append((centre, float(centre[2])))
+    if out:
+        return out
+    radius = 0.5 * robot.radius
+    footprint = _root_footprint(robot)
+    if footprint is None:
+        front, rear = robot.half_track, -robot.half_track
+    else:
+        rear, front = footprint[0] + radius, footprint[1] - radius
+    return [(np.array([x, 0.0, radius]), radius) for x in (front, rear)]
+
+
+def _root_primitives(robot: Robot) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """The root link's primitive collision geoms: ``(kind, centre rel. P0, half sizes)``."""
+    if robot.source is None:
+        return []
+    from lxml import etree
+
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
+    root = etree.parse(str(robot.source), parser).getroot()
+    name = _root_link(robot)
+    offset = _link_offset(robot)
+    out = []
+    for link in root.iter("link"):
+        if link.get("name") != name:
+            continue
+        for item in link.findall("collision"):
+            origin = item.find("origin")
+            xyz = np.zeros(3)
+            rotated = False
+            if origin is not None:
+                xyz = np.array([float(v) for v in origin.get("xyz", "0 0 0").split()])
+                rotated = any(float(v) != 0 for v in origin.get("rpy", "0 0 0").split())
+            box = item.find("geometry/box")
+            sphere = item.find("geometry/sphere")
+            cyl = item.find("geometry/cylinder")
+            if rotated:
+                continue
+            if box is not None:
+                half = 0.5 * np.array([float(v) for v in box.get("size", "0 0 0").split()])
+                out.append(("box", xyz - offset, half))
+            elif sphere is not None:
+                rad = float(sphere.get("radius", "0"))
+                out.append(("sphere", xyz - offset, np.full(3, rad)))
+            elif cyl is not None:
+                rad, length = float(cyl.get("radius", "0")), float(cyl.get("length", "0"))
+                out.append(("cylinder", xyz - offset, np.array([rad, rad, 0.5 * length])))
+    return out
+
+
+def _root_footprint(robot: Robot) -> tuple[float, float] | None:
+    prims = _root_primitives(robot)
+    if not prims:
+        return None
+    lo = min(float(c[0] - h[0]) for _, c, h in prims)
+    hi = max(float(c[0] + h[0]) for _, c, h in prims)
+    return (lo, hi) if hi - lo > 2.0 * robot.radius else None
+
+
+def _quat_axis(axis: np.ndarray, angle: float) -> np.ndarray:
+    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    return np.array([math.cos(angle / 2), *(math.sin(angle / 2) * axis)])
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
+def _quat_rot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    w, x, y, z = q / np.linalg.norm(q)
+    R = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    return np.asarray(R @ v)
+
+
+def build_spec(robot: Robot, settings: MujocoSettings | None = None) -> Any:
+    """The ``mujoco.MjSpec`` of ``robot`` (see the module docstring for what is built)."""
+    mujoco = _mujoco()
+    settings = settings or MujocoSettings()
+    if robot.source is None:
+        raise RobotDescriptionError(f"{robot.name}: the MuJoCo plant needs the robot's URDF")
+    spec = mujoco.MjSpec.from_string(_urdf_for_mujoco(robot.source))
+    compiler = spec.compiler
+    compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    compiler.balanceinertia = False
+    compiler.boundmass = 0.0
+    compiler.boundinertia = 0.0
+    compiler.fusestatic = True
+    compiler.discardvisual = True
+
+    option = spec.option
+    option.timestep = settings.timestep
+    option.integrator = {
+        "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+        "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+        "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+        "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+    }[settings.integrator]
+    option.cone = (
+        mujoco.mjtCone.mjCONE_ELLIPTIC
+        if settings.cone == "elliptic"
+        else mujoco.mjtCone.mjCONE_PYRAMIDAL
+    )
+    option.tolerance = settings.tolerance
+    option.iterations = settings.iterations
+    option.noslip_iterations = settings.noslip_iterations
+    option.impratio = settings.impratio
+    option.gravity = np.asarray(robot.model.gravity.linear, dtype=float)
+
+    kept = {str(robot.model.names[j]) for j in range(2, robot.model.njoints)}
+    for joint in list(spec.joints):
+        if joint.name not in kept:
+            _fix_joint(spec, joint, robot.locked.get(joint.name, 0.0))
+            continue
+        joint.damping = np.zeros_like(np.asarray(joint.damping))
+        joint.frictionloss = 0.0
+        joint.armature = 0.0
+        joint.stiffness = np.zeros_like(np.asarray(joint.stiffness))
+        joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        if not settings.joint_limits:
+            joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+    for equality in list(spec.equalities):
+        spec.delete(equality)
+
+    repaired = {repair.link: repair.repaired for repair in robot.inertia_repairs}
+    for body in spec.bodies:
+        if body.name == "world":
+            continue
+        if body.name in repaired:
+            ixx, ixy, ixz, iyy, iyz, izz = (float(v) for v in repaired[body.name])
+            body.fullinertia = [ixx, iyy, izz, ixy, ixz, iyz]
+            body.explicitinertial = True
+            full = np.array(body.fullinertia, dtype=float)
+            full[:3] += _INERTIA_FLOOR  # the nearest valid inertia may be singular
+            body.fullinertia = full
+        if body.joints and body.mass <= 0 and not body.explicitinertial:
+            # a massless moving link (the base robot's wheels): MuJoCo refuses it
+            body.mass = MASSLESS_LINK_FLOOR
+            body.inertia = [MASSLESS_LINK_FLOOR] * 3
+            body.ipos = [0.0, 0.0, 0.0]
+            body.iquat = [1.0, 0.0, 0.0, 0.0]
+            body.explicitinertial = True
+        for geom in body.geoms:
+            geom.contype = 0
+            geom.conaffinity = 0
+            geom.mass = 0.0
+
+    roots = [b for b in spec.worldbody.bodies]
+    if len(roots) != 1:  # pragma: no cover - a URDF has one root link
+        raise RobotDescriptionError(f"{robot.name}: the URDF has {len(roots)} root links")
+    base = roots[0]
+    offset = _link_offset(robot)  # P0 in the root link frame
+    base.pos = -offset
+    base.quat = [1.0, 0.0, 0.0, 0.0]
+    base.add_freejoint(name=_PREFIX + "root")
+
+    solref = list(settings.contact_solref)
+    solimp = list(settings.solimp)
+    spec.worldbody.add_geom(
+        name=_PREFIX + "ground",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[0.0, 0.0, 1.0],
+        contype=0,
+        conaffinity=0,
+    )
+
+    def pair(name: str, geom: str, condim: int, mu: float) -> None:
+        p = spec.add_pair()
+        p.name = _PREFIX + "pair_" + name
+        p.geomname1 = _PREFIX + "ground"
+        p.geomname2 = geom
+        p.condim = condim
+        p.friction = [mu, mu, 0.0, 0.0, 0.0]
+        p.solref = solref
+        p.solimp = solimp
+        p.margin = 0.0
+        p.gap = 0.0
+
+    for side, wheel in (("right", robot.right_wheel), ("left", robot.left_wheel)):
+        body = _body_of_joint(spec, wheel.joint)
+        name = f"{_PREFIX}wheel_{side}"
+        body.add_geom(
+            name=name,
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[robot.radius, 0.0, 0.0],
+            contype=0,
+            conaffinity=0,
+            mass=0.0,
+        )
+        pair(f"wheel_{side}", name, 3, settings.wheel_friction)
+    for k, (centre, radius) in enumerate(support_points(robot)):
+        name = f"{_PREFIX}support_{k}"
+        base.add_geom(
+            name=name,
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[radius, 0.0, 0.0],
+            pos=centre + offset,
+            contype=0,
+            conaffinity=0,
+            mass=0.0,
+        )
+        pair(f"support_{k}", name, 1, 0.0)
+    kinds = {
+        "box": mujoco.mjtGeom.mjGEOM_BOX,
+        "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
+        "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
+    }
+    for k, (kind, centre, half) in enumerate(_root_primitives(robot)):
+        if centre[2] - half[2] <= 1e-3:  # touches the ground at rest: not a chassis contact
+            continue
+        size = [half[0], half[1], half[2]] if kind == "box" else [half[0], half[2], 0.0]
+        name = f"{_PREFIX}chassis_{k}"
+        base.add_geom(
+            name=name,
+            type=kinds[kind],
+            size=size,
+            pos=centre + offset,
+            contype=0,
+            conaffinity=0,
+            mass=0.0,
+        )
+        pair(f"chassis_{k}", name, 3, 1.0)
+
+    for name in robot.tau_names:
+        actuator = spec.add_actuator()
+        actuator.name = _PREFIX + "motor_" + name
+        actuator.target = name
+        actuator.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        actuator.set_to_motor()
+        actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    return spec
+
+
+def _body_of_joint(spec: Any, name: str) -> Any:
+    for body in spec.bodies:
+        if any(j.name == name for j in body.joints):
+            return body
+    raise RobotDescriptionError(f"no body moved by joint {name!r} in the MuJoCo model")
+
+
+def _fix_joint(spec: Any, joint: Any, value: float) -> None:
+    """Remove a 1-DoF joint, turning (or shifting) its body by the lock ``value``."""
+    mujoco = _mujoco()
+    body = joint.parent
+    axis = np.asarray(joint.axis, dtype=float)
+    quat = np.asarray(body.quat, dtype=float)
+    pos = np.asarray(body.pos, dtype=float)
+    if joint.type == mujoco.mjtJoint.mjJNT_HINGE:
+        turn = _quat_axis(axis, value)
+        anchor = np.asarray(joint.pos, dtype=float)
+        body.pos = pos + _quat_rot(quat, anchor - _quat_rot(turn, anchor))
+        body.quat = _quat_mul(quat, turn)
+    elif joint.type == mujoco.mjtJoint.mjJNT_SLIDE:
+        body.pos = pos + _quat_rot(quat, axis / np.linalg.norm(axis) * value)
+    spec.delete(joint)
+
+
+def build_model(robot: Robot, settings: MujocoSettings | None = None) -> Any:
+    """The compiled ``mujoco.MjModel`` of :func:`build_spec`."""
+    spec = build_spec(robot, settings)
+    try:
+        return spec.compile()
+    except ValueError as exc:
+        raise RobotDescriptionError(
+            f"{robot.name}: MuJoCo cannot compile the model ({str(exc).splitlines()[0]})"
+        ) from None
+
+
+# --------------------------------------------------------------------------- the plant
+
+
+class MujocoPlant:
+    """The robot under MuJoCo contact physics, in mmctrl's coordinates.
+
+    The plant protocol: :meth:`reset` to ``(coords0, eta0)``, :meth:`advance` one control
+    period with a held torque, :meth:`state` as ``(coords, eta)``, :meth:`apply_event` for
+    an :class:`~mmctrl.plant.UncertaintyEvent` and :meth:`validity` for the
+    physical-validity signals. Not thread-safe (one per thread).
+
+    State mapping (docs/model.md section 2.1): ``x, y`` is P0, the free joint's position
+    shifted by the root link's offset; ``th`` the heading of the base's x axis, unwrapped
+    across calls; ``v`` the world velocity of P0 along the heading, ``omega`` the base's
+    body-frame z rate; wheel angles and arm coordinates and rates from their joints.
+    """
+
+    def __init__(self, robot: Robot, settings: MujocoSettings | None = None) -> None:
+        mujoco = _mujoco()
+        self._mj = mujoco
+        self.robot = robot
+        self.settings = settings or MujocoSettings()
+        self.model = build_model(robot, self.settings)
+        self.data = mujoco.MjData(self.model)
+        self._nominal = {
+            name: np.array(getattr(self.model, name))
+            for name in ("body_mass", "body_ipos", "body_iquat", "body_inertia")
+        }
+        m = self.model
+        self._offset = _link_offset(robot)
+        free = m.joint(_PREFIX + "root")
+        self._base = int(free.bodyid[0])
+        self._free_q = int(m.jnt_qposadr[free.id])
+        self._free_v = int(m.jnt_dofadr[free.id])
+        pmodel = robot.model
+        # coords index -> (qpos address, dof address) for every joint after the root
+        self._joints = []
+        for j in range(2, pmodel.njoints):
+            jid = m.joint(str(pmodel.names[j])).id
+            self._joints.append(
+                (int(pmodel.joints[j].idx_v), int(m.jnt_qposadr[jid]), int(m.jnt_dofadr[jid]))
+            )
+        self._arm_dofs = np.array(
+            [int(m.jnt_dofadr[m.joint(name).id]) for name in robot.arm_joints], dtype=int
+        )
+        self._coord_of_dof = {dof: iv for iv, _, dof in self._joints}
+        from .dynamics import input_matrix, selection_matrix
+
+        self._S = selection_matrix(robot)
+        Bbar = self._S.T @ input_matrix(robot)
+        self._Bbar_inv = np.linalg.inv(Bbar)
+        self._tau_dofs = np.array(
+            [int(m.jnt_dofadr[m.joint(name).id]) for name in robot.tau_names], dtype=int
+        )
+        geom = {name: m.geom(_PREFIX + name).id for name in ("wheel_right", "wheel_left")}
+        self._wheel_geoms = (geom["wheel_right"], geom["wheel_left"])
+        self._wheel_bodies = tuple(int(m.geom_bodyid[g]) for g in self._wheel_geoms)
+        self._ground = int(m.geom(_PREFIX + "ground").id)
+        self._chassis = {
+            i for i in range(m.ngeom) if m.geom(i).name.startswith(_PREFIX + "chassis_")
+        }
+        self._supports = {
+            i for i in range(m.ngeom) if m.geom(i).name.startswith(_PREFIX + "support_")
+        }
+        self._extra = np.zeros(robot.n)
+        self.reset(robot.neutral_coordinates(), np.zeros(robot.n))
+
+    # ------------------------------------------------------------ coordinates
+    def velocity_map(self, theta: float) -> np.ndarray:
+        """``T`` (MuJoCo nv x n): ``qvel = T eta`` for the level base at heading ``theta``.
+
+        The free joint's linear velocity is that of the root link's origin in the world,
+        its angular velocity in the body frame: ``v_o = v (cos th, sin th, 0) - omega z x
+        R(th) g``, ``w = (0, 0, omega)``, with ``g`` P0 in the root link frame; the wheel and
+        arm rows are those of ``S`` (:func:`mmctrl.dynamics.selection_matrix`).
+        """
+        m = self.model
+        T = np.zeros((m.nv, self.robot.n))
+        c, s = math.cos(theta), math.sin(theta)
+        gx, gy = self._offset[0], self._offset[1]
+        rgx, rgy = c * gx - s * gy, s * gx + c * gy
+        i = self._free_v
+        T[i, 0], T[i + 1, 0] = c, s
+        T[i, 1], T[i + 1, 1] = rgy, -rgx  # -omega z x (R g) = omega (R g_y, -R g_x)
+        T[i + 5, 1] = 1.0
+        for iv, _, dof in self._joints:
+            T[dof] = self._S[iv]
+        return T
+
+    def _set_pose(self, coords: np.ndarray, z: float, roll: float, pitch: float) -> None:
+        d = self.data
+        quat = _quat_zyx(float(coords[2]), pitch, roll)
+        p0 = np.array([coords[0], coords[1], 0.0])
+        origin = p0 - _quat_rot(quat, self._offset)
+        origin[2] += z
+        i = self._free_q
+        d.qpos[i : i + 3] = origin
+        d.qpos[i + 3 : i + 7] = quat
+        for iv, iq, _ in self._joints:
+            d.qpos[iq] = coords[iv]
+
+    def _attitude(self) -> tuple[float, float, float]:
+        """``(yaw, pitch, roll)`` [rad] of the base (ZYX), yaw in (-pi, pi]."""
+        q = self.data.qpos[self._free_q + 3 : self._free_q + 7]
+        w, x, y, z = q / math.sqrt(float(q @ q))
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        return yaw, pitch, roll
+
+    # --------------------------------------------------------------- protocol
+    def reset(self, coords0: np.ndarray, eta0: np.ndarray) -> None:
+        """Nominal parameters, no event applied, the state ``(coords0, eta0)``.
+
+        The base first settles on its contacts for ``settle_time`` with the planar pose,
+        the joints and all velocities held and gravity compensated at the joints, then
+        ``eta0`` is set and the time is 0.
+        """
+        robot, m, d = self.robot, self.model, self.data
+        coords0 = np.array(coords0, dtype=float).ravel()
+        eta0 = np.array(eta0, dtype=float).ravel()
+        if coords0.shape != (robot.nv,) or eta0.shape != (robot.n,):
+            raise DimensionError(
+                f"initial state of {robot.name}: coords need {robot.nv} entries "
+                f"({', '.join(robot.coordinate_names)}), eta {robot.n}; got "
+                f"{coords0.size} and {eta0.size}"
+            )
+        for name, value in self._nominal.items():
+            getattr(m, name)[:] = value
+        self._mj.mj_setConst(m, d)
+        self._mj.mj_resetData(m, d)
+        self.friction = np.zeros(robot.n)
+        self.disturbance = np.zeros(robot.n)
+        self._theta = float(coords0[2])
+        self._set_pose(coords0, 0.0, 0.0, 0.0)
+        steps = int(round(self.settings.settle_time / m.opt.timestep))
+        free = self._free_v
+        for _ in range(steps):
+            d.qvel[:] = 0.0
+            self._mj.mj_forward(m, d)
+            d.qfrc_applied[:] = d.qfrc_bias
+            d.qfrc_applied[free : free + 6] = 0.0
+            self._mj.mj_step(m, d)
+            _, pitch, roll = self._attitude()
+            z = float(d.qpos[self._free_q + 2]) - self._nominal_height(pitch, roll)
+            self._set_pose(coords0, z, roll, pitch)
+        d.qfrc_applied[:] = 0.0
+        d.qvel[:] = self.velocity_map(self._theta) @ eta0
+        d.qacc_warmstart[:] = 0.0
+        d.time = 0.0
+        d.ctrl[:] = 0.0
+        self._mj.mj_forward(m, d)
+
+    def _nominal_height(self, pitch: float, roll: float) -> float:
+        """Height of the root link origin above the ground with P0 on it at this attitude."""
+        quat = _quat_zyx(0.0, pitch, roll)
+        return float(-_quat_rot(quat, self._offset)[2])
+
+    def advance(self, tau: np.ndarray, dt: float, generalized: np.ndarray | None = None) -> None:
+        """Integrate over ``dt`` [s] (a whole number of timesteps) with ``tau`` held.
+
+        ``tau`` is in ``robot.tau_names`` order. The event friction ``Fbar = f * eta`` (at
+        the start of the period) and disturbance ``taubar_d`` are held over the period, as
+        is ``generalized`` (an extra reduced generalized force, entering as ``+`` on the
+        right of ``Mbar etadot = Bbar tau - ...``). Reduced forces ``f`` act in joint space as
+        the equivalent motor torques ``Bbar^-1 f``, which the no-slip reduction maps back
+        to ``f`` exactly.
+        """
+        m, d = self.model, self.data
+        steps = int(round(dt / m.opt.timestep))
+        if steps < 1 or abs(steps * m.opt.timestep - dt) > 1e-9 * max(dt, 1.0):
+            raise ParameterError(
+                f"dt = {dt:g} s must be a whole number of MuJoCo timesteps ({m.opt.timestep:g} s)"
+            )
+        tau = np.asarray(tau, dtype=float)
+        d.ctrl[:] = tau
+        force = -self.disturbance
+        if np.any(self.friction):
+            force = force - self.friction * self.state()[1]
+        if generalized is not None:
+            force = force + np.asarray(generalized, dtype=float)
+        d.qfrc_applied[:] = 0.0
+        if np.any(force):
+            d.qfrc_applied[self._tau_dofs] = self._Bbar_inv @ force
+        before = int(d.warning[self._mj.mjtWarning.mjWARN_BADQACC].number)
+        self._mj.mj_step(m, d, steps)
+        if int(d.warning[self._mj.mjtWarning.mjWARN_BADQACC].number) != before:
+            raise MujocoUnstable(
+                f"{self.robot.name}: MuJoCo reports a non-finite or huge acceleration at "
+                f"dof {int(d.warning[self._mj.mjtWarning.mjWARN_BADQACC].lastinfo)} before "
+                f"t = {d.time:g} s (the state was reset); a wheel that spins free with a "
+                "tiny inertia does this"
+            )
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(coords, eta)`` in mmctrl's coordinates (new arrays)."""
+        d, robot = self.data, self.robot
+        qpos, qvel = d.qpos, d.qvel
+        i = self._free_q
+        quat = qpos[i + 3 : i + 7]
+        g_world = _quat_rot(quat, self._offset)
+        coords = np.empty(robot.nv)
+        coords[0] = qpos[i] + g_world[0]
+        coords[1] = qpos[i + 1] + g_world[1]
+        yaw = self._attitude()[0]
+        self._theta += math.remainder(yaw - self._theta, 2 * math.pi)
+        coords[2] = self._theta
+        for iv, iq, _ in self._joints:
+            coords[iv] = qpos[iq]
+        k = self._free_v
+        omega_body = np.asarray(qvel[k + 3 : k + 6], dtype=float)
+        v_p0 = np.asarray(qvel[k : k + 3], dtype=float) + _quat_rot(
+            quat, np.cross(omega_body, self._offset)
+        )
+        eta = np.empty(robot.n)
+        eta[0] = v_p0[0] * math.cos(yaw) + v_p0[1] * math.sin(yaw)
+        eta[1] = omega_body[2]
+        eta[2:] = qvel[self._arm_dofs]
+        return coords, eta
+
+    def apply_event(self, event: UncertaintyEvent) -> None:
+        """Apply an event now: inertial steps as model edits, then ``mj_setConst``.
+
+        Added mass ``dm`` sits at the link's URDF mass centre, added inertia ``dI`` on the
+        three principal moments about it (as :class:`~mmctrl.plant.TruePlant`); friction
+        and disturbance accumulate and are held over each :meth:`advance`.
+        """
+        import pinocchio as pin
+
+        _check_event(self.robot, event)
+        m, pmodel = self.model, self.robot.model
+        for link in set(event.link_mass) | set(event.link_inertia):
+            frame = pmodel.frames[pmodel.getFrameId(link, pin.FrameType.BODY)]
+            dm = event.link_mass.get(link, 0.0)
+            dI = event.link_inertia.get(link, 0.0)
+            com = self.robot.link_inertials.get(link, (0.0, np.zeros(3)))[1]
+            added = frame.placement.act(pin.Inertia(dm, com, dI * np.eye(3)))
+            if frame.parentJoint == 1:
+                body = self._base
+                added = pin.SE3(np.eye(3), np.asarray(self._offset)).act(added)
+            else:
+                name = str(pmodel.names[frame.parentJoint])
+                body = int(m.jnt_bodyid[m.joint(name).id])
+            R = _quat_matrix(m.body_iquat[body])
+            current = pin.Inertia(
+                float(m.body_mass[body]),
+                np.array(m.body_ipos[body]),
+                R @ np.diag(m.body_inertia[body]) @ R.T,
+            )
+            total = current + added
+            moments, axes = np.linalg.eigh(np.asarray(total.inertia))
+            if np.linalg.det(axes) < 0:
+                axes[:, 0] = -axes[:, 0]
+            m.body_mass[body] = total.mass
+            m.body_ipos[body] = total.lever
+            m.body_inertia[body] = moments
+            quat = np.empty(4)
+            self._mj.mju_mat2Quat(quat, axes.ravel())
+            m.body_iquat[body] = quat
+        self._mj.mj_setConst(m, self.data)
+        if event.friction is not None:
+            self.friction = self.friction + event.friction
+        if event.disturbance is not None:
+            self.disturbance = self.disturbance + event.disturbance
+
+    def validity(self) -> dict[str, float]:
+        """Physical-validity signals of the current state (booleans as 1.0 / 0.0).
+
+        * ``slip_right``, ``slip_left`` [m/s]: ground-plane speed of the wheel material at
+          the sphere's lowest point (0 when rolling without slip);
+        * ``lift_off_right``, ``lift_off_left``, ``lift_off``: the wheel has no ground
+          contact;
+        * ``roll``, ``pitch`` [rad] of the base; ``chassis_contact``: a chassis geom of the
+          root link touches the ground;
+        * ``tipped``: ``|roll|`` or ``|pitch|`` beyond ``settings.tip_angle``, or a chassis
+          contact.
+        """
+        m, d, mj = self.model, self.data, self._mj
+        mj.mj_forward(m, d)
+        out: dict[str, float] = {}
+        res = np.zeros(6)
+        for side, body in zip(("right", "left"), self._wheel_bodies):
+            mj.mj_objectVelocity(m, d, mj.mjtObj.mjOBJ_BODY, body, res, 0)
+            point = res[3:] + np.cross(res[:3], [0.0, 0.0, -self.robot.radius])
+            out[f"slip_{side}"] = math.hypot(point[0], point[1])
+        touching: set[int] = set()
+        for k in range(d.ncon):
+            contact = d.contact[k]
+            touching.add(int(contact.geom1))
+            touching.add(int(contact.geom2))
+        for side, geom in zip(("right", "left"), self._wheel_geoms):
+            out[f"lift_off_{side}"] = float(geom not in touching)
+        out["lift_off"] = max(out["lift_off_right"], out["lift_off_left"])
+        _, pitch, roll = self._attitude()
+        out["roll"], out["pitch"] = roll, pitch
+        out["chassis_contact"] = float(bool(self._chassis & touching))
+        tip = self.settings.tip_angle
+        out["tipped"] = float(abs(roll) > tip or abs(pitch) > tip or bool(out["chassis_contact"]))
+        return out
+
+
+def _quat_zyx(yaw: float, pitch: float, roll: float) -> np.ndarray:
+    q = _quat_mul(
+        _quat_axis(np.array([0.0, 0.0, 1.0]), yaw), _quat_axis(np.array([0, 1.0, 0]), pitch)
+    )
+    return _quat_mul(q, _quat_axis(np.array([1.0, 0.0, 0.0]), roll))
+
+
+def _quat_matrix(q: np.ndarray) -> np.ndarray:
+    return np.column_stack([_quat_rot(np.asarray(q), e) for e in np.eye(3)])
+
+
+def _check_event(robot: Robot, event: UncertaintyEvent) -> None:
+    """The checks of :class:`~mmctrl.plant.TruePlant` on an event (links, sizes)."""
+    import pinocchio as pin
+
+    model = robot.model
+    for table in (event.link_mass, event.link_inertia):
+        for link in table:
+            if not model.existFrame(link, pin.FrameType.BODY):
+                raise ParameterError(
+                    f"event at t={event.time:g} s names link {link!r}, which is not in {robot.name}"
+                )
+    for name in ("friction", "disturbance"):
+        value = getattr(event, name)
+        if value is not None and len(value) != robot.n:
+            raise DimensionError(
+                f"event at t={event.time:g} s: {name} has {len(value)} entries, the reduced "
+                f"dimension of {robot.name} is {robot.n} ({', '.join(robot.eta_names)})"
+            )

@@ -1,0 +1,282 @@
+"""The MuJoCo plant against the reduced model (docs/plants.md): inertia, bias, open loop,
+events, and the physical-validity signals on a case built to trip them."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from mmctrl.dynamics import ReducedDynamics
+from mmctrl.errors import DimensionError, ParameterError
+from mmctrl.plant import TruePlant, UncertaintyEvent
+from mmctrl.reference import ArmSinusoids, Circle, Reference
+from mmctrl.robot import Robot, load_robot
+from mmctrl.simulate import OpenLoop, simulate
+
+mujoco = pytest.importorskip("mujoco")
+
+from mmctrl.mujoco_plant import (  # noqa: E402
+    MASSLESS_LINK_FLOOR,
+    MujocoPlant,
+    MujocoSettings,
+    MujocoUnstable,
+    support_points,
+)
+
+#: TIAGo's arms at a minimum of the potential energy (found with BFGS on Pinocchio's
+#: potential energy; the Hessian's nonzero eigenvalues are positive): at the neutral
+#: configuration the arms stand at an unstable equilibrium, from which both plants drift
+#: apart exponentially
+TIAGO_HANGING = dict(
+    zip(
+        [f"arm_{side}_{i}_joint" for side in ("left", "right") for i in range(1, 8)],
+        [0.191, 1.5273, 2.9736, 0.1514, -1.48, -0.1294, -0.6063]
+        + [0.191, 1.5273, 2.9736, 0.1514, 1.6693, 0.1394, 2.2634],
+    )
+)
+
+
+@pytest.fixture(scope="module")
+def tiago() -> Robot:
+    return load_robot("tiago_dual", visuals=False)
+
+
+@pytest.fixture(scope="module")
+def plants(dual_arm: Robot, base_only: Robot, tiago: Robot) -> dict[str, MujocoPlant]:
+    return {name: MujocoPlant(robot) for name, robot in _robots(dual_arm, base_only, tiago).items()}
+
+
+def _robots(dual_arm: Robot, base_only: Robot, tiago: Robot) -> dict[str, Robot]:
+    return {"dual-arm": dual_arm, "diff-drive-base": base_only, "tiago_dual": tiago}
+
+
+def _joint_space(plant: MujocoPlant, coords: np.ndarray, eta: np.ndarray) -> tuple[Any, Any]:
+    """MuJoCo's ``M`` and ``qfrc_bias`` at ``(coords, eta)`` with the base level on the ground."""
+    m, d = plant.model, plant.data
+    plant._set_pose(coords, 0.0, 0.0, 0.0)
+    d.qvel[:] = plant.velocity_map(float(coords[2])) @ eta
+    mujoco.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    return M, np.array(d.qfrc_bias)
+
+
+def _floored(robot: Robot) -> pin.Model:
+    """The nominal model with the MuJoCo plant's floor on massless moving links."""
+    model = pin.Model(robot.model)
+    for j in range(2, model.njoints):
+        if model.inertias[j].mass <= 0:
+            floor = MASSLESS_LINK_FLOOR
+            model.inertias[j] = pin.Inertia(floor, np.zeros(3), floor * np.eye(3))
+    return model
+
+
+def _random_state(robot: Robot, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    coords = robot.neutral_coordinates()
+    coords[:3] = rng.uniform(-3.0, 3.0, 3)
+    coords[3:] = rng.uniform(-1.5, 1.5, robot.nv - 3)
+    return coords, rng.uniform(-1.0, 1.0, robot.n)
+
+
+@pytest.mark.parametrize("name", ["dual-arm", "diff-drive-base", "tiago_dual"])
+def test_mass_matrix_through_S_equals_Mbar(name: str, plants: dict[str, MujocoPlant]) -> None:
+    """``T^T M_mujoco T = Mbar`` (T: the free joint's rows of S) and the bias terms agree."""
+    plant = plants[name]
+    robot = plant.robot
+    dyn = ReducedDynamics(robot, _floored(robot))
+    nominal = ReducedDynamics(robot)
+    rng = np.random.default_rng(15)
+    for _ in range(4):
+        coords, eta = _random_state(robot, rng)
+        M, bias = _joint_space(plant, coords, eta)
+        T = plant.velocity_map(float(coords[2]))
+        Mbar, h = dyn.mass_and_bias(robot.configuration(coords), eta)
+        assert np.max(np.abs(T.T @ M @ T - Mbar)) < 1e-10
+        # the floor on massless links (the base robot's wheels): 2 I / r^2 on v at most
+        floor = 3 * MASSLESS_LINK_FLOOR / robot.radius**2
+        assert np.max(np.abs(Mbar - nominal.mass(robot.configuration(coords)))) <= floor
+        # q'' = T eta' + T' eta with T' = omega dT/dth (the free joint is world-framed)
+        step = 1e-6
+        dT = (plant.velocity_map(coords[2] + step) - plant.velocity_map(coords[2] - step)) / (
+            2 * step
+        )
+        h_mj = T.T @ (bias + M @ (eta[1] * dT) @ eta)
+        assert np.max(np.abs(h_mj - h)) < 1e-6 * max(1.0, float(np.max(np.abs(h))))
+
+
+@pytest.mark.parametrize("name", ["dual-arm", "diff-drive-base", "tiago_dual"])
+def test_state_round_trips_through_reset(name: str, plants: dict[str, MujocoPlant]) -> None:
+    plant = plants[name]
+    robot = plant.robot
+    coords, eta = _random_state(robot, np.random.default_rng(3))
+    coords[2] = 7.0  # beyond pi: the heading is unwrapped from its reset value
+    plant.reset(coords, eta)
+    back_coords, back_eta = plant.state()
+    assert np.max(np.abs(back_coords - coords)) < 1e-6  # the settled penetration only
+    assert np.max(np.abs(back_eta - eta)) < 1e-6
+    signals = plant.validity()
+    assert signals["lift_off"] == 0.0 and signals["tipped"] == 0.0
+    assert abs(signals["pitch"]) < 1e-4 and abs(signals["roll"]) < 1e-4
+
+
+def _open_loop_case(robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Start, initial eta and a constant torque: gravity held, wheels driven unequally."""
+    joints = TIAGO_HANGING if robot.name == "tiago_dual" else {}
+    coords = robot.coordinates((0.5, -0.3, 0.4), {k: v for k, v in joints.items()})
+    dyn = ReducedDynamics(robot)
+    gravity = dyn.terms(robot.configuration(coords), np.zeros(robot.n)).Gbar
+    tau = np.linalg.solve(dyn.Bbar, gravity)
+    tau[0] += 3.0 * robot.radius
+    tau[1] += 1.0 * robot.radius
+    if robot.name == "dual-arm":
+        tau[2:] += 0.5
+    eta0 = np.zeros(robot.n)
+    eta0[:2] = (0.3, 0.2)
+    return coords, eta0, tau
+
+
+@pytest.mark.parametrize("name", ["dual-arm", "diff-drive-base", "tiago_dual"])
+def test_open_loop_follows_the_reduced_plant(name: str, plants: dict[str, MujocoPlant]) -> None:
+    """2 s of constant torques: pose within 1 mm / 1 mrad, arm joints within 1 mrad."""
+    plant = plants[name]
+    robot = plant.robot
+    coords0, eta0, tau = _open_loop_case(robot)
+    ref = Reference(Circle((0.0, 0.0), 1.0, 1.0), ArmSinusoids.zeros(len(robot.arm_joints)))
+    log = simulate(
+        TruePlant(robot),
+        OpenLoop(ReducedDynamics(robot), tau=tau),
+        ref,
+        coords0,
+        eta0,
+        duration=2.0,
+    )
+    plant.reset(coords0, eta0)
+    coords = np.empty((2000, robot.nv))
+    for k in range(2000):
+        plant.advance(tau, 1e-3)
+        coords[k] = plant.state()[0]
+    reduced = log.coords[1:]
+    position = np.max(np.hypot(*(coords[:, :2] - reduced[:, :2]).T))
+    heading = np.max(np.abs(coords[:, 2] - reduced[:, 2]))
+    arms = robot.arm_coordinate_indices()
+    arm = np.max(np.abs(coords[:, arms] - reduced[:, arms])) if arms.size else 0.0
+    assert position < 1e-3 and heading < 1e-3 and arm < 1e-3, (position, heading, arm)
+    assert np.hypot(*(reduced[-1, :2] - reduced[0, :2])) > 0.3  # it did move
+
+
+def test_events_edit_the_model_like_the_reduced_plant(plants: dict[str, MujocoPlant]) -> None:
+    plant = plants["dual-arm"]
+    robot = plant.robot
+    event = UncertaintyEvent(
+        time=0.5,
+        link_mass={"base_link": 50.0, "right_arm_link2": 20.0},
+        link_inertia={"base_link": 15.0, "right_arm_link2": 10.0},
+        friction=[4.0] * 6,
+        disturbance=[-5, 10, 10, 10, 10, 10],
+    )
+    true = TruePlant(robot, [event])
+    true.advance_to(0.5)
+    coords, _ = _random_state(robot, np.random.default_rng(7))
+    q = robot.configuration(coords)
+    T = plant.velocity_map(float(coords[2]))
+    plant.apply_event(event)
+    M, _ = _joint_space(plant, coords, np.zeros(robot.n))
+    assert np.max(np.abs(T.T @ M @ T - true.dynamics.mass(q))) < 1e-9
+    assert np.allclose(plant.friction, 4.0) and plant.disturbance[0] == -5.0
+    plant.reset(robot.neutral_coordinates(), np.zeros(robot.n))  # back to nominal
+    M, _ = _joint_space(plant, coords, np.zeros(robot.n))
+    assert np.max(np.abs(T.T @ M @ T - ReducedDynamics(robot).mass(q))) < 1e-10
+    assert not np.any(plant.friction) and not np.any(plant.disturbance)
+
+
+def test_held_generalized_forces_act_in_reduced_coordinates(
+    plants: dict[str, MujocoPlant],
+) -> None:
+    """A reduced force ``f`` gives the reduced plant's acceleration ``Mbar^-1 f`` at rest."""
+    plant = plants["diff-drive-base"]
+    robot = plant.robot
+    plant.reset(robot.neutral_coordinates(), np.zeros(robot.n))
+    plant.apply_event(UncertaintyEvent(0.0, disturbance=[-25.0, 50.0]))
+    plant.advance(np.zeros(2), 0.01)
+    eta = plant.state()[1]
+    assert np.allclose(eta, [25.0 / 10.0 * 0.01, -50.0 / 5.0 * 0.01], rtol=0.02)
+
+
+def test_a_huge_wheel_torque_step_lifts_the_wheels_and_tips_the_base(
+    plants: dict[str, MujocoPlant],
+) -> None:
+    """Case A's start asks about 2,770 N m of each wheel (HSMNN): far beyond traction."""
+    plant = plants["dual-arm"]
+    robot = plant.robot
+    plant.reset(robot.neutral_coordinates(), np.zeros(robot.n))
+    tau = np.zeros(robot.n)
+    tau[:2] = 2770.0
+    first: dict[str, int] = {}
+    for k in range(1, 201):
+        plant.advance(tau, 1e-3)
+        signals = plant.validity()
+        for key in ("lift_off", "tipped"):
+            if signals[key] and key not in first:
+                first[key] = k
+        if len(first) == 2:
+            break
+    assert first.get("lift_off", 999) <= 20 and first.get("tipped", 999) <= 200, first
+    assert signals["slip_right"] > 10.0  # the wheels spin
+
+
+def test_a_free_spinning_massless_wheel_is_an_error_not_a_silent_reset(
+    plants: dict[str, MujocoPlant],
+) -> None:
+    plant = plants["diff-drive-base"]
+    plant.reset(plant.robot.neutral_coordinates(), np.zeros(2))
+    with pytest.raises(MujocoUnstable, match="huge acceleration"):
+        for _ in range(100):
+            plant.advance(np.array([50.0, -50.0]), 1e-3)
+
+
+def test_supports_are_where_the_casters_are(
+    dual_arm: Robot, base_only: Robot, tiago: Robot
+) -> None:
+    # TIAGo: four casters, each sphere touching the ground under its caster wheel
+    points = support_points(tiago)
+    assert len(points) == 4
+    assert all(abs(centre[2] - radius) < 1e-12 for centre, radius in points)
+    assert sorted(np.sign(c[0]) for c, _ in points) == [-1, -1, 1, 1]
+    # no casters: front and rear ends of the chassis box, on the centre line
+    front, rear = support_points(dual_arm)
+    assert front[0][0] == pytest.approx(0.3 + 1.0 - 0.075) and rear[0][0] == pytest.approx(
+        0.3 - 1.0 + 0.075
+    )
+    assert front[0][1] == 0.0 and front[1] == pytest.approx(0.075)
+    assert [c[0] for c, _ in support_points(base_only)] == pytest.approx([0.375, -0.375])
+
+
+def test_bad_settings_and_inputs_are_clear_errors(plants: dict[str, MujocoPlant]) -> None:
+    with pytest.raises(ParameterError, match="integrator"):
+        MujocoSettings(integrator="rk45")
+    with pytest.raises(ParameterError, match="timestep"):
+        MujocoSettings(timestep=0.0)
+    with pytest.raises(ParameterError, match="solimp"):
+        MujocoSettings(solimp=(0.9, 0.5, 0.001, 0.5, 2.0))
+    plant = plants["diff-drive-base"]
+    with pytest.raises(ParameterError, match="whole number of MuJoCo timesteps"):
+        plant.advance(np.zeros(2), 1.5e-3)
+    with pytest.raises(DimensionError, match="coords need 5 entries"):
+        plant.reset(np.zeros(3), np.zeros(2))
+    with pytest.raises(ParameterError, match="no_such_link"):
+        plant.apply_event(UncertaintyEvent(0.0, link_mass={"no_such_link": 1.0}))
+
+
+def test_the_reduced_plant_never_imports_mujoco() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, mmctrl, mmctrl.simulate, mmctrl.plant, mmctrl.mujoco_plant; "
+        "assert 'mujoco' not in sys.modules, 'mujoco imported'"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
