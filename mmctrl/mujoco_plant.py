@@ -564,7 +564,17 @@ class MujocoPlant:
         self._supports = {
             i for i in range(m.ngeom) if m.geom(i).name.startswith(_PREFIX + "support_")
         }
-        self._extra = np.zeros(robot.n)
+        self._nv, self._n = robot.nv, robot.n
+        self._offset_xyz = tuple(float(v) for v in self._offset)
+        self._coord_index = np.array([iv for iv, _, _ in self._joints], dtype=int)
+        self._qpos_index = np.array([iq for _, iq, _ in self._joints], dtype=int)
+        kinds = mujoco.mjtWarning
+        self._warnings = self.data.warning.number  # a live view of the warning counters
+        self._unstable = [
+            int(kind) for kind in (kinds.mjWARN_BADQACC, kinds.mjWARN_BADQVEL, kinds.mjWARN_BADQPOS)
+        ]
+        self._held = False  # event friction or disturbance to apply
+        self._applied_force = False  # qfrc_applied holds something
         self.reset(robot.neutral_coordinates(), np.zeros(robot.n))
 
     # ------------------------------------------------------------ coordinates
@@ -633,6 +643,7 @@ class MujocoPlant:
         self._mj.mj_resetData(m, d)
         self.friction = np.zeros(robot.n)
         self.disturbance = np.zeros(robot.n)
+        self._held = False
         self._theta = float(coords0[2])
         self._set_pose(coords0, 0.0, 0.0, 0.0)
         steps = int(round(self.settings.settle_time / m.opt.timestep))
@@ -647,6 +658,7 @@ class MujocoPlant:
             z = float(d.qpos[self._free_q + 2]) - self._nominal_height(pitch, roll)
             self._set_pose(coords0, z, roll, pitch)
         d.qfrc_applied[:] = 0.0
+        self._applied_force = False
         d.qvel[:] = self.velocity_map(self._theta) @ eta0
         d.qacc_warmstart[:] = 0.0
         d.time = 0.0
@@ -674,24 +686,26 @@ class MujocoPlant:
             raise ParameterError(
                 f"dt = {dt:g} s must be a whole number of MuJoCo timesteps ({m.opt.timestep:g} s)"
             )
-        tau = np.asarray(tau, dtype=float)
         d.ctrl[:] = tau
-        force = -self.disturbance
-        if np.any(self.friction):
-            force = force - self.friction * self.state()[1]
-        if generalized is not None:
-            force = force + np.asarray(generalized, dtype=float)
-        d.qfrc_applied[:] = 0.0
-        if np.any(force):
+        if self._held or generalized is not None:
+            force = -self.disturbance
+            if np.any(self.friction):
+                force = force - self.friction * self.state()[1]
+            if generalized is not None:
+                force = force + np.asarray(generalized, dtype=float)
             d.qfrc_applied[self._tau_dofs] = self._Bbar_inv @ force
-        before = int(d.warning[self._mj.mjtWarning.mjWARN_BADQACC].number)
+        elif self._applied_force:
+            d.qfrc_applied[:] = 0.0
+        self._applied_force = self._held or generalized is not None
+        counts, unstable = self._warnings, self._unstable
+        before = [int(counts[kind]) for kind in unstable]
+        start = float(d.time)
         self._mj.mj_step(m, d, steps)
-        if int(d.warning[self._mj.mjtWarning.mjWARN_BADQACC].number) != before:
+        if [int(counts[kind]) for kind in unstable] != before:
             raise MujocoUnstable(
-                f"{self.robot.name}: MuJoCo reports a non-finite or huge acceleration at "
-                f"dof {int(d.warning[self._mj.mjtWarning.mjWARN_BADQACC].lastinfo)} before "
-                f"t = {d.time:g} s (the state was reset); a wheel that spins free with a "
-                "tiny inertia does this"
+                f"{self.robot.name}: MuJoCo found a non-finite or huge state or acceleration "
+                f"between t = {start:g} s and {start + dt:g} s and reset the state; a wheel "
+                "that spins free with a tiny inertia does this"
             )
 
     @property
@@ -700,27 +714,28 @@ class MujocoPlant:
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """``(coords, eta)`` in mmctrl's coordinates (new arrays)."""
-        d, robot = self.data, self.robot
+        d = self.data
         qpos, qvel = d.qpos, d.qvel
-        i = self._free_q
-        quat = qpos[i + 3 : i + 7]
-        g_world = _quat_rot(quat, self._offset)
-        coords = np.empty(robot.nv)
-        coords[0] = qpos[i] + g_world[0]
-        coords[1] = qpos[i + 1] + g_world[1]
-        yaw = self._attitude()[0]
+        i, k = self._free_q, self._free_v
+        px, py, _, w, x, y, z = qpos[i : i + 7].tolist()
+        s = 2.0 / (w * w + x * x + y * y + z * z)  # rotation of a unit or near-unit quat
+        r00, r01, r02 = 1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)
+        r10, r11, r12 = s * (x * y + w * z), 1 - s * (x * x + z * z), s * (y * z - w * x)
+        gx, gy, gz = self._offset_xyz
+        yaw = math.atan2(r10, r00)
         self._theta += math.remainder(yaw - self._theta, 2 * math.pi)
+        coords = np.empty(self._nv)
+        coords[self._coord_index] = qpos[self._qpos_index]
+        coords[0] = px + r00 * gx + r01 * gy + r02 * gz
+        coords[1] = py + r10 * gx + r11 * gy + r12 * gz
         coords[2] = self._theta
-        for iv, iq, _ in self._joints:
-            coords[iv] = qpos[iq]
-        k = self._free_v
-        omega_body = np.asarray(qvel[k + 3 : k + 6], dtype=float)
-        v_p0 = np.asarray(qvel[k : k + 3], dtype=float) + _quat_rot(
-            quat, np.cross(omega_body, self._offset)
-        )
-        eta = np.empty(robot.n)
-        eta[0] = v_p0[0] * math.cos(yaw) + v_p0[1] * math.sin(yaw)
-        eta[1] = omega_body[2]
+        vx, vy, _, wx, wy, wz = qvel[k : k + 6].tolist()
+        cx, cy, cz = wy * gz - wz * gy, wz * gx - wx * gz, wx * gy - wy * gx  # w x g
+        vx += r00 * cx + r01 * cy + r02 * cz  # velocity of P0
+        vy += r10 * cx + r11 * cy + r12 * cz
+        eta = np.empty(self._n)
+        eta[0] = vx * math.cos(yaw) + vy * math.sin(yaw)
+        eta[1] = wz
         eta[2:] = qvel[self._arm_dofs]
         return coords, eta
 
@@ -768,6 +783,7 @@ class MujocoPlant:
             self.friction = self.friction + event.friction
         if event.disturbance is not None:
             self.disturbance = self.disturbance + event.disturbance
+        self._held = bool(np.any(self.friction) or np.any(self.disturbance))
 
     def validity(self) -> dict[str, float]:
         """Physical-validity signals of the current state (booleans as 1.0 / 0.0).

@@ -232,7 +232,7 @@ def test_a_free_spinning_massless_wheel_is_an_error_not_a_silent_reset(
 ) -> None:
     plant = plants["diff-drive-base"]
     plant.reset(plant.robot.neutral_coordinates(), np.zeros(2))
-    with pytest.raises(MujocoUnstable, match="huge acceleration"):
+    with pytest.raises(MujocoUnstable, match="huge state or acceleration between t = "):
         for _ in range(100):
             plant.advance(np.array([50.0, -50.0]), 1e-3)
 

@@ -1,0 +1,118 @@
+"""Cost of one 1 ms control step on the MuJoCo plant beside the reduced plant.
+
+For each robot (dual-arm, tiago_dual), from a moving start (v = 0.3 m/s, omega = 0.2 rad/s,
+gravity held at the joints, the wheels driven), the median over timeit loops of one control
+step of ``--dt`` with the torque held:
+
+* **reduced**: :class:`mmctrl.plant.TruePlant`'s in-place RK4 step (the simulator's inner
+  step: ``crba`` + ``nonLinearEffects`` + the kernels, four stages), on its fast path;
+* **mujoco**: :meth:`mmctrl.mujoco_plant.MujocoPlant.advance` then ``state()`` (what the
+  simulator will call per tick), RK4 at h = 1 ms by default;
+* **mj_step**: MuJoCo's bare ``mj_step`` (no mmctrl code), for the binding's share;
+* **validity**: one :meth:`~mmctrl.mujoco_plant.MujocoPlant.validity` call (an extra
+  ``mj_forward``), for a caller that logs the signals every tick.
+
+The ratio ``mujoco / reduced`` is measured in the same process, both loops interleaved.
+
+    python benchmarks/mujoco_plant.py           # table
+    python benchmarks/mujoco_plant.py --json    # one JSON object
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(1, str(Path(__file__).resolve().parents[1]))
+
+from _timing import machine_info, median_time  # noqa: E402
+
+from mmctrl.dynamics import ReducedDynamics  # noqa: E402
+from mmctrl.errors import RobotWarning  # noqa: E402
+from mmctrl.mujoco_plant import MujocoPlant, MujocoSettings  # noqa: E402
+from mmctrl.plant import TruePlant  # noqa: E402
+from mmctrl.robot import load_robot  # noqa: E402
+
+
+def measure(name: str, dt: float, number: int, repeat: int) -> dict[str, float]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RobotWarning)
+        robot = load_robot(name, visuals=False)
+    dyn = ReducedDynamics(robot)
+    coords = robot.neutral_coordinates()
+    eta = np.zeros(robot.n)
+    eta[:2] = (0.3, 0.2)
+    gravity = dyn.terms(robot.configuration(coords), np.zeros(robot.n)).Gbar
+    tau = np.linalg.solve(dyn.Bbar, gravity)
+    tau[:2] += (0.3 * robot.radius, 0.1 * robot.radius)
+
+    reduced = TruePlant(robot)
+    stepper = reduced._stepper()
+    assert stepper is not None
+    stepper.load(coords, eta)
+
+    def reduced_step() -> None:
+        stepper.step(tau, dt)
+
+    plant = MujocoPlant(robot, MujocoSettings())
+    plant.reset(coords, eta)
+
+    def mujoco_step() -> None:
+        plant.advance(tau, dt)
+        plant.state()
+
+    import mujoco
+
+    steps = int(round(dt / plant.model.opt.timestep))
+
+    def bare_step() -> None:
+        mujoco.mj_step(plant.model, plant.data, steps)
+
+    reduced_step(), mujoco_step()  # warm-up (numba kernels load)
+    out: dict[str, float] = {"reduced_us": 0.0, "mujoco_us": 0.0}
+    rounds = 3
+    for _ in range(rounds):  # interleaved, so both see the same machine load
+        out["reduced_us"] += median_time(reduced_step, number=number, repeat=repeat) / rounds
+        out["mujoco_us"] += median_time(mujoco_step, number=number, repeat=repeat) / rounds
+    out["mj_step_us"] = median_time(bare_step, number=number, repeat=repeat)
+    out["validity_us"] = median_time(plant.validity, number=number // 4 or 1, repeat=repeat)
+    for key in list(out):
+        out[key] *= 1e6
+    out["ratio"] = out["mujoco_us"] / out["reduced_us"]
+    out["nv_mujoco"] = float(plant.model.nv)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robots", nargs="+", default=["dual-arm", "tiago_dual"])
+    parser.add_argument("--dt", type=float, default=1e-3, help="control period [s]")
+    parser.add_argument("--number", type=int, default=300, help="steps per timeit loop")
+    parser.add_argument("--repeat", type=int, default=7, help="timeit loops")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args(argv)
+    results: dict[str, Any] = {
+        name: measure(name, args.dt, args.number, args.repeat) for name in args.robots
+    }
+    if args.json:
+        print(json.dumps({"machine": machine_info(), "results": results}, indent=1))
+        return 0
+    print(f"one control step of {args.dt * 1e3:g} ms (median of timeit loops, µs)")
+    print(f"{'robot':<12} {'reduced':>9} {'mujoco':>9} {'ratio':>7} {'mj_step':>9} {'validity':>9}")
+    for name, row in results.items():
+        print(
+            f"{name:<12} {row['reduced_us']:9.1f} {row['mujoco_us']:9.1f} {row['ratio']:7.2f} "
+            f"{row['mj_step_us']:9.1f} {row['validity_us']:9.1f}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
