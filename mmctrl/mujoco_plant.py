@@ -573,6 +573,7 @@ class MujocoPlant:
         self._unstable = [
             int(kind) for kind in (kinds.mjWARN_BADQACC, kinds.mjWARN_BADQVEL, kinds.mjWARN_BADQPOS)
         ]
+        self._velocity6 = np.zeros(6)
         self._held = False  # event friction or disturbance to apply
         self._applied_force = False  # qfrc_applied holds something
         self.reset(robot.neutral_coordinates(), np.zeros(robot.n))
@@ -798,18 +799,18 @@ class MujocoPlant:
           contact.
         """
         m, d, mj = self.model, self.data, self._mj
-        mj.mj_forward(m, d)
+        mj.mj_kinematics(m, d)  # positions, contacts and velocities of this state only
+        mj.mj_comPos(m, d)
+        mj.mj_collision(m, d)
+        mj.mj_comVel(m, d)
         out: dict[str, float] = {}
-        res = np.zeros(6)
+        res, r = self._velocity6, self.robot.radius
         for side, body in zip(("right", "left"), self._wheel_bodies):
             mj.mj_objectVelocity(m, d, mj.mjtObj.mjOBJ_BODY, body, res, 0)
-            point = res[3:] + np.cross(res[:3], [0.0, 0.0, -self.robot.radius])
-            out[f"slip_{side}"] = math.hypot(point[0], point[1])
-        touching: set[int] = set()
-        for k in range(d.ncon):
-            contact = d.contact[k]
-            touching.add(int(contact.geom1))
-            touching.add(int(contact.geom2))
+            wx, wy, _, vx, vy, _ = res.tolist()
+            # the wheel material at the sphere's lowest point: v + w x (0, 0, -r)
+            out[f"slip_{side}"] = math.hypot(vx - r * wy, vy + r * wx)
+        touching = set(d.contact.geom[: d.ncon].ravel().tolist())
         for side, geom in zip(("right", "left"), self._wheel_geoms):
             out[f"lift_off_{side}"] = float(geom not in touching)
         out["lift_off"] = max(out["lift_off_right"], out["lift_off_left"])

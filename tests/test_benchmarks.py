@@ -84,3 +84,13 @@ def test_sweep_throughput_runs() -> None:
     )
     (row,) = data["results"]
     assert row["runs"] == 4 and row["statuses"] == ["ok"] and row["ratio"] == 1.0
+
+
+def test_mujoco_plant_benchmark_prints_both_plants() -> None:
+    pytest.importorskip("mujoco")
+    data = run_json(
+        "mujoco_plant.py", "--robots", "diff-drive-base", "--number", "20", "--repeat", "2"
+    )
+    row = data["results"]["diff-drive-base"]
+    assert {"reduced_us", "mujoco_us", "ratio", "mj_step_us", "validity_us"} <= set(row)
+    assert all(row[key] > 0 for key in ("reduced_us", "mujoco_us", "ratio"))
