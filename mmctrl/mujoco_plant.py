@@ -179,11 +179,16 @@ def _urdf_for_mujoco(path: Path) -> str:
 
 
 def _root_link(robot: Robot) -> str:
-    model = robot.model
-    for frame in model.frames:
-        if frame.parentJoint == 1 and frame.type.name == "BODY":
-            return str(frame.name)
-    raise RobotDescriptionError(f"{robot.name}: no root link in the model")  # pragma: no cover
+    """The URDF's root link: the one link that no joint has as its child."""
+    from lxml import etree
+
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
+    root = etree.parse(str(robot.source), parser).getroot()
+    children = {c.get("link") for joint in root.iter("joint") for c in joint.findall("child")}
+    roots = [link.get("name", "") for link in root.iter("link") if link.get("name") not in children]
+    if len(roots) != 1 or not robot.model.existFrame(roots[0]):  # pragma: no cover - checked
+        raise RobotDescriptionError(f"{robot.source}: no single root link ({roots})")
+    return roots[0]
 
 
 def _link_offset(robot: Robot) -> np.ndarray:
@@ -382,6 +387,10 @@ def build_spec(robot: Robot, settings: MujocoSettings | None = None) -> Any:
     if len(roots) != 1:  # pragma: no cover - a URDF has one root link
         raise RobotDescriptionError(f"{robot.name}: the URDF has {len(roots)} root links")
     base = roots[0]
+    if base.name != _root_link(robot):  # pragma: no cover - both read the same file
+        raise RobotDescriptionError(
+            f"{robot.name}: MuJoCo's root body {base.name!r} is not the URDF's root link"
+        )
     offset = _link_offset(robot)  # P0 in the root link frame
     base.pos = -offset
     base.quat = [1.0, 0.0, 0.0, 0.0]
