@@ -53,6 +53,26 @@ def _robots(dual_arm: Robot, base_only: Robot, tiago: Robot) -> dict[str, Robot]
     return {"dual-arm": dual_arm, "diff-drive-base": base_only, "tiago_dual": tiago}
 
 
+def _shift_axle(root: Any) -> None:
+    """Put the wheel axle 0.2 m behind and 0.1 m below base_link's origin."""
+    for joint in root.iter("joint"):
+        if joint.get("name", "").startswith("wheel_"):
+            origin = joint.find("origin")
+            y = origin.get("xyz").split()[1]
+            origin.set("xyz", f"-0.2 {y} -0.1")
+
+
+@pytest.fixture(scope="module")
+def offset_root(tmp_path_factory: pytest.TempPathFactory) -> MujocoPlant:
+    """A user's URDF whose root link origin is not above P0 (offset in x and z)."""
+    from conftest import edit_urdf
+
+    from mmctrl.robot import bundled_urdf
+
+    path = tmp_path_factory.mktemp("offset") / "offset_root.urdf"
+    return MujocoPlant(load_robot(edit_urdf(bundled_urdf("dual-arm"), path, _shift_axle)))
+
+
 def _joint_space(plant: MujocoPlant, coords: np.ndarray, eta: np.ndarray) -> tuple[Any, Any]:
     """MuJoCo's ``M`` and ``qfrc_bias`` at ``(coords, eta)`` with the base level on the ground."""
     m, d = plant.model, plant.data
@@ -81,10 +101,12 @@ def _random_state(robot: Robot, rng: np.random.Generator) -> tuple[np.ndarray, n
     return coords, rng.uniform(-1.0, 1.0, robot.n)
 
 
-@pytest.mark.parametrize("name", ["dual-arm", "diff-drive-base", "tiago_dual"])
-def test_mass_matrix_through_S_equals_Mbar(name: str, plants: dict[str, MujocoPlant]) -> None:
+@pytest.mark.parametrize("name", ["dual-arm", "diff-drive-base", "tiago_dual", "offset-root"])
+def test_mass_matrix_through_S_equals_Mbar(
+    name: str, plants: dict[str, MujocoPlant], offset_root: MujocoPlant
+) -> None:
     """``T^T M_mujoco T = Mbar`` (T: the free joint's rows of S) and the bias terms agree."""
-    plant = plants[name]
+    plant = offset_root if name == "offset-root" else plants[name]
     robot = plant.robot
     dyn = ReducedDynamics(robot, _floored(robot))
     nominal = ReducedDynamics(robot)
@@ -107,9 +129,11 @@ def test_mass_matrix_through_S_equals_Mbar(name: str, plants: dict[str, MujocoPl
         assert np.max(np.abs(h_mj - h)) < 1e-6 * max(1.0, float(np.max(np.abs(h))))
 
 
-@pytest.mark.parametrize("name", ["dual-arm", "diff-drive-base", "tiago_dual"])
-def test_state_round_trips_through_reset(name: str, plants: dict[str, MujocoPlant]) -> None:
-    plant = plants[name]
+@pytest.mark.parametrize("name", ["dual-arm", "diff-drive-base", "tiago_dual", "offset-root"])
+def test_state_round_trips_through_reset(
+    name: str, plants: dict[str, MujocoPlant], offset_root: MujocoPlant
+) -> None:
+    plant = offset_root if name == "offset-root" else plants[name]
     robot = plant.robot
     coords, eta = _random_state(robot, np.random.default_rng(3))
     coords[2] = 7.0  # beyond pi: the heading is unwrapped from its reset value
@@ -138,10 +162,12 @@ def _open_loop_case(robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return coords, eta0, tau
 
 
-@pytest.mark.parametrize("name", ["dual-arm", "diff-drive-base", "tiago_dual"])
-def test_open_loop_follows_the_reduced_plant(name: str, plants: dict[str, MujocoPlant]) -> None:
+@pytest.mark.parametrize("name", ["dual-arm", "diff-drive-base", "tiago_dual", "offset-root"])
+def test_open_loop_follows_the_reduced_plant(
+    name: str, plants: dict[str, MujocoPlant], offset_root: MujocoPlant
+) -> None:
     """2 s of constant torques: pose within 1 mm / 1 mrad, arm joints within 1 mrad."""
-    plant = plants[name]
+    plant = offset_root if name == "offset-root" else plants[name]
     robot = plant.robot
     coords0, eta0, tau = _open_loop_case(robot)
     ref = Reference(Circle((0.0, 0.0), 1.0, 1.0), ArmSinusoids.zeros(len(robot.arm_joints)))
