@@ -10,8 +10,9 @@ The MuJoCo model (:func:`build_spec`) is imported from the URDF with ``mujoco.Mj
 * a free joint on the URDF root link, placed so that P0 lies on the ground (``z = r`` for a
   root link at axle height): a plain URDF import would weld the root link to the world;
 * a ground plane and **explicit contact pairs** only: every URDF geom has its collisions off
-  (a URDF wheel cylinder touches at its rim and scrubs), mesh geoms are dropped (none is
-  needed for physics, so no ``package://`` file is opened);
+  (a URDF wheel cylinder touches at its rim and scrubs; MuJoCo then discards them as
+  visual-only), visuals and mesh geoms are dropped before the import (none is needed for
+  physics, so no ``package://`` file is opened);
 * a sphere of radius ``r`` in each driving-wheel body, paired with the ground with
   ``condim = 3`` and friction ``wheel_friction`` (default 2);
 * massless, frictionless (``condim = 1``) support spheres on the base: one per passive caster
@@ -853,6 +854,12 @@ def _check_event(robot: Robot, event: UncertaintyEvent) -> None:
                 raise ParameterError(
                     f"event at t={event.time:g} s names link {link!r}, which is not in {robot.name}"
                 )
+    for link, dm in event.link_mass.items():
+        mass = robot.link_inertials.get(link, (0.0, None))[0]
+        if mass + dm < 0:
+            raise ParameterError(
+                f"event at t={event.time:g} s: link {link!r} mass {mass:g} kg + {dm:g} kg < 0"
+            )
     for name in ("friction", "disturbance"):
         value = getattr(event, name)
         if value is not None and len(value) != robot.n:

@@ -253,6 +253,23 @@ def test_a_huge_wheel_torque_step_lifts_the_wheels_and_tips_the_base(
     assert signals["slip_right"] > 10.0  # the wheels spin
 
 
+def test_a_base_that_lands_on_its_chassis_is_tipped_whatever_the_angle(
+    dual_arm: Robot,
+) -> None:
+    """100 N m on each wheel flips the dual-arm robot backwards onto its chassis box."""
+    plant = MujocoPlant(dual_arm, MujocoSettings(tip_angle=3.0))  # the angle alone: never
+    plant.reset(dual_arm.neutral_coordinates(), np.zeros(dual_arm.n))
+    tau = np.zeros(dual_arm.n)
+    tau[:2] = 100.0
+    for _ in range(1500):
+        plant.advance(tau, 1e-3)
+        signals = plant.validity()
+        if signals["chassis_contact"]:
+            break
+    assert signals["chassis_contact"] == 1.0 and signals["tipped"] == 1.0
+    assert plant.time < 1.5
+
+
 def test_a_free_spinning_massless_wheel_is_an_error_not_a_silent_reset(
     plants: dict[str, MujocoPlant],
 ) -> None:
@@ -306,3 +323,8 @@ def test_the_reduced_plant_never_imports_mujoco() -> None:
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+def test_an_event_that_makes_a_mass_negative_is_refused(plants: dict[str, MujocoPlant]) -> None:
+    with pytest.raises(ParameterError, match="mass 30 kg \\+ -40 kg < 0"):
+        plants["dual-arm"].apply_event(UncertaintyEvent(0.0, link_mass={"base_link": -40.0}))
