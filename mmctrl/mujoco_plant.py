@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from .dynamics import input_matrix, selection_matrix
 from .errors import DimensionError, MmctrlError, ParameterError, RobotDescriptionError
 from .plant import UncertaintyEvent
 from .robot import Robot
@@ -161,12 +162,21 @@ class MujocoSettings:
 # --------------------------------------------------------------------------- the model
 
 
+def _urdf_root(path: Path | None) -> Any:
+    """The URDF's ``<robot>`` element (parsed safely: no entities, no network, no DTD)."""
+    from lxml import etree
+
+    if path is None:
+        raise RobotDescriptionError("the MuJoCo plant needs the robot's URDF file")
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
+    return etree.parse(str(path), parser).getroot()
+
+
 def _urdf_for_mujoco(path: Path) -> str:
     """The URDF without visuals and mesh collision geoms (no file is opened by MuJoCo)."""
     from lxml import etree
 
-    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
-    root = etree.parse(str(path), parser).getroot()
+    root = _urdf_root(path)
     for element in list(root):
         if element.tag not in ("link", "joint", "material"):
             root.remove(element)  # transmissions, gazebo and mujoco extensions
@@ -181,10 +191,7 @@ def _urdf_for_mujoco(path: Path) -> str:
 
 def _root_link(robot: Robot) -> str:
     """The URDF's root link: the one link that no joint has as its child."""
-    from lxml import etree
-
-    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
-    root = etree.parse(str(robot.source), parser).getroot()
+    root = _urdf_root(robot.source)
     children = {c.get("link") for joint in root.iter("joint") for c in joint.findall("child")}
     roots = [link.get("name", "") for link in root.iter("link") if link.get("name") not in children]
     if len(roots) != 1 or not robot.model.existFrame(roots[0]):  # pragma: no cover - checked
@@ -236,13 +243,9 @@ def support_points(robot: Robot) -> list[tuple[np.ndarray, float]]:
 
 
 def _root_primitives(robot: Robot) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """The root link's primitive collision geoms: ``(kind, centre rel. P0, half sizes)``."""
-    if robot.source is None:
-        return []
-    from lxml import etree
-
-    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
-    root = etree.parse(str(robot.source), parser).getroot()
+    """The root link's unrotated primitive collision geoms: ``(kind, centre rel. P0, half
+    sizes)``; rotated ones are left out (no bundled robot has one)."""
+    root = _urdf_root(robot.source)
     name = _root_link(robot)
     offset = _link_offset(robot)
     out = []
@@ -372,7 +375,7 @@ def build_spec(robot: Robot, settings: MujocoSettings | None = None) -> Any:
             full = np.array(body.fullinertia, dtype=float)
             full[:3] += _INERTIA_FLOOR  # the nearest valid inertia may be singular
             body.fullinertia = full
-        if body.joints and body.mass <= 0 and not body.explicitinertial:
+        if body.joints and body.mass <= 0:
             # a massless moving link (the base robot's wheels): MuJoCo refuses it
             body.mass = MASSLESS_LINK_FLOOR
             body.inertia = [MASSLESS_LINK_FLOOR] * 3
@@ -521,7 +524,8 @@ class MujocoPlant:
     an :class:`~mmctrl.plant.UncertaintyEvent` and :meth:`validity` for the
     physical-validity signals. Not thread-safe (one per thread).
 
-    State mapping (docs/model.md section 2.1): ``x, y`` is P0, the free joint's position
+    The model and its checks: docs/plants.md. State mapping (docs/model.md section 2.1,
+    docs/plants.md section 3): ``x, y`` is P0, the free joint's position
     shifted by the root link's offset; ``th`` the heading of the base's x axis, unwrapped
     across calls; ``v`` the world velocity of P0 along the heading, ``omega`` the base's
     body-frame z rate; wheel angles and arm coordinates and rates from their joints.
@@ -555,9 +559,6 @@ class MujocoPlant:
         self._arm_dofs = np.array(
             [int(m.jnt_dofadr[m.joint(name).id]) for name in robot.arm_joints], dtype=int
         )
-        self._coord_of_dof = {dof: iv for iv, _, dof in self._joints}
-        from .dynamics import input_matrix, selection_matrix
-
         self._S = selection_matrix(robot)
         Bbar = self._S.T @ input_matrix(robot)
         self._Bbar_inv = np.linalg.inv(Bbar)
@@ -567,12 +568,8 @@ class MujocoPlant:
         geom = {name: m.geom(_PREFIX + name).id for name in ("wheel_right", "wheel_left")}
         self._wheel_geoms = (geom["wheel_right"], geom["wheel_left"])
         self._wheel_bodies = tuple(int(m.geom_bodyid[g]) for g in self._wheel_geoms)
-        self._ground = int(m.geom(_PREFIX + "ground").id)
         self._chassis = {
             i for i in range(m.ngeom) if m.geom(i).name.startswith(_PREFIX + "chassis_")
-        }
-        self._supports = {
-            i for i in range(m.ngeom) if m.geom(i).name.startswith(_PREFIX + "support_")
         }
         self._nv, self._n = robot.nv, robot.n
         self._offset_xyz = tuple(float(v) for v in self._offset)
