@@ -38,13 +38,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .dynamics import input_matrix, selection_matrix
-from .errors import DimensionError, MmctrlError, ParameterError, RobotDescriptionError
+from .errors import (
+    DimensionError,
+    MmctrlError,
+    ParameterError,
+    RobotDescriptionError,
+    did_you_mean,
+)
 from .plant import UncertaintyEvent
 from .robot import Robot
 
@@ -131,9 +138,13 @@ class MujocoSettings:
     def __post_init__(self) -> None:
         for name in ("timestep", "tolerance", "impratio", "wheel_friction", "tip_angle"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (number and math.isfinite(value) and value > 0):
                 raise ParameterError(f"[plant.mujoco] {name} must be a finite number > 0")
-        if not (math.isfinite(self.settle_time) and self.settle_time >= 0):
+        settle = self.settle_time
+        if isinstance(settle, bool) or not isinstance(settle, (int, float)):
+            raise ParameterError("[plant.mujoco] settle_time must be a number [s]")
+        if not (math.isfinite(settle) and settle >= 0):
             raise ParameterError("[plant.mujoco] settle_time must be a finite number >= 0")
         if self.integrator not in _INTEGRATORS:
             raise ParameterError(
@@ -153,6 +164,29 @@ class MujocoSettings:
                 "[plant.mujoco] solimp must be (dmin, dmax, width, midpoint, power) with "
                 "0 < dmin <= dmax < 1"
             )
+
+    @classmethod
+    def from_table(cls, table: Mapping[str, Any]) -> MujocoSettings:
+        """Settings from a ``[plant.mujoco]`` table (keys: the field names; lists for tuples)."""
+        fields = [f.name for f in dataclasses.fields(cls)]
+        for key in table:
+            if key not in fields:
+                raise ParameterError(
+                    f"[plant.mujoco] unknown key {key!r}; keys: {', '.join(fields)}"
+                    f"{did_you_mean(key, fields)}"
+                )
+        values = dict(table)
+        for key in ("solref", "solimp"):
+            if isinstance(values.get(key), list):
+                values[key] = tuple(float(v) for v in values[key])
+        for key in ("iterations", "noslip_iterations"):
+            if key in values and (
+                isinstance(values[key], bool) or not isinstance(values[key], int)
+            ):
+                raise ParameterError(f"[plant.mujoco] {key} must be an integer")
+        if "joint_limits" in values and not isinstance(values["joint_limits"], bool):
+            raise ParameterError("[plant.mujoco] joint_limits must be true or false")
+        return cls(**values)
 
     @property
     def contact_solref(self) -> tuple[float, float]:

@@ -304,6 +304,16 @@ def test_bad_settings_and_inputs_are_clear_errors(plants: dict[str, MujocoPlant]
         MujocoSettings(timestep=0.0)
     with pytest.raises(ParameterError, match="solimp"):
         MujocoSettings(solimp=(0.9, 0.5, 0.001, 0.5, 2.0))
+    table = {"timestep": 5e-4, "solref": [0.004, 1.0], "joint_limits": True}
+    settings = MujocoSettings.from_table(table)
+    assert settings.solref == (0.004, 1.0) and settings.contact_solref == (0.004, 1.0)
+    assert MujocoSettings.from_table({"timestep": 5e-4}).contact_solref == (1e-3, 1.0)
+    with pytest.raises(ParameterError, match="unknown key 'tip_angel'.*did you mean 'tip_angle'"):
+        MujocoSettings.from_table({"tip_angel": 0.3})
+    with pytest.raises(ParameterError, match="settle_time must be a number"):
+        MujocoSettings.from_table({"settle_time": "0.1"})
+    with pytest.raises(ParameterError, match="iterations must be an integer"):
+        MujocoSettings.from_table({"iterations": 1.5})
     plant = plants["diff-drive-base"]
     with pytest.raises(ParameterError, match="whole number of MuJoCo timesteps"):
         plant.advance(np.zeros(2), 1.5e-3)
