@@ -193,6 +193,43 @@ def test_open_loop_follows_the_reduced_plant(
     assert np.hypot(*(reduced[-1, :2] - reduced[0, :2])) > 0.3  # it did move
 
 
+@pytest.mark.parametrize("controller", ["ctc", "hsmnn"])
+def test_a_closed_loop_that_starts_on_its_reference_stays_on_it(
+    controller: str, plants: dict[str, MujocoPlant]
+) -> None:
+    """Case A's circle (2 m/s, 1 rad/s), nominal, from the reference: 3 s within 5 mm.
+
+    A plain loop over the plant's methods (zero-order hold at 1 ms), as the simulator will
+    drive it; the wheels keep their contact all along.
+    """
+    from cases import case_a
+
+    from mmctrl.controllers import make_controller
+    from mmctrl.controllers.base import Measurement
+
+    plant = plants["dual-arm"]
+    robot = plant.robot
+    ref = case_a(duration=3.0, uncertain=False).reference
+    start = ref.sample(0.0)
+    coords = robot.coordinates(tuple(start.base.pose), dict(zip(robot.arm_joints, start.q_d)))
+    ctrl = make_controller(controller, ReducedDynamics(robot))
+    ctrl.reset()
+    plant.reset(coords, np.concatenate([[start.base.v, start.base.omega], start.dq_d]))
+    worst = 0.0
+    for k in range(3001):
+        t = k * 1e-3
+        coords, eta = plant.state()
+        sample = ref.sample(t)
+        worst = max(worst, float(np.hypot(*(coords[:2] - sample.base.pose[:2]))))
+        if k == 3000:
+            break
+        tau = ctrl.compute(t, Measurement(t, coords, robot.configuration(coords), eta), sample).tau
+        plant.advance(tau, 1e-3)
+        if k % 100 == 0:
+            assert plant.validity()["lift_off"] == 0.0, t
+    assert worst < 5e-3, worst
+
+
 def test_events_edit_the_model_like_the_reduced_plant(plants: dict[str, MujocoPlant]) -> None:
     plant = plants["dual-arm"]
     robot = plant.robot
