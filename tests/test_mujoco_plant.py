@@ -308,8 +308,9 @@ def test_a_base_that_lands_on_its_chassis_is_tipped_whatever_the_angle(
 
 
 def test_a_free_spinning_massless_wheel_is_an_error_not_a_silent_reset(
-    plants: dict[str, MujocoPlant],
+    plants: dict[str, MujocoPlant], tmp_path: Any, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning to MUJOCO_LOG.TXT here
     plant = plants["diff-drive-base"]
     plant.reset(plant.robot.neutral_coordinates(), np.zeros(2))
     with pytest.raises(MujocoUnstable, match="huge state or acceleration between t = "):
