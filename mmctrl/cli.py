@@ -501,6 +501,7 @@ def _run_live(
         with LiveViewer(
             robot.model,
             robot.visual_model,
+            asset_roots=robot.asset_folders(),
             web_port=args.port,
             realtime_factor=realtime,
             quiet=True,

@@ -278,6 +278,18 @@ class Robot:
             object.__setattr__(self, "_layout_cache", cached)
         return cached  # type: ignore[no-any-return]
 
+    def asset_folders(self) -> tuple[Path, ...] | None:
+        """The real folders this robot's meshes and textures may come from, or ``None``.
+
+        Its URDF's folder, the package folders it was loaded with and ``ROS_PACKAGE_PATH``
+        (:func:`mmctrl.resources.asset_roots`); every viewer passes them so that a COLLADA
+        texture is confined by the same rule as the meshes. ``None`` for a robot built
+        without a URDF file.
+        """
+        if self.source is None:
+            return None
+        return asset_roots(self.source, self.package_dirs).folders
+
     def describe(self) -> str:
         arms = "; ".join(f"{a}: {', '.join(j)}" for a, j in self.arms.items()) or "none"
         return (

@@ -351,3 +351,68 @@ def test_pages_cannot_talk_back_and_there_is_no_command_port(robot):
         assert viewer._window is not None
         assert viewer._window.request_web_url() == viewer.url
         viewer.show(_neutral(model))
+
+
+def test_live_view_confines_dae_textures_to_the_robots_folders(tmp_path, monkeypatch):
+    """A COLLADA texture beside the URDF but outside the mesh's own folder is drawn live when
+    the robot's folders are passed (as ``run --live`` does), dropped without them."""
+    import base64
+    import warnings
+
+    import mmctrl.viz.live as live_module
+    from mmctrl.cli import main
+    from mmctrl.resources import AssetWarning
+    from mmctrl.robot import load_robot
+
+    try:
+        from test_trust_files import DAE, PNG, URDF, _scenario_text
+    except ImportError:  # tests/ imported as a package
+        from tests.test_trust_files import (  # type: ignore[no-redef]
+            DAE,
+            PNG,
+            URDF,
+            _scenario_text,
+        )
+
+    folder = tmp_path / "robot"
+    (folder / "sub").mkdir(parents=True)
+    (folder / "tex.png").write_bytes(PNG)
+    (folder / "sub" / "tex.dae").write_text(
+        DAE.format(images='<image id="t"><init_from>../tex.png</init_from></image>'),
+        encoding="utf-8",
+    )
+    urdf = folder / "mm.urdf"
+    urdf.write_text(URDF.format(mesh="sub/tex.dae"), encoding="utf-8")
+    robot = load_robot(urdf, visuals=True)
+    assert robot.asset_folders() == (folder.resolve(),)
+    png = base64.b64encode(PNG)
+
+    def scene_bytes(asset_roots) -> bytes:
+        with LiveViewer(
+            robot.model, robot.visual_model, asset_roots=asset_roots, web_port=0, quiet=True
+        ) as viewer:
+            viewer.show(pin.neutral(robot.model))
+            code, got = _ws_session(viewer.web_port_in_use, {})
+        assert code is None and got
+        return repr(got).encode()
+
+    assert png in scene_bytes(robot.asset_folders())
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert png not in scene_bytes(None)
+    assert any(issubclass(w.category, AssetWarning) for w in caught)
+
+    # `run --live` hands the viewer the robot's folders
+    seen: dict[str, object] = {}
+
+    class Spy(LiveViewer):
+        def __init__(self, *args, **kwargs):
+            seen.update(kwargs)
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(live_module, "LiveViewer", Spy)
+    (folder / "sc.toml").write_text(_scenario_text("mm.urdf"), encoding="utf-8")
+    argv = ["run", str(folder / "sc.toml"), "--controller", "ctc", "--live", "--port", "0"]
+    argv += ["--out", str(tmp_path / "out"), "--quiet", "--no-figures"]
+    assert main(argv) == 0
+    assert seen["asset_roots"] == (folder.resolve(),)

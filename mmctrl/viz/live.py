@@ -226,6 +226,10 @@ class LiveViewer:
         open_browser: open the page in the default browser once the server is up.
         show_axes: meshcat's world axes.
         quiet: do not print the URL on start.
+        asset_roots: the real folders the robot's meshes and COLLADA textures may come from
+            (``Robot.asset_folders()``: its URDF's folder and package folders); a texture
+            outside them is dropped with a warning. ``None``: textures only from each mesh's
+            own folder tree.
     """
 
     def __init__(
@@ -247,6 +251,7 @@ class LiveViewer:
         open_browser: bool = False,
         show_axes: bool = False,
         quiet: bool = False,
+        asset_roots: Sequence[Any] | None = None,
     ) -> None:
         if realtime_factor is not None and not realtime_factor > 0:
             raise ValueError(f"realtime_factor must be positive or None, got {realtime_factor}")
@@ -268,6 +273,7 @@ class LiveViewer:
         self.open_browser = bool(open_browser)
         self.show_axes = bool(show_axes)
         self.quiet = bool(quiet)
+        self.asset_roots = None if asset_roots is None else tuple(asset_roots)
 
         self.proc: subprocess.Popen[bytes] | None = None
         self._pending = b""
@@ -309,7 +315,13 @@ class LiveViewer:
             if not self.show_axes:
                 vis["/Axes"].set_property("visible", False)
             self._scene = RobotScene(
-                vis, self.model, self.visual_model, _ROOT, colour=self.colour, tint=self.tint
+                vis,
+                self.model,
+                self.visual_model,
+                _ROOT,
+                colour=self.colour,
+                tint=self.tint,
+                asset_roots=self.asset_roots,
             )
             self.set_camera(*camera_for_bounds((-1.0, -1.0), (1.0, 1.0), margin=0.8, height=0.3))
         except BaseException:

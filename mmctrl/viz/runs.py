@@ -123,15 +123,6 @@ def _trusted_spec(spec: Any, trusted: Sequence[str | os.PathLike[str]]) -> dict[
     return dict(spec)
 
 
-def _asset_folders(robot: Any) -> tuple[Path, ...] | None:
-    """The folders the robot's files may come from (its URDF's and its package folders)."""
-    from ..resources import asset_roots
-
-    if getattr(robot, "source", None) is None:
-        return None
-    return asset_roots(robot.source, getattr(robot, "package_dirs", ())).folders
-
-
 def _replay_robot(robot: Any, log: SimulationLog, label: str, colour: Any, fps: float) -> Any:
     from .replay import ReplayRobot, frame_indices
 
@@ -160,7 +151,7 @@ def _replay_robot(robot: Any, log: SimulationLog, label: str, colour: Any, fps: 
         label=label,
         model=robot.model,
         visual_model=robot.visual_model,
-        asset_roots=_asset_folders(robot),
+        asset_roots=robot.asset_folders(),
         t=log.t[idx],
         q=q,
         colour=colour,
