@@ -225,6 +225,14 @@ def test_sweep_huge_samples_refused(tmp_path: Path) -> None:
     assert not (tmp_path / "s" / "runs.csv").exists()
 
 
+def test_sweep_choice_of_a_huge_network_refused_before_any_worker(tmp_path: Path) -> None:
+    """The reported case: one choice of 1e8 hidden units got a worker OOM-killed."""
+    args = ["sweep", "case-b", "--samples", "4", "--controllers", "hsmnn"]
+    args += ["--vary", "controllers.hsmnn.hidden=choice(3,100000000)", "--quiet", "--no-figures"]
+    assert_refused([*args, "--out", str(tmp_path / "s")], tmp_path, "MAX_HIDDEN", "100000000")
+    assert not (tmp_path / "s" / "runs.csv").exists()
+
+
 def test_samples_drawn_lazily() -> None:
     sc = load_scenario("case-b")
     vary = {"controllers.hsmnn.k_v": "uniform(2, 20)", "seed": "choice(1, 2, 3)"}

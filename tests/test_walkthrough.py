@@ -197,6 +197,31 @@ def test_a_custom_robot_with_casters_and_a_package_mesh(tmp_path: Path) -> None:
     assert used <= _documented_flags(), sorted(used - _documented_flags())
 
 
+def test_make_demo_installs_the_runtime_only_and_says_how_to_run_mmctrl(tmp_path: Path) -> None:
+    """``make -n``: what ``make demo`` and ``make test`` would do in a fresh checkout."""
+    if shutil.which("make") is None:
+        pytest.skip("needs make")
+
+    def plan(target: str) -> str:
+        result = subprocess.run(
+            ["make", "-n", "-C", str(ROOT), target, f"VENV={tmp_path / 'venv'}"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert result.returncode == 0, result.stderr
+        return result.stdout
+
+    demo = plan("demo")
+    assert "-m venv" in demo and "pip install --quiet -e .\n" in demo
+    assert "[dev]" not in demo  # no pytest, ruff, mypy for a demo
+    assert "case-a/replay.html" in demo and "case-b/replay.html" in demo
+    assert f"{tmp_path / 'venv'}/bin/mmctrl --help" in demo  # how to run it afterwards
+    assert "-e '.[dev]'" in plan("test")
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert ".venv/bin/mmctrl" in readme and "source .venv/bin/activate" in readme
+
+
 @pytest.mark.slow
 def test_fresh_clone_make_demo(tmp_path: Path) -> None:
     """``git clone`` of this repository, then ``make demo`` in it (creates .venv, installs)."""
@@ -224,6 +249,7 @@ def test_fresh_clone_make_demo(tmp_path: Path) -> None:
         assert (clone / "results" / case / "metrics.json").is_file()
         assert (clone / "results" / case / "replay.html").is_file()
     assert (clone / ".venv" / "bin" / "mmctrl").is_file()
+    assert not (clone / ".venv" / "bin" / "pytest").exists()  # the runtime only
     # the installed command works as README says (.venv/bin/mmctrl)
     listed = subprocess.run(
         [str(clone / ".venv" / "bin" / "mmctrl"), "list"], env=env, capture_output=True, text=True
