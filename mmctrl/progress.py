@@ -33,9 +33,15 @@ _printed = threading.Event()
 
 
 def _compiling(thread_id: int) -> bool:
+    """True if the thread is inside a function of numba's compiler.
+
+    Not its module body: a warm run imports ``numba.core.compiler`` lazily, on the first
+    kernel it loads from the cache, and a slow import (a loaded machine) is no compilation.
+    """
     frame = sys._current_frames().get(thread_id)
     while frame is not None:
-        if frame.f_code.co_filename.endswith(_COMPILER):
+        code = frame.f_code
+        if code.co_filename.endswith(_COMPILER) and code.co_name != "<module>":
             return True
         frame = frame.f_back
     return False

@@ -21,12 +21,16 @@ def _fresh_notice(monkeypatch):
     monkeypatch.setattr(progress, "_printed", progress.threading.Event())
 
 
-def _in_fake_numba_compiler(seconds: float) -> None:
-    """Run a sleep whose frame belongs to a file named like numba's compiler."""
-    code = compile(
-        f"import time\ntime.sleep({seconds})\n", os.path.join("x", progress._COMPILER), "exec"
+def _in_fake_numba_compiler(seconds: float, *, module_body: bool = False) -> None:
+    """Sleep in a function of a file named like numba's compiler (or in its module body,
+    as while the module is imported)."""
+    body = f"time.sleep({seconds})"
+    text = (
+        f"import time\n{body}\n"
+        if module_body
+        else f"import time\ndef compile_extra():\n    {body}\ncompile_extra()\n"
     )
-    exec(code, {})
+    exec(compile(text, os.path.join("x", progress._COMPILER), "exec"), {})
 
 
 def test_notice_printed_once_while_numba_compiles():
@@ -44,6 +48,15 @@ def test_no_notice_when_nothing_compiles_or_when_disabled():
         time.sleep(0.2)  # slow, but not in numba's compiler (e.g. a warm cache, pure Python)
     with progress.compile_notice(False, stream=out, poll=0.02):
         _in_fake_numba_compiler(0.2)
+    assert out.getvalue() == ""
+
+
+def test_no_notice_while_numbas_compiler_module_is_only_imported():
+    """A warm run imports numba.core.compiler when it loads the first cached kernel; on a
+    loaded machine the import is slow enough to be seen, and is no compilation."""
+    out = io.StringIO()
+    with progress.compile_notice(stream=out, poll=0.02):
+        _in_fake_numba_compiler(0.2, module_body=True)
     assert out.getvalue() == ""
 
 
