@@ -350,7 +350,8 @@ def _quat_rot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def build_spec(robot: Robot, settings: MujocoSettings | None = None) -> Any:
-    """The ``mujoco.MjSpec`` of ``robot`` (see the module docstring for what is built)."""
+    """The ``mujoco.MjSpec`` of ``robot`` with the contact and solver ``settings`` (default
+    :class:`MujocoSettings`); see the module docstring for what is built."""
     mujoco = _mujoco()
     settings = settings or MujocoSettings()
     if robot.source is None:
@@ -537,7 +538,7 @@ def _fix_joint(spec: Any, joint: Any, value: float) -> None:
 
 
 def build_model(robot: Robot, settings: MujocoSettings | None = None) -> Any:
-    """The compiled ``mujoco.MjModel`` of :func:`build_spec`."""
+    """The compiled ``mujoco.MjModel`` of :func:`build_spec` for ``robot`` and ``settings``."""
     spec = build_spec(robot, settings)
     try:
         return spec.compile()
