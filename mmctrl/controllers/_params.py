@@ -33,6 +33,8 @@ __all__ = [
     "integer",
     "nested",
     "number",
+    "Tunable",
+    "tunable_gains",
 ]
 
 P = TypeVar("P", bound="Params")
@@ -44,6 +46,31 @@ def _meta(kind: str, **extra: Any) -> dict[str, Any]:
     return {_CHECK: {"kind": kind, **extra}}
 
 
+@dataclasses.dataclass(frozen=True)
+class Tunable:
+    """The search range of a gain for ``mmctrl tune``: ``low <= value <= high``, sampled on
+    a log scale (``scale = "log"``) or uniformly (``"linear"``). A per-coordinate gain is
+    tuned as one scalar (the same value on every coordinate)."""
+
+    low: float
+    high: float
+    scale: str = "log"
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.low < self.high < MAX_MAGNITUDE):
+            raise ValueError(f"tunable range needs 0 < low < high, got ({self.low}, {self.high})")
+        if self.scale not in ("log", "linear"):
+            raise ValueError(f"tunable scale must be 'log' or 'linear', got {self.scale!r}")
+
+    @property
+    def log(self) -> bool:
+        return self.scale == "log"
+
+
+def _tunable(value: tuple[float, float, str] | None) -> dict[str, Any]:
+    return {} if value is None else {"tunable": Tunable(*value)}
+
+
 def number(
     default: float | None,
     *,
@@ -51,11 +78,17 @@ def number(
     strict: bool = True,
     high: float = MAX_MAGNITUDE,
     optional: bool = False,
+    tunable: tuple[float, float, str] | None = None,
 ) -> Any:
-    """A finite real scalar ``> low`` (``>= low`` when ``strict`` is False) and ``<= high``."""
+    """A finite real scalar ``> low`` (``>= low`` when ``strict`` is False) and ``<= high``.
+
+    ``tunable``: ``(low, high, "log" | "linear")``, the range ``mmctrl tune`` searches
+    (:class:`Tunable`); ``None``: not tuned.
+    """
     spec = Range(low, high, open_low=strict)
     return dataclasses.field(
-        default=default, metadata=_meta("number", range=spec, optional=optional)
+        default=default,
+        metadata=_meta("number", range=spec, optional=optional, **_tunable(tunable)),
     )
 
 
@@ -64,10 +97,17 @@ def gain(
     *,
     high: float = MAX_MAGNITUDE,
     optional: bool = False,
+    tunable: tuple[float, float, str] | None = None,
 ) -> Any:
-    """A positive gain: a scalar, or one value in (0, high] per coordinate (a list or tuple)."""
+    """A positive gain: a scalar, or one value in (0, high] per coordinate (a list or tuple).
+
+    ``tunable``: as for :func:`number`.
+    """
     spec = Range(0.0, high, open_low=True)
-    return dataclasses.field(default=default, metadata=_meta("gain", range=spec, optional=optional))
+    return dataclasses.field(
+        default=default,
+        metadata=_meta("gain", range=spec, optional=optional, **_tunable(tunable)),
+    )
 
 
 def integer(
@@ -232,6 +272,17 @@ class Params:
                 value = list(value)
             out[f.name] = value
         return out
+
+
+def tunable_gains(params_class: type[Params]) -> dict[str, Tunable]:
+    """The fields of ``params_class`` that ``mmctrl tune`` searches, in declaration order,
+    with their ranges (declared once, with ``tunable=`` on the field)."""
+    out: dict[str, Tunable] = {}
+    for f in dataclasses.fields(params_class):
+        spec = f.metadata.get(_CHECK) or {}
+        if "tunable" in spec:
+            out[f.name] = spec["tunable"]
+    return out
 
 
 def gain_vector(

@@ -81,8 +81,8 @@ class BSCParams(TrackingParams):
     K_bi of eq. (12) [N m s/rad], scalar or one per arm joint (docs/model.md section 7.2).
     """
 
-    K4: float | tuple[float, ...] | None = gain(None, optional=True)
-    K_b: float | tuple[float, ...] = gain(20.0)
+    K4: float | tuple[float, ...] | None = gain(None, optional=True, tunable=(10.0, 1e5, "log"))
+    K_b: float | tuple[float, ...] = gain(20.0, tunable=(2.0, 200.0, "log"))
     cross_term: bool = flag(True)
     interaction: bool = flag(True)
 

@@ -49,7 +49,7 @@ class CTCParams(TrackingParams):
     gives 20 on a robot with arms (Case A), 10 on a base-only robot (Case B).
     """
 
-    K4: float | tuple[float, ...] | None = gain(None, optional=True)
+    K4: float | tuple[float, ...] | None = gain(None, optional=True, tunable=(1.0, 200.0, "log"))
 
     def robot_defaults(self, nominal: ReducedDynamics) -> dict[str, Any]:
         return {**super().robot_defaults(nominal), "K4": 20.0 if is_case_a(nominal) else 10.0}

@@ -28,7 +28,7 @@ __all__ = ["HSMNN", "HSMNNParams"]
 class HSMNNParams(SMNNParams):
     """SMNN parameters plus ``k_v`` [1/s], scalar or one per reduced coordinate (ours: 10)."""
 
-    k_v: float | tuple[float, ...] = gain(10.0)
+    k_v: float | tuple[float, ...] = gain(10.0, tunable=(1.0, 100.0, "log"))
 
 
 class HSMNN(SMNN):

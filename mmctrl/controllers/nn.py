@@ -85,12 +85,14 @@ class NNParams(TrackingParams):
     """
 
     hidden: int | None = integer(None, high="MAX_HIDDEN", optional=True)
-    F: float = number(300.0)  # output-layer learning rate
-    G: float = number(100.0)  # input-layer learning rate
-    kappa: float = number(0.1, strict=False)  # e-modification gain
-    K_Z: float = number(0.1, strict=False)  # robust-term gain
+    F: float = number(300.0, tunable=(30.0, 3000.0, "log"))  # output-layer learning rate
+    G: float = number(100.0, tunable=(10.0, 1000.0, "log"))  # input-layer learning rate
+    kappa: float = number(0.1, strict=False, tunable=(0.01, 1.0, "log"))  # e-modification
+    K_Z: float = number(0.1, strict=False, tunable=(0.01, 1.0, "log"))  # robust-term gain
     Z_M: float = number(10.0, strict=False)  # bound on the ideal weights' norm
-    K4: float | tuple[float, ...] | None = gain(None, optional=True)  # [N s/m, N m s/rad]
+    K4: float | tuple[float, ...] | None = gain(  # [N s/m, N m s/rad]
+        None, optional=True, tunable=(10.0, 1e5, "log")
+    )
     V_init: float = number(0.1, strict=False)  # input-layer initialisation half-width
     seed: int = integer(0, low=0)
     n_inputs: int | None = integer(None, optional=True)

@@ -157,12 +157,12 @@ class SMNNParams(TrackingParams):
 
     aliases: ClassVar[dict[str, str]] = {"lambda": "lambda_"}
 
-    lambda_: float | tuple[float, ...] = gain(20.0)
-    eta1: float = number(50.0)
-    eta2: float = number(50.0)
-    eta3: float = number(10.0)
-    eta4: float = number(10.0)
-    eta5: float = number(40.0)
+    lambda_: float | tuple[float, ...] = gain(20.0, tunable=(2.0, 200.0, "log"))
+    eta1: float = number(50.0, tunable=(5.0, 500.0, "log"))
+    eta2: float = number(50.0, tunable=(5.0, 500.0, "log"))
+    eta3: float = number(10.0, tunable=(1.0, 100.0, "log"))
+    eta4: float = number(10.0, tunable=(1.0, 100.0, "log"))
+    eta5: float = number(40.0, tunable=(4.0, 400.0, "log"))
     hidden: int | None = integer(None, high="MAX_HIDDEN", optional=True)
     n_inputs: int | None = integer(None, optional=True)
     n_outputs: int | None = integer(None, optional=True)
