@@ -271,7 +271,7 @@ _SCHEDULER = re.compile(r"^(?:[a-z]+://)?(?:\[[0-9A-Fa-f:.]+\]|[^\s:/\[\]]+):\d{
 def _preflight_sweep(args: argparse.Namespace) -> None:
     """The checks of sweep before it plans anything: its folder and scheduler address."""
     _writable_target(Path(args.out), "--out", folder=True)
-    if args.scheduler is not None and not _SCHEDULER.match(args.scheduler):
+    if getattr(args, "scheduler", None) is not None and not _SCHEDULER.match(args.scheduler):
         raise MmctrlError(f"--scheduler {args.scheduler!r}: expected tcp://HOST:PORT")
 
 
@@ -732,6 +732,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_replay)
 
     _add_sweep_parser(sub)
+    _add_tune_parser(sub)
     return parser
 
 
@@ -849,6 +850,127 @@ def _sweep(args: argparse.Namespace) -> int:
     return code
 
 
+def _add_tune_parser(sub: Any) -> argparse.ArgumentParser:
+    """Add ``mmctrl tune`` to the subparsers (:mod:`mmctrl.tune` runs it)."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "tune",
+        epilog=EXIT_CODES,
+        help="tune controllers' gains with Optuna on training samples of a scenario",
+        description=(
+            "Search each controller's tunable gains (docs/tuning.md) with a seeded TPE sampler "
+            "to minimise --objective, averaged over --train samples of the scenario drawn "
+            "with --vary (the same samples for every controller). The study is stored in "
+            "--out (study.db), so the same command again resumes a killed tuning, and a "
+            "larger --trials extends it. Writes best.toml (the best gains, for a scenario "
+            "or --set), summary.json, report.md and report.html. Local worker processes "
+            "only: a Dask --scheduler is not supported yet."
+        ),
+    )
+    p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
+    _add_package_dir_option(p)
+    p.add_argument("--controllers", required=True, metavar="A,B,...", help="controllers to tune")
+    p.add_argument(
+        "--trials",
+        type=COUNT.argtype(),
+        required=True,
+        metavar="N",
+        help="completed trials per controller (a larger N on an existing --out extends it)",
+    )
+    p.add_argument(
+        "--objective",
+        required=True,
+        metavar="EXPR",
+        help="to minimise: metrics (sse_position, sse_velocity, effort, final_position_error), "
+        "numbers, + - * / and parentheses, e.g. 'sse_position + 0.001 * effort'; a run that "
+        "diverged or failed counts 1e9",
+    )
+    p.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="KEY=DIST",
+        help="randomise the training samples as mmctrl sweep --vary does (repeatable)",
+    )
+    p.add_argument(
+        "--train",
+        type=COUNT.argtype(),
+        default=1,
+        metavar="K",
+        help="training samples drawn with --vary (default 1; without --vary the scenario "
+        "itself is the one sample)",
+    )
+    p.add_argument(
+        "--seed", type=SEED.argtype(), default=0, help="seed of samples and sampler (default 0)"
+    )
+    _add_override_options(p, "fix a scenario value, e.g. dt=0.002")
+    p.add_argument(
+        "--workers",
+        type=COUNT.argtype(),
+        default=1,
+        metavar="K",
+        help="trials evaluated at a time, on K local processes (default 1: in this process; "
+        "the best gains are reproducible for the same --seed and --workers)",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (the study too)")
+    p.add_argument("--no-figures", action="store_true", help="skip the tuning-curve figure")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=_tune)
+    return p
+
+
+def _tune(args: argparse.Namespace) -> int:
+    from .sweep import Distribution, parse_vary
+    from .tune import TuneError, parse_objective, run_tune
+
+    objective = parse_objective(args.objective)
+    names = _split_names(args.controllers) or []
+    from .controllers import CONTROLLERS
+
+    for name in names:
+        if name not in CONTROLLERS:
+            raise TuneError(
+                f"--controllers: unknown controller {name!r}; known: {', '.join(CONTROLLERS)}"
+            )
+    scenario = _scenario(args)
+    vary: dict[str, Distribution] = {}
+    for item in args.vary:
+        key, dist = parse_vary(item)
+        if key in vary:
+            raise MmctrlError(f"--vary {key}: given twice")
+        vary[key] = dist
+
+    def progress(name: str, trial: int, best: float) -> None:
+        if not (args.quiet or args.json):
+            print(f"{name}: trial {trial} done, best objective {best:.6g}", file=sys.stderr)
+
+    result = run_tune(
+        scenario,
+        names,
+        args.trials,
+        objective,
+        out=args.out,
+        vary=vary,
+        train=args.train,
+        seed=args.seed,
+        workers=args.workers,
+        progress=progress,
+        figures=not args.no_figures,
+    )
+    summary = result.summary
+    if args.json:
+        print(json.dumps(summary))
+    elif not args.quiet:
+        for name, c in summary["controllers"].items():
+            gains = ", ".join(f"{k} = {v:.6g}" for k, v in c["best_params"].items())
+            print(
+                f"{name}: best {c['best_objective']:.6g} (default gains "
+                f"{c['default_objective']:.6g}) after {c['trials']} trials: {gains}"
+            )
+        print(f"best gains: {result.files['best.toml']}; report: {result.files['report.html']}")
+    return 0
+
+
 def _show_warning(
     message: Warning | str,
     category: type[Warning],
@@ -891,7 +1013,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         warnings.showwarning = hold
         try:
-            if args.command == "sweep":
+            if args.command in ("sweep", "tune"):
                 _preflight_sweep(args)
             code = int(args.func(args))
         except MmctrlError as exc:
