@@ -94,3 +94,19 @@ def test_mujoco_plant_benchmark_prints_both_plants() -> None:
     row = data["results"]["diff-drive-base"]
     assert {"reduced_us", "mujoco_us", "ratio", "mj_step_us", "validity_us"} <= set(row)
     assert all(row[key] > 0 for key in ("reduced_us", "mujoco_us", "ratio"))
+
+
+def test_tune_throughput_runs() -> None:
+    data = run_json(
+        "tune_throughput.py",
+        "--trials",
+        "2",
+        "--train",
+        "1",
+        "--duration",
+        "0.05",
+        "--workers",
+        "1",
+    )
+    (row,) = data["results"]
+    assert row["trials"] == 2 and row["ratio"] == 1.0 and row["trials_per_minute"] > 0
