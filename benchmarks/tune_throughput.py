@@ -6,7 +6,9 @@ varied), run by :func:`mmctrl.tune.run_tune` once per worker count into a tempor
 (figures off). One worker evaluates in this process; more start that many worker
 processes (a fresh Python each, importing mmctrl and loading the cached kernels), so the
 start-up is included in the wall time. Reported per worker count: wall seconds, trials per
-minute and their ratio to the first count's::
+minute and their ratio to the first count's, and the same in steady state (the trials after
+the first batch, over the time they took; ``startup_s`` is the time to the first batch:
+the shipped gains' runs, worker start-up and the first trials)::
 
     python benchmarks/tune_throughput.py            # a table
     python benchmarks/tune_throughput.py --json     # one JSON object
@@ -38,6 +40,7 @@ def measure(
 ) -> dict[str, Any]:
     """One tuning with ``workers``: wall time and trials per minute (start-up included)."""
     scenario = load_scenario(case).with_value("duration", duration)
+    told: list[float] = []
     with tempfile.TemporaryDirectory(prefix="mmctrl-tune-bench-") as out:
         start = time.perf_counter()
         result = run_tune(
@@ -50,6 +53,7 @@ def measure(
             train=train,
             workers=workers,
             figures=False,
+            progress=lambda name, trial, best: told.append(time.perf_counter()),
         )
         wall = time.perf_counter() - start
     return {
@@ -57,6 +61,9 @@ def measure(
         "trials": result.summary["controllers"][controller]["trials"],
         "wall_s": wall,
         "trials_per_minute": 60.0 * trials / wall,
+        # the trials after the first batch, over the time they took (start-up excluded)
+        "startup_s": told[workers - 1] - start,
+        "steady_trials_per_minute": 60.0 * (trials - workers) / (told[-1] - told[workers - 1]),
     }
 
 
@@ -70,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
+    if args.trials <= max(args.workers):
+        parser.error("--trials must be more than the largest --workers (steady state)")
     # warm-up: compile (or load) the kernels once, outside the timings
     measure(args.scenario, args.controller, 1, 1, min(args.duration, 0.05), 1)
     results = [
@@ -78,6 +87,9 @@ def main(argv: list[str] | None = None) -> int:
     ]
     for row in results:
         row["ratio"] = row["trials_per_minute"] / results[0]["trials_per_minute"]
+        row["steady_ratio"] = (
+            row["steady_trials_per_minute"] / results[0]["steady_trials_per_minute"]
+        )
     data = {
         "scenario": args.scenario,
         "controller": args.controller,
@@ -92,7 +104,9 @@ def main(argv: list[str] | None = None) -> int:
         for row in results:
             print(
                 f"{row['workers']} worker(s): {row['trials']} trials in {row['wall_s']:.1f} s, "
-                f"{row['trials_per_minute']:.1f} trials/min, ratio {row['ratio']:.2f}"
+                f"{row['trials_per_minute']:.1f} trials/min, ratio {row['ratio']:.2f}; "
+                f"start-up {row['startup_s']:.1f} s, steady {row['steady_trials_per_minute']:.1f} "
+                f"trials/min, ratio {row['steady_ratio']:.2f}"
             )
     return 0
 

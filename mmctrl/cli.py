@@ -802,17 +802,25 @@ def _add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
     return p
 
 
-def _sweep(args: argparse.Namespace) -> int:
-    from .sweep import Distribution, parse_vary, run_sweep
-    from .sweep.report import problem_line, summary_lines
+def _vary_args(items: Sequence[str]) -> dict[str, Any]:
+    """The ``--vary KEY=DIST`` arguments of sweep and tune, each key once."""
+    from .sweep import parse_vary
 
-    scenario = _scenario(args)
-    vary: dict[str, Distribution] = {}
-    for item in args.vary:
+    vary: dict[str, Any] = {}
+    for item in items:
         key, dist = parse_vary(item)
         if key in vary:
             raise MmctrlError(f"--vary {key}: given twice")
         vary[key] = dist
+    return vary
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from .sweep import run_sweep
+    from .sweep.report import problem_line, summary_lines
+
+    scenario = _scenario(args)
+    vary = _vary_args(args.vary)
     result = run_sweep(
         scenario,
         vary,
@@ -920,7 +928,6 @@ def _add_tune_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def _tune(args: argparse.Namespace) -> int:
-    from .sweep import Distribution, parse_vary
     from .tune import TuneError, parse_objective, run_tune
 
     objective = parse_objective(args.objective)
@@ -933,12 +940,7 @@ def _tune(args: argparse.Namespace) -> int:
                 f"--controllers: unknown controller {name!r}; known: {', '.join(CONTROLLERS)}"
             )
     scenario = _scenario(args)
-    vary: dict[str, Distribution] = {}
-    for item in args.vary:
-        key, dist = parse_vary(item)
-        if key in vary:
-            raise MmctrlError(f"--vary {key}: given twice")
-        vary[key] = dist
+    vary = _vary_args(args.vary)
 
     def progress(name: str, trial: int, best: float) -> None:
         if not (args.quiet or args.json):
