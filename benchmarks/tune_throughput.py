@@ -63,7 +63,9 @@ def measure(
         "trials_per_minute": 60.0 * trials / wall,
         # the trials after the first batch, over the time they took (start-up excluded)
         "startup_s": told[workers - 1] - start,
-        "steady_trials_per_minute": 60.0 * (trials - workers) / (told[-1] - told[workers - 1]),
+        "steady_trials_per_minute": 60.0 * (trials - workers) / (told[-1] - told[workers - 1])
+        if trials > workers
+        else None,
     }
 
 
