@@ -256,7 +256,16 @@ class _Evaluator:
                 initializer=_worker_init,
                 initargs=(os.getpid(),),
             )
-        return list(self._pool.map(run_task, tasks))
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            return list(self._pool.map(run_task, tasks))
+        except BrokenProcessPool:
+            self._pool = None
+            raise TuneError(
+                "a worker process died (out of memory, or a signal); the trials told so far "
+                "are kept: run the same command again to resume"
+            ) from None
 
     def close(self) -> None:
         if self._pool is not None:

@@ -94,6 +94,26 @@ def test_same_seed_same_best_gains(tuned: Any, tmp_path: Path) -> None:
     assert again.curves == tuned.curves
 
 
+def test_two_workers_reproducible(tmp_path: Path) -> None:
+    vary = {"uncertainty.0.link_mass.base_link": "uniform(0, 40)"}
+    runs = [
+        run_tune(
+            short_case_b().with_value("duration", 0.2),
+            ["ctc"],
+            4,
+            "sse_position + 0.001 * effort",
+            out=tmp_path / str(i),
+            vary=vary,
+            train=2,
+            workers=2,
+            figures=False,
+        )
+        for i in range(2)
+    ]
+    assert runs[0].curves == runs[1].curves and len(runs[0].curves["ctc"]) == 4
+    assert runs[0].summary == runs[1].summary
+
+
 def test_another_spec_in_the_folder_is_refused(tuned: Any) -> None:
     with pytest.raises(TuneError, match="another objective"):
         run_tune(short_case_b(), ["ctc"], TRIALS, "effort", out=tuned.out, seed=3)
