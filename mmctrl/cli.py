@@ -910,6 +910,14 @@ def _add_tune_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--seed", type=SEED.argtype(), default=0, help="seed of samples and sampler (default 0)"
     )
+    p.add_argument(
+        "--test",
+        type=SEED.argtype(),
+        default=0,
+        metavar="M",
+        help="then run the tuned and the shipped gains on M fresh samples of --vary (drawn "
+        "with --seed + 1) and compare them pair by pair (default 0: none)",
+    )
     _add_override_options(p, "fix a scenario value, e.g. dt=0.002")
     p.add_argument(
         "--workers",
@@ -958,6 +966,7 @@ def _tune(args: argparse.Namespace) -> int:
         workers=args.workers,
         progress=progress,
         figures=not args.no_figures,
+        test=args.test,
     )
     summary = result.summary
     if args.json:
@@ -969,6 +978,8 @@ def _tune(args: argparse.Namespace) -> int:
                 f"{name}: best {c['best_objective']:.6g} (default gains "
                 f"{c['default_objective']:.6g}) after {c['trials']} trials: {gains}"
             )
+        for c in summary.get("heldout", {}).get("controllers", {}).values():
+            print(f"held out: {c['comparison']['verdict']}")
         print(f"best gains: {result.files['best.toml']}; report: {result.files['report.html']}")
     return 0
 

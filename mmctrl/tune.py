@@ -30,7 +30,8 @@ Running the command again with more trials extends it.
 Files in ``DIR``: ``study.db``, ``tune.json`` (the spec: a folder holding another spec is
 refused), ``best.toml`` (the best gains as ``[controllers.NAME]`` tables, accepted by a
 scenario and, one ``KEY=VALUE`` at a time, by ``--set``), ``summary.json``, ``report.md``,
-``report.html`` and ``figures/tuning_curve.png``.
+``report.html`` and ``figures/tuning_curve.png``; with ``test``, the held-out sweeps
+``heldout-tuned`` and ``heldout-default`` (:func:`held_out`).
 
 Test hook: ``MMCTRL_TUNE_TEST_KILL=CONTROLLER:TRIAL`` makes the tuner kill itself with
 SIGKILL once that trial is asked (for the tests of resuming only).
@@ -62,6 +63,7 @@ from .sweep.table import METRICS
 __all__ = [
     "PENALTY",
     "Objective",
+    "held_out",
     "TuneError",
     "TuneResult",
     "parse_objective",
@@ -348,6 +350,7 @@ def run_tune(
     workers: int = 1,
     progress: Callable[[str, int, float], None] | None = None,
     figures: bool = True,
+    test: int = 0,
 ) -> TuneResult:
     """Tune each of ``controllers`` on ``scenario`` for ``trials`` completed trials.
 
@@ -358,7 +361,8 @@ def run_tune(
     processes (1: in this process). ``out``: the folder of the study and its outputs; the
     same call resumes an interrupted tuning, a larger ``trials`` extends it.
     ``progress(controller, trial, best)`` is called after each told trial; ``figures``:
-    also write the tuning-curve figure.
+    also write the tuning-curve figure. ``test``: held-out samples (0: none), drawn from
+    ``vary`` with ``seed + 1`` (:func:`held_out`).
     """
     import optuna
 
@@ -374,11 +378,19 @@ def run_tune(
     spaces = {name: _space(name) for name in names}
     for name in names:
         scenario.controller_params(name)  # the controller must be in the scenario
-    for label, value, low in (("trials", trials, 1), ("train", train, 1), ("workers", workers, 1)):
+    checks = (
+        ("trials", trials, 1),
+        ("train", train, 1),
+        ("workers", workers, 1),
+        ("test", test, 0),
+    )
+    for label, value, low in checks:
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise TuneError(f"--{label} must be an integer >= {low}, got {value!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise TuneError(f"--seed must be an integer >= 0, got {seed!r}")
+    if test and not dists:
+        raise TuneError("--test needs --vary: held-out samples are drawn from its distributions")
     samples = plan_samples(scenario, dists, train, seed) if dists else [{}]
     out = Path(out)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -408,7 +420,11 @@ def run_tune(
             }
         finally:
             evaluator.close()
-        return _write_outputs(out, scenario, obj, studies, spaces, len(samples), figures)
+        heldout = None
+        if test:
+            best = {name: _best(study)[0] for name, study in studies.items()}
+            heldout = held_out(scenario, best, dists, test, seed + 1, obj, out, workers)
+        return _write_outputs(out, scenario, obj, studies, spaces, len(samples), figures, heldout)
 
 
 def _tune_one(
@@ -477,6 +493,69 @@ def _tune_one(
     return study
 
 
+# ------------------------------------------------------------------ held out
+
+
+def held_out(
+    scenario: Scenario,
+    best: Mapping[str, Mapping[str, float]],
+    vary: Mapping[str, Distribution],
+    samples: int,
+    seed: int,
+    objective: Objective,
+    out: Path,
+    workers: int,
+) -> dict[str, Any]:
+    """The tuned and the shipped gains on ``samples`` fresh samples, compared pair by pair.
+
+    Two sweeps (:func:`mmctrl.sweep.run_sweep`, resumable) in ``out/heldout-tuned`` (the
+    scenario with ``best`` merged) and ``out/heldout-default`` (as given), drawn from
+    ``vary`` with ``seed`` (the tuning's seed + 1, so the draws are independent of the
+    training samples), on ``workers`` local processes. Per controller: the mean
+    ``objective`` of each (failed runs scored :data:`PENALTY`) and the paired comparison
+    of the per-sample objectives (Wilcoxon signed-rank, bootstrap interval; the sweep's
+    :func:`~mmctrl.sweep.report.compare_paired`).
+    """
+    from .sweep import run_sweep
+    from .sweep.report import compare_paired
+
+    names = list(best)
+    tuned = scenario
+    for name, gains in best.items():
+        for key, value in gains.items():
+            tuned = tuned.with_value(f"controllers.{name}.{key}", value, origin="best.toml")
+    scores: dict[str, dict[str, list[float]]] = {}
+    for label, variant in (("tuned", tuned), ("default", scenario)):
+        result = run_sweep(
+            variant,
+            vary,
+            samples,
+            names,
+            workers=workers,
+            out=out / f"heldout-{label}",
+            seed=seed,
+            progress=False,
+            overwrite=True,
+            figures=False,
+        )
+        rows = sorted(result.rows, key=lambda r: int(r["sample"]))
+        scores[label] = {
+            n: [_score(objective, r) for r in rows if r["controller"] == n] for n in names
+        }
+    controllers: dict[str, Any] = {}
+    for name in names:
+        a, b = scores["tuned"][name], scores["default"][name]
+        diffs = [x - y for x, y in zip(a, b, strict=True)]
+        controllers[name] = {
+            "tuned_objective": sum(a) / len(a),
+            "default_objective": sum(b) / len(b),
+            "comparison": compare_paired(
+                f"{name} tuned", f"{name} default", "objective", diffs, seed=seed
+            ),
+        }
+    return {"samples": samples, "seed": seed, "controllers": controllers}
+
+
 # ------------------------------------------------------------------ outputs
 
 
@@ -511,6 +590,7 @@ def _write_outputs(
     spaces: Mapping[str, Mapping[str, Tunable]],
     train: int,
     figures: bool,
+    heldout: dict[str, Any] | None = None,
 ) -> TuneResult:
     from .outputs import atomic_write_text, record_written
 
@@ -534,6 +614,8 @@ def _write_outputs(
         "penalty": PENALTY,
         "controllers": controllers,
     }
+    if heldout is not None:
+        summary["heldout"] = heldout
     files = {"study.db": out / "study.db", "tune.json": out / "tune.json"}
     files["best.toml"] = atomic_write_text(out / "best.toml", best_toml(best))
     files["summary.json"] = atomic_write_text(
@@ -629,6 +711,27 @@ def _write_report(
             ]
         ),
     ]
+    heldout = summary.get("heldout")
+    if heldout is not None:
+        doc += [
+            Heading(2, "Held out"),
+            Paragraph(
+                f"{heldout['samples']} fresh samples (seed {heldout['seed']}), the tuned and "
+                "the shipped gains on each (folders heldout-tuned and heldout-default)."
+            ),
+            Table(
+                [["controller", "default objective", "tuned objective", "paired comparison"]]
+                + [
+                    [
+                        name,
+                        f"{c['default_objective']:.6g}",
+                        f"{c['tuned_objective']:.6g}",
+                        str(c["comparison"]["verdict"]),
+                    ]
+                    for name, c in heldout["controllers"].items()
+                ]
+            ),
+        ]
     if figure is not None:
         doc.append(Figure("best objective against trials", figure, "figures/tuning_curve.png"))
     files = {"report.html": atomic_write_text(out / "report.html", render_html(doc))}

@@ -114,6 +114,22 @@ def test_two_workers_reproducible(tmp_path: Path) -> None:
     assert runs[0].summary == runs[1].summary
 
 
+def test_held_out_samples_compare_tuned_and_shipped_gains(tmp_path: Path) -> None:
+    vary = {"uncertainty.0.link_mass.base_link": "uniform(0, 40)"}
+    scenario = short_case_b().with_value("duration", 0.2)
+    with pytest.raises(TuneError, match="--test needs --vary"):
+        run_tune(scenario, ["ctc"], 2, "sse_position", out=tmp_path / "no", test=2)
+    result = run_tune(
+        scenario, ["ctc"], 3, "sse_position", out=tmp_path / "t", vary=vary, train=2, test=3
+    )
+    held = result.summary["heldout"]
+    assert held["samples"] == 3 and held["seed"] == 1
+    ctc = held["controllers"]["ctc"]
+    assert ctc["comparison"]["n"] == 3 and "ctc tuned" in ctc["comparison"]["verdict"]
+    assert (tmp_path / "t" / "heldout-tuned" / "runs.csv").is_file()
+    assert "Held out" in (tmp_path / "t" / "report.md").read_text(encoding="utf-8")
+
+
 def test_another_spec_in_the_folder_is_refused(tuned: Any) -> None:
     with pytest.raises(TuneError, match="another objective"):
         run_tune(short_case_b(), ["ctc"], TRIALS, "effort", out=tuned.out, seed=3)
