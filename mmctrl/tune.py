@@ -152,6 +152,12 @@ def parse_objective(text: str) -> Objective:
         elif isinstance(node, ast.Constant):
             if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
                 raise ParameterError(f"{where}: {node.value!r} is not a number")
+            try:
+                finite = math.isfinite(float(node.value))
+            except OverflowError:
+                finite = False
+            if not finite:
+                raise ParameterError(f"{where}: a number is too large")
         elif isinstance(node, ast.BinOp):
             if type(node.op) not in _BINARY:
                 raise ParameterError(f"{where}: only + - * / and parentheses are allowed")

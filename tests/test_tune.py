@@ -60,6 +60,8 @@ def test_objective_grammar() -> None:
         ("2 + 3", "names no metric"),
         ("sse_position +", "not an expression"),
         ("True * effort", "not a number"),
+        ("effort * 1" + "0" * 400, "too large"),
+        ("effort < 2", "compare is not allowed"),
     ]:
         with pytest.raises(ParameterError, match=word):
             parse_objective(bad)
@@ -128,6 +130,14 @@ def test_held_out_samples_compare_tuned_and_shipped_gains(tmp_path: Path) -> Non
     assert ctc["comparison"]["n"] == 3 and "ctc tuned" in ctc["comparison"]["verdict"]
     assert (tmp_path / "t" / "heldout-tuned" / "runs.csv").is_file()
     assert "Held out" in (tmp_path / "t" / "report.md").read_text(encoding="utf-8")
+
+
+def test_a_folder_another_command_holds_is_refused(tmp_path: Path) -> None:
+    from mmctrl.errors import OutputError
+    from mmctrl.outputs import folder_lock
+
+    with folder_lock(tmp_path / "held"), pytest.raises(OutputError, match="another mmctrl"):
+        run_tune(short_case_b(), ["ctc"], 1, "sse_position", out=tmp_path / "held")
 
 
 def test_another_spec_in_the_folder_is_refused(tuned: Any) -> None:
