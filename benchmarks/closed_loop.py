@@ -23,10 +23,10 @@ controller:
     python benchmarks/closed_loop.py --json         # {"case-a": {CONTROLLER: {...}}, "case-b": ...}
     python benchmarks/closed_loop.py --cases case-a --controllers hsmnn ctc --repeat 5
     python benchmarks/closed_loop.py --breakdown    # also: where a step goes (one extra run)
-    python benchmarks/closed_loop.py --paths fast reference --duration 2
+    python benchmarks/closed_loop.py --paths compiled interpreted --duration 2
 
-``--paths reference`` also times the controllers' reference path (``fast=False``: the same
-tick functions run by CPython; the plant stays on its fast path); ``--paths pure`` runs
+``--paths interpreted`` also times the controllers' interpreted path (``path="interpreted"``:
+the same tick functions run by CPython; the plant stays compiled); ``--paths pure`` runs
 everything on the reference path (controller and plant, as ``MMCTRL_PURE_PYTHON=1``).
 ``--breakdown`` adds one instrumented run per case and controller that times the
 controller's ticks (the packed tick of the simulator's fused loop) and the reference
@@ -62,7 +62,7 @@ from mmctrl.scenario import Scenario, load_scenario  # noqa: E402
 from mmctrl.simulate import simulate  # noqa: E402
 
 CASES = ("case-a", "case-b")
-PATHS = ("fast", "reference", "pure")
+PATHS = ("compiled", "interpreted", "pure")
 FIELDS = ("wall_s", "realtime_factor", "us_per_step", "pinocchio_ratio")
 
 
@@ -161,8 +161,8 @@ def make(scenario: Scenario, name: str, path: str) -> Any:
         like = scenario.make_controller("hsmnn", nominal).packed() if path == "signals" else None
         return _Constant(nominal, like)
     controller = scenario.make_controller(name, nominal)
-    if path in ("reference", "pure"):
-        controller = type(controller)(nominal, controller.params, fast=False)
+    if path in ("interpreted", "pure"):
+        controller = type(controller)(nominal, controller.params, path="interpreted")
     return controller
 
 
@@ -173,7 +173,7 @@ def run_case(
     built = scenario.build()
     robot = built.robot
     controller = make(scenario, name, path)
-    plant = TruePlant(robot, built.events, fast=False if path == "pure" else None)
+    plant = TruePlant(robot, built.events, path="interpreted" if path == "pure" else None)
     substeps = int(scenario.table.get("substeps", 1))
     dt, duration = scenario.dt, scenario.duration
 
@@ -265,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--controllers", nargs="+", default=list(CONTROLLERS), choices=list(CONTROLLERS)
     )
-    parser.add_argument("--paths", nargs="+", default=["fast"], choices=PATHS)
+    parser.add_argument("--paths", nargs="+", default=["compiled"], choices=PATHS)
     parser.add_argument(
         "--duration", type=float, default=None, help="simulated seconds [the scenario's]"
     )
@@ -287,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         report: dict[str, Any] = {}
         for (case, name, path), r in results.items():
-            key = name if path == "fast" else f"{name}/{path}"
+            key = name if path == "compiled" else f"{name}/{path}"
             report.setdefault(case, {})[key] = {k: r[k] for k in FIELDS}
         print(json.dumps(report, indent=2))
         return 0

@@ -1,7 +1,7 @@
 """Open-loop plant benchmark: how far the simulator is from the bare Pinocchio cost.
 
-For each robot (dual-arm, diff-drive-base) and each path of the plant (fast: numba kernels;
-pure: the same functions run by CPython, the reference path; numpy: the numpy and SciPy
+For each robot (dual-arm, diff-drive-base) and each path of the plant (compiled: numba kernels;
+interpreted: the same functions run by CPython; numpy: the numpy and SciPy
 formulas, the specification), a passive simulation (zero torque, from a non-zero velocity) of
 ``--duration`` seconds at ``--dt`` with classical RK4, through :func:`mmctrl.run_simulation`
 with the ``OpenLoop`` controller. Reported: wall seconds, microseconds per control step,
@@ -48,22 +48,12 @@ from mmctrl.robot import Robot, load_robot  # noqa: E402
 from mmctrl.simulate import OpenLoop, rk4_step, simulate  # noqa: E402
 
 ROBOTS = ("dual-arm", "diff-drive-base")
-PATHS = ("fast", "pure", "numpy")
-
-
-class NumpyPlant(TruePlant):
-    """The plant's numpy path (the specification): overriding ``derivatives`` makes every
-    RK4 stage go through the numpy and SciPy formulas."""
-
-    def derivatives(
-        self, coords: np.ndarray, eta: np.ndarray, tau: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        return super().derivatives(coords, eta, tau)
+PATHS = ("compiled", "interpreted", "numpy")
 
 
 def make_plant(robot: Robot, path: str) -> TruePlant:
-    plant = (NumpyPlant if path == "numpy" else TruePlant)(robot, fast=path == "fast")
-    assert plant.path == {"pure": "reference"}.get(path, path)
+    plant = TruePlant(robot, path=path)
+    assert plant.path == path
     return plant
 
 
@@ -119,7 +109,7 @@ def run_case(
     return {
         "robot": robot.name,
         "path": path,
-        "fast_in_use": bool(plant.dynamics.fast),
+        "compiled_in_use": plant.dynamics.path == "compiled",
         "duration_s": duration,
         "dt_s": dt,
         "substeps": substeps,
@@ -138,7 +128,7 @@ def run_case(
 
 def call_costs(robot: Robot, path: str) -> dict[str, float]:
     """Microseconds per call of the plant's and the reduced model's methods (median)."""
-    fast = path == "fast"
+    fast = path == "compiled"
     plant = make_plant(robot, path)
     dyn = plant.dynamics
     coords, eta = initial_state(robot)
@@ -202,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
             duration=args.duration,
             dt=args.dt,
             substeps=args.substeps,
-            repeat=args.repeat if path == "fast" else args.pure_repeat,  # pure, numpy
+            repeat=args.repeat if path == "compiled" else args.pure_repeat,  # interpreted, numpy
         )
         for name in args.robots
         for path in args.paths
@@ -215,10 +205,10 @@ def main(argv: list[str] | None = None) -> int:
             for path in args.paths
         }
     by_key = {(r["robot"], r["path"]): r for r in results}
-    report["speedup_fast_vs_pure"] = {
-        name: by_key[(name, "pure")]["wall_s"] / by_key[(name, "fast")]["wall_s"]
+    report["speedup_compiled_vs_interpreted"] = {
+        name: by_key[(name, "interpreted")]["wall_s"] / by_key[(name, "compiled")]["wall_s"]
         for name in args.robots
-        if (name, "pure") in by_key and (name, "fast") in by_key
+        if (name, "interpreted") in by_key and (name, "compiled") in by_key
     }
     if args.json:
         print(json.dumps(report, indent=2))
@@ -230,11 +220,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"open loop, {args.duration:g} s at dt = {args.dt:g} s, RK4 x {args.substeps}; medians of "
-        f"{args.repeat} (fast) / {args.pure_repeat} (pure) runs\n"
+        f"{args.repeat} (compiled) / {args.pure_repeat} (interpreted, numpy) runs\n"
     )
     print(_table(results))
-    for name, speedup in report["speedup_fast_vs_pure"].items():
-        print(f"{name}: fast path {speedup:.1f}x faster than the pure path")
+    for name, speedup in report["speedup_compiled_vs_interpreted"].items():
+        print(f"{name}: compiled path {speedup:.1f}x faster than the interpreted path")
     if args.calls:
         names = list(next(iter(report["calls_us"].values())))
         print("\nper-call costs [us]")

@@ -20,93 +20,49 @@ and ``Mbar etadot + Cbar eta + Gbar = Bbar tau`` (the constraint forces drop out
 from __future__ import annotations
 
 import dataclasses
-import os
-from types import ModuleType
+import types
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from .kernels import plant as plant_kernels
+from .kernels.family import PATHS, PURE_PYTHON_ENV, pure_python_forced, resolve_path
 from .robot import Robot
 
 __all__ = [
+    "PATHS",
     "PURE_PYTHON_ENV",
     "ReducedDynamics",
     "ReducedTerms",
-    "accelerator",
     "constraint_matrix",
     "input_matrix",
     "interaction",
+    "invariant_checks",
+    "is_vector",
+    "make_pack",
+    "mass_derivative",
+    "plant_kernel_set",
     "pure_python_forced",
     "selection_matrix",
-    "stepper_kernels",
+    "solve_error",
 ]
 
-#: set to ``1`` to force the numpy reference path everywhere (even with ``fast=True``)
-PURE_PYTHON_ENV = "MMCTRL_PURE_PYTHON"
-
 _F64 = np.dtype(np.float64)
-_UNSET: Any = object()
-_kernels_module: Any = _UNSET  # mmctrl._kernels once imported, None if that failed
 
 
-def pure_python_forced() -> bool:
-    """True when ``MMCTRL_PURE_PYTHON`` is set to anything but ``""``, ``0``, ``false``, ``no``."""
-    value = os.environ.get(PURE_PYTHON_ENV, "").strip().lower()
-    return value not in ("", "0", "false", "no", "off")
+def plant_kernel_set(path: str) -> types.SimpleNamespace:
+    """The plant's kernels (:mod:`mmctrl.kernels.plant`) on ``path``: ``"compiled"``
+    (numba, imported here on first use, not when :mod:`mmctrl` is) or ``"interpreted"``."""
+    return plant_kernels.FAMILY.kernels(path)
 
 
-def _import_kernels() -> ModuleType | None:
-    global _kernels_module
-    if _kernels_module is _UNSET:
-        try:
-            from . import _kernels
-        except ImportError:  # numba absent, or broken (e.g. too new a numpy for it)
-            _kernels_module = None
-        else:
-            _kernels_module = _kernels
-    return _kernels_module  # type: ignore[no-any-return]
-
-
-def accelerator(fast: bool | None = None) -> ModuleType | None:
-    """The compiled kernels (:mod:`mmctrl._kernels`) of the fast path, or ``None``.
-
-    ``None`` (the numpy reference path) when ``fast`` is False, when
-    ``MMCTRL_PURE_PYTHON=1`` is set or when numba cannot be imported. numba is imported
-    here, on first use, not when :mod:`mmctrl` is.
-    """
-    if fast is False or pure_python_forced():
-        return None
-    return _import_kernels()
-
-
-_interpreted: Any = None
-
-
-def stepper_kernels(fast: bool | None = None) -> Any:
-    """The plant's kernels: compiled (:mod:`mmctrl._kernels`) or run by CPython.
-
-    As :func:`accelerator`, but where that returns ``None`` this returns
-    :class:`mmctrl._stepper.Interpreted`: the same functions, uncompiled (the reference
-    path, bit for bit the same numbers).
-    """
-    kernels = accelerator(fast)
-    if kernels is not None:
-        return kernels
-    global _interpreted
-    if _interpreted is None:
-        from ._stepper import Interpreted
-
-        _interpreted = Interpreted()
-    return _interpreted
-
-
-def _is_vec(x: object, size: int) -> bool:
+def is_vector(x: object, size: int) -> bool:
     """``x`` is a float64 ndarray of shape ``(size,)``: an input the kernels take as is."""
     return type(x) is np.ndarray and x.dtype is _F64 and x.shape == (size,)
 
 
-def _solve_error(status: int) -> Exception:
+def solve_error(status: int) -> Exception:
     """The exception SciPy's ``cho_factor``/``cho_solve`` raise for a kernel's status."""
     if status > 0:
         return np.linalg.LinAlgError(
@@ -115,9 +71,10 @@ def _solve_error(status: int) -> Exception:
     return ValueError("array must not contain infs or NaNs")
 
 
-def _make_pack(kernels: ModuleType, robot: Robot, S: np.ndarray, Bbar: np.ndarray) -> Any:
-    iq_c, iv_c, iq_l, iv_l = robot._layout
-    return kernels.Pack(
+def make_pack(robot: Robot, S: np.ndarray, Bbar: np.ndarray) -> plant_kernels.Pack:
+    """The plant kernels' buffers (:class:`mmctrl.kernels.plant.Pack`) of ``robot``."""
+    iq_c, iv_c, iq_l, iv_l = robot.joint_index_pairs
+    return plant_kernels.Pack(
         robot.nq,
         S,
         Bbar,
@@ -205,20 +162,23 @@ class ReducedDynamics:
     builds one on its own perturbed copy. ``q`` is always a Pinocchio configuration (see
     :meth:`Robot.configuration`).
 
-    Two paths give the same numbers (to rounding, ~1e-15 relative): the fast path (numba
-    kernels on preallocated buffers: ``S^T M S`` from the nonzeros of ``S`` and the upper
-    triangle of ``crba``'s ``M``, a small Cholesky solve) and the numpy reference path
-    (``fast=False``, ``MMCTRL_PURE_PYTHON=1``, or numba not installed). ``fast=None``
-    (default) and ``fast=True`` take the fast path when it is available; :attr:`fast`
-    tells which one is in use. Inputs the kernels do not take as they are (lists, other
-    dtypes, wrong shapes) go through the reference path, with its errors.
+    ``path`` (:mod:`mmctrl.kernels.family`): ``"compiled"`` (numba kernels on preallocated
+    buffers: ``S^T M S`` from the nonzeros of ``S`` and the upper triangle of ``crba``'s
+    ``M``, a small Cholesky solve), ``"interpreted"`` (the same kernels run by CPython) or
+    ``"numpy"`` (the numpy formulas, the specification); all agree to rounding (~1e-15
+    relative). The default is ``"compiled"`` when numba imports, ``"interpreted"``
+    otherwise or with ``MMCTRL_PURE_PYTHON=1``; ``"compiled"`` without numba raises
+    :class:`~mmctrl.kernels.family.PathUnavailable`. A model whose sizes are not the
+    robot's runs the numpy formulas (:attr:`path` says ``"numpy"``). Inputs the kernels do
+    not take as they are (lists, other dtypes, wrong shapes) go through the numpy
+    formulas, with their errors.
 
     An instance owns its ``pin.Data`` and its work buffers: it is not thread-safe, use one
     per thread. Every method returns new arrays.
     """
 
     def __init__(
-        self, robot: Robot, model: pin.Model | None = None, *, fast: bool | None = None
+        self, robot: Robot, model: pin.Model | None = None, *, path: str | None = None
     ) -> None:
         self.robot = robot
         self.model = robot.model if model is None else model
@@ -231,22 +191,12 @@ class ReducedDynamics:
         self._St = np.ascontiguousarray(self.S.T)
         self._n = robot.n
         self._nv = robot.nv
-        self._kern: Any = accelerator(fast)  # the kernels module, None on the reference path
+        self.path: str = resolve_path(path, "ReducedDynamics")
         if self.model.nq != robot.nq or self.model.nv != robot.nv:
-            self._kern = None  # not the robot's model: the reference path raises on the sizes
-        #: True when the numba kernels are in use
-        self.fast = self._kern is not None
-        self._pack: Any = _make_pack(self._kern, robot, self.S, self.Bbar) if self.fast else None
-        # the true plant may fuse mass_and_bias with its solve only if they are the stock ones
-        self._stock = (
-            self.model.nq == robot.nq
-            and self.model.nv == robot.nv
-            and all(
-                getattr(type(self), name) is getattr(ReducedDynamics, name)
-                for name in ("mass", "bias", "mass_and_bias")
-            )
-        )
-        self._fused = self.fast and self._stock
+            self.path = "numpy"  # not the robot's model: the numpy formulas raise on the sizes
+        #: the plant kernels of :attr:`path` (``None`` on the numpy path) and their buffers
+        self.kernels: Any = None if self.path == "numpy" else plant_kernel_set(self.path)
+        self.pack: Any = None if self.kernels is None else make_pack(robot, self.S, self.Bbar)
 
     @property
     def n(self) -> int:
@@ -254,53 +204,53 @@ class ReducedDynamics:
 
     def velocity(self, eta: np.ndarray) -> np.ndarray:
         """Joint-space velocity ``v = S eta``."""
-        kern = self._kern
-        if kern is not None and _is_vec(eta, self._n):
+        kern = self.kernels
+        if kern is not None and is_vector(eta, self._n):
             out = np.empty(self._nv)
-            kern.lift(eta, out, self._pack.ip, self._pack.w)
+            kern.lift_vector(eta, out, self.pack.ip, self.pack.w)
             return out
         return np.asarray(self.S @ eta)
 
     def mass(self, q: np.ndarray) -> np.ndarray:
         """``Mbar = S^T M S`` (symmetric positive definite)."""
         M = pin.crba(self.model, self.data, q)  # fills the upper triangle only
-        kern = self._kern
+        kern = self.kernels
         if kern is not None:  # the kernel reads the upper triangle
             out = np.empty((self._n, self._n))
-            kern.reduce_upper(M, out, self._pack.ip, self._pack.w)
+            kern.reduce_upper(M, out, self.pack.ip, self.pack.w)
             return out
         M = np.triu(M) + np.triu(M, 1).T
         return np.asarray(self._St @ M @ self.S)
 
     def bias(self, q: np.ndarray, eta: np.ndarray) -> np.ndarray:
         """``Cbar eta + Gbar = S^T nle(q, S eta)``."""
-        kern = self._kern
-        if kern is not None and _is_vec(eta, self._n):
-            pack = self._pack
-            kern.lift(eta, pack.v, pack.ip, pack.w)
+        kern = self.kernels
+        if kern is not None and is_vector(eta, self._n):
+            pack = self.pack
+            kern.lift_vector(eta, pack.v, pack.ip, pack.w)
             nle = pin.nonLinearEffects(self.model, self.data, q, pack.v)
             out = np.empty(self._n)
-            kern.project(nle, out, pack.ip, pack.w)
+            kern.project_vector(nle, out, pack.ip, pack.w)
             return out
         nle = pin.nonLinearEffects(self.model, self.data, q, self.S @ eta)
         return np.asarray(self._St @ nle)
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """``Gbar = S^T g(q)``."""
-        kern = self._kern
+        kern = self.kernels
         if kern is not None:
             g = pin.computeGeneralizedGravity(self.model, self.data, q)
             out = np.empty(self._n)
-            kern.project(g, out, self._pack.ip, self._pack.w)
+            kern.project_vector(g, out, self.pack.ip, self.pack.w)
             return out
         return np.asarray(self._St @ pin.computeGeneralizedGravity(self.model, self.data, q))
 
     def coriolis(self, q: np.ndarray, eta: np.ndarray) -> np.ndarray:
         """``Cbar = S^T C(q, S eta) S`` from ``pin.computeCoriolisMatrix`` (``Sdot = 0``)."""
-        kern = self._kern
-        if kern is not None and _is_vec(eta, self._n):
-            pack = self._pack
-            kern.lift(eta, pack.v, pack.ip, pack.w)
+        kern = self.kernels
+        if kern is not None and is_vector(eta, self._n):
+            pack = self.pack
+            kern.lift_vector(eta, pack.v, pack.ip, pack.w)
             C = pin.computeCoriolisMatrix(self.model, self.data, q, pack.v)
             out = np.empty((self._n, self._n))
             kern.reduce_full(C, out, pack.ip, pack.w)
@@ -328,7 +278,7 @@ class ReducedDynamics:
     def potential_energy(self, q: np.ndarray) -> float:
         return float(pin.computePotentialEnergy(self.model, self.data, q))
 
-    def _forward(
+    def forward(
         self,
         q: np.ndarray,
         eta: np.ndarray,
@@ -336,20 +286,21 @@ class ReducedDynamics:
         friction: np.ndarray,
         disturbance: np.ndarray,
     ) -> np.ndarray:
-        """Fast path of ``Mbar^-1 (Bbar tau - (Cbar eta + Gbar) - friction eta - disturbance)``.
+        """``Mbar^-1 (Bbar tau - (Cbar eta + Gbar) - friction eta - disturbance)`` by the kernels.
 
-        Only when :attr:`_fused`, with ``eta``, ``tau``, ``friction`` and ``disturbance``
-        float64 vectors of size n (the caller checks); raises what ``cho_factor`` would.
+        Not on the numpy path; ``eta``, ``tau``, ``friction`` and ``disturbance`` float64
+        vectors of size n (the caller checks with :func:`is_vector`); raises what
+        ``cho_factor`` would.
         """
-        kern, pack = self._kern, self._pack
+        kern, pack = self.kernels, self.pack
         assert kern is not None
-        kern.lift(eta, pack.v, pack.ip, pack.w)
+        kern.lift_vector(eta, pack.v, pack.ip, pack.w)
         M = pin.crba(self.model, self.data, q)
         nle = pin.nonLinearEffects(self.model, self.data, q, pack.v)
         out = np.empty(self._n)
         status = kern.forward(M, nle, eta, tau, friction, disturbance, out, pack.ip, pack.w)
         if status != 0:
-            raise _solve_error(status)
+            raise solve_error(status)
         return out
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .controllers.kinematic import wrap_angle
 from .log import SimulationLog
 
 __all__ = [
@@ -31,11 +32,6 @@ __all__ = [
     "velocity_error",
     "wrap_angle",
 ]
-
-
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Wrap angles to (-pi, pi]."""
-    return np.asarray(np.pi - np.mod(np.pi - a, 2.0 * np.pi))
 
 
 def platform_error(log: SimulationLog) -> np.ndarray:

@@ -19,17 +19,33 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import pinocchio as pin
 
 from ._ranges import ANY, NON_NEGATIVE
-from .dynamics import ReducedDynamics, _is_vec, _make_pack, _solve_error, stepper_kernels
+from .dynamics import ReducedDynamics, is_vector, make_pack, plant_kernel_set, solve_error
 from .errors import DimensionError, ParameterError
+from .kernels.family import resolve_path
+from .kernels.plant import OK, STATE_BEYOND_BOUNDS, STATE_NONFINITE
 from .robot import Robot
 
-__all__ = ["TruePlant", "UncertaintyEvent"]
+if TYPE_CHECKING:
+    from .log import SimulationLog
+
+__all__ = [
+    "OK",
+    "STATE_BEYOND_BOUNDS",
+    "STATE_NONFINITE",
+    "Plant",
+    "RK4Stepper",
+    "TruePlant",
+    "UncertaintyEvent",
+    "rk4_step",
+]
+
+INF = float("inf")
 
 
 #: what each event value may be (the scenario keys take the same ranges)
@@ -84,22 +100,63 @@ class UncertaintyEvent:
                 object.__setattr__(self, name, arr)
 
 
+class Plant(Protocol):
+    """What :func:`mmctrl.simulate.simulate` needs of a plant (docs/plants.md).
+
+    One control period is :meth:`advance` with the torque held (the plant's own substeps
+    inside); the state is read through :meth:`state` and :meth:`configuration`, views
+    that :meth:`advance` updates in place. :meth:`record` writes row ``k`` of the log's
+    state and torque and checks the torque (a plant may do it in a compiled kernel).
+    Events (:class:`UncertaintyEvent`) come from the plant's own schedule
+    (:meth:`next_event_time`, :meth:`advance_to`) or one at a time (:meth:`apply_event`).
+    :meth:`validity` returns the physical-validity signals of the last period (the
+    reduced model has none; a contact simulator reports e.g. penetration depth).
+    """
+
+    robot: Robot
+
+    def reset(
+        self,
+        coords0: np.ndarray | None = None,
+        eta0: np.ndarray | None = None,
+        *,
+        substeps: int = 1,
+        bounds: tuple[float, float] = (INF, INF),
+    ) -> None: ...
+
+    def advance(self, tau: np.ndarray, dt: float) -> int: ...
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def configuration(self) -> np.ndarray: ...
+
+    def record(self, k: int, tau: np.ndarray, torque_bound: float, log: SimulationLog) -> bool: ...
+
+    def next_event_time(self) -> float: ...
+
+    def advance_to(self, t: float) -> list[UncertaintyEvent]: ...
+
+    def apply_event(self, event: UncertaintyEvent) -> None: ...
+
+    def validity(self) -> dict[str, float]: ...
+
+
 class TruePlant:
     """The simulated robot: its own Pinocchio model, perturbed by events over time.
 
-    ``fast`` is handed to its :class:`~mmctrl.dynamics.ReducedDynamics` and selects the
-    path of the integration (:attr:`path`):
+    It implements :class:`Plant`. ``path`` (:mod:`mmctrl.kernels.family`; also handed to
+    its :class:`~mmctrl.dynamics.ReducedDynamics`) selects how RK4 steps run:
 
-    * ``"fast"`` (``fast=None`` or ``True`` with numba installed): RK4 in place, the
-      reduced model, Cholesky solve and stage updates in kernels compiled from
-      :mod:`mmctrl._stepper`, around ``crba`` and ``nonLinearEffects``;
-    * ``"reference"`` (``fast=False``, ``MMCTRL_PURE_PYTHON=1`` or no numba): the same
-      functions run by CPython, bit for bit the same states;
-    * ``"numpy"``: the generic RK4 of :func:`mmctrl.simulate.rk4_step` over
-      :meth:`derivatives` (numpy and SciPy formulas on the reference path), for subclasses
-      that override :meth:`acceleration` or :meth:`derivatives`, or dynamics that are not
-      a stock :class:`~mmctrl.dynamics.ReducedDynamics`. The specification the other two
-      are tested against.
+    * ``"compiled"`` (the default when numba imports): RK4 in place, the reduced model,
+      Cholesky solve and stage updates in numba kernels compiled from
+      :mod:`mmctrl.kernels.plant`, around ``crba`` and ``nonLinearEffects``;
+    * ``"interpreted"`` (the default without numba or with ``MMCTRL_PURE_PYTHON=1``): the
+      same kernels run by CPython, bit for bit the same states;
+    * ``"numpy"``: the generic RK4 of :func:`rk4_step` over :meth:`derivatives` (numpy and
+      SciPy formulas): the specification the other two are tested against, and the path
+      for a subclass that overrides :meth:`acceleration` or :meth:`derivatives`.
+
+    ``"compiled"`` without numba raises :class:`~mmctrl.kernels.family.PathUnavailable`.
 
     A plant owns preallocated work buffers: it is not thread-safe, use one per thread.
     """
@@ -109,15 +166,21 @@ class TruePlant:
         robot: Robot,
         events: Sequence[UncertaintyEvent] = (),
         *,
-        fast: bool | None = None,
+        path: str | None = None,
     ) -> None:
         self.robot = robot
+        #: ``"compiled"``, ``"interpreted"`` or ``"numpy"`` (see the class)
+        self.path: str = resolve_path(path, "TruePlant")
         self.events = tuple(sorted(events, key=lambda e: e.time))
         for event in self.events:
             self._validate(event)
-        self._fast_request = fast
-        self._pack: Any = None  # scratch of derivatives() on the fast path
-        self._rk4: _Stepper | None = None  # scratch of simulate.rk4_step
+        self._pack: Any = None  # scratch of derivatives() on the kernel paths
+        self._rk4: RK4Stepper | None = None  # scratch of rk4_step
+        self._run: RK4Stepper | None = None  # the state of reset()/advance()
+        self._coords = np.zeros(robot.nv)  # the state on the numpy path
+        self._eta = np.zeros(robot.n)
+        self._substeps = 1
+        self._bounds = (INF, INF)
         self.reset()
 
     # ---------------------------------------------------------------- events
@@ -147,17 +210,89 @@ class TruePlant:
                     f"({', '.join(self.robot.eta_names)})"
                 )
 
-    def reset(self) -> None:
-        """Back to the nominal parameters, no event applied."""
+    def reset(
+        self,
+        coords0: np.ndarray | None = None,
+        eta0: np.ndarray | None = None,
+        *,
+        substeps: int = 1,
+        bounds: tuple[float, float] = (INF, INF),
+    ) -> None:
+        """Back to the nominal parameters, no event applied; with ``coords0`` (and ``eta0``,
+        zero by default) also the state of :meth:`advance`, its ``substeps`` RK4 steps per
+        period and its ``bounds`` (``|x|, |y| <= position``, ``|eta| <= velocity``)."""
         self.model = pin.Model(self.robot.model)  # a deep copy
-        self.dynamics = ReducedDynamics(self.robot, self.model, fast=self._fast_request)
-        if self.dynamics.fast and self._pack is None:
-            self._pack = _make_pack(
-                self.dynamics._kern, self.robot, self.dynamics.S, self.dynamics.Bbar
-            )
+        self.dynamics = ReducedDynamics(self.robot, self.model, path=self.path)
+        if self.dynamics.path != "numpy" and self._pack is None:
+            self._pack = make_pack(self.robot, self.dynamics.S, self.dynamics.Bbar)
         self.friction = np.zeros(self.robot.n)
         self.disturbance = np.zeros(self.robot.n)
         self._applied = 0
+        if coords0 is None:
+            return
+        self._substeps = substeps
+        self._bounds = (float(bounds[0]), float(bounds[1]))
+        eta = np.zeros(self.robot.n) if eta0 is None else eta0
+        if self.path == "numpy":
+            self._coords[:] = coords0
+            self._eta[:] = eta
+            return
+        if self._run is None:
+            self._run = RK4Stepper(self)
+        self._run.set_bounds(*self._bounds)
+        self._run.load(np.asarray(coords0, dtype=float), np.asarray(eta, dtype=float))
+
+    # ------------------------------------------------------ the Plant protocol
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(coords, eta)`` of the current state: views that :meth:`advance` updates."""
+        run = self._run
+        if run is not None and self.path != "numpy":
+            return run.coords, run.eta
+        return self._coords, self._eta
+
+    def configuration(self) -> np.ndarray:
+        """The Pinocchio configuration of the current state (a view on the kernel paths)."""
+        run = self._run
+        if run is not None and self.path != "numpy":
+            return run.q
+        return self.robot.configuration(self._coords)
+
+    def advance(self, tau: np.ndarray, dt: float) -> int:
+        """One control period ``dt`` with ``tau`` held: ``substeps`` RK4 steps of
+        ``dt / substeps``. Returns :data:`OK`, :data:`STATE_NONFINITE` or
+        :data:`STATE_BEYOND_BOUNDS`; raises what ``cho_factor`` would for a singular or
+        non-finite reduced model."""
+        substeps = self._substeps
+        h = dt / substeps
+        run = self._run
+        if run is not None and self.path != "numpy":
+            return run.step(tau, h, substeps)
+        coords, eta = self._coords, self._eta
+        for _ in range(substeps):
+            coords, eta = rk4_step(self, coords, eta, tau, h)
+        self._coords[:] = coords
+        self._eta[:] = eta
+        if not (np.all(np.isfinite(coords)) and np.all(np.isfinite(eta))):
+            return STATE_NONFINITE
+        position, velocity = self._bounds
+        if np.max(np.abs(coords[:2])) > position or np.max(np.abs(eta)) > velocity:
+            return STATE_BEYOND_BOUNDS
+        return OK
+
+    def record(self, k: int, tau: np.ndarray, torque_bound: float, log: SimulationLog) -> bool:
+        """Row ``k`` of ``log.coords``, ``log.eta``, ``log.tau`` from the state and ``tau``;
+        whether every torque entry is finite and within ``torque_bound``."""
+        run = self._run
+        if run is not None and self.path != "numpy":
+            return bool(run.record(k, tau, torque_bound, log.coords, log.eta, log.tau))
+        log.coords[k] = self._coords
+        log.eta[k] = self._eta
+        log.tau[k] = tau
+        return bool(np.all(np.isfinite(tau)) and np.max(np.abs(tau), initial=0.0) <= torque_bound)
+
+    def validity(self) -> dict[str, float]:
+        """Physical-validity signals: none for the reduced model (it is valid by construction)."""
+        return {}
 
     def next_event_time(self) -> float:
         if self._applied < len(self.events):
@@ -169,12 +304,15 @@ class TruePlant:
         applied = []
         while self._applied < len(self.events) and self.events[self._applied].time <= t + 1e-12:
             event = self.events[self._applied]
-            self._apply(event)
+            self.apply_event(event)
             applied.append(event)
             self._applied += 1
         return applied
 
-    def _apply(self, event: UncertaintyEvent) -> None:
+    def apply_event(self, event: UncertaintyEvent) -> None:
+        """Apply one event now (its time is not checked; :meth:`advance_to` keeps the
+        schedule)."""
+        self._validate(event)
         model = self.model
         for link in set(event.link_mass) | set(event.link_inertia):
             frame = model.frames[model.getFrameId(link, pin.FrameType.BODY)]
@@ -192,15 +330,15 @@ class TruePlant:
     def acceleration(self, q: np.ndarray, eta: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """``etadot`` of the true plant at ``(q, eta)`` under input ``tau``."""
         dyn = self.dynamics
-        if getattr(dyn, "_fused", False):
-            n, friction, disturbance = dyn._n, self.friction, self.disturbance
+        if dyn.path != "numpy":
+            n, friction, disturbance = dyn.n, self.friction, self.disturbance
             if (
-                _is_vec(eta, n)
-                and _is_vec(tau, n)
-                and _is_vec(friction, n)
-                and _is_vec(disturbance, n)
+                is_vector(eta, n)
+                and is_vector(tau, n)
+                and is_vector(friction, n)
+                and is_vector(disturbance, n)
             ):
-                return dyn._forward(q, eta, tau, friction, disturbance)  # type: ignore[no-any-return]
+                return dyn.forward(q, eta, tau, friction, disturbance)
         from scipy.linalg import cho_factor, cho_solve  # the numpy path only (0.15 s to import)
 
         Mbar, h = dyn.mass_and_bias(q, eta)
@@ -214,47 +352,25 @@ class TruePlant:
         pack = self._pack
         if (
             pack is not None
-            and getattr(self.dynamics, "fast", False)
-            and _is_vec(coords, pack.nv)
-            and _is_vec(eta, pack.n)
+            and self.dynamics.path != "numpy"
+            and is_vector(coords, pack.nv)
+            and is_vector(eta, pack.n)
         ):
-            self.dynamics._kern.prepare(coords, eta, pack.ip, pack.w)  # q, S eta, coords_dot
-            coords_dot = pack.coords_dot.copy()
-            stock = type(self).acceleration is TruePlant.acceleration
-            return coords_dot, self.acceleration(pack.q if stock else pack.q.copy(), eta, tau)
+            self.dynamics.kernels.prepare(coords, eta, pack.ip, pack.w)  # q, S eta, coords_dot
+            return pack.coords_dot.copy(), self.acceleration(pack.q.copy(), eta, tau)
         q = self.robot.configuration(coords)
         coords_dot = self.dynamics.S @ eta
         coords_dot[0] = eta[0] * np.cos(coords[2])
         coords_dot[1] = eta[0] * np.sin(coords[2])
         return coords_dot, self.acceleration(q, eta, tau)
 
-    @property
-    def path(self) -> str:
-        """``"fast"``, ``"reference"`` or ``"numpy"``: how RK4 steps run (see the class)."""
-        if not self._steps_in_place():
-            return "numpy"
-        return "fast" if self.dynamics.fast else "reference"
-
-    def _steps_in_place(self) -> bool:
-        return bool(
-            isinstance(self.dynamics, ReducedDynamics)
-            and getattr(self.dynamics, "_stock", False)
-            and type(self).acceleration is TruePlant.acceleration
-            and type(self).derivatives is TruePlant.derivatives
-        )
-
-    def _stepper(self, shared: bool = False) -> _Stepper | None:
-        """An in-place RK4 integrator (fast or reference path), ``None`` on the numpy path.
-
-        ``shared``: the plant's own stepper (used by ``rk4_step``); otherwise a new one
-        with its own buffers (the simulator holds views into them).
-        """
-        if not self._steps_in_place():
+    def shared_stepper(self) -> RK4Stepper | None:
+        """The plant's in-place RK4 integrator for :func:`rk4_step` (``None`` on the numpy
+        path); its buffers are its own, apart from the state of :meth:`advance`."""
+        if self.path == "numpy":
             return None
-        if not shared:
-            return _Stepper(self)
-        if self._rk4 is None or self._rk4.fast is not self.dynamics.fast:
-            self._rk4 = _Stepper(self)
+        if self._rk4 is None:
+            self._rk4 = RK4Stepper(self)
         return self._rk4
 
     def energy(self, coords: np.ndarray, eta: np.ndarray) -> float:
@@ -263,7 +379,7 @@ class TruePlant:
         return self.dynamics.kinetic_energy(q, eta) + self.dynamics.potential_energy(q)
 
 
-class _Stepper:
+class RK4Stepper:
     """Classical RK4 of a :class:`TruePlant` in place on a work pack (fast or reference path).
 
     The state lives in :attr:`coords` and :attr:`eta` (views into the pack): set it with
@@ -273,16 +389,14 @@ class _Stepper:
     :attr:`q` is always the configuration of the current state). The plant's current
     model, data, friction and disturbance are read at every step, so events and
     :meth:`TruePlant.reset` apply. The kernels are compiled when the plant's dynamics are
-    on their fast path, else the same functions run by CPython. Not thread-safe.
+    on the compiled path, else the same functions run by CPython. Not thread-safe.
     """
 
     def __init__(self, plant: TruePlant) -> None:
         dyn = plant.dynamics
         self.plant = plant
-        #: whether the kernels are compiled
-        self.fast: bool = dyn.fast
-        self.kern: Any = dyn._kern if dyn.fast else stepper_kernels(False)
-        self.pack = _make_pack(self.kern, plant.robot, dyn.S, dyn.Bbar)
+        self.kern: Any = plant_kernel_set(plant.path)
+        self.pack = make_pack(plant.robot, dyn.S, dyn.Bbar)
         self.coords: np.ndarray = self.pack.coords
         self.eta: np.ndarray = self.pack.eta
         #: Pinocchio configuration of the current state (read-only view)
@@ -313,7 +427,7 @@ class _Stepper:
         dyn = plant.dynamics
         model, data = dyn.model, dyn.data
         n, friction, disturbance = self._n, plant.friction, plant.disturbance
-        if not (_is_vec(friction, n) and _is_vec(disturbance, n)):  # e.g. a scalar set by hand
+        if not (is_vector(friction, n) and is_vector(disturbance, n)):  # e.g. a scalar set by hand
             friction = np.ascontiguousarray(
                 np.broadcast_to(np.asarray(friction, dtype=float), (n,))
             )
@@ -331,12 +445,53 @@ class _Stepper:
                 h, tau, friction, disturbance, crba(model, data, q), nle(model, data, q, v), ip, w
             )
             if status:
-                raise _solve_error(status)
+                raise solve_error(status)
             if status := stage(1, crba(model, data, q), nle(model, data, q, v), ip, w):
-                raise _solve_error(status)
+                raise solve_error(status)
             if status := stage(2, crba(model, data, q), nle(model, data, q, v), ip, w):
-                raise _solve_error(status)
+                raise solve_error(status)
             status = stage(3, crba(model, data, q), nle(model, data, q, v), ip, w)
             if status != 0 and status > -3:
-                raise _solve_error(status)
+                raise solve_error(status)
         return status
+
+    def record(
+        self,
+        k: int,
+        tau: np.ndarray,
+        bound: float,
+        log_coords: np.ndarray,
+        log_eta: np.ndarray,
+        log_tau: np.ndarray,
+    ) -> bool:
+        """Row ``k`` of the state and torque logs in one kernel call; whether ``tau`` is ok."""
+        pack = self.pack
+        return bool(self.kern.record(k, tau, bound, log_coords, log_eta, log_tau, pack.ip, pack.w))
+
+
+def rk4_step(
+    plant: TruePlant, coords: np.ndarray, eta: np.ndarray, tau: np.ndarray, h: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """One classical RK4 step of length ``h`` [s] with ``tau`` held constant.
+
+    On a :class:`TruePlant` on a kernel path (:attr:`TruePlant.path`), the four stages run
+    in place in the kernels of :mod:`mmctrl.kernels.plant` (compiled, or run by CPython);
+    any other plant (or input that is not a float64 vector) goes through
+    ``plant.derivatives`` (the numpy formulas).
+    """
+    stepper = plant.shared_stepper() if isinstance(plant, TruePlant) else None
+    if stepper is not None:
+        robot = plant.robot
+        if is_vector(coords, robot.nv) and is_vector(eta, robot.n) and is_vector(tau, robot.n):
+            stepper.load(coords, eta)
+            stepper.step(tau, float(h))
+            return stepper.coords.copy(), stepper.eta.copy()
+    f = plant.derivatives
+    c1, e1 = f(coords, eta, tau)
+    c2, e2 = f(coords + 0.5 * h * c1, eta + 0.5 * h * e1, tau)
+    c3, e3 = f(coords + 0.5 * h * c2, eta + 0.5 * h * e2, tau)
+    c4, e4 = f(coords + h * c3, eta + h * e3, tau)
+    return (
+        coords + (h / 6.0) * (c1 + 2.0 * c2 + 2.0 * c3 + c4),
+        eta + (h / 6.0) * (e1 + 2.0 * e2 + 2.0 * e3 + e4),
+    )

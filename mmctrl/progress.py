@@ -1,13 +1,13 @@
 """Progress on the terminal: per-run progress bars and the first-run compile notice.
 
-The fast path's kernels are compiled by numba at their first call and cached on disk
-(:mod:`mmctrl._kernels`), so the first run in a fresh checkout spends about 20 s compiling
+The compiled path's kernels are compiled by numba at their first call and cached on disk
+(:mod:`mmctrl.kernels.family`), so the first run in a fresh checkout spends about 20 s compiling
 before its first control tick completes. Two things keep that honest:
 
 * :func:`compile_notice` watches the calling thread while a run starts and prints
   :data:`COMPILE_NOTICE` (once per process, on stderr) if that thread is seen inside
   numba's compiler. Loading the kernels from a warm cache does not go through the
-  compiler, so nothing is printed then; neither is anything printed on the reference path
+  compiler, so nothing is printed then; neither is anything printed on the interpreted path
   (``MMCTRL_PURE_PYTHON=1``), which compiles nothing.
 * :func:`progress_factory` opens each run's bar only after its first control period has
   been simulated, i.e. after the controller's and the plant's kernels have been compiled

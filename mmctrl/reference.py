@@ -19,11 +19,13 @@ import abc
 import dataclasses
 import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from .errors import DimensionError, ParameterError
+from .kernels.layout import BASE_COLUMNS, BASE_WIDTH, arm_columns, reference_width
 
 __all__ = [
     "BASE_COLUMNS",
@@ -88,16 +90,13 @@ class ReferenceSample:
     @classmethod
     def from_row(cls, t: float, row: np.ndarray) -> ReferenceSample:
         """The sample of a :meth:`Reference.table` row (its arrays are views of ``row``)."""
-        n_arm = (row.shape[0] - 7) // 3
+        q_d, dq_d, ddq_d = arm_columns((row.shape[0] - BASE_WIDTH) // 3)
         base = BaseSample(row[:3], float(row[3]), float(row[4]), float(row[5]), float(row[6]))
-        return cls(
-            t, base, row[7 : 7 + n_arm], row[7 + n_arm : 7 + 2 * n_arm], row[7 + 2 * n_arm :]
-        )
+        return cls(t, base, row[q_d], row[dq_d], row[ddq_d])
 
 
 #: the columns of a base reference's table rows; a :meth:`Reference.table` row continues
 #: with ``q_d``, ``dq_d`` and ``ddq_d`` (n_arm entries each)
-BASE_COLUMNS = ("x", "y", "th", "v", "omega", "v_dot", "omega_dot")
 
 
 def _grid(t: np.ndarray) -> np.ndarray:
@@ -142,7 +141,7 @@ class BaseReference(abc.ABC):
     def sample(self, t: float) -> BaseSample: ...
 
     def table(self, t: np.ndarray) -> np.ndarray:
-        """``(len(t), 7)``: one row per time, columns :data:`BASE_COLUMNS`.
+        """``(len(t), BASE_WIDTH)``: one row per time, columns :data:`BASE_COLUMNS`.
 
         This default samples instant by instant; the built-in references vectorise it.
         """
@@ -239,22 +238,30 @@ class Lemniscate(BaseReference):
         _positive("lemniscate size", self.size)
         _positive("lemniscate period", self.period)
 
-    def sample(self, t: float) -> BaseSample:
+    def _terms(
+        self, trig: tuple[Any, Any, Any, Any], sqrt: Callable[[Any], Any]
+    ) -> tuple[Any, ...]:
+        """Position, its rate, v, omega and their rates from ``(sin u, cos u, cos 2u, sin 2u)``;
+        the same operations on floats (:meth:`sample`) and arrays (:meth:`table`)."""
         a, w = self.size, 2.0 * math.pi / self.period
-        u = w * t
-        su, cu = math.sin(u), math.cos(u)
-        c2, s2 = math.cos(2 * u), math.sin(2 * u)
+        su, cu, c2, s2 = trig
         x, y = self.center[0] + a * su, self.center[1] + 0.5 * a * s2
         dx, dy = a * w * cu, a * w * c2
         ddx, ddy = -a * w * w * su, -2.0 * a * w * w * s2
         dddx, dddy = -a * w**3 * cu, -4.0 * a * w**3 * c2
         v2 = dx * dx + dy * dy
-        v = math.sqrt(v2)
+        v = sqrt(v2)
         cross = dx * ddy - dy * ddx
         omega = cross / v2
         v_dot = (dx * ddx + dy * ddy) / v
         d_cross = dx * dddy - dy * dddx
         omega_dot = (d_cross * v2 - cross * 2.0 * (dx * ddx + dy * ddy)) / (v2 * v2)
+        return x, y, dx, dy, v, omega, v_dot, omega_dot
+
+    def sample(self, t: float) -> BaseSample:
+        u = 2.0 * math.pi / self.period * t
+        trig = math.sin(u), math.cos(u), math.cos(2 * u), math.sin(2 * u)
+        x, y, dx, dy, v, omega, v_dot, omega_dot = self._terms(trig, math.sqrt)
         th = math.atan2(dy, dx)  # in (-pi, pi]; the tracking error e3 is wrapped anyway
         return BaseSample(np.array([x, y, th]), v, omega, v_dot, omega_dot)
 
@@ -262,21 +269,9 @@ class Lemniscate(BaseReference):
         if not self._own_sample(Lemniscate):
             return super().table(t)
         t = _grid(t)
-        a, w = self.size, 2.0 * math.pi / self.period
-        u = w * t
-        su, cu = np.sin(u), np.cos(u)
-        c2, s2 = np.cos(2 * u), np.sin(2 * u)
-        x, y = self.center[0] + a * su, self.center[1] + 0.5 * a * s2
-        dx, dy = a * w * cu, a * w * c2
-        ddx, ddy = -a * w * w * su, -2.0 * a * w * w * s2
-        dddx, dddy = -a * w**3 * cu, -4.0 * a * w**3 * c2
-        v2 = dx * dx + dy * dy
-        v = np.sqrt(v2)
-        cross = dx * ddy - dy * ddx
-        omega = cross / v2
-        v_dot = (dx * ddx + dy * ddy) / v
-        d_cross = dx * dddy - dy * dddx
-        omega_dot = (d_cross * v2 - cross * 2.0 * (dx * ddx + dy * ddy)) / (v2 * v2)
+        u = 2.0 * math.pi / self.period * t
+        trig = np.sin(u), np.cos(u), np.cos(2 * u), np.sin(2 * u)
+        x, y, dx, dy, v, omega, v_dot, omega_dot = self._terms(trig, np.sqrt)
         # numpy's arctan2 is not the C library's atan2 (it differs in the last bit)
         th = np.array([math.atan2(b, a) for a, b in zip(dx.tolist(), dy.tolist())])
         return _columns(x, y, th, v, omega, v_dot, omega_dot, size=t.size)
@@ -388,8 +383,8 @@ class Reference:
 
     @property
     def width(self) -> int:
-        """Entries of a :meth:`table` row: 7 (:data:`BASE_COLUMNS`) + 3 per arm joint."""
-        return len(BASE_COLUMNS) + 3 * self.arms.size
+        """Entries of a :meth:`table` row: :data:`BASE_COLUMNS` and 3 per arm joint."""
+        return reference_width(self.arms.size)
 
     def table(self, t: np.ndarray) -> np.ndarray:
         """The reference on the grid ``t``: ``(len(t), width)``, one row per time.

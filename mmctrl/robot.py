@@ -253,7 +253,7 @@ class Robot:
         if cached is None:
             from math import cos, sin
 
-            iq_c, iv_c, iq_l, iv_l = self._layout
+            iq_c, iv_c, iq_l, iv_l = self.joint_index_pairs
             lin_q = np.concatenate([[0, 1], iq_l]).astype(np.intp)
             lin_v = np.concatenate([[0, 1], iv_l]).astype(np.intp)
             angles = ((2, 2), *((int(a), int(b)) for a, b in zip(iq_c, iv_c)))
@@ -262,7 +262,9 @@ class Robot:
         return cached  # type: ignore[no-any-return]
 
     @property
-    def _layout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def joint_index_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(idx_q, idx_v)`` of the non-root joints with a (cos, sin) pair, then of those
+        with a plain coordinate: ``(iq_continuous, iv_continuous, iq_linear, iv_linear)``."""
         cached = self.__dict__.get("_layout_cache")
         if cached is None:
             iq_c, iv_c, iq_l, iv_l = [], [], [], []

@@ -23,14 +23,14 @@ from typing import Any
 import numpy as np
 
 from .controllers.base import Controller, ControlOutput, Measurement, PackedTick
-from .dynamics import _is_vec
 from .errors import DimensionError, ParameterError, SimulationDiverged
+from .kernels.layout import arm_columns
 from .limits import MAX_SUBSTEPS, MEMORY_BUDGET, check_run_size
 from .log import SimulationLog
-from .plant import TruePlant
+from .plant import STATE_BEYOND_BOUNDS, STATE_NONFINITE, Plant, rk4_step
 from .reference import Reference, ReferenceSample
 
-__all__ = ["Bounds", "OpenLoop", "rk4_step", "simulate"]
+__all__ = ["Bounds", "OpenLoop", "Tick", "rk4_step", "simulate"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,9 +58,11 @@ class OpenLoop(Controller):
         return ControlOutput(self.tau)
 
     def packed(self) -> PackedTick | None:
+        """The constant torque as a packed tick (a subclass with its own :meth:`compute`
+        overrides this too, to return ``None``)."""
         tau, n = self.tau, self.robot.n
-        if tau.shape != (n,) or type(self).compute is not OpenLoop.compute:
-            return None  # compute() runs: it says what is wrong, or it is a subclass's own
+        if tau.shape != (n,):
+            return None  # compute() runs: it says what is wrong
 
         def tick(
             t: float, coords: np.ndarray, eta: np.ndarray, q: np.ndarray, ref: Any, out: Any
@@ -68,34 +70,6 @@ class OpenLoop(Controller):
             out[:n] = tau
 
         return PackedTick(tick, n, ())
-
-
-def rk4_step(
-    plant: TruePlant, coords: np.ndarray, eta: np.ndarray, tau: np.ndarray, h: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """One classical RK4 step of length ``h`` [s] with ``tau`` held constant.
-
-    On a :class:`TruePlant` on its fast or reference path (:attr:`TruePlant.path`), the
-    four stages run in place in the kernels of :mod:`mmctrl._stepper` (compiled, or run by
-    CPython); any other plant (or input that is not a float64 vector) goes through
-    ``plant.derivatives`` (the numpy formulas).
-    """
-    stepper = plant._stepper(shared=True) if isinstance(plant, TruePlant) else None
-    if stepper is not None:
-        robot = plant.robot
-        if _is_vec(coords, robot.nv) and _is_vec(eta, robot.n) and _is_vec(tau, robot.n):
-            stepper.load(coords, eta)
-            stepper.step(tau, float(h))
-            return stepper.coords.copy(), stepper.eta.copy()
-    f = plant.derivatives
-    c1, e1 = f(coords, eta, tau)
-    c2, e2 = f(coords + 0.5 * h * c1, eta + 0.5 * h * e1, tau)
-    c3, e3 = f(coords + 0.5 * h * c2, eta + 0.5 * h * e2, tau)
-    c4, e4 = f(coords + h * c3, eta + h * e3, tau)
-    return (
-        coords + (h / 6.0) * (c1 + 2.0 * c2 + 2.0 * c3 + c4),
-        eta + (h / 6.0) * (e1 + 2.0 * e2 + 2.0 * e3 + e4),
-    )
 
 
 def _check_positive(name: str, value: float) -> float:
@@ -115,8 +89,12 @@ def _joint_units(robot: Any) -> dict[str, str]:
     return out
 
 
+#: ``tick(k, t) -> tau``: one control tick of the loop (torque and signals logged in row k)
+Tick = Callable[[int, float], np.ndarray]
+
+
 def simulate(
-    plant: TruePlant,
+    plant: Plant,
     controller: Controller,
     reference: Reference,
     coords0: np.ndarray,
@@ -146,16 +124,16 @@ def simulate(
     bytes (default 2 GB); beyond them ParameterError names the limit.
 
     The reference is read once, as :meth:`Reference.table` on the control grid (its rows
-    are logged, and handed to the controller). On a :class:`TruePlant` on its fast or
-    reference path the state is integrated in place by the stepper's kernels and logged by
-    one kernel call per tick; with a controller that has a packed tick
-    (:meth:`Controller.packed`: the built-in ones on their fast and reference paths) the
-    loop is fused: the tick writes torque and signals straight into row ``k`` of one
-    preallocated array (the log's signals are views of its columns), with no per-tick
-    objects. Otherwise ``controller.compute`` is called with a :class:`Measurement` and a
-    :class:`ReferenceSample` per tick, and the plant steps through :func:`rk4_step`. All
-    loops log the same numbers (bit for bit when the same kernels run) and raise the same
-    errors.
+    are logged, and handed to the controller). The plant is any :class:`~mmctrl.plant.Plant`
+    (docs/plants.md): the loop resets it to the initial state, then per tick applies the
+    events due, runs the controller, has the plant log its state and the torque
+    (:meth:`~mmctrl.plant.Plant.record`: on a :class:`~mmctrl.plant.TruePlant` on a kernel
+    path, one kernel call) and advances it by one period. A controller with a packed tick
+    (:meth:`Controller.packed`: the built-in ones on their kernel paths) writes torque and
+    signals straight into row ``k`` of one preallocated array (the log's signals are views
+    of its columns), with no per-tick objects; otherwise ``controller.compute`` is called
+    with a :class:`Measurement` and a :class:`ReferenceSample` per tick. Both give the same
+    numbers (bit for bit when the same kernels run) and raise the same errors.
     """
     robot = plant.robot
     duration = _check_positive("duration", duration)
@@ -186,21 +164,14 @@ def simulate(
     )
     if steps < 1:
         raise ParameterError(f"duration {duration} s is shorter than one control period {dt} s")
-    h = dt / substeps
-
-    n, n_arm = robot.n, len(robot.arm_joints)
     rows = steps + 1
     t_grid = np.arange(rows) * dt
     table = _reference_table(reference, t_grid, robot.name)
-    plant.reset()
+    plant.reset(coords, eta, substeps=substeps, bounds=(bounds.position, bounds.velocity))
     controller.reset()
-    # RK4 in place on the stepper's buffers (coords, eta are views into them), compiled or
-    # run by CPython; None on the plant's numpy path
-    stepper = plant._stepper() if isinstance(plant, TruePlant) else None
-    packed = controller.packed() if stepper is not None else None
-    signals: dict[str, np.ndarray] = {}
+    packed = controller.packed()
     if packed is not None:
-        _check_packed(packed, controller.name, n)
+        _check_packed(packed, controller.name, robot.n)
         check_run_size(  # again with the controller's own signal count
             duration=duration,
             dt=dt,
@@ -210,19 +181,38 @@ def simulate(
             signals=packed.size,
             **size,
         )
-        out_rows = np.full((rows, packed.size), np.nan)
-        for name, start, stop, scalar in packed.signals:
-            signals[name] = out_rows[:, start] if scalar else out_rows[:, start:stop]
-    log = SimulationLog(
+    log = _new_log(plant, controller, table, t_grid, dt, substeps, steps, meta)
+    if packed is not None:
+        tick = _packed_ticks(plant, packed, table, log)
+    else:
+        tick = _computed_ticks(plant, controller, table, log)
+    return _run(plant, controller, tick, log, steps, dt, bounds, progress, observer)
+
+
+def _new_log(
+    plant: Plant,
+    controller: Controller,
+    table: np.ndarray,
+    t_grid: np.ndarray,
+    dt: float,
+    substeps: int,
+    steps: int,
+    meta: dict[str, Any] | None,
+) -> SimulationLog:
+    """The run's log, every row NaN until the loop writes it; the reference already in."""
+    robot = plant.robot
+    rows = t_grid.size
+    q_d, dq_d, _ = arm_columns(len(robot.arm_joints))
+    return SimulationLog(
         t=t_grid,
         coords=np.full((rows, robot.nv), np.nan),
         eta=np.full((rows, robot.n), np.nan),
         tau=np.full((rows, robot.n), np.nan),
         ref_pose=table[:, 0:3].copy(),
         ref_velocity=table[:, 3:5].copy(),
-        q_d=table[:, 7 : 7 + n_arm].copy(),
-        dq_d=table[:, 7 + n_arm : 7 + 2 * n_arm].copy(),
-        signals=signals,
+        q_d=table[:, q_d].copy(),
+        dq_d=table[:, dq_d].copy(),
+        signals={},
         meta={
             "robot": robot.name,
             "controller": controller.name,
@@ -240,6 +230,67 @@ def simulate(
         },
     )
 
+
+def _packed_ticks(plant: Plant, packed: PackedTick, table: np.ndarray, log: SimulationLog) -> Tick:
+    """The fused tick: the controller writes torque and signals into row ``k`` of one array
+    whose columns are the log's signals; the state is read from the plant's views."""
+    out_rows = np.full((table.shape[0], packed.size), np.nan)
+    for name, start, stop, scalar in packed.signals:
+        log.signals[name] = out_rows[:, start] if scalar else out_rows[:, start:stop]
+    coords, eta = plant.state()
+    configuration, inner, n = plant.configuration, packed.tick, plant.robot.n
+
+    def tick(k: int, t: float) -> np.ndarray:
+        row = out_rows[k]
+        inner(t, coords, eta, configuration(), table[k], row)
+        return row[:n]
+
+    return tick
+
+
+def _computed_ticks(
+    plant: Plant, controller: Controller, table: np.ndarray, log: SimulationLog
+) -> Tick:
+    """``controller.compute`` with a :class:`Measurement` and a :class:`ReferenceSample`;
+    its torque checked, its signals logged as they come."""
+    coords, eta = plant.state()
+    robot, signals, rows = plant.robot, log.signals, table.shape[0]
+
+    def tick(k: int, t: float) -> np.ndarray:
+        ref = ReferenceSample.from_row(t, table[k])
+        state = Measurement(t, coords.copy(), plant.configuration().copy(), eta.copy())
+        out = controller.compute(t, state, ref)
+        tau = np.asarray(out.tau, dtype=float)
+        if tau.shape != (robot.n,):
+            raise DimensionError(
+                f"{controller.name} returned tau of shape {tau.shape}, expected ({robot.n},)"
+            )
+        for key, value in (out.signals or {}).items():
+            buf = signals.get(key)
+            value = np.asarray(value, dtype=float)
+            if buf is None:
+                buf = signals[key] = np.full((rows, *value.shape), np.nan)
+            buf[k] = value
+        return tau
+
+    return tick
+
+
+def _run(
+    plant: Plant,
+    controller: Controller,
+    tick: Tick,
+    log: SimulationLog,
+    steps: int,
+    dt: float,
+    bounds: Bounds,
+    progress: Callable[[int, int], None] | None,
+    observer: Callable[[int, SimulationLog], None] | None,
+) -> SimulationLog:
+    """The loop: events due, the controller's tick, the plant logs and advances."""
+    robot = plant.robot
+    _, eta = plant.state()
+
     def diverged(k: int, why: str) -> SimulationDiverged:
         log.meta["status"] = "diverged"
         log.meta["message"] = f"diverged at t = {k * dt:.6g} s: {why}"
@@ -247,103 +298,33 @@ def simulate(
             f"{controller.name} on {robot.name}: {log.meta['message']}", log.truncated(k + 1)
         )
 
-    def beyond_bounds(k: int) -> SimulationDiverged:
-        return diverged(
-            k,
-            f"state beyond bounds (|x|,|y| <= {bounds.position:g} m, "
-            f"|eta| <= {bounds.velocity:g}); eta = {np.round(eta, 3).tolist()}",
-        )
-
-    def bad_torque(k: int, tau: np.ndarray) -> SimulationDiverged:
-        return diverged(k, f"torque {np.round(tau, 3).tolist()} is not finite or beyond bounds")
-
-    log_coords, log_eta, log_tau = log.coords, log.eta, log.tau
-    if stepper is not None:
-        stepper.load(coords, eta)
-        coords, eta, q_now = stepper.coords, stepper.eta, stepper.q
-        stepper.set_bounds(bounds.position, bounds.velocity)
-        kern, pack = stepper.kern, stepper.pack
-        record, ip, w = kern.record, pack.ip, pack.w
-        torque_bound = float(bounds.torque)
-        nonfinite, beyond = kern.STATE_NONFINITE, kern.STATE_BEYOND_BOUNDS
-
-    if packed is not None:
-        # the fused loop: the controller writes torque and signals into row k of out_rows;
-        # one kernel call logs the state and checks the torque, one step of the plant
-        tick, step = packed.tick, stepper.step  # type: ignore[union-attr]
-        next_event = plant.next_event_time()
-        for k in range(rows):
-            t = k * dt
-            if next_event <= t + 1e-12:
-                plant.advance_to(t)
-                next_event = plant.next_event_time()
-            row = out_rows[k]
-            tick(t, coords, eta, q_now, table[k], row)
-            tau = row[:n]
-            if not record(k, tau, torque_bound, log_coords, log_eta, log_tau, ip, w):
-                raise bad_torque(k, tau)
-            if progress is not None:
-                progress(k, steps)
-            if observer is not None:
-                observer(k, log)
-            if k == steps:
-                break
-            status = step(tau, h, substeps)
-            if status == nonfinite:
-                raise diverged(k, "the state is not finite")
-            if status == beyond:
-                raise beyond_bounds(k)
-        return log
-
-    for k in range(rows):
+    torque_bound = float(bounds.torque)
+    record, advance = plant.record, plant.advance
+    next_event = plant.next_event_time()
+    for k in range(steps + 1):
         t = k * dt
-        plant.advance_to(t)
-        ref = ReferenceSample.from_row(t, table[k])
-        q = q_now.copy() if stepper is not None else robot.configuration(coords)
-        state = Measurement(t, coords.copy(), q, eta.copy())
-        out = controller.compute(t, state, ref)
-        tau = np.asarray(out.tau, dtype=float)
-        if tau.shape != (n,):
-            raise DimensionError(
-                f"{controller.name} returned tau of shape {tau.shape}, expected ({robot.n},)"
-            )
-        if stepper is not None:  # logs coords, eta, tau and checks tau in one kernel call
-            bad_tau = not record(k, tau, torque_bound, log_coords, log_eta, log_tau, ip, w)
-        else:
-            log_coords[k] = coords
-            log_eta[k] = eta
-            log_tau[k] = tau
-            bad_tau = (
-                not np.all(np.isfinite(tau)) or np.max(np.abs(tau), initial=0.0) > bounds.torque
-            )
-        if out.signals:
-            for key, value in out.signals.items():
-                buf = signals.get(key)
-                value = np.asarray(value, dtype=float)
-                if buf is None:
-                    buf = signals[key] = np.full((rows, *value.shape), np.nan)
-                buf[k] = value
-        if bad_tau:
-            raise bad_torque(k, tau)
+        if next_event <= t + 1e-12:
+            plant.advance_to(t)
+            next_event = plant.next_event_time()
+        tau = tick(k, t)
+        if not record(k, tau, torque_bound, log):
+            why = f"torque {np.round(tau, 3).tolist()} is not finite or beyond bounds"
+            raise diverged(k, why)
         if progress is not None:
             progress(k, steps)
         if observer is not None:
             observer(k, log)
         if k == steps:
             break
-        if stepper is not None:
-            status = stepper.step(tau, h, substeps)
-            if status == nonfinite:
-                raise diverged(k, "the state is not finite")
-            if status == beyond:
-                raise beyond_bounds(k)
-            continue
-        for _ in range(substeps):
-            coords, eta = rk4_step(plant, coords, eta, tau, h)
-        if not (np.all(np.isfinite(coords)) and np.all(np.isfinite(eta))):
+        status = advance(tau, dt)
+        if status == STATE_NONFINITE:
             raise diverged(k, "the state is not finite")
-        if np.max(np.abs(coords[:2])) > bounds.position or np.max(np.abs(eta)) > bounds.velocity:
-            raise beyond_bounds(k)
+        if status == STATE_BEYOND_BOUNDS:
+            raise diverged(
+                k,
+                f"state beyond bounds (|x|,|y| <= {bounds.position:g} m, "
+                f"|eta| <= {bounds.velocity:g}); eta = {np.round(eta, 3).tolist()}",
+            )
     return log
 
 

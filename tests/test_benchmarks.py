@@ -37,7 +37,7 @@ def test_closed_loop_prints_the_issue_shape() -> None:
             assert all(isinstance(v, float) and v > 0 for v in row.values())
 
 
-@pytest.mark.parametrize("extra", [["--breakdown", "--floor"], ["--paths", "reference", "pure"]])
+@pytest.mark.parametrize("extra", [["--breakdown", "--floor"], ["--paths", "interpreted", "pure"]])
 def test_closed_loop_options_run(extra: list[str]) -> None:
     done = subprocess.run(
         [
@@ -66,7 +66,7 @@ def test_open_loop_runs_on_every_plant_path() -> None:
         "open_loop.py", "--robots", "diff-drive-base", "--duration", "0.05", "--repeat", "1"
     )
     paths = {r["path"] for r in data["results"]}
-    assert paths == {"fast", "pure", "numpy"}
+    assert paths == {"compiled", "interpreted", "numpy"}
     assert all(r["ratio"] > 0 and r["relative_energy_drift"] < 1e-6 for r in data["results"])
 
 

@@ -1,15 +1,16 @@
-"""The controllers' fast path (numba ticks) against their reference path and the numpy formulas.
+"""The controllers' compiled path (numba ticks) against their interpreted path and the numpy
+formulas.
 
 Three implementations of each controller's tick (see :mod:`mmctrl.controllers.tracking`):
-``fast`` (compiled from :mod:`mmctrl.controllers._tick`), ``reference`` (the same functions
-run by CPython: ``fast=False`` or ``MMCTRL_PURE_PYTHON=1``) and ``numpy`` (the plain numpy
-formulas of ``_control``, the specification). What is checked here:
+``compiled`` (from :mod:`mmctrl.kernels.ticks`), ``interpreted`` (the same functions run by
+CPython: ``path="interpreted"``, the default with ``MMCTRL_PURE_PYTHON=1``) and ``numpy``
+(the plain numpy formulas of ``_control``, the specification). What is checked here:
 
 * closed loops of the bundled Case A and Case B, every controller, horizons shortened to
   2 s (Case A: the large-error transient, where HSMNN is most sensitive, is over by 0.2 s
-  and the plant changes at 0.5 s; Case B: the plant changes at 1 s): fast and reference
-  paths give the same metrics to 1e-9 relative, and in fact bit-identical logs, on the
-  plant's fast path and (HSMNN) on its reference path too;
+  and the plant changes at 0.5 s; Case B: the plant changes at 1 s): compiled and
+  interpreted paths give the same metrics to 1e-9 relative, and in fact bit-identical
+  logs, on the plant's compiled path and (HSMNN) on its interpreted path too;
 * the whole system (plant and controller) compiled against the whole system run by
   CPython (``MMCTRL_PURE_PYTHON=1``), through ``run_controller``: every controller over
   2 s, and the scenarios' own controllers over their full horizons (20 s, 10 s); same
@@ -17,10 +18,10 @@ formulas of ``_control``, the specification). What is checked here:
 * why bit for bit: HSMNN in Case A turns a one-ulp change of the initial velocity into a
   metric change far above 1e-9, so no implementation that rounds differently could meet
   the bound;
-* the reference path against the numpy formulas: per tick on random states (torque, every
+* the interpreted path against the numpy formulas: per tick on random states (torque, every
   signal and the adapted states to 1e-12), and in closed loop for the controllers whose
   loop does not amplify rounding (CTC, BSC, NN: metrics to 1e-9), also with the plant on
-  its reference path (``MMCTRL_PURE_PYTHON=1`` for everything, through ``run_controller``);
+  its interpreted path (``MMCTRL_PURE_PYTHON=1`` for everything, through ``run_controller``);
 * the same errors on every path, and which path runs when.
 """
 
@@ -35,12 +36,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-import mmctrl.dynamics as dynamics
-from mmctrl.controllers import CONTROLLERS, HSMNN, TrackingController, _tick, make_controller
+from mmctrl.controllers import CONTROLLERS, HSMNN, TrackingController, make_controller
 from mmctrl.controllers.base import Measurement
 from mmctrl.dynamics import ReducedDynamics
 from mmctrl.errors import DimensionError, ParameterError, SimulationDiverged
 from mmctrl.experiment import run_controller
+from mmctrl.kernels import family
+from mmctrl.kernels.family import PURE_PYTHON_ENV, PathUnavailable, numba_available
+from mmctrl.kernels.ticks import common as tick
 from mmctrl.log import SimulationLog
 from mmctrl.metrics import metrics
 from mmctrl.plant import TruePlant
@@ -65,13 +68,13 @@ HORIZON = 2.0  # [s]
 METRICS = ("sse_position", "sse_velocity", "effort", "final_position_error")
 
 needs_numba = pytest.mark.skipif(
-    dynamics._import_kernels() is None, reason="numba is not installed: no fast path"
+    not numba_available(), reason="numba is not installed: no compiled path"
 )
 
 
 @pytest.fixture(autouse=True)
 def _no_forced_pure_path(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.delenv(dynamics.PURE_PYTHON_ENV, raising=False)
+    monkeypatch.delenv(PURE_PYTHON_ENV, raising=False)
 
 
 @functools.cache
@@ -95,23 +98,15 @@ def compute_loop(cls: type[TrackingController]) -> type[TrackingController]:
     return type(f"Computed{cls.__name__}", (cls,), {"packed": lambda self: None})
 
 
-def numpy_path(cls: type[TrackingController]) -> type[TrackingController]:
-    """A subclass of ``cls`` without a tick: it runs the plain numpy formulas of ``_control``."""
-    return type(f"Numpy{cls.__name__}", (cls,), {"_tick_kind": None})
-
-
 def controller(case: str, name: str, path: str, nominal: ReducedDynamics | None = None) -> Any:
     sc = scenario(case)
     nominal = ReducedDynamics(objects(case).robot) if nominal is None else nominal
     ctrl = sc.make_controller(name, nominal)
-    if path == "reference":
-        ctrl = type(ctrl)(nominal, ctrl.params, fast=False)
-    elif path == "compute":  # the fast path's kernels, through compute() (no fused loop)
-        ctrl = compute_loop(type(ctrl))(nominal, ctrl.params)
-        assert ctrl.path == "fast" and ctrl.packed() is None
+    if path == "compute":  # the compiled kernels, through compute() (no fused loop)
+        ctrl = compute_loop(type(ctrl))(nominal, ctrl.params, path="compiled")
+        assert ctrl.path == "compiled" and ctrl.packed() is None
         return ctrl
-    elif path == "numpy":
-        ctrl = numpy_path(type(ctrl))(nominal, ctrl.params)
+    ctrl = type(ctrl)(nominal, ctrl.params, path=path)
     assert ctrl.path == path
     return ctrl
 
@@ -121,13 +116,13 @@ def closed_loop(
     name: str,
     path: str,
     *,
-    plant_fast: bool | None = None,
+    plant_path: str | None = None,
     coords0: np.ndarray | None = None,
 ) -> SimulationLog:
     """The scenario's run of ``name`` on the given controller path (and plant path)."""
     sc = scenario(case)
     built = objects(case)
-    plant = TruePlant(built.robot, built.events, fast=plant_fast)
+    plant = TruePlant(built.robot, built.events, path=plant_path)
     ctrl = controller(case, name, path)
     return simulate(
         plant,
@@ -163,8 +158,8 @@ def rel_err(a: Any, b: Any) -> float:
 @needs_numba
 @pytest.mark.parametrize("case", CASES)
 @pytest.mark.parametrize("name", NAMES)
-def test_fast_and_reference_paths_agree_in_closed_loop(case: str, name: str) -> None:
-    fast, ref = closed_loop(case, name, "fast"), closed_loop(case, name, "reference")
+def test_compiled_and_interpreted_paths_agree_in_closed_loop(case: str, name: str) -> None:
+    fast, ref = closed_loop(case, name, "compiled"), closed_loop(case, name, "interpreted")
     assert len(fast) == len(ref) == int(round(HORIZON / 1e-3)) + 1
     assert metrics_rel(fast, ref) <= 1e-9
     assert_identical_logs(fast, ref)
@@ -172,10 +167,10 @@ def test_fast_and_reference_paths_agree_in_closed_loop(case: str, name: str) -> 
 
 @needs_numba
 @pytest.mark.parametrize("case", CASES)
-def test_fast_and_reference_paths_agree_on_the_plants_reference_path(case: str) -> None:
+def test_compiled_and_interpreted_paths_agree_on_the_plants_interpreted_path(case: str) -> None:
     """The controllers' paths agree whatever path the plant takes (HSMNN, the sensitive one)."""
-    fast = closed_loop(case, "hsmnn", "fast", plant_fast=False)
-    ref = closed_loop(case, "hsmnn", "reference", plant_fast=False)
+    fast = closed_loop(case, "hsmnn", "compiled", plant_path="interpreted")
+    ref = closed_loop(case, "hsmnn", "interpreted", plant_path="interpreted")
     assert metrics_rel(fast, ref) <= 1e-9
     assert_identical_logs(fast, ref)
 
@@ -186,7 +181,7 @@ def test_fast_and_reference_paths_agree_on_the_plants_reference_path(case: str) 
 def test_fused_loop_is_the_compute_loop(case: str, name: str) -> None:
     """The simulator's fused loop (packed ticks into one output row per tick) logs what the
     per-tick ``compute`` loop logs, bit for bit: every signal, in the same order."""
-    fused, computed = closed_loop(case, name, "fast"), closed_loop(case, name, "compute")
+    fused, computed = closed_loop(case, name, "compiled"), closed_loop(case, name, "compute")
     assert_identical_logs(fused, computed)
     for field in ("ref_pose", "ref_velocity", "q_d", "dq_d"):
         np.testing.assert_array_equal(getattr(fused, field), getattr(computed, field))
@@ -199,7 +194,7 @@ def test_fused_loop_is_the_compute_loop(case: str, name: str) -> None:
 def test_fused_loop_leaves_the_controller_as_compute_does(name: str) -> None:
     """After a run, states and ``lyapunov()`` are those the ``compute`` loop leaves."""
     sc, built = scenario("case-a"), objects("case-a")
-    ctrls = [controller("case-a", name, path) for path in ("fast", "compute")]
+    ctrls = [controller("case-a", name, path) for path in ("compiled", "compute")]
     for ctrl in ctrls:
         plant = TruePlant(built.robot, built.events)
         simulate(plant, ctrl, built.reference, built.coords0, built.eta0, duration=0.3, dt=sc.dt)
@@ -214,7 +209,7 @@ def test_fused_loop_leaves_the_controller_as_compute_does(name: str) -> None:
 def test_fused_loop_divergence_keeps_the_log(name: str) -> None:
     """A torque beyond the bounds stops the fused loop with the rows logged so far."""
     sc, built = scenario("case-a"), objects("case-a")
-    ctrl = controller("case-a", name, "fast" if dynamics._import_kernels() else "reference")
+    ctrl = controller("case-a", name, "compiled" if numba_available() else "interpreted")
     assert ctrl.packed() is not None
     plant = TruePlant(built.robot, built.events)
     with pytest.raises(SimulationDiverged, match="torque") as info:
@@ -241,9 +236,9 @@ def test_hsmnn_case_a_amplifies_a_one_ulp_change() -> None:
     coords0 = objects("case-a").coords0
     nudged = coords0.copy()
     nudged[0] = np.nextafter(coords0[0], 0.0)
-    a = closed_loop("case-a", "hsmnn", "fast" if dynamics._import_kernels() else "reference")
+    a = closed_loop("case-a", "hsmnn", "compiled" if numba_available() else "interpreted")
     b = closed_loop(
-        "case-a", "hsmnn", "fast" if dynamics._import_kernels() else "reference", coords0=nudged
+        "case-a", "hsmnn", "compiled" if numba_available() else "interpreted", coords0=nudged
     )
     assert metrics_rel(a, b) > 1e-7
 
@@ -253,7 +248,7 @@ def test_hsmnn_case_a_amplifies_a_one_ulp_change() -> None:
 @pytest.mark.parametrize("name", ["ctc", "bsc", "nn"])
 def test_reference_path_matches_the_numpy_formulas_in_closed_loop(case: str, name: str) -> None:
     """Where the loop does not amplify rounding, the formulas agree in closed loop too."""
-    ref, spec = closed_loop(case, name, "reference"), closed_loop(case, name, "numpy")
+    ref, spec = closed_loop(case, name, "interpreted"), closed_loop(case, name, "numpy")
     assert metrics_rel(ref, spec) <= 1e-9
     assert rel_err(ref.tau, spec.tau) <= 1e-9
 
@@ -268,7 +263,7 @@ def test_everything_on_the_reference_path_matches_through_the_public_api(
     reference paths: every kernel run by CPython) against the default run (everything
     compiled): metrics to 1e-9, and in fact the same logs bit for bit."""
     fast = run_controller(scenario(case), name)
-    monkeypatch.setenv(dynamics.PURE_PYTHON_ENV, "1")
+    monkeypatch.setenv(PURE_PYTHON_ENV, "1")
     pure = run_controller(scenario(case), name)
     assert fast.log.meta["status"] == pure.log.meta["status"] == "ok"
     assert max(abs(fast.metrics[k] - pure.metrics[k]) / abs(pure.metrics[k]) for k in METRICS) <= (
@@ -292,7 +287,7 @@ def test_whole_scenarios_fast_and_reference_give_the_same_metrics(
     sc = load_scenario(case)
     assert name in sc.controller_names
     fast = run_controller(sc, name)
-    monkeypatch.setenv(dynamics.PURE_PYTHON_ENV, "1")
+    monkeypatch.setenv(PURE_PYTHON_ENV, "1")
     pure = run_controller(sc, name)
     assert fast.log.meta["status"] == pure.log.meta["status"] == "ok"
     assert len(fast.log) == len(pure.log) == int(round(sc.duration / sc.dt)) + 1
@@ -329,7 +324,7 @@ VARIANTS = [
 
 @pytest.mark.parametrize("case", CASES)
 @pytest.mark.parametrize(("name", "options"), VARIANTS)
-def test_reference_path_matches_the_numpy_formulas_per_tick(
+def test_interpreted_path_matches_the_numpy_formulas_per_tick(
     case: str, name: str, options: dict[str, Any]
 ) -> None:
     """Five ticks from random states: torque, every signal and the states agree to 1e-12."""
@@ -340,8 +335,11 @@ def test_reference_path_matches_the_numpy_formulas_per_tick(
     nominal = ReducedDynamics(robot)
     params = make_controller(name, nominal, **options).params
     cls = type(make_controller(name, nominal))
-    ref_ctrl, spec_ctrl = cls(nominal, params, fast=False), numpy_path(cls)(nominal, params)
-    assert (ref_ctrl.path, spec_ctrl.path) == ("reference", "numpy")
+    ref_ctrl, spec_ctrl = (
+        cls(nominal, params, path="interpreted"),
+        cls(nominal, params, path="numpy"),
+    )
+    assert (ref_ctrl.path, spec_ctrl.path) == ("interpreted", "numpy")
     rng = np.random.default_rng(zlib.crc32(repr((case, name, options)).encode()))
     for k in range(5):
         t = 0.3 + 1e-3 * k
@@ -370,13 +368,13 @@ def test_block_solve_is_gaussian_elimination() -> None:
         b = rng.normal(size=m)
         w = np.concatenate([A.ravel(), b, np.zeros(m * m)])
         ip = np.asarray(idx, dtype=np.int64)
-        assert _tick._solve_block(w, 0, n, ip, 0, m, n * n, n * n + m) == _tick.OK
+        assert tick.solve_block(w, 0, n, ip, 0, m, n * n, n * n + m) == tick.OK
         expected = np.linalg.solve(A[np.ix_(idx, idx)], b)
         assert rel_err(w[n * n : n * n + m], expected) <= 1e-12
     A = np.zeros((n, n))
     w = np.concatenate([A.ravel(), np.ones(2), np.zeros(4)])
     ip = np.array([0, 1], dtype=np.int64)
-    assert _tick._solve_block(w, 0, n, ip, 0, 2, n * n, n * n + 2) == _tick.SINGULAR
+    assert tick.solve_block(w, 0, n, ip, 0, 2, n * n, n * n + 2) == tick.SINGULAR
 
 
 def test_reference_samples_are_the_numpy_formulas() -> None:
@@ -478,9 +476,9 @@ def every_path(case: str, name: str, **params: Any) -> list[Any]:
     nominal = ReducedDynamics(objects(case).robot)
     base = make_controller(name, nominal, **params)
     cls = type(base)
-    paths = [cls(nominal, base.params, fast=False), numpy_path(cls)(nominal, base.params)]
-    if dynamics._import_kernels() is not None:
-        paths.append(cls(nominal, base.params))
+    paths = [cls(nominal, base.params, path=p) for p in ("interpreted", "numpy")]
+    if numba_available():
+        paths.append(cls(nominal, base.params, path="compiled"))
     return paths
 
 
@@ -536,32 +534,40 @@ def test_inputs_of_other_types_give_the_same_torque(name: str, dual_arm: Robot) 
 
 def test_which_path_runs(dual_arm: Robot, monkeypatch: pytest.MonkeyPatch) -> None:
     nominal = ReducedDynamics(dual_arm)
-    has_numba = dynamics._import_kernels() is not None
     ctrl = make_controller("hsmnn", nominal)
-    assert ctrl.path == ("fast" if has_numba else "reference") and ctrl.fast is has_numba
-    assert make_controller("hsmnn", nominal, fast=False).path == "reference"
-    monkeypatch.setenv(dynamics.PURE_PYTHON_ENV, "1")
-    assert make_controller("ctc", nominal).path == "reference"
-    monkeypatch.delenv(dynamics.PURE_PYTHON_ENV)
+    assert ctrl.path == ("compiled" if numba_available() else "interpreted")
+    assert make_controller("hsmnn", nominal, path="interpreted").path == "interpreted"
+    monkeypatch.setenv(PURE_PYTHON_ENV, "1")  # the default becomes "interpreted"
+    assert make_controller("ctc", nominal).path == "interpreted"
+    monkeypatch.delenv(PURE_PYTHON_ENV)
     with monkeypatch.context() as m:
-        m.setattr(dynamics, "_kernels_module", None)  # as if `import numba` had failed
-        assert make_controller("nn", nominal).path == "reference"
+        m.setattr(family, "_NUMBA", [False])  # as if `import numba` had failed
+        assert make_controller("nn", nominal).path == "interpreted"
+        with pytest.raises(PathUnavailable, match="needs numba"):
+            make_controller("nn", nominal, path="compiled")
 
-    class Custom(HSMNN):  # overrides a hook the tick replaces: the numpy formulas run
+    class Custom(HSMNN):  # changes the law in _control: it declares that it has no tick
+        has_tick = False
+
         def _control(self, dt, state, ref, kin):  # type: ignore[no-untyped-def]
             tau, extra, lyap = super()._control(dt, state, ref, kin)
             return 2.0 * tau, extra, lyap
 
     assert Custom(nominal).path == "numpy"
+    with pytest.raises(PathUnavailable, match="has no tick"):
+        Custom(nominal, path="interpreted")
 
 
 def test_a_subclass_that_overrides_compute_is_called(dual_arm: Robot) -> None:
-    """A subclass's own ``compute`` turns the packed tick off: the simulator calls it."""
+    """A subclass's own ``compute`` (with ``packed`` returning None): the simulator calls it."""
 
     class Halved(HSMNN):
         def compute(self, t, state, ref):  # type: ignore[no-untyped-def]
             out = super().compute(t, state, ref)
             return dataclasses.replace(out, tau=0.5 * out.tau)
+
+        def packed(self):  # type: ignore[no-untyped-def]
+            return None
 
     built = objects("case-a")
     nominal = ReducedDynamics(dual_arm)
@@ -575,20 +581,20 @@ def test_a_subclass_that_overrides_compute_is_called(dual_arm: Robot) -> None:
     ]
     np.testing.assert_array_equal(logs[1].tau[0], 0.5 * logs[0].tau[0])
 
-    class Nominal(ReducedDynamics):  # a nominal model of its own: the numpy formulas run
+    class Nominal(ReducedDynamics):  # a nominal model of its own: the numpy formulas use it
         def mass(self, q: np.ndarray) -> np.ndarray:
             return 2.0 * super().mass(q)
 
-    assert make_controller("bsc", Nominal(dual_arm)).path == "numpy"
+    assert make_controller("bsc", Nominal(dual_arm), path="numpy").path == "numpy"
     # the numpy path reads and adapts the same state buffers: reset and seeds behave alike
-    a, b = make_controller("hsmnn", nominal, fast=False), numpy_path(HSMNN)(nominal)
+    a, b = make_controller("hsmnn", nominal, path="interpreted"), HSMNN(nominal, path="numpy")
     for attr in ("W", "V", "m", "c", "psi", "integral"):
         np.testing.assert_array_equal(getattr(a, attr), getattr(b, attr))
 
 
-@pytest.mark.parametrize("path", ["fast", "reference"])
+@pytest.mark.parametrize("path", ["compiled", "interpreted"])
 def test_reset_replays_a_run(path: str) -> None:
-    if path == "fast" and dynamics._import_kernels() is None:
+    if path == "compiled" and not numba_available():
         pytest.skip("numba is not installed")
     built = objects("case-b")
     ctrl = controller("case-b", "hsmnn", path)

@@ -1,7 +1,7 @@
-"""The plant's three paths: fast (numba kernels), reference (the same functions run by
-CPython) and numpy (the numpy/SciPy formulas, the specification).
+"""The plant's three paths: compiled (numba kernels), interpreted (the same functions run
+by CPython) and numpy (the numpy/SciPy formulas, the specification).
 
-Fast and reference paths must agree bit for bit (same operations in the same order);
+Compiled and interpreted paths must agree bit for bit (same operations in the same order);
 both must agree with the numpy formulas to 1e-12 per evaluation and step, and to 1e-9
 over simulations.
 """
@@ -18,25 +18,26 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import mmctrl.dynamics as dynamics
-from mmctrl.dynamics import ReducedDynamics, accelerator
+from mmctrl.dynamics import ReducedDynamics, make_pack, plant_kernel_set
+from mmctrl.kernels import family
+from mmctrl.kernels.family import PURE_PYTHON_ENV, PathUnavailable, default_path, numba_available
 from mmctrl.log import SimulationLog
-from mmctrl.plant import TruePlant, UncertaintyEvent
+from mmctrl.plant import TruePlant, UncertaintyEvent, rk4_step
 from mmctrl.reference import ArmSinusoids, Circle, Reference
 from mmctrl.robot import Robot, load_robot
-from mmctrl.simulate import OpenLoop, rk4_step, simulate
+from mmctrl.simulate import OpenLoop, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(autouse=True)
 def _no_forced_pure_path(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.delenv(dynamics.PURE_PYTHON_ENV, raising=False)
+    monkeypatch.delenv(PURE_PYTHON_ENV, raising=False)
 
 
 needs_numba = pytest.mark.skipif(
-    dynamics._import_kernels() is None,
-    reason="numba is not installed: only the reference path exists",
+    not numba_available(),
+    reason="numba is not installed: no compiled path",
 )
 
 
@@ -62,19 +63,9 @@ def start(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     return coords, np.array([1.0, 0.8, *(1.0 - 0.8 * i for i in range(len(robot.arm_joints)))])
 
 
-class NumpyPlant(TruePlant):
-    """The plant on its numpy path: overriding ``derivatives`` turns the in-place stepper off."""
-
-    def derivatives(
-        self, coords: np.ndarray, eta: np.ndarray, tau: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        return super().derivatives(coords, eta, tau)
-
-
 def make_plant(robot: Robot, path: str, events: tuple[UncertaintyEvent, ...] = ()) -> TruePlant:
-    cls = NumpyPlant if path == "numpy" else TruePlant
-    plant = cls(robot, events, fast=path == "fast")
-    assert plant.path == path
+    plant = TruePlant(robot, events, path=path)
+    assert plant.path == plant.dynamics.path == path
     return plant
 
 
@@ -100,13 +91,16 @@ def run(
 @pytest.mark.parametrize("name", ["dual_arm", "base_only"])
 def test_reduced_terms_agree_on_random_states(name: str, request: pytest.FixtureRequest) -> None:
     robot: Robot = request.getfixturevalue(name)
-    fast, pure = ReducedDynamics(robot, fast=True), ReducedDynamics(robot, fast=False)
-    assert fast.fast and not pure.fast
+    fast, pure = ReducedDynamics(robot, path="compiled"), ReducedDynamics(robot, path="numpy")
+    twin = ReducedDynamics(robot, path="interpreted")
+    assert (fast.path, twin.path, pure.path) == ("compiled", "interpreted", "numpy")
     rng = np.random.default_rng(7)
     for _ in range(25):
         _, q, eta, _ = random_state(robot, rng)
         Mbar = fast.mass(q)
         assert np.array_equal(Mbar, Mbar.T)
+        assert np.array_equal(Mbar, twin.mass(q))
+        assert np.array_equal(fast.coriolis(q, eta), twin.coriolis(q, eta))
         assert rel_err(Mbar, pure.mass(q)) <= 1e-12
         assert rel_err(fast.bias(q, eta), pure.bias(q, eta)) <= 1e-12
         assert rel_err(fast.gravity(q), pure.gravity(q)) <= 1e-12
@@ -133,7 +127,7 @@ def test_accelerations_and_steps_agree_on_random_states(
         friction=[3.0] * n,
         disturbance=list(np.linspace(-4, 4, n)),
     )
-    fast, pure = TruePlant(robot, [event], fast=True), TruePlant(robot, [event], fast=False)
+    fast, pure = make_plant(robot, "compiled", (event,)), make_plant(robot, "interpreted", (event,))
     spec = make_plant(robot, "numpy", (event,))
     rng = np.random.default_rng(11)
     for applied in (False, True):
@@ -151,9 +145,9 @@ def test_accelerations_and_steps_agree_on_random_states(
             (fc, fe), (pc, pe), (sc, se) = (
                 rk4_step(p, coords, eta, tau, 1e-3) for p in (fast, pure, spec)
             )
-            assert np.array_equal(fc, pc) and np.array_equal(fe, pe)  # fast, reference
+            assert np.array_equal(fc, pc) and np.array_equal(fe, pe)  # compiled, interpreted
             assert rel_err(fc, sc) <= 1e-12 and rel_err(fe, se) <= 1e-12  # numpy
-            # inputs the kernels do not take (lists) go through the reference path
+            # inputs the kernels do not take (lists) go through the numpy formulas
             by_list = fast.acceleration(q, list(eta), list(tau))  # type: ignore[arg-type]
             assert rel_err(by_list, pure.acceleration(q, eta, tau)) <= 1e-12
 
@@ -161,10 +155,10 @@ def test_accelerations_and_steps_agree_on_random_states(
 @needs_numba
 @pytest.mark.parametrize("name", ["dual_arm", "base_only"])
 def test_passive_simulation_logs_agree(name: str, request: pytest.FixtureRequest) -> None:
-    """A 2 s passive run at 1 ms with RK4: fast and reference paths give the same log bit for
+    """A 2 s passive run at 1 ms with RK4: compiled and interpreted paths give the same log bit for
     bit, the numpy path agrees to 1e-9."""
     robot: Robot = request.getfixturevalue(name)
-    fast, pure, spec = (run(robot, path, 2.0) for path in ("fast", "reference", "numpy"))
+    fast, pure, spec = (run(robot, path, 2.0) for path in ("compiled", "interpreted", "numpy"))
     assert len(fast) == len(pure) == len(spec) == 2001
     for field in ("t", "coords", "eta", "tau", "ref_pose", "ref_velocity", "q_d", "dq_d"):
         assert np.array_equal(getattr(fast, field), getattr(pure, field)), field
@@ -180,7 +174,7 @@ def test_driven_simulation_with_events_and_substeps_agrees(base_only: Robot) -> 
     )
     fast, pure, spec = (
         run(base_only, path, 1.0, events=events, tau=np.array([1.5, -0.5]), dt=2e-3, substeps=3)
-        for path in ("fast", "reference", "numpy")
+        for path in ("compiled", "interpreted", "numpy")
     )
     assert np.array_equal(fast.coords, pure.coords) and np.array_equal(fast.eta, pure.eta)
     assert rel_err(fast.coords, spec.coords) <= 1e-9 and rel_err(fast.eta, spec.eta) <= 1e-9
@@ -192,7 +186,7 @@ def test_both_paths_raise_the_same_errors(dual_arm: Robot) -> None:
     q = dual_arm.configuration(coords)
     tau = np.zeros(dual_arm.n)
     messages, step_messages = [], []
-    for path in ("fast", "reference", "numpy"):
+    for path in ("compiled", "interpreted", "numpy"):
         plant = make_plant(dual_arm, path)
         inertia = plant.model.inertias[1]
         inertia.mass = -1e3  # a reduced inertia that is not positive definite
@@ -213,31 +207,28 @@ def test_both_paths_raise_the_same_errors(dual_arm: Robot) -> None:
     assert len(set(messages)) == 1 and len(set(step_messages)) == 1
 
 
-@needs_numba
-def test_overridden_plant_methods_are_honoured(base_only: Robot) -> None:
-    """A subclass's acceleration is used: the simulator's fused stepper steps aside."""
+def test_overridden_plant_methods_run_on_the_numpy_path(base_only: Robot) -> None:
+    """A subclass's acceleration is used on the numpy path (the kernel paths do not call it)."""
 
     class Braked(TruePlant):
         def acceleration(self, q: np.ndarray, eta: np.ndarray, tau: np.ndarray) -> np.ndarray:
             return super().acceleration(q, eta, tau) - 2.0 * eta
 
-    logs = []
-    for fast in (True, False):
-        plant = Braked(base_only, fast=fast)
-        assert plant._stepper() is None and plant.path == "numpy"
-        coords0, eta0 = start(base_only)
-        ctrl = OpenLoop(ReducedDynamics(base_only))
-        logs.append(simulate(plant, ctrl, still(base_only), coords0, eta0, duration=0.5))
-    assert rel_err(logs[0].eta, logs[1].eta) <= 1e-9
-    assert logs[0].eta[-1, 0] < 0.5 * logs[0].eta[0, 0]  # the brake acted
+    plant = Braked(base_only, path="numpy")
+    assert plant.shared_stepper() is None
+    coords0, eta0 = start(base_only)
+    log = simulate(
+        plant, OpenLoop(ReducedDynamics(base_only)), still(base_only), coords0, eta0, duration=0.5
+    )
+    assert log.eta[-1, 0] < 0.5 * log.eta[0, 0]  # the brake acted
 
 
 @needs_numba
 def test_configuration_kernel_and_out_argument(dual_arm: Robot) -> None:
     rng = np.random.default_rng(3)
-    kernels = accelerator()
-    assert kernels is not None
-    pack = TruePlant(dual_arm)._pack
+    kernels = plant_kernel_set("compiled")
+    dyn = ReducedDynamics(dual_arm)
+    pack = make_pack(dual_arm, dyn.S, dyn.Bbar)
     out = np.empty(dual_arm.nq)
     for _ in range(20):
         coords = rng.uniform(-50.0, 50.0, dual_arm.nv)
@@ -247,27 +238,28 @@ def test_configuration_kernel_and_out_argument(dual_arm: Robot) -> None:
         assert np.allclose(out, q, rtol=0.0, atol=1e-15)
 
 
-def test_switches_select_the_reference_path(
-    dual_arm: Robot, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    assert not ReducedDynamics(dual_arm, fast=False).fast
-    assert not TruePlant(dual_arm, fast=False).dynamics.fast
-    monkeypatch.setenv(dynamics.PURE_PYTHON_ENV, "1")
-    assert accelerator(True) is None
-    assert not ReducedDynamics(dual_arm, fast=True).fast
-    assert not TruePlant(dual_arm).dynamics.fast
-    monkeypatch.setenv(dynamics.PURE_PYTHON_ENV, "0")
-    assert ReducedDynamics(dual_arm).fast is (dynamics._import_kernels() is not None)
+def test_paths_are_explicit(dual_arm: Robot, monkeypatch: pytest.MonkeyPatch) -> None:
+    assert ReducedDynamics(dual_arm, path="numpy").path == "numpy"
+    assert TruePlant(dual_arm, path="interpreted").dynamics.path == "interpreted"
+    monkeypatch.setenv(PURE_PYTHON_ENV, "1")  # makes the default "interpreted"
+    assert default_path() == "interpreted"
+    assert TruePlant(dual_arm).path == "interpreted"
+    if numba_available():  # an explicit "compiled" still compiles
+        assert ReducedDynamics(dual_arm, path="compiled").path == "compiled"
+    monkeypatch.setenv(PURE_PYTHON_ENV, "0")
+    expected = "compiled" if numba_available() else "interpreted"
+    assert ReducedDynamics(dual_arm).path == TruePlant(dual_arm).path == expected
+    with pytest.raises(PathUnavailable, match="unknown path 'fast'"):
+        TruePlant(dual_arm, path="fast")
 
 
-def test_numba_missing_in_process_falls_back(
-    base_only: Robot, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.setattr(dynamics, "_kernels_module", None)  # as if `import numba` had failed
-    plant = TruePlant(base_only, fast=True)
-    assert not plant.dynamics.fast and plant.path == "reference"
-    assert plant._stepper() is not None and not plant._stepper().fast
-    log = run(base_only, "reference", 0.2)
+def test_numba_missing_in_process(base_only: Robot, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without numba the default is the interpreted path and "compiled" is refused."""
+    monkeypatch.setattr(family, "_NUMBA", [False])  # as if `import numba` had failed
+    with pytest.raises(PathUnavailable, match="needs numba"):
+        TruePlant(base_only, path="compiled")
+    assert TruePlant(base_only).path == "interpreted"
+    log = run(base_only, "interpreted", 0.2)
     assert log.status == "ok" and np.all(np.isfinite(log.eta))
 
 
@@ -278,20 +270,24 @@ def test_numba_missing_in_a_fresh_interpreter() -> None:
         import json, sys
         sys.modules["numba"] = None  # any `import numba` now raises ImportError
         import numpy as np
-        import mmctrl.dynamics as dynamics
-        from mmctrl.plant import TruePlant
+        from mmctrl.kernels.family import PathUnavailable
+        from mmctrl.plant import TruePlant, rk4_step
         from mmctrl.robot import load_robot
-        from mmctrl.simulate import rk4_step
         robot = load_robot("diff-drive-base", visuals=False)
-        plant = TruePlant(robot, fast=True)
-        assert dynamics.accelerator(True) is None and not plant.dynamics.fast
-        assert "mmctrl._kernels" not in sys.modules
+        plant = TruePlant(robot)
+        assert plant.path == plant.dynamics.path == "interpreted"
+        try:
+            TruePlant(robot, path="compiled")
+        except PathUnavailable:
+            pass
+        else:
+            raise AssertionError("the compiled path without numba")
         coords0 = robot.coordinates((1.0, 2.0, 0.3))
         coords, eta = rk4_step(plant, coords0, np.array([1.0, 0.5]), np.ones(2), 1e-3)
         print(json.dumps([coords.tolist(), eta.tolist()]))
         """
     )
-    env = {k: v for k, v in os.environ.items() if k != dynamics.PURE_PYTHON_ENV}
+    env = {k: v for k, v in os.environ.items() if k != PURE_PYTHON_ENV}
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
     done = subprocess.run(
         [sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=120
@@ -299,7 +295,7 @@ def test_numba_missing_in_a_fresh_interpreter() -> None:
     assert done.returncode == 0, done.stderr
     coords, eta = json.loads(done.stdout.strip().splitlines()[-1])
     robot = load_robot("diff-drive-base", visuals=False)
-    plant = TruePlant(robot, fast=False)
+    plant = TruePlant(robot, path="interpreted")
     coords0 = robot.coordinates((1.0, 2.0, 0.3))
     ref_coords, ref_eta = rk4_step(plant, coords0, np.array([1.0, 0.5]), np.ones(2), 1e-3)
     assert np.array_equal(coords, ref_coords) and np.array_equal(eta, ref_eta)

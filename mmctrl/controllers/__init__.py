@@ -16,11 +16,11 @@ name      class, parameters            law
 :func:`make_controller` builds one by name from plain parameter values (a scenario
 file's ``[controllers.<name>]`` table).
 
-Each tick runs compiled (numba) code on preallocated buffers by default; ``fast=False``
-or ``MMCTRL_PURE_PYTHON=1`` runs the same code uncompiled, with bit-identical results (the
-reference path), and the plain numpy formulas of each ``_control`` remain the
-specification (see :mod:`~mmctrl.controllers.tracking` and
-:mod:`~mmctrl.controllers._tick`).
+Each tick runs compiled (numba) code on preallocated buffers by default
+(``path="compiled"``); ``path="interpreted"`` (the default with ``MMCTRL_PURE_PYTHON=1``
+or without numba) runs the same code uncompiled, with bit-identical results, and
+``path="numpy"`` the plain numpy formulas of each ``_control``, the specification (see
+:mod:`~mmctrl.controllers.tracking` and :mod:`mmctrl.kernels.ticks`).
 """
 
 from __future__ import annotations
@@ -72,14 +72,14 @@ CONTROLLERS: dict[str, tuple[type[TrackingController], type[TrackingParams]]] = 
 
 
 def make_controller(
-    name: str, nominal: ReducedDynamics, *, fast: bool | None = None, **params: Any
+    name: str, nominal: ReducedDynamics, *, path: str | None = None, **params: Any
 ) -> TrackingController:
     """The controller ``name`` on the nominal model, with parameters from plain values.
 
     Unknown controller or parameter names raise ParameterError listing the known ones;
     values out of range raise ParameterError, sizes that do not fit the robot
-    DimensionError. ``fast``: see :class:`TrackingController` (``False``: the reference
-    path).
+    DimensionError. ``path``: ``"compiled"``, ``"interpreted"`` or ``"numpy"`` (see
+    :class:`TrackingController`; ``None``: the default).
     """
     if name not in CONTROLLERS:
         raise ParameterError(
@@ -87,4 +87,4 @@ def make_controller(
             f"{did_you_mean(name, CONTROLLERS)}"
         )
     cls, params_cls = CONTROLLERS[name]
-    return cls(nominal, params_cls.from_mapping(params), fast=fast)
+    return cls(nominal, params_cls.from_mapping(params), path=path)

@@ -36,7 +36,7 @@ Mbar_ii z_i2 / 2`` (V_kin includes ``z_i1^T z_i1 / 2``); with both options on an
 exact model, ``V_b_dot = V_kin_dot|_(eta = V_cd) - e_v^T K4 e_v - sum_i z_i2^T K_bi z_i2
 <= 0`` (using the skew symmetry of ``Mbar_dot - 2 Cbar``).
 
-Tick (fast and reference paths, :mod:`~mmctrl.controllers._tick`): the kinematic part and
+Tick (fast and reference paths, :mod:`mmctrl.kernels.ticks`): the kinematic part and
 ``S eta``, then crba, the Coriolis matrix and gravity (the law needs blocks of ``Cbar``
 applied to other vectors than ``eta``), then the block solves and the torque.
 """
@@ -50,10 +50,10 @@ import numpy as np
 import pinocchio as pin
 
 from ..dynamics import ReducedDynamics
+from ..kernels.layout import Layout
+from ..kernels.ticks import common as tick
 from ..reference import ReferenceSample
-from . import _tick
 from ._params import flag, gain
-from ._tick import Layout
 from .base import Measurement
 from .kinematic import KinematicOutput
 from .tracking import (
@@ -98,7 +98,7 @@ class BSC(TrackingController):
     name = "bsc"
     params_class = BSCParams
     params: BSCParams
-    _tick_kind = "bsc"
+    has_tick = True
 
     def _setup(self) -> None:
         self.K4 = self._vector("K4", 2, "base velocity (v, omega)")
@@ -115,10 +115,10 @@ class BSC(TrackingController):
     def _layout(self, lay: Layout) -> tuple[int, int]:
         n = self.n
         p = self.params
-        lay.set(_tick.FLAGS, _tick.CROSS_TERM * p.cross_term + _tick.INTERACTION * p.interaction)
-        lay.floats(_tick.W_GV, np.concatenate([self.K4, self.K_b]))
-        lay.floats(_tick.W_CBAR, n * n)
-        lay.floats(_tick.W_TMP, 2 + 3 * n + n * n)  # c(e), a, Gbar, rhs, workspace
+        lay.set(tick.FLAGS, tick.CROSS_TERM * p.cross_term + tick.INTERACTION * p.interaction)
+        lay.floats(tick.W_GV, np.concatenate([self.K4, self.K_b]))
+        lay.floats(tick.W_CBAR, n * n)
+        lay.floats(tick.W_TMP, 2 + 3 * n + n * n)  # c(e), a, Gbar, rhs, workspace
         self._v = np.zeros(self.robot.nv)  # S eta, handed to the Coriolis matrix
         return 0, 2
 

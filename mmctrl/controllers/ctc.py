@@ -14,7 +14,7 @@ exact model the closed loop is ``etadot = u``, i.e. ``e_s_dot = -K4 e_s``: every
 Lyapunov monitor: ``e_s^T e_s / 2`` (the function of that proof), non-increasing on the
 exact model; the kinematic ``V_kin`` is logged beside it.
 
-Tick (fast and reference paths, :mod:`~mmctrl.controllers._tick`): the generalized force
+Tick (fast and reference paths, :mod:`mmctrl.kernels.ticks`): the generalized force
 ``Mbar0 u + Cbar0 eta + Gbar0`` is ``S^T rnea(q, S eta, S u)`` (``Sdot = 0``), one
 Pinocchio call instead of crba, nonLinearEffects and a matrix product.
 """
@@ -28,10 +28,10 @@ import numpy as np
 import pinocchio as pin
 
 from ..dynamics import ReducedDynamics
+from ..kernels.layout import Layout
+from ..kernels.ticks import common as tick
 from ..reference import ReferenceSample
-from . import _tick
 from ._params import gain
-from ._tick import Layout
 from .base import Measurement
 from .kinematic import KinematicOutput
 from .tracking import TrackingController, TrackingParams, Vec, is_case_a
@@ -61,14 +61,14 @@ class CTC(TrackingController):
     name = "ctc"
     params_class = CTCParams
     params: CTCParams
-    _tick_kind = "ctc"
+    has_tick = True
 
     def _setup(self) -> None:
         self.K4 = self._vector("K4", self.n, self.eta_description)
 
     def _layout(self, lay: Layout) -> tuple[int, int]:
-        lay.floats(_tick.W_GV, self.K4)
-        lay.floats(_tick.W_TMP, 2 * self.n)
+        lay.floats(tick.W_GV, self.K4)
+        lay.floats(tick.W_TMP, 2 * self.n)
         self._v = np.zeros(self.robot.nv)  # S eta and S u, handed to pin.rnea
         self._a = np.zeros(self.robot.nv)
         return 0, 2

@@ -55,10 +55,10 @@ import pinocchio as pin
 
 from ..dynamics import ReducedDynamics
 from ..errors import DimensionError
+from ..kernels.layout import Layout
+from ..kernels.ticks import common as tick
 from ..reference import ReferenceSample
-from . import _tick
 from ._params import gain, integer, number
-from ._tick import Layout
 from .base import Measurement
 from .kinematic import KinematicOutput
 from .tracking import TrackingController, TrackingParams, Vec, frobenius, is_case_a, neutral_inertia
@@ -112,7 +112,7 @@ class NN(TrackingController):
     name = "nn"
     params_class = NNParams
     params: NNParams
-    _tick_kind = "nn"
+    has_tick = True
 
     def _setup(self) -> None:
         p = self.params
@@ -134,14 +134,14 @@ class NN(TrackingController):
         p, n, n_x = self.params, self.n, self.n_x
         assert p.hidden is not None
         hid = p.hidden
-        lay.set(_tick.NHID, hid)
-        lay.set(_tick.NX, n_x)
-        lay.floats(_tick.W_PAR, [p.F, p.G, p.kappa, p.K_Z, p.Z_M])
-        lay.floats(_tick.W_GV, self.K4)
+        lay.set(tick.NHID, hid)
+        lay.set(tick.NX, n_x)
+        lay.floats(tick.W_PAR, [p.F, p.G, p.kappa, p.K_Z, p.Z_M])
+        lay.floats(tick.W_GV, self.K4)
         size = hid * n + n_x * hid
-        lay.floats(_tick.W_X, size)  # W (hidden x n), V (n_x x hidden)
-        lay.floats(_tick.W_DX, size)
-        lay.floats(_tick.W_TMP, n_x + 4 * hid + n)
+        lay.floats(tick.W_X, size)  # W (hidden x n), V (n_x x hidden)
+        lay.floats(tick.W_DX, size)
+        lay.floats(tick.W_TMP, n_x + 4 * hid + n)
         return n, 4
 
     def _reset_states(self) -> None:
@@ -150,12 +150,12 @@ class NN(TrackingController):
         rng = np.random.default_rng(p.seed)
         assert p.hidden is not None
         hid, n = p.hidden, self.n
-        self.W = self._view(_tick.W_X, 0, hid * n).reshape(hid, n)
-        self.V = self._view(_tick.W_X, hid * n, self.n_x * hid).reshape(self.n_x, hid)
+        self.W = self._view(tick.W_X, 0, hid * n).reshape(hid, n)
+        self.V = self._view(tick.W_X, hid * n, self.n_x * hid).reshape(self.n_x, hid)
         self.W[...] = 0.0
         self.V[...] = rng.uniform(-p.V_init, p.V_init, size=(self.n_x, hid))
         self._rates: tuple[np.ndarray, np.ndarray] | None = None
-        self._ip[_tick.RATES] = 0
+        self._ip[tick.RATES] = 0
 
     def _integrate(self, dt: float) -> None:
         if self._rates is not None:

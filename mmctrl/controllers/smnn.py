@@ -89,10 +89,10 @@ import pinocchio as pin
 
 from ..dynamics import ReducedDynamics
 from ..errors import DimensionError, ParameterError
+from ..kernels.layout import Layout
+from ..kernels.ticks import common as tick
 from ..reference import ReferenceSample
-from . import _tick
 from ._params import choice, flag, gain, integer, number
-from ._tick import Layout
 from .base import Measurement
 from .kinematic import KinematicOutput
 from .tracking import (
@@ -190,7 +190,7 @@ class SMNN(TrackingController):
     name = "smnn"
     params_class: ClassVar[type[TrackingParams]] = SMNNParams
     params: SMNNParams
-    _tick_kind = "smnn"
+    has_tick = True
 
     def _proportional_gain(self) -> np.ndarray:
         """``k_v`` of eq. (22); zero for SMNN."""
@@ -211,20 +211,20 @@ class SMNN(TrackingController):
 
     def _layout(self, lay: Layout) -> tuple[int, int]:
         p, n, k = self.params, self.n, self.hidden
-        lay.set(_tick.NHID, k)
-        lay.set(_tick.SWITCH, SWITCHING.index(p.switching))
+        lay.set(tick.NHID, k)
+        lay.set(tick.SWITCH, SWITCHING.index(p.switching))
         lay.set(
-            _tick.FLAGS,
-            _tick.SAMPLED_LAYER * p.sampled_layer
-            + _tick.KINEMATIC_FF * p.kinematic_feedforward
-            + _tick.MODEL_FF * p.model_feedforward,
+            tick.FLAGS,
+            tick.SAMPLED_LAYER * p.sampled_layer
+            + tick.KINEMATIC_FF * p.kinematic_feedforward
+            + tick.MODEL_FF * p.model_feedforward,
         )
-        lay.floats(_tick.W_PAR, [p.eta1, p.eta2, p.eta3, p.eta4, p.eta5, p.boundary_layer, p.c_min])
-        lay.floats(_tick.W_GV, np.concatenate([self.lam, self.k_v]))
+        lay.floats(tick.W_PAR, [p.eta1, p.eta2, p.eta3, p.eta4, p.eta5, p.boundary_layer, p.c_min])
+        lay.floats(tick.W_GV, np.concatenate([self.lam, self.k_v]))
         size = n + 2 * n * k + 2 * k + 1
-        lay.floats(_tick.W_X, size)  # integral, W (n x k), V (k x n), m, c, psi
-        lay.floats(_tick.W_DX, size)
-        lay.floats(_tick.W_TMP, 4 * k + 3 * n)
+        lay.floats(tick.W_X, size)  # integral, W (n x k), V (k x n), m, c, psi
+        lay.floats(tick.W_DX, size)
+        lay.floats(tick.W_TMP, 4 * k + 3 * n)
         self._no_bias = np.zeros(n)
         self._model_ff = p.model_feedforward
         return 3 * n, 8
@@ -244,7 +244,7 @@ class SMNN(TrackingController):
         rng = np.random.default_rng(p.seed)
         k, n, a = self.hidden, self.n, p.init_scale
         view = self._view
-        X = _tick.W_X
+        X = tick.W_X
         self.integral = view(X, 0, n)
         self.W = view(X, n, n * k).reshape(n, k)
         self.V = view(X, n + n * k, k * n).reshape(k, n)
@@ -260,7 +260,7 @@ class SMNN(TrackingController):
         self._rates: (
             tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None
         ) = None
-        self._ip[_tick.RATES] = 0
+        self._ip[tick.RATES] = 0
 
     def _integrate(self, dt: float) -> None:
         if self._rates is None:

@@ -13,25 +13,31 @@ updated states, and the new rate ``f_k`` is stored for the next tick. The first 
 after :meth:`reset` does not update anything. Calling with a time earlier than the
 previous call raises ParameterError (call :meth:`reset` to restart a run).
 
-Three implementations of a tick, one formula (:attr:`TrackingController.path`):
+Three implementations of a tick, one formula (``path``, :mod:`mmctrl.kernels.family`):
 
-* ``"fast"``: the built-in controllers run their whole tick (integration, kinematic law,
-  torque law, adaptation rates, logged signals) in one or two numba kernels compiled from
-  :mod:`~mmctrl.controllers._tick`, on preallocated buffers, with the reduced terms formed
-  from as few Pinocchio calls as the law needs (HSMNN, SMNN, NN: ``crba``; CTC: one
-  ``rnea``; BSC: ``crba``, Coriolis matrix and gravity);
-* ``"reference"`` (``fast=False``, ``MMCTRL_PURE_PYTHON=1``, or numba not installed): the
-  same functions of :mod:`~mmctrl.controllers._tick` run by CPython, bit for bit the same
-  numbers as ``"fast"`` (see that module for why this matters and how it holds);
-  On both paths the tick also comes packed (:meth:`TrackingController.packed`, a
+* ``"compiled"`` (the default when numba imports): the built-in controllers run their
+  whole tick (integration, kinematic law, torque law, adaptation rates, logged signals) in
+  one or two numba kernels compiled from :mod:`mmctrl.kernels.ticks`, on preallocated
+  buffers, with the reduced terms formed from as few Pinocchio calls as the law needs
+  (HSMNN, SMNN, NN: ``crba``; CTC: one ``rnea``; BSC: ``crba``, Coriolis matrix and
+  gravity);
+* ``"interpreted"`` (the default without numba or with ``MMCTRL_PURE_PYTHON=1``): the
+  same functions run by CPython, bit for bit the same numbers as ``"compiled"`` (see
+  :mod:`mmctrl.kernels.ticks.common` for why this matters and how it holds). On both
+  paths the tick also comes packed (:meth:`TrackingController.packed`, a
   :class:`~.base.PackedTick`): the simulator's fused loop hands it flat arrays (the
   measured state, a reference-table row) and an output row to fill, and ``compute`` is
   the same tick plus argument checks and the signal dictionary;
 * ``"numpy"``: the plain numpy formulas of :meth:`TrackingController._control`, the
-  readable specification, which the tests check the other two against. It runs for
-  controllers without a tick (any new :class:`TrackingController`), for subclasses that
-  override ``_control``, ``_integrate`` or ``_reset_states``, and for a nominal model that
-  is not a stock :class:`~mmctrl.dynamics.ReducedDynamics` of the robot.
+  readable specification, which the tests check the other two against. A controller
+  without a tick (:attr:`TrackingController.has_tick` false: any new
+  :class:`TrackingController` until it declares one, or a subclass that changes the law
+  in ``_control``, ``_integrate`` or ``_reset_states``) has only this path, and it is its
+  default.
+
+Asking for a path that cannot run raises :class:`~mmctrl.kernels.family.PathUnavailable`:
+``"compiled"`` without numba, a kernel path for a controller without a tick or for a
+nominal model that is not a :class:`~mmctrl.dynamics.ReducedDynamics` of the robot.
 """
 
 from __future__ import annotations
@@ -44,13 +50,15 @@ from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
-from .._stepper import csc_columns
-from ..dynamics import ReducedDynamics, accelerator
+from ..dynamics import ReducedDynamics
 from ..errors import DimensionError, ParameterError
+from ..kernels import ticks
+from ..kernels.family import Family, PathUnavailable, default_path, resolve_path
+from ..kernels.layout import BASE_WIDTH, Layout, arm_columns, reference_width, view
+from ..kernels.sparse import CP, NNZ, NV, RW, SV, N, csc_columns
+from ..kernels.ticks import common as tick
 from ..reference import ReferenceSample
-from . import _tick
 from ._params import Params, choice, gain, gain_vector, nested
-from ._tick import Layout
 from .base import Controller, ControlOutput, Measurement, PackedTick
 from .kinematic import (
     KINEMATIC_LAWS,
@@ -76,11 +84,6 @@ TP = TypeVar("TP", bound="TrackingParams")
 Vec = np.ndarray
 
 _F64 = np.dtype(np.float64)
-_INTERPRETED = _tick.Interpreted()  # the reference path's ticks
-#: methods of the nominal model the ticks replace by their own Pinocchio calls
-_NOMINAL_METHODS = ("velocity", "mass", "bias", "gravity", "coriolis", "terms", "mass_and_bias")
-#: hooks of a controller the ticks replace
-_TICK_HOOKS = ("_control", "_integrate", "_reset_states")
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -200,22 +203,26 @@ class TrackingController(Controller, abc.ABC):
     (forward Euler, see the module docstring) and compute the torque in
     :meth:`_control`.
 
-    ``fast`` selects the path of the built-in controllers' ticks as for
-    :class:`~mmctrl.dynamics.ReducedDynamics`: ``None`` (default) and ``True`` compile them
-    when numba is available, ``False`` runs the reference path; :attr:`path` tells which
-    implementation is in use and :attr:`fast` whether it is compiled.
+    ``path``: ``"compiled"``, ``"interpreted"`` or ``"numpy"`` (see the module docstring);
+    ``None`` picks the default (``"numpy"`` for a controller without a tick). The
+    attribute :attr:`path` tells which implementation is in use.
     """
 
     params_class: ClassVar[type[TrackingParams]] = TrackingParams
-    #: name of the controller's tick in :mod:`._tick`; ``None``: the numpy path only
-    _tick_kind: ClassVar[str | None] = None
+    #: whether the controller has a tick (:meth:`_run_tick` on the buffers of :meth:`_layout`,
+    #: a loop of :mod:`mmctrl.kernels.ticks`); a subclass that changes the law sets it False
+    has_tick: ClassVar[bool] = False
+    #: the kernel family :meth:`_run_tick` calls into (``self._ticks``); a controller with a
+    #: tick of its own declares a :class:`~mmctrl.kernels.family.Family` of
+    #: :data:`mmctrl.kernels.ticks.MODULES` and its module (CONTRIBUTING.md)
+    tick_family: ClassVar[Family] = ticks.FAMILY
 
     def __init__(
         self,
         nominal: ReducedDynamics,
         params: TrackingParams | None = None,
         *,
-        fast: bool | None = None,
+        path: str | None = None,
         **overrides: Any,
     ) -> None:
         super().__init__(nominal)
@@ -240,15 +247,10 @@ class TrackingController(Controller, abc.ABC):
         self._t_prev: float | None = None
         self._lyapunov: float | None = None
         self._setup()
-        self._ticks: Any = None  # the namespace of the tick functions, None on the numpy path
-        #: True when the tick runs compiled (numba) code
-        self.fast = False
-        if self._tick_applies():
-            kernels = accelerator(fast)
-            self._ticks = (
-                _INTERPRETED if kernels is None else kernels.compile_family(_tick, _tick.KERNELS)
-            )
-            self.fast = kernels is not None
+        #: ``"compiled"``, ``"interpreted"`` or ``"numpy"`` (see the module docstring)
+        self.path: str = self._resolve_path(path)
+        # the namespace of the tick functions, None on the numpy path
+        self._ticks: Any = None if self.path == "numpy" else self.tick_family.kernels(self.path)
         self._build_buffers()
         self.reset()
 
@@ -288,13 +290,6 @@ class TrackingController(Controller, abc.ABC):
         if out is not None:
             return float(out[self._f0 + 1])
         return self._lyapunov
-
-    @property
-    def path(self) -> str:
-        """``"fast"``, ``"reference"`` or ``"numpy"``: see the module docstring."""
-        if self._ticks is None:
-            return "numpy"
-        return "fast" if self.fast else "reference"
 
     def _vector(self, name: str, size: int, what: str) -> np.ndarray:
         """Parameter ``name`` (scalar or per coordinate) as ``size`` entries (DimensionError)."""
@@ -350,62 +345,66 @@ class TrackingController(Controller, abc.ABC):
             "call reset() before a new run"
         )
 
-    def _tick_applies(self) -> bool:
-        """Whether this controller can run its tick (else the numpy path runs)."""
+    def _resolve_path(self, path: str | None) -> str:
+        """The requested path, checked (:class:`PathUnavailable` when it cannot run)."""
         cls = type(self)
-        owner: Any = next(c for c in cls.__mro__ if "_tick_kind" in vars(c))
-        if owner._tick_kind is None or type(self.kinematics) is not KinematicLaw:
-            return False
-        if any(getattr(cls, hook) is not getattr(owner, hook) for hook in _TICK_HOOKS):
-            return False
-        nominal, robot = self.nominal, self.robot
-        return (
-            isinstance(nominal, ReducedDynamics)
-            and all(
-                getattr(type(nominal), m) is getattr(ReducedDynamics, m) for m in _NOMINAL_METHODS
+        if path is None:
+            path = default_path() if cls.has_tick else "numpy"
+        path = resolve_path(path, cls.__name__)
+        if path == "numpy":
+            return path
+        if not cls.has_tick:
+            raise PathUnavailable(
+                f"{cls.__name__} has no tick (has_tick is False): only path='numpy' runs it"
             )
+        nominal, robot = self.nominal, self.robot
+        if not (
+            isinstance(nominal, ReducedDynamics)
             and nominal.model.nq == robot.nq
             and nominal.model.nv == robot.nv
-        )
+        ):
+            raise PathUnavailable(
+                f"{cls.__name__}: the {path} path needs a ReducedDynamics on {robot.name}'s "
+                "model; ask for path='numpy'"
+            )
+        return path
 
     def _build_buffers(self) -> None:
         """The tick buffers ``ip``, ``w`` and the layout of the output vector."""
-        if type(self)._layout is TrackingController._layout:
-            return  # a controller without a tick
         robot, n = self.robot, self.n
         narm = len(robot.arm_joints)
-        lay = Layout()
-        lay.set(_tick.N, n)
-        lay.set(_tick.NV, robot.nv)
-        lay.set(_tick.NARM, narm)
-        lay.ints(_tick.I_ARM, robot.arm_coordinate_indices())
+        lay = Layout(tick.TICK)
+        lay.set(N, n)
+        lay.set(NV, robot.nv)
+        lay.set(tick.NARM, narm)
+        lay.ints(tick.I_ARM, robot.arm_coordinate_indices())
         colptr, rows, vals = csc_columns(np.asarray(self.nominal.S))
-        lay.set(_tick.NNZ, len(rows))
-        lay.ints(_tick.I_CP, colptr)
-        lay.ints(_tick.I_RW, rows)
-        lay.floats(_tick.W_SV, vals)
+        lay.set(NNZ, len(rows))
+        lay.ints(CP, colptr)
+        lay.ints(RW, rows)
+        lay.floats(SV, vals)
         blocks = list(self.subsystems.values())  # base first
         pointers = np.cumsum([0] + [len(b) for b in blocks]).tolist()
-        lay.set(_tick.NSUB, len(blocks))
-        lay.ints(_tick.I_SUB, pointers + [int(i) for b in blocks for i in b])
+        lay.set(tick.NSUB, len(blocks))
+        lay.ints(tick.I_SUB, pointers + [int(i) for b in blocks for i in b])
         sid = np.zeros(n, dtype=int)
         for k, b in enumerate(blocks):
             sid[b] = k
-        lay.ints(_tick.I_SID, sid)
+        lay.ints(tick.I_SID, sid)
         gains = self.kinematics.gains
         if isinstance(gains, TsaiGains):
-            lay.set(_tick.LAW, _tick.TSAI)
-            lay.floats(_tick.W_GAIN, [gains.k1, gains.k2, gains.delta, gains.alpha])
+            lay.set(tick.LAW, tick.TSAI)
+            lay.floats(tick.W_GAIN, [gains.k1, gains.k2, gains.delta, gains.alpha])
         else:
-            lay.set(_tick.LAW, _tick.KANAYAMA)
-            lay.floats(_tick.W_GAIN, [gains.k1, gains.k2, gains.k3, 0.0])
-        lay.floats(_tick.W_KARM, self.kinematics.K_arm)
-        lay.floats(_tick.W_BINV, self.Bbar_inv)
-        lay.floats(_tick.W_MBAR, n * n)
+            lay.set(tick.LAW, tick.KANAYAMA)
+            lay.floats(tick.W_GAIN, [gains.k1, gains.k2, gains.k3, 0.0])
+        lay.floats(tick.W_KARM, self.kinematics.K_arm)
+        lay.floats(tick.W_BINV, self.Bbar_inv)
+        lay.floats(tick.W_MBAR, n * n)
         extra, scalars = self._layout(lay)
         o_x = 4 * n + 3 + narm
-        lay.set(_tick.O_X, o_x)
-        lay.set(_tick.O_F, o_x + extra)
+        lay.set(tick.O_X, o_x)
+        lay.set(tick.O_F, o_x + extra)
         self._ip, self._w = lay.build()
         self._out_size = o_x + extra + scalars
         self._f0 = o_x + extra
@@ -425,8 +424,7 @@ class TrackingController(Controller, abc.ABC):
 
     def _view(self, slot: int, start: int, size: int) -> np.ndarray:
         """A view of ``size`` entries of ``w`` at ``start`` within the segment of ``slot``."""
-        o = int(self._ip[slot]) + start
-        return self._w[o : o + size]
+        return view(self._ip, self._w, slot, start, size)
 
     def _measured(self, state: Measurement) -> tuple[np.ndarray, np.ndarray]:
         """``(coords, eta)`` as float64 vectors; DimensionError as :meth:`compute`."""
@@ -440,15 +438,13 @@ class TrackingController(Controller, abc.ABC):
         """``ref`` as a reference-table row (numpy broadcasting rules for its arrays)."""
         size = self._arm_shape[0]
         base = ref.base
-        row = np.empty(7 + 3 * size)
+        row = np.empty(reference_width(size))
         row[:3] = _vec(base.pose, 3)
-        row[3] = float(base.v)
-        row[4] = float(base.omega)
-        row[5] = float(base.v_dot)
-        row[6] = float(base.omega_dot)
-        row[7 : 7 + size] = _vec(ref.q_d, size)
-        row[7 + size : 7 + 2 * size] = _vec(ref.dq_d, size)
-        row[7 + 2 * size :] = _vec(ref.ddq_d, size)
+        row[3:BASE_WIDTH] = (base.v, base.omega, base.v_dot, base.omega_dot)
+        q_d, dq_d, ddq_d = arm_columns(size)
+        row[q_d] = _vec(ref.q_d, size)
+        row[dq_d] = _vec(ref.dq_d, size)
+        row[ddq_d] = _vec(ref.ddq_d, size)
         # read-only like the simulator's table rows: one compiled signature for both callers
         row.setflags(write=False)
         return row
@@ -489,8 +485,10 @@ class TrackingController(Controller, abc.ABC):
         raise NotImplementedError  # pragma: no cover (every controller with a tick has one)
 
     def packed(self) -> PackedTick | None:
-        if self._ticks is None or type(self).compute is not TrackingController.compute:
-            return None  # the numpy path, or a subclass's own compute(): the simulator calls it
+        """The tick for the simulator's fused loop; ``None`` on the numpy path (a subclass
+        that overrides :meth:`compute` overrides this too, to return ``None``)."""
+        if self._ticks is None:
+            return None  # the numpy path: the simulator calls compute()
         return PackedTick(self._packed_tick, self._out_size, tuple(self._slots))
 
     def _extra_slots(self) -> list[tuple[str, int, int, bool]]:
@@ -525,11 +523,11 @@ class TrackingController(Controller, abc.ABC):
 
     def _failed(self, status: int, out: np.ndarray) -> Exception:
         """The numpy path's exception for a tick's status."""
-        if status == _tick.ALPHA_BOUND:
+        if status == tick.ALPHA_BOUND:
             gains = self.kinematics.gains
             assert isinstance(gains, TsaiGains)
             return alpha_bound_error(float(out[self.n]), gains.alpha)
-        if status == _tick.SINGULAR:
+        if status == tick.SINGULAR:
             return np.linalg.LinAlgError("Singular matrix")
         return RuntimeError(f"{self.name}: tick failed with status {status}")  # pragma: no cover
 

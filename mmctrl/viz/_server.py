@@ -40,9 +40,9 @@ from typing import Any
 
 EXIT_BIND_ERROR = 2
 MAX_FRAME_BYTES = 1 << 30  # a request larger than this is a broken stream, not a mesh
-_HEADER = struct.Struct(">I")
+FRAME_HEADER = struct.Struct(">I")
 
-__all__ = ["allowed_hosts", "origin_allowed", "pack_frame", "main"]
+__all__ = ["FRAME_HEADER", "allowed_hosts", "origin_allowed", "pack_frame", "main"]
 
 
 class BindError(OSError):
@@ -73,7 +73,7 @@ def pack_frame(items: list[Any]) -> bytes:
     import umsgpack
 
     payload = umsgpack.packb(items)
-    return _HEADER.pack(len(payload)) + payload
+    return FRAME_HEADER.pack(len(payload)) + payload
 
 
 def make_bridge(host: str, web_port: int, strict: bool, max_tries: int, out: Any) -> Any:
@@ -207,7 +207,7 @@ async def _serve_requests(bridge: Any, stream: Any) -> None:
 
     while True:
         try:
-            (size,) = _HEADER.unpack(await stream.read_bytes(_HEADER.size))
+            (size,) = FRAME_HEADER.unpack(await stream.read_bytes(FRAME_HEADER.size))
             if size > MAX_FRAME_BYTES:
                 print(f"request of {size} bytes refused; closing", file=sys.stderr)
                 return

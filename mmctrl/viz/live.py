@@ -128,14 +128,14 @@ class _PipeWindow:
     def _next_reply(self, deadline: float, limit: float) -> tuple[int, bytes]:
         import umsgpack
 
-        from ._server import _HEADER
+        from ._server import FRAME_HEADER
 
         while True:
-            if len(self._inbuf) >= _HEADER.size:
-                (size,) = _HEADER.unpack(self._inbuf[: _HEADER.size])
-                end = _HEADER.size + size
+            if len(self._inbuf) >= FRAME_HEADER.size:
+                (size,) = FRAME_HEADER.unpack(self._inbuf[: FRAME_HEADER.size])
+                end = FRAME_HEADER.size + size
                 if len(self._inbuf) >= end:
-                    items = umsgpack.unpackb(self._inbuf[_HEADER.size : end])
+                    items = umsgpack.unpackb(self._inbuf[FRAME_HEADER.size : end])
                     self._inbuf = self._inbuf[end:]
                     return int(items[0]), bytes(items[1])
             remaining = deadline - time.monotonic()

@@ -1,0 +1,131 @@
+"""The BSC tick (backstepping, eqs. 11-12): see :mod:`mmctrl.controllers.bsc`."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..sparse import lift, matvec, project, reduce
+from .common import (
+    CROSS_TERM,
+    FLAGS,
+    I_SID,
+    I_SUB,
+    INTERACTION,
+    NARM,
+    NSUB,
+    O_F,
+    OK,
+    W_BINV,
+    W_CBAR,
+    W_GV,
+    W_MBAR,
+    W_TMP,
+    N,
+    block_energy,
+    coupling,
+    kinematics,
+    solve_block,
+)
+
+__all__ = ["bsc_kinematics", "bsc_torque"]
+
+
+def bsc_kinematics(
+    ip: np.ndarray,
+    w: np.ndarray,
+    dt: float,
+    coords: np.ndarray,
+    eta: np.ndarray,
+    ref: np.ndarray,
+    v: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """BSC, part 1: kinematics, the cross term c(e) and ``v = S eta`` (for the Coriolis matrix).
+
+    ``dt`` is not used (BSC has no states): the ticks all take the same leading arguments.
+    """
+    status = kinematics(ip, w, coords, eta, ref, out)
+    if status != OK:
+        return status
+    coupling(ip, w, out, ip[W_TMP])
+    lift(eta, 0, ip, w, v, 0)
+    return OK
+
+
+def bsc_torque(
+    ip: np.ndarray,
+    w: np.ndarray,
+    eta: np.ndarray,
+    M: np.ndarray,
+    C: np.ndarray,
+    g: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """BSC, part 2, eqs. (11)-(12) as block acceleration commands (see :mod:`.bsc`).
+
+    ``M``, ``C``, ``g``: Pinocchio's crba, Coriolis matrix and gravity at ``(q, S eta)``.
+    ``out`` scalars: V_kin, lyapunov (``V_b``). Returns :data:`SINGULAR` when a diagonal
+    block of ``Mbar`` is singular (where ``np.linalg.solve`` raises).
+    """
+    n, narm = ip[N], ip[NARM]
+    oz = n + 3
+    oes = oz + narm
+    ovd = oes + 2 * n
+    mb, cb = ip[W_MBAR], ip[W_CBAR]
+    cpl = ip[W_TMP]
+    acc_ = cpl + 2  # commanded accelerations a (n)
+    gbar = acc_ + n  # Gbar (n)
+    rhs = gbar + n  # block right-hand side (up to n)
+    work = rhs + n  # elimination workspace (up to n*n)
+    gv = ip[W_GV]  # K4 (2) then K_b (n_arm)
+    sub, nsub = ip[I_SUB], ip[NSUB]
+    idx0 = sub + nsub + 1
+    reduce(M, True, ip, w, w, mb)
+    reduce(C, False, ip, w, w, cb)
+    project(g, ip, w, w, gbar)
+    cross = (ip[FLAGS] & CROSS_TERM) != 0
+    for s in range(nsub):
+        p0, p1 = ip[sub + s], ip[sub + s + 1]
+        m = p1 - p0
+        for r in range(m):
+            i = ip[idx0 + p0 + r]
+            cz = 0.0
+            for c in range(m):
+                j = ip[idx0 + p0 + c]
+                z = out[oes + j] if s == 0 else -out[oes + j]
+                cz += w[cb + i * n + j] * z
+            if s == 0:  # base, eq. (11): K4 e_v + Cbar_vv e_v (+ c(e))
+                val = w[gv + r] * out[oes + i] + cz
+                if cross:
+                    val = val + w[cpl + r]
+            else:  # arm, eq. (12): z1 + K_b z2 + Cbar_ii z2
+                val = out[oz + i - 2] + w[gv + i] * -out[oes + i] + cz
+            w[rhs + r] = val
+        status = solve_block(w, mb, n, ip, idx0 + p0, m, rhs, work)
+        if status != OK:
+            return status
+        for r in range(m):
+            i = ip[idx0 + p0 + r]
+            if s == 0:
+                w[acc_ + i] = out[ovd + i] + w[rhs + r]
+            else:
+                w[acc_ + i] = out[ovd + i] - w[rhs + r]
+    lyap = out[ip[O_F]] + block_energy(ip, w, mb, out, oes)
+    if (ip[FLAGS] & INTERACTION) == 0:  # Mbar * mask, Cbar * mask
+        sid = ip[I_SID]
+        for i in range(n):
+            for j in range(n):
+                f = 1.0 if ip[sid + i] == ip[sid + j] else 0.0
+                w[mb + i * n + j] = w[mb + i * n + j] * f
+                w[cb + i * n + j] = w[cb + i * n + j] * f
+    for i in range(n):
+        ma = 0.0
+        for j in range(n):
+            ma += w[mb + i * n + j] * w[acc_ + j]
+        ce = 0.0
+        for j in range(n):
+            ce += w[cb + i * n + j] * eta[j]
+        w[rhs + i] = ma + ce + w[gbar + i]
+    matvec(w, ip[W_BINV], n, w, rhs, out, 0)
+    out[ip[O_F] + 1] = lyap
+    return OK

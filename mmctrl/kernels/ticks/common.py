@@ -1,0 +1,293 @@
+r"""What every controller tick shares (kinematics, block energies, a block solve), the
+layout of the ticks' buffers, and the rules that keep compiled and interpreted equal.
+
+The modules of :mod:`mmctrl.kernels.ticks` (one per law family) are the *single source* of
+the controllers' per-tick arithmetic on their compiled and interpreted paths; they import
+neither numba nor Pinocchio. The same functions run two ways:
+
+* ``"compiled"``: :data:`mmctrl.kernels.ticks.FAMILY` compiles them with numba (``njit``,
+  ``error_model="numpy"``, no ``fastmath``: LLVM may neither reassociate nor contract
+  ``a * b + c`` into a fused multiply-add; see :mod:`mmctrl.kernels.family`);
+* ``"interpreted"``: CPython runs them as written (on Python lists copied from and back
+  to the same buffers), with :mod:`math` for ``exp``, ``tanh``, ``sin``, ``cos`` and
+  ``sqrt``: the C library's functions, which the compiled code calls too.
+
+Both paths therefore perform the same IEEE-754 double operations in the same order and
+return bit-identical results (``tests/test_closed_loop_fast.py`` runs both in closed loop
+and compares every logged number exactly). That matters: with its hidden-layer adaptation
+(eqs. 30-31) HSMNN amplifies a last-bit difference of its inputs about twofold per tick
+during the large-error transient of Case A (ticks 100-170), so two implementations that
+differ by one rounding end with metrics about 1e-5 apart. The plain numpy formulas (each
+controller's ``_control`` and :mod:`~mmctrl.controllers.kinematic`) stay the readable
+specification and the trusted reference of the maths; the tests check these functions
+against them on random states (to 1e-12) and in closed loop where the loop does not
+amplify rounding. They cannot be bit-identical to any compiled code: numpy's SIMD ``exp``
+and ``tanh`` differ from the C library's in the last bit for some arguments, and BLAS sums
+matrix products in an order of its own.
+
+Rules the code below keeps so that both executions agree: explicit loops, no reductions by
+numpy or BLAS, no ``min``/``max`` built-ins on values that may be NaN (numba and CPython
+disagree on NaN there; comparisons are written out), no ``math.hypot`` (CPython has its own
+algorithm), sums accumulated left to right, ``%`` only on floats (numpy's and Python's
+``mod`` agree). Where the paths may still differ: for a non-finite measured state CPython's
+``math.sin`` raises ValueError where compiled code returns NaN (the simulator never hands a
+controller such a state), and a division by an exact zero, which no parameter in its
+documented range produces, raises ZeroDivisionError on the reference path.
+
+Data layout (:data:`TICK`, declared as in :mod:`mmctrl.kernels.layout`): ``ip`` (int64)
+holds sizes, options and index maps, its first entries named by the slots below (``W_*``
+entries are offsets into ``w``); ``w`` (float64) holds gains, constant matrices, the
+controller's states and their rates, and scratch. :class:`~mmctrl.kernels.layout.Layout`
+builds both. Every tick writes the torque and
+all logged signals into one fresh vector ``out``:
+
+    tau (n) | e (3) | z1 (n_arm) | e_s (n) | V_cd (n) | V_cd_dot (n) | extras | V_kin, lyapunov, ...
+
+(extras and the trailing scalars per controller: see each tick). Functions return a status
+(:data:`OK`, :data:`ALPHA_BOUND`, :data:`SINGULAR`) that the Python side turns into the
+numpy path's exceptions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..layout import BASE_WIDTH
+from ..sparse import OK, SPARSE, N
+
+__all__ = [
+    "ALPHA_BOUND",
+    "OK",
+    "SINGULAR",
+    "TICK",
+    "block_energy",
+    "coupling",
+    "kinematics",
+    "solve_block",
+    "sum_squares",
+    "wrap",
+]
+
+# ------------------------------------------------------------------------ status codes
+ALPHA_BOUND = 1  # Tsai's law: 1 + alpha e1 <= 0 (or not finite)
+SINGULAR = 2  # BSC: a diagonal block of Mbar is singular
+
+# ------------------------------------------------------ the declared layout of a tick
+#: header slots: the sparse ones, sizes and options, offsets into ip (I_*), into w (W_*)
+#: and into ``out`` (O_X: the controller's arrays, O_F: the scalars)
+TICK = (
+    *SPARSE,
+    *("NARM", "LAW", "NSUB", "NHID", "NX", "SWITCH", "FLAGS", "RATES"),
+    *("I_ARM", "I_SUB", "I_SID"),
+    *("W_GAIN", "W_KARM", "W_BINV", "W_MBAR", "W_CBAR", "W_PAR", "W_GV", "W_X", "W_DX", "W_TMP"),
+    *("O_X", "O_F"),
+)
+# the slot numbers, in the order of TICK (tests/test_kernels.py checks the two agree)
+NARM, LAW, NSUB, NHID, NX, SWITCH, FLAGS, RATES = range(6, 14)
+I_ARM, I_SUB, I_SID = range(14, 17)
+W_GAIN, W_KARM, W_BINV, W_MBAR, W_CBAR, W_PAR, W_GV, W_X, W_DX, W_TMP = range(17, 27)
+O_X, O_F = range(27, 29)
+
+KANAYAMA, TSAI = 0, 1  # LAW
+SGN, TANH, SAT = 0, 1, 2  # SWITCH
+SAMPLED_LAYER, KINEMATIC_FF, MODEL_FF = 1, 2, 4  # FLAGS bits of SMNN
+CROSS_TERM, INTERACTION = 1, 2  # FLAGS bits of BSC
+
+TWO_PI = 2.0 * math.pi
+SERIES_LIMIT = 1e-2  # as kinematic's series limit: below it the sinc derivative is a series
+
+
+# ----------------------------------------------------------------------------- helpers
+def wrap(angle: float) -> float:
+    """``pi - mod(pi - angle, 2 pi)``; ``%`` has numpy's ``mod`` semantics (divisor's sign)."""
+    return math.pi - (math.pi - angle) % TWO_PI
+
+
+def block_energy(ip: np.ndarray, w: np.ndarray, m0: int, x: np.ndarray, x0: int) -> float:
+    """``sum_j x_j^T Mbar_jj x_j / 2`` over the subsystems (:func:`velocity_error_energy`)."""
+    n, sub = ip[N], ip[I_SUB]
+    acc = 0.0
+    for s in range(ip[NSUB]):
+        for p in range(ip[sub + s], ip[sub + s + 1]):
+            a = ip[sub + ip[NSUB] + 1 + p]
+            row = 0.0
+            for r in range(ip[sub + s], ip[sub + s + 1]):
+                b = ip[sub + ip[NSUB] + 1 + r]
+                row += w[m0 + a * n + b] * x[x0 + b]
+            acc += x[x0 + a] * row
+    return 0.5 * acc
+
+
+def sum_squares(w: np.ndarray, start: int, size: int) -> float:
+    acc = 0.0
+    for i in range(start, start + size):
+        acc += w[i] * w[i]
+    return acc
+
+
+def kinematics(
+    ip: np.ndarray,
+    w: np.ndarray,
+    coords: np.ndarray,
+    eta: np.ndarray,
+    ref: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """The kinematic step (eqs. 8-10, 13): e, z1, e_s, V_cd, V_cd_dot and V_kin into ``out``.
+
+    ``ref``: the reference row (:meth:`mmctrl.reference.Reference.table`: x, y, th, v,
+    omega, v_dot, omega_dot, then q_d, dq_d, ddq_d).
+
+    :class:`~mmctrl.controllers.kinematic.KinematicLaw` term by term (``kanayama_law``,
+    ``tsai_law`` with ``tsai_phi``, ``arm_law`` and their Lyapunov functions). Returns
+    :data:`ALPHA_BOUND` (with ``e`` written) when Tsai's ``1 + alpha e1 > 0`` fails.
+    """
+    n, narm = ip[N], ip[NARM]
+    oe = n
+    oz = oe + 3
+    oes = oz + narm
+    ovc = oes + n
+    ovd = ovc + n
+    vr, wr, vr_dot, wr_dot = ref[3], ref[4], ref[5], ref[6]
+    th = coords[2]
+    dx = ref[0] - coords[0]
+    dy = ref[1] - coords[1]
+    c = math.cos(th)
+    s = math.sin(th)
+    e1 = c * dx + s * dy
+    e2 = -s * dx + c * dy
+    e3 = wrap(ref[2] - th)
+    out[oe] = e1
+    out[oe + 1] = e2
+    out[oe + 2] = e3
+    g = ip[W_GAIN]
+    k1, k2 = w[g], w[g + 1]
+    v, om = eta[0], eta[1]
+    alpha = 0.0
+    denom = 1.0
+    if ip[LAW] == TSAI:
+        alpha = w[g + 3]
+        denom = 1.0 + alpha * e1
+        if not (denom > 0.0 and math.isfinite(denom)):
+            return ALPHA_BOUND
+    s3 = math.sin(e3)
+    c3 = math.cos(e3)
+    de1 = om * e2 - v + vr * c3
+    de2 = -om * e1 + vr * s3
+    de3 = wr - om
+    v_c = vr * c3 + k1 * e1
+    v_c_dot = vr_dot * c3 - vr * s3 * de3 + k1 * de1
+    if ip[LAW] == TSAI:
+        delta = w[g + 2]
+        eb = e3 + alpha * e2
+        deb = de3 + alpha * de2
+        # tsai_phi: sinc(a/2) cos(b/2) with a = e3 + alpha e2, b = e3 - alpha e2
+        b = e3 - alpha * e2
+        x = 0.5 * eb
+        x2 = x * x
+        if math.fabs(x) < SERIES_LIMIT:
+            sa = 1.0 - x2 / 6.0 + x2 * x2 / 120.0
+            dsa = x * (-1.0 / 3.0 + x2 * (1.0 / 30.0 - x2 / 840.0))
+        else:
+            sa = math.sin(x) / x
+            dsa = (x * math.cos(x) - math.sin(x)) / x2
+        cb = math.cos(0.5 * b)
+        sb = math.sin(0.5 * b)
+        phi = sa * cb
+        dphi_da = 0.5 * dsa * cb
+        dphi_db = -0.5 * sa * sb
+        dphi = alpha * (dphi_da - dphi_db) * de2 + (dphi_da + dphi_db) * de3
+        num = wr + alpha * vr * s3 + k2 * delta * eb + delta * vr * e2 * phi
+        num_dot = (
+            wr_dot
+            + alpha * (vr_dot * s3 + vr * c3 * de3)
+            + k2 * delta * deb
+            + delta * (vr_dot * e2 * phi + vr * de2 * phi + vr * e2 * dphi)
+        )
+        w_c = num / denom
+        w_c_dot = (num_dot - w_c * alpha * de1) / denom
+        v_base = 0.5 * (e1 * e1 + e2 * e2) + eb * eb / (2.0 * delta)
+    else:
+        k3 = w[g + 2]
+        w_c = wr + k2 * vr * e2 + k3 * vr * s3
+        w_c_dot = wr_dot + k2 * (vr_dot * e2 + vr * de2) + k3 * (vr_dot * s3 + vr * c3 * de3)
+        v_base = 0.5 * (e1 * e1 + e2 * e2) + (1.0 - c3) / k2
+    out[ovc] = v_c
+    out[ovc + 1] = w_c
+    out[ovd] = v_c_dot
+    out[ovd + 1] = w_c_dot
+    ia, ka = ip[I_ARM], ip[W_KARM]
+    v_arm = 0.0
+    oq, odq, oddq = (
+        BASE_WIDTH,
+        BASE_WIDTH + narm,
+        BASE_WIDTH + 2 * narm,
+    )  # q_d, dq_d, ddq_d in the reference row
+    for j in range(narm):
+        z = coords[ip[ia + j]] - ref[oq + j]
+        K = w[ka + j]
+        out[oz + j] = z
+        out[ovc + 2 + j] = -K * z + ref[odq + j]
+        out[ovd + 2 + j] = -K * (eta[2 + j] - ref[odq + j]) + ref[oddq + j]
+        v_arm += z * z
+    for i in range(n):
+        out[oes + i] = out[ovc + i] - eta[i]
+    out[ip[O_F]] = v_base + 0.5 * v_arm
+    return OK
+
+
+def coupling(ip: np.ndarray, w: np.ndarray, out: np.ndarray, d0: int) -> None:
+    """The base law's backstepping cross term c(e) (``kanayama_coupling``, ``tsai_coupling``)."""
+    g, oe = ip[W_GAIN], ip[N]
+    e1, e2, e3 = out[oe], out[oe + 1], out[oe + 2]
+    w[d0] = e1
+    if ip[LAW] == TSAI:
+        alpha = w[g + 3]
+        w[d0 + 1] = (1.0 + alpha * e1) * (e3 + alpha * e2) / w[g + 2]
+    else:
+        w[d0 + 1] = math.sin(e3) / w[g + 1]
+
+
+def solve_block(
+    w: np.ndarray, m0: int, n: int, ip: np.ndarray, p0: int, m: int, rhs: int, work: int
+) -> int:
+    """Solve ``Mbar[idx, idx] x = w[rhs:rhs+m]`` in place, ``idx = ip[p0:p0+m]``.
+
+    Gaussian elimination with partial pivoting (LAPACK ``gesv``'s algorithm) on a copy in
+    ``w[work:work+m*m]``; returns :data:`SINGULAR` on an exactly zero pivot.
+    """
+    for r in range(m):
+        for c in range(m):
+            w[work + r * m + c] = w[m0 + ip[p0 + r] * n + ip[p0 + c]]
+    for k in range(m):
+        piv = k
+        big = math.fabs(w[work + k * m + k])
+        for r in range(k + 1, m):
+            cand = math.fabs(w[work + r * m + k])
+            if cand > big:
+                piv = r
+                big = cand
+        if w[work + piv * m + k] == 0.0:
+            return SINGULAR
+        if piv != k:
+            for c in range(m):
+                tmp = w[work + k * m + c]
+                w[work + k * m + c] = w[work + piv * m + c]
+                w[work + piv * m + c] = tmp
+            tmp = w[rhs + k]
+            w[rhs + k] = w[rhs + piv]
+            w[rhs + piv] = tmp
+        d = w[work + k * m + k]
+        for r in range(k + 1, m):
+            f = w[work + r * m + k] / d
+            for c in range(k + 1, m):
+                w[work + r * m + c] -= f * w[work + k * m + c]
+            w[rhs + r] -= f * w[rhs + k]
+    for r in range(m - 1, -1, -1):
+        acc = w[rhs + r]
+        for c in range(r + 1, m):
+            acc -= w[work + r * m + c] * w[rhs + c]
+        w[rhs + r] = acc / w[work + r * m + r]
+    return OK

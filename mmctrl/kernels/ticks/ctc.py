@@ -1,0 +1,55 @@
+"""The CTC tick (computed torque on the reduced model): see :mod:`mmctrl.controllers.ctc`."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..sparse import lift, matvec, project
+from .common import NARM, O_F, OK, W_BINV, W_GV, W_TMP, N, kinematics
+
+__all__ = ["ctc_accel", "ctc_torque"]
+
+
+def ctc_accel(
+    ip: np.ndarray,
+    w: np.ndarray,
+    dt: float,
+    coords: np.ndarray,
+    eta: np.ndarray,
+    ref: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """CTC, part 1: kinematics, ``u = Vdot_cd + K4 e_s``, ``v = S eta`` and ``a = S u``.
+
+    ``dt`` is not used (CTC has no states): the ticks all take the same leading arguments.
+
+    The caller then evaluates ``pin.rnea(q, v, a) = M S u + C S eta + g``, whose projection
+    ``S^T`` is ``Mbar u + Cbar eta + Gbar`` (``Sdot = 0``): one Pinocchio call instead of
+    crba, nonLinearEffects and a matrix product. ``out`` scalars: V_kin, lyapunov.
+    """
+    status = kinematics(ip, w, coords, eta, ref, out)
+    if status != OK:
+        return status
+    n, narm = ip[N], ip[NARM]
+    oes = n + 3 + narm
+    ovd = oes + 2 * n
+    gv, u = ip[W_GV], ip[W_TMP]
+    ss = 0.0
+    for i in range(n):
+        es = out[oes + i]
+        w[u + i] = out[ovd + i] + w[gv + i] * es
+        ss += es * es
+    lift(eta, 0, ip, w, v, 0)
+    lift(w, u, ip, w, a, 0)
+    out[ip[O_F] + 1] = 0.5 * ss
+    return OK
+
+
+def ctc_torque(ip: np.ndarray, w: np.ndarray, tau_joint: np.ndarray, out: np.ndarray) -> int:
+    """CTC, part 2: ``tau = Bbar^-1 S^T tau_joint`` into ``out[:n]``."""
+    n, t = ip[N], ip[W_TMP] + ip[N]
+    project(tau_joint, ip, w, w, t)
+    matvec(w, ip[W_BINV], n, w, t, out, 0)
+    return OK

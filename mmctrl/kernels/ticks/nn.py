@@ -1,0 +1,122 @@
+"""The NN tick (Lewis-style RBF compensation): see :mod:`mmctrl.controllers.nn`."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..sparse import matvec, reduce
+from .common import (
+    NARM,
+    NHID,
+    NX,
+    O_F,
+    O_X,
+    OK,
+    RATES,
+    W_BINV,
+    W_DX,
+    W_GV,
+    W_MBAR,
+    W_PAR,
+    W_TMP,
+    W_X,
+    N,
+    kinematics,
+    sum_squares,
+)
+
+__all__ = ["nn_tick"]
+
+
+def nn_tick(
+    ip: np.ndarray,
+    w: np.ndarray,
+    dt: float,
+    coords: np.ndarray,
+    eta: np.ndarray,
+    ref: np.ndarray,
+    M: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """The Fierro-Lewis NN tick (see :mod:`.nn`): Euler step of W, V, then the control law.
+
+    ``dt < 0`` on the first tick after a reset (nothing to integrate). States in ``w``:
+    ``W`` (hidden x n) then ``V`` (n_x x hidden), row-major; their rates follow at ``W_DX``.
+    ``out`` extras: f_hat (n); scalars: V_kin, lyapunov, W_norm, V_norm.
+    """
+    n, narm, hid, nx = ip[N], ip[NARM], ip[NHID], ip[NX]
+    oW, dW = ip[W_X], ip[W_DX]
+    oV, dV = oW + hid * n, dW + hid * n
+    if dt >= 0.0 and ip[RATES] == 1:
+        for i in range(hid * n + nx * hid):
+            w[oW + i] = w[oW + i] + dt * w[dW + i]
+    status = kinematics(ip, w, coords, eta, ref, out)
+    if status != OK:
+        return status
+    oes = n + 3 + narm
+    ovc = oes + n
+    ox, of = ip[O_X], ip[O_F]
+    par, gv = ip[W_PAR], ip[W_GV]
+    F, G, kappa, K_Z, Z_M = w[par], w[par + 1], w[par + 2], w[par + 3], w[par + 4]
+    x = ip[W_TMP]  # x (n_x), h, sig, dsig, W e (hidden each), tau_bar (n)
+    h = x + nx
+    sg = h + hid
+    ds = sg + hid
+    we = ds + hid
+    tb = we + hid
+    for i in range(n):
+        w[x + i] = eta[i]
+    for i in range(2 * n):  # V_cd then V_cd_dot
+        w[x + n + i] = out[ovc + i]
+    w[x + nx - 1] = 1.0
+    for j in range(hid):
+        acc = 0.0
+        for i in range(nx):
+            acc += w[oV + i * hid + j] * w[x + i]
+        w[h + j] = acc
+        sig = 0.5 * (1.0 + math.tanh(0.5 * acc))
+        w[sg + j] = sig
+        w[ds + j] = sig * (1.0 - sig)
+    for i in range(n):
+        acc = 0.0
+        for j in range(hid):
+            acc += w[oW + j * n + i] * w[sg + j]
+        out[ox + i] = acc
+    W_norm = math.sqrt(sum_squares(w, oW, hid * n))
+    V_norm = math.sqrt(sum_squares(w, oV, nx * hid))
+    Z_norm = math.sqrt(W_norm * W_norm + V_norm * V_norm)
+    robust = K_Z * (Z_norm + Z_M)
+    ee = 0.0
+    for i in range(n):
+        e = out[oes + i]
+        w[tb + i] = out[ox + i] + w[gv + i] * e + robust * e
+        ee += e * e
+    matvec(w, ip[W_BINV], n, w, tb, out, 0)
+    ke = kappa * math.sqrt(ee)
+    for j in range(hid):
+        acc = 0.0
+        lead = w[sg + j] - w[ds + j] * w[h + j]
+        for i in range(n):
+            e = out[oes + i]
+            acc += w[oW + j * n + i] * e
+            w[dW + j * n + i] = F * (lead * e - ke * w[oW + j * n + i])
+        w[we + j] = w[ds + j] * acc
+    for i in range(nx):
+        xi = w[x + i]
+        for j in range(hid):
+            w[dV + i * hid + j] = G * (xi * w[we + j] - ke * w[oV + i * hid + j])
+    ip[RATES] = 1
+    mb = ip[W_MBAR]
+    reduce(M, True, ip, w, w, mb)
+    quad = 0.0
+    for i in range(n):
+        row = 0.0
+        for j in range(n):
+            row += w[mb + i * n + j] * out[oes + j]
+        quad += out[oes + i] * row
+    out[of + 1] = out[of] + 0.5 * quad
+    out[of + 2] = W_norm
+    out[of + 3] = V_norm
+    return OK

@@ -1,0 +1,94 @@
+"""The kernel package: declared layouts, families, explicit paths, the public surfaces."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import numpy as np
+import pytest
+from example_pd import PD
+
+from mmctrl.dynamics import ReducedDynamics
+from mmctrl.kernels import plant, sparse
+from mmctrl.kernels.family import PathUnavailable, numba_available
+from mmctrl.kernels.ticks import common
+from mmctrl.plant import TruePlant
+from mmctrl.reference import ArmSinusoids, Line, Reference
+from mmctrl.robot import Robot
+from mmctrl.simulate import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("module, names", [(plant, plant.PLANT), (common, common.TICK)])
+def test_declared_headers_match_their_slot_numbers(module: object, names: tuple[str, ...]) -> None:
+    assert names[: len(sparse.SPARSE)] == sparse.SPARSE  # the sparse kernels read every layout
+    assert len(set(names)) == len(names)
+    for slot, name in enumerate(names):
+        assert getattr(module, name, getattr(sparse, name, None)) == slot, name
+
+
+def run_pd(robot: Robot, path: str) -> tuple[np.ndarray, np.ndarray]:
+    ctrl = PD(ReducedDynamics(robot), path=path)
+    assert ctrl.path == path
+    ref = Reference(Line((0.0, 0.0), 0.0, 0.5), ArmSinusoids.zeros(0))
+    coords0 = robot.coordinates((0.2, -0.3, 0.1))
+    log = simulate(TruePlant(robot), ctrl, ref, coords0, duration=2.0)
+    return log.tau, log.signals["lyapunov"]
+
+
+def test_the_contributing_example_runs_on_every_path(base_only: Robot) -> None:
+    """The PD controller of CONTRIBUTING.md: its tick compiled and interpreted give the same
+    log bit for bit, and its numpy formulas agree."""
+    paths = ["interpreted", "numpy"] + (["compiled"] if numba_available() else [])
+    runs = {path: run_pd(base_only, path) for path in paths}
+    tau, lyap = runs["interpreted"]
+    if "compiled" in runs:
+        np.testing.assert_array_equal(runs["compiled"][0], tau)
+        np.testing.assert_array_equal(runs["compiled"][1], lyap)
+    np.testing.assert_allclose(runs["numpy"][0], tau, rtol=1e-9, atol=1e-9)
+    assert lyap[-1] < 0.5 * lyap[0]  # the error shrinks (no model terms: it does not vanish)
+
+
+def test_paths_that_cannot_run_are_refused(base_only: Robot) -> None:
+    with pytest.raises(PathUnavailable, match="unknown path"):
+        PD(ReducedDynamics(base_only), path="fast")
+
+
+def private_imports(source: str) -> list[str]:
+    """``from .x import _name`` across modules, in one file's source."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ImportFrom) and node.level > 0:
+            found += [a.name for a in node.names if a.name.startswith("_") and a.name[1] != "_"]
+    return found
+
+
+def private_attributes(source: str) -> list[str]:
+    """``obj._attr`` where ``obj`` is not ``self``, ``cls`` or a private name of the module."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_"):
+            if node.attr.startswith("__"):
+                continue
+            owner = node.value
+            if isinstance(owner, ast.Name) and (
+                owner.id in ("self", "cls", "sys", "etree") or owner.id.startswith("_")
+            ):
+                continue  # its own, or a library's (lxml's etree._Element is its public type)
+            if isinstance(owner, ast.Call) and ast.unparse(owner.func) == "super":
+                continue
+            found.append(f"{ast.unparse(owner)}.{node.attr} (line {node.lineno})")
+    return found
+
+
+def test_no_private_names_across_modules() -> None:
+    """No module imports another's private names or reads another object's private
+    attributes (``self._x`` and ``cls._x`` are the module's own)."""
+    for path in sorted((ROOT / "mmctrl").rglob("*.py")):
+        if path.name.startswith("sweep"):
+            continue  # the sweep package is being reorganised separately
+        source = path.read_text(encoding="utf-8")
+        assert private_imports(source) == [], path
+        assert private_attributes(source) == [], path
