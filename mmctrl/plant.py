@@ -115,14 +115,9 @@ class Plant(Protocol):
 
     robot: Robot
 
-    def reset(
-        self,
-        coords0: np.ndarray | None = None,
-        eta0: np.ndarray | None = None,
-        *,
-        substeps: int = 1,
-        bounds: tuple[float, float] = (INF, INF),
-    ) -> None: ...
+    def configure(self, *, substeps: int, bounds: tuple[float, float]) -> None: ...
+
+    def reset(self, coords0: np.ndarray | None = None, eta0: np.ndarray | None = None) -> None: ...
 
     def advance(self, tau: np.ndarray, dt: float) -> int: ...
 
@@ -210,17 +205,17 @@ class TruePlant:
                     f"({', '.join(self.robot.eta_names)})"
                 )
 
-    def reset(
-        self,
-        coords0: np.ndarray | None = None,
-        eta0: np.ndarray | None = None,
-        *,
-        substeps: int = 1,
-        bounds: tuple[float, float] = (INF, INF),
-    ) -> None:
+    def configure(self, *, substeps: int = 1, bounds: tuple[float, float] = (INF, INF)) -> None:
+        """What :meth:`advance` does: ``substeps`` RK4 steps per period, and the ``bounds``
+        of its status (``|x|, |y| <= position``, ``|eta| <= velocity``)."""
+        self._substeps = substeps
+        self._bounds = (float(bounds[0]), float(bounds[1]))
+        if self._run is not None:
+            self._run.set_bounds(*self._bounds)
+
+    def reset(self, coords0: np.ndarray | None = None, eta0: np.ndarray | None = None) -> None:
         """Back to the nominal parameters, no event applied; with ``coords0`` (and ``eta0``,
-        zero by default) also the state of :meth:`advance`, its ``substeps`` RK4 steps per
-        period and its ``bounds`` (``|x|, |y| <= position``, ``|eta| <= velocity``)."""
+        zero by default) also the state of :meth:`advance`."""
         self.model = pin.Model(self.robot.model)  # a deep copy
         self.dynamics = ReducedDynamics(self.robot, self.model, path=self.path)
         if self.dynamics.path != "numpy" and self._pack is None:
@@ -230,8 +225,6 @@ class TruePlant:
         self._applied = 0
         if coords0 is None:
             return
-        self._substeps = substeps
-        self._bounds = (float(bounds[0]), float(bounds[1]))
         eta = np.zeros(self.robot.n) if eta0 is None else eta0
         if self.path == "numpy":
             self._coords[:] = coords0
@@ -284,7 +277,7 @@ class TruePlant:
         whether every torque entry is finite and within ``torque_bound``."""
         run = self._run
         if run is not None and self.path != "numpy":
-            return bool(run.record(k, tau, torque_bound, log.coords, log.eta, log.tau))
+            return run.record(k, tau, torque_bound, log)
         log.coords[k] = self._coords
         log.eta[k] = self._eta
         log.tau[k] = tau
@@ -455,18 +448,10 @@ class RK4Stepper:
                 raise solve_error(status)
         return status
 
-    def record(
-        self,
-        k: int,
-        tau: np.ndarray,
-        bound: float,
-        log_coords: np.ndarray,
-        log_eta: np.ndarray,
-        log_tau: np.ndarray,
-    ) -> bool:
-        """Row ``k`` of the state and torque logs in one kernel call; whether ``tau`` is ok."""
-        pack = self.pack
-        return bool(self.kern.record(k, tau, bound, log_coords, log_eta, log_tau, pack.ip, pack.w))
+    def record(self, k: int, tau: np.ndarray, bound: float, log: SimulationLog) -> bool:
+        """Row ``k`` of the log's state and torque in one kernel call; whether ``tau`` is ok."""
+        ip, w = self.pack.ip, self.pack.w
+        return bool(self.kern.record(k, tau, bound, log.coords, log.eta, log.tau, ip, w))
 
 
 def rk4_step(

@@ -167,7 +167,8 @@ def simulate(
     rows = steps + 1
     t_grid = np.arange(rows) * dt
     table = _reference_table(reference, t_grid, robot.name)
-    plant.reset(coords, eta, substeps=substeps, bounds=(bounds.position, bounds.velocity))
+    plant.configure(substeps=substeps, bounds=(bounds.position, bounds.velocity))
+    plant.reset(coords, eta)
     controller.reset()
     packed = controller.packed()
     if packed is not None:

@@ -59,6 +59,7 @@ from .sparse import (
 )
 
 __all__ = [
+    "ENTRIES",
     "FAMILY",
     "NONFINITE_MATRIX",
     "NONFINITE_RHS",

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..sparse import lift, matvec, project, reduce
 from .common import (
     CROSS_TERM,
@@ -21,6 +19,7 @@ from .common import (
     W_MBAR,
     W_TMP,
     N,
+    Vec,
     block_energy,
     coupling,
     kinematics,
@@ -31,14 +30,7 @@ __all__ = ["bsc_kinematics", "bsc_torque"]
 
 
 def bsc_kinematics(
-    ip: np.ndarray,
-    w: np.ndarray,
-    dt: float,
-    coords: np.ndarray,
-    eta: np.ndarray,
-    ref: np.ndarray,
-    v: np.ndarray,
-    out: np.ndarray,
+    ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, v: Vec, out: Vec
 ) -> int:
     """BSC, part 1: kinematics, the cross term c(e) and ``v = S eta`` (for the Coriolis matrix).
 
@@ -52,15 +44,7 @@ def bsc_kinematics(
     return OK
 
 
-def bsc_torque(
-    ip: np.ndarray,
-    w: np.ndarray,
-    eta: np.ndarray,
-    M: np.ndarray,
-    C: np.ndarray,
-    g: np.ndarray,
-    out: np.ndarray,
-) -> int:
+def bsc_torque(ip: Vec, w: Vec, eta: Vec, M: Vec, C: Vec, g: Vec, out: Vec) -> int:
     """BSC, part 2, eqs. (11)-(12) as block acceleration commands (see :mod:`.bsc`).
 
     ``M``, ``C``, ``g``: Pinocchio's crba, Coriolis matrix and gravity at ``(q, S eta)``.

@@ -57,11 +57,51 @@ import numpy as np
 from ..layout import BASE_WIDTH
 from ..sparse import OK, SPARSE, N
 
+#: a float64 (or int64) vector: the kernels' flat arguments
+Vec = np.ndarray
+
 __all__ = [
     "ALPHA_BOUND",
+    "CROSS_TERM",
+    "FLAGS",
+    "INTERACTION",
+    "I_ARM",
+    "I_SID",
+    "I_SUB",
+    "KANAYAMA",
+    "KINEMATIC_FF",
+    "LAW",
+    "MODEL_FF",
+    "N",
+    "NARM",
+    "NHID",
+    "NSUB",
+    "NX",
     "OK",
+    "O_F",
+    "O_X",
+    "RATES",
+    "SAMPLED_LAYER",
+    "SAT",
+    "SERIES_LIMIT",
+    "SGN",
     "SINGULAR",
+    "SWITCH",
+    "TANH",
     "TICK",
+    "TSAI",
+    "TWO_PI",
+    "Vec",
+    "W_BINV",
+    "W_CBAR",
+    "W_DX",
+    "W_GAIN",
+    "W_GV",
+    "W_KARM",
+    "W_MBAR",
+    "W_PAR",
+    "W_TMP",
+    "W_X",
     "block_energy",
     "coupling",
     "kinematics",
@@ -105,7 +145,7 @@ def wrap(angle: float) -> float:
     return math.pi - (math.pi - angle) % TWO_PI
 
 
-def block_energy(ip: np.ndarray, w: np.ndarray, m0: int, x: np.ndarray, x0: int) -> float:
+def block_energy(ip: Vec, w: Vec, m0: int, x: Vec, x0: int) -> float:
     """``sum_j x_j^T Mbar_jj x_j / 2`` over the subsystems (:func:`velocity_error_energy`)."""
     n, sub = ip[N], ip[I_SUB]
     acc = 0.0
@@ -120,21 +160,14 @@ def block_energy(ip: np.ndarray, w: np.ndarray, m0: int, x: np.ndarray, x0: int)
     return 0.5 * acc
 
 
-def sum_squares(w: np.ndarray, start: int, size: int) -> float:
+def sum_squares(w: Vec, start: int, size: int) -> float:
     acc = 0.0
     for i in range(start, start + size):
         acc += w[i] * w[i]
     return acc
 
 
-def kinematics(
-    ip: np.ndarray,
-    w: np.ndarray,
-    coords: np.ndarray,
-    eta: np.ndarray,
-    ref: np.ndarray,
-    out: np.ndarray,
-) -> int:
+def kinematics(ip: Vec, w: Vec, coords: Vec, eta: Vec, ref: Vec, out: Vec) -> int:
     """The kinematic step (eqs. 8-10, 13): e, z1, e_s, V_cd, V_cd_dot and V_kin into ``out``.
 
     ``ref``: the reference row (:meth:`mmctrl.reference.Reference.table`: x, y, th, v,
@@ -238,7 +271,7 @@ def kinematics(
     return OK
 
 
-def coupling(ip: np.ndarray, w: np.ndarray, out: np.ndarray, d0: int) -> None:
+def coupling(ip: Vec, w: Vec, out: Vec, d0: int) -> None:
     """The base law's backstepping cross term c(e) (``kanayama_coupling``, ``tsai_coupling``)."""
     g, oe = ip[W_GAIN], ip[N]
     e1, e2, e3 = out[oe], out[oe + 1], out[oe + 2]
@@ -250,9 +283,7 @@ def coupling(ip: np.ndarray, w: np.ndarray, out: np.ndarray, d0: int) -> None:
         w[d0 + 1] = math.sin(e3) / w[g + 1]
 
 
-def solve_block(
-    w: np.ndarray, m0: int, n: int, ip: np.ndarray, p0: int, m: int, rhs: int, work: int
-) -> int:
+def solve_block(w: Vec, m0: int, n: int, ip: Vec, p0: int, m: int, rhs: int, work: int) -> int:
     """Solve ``Mbar[idx, idx] x = w[rhs:rhs+m]`` in place, ``idx = ip[p0:p0+m]``.
 
     Gaussian elimination with partial pivoting (LAPACK ``gesv``'s algorithm) on a copy in

@@ -2,24 +2,14 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..sparse import lift, matvec, project
-from .common import NARM, O_F, OK, W_BINV, W_GV, W_TMP, N, kinematics
+from .common import NARM, O_F, OK, W_BINV, W_GV, W_TMP, N, Vec, kinematics
 
 __all__ = ["ctc_accel", "ctc_torque"]
 
 
 def ctc_accel(
-    ip: np.ndarray,
-    w: np.ndarray,
-    dt: float,
-    coords: np.ndarray,
-    eta: np.ndarray,
-    ref: np.ndarray,
-    v: np.ndarray,
-    a: np.ndarray,
-    out: np.ndarray,
+    ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, v: Vec, a: Vec, out: Vec
 ) -> int:
     """CTC, part 1: kinematics, ``u = Vdot_cd + K4 e_s``, ``v = S eta`` and ``a = S u``.
 
@@ -47,7 +37,7 @@ def ctc_accel(
     return OK
 
 
-def ctc_torque(ip: np.ndarray, w: np.ndarray, tau_joint: np.ndarray, out: np.ndarray) -> int:
+def ctc_torque(ip: Vec, w: Vec, tau_joint: Vec, out: Vec) -> int:
     """CTC, part 2: ``tau = Bbar^-1 S^T tau_joint`` into ``out[:n]``."""
     n, t = ip[N], ip[W_TMP] + ip[N]
     project(tau_joint, ip, w, w, t)

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ..sparse import matvec, reduce
 from .common import (
     NARM,
@@ -23,6 +21,7 @@ from .common import (
     W_TMP,
     W_X,
     N,
+    Vec,
     kinematics,
     sum_squares,
 )
@@ -30,16 +29,7 @@ from .common import (
 __all__ = ["nn_tick"]
 
 
-def nn_tick(
-    ip: np.ndarray,
-    w: np.ndarray,
-    dt: float,
-    coords: np.ndarray,
-    eta: np.ndarray,
-    ref: np.ndarray,
-    M: np.ndarray,
-    out: np.ndarray,
-) -> int:
+def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec, out: Vec) -> int:
     """The Fierro-Lewis NN tick (see :mod:`.nn`): Euler step of W, V, then the control law.
 
     ``dt < 0`` on the first tick after a reset (nothing to integrate). States in ``w``:

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ..sparse import matvec, reduce
 from .common import (
     FLAGS,
@@ -29,6 +27,7 @@ from .common import (
     W_TMP,
     W_X,
     N,
+    Vec,
     block_energy,
     kinematics,
     sum_squares,
@@ -38,15 +37,7 @@ __all__ = ["smnn_tick"]
 
 
 def smnn_tick(
-    ip: np.ndarray,
-    w: np.ndarray,
-    dt: float,
-    coords: np.ndarray,
-    eta: np.ndarray,
-    ref: np.ndarray,
-    M: np.ndarray,
-    bias: np.ndarray,
-    out: np.ndarray,
+    ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec, bias: Vec, out: Vec
 ) -> int:
     """The SMNN / HSMNN tick (see :mod:`.smnn`): Euler step of the states, then eq. (21)/(22).
 
