@@ -104,13 +104,14 @@ class Plant(Protocol):
     """What :func:`mmctrl.simulate.simulate` needs of a plant (docs/plants.md).
 
     One control period is :meth:`advance` with the torque held (the plant's own substeps
-    inside); the state is read through :meth:`state` and :meth:`configuration`, views
-    that :meth:`advance` updates in place. :meth:`record` writes row ``k`` of the log's
-    state and torque and checks the torque (a plant may do it in a compiled kernel).
-    Events (:class:`UncertaintyEvent`) come from the plant's own schedule
-    (:meth:`next_event_time`, :meth:`advance_to`) or one at a time (:meth:`apply_event`).
-    :meth:`validity` returns the physical-validity signals of the last period (the
-    reduced model has none; a contact simulator reports e.g. penetration depth).
+    inside, set with :meth:`configure`); the state is read through :meth:`state` and
+    :meth:`configuration`, views that :meth:`reset` and :meth:`advance` update in place
+    (the simulator reads them once). :meth:`record` writes row ``k`` of the log's state
+    and torque and checks the torque (a plant may do it in a compiled kernel). Events
+    (:class:`UncertaintyEvent`) come from the plant's own schedule (:meth:`next_event_time`,
+    :meth:`advance_to`) or one at a time (:meth:`apply_event`). :meth:`validity` returns
+    the physical-validity signals of the last period (the reduced model has none; a contact
+    simulator reports e.g. penetration depth).
     """
 
     robot: Robot
@@ -174,6 +175,7 @@ class TruePlant:
         self._run: RK4Stepper | None = None  # the state of reset()/advance()
         self._coords = np.zeros(robot.nv)  # the state on the numpy path
         self._eta = np.zeros(robot.n)
+        self._q = np.zeros(robot.nq)
         self._substeps = 1
         self._bounds = (INF, INF)
         self.reset()
@@ -229,6 +231,7 @@ class TruePlant:
         if self.path == "numpy":
             self._coords[:] = coords0
             self._eta[:] = eta
+            self.robot.configuration(self._coords, out=self._q)
             return
         if self._run is None:
             self._run = RK4Stepper(self)
@@ -244,11 +247,12 @@ class TruePlant:
         return self._coords, self._eta
 
     def configuration(self) -> np.ndarray:
-        """The Pinocchio configuration of the current state (a view on the kernel paths)."""
+        """The Pinocchio configuration of the current state: a view that :meth:`advance`
+        updates (read-only for the caller)."""
         run = self._run
         if run is not None and self.path != "numpy":
             return run.q
-        return self.robot.configuration(self._coords)
+        return self._q
 
     def advance(self, tau: np.ndarray, dt: float) -> int:
         """One control period ``dt`` with ``tau`` held: ``substeps`` RK4 steps of
@@ -265,6 +269,7 @@ class TruePlant:
             coords, eta = rk4_step(self, coords, eta, tau, h)
         self._coords[:] = coords
         self._eta[:] = eta
+        self.robot.configuration(self._coords, out=self._q)
         if not (np.all(np.isfinite(coords)) and np.all(np.isfinite(eta))):
             return STATE_NONFINITE
         position, velocity = self._bounds

@@ -238,12 +238,12 @@ def _packed_ticks(plant: Plant, packed: PackedTick, table: np.ndarray, log: Simu
     out_rows = np.full((table.shape[0], packed.size), np.nan)
     for name, start, stop, scalar in packed.signals:
         log.signals[name] = out_rows[:, start] if scalar else out_rows[:, start:stop]
-    coords, eta = plant.state()
-    configuration, inner, n = plant.configuration, packed.tick, plant.robot.n
+    (coords, eta), q = plant.state(), plant.configuration()
+    inner, n = packed.tick, plant.robot.n
 
     def tick(k: int, t: float) -> np.ndarray:
         row = out_rows[k]
-        inner(t, coords, eta, configuration(), table[k], row)
+        inner(t, coords, eta, q, table[k], row)
         return row[:n]
 
     return tick
@@ -254,12 +254,12 @@ def _computed_ticks(
 ) -> Tick:
     """``controller.compute`` with a :class:`Measurement` and a :class:`ReferenceSample`;
     its torque checked, its signals logged as they come."""
-    coords, eta = plant.state()
+    (coords, eta), q = plant.state(), plant.configuration()
     robot, signals, rows = plant.robot, log.signals, table.shape[0]
 
     def tick(k: int, t: float) -> np.ndarray:
         ref = ReferenceSample.from_row(t, table[k])
-        state = Measurement(t, coords.copy(), plant.configuration().copy(), eta.copy())
+        state = Measurement(t, coords.copy(), q.copy(), eta.copy())
         out = controller.compute(t, state, ref)
         tau = np.asarray(out.tau, dtype=float)
         if tau.shape != (robot.n,):
