@@ -378,7 +378,7 @@ class TruePlant:
 
 
 class RK4Stepper:
-    """Classical RK4 of a :class:`TruePlant` in place on a work pack (fast or reference path).
+    """Classical RK4 of a :class:`TruePlant` in place on a work pack (compiled or interpreted path).
 
     The state lives in :attr:`coords` and :attr:`eta` (views into the pack): set it with
     :meth:`load`, advance it with :meth:`step`. Per stage: ``crba``, ``nonLinearEffects``

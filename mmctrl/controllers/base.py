@@ -97,6 +97,6 @@ class Controller(abc.ABC):
 
     def packed(self) -> PackedTick | None:
         """The tick in packed form, or ``None`` (the default): the simulator then calls
-        :meth:`compute`. Built-in controllers on their fast and reference paths have one
+        :meth:`compute`. Built-in controllers on their compiled and interpreted paths have one
         (and return ``None`` in a subclass that overrides ``compute``, so that it is called)."""
         return None

@@ -36,7 +36,7 @@ Mbar_ii z_i2 / 2`` (V_kin includes ``z_i1^T z_i1 / 2``); with both options on an
 exact model, ``V_b_dot = V_kin_dot|_(eta = V_cd) - e_v^T K4 e_v - sum_i z_i2^T K_bi z_i2
 <= 0`` (using the skew symmetry of ``Mbar_dot - 2 Cbar``).
 
-Tick (fast and reference paths, :mod:`mmctrl.kernels.ticks`): the kinematic part and
+Tick (compiled and interpreted paths, :mod:`mmctrl.kernels.ticks`): the kinematic part and
 ``S eta``, then crba, the Coriolis matrix and gravity (the law needs blocks of ``Cbar``
 applied to other vectors than ``eta``), then the block solves and the torque.
 """

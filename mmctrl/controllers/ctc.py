@@ -14,7 +14,7 @@ exact model the closed loop is ``etadot = u``, i.e. ``e_s_dot = -K4 e_s``: every
 Lyapunov monitor: ``e_s^T e_s / 2`` (the function of that proof), non-increasing on the
 exact model; the kinematic ``V_kin`` is logged beside it.
 
-Tick (fast and reference paths, :mod:`mmctrl.kernels.ticks`): the generalized force
+Tick (compiled and interpreted paths, :mod:`mmctrl.kernels.ticks`): the generalized force
 ``Mbar0 u + Cbar0 eta + Gbar0`` is ``S^T rnea(q, S eta, S u)`` (``Sdot = 0``), one
 Pinocchio call instead of crba, nonLinearEffects and a matrix product.
 """

@@ -450,7 +450,7 @@ class TrackingController(Controller, abc.ABC):
         return row
 
     def _compute_tick(self, t: float, state: Measurement, ref: ReferenceSample) -> ControlOutput:
-        """:meth:`compute` on the fast and reference paths: checks, then :meth:`_packed_tick`."""
+        """:meth:`compute` on the kernel paths: checks, then :meth:`_packed_tick`."""
         coords, eta = state.coords, state.eta
         if not (
             type(eta) is np.ndarray

@@ -1,4 +1,4 @@
-"""The fast path's kernels: plain-Python loops on flat buffers, compiled or interpreted.
+"""The kernels: plain-Python loops on flat buffers, compiled (numba) or interpreted.
 
 * :mod:`.layout`: declared buffer layouts (header slots, segments, views) and the
   reference row;

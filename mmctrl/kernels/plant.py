@@ -311,7 +311,7 @@ def rk4_stage(s: int, M: np.ndarray, nle: np.ndarray, ip: np.ndarray, w: np.ndar
     """Finish RK4 stage ``s`` (0-3) with Pinocchio's ``M`` and ``nle`` at the pack's ``q``, ``v``.
 
     Stages 0-2 then prepare the next stage's ``q``, ``v``; stage 3 writes the new state (the
-    classical RK4 combination, in the reference path's order of operations), prepares
+    classical RK4 combination, in the numpy path's order of operations), prepares
     stage 0 of the next step at it (so :attr:`Pack.q` is then the new state's
     configuration) and returns ``STATE_NONFINITE`` / ``STATE_BEYOND_BOUNDS`` / ``OK``.
     The step's inputs come from :func:`rk4_first`; :func:`prepare` starts from a new state.
@@ -393,7 +393,7 @@ def record(
 
 
 def tau_ok(tau: np.ndarray, bound: float) -> bool:
-    """Every entry finite and none with ``|tau_i| > bound`` (the reference path's test)."""
+    """Every entry finite and none with ``|tau_i| > bound`` (the numpy path's test)."""
     for i in range(len(tau)):  # noqa: SIM110
         if not math.isfinite(tau[i]) or abs(tau[i]) > bound:
             return False

@@ -32,7 +32,7 @@ algorithm), sums accumulated left to right, ``%`` only on floats (numpy's and Py
 ``mod`` agree). Where the paths may still differ: for a non-finite measured state CPython's
 ``math.sin`` raises ValueError where compiled code returns NaN (the simulator never hands a
 controller such a state), and a division by an exact zero, which no parameter in its
-documented range produces, raises ZeroDivisionError on the reference path.
+documented range produces, raises ZeroDivisionError on the interpreted path.
 
 Data layout (:data:`TICK`, declared as in :mod:`mmctrl.kernels.layout`): ``ip`` (int64)
 holds sizes, options and index maps, its first entries named by the slots below (``W_*``
