@@ -222,41 +222,45 @@ class ReducedDynamics:
         M = np.triu(M) + np.triu(M, 1).T
         return np.asarray(self._St @ M @ self.S)
 
+    def _lifted(self, eta: np.ndarray) -> np.ndarray | None:
+        """``v = S eta`` in the pack by the kernels (a view), or ``None`` on the numpy path
+        (or for an input the kernels do not take)."""
+        kern, pack = self.kernels, self.pack
+        if kern is None or not is_vector(eta, self._n):
+            return None
+        kern.lift_vector(eta, pack.v, pack.ip, pack.w)
+        return pack.v  # type: ignore[no-any-return]
+
     def bias(self, q: np.ndarray, eta: np.ndarray) -> np.ndarray:
         """``Cbar eta + Gbar = S^T nle(q, S eta)``."""
-        kern = self.kernels
-        if kern is not None and is_vector(eta, self._n):
-            pack = self.pack
-            kern.lift_vector(eta, pack.v, pack.ip, pack.w)
-            nle = pin.nonLinearEffects(self.model, self.data, q, pack.v)
-            out = np.empty(self._n)
-            kern.project_vector(nle, out, pack.ip, pack.w)
-            return out
-        nle = pin.nonLinearEffects(self.model, self.data, q, self.S @ eta)
-        return np.asarray(self._St @ nle)
+        v = self._lifted(eta)
+        if v is None:
+            nle = pin.nonLinearEffects(self.model, self.data, q, self.S @ eta)
+            return np.asarray(self._St @ nle)
+        out = np.empty(self._n)
+        nle = pin.nonLinearEffects(self.model, self.data, q, v)
+        self.kernels.project_vector(nle, out, self.pack.ip, self.pack.w)
+        return out
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """``Gbar = S^T g(q)``."""
-        kern = self.kernels
-        if kern is not None:
-            g = pin.computeGeneralizedGravity(self.model, self.data, q)
-            out = np.empty(self._n)
-            kern.project_vector(g, out, self.pack.ip, self.pack.w)
-            return out
-        return np.asarray(self._St @ pin.computeGeneralizedGravity(self.model, self.data, q))
+        g = pin.computeGeneralizedGravity(self.model, self.data, q)
+        if self.kernels is None:
+            return np.asarray(self._St @ g)
+        out = np.empty(self._n)
+        self.kernels.project_vector(g, out, self.pack.ip, self.pack.w)
+        return out
 
     def coriolis(self, q: np.ndarray, eta: np.ndarray) -> np.ndarray:
         """``Cbar = S^T C(q, S eta) S`` from ``pin.computeCoriolisMatrix`` (``Sdot = 0``)."""
-        kern = self.kernels
-        if kern is not None and is_vector(eta, self._n):
-            pack = self.pack
-            kern.lift_vector(eta, pack.v, pack.ip, pack.w)
-            C = pin.computeCoriolisMatrix(self.model, self.data, q, pack.v)
-            out = np.empty((self._n, self._n))
-            kern.reduce_full(C, out, pack.ip, pack.w)
-            return out
-        C = pin.computeCoriolisMatrix(self.model, self.data, q, self.S @ eta)
-        return np.asarray(self._St @ C @ self.S)
+        v = self._lifted(eta)
+        if v is None:
+            C = pin.computeCoriolisMatrix(self.model, self.data, q, self.S @ eta)
+            return np.asarray(self._St @ C @ self.S)
+        out = np.empty((self._n, self._n))
+        C = pin.computeCoriolisMatrix(self.model, self.data, q, v)
+        self.kernels.reduce_full(C, out, self.pack.ip, self.pack.w)
+        return out
 
     def terms(self, q: np.ndarray, eta: np.ndarray) -> ReducedTerms:
         """All reduced terms at ``(q, eta)``."""

@@ -57,6 +57,7 @@ from ..dynamics import ReducedDynamics
 from ..errors import DimensionError
 from ..kernels.layout import Layout
 from ..kernels.ticks import common as tick
+from ..kernels.ticks import nn as nn_tick
 from ..reference import ReferenceSample
 from ._params import gain, integer, number
 from .base import Measurement
@@ -136,7 +137,7 @@ class NN(TrackingController):
         hid = p.hidden
         lay.set(tick.NHID, hid)
         lay.set(tick.NX, n_x)
-        lay.floats(tick.W_PAR, [p.F, p.G, p.kappa, p.K_Z, p.Z_M])
+        lay.floats(tick.W_PAR, [getattr(p, name) for name in nn_tick.PARAMETERS])
         lay.floats(tick.W_GV, self.K4)
         size = hid * n + n_x * hid
         lay.floats(tick.W_X, size)  # W (hidden x n), V (n_x x hidden)

@@ -91,6 +91,7 @@ from ..dynamics import ReducedDynamics
 from ..errors import DimensionError, ParameterError
 from ..kernels.layout import Layout
 from ..kernels.ticks import common as tick
+from ..kernels.ticks import smnn as smnn_tick
 from ..reference import ReferenceSample
 from ._params import choice, flag, gain, integer, number
 from .base import Measurement
@@ -219,7 +220,7 @@ class SMNN(TrackingController):
             + tick.KINEMATIC_FF * p.kinematic_feedforward
             + tick.MODEL_FF * p.model_feedforward,
         )
-        lay.floats(tick.W_PAR, [p.eta1, p.eta2, p.eta3, p.eta4, p.eta5, p.boundary_layer, p.c_min])
+        lay.floats(tick.W_PAR, [getattr(p, name) for name in smnn_tick.PARAMETERS])
         lay.floats(tick.W_GV, np.concatenate([self.lam, self.k_v]))
         size = n + 2 * n * k + 2 * k + 1
         lay.floats(tick.W_X, size)  # integral, W (n x k), V (k x n), m, c, psi

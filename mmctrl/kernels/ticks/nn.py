@@ -26,7 +26,11 @@ from .common import (
     sum_squares,
 )
 
-__all__ = ["nn_tick"]
+__all__ = ["PARAMETERS", "nn_tick"]
+
+#: the W_PAR segment: these NNParams fields, in this order
+PARAMETERS = ("F", "G", "kappa", "K_Z", "Z_M")
+P_F, P_G, P_KAPPA, P_KZ, P_ZM = range(len(PARAMETERS))
 
 
 def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec, out: Vec) -> int:
@@ -49,7 +53,8 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
     ovc = oes + n
     ox, of = ip[O_X], ip[O_F]
     par, gv = ip[W_PAR], ip[W_GV]
-    F, G, kappa, K_Z, Z_M = w[par], w[par + 1], w[par + 2], w[par + 3], w[par + 4]
+    F, G, kappa = w[par + P_F], w[par + P_G], w[par + P_KAPPA]
+    K_Z, Z_M = w[par + P_KZ], w[par + P_ZM]
     x = ip[W_TMP]  # x (n_x), h, sig, dsig, W e (hidden each), tau_bar (n)
     h = x + nx
     sg = h + hid

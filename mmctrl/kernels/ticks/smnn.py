@@ -33,7 +33,11 @@ from .common import (
     sum_squares,
 )
 
-__all__ = ["smnn_tick"]
+__all__ = ["PARAMETERS", "smnn_tick"]
+
+#: the W_PAR segment: these SMNNParams fields, in this order
+PARAMETERS = ("eta1", "eta2", "eta3", "eta4", "eta5", "boundary_layer", "c_min")
+P_ETA1, P_ETA2, P_ETA3, P_ETA4, P_ETA5, P_LAYER, P_CMIN = range(len(PARAMETERS))
 
 
 def smnn_tick(
@@ -58,7 +62,7 @@ def smnn_tick(
     if dt >= 0.0 and ip[RATES] == 1:
         for i in range(ops - oI - k):  # integral, W, V, m
             w[oI + i] = w[oI + i] + dt * w[dI + i]
-        c_min = w[par + 6]
+        c_min = w[par + P_CMIN]
         for j in range(k):
             cj = w[oc + j] + dt * w[dI + oc - oI + j]
             if cj < c_min:
@@ -103,7 +107,7 @@ def smnn_tick(
         out[oU + i] = acc
     flags = ip[FLAGS]
     psi = w[ops]
-    layer = w[par + 5]
+    layer = w[par + P_LAYER]
     if dt >= 0.0 and (flags & SAMPLED_LAYER) != 0:
         wide = psi * dt
         if wide > layer:
@@ -145,7 +149,8 @@ def smnn_tick(
             w[gen + i] = w[gen + i] + bias[i]
     matvec(w, ip[W_BINV], n, w, gen, out, 0)
     # rates of eqs. (29)-(31) for the next tick
-    eta1, eta2, eta3, eta4, eta5 = w[par], w[par + 1], w[par + 2], w[par + 3], w[par + 4]
+    eta1, eta2, eta3 = w[par + P_ETA1], w[par + P_ETA2], w[par + P_ETA3]
+    eta4, eta5 = w[par + P_ETA4], w[par + P_ETA5]
     for j in range(k):  # back = W^T S
         acc = 0.0
         for i in range(n):
