@@ -18,7 +18,7 @@ Reduced forward dynamics:
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
@@ -178,6 +178,12 @@ class TruePlant:
         self._q = np.zeros(robot.nq)
         self._substeps = 1
         self._bounds = (INF, INF)
+        #: one control period (:meth:`Plant.advance`) and the log of a tick
+        #: (:meth:`Plant.record`): bound by :meth:`reset` to the implementation of the path
+        #: (the kernels' on the compiled and interpreted paths), so the simulator's loop
+        #: calls them directly
+        self.advance: Callable[[np.ndarray, float], int] = self._advance_numpy
+        self.record: Callable[[int, np.ndarray, float, SimulationLog], bool] = self._record_numpy
         self.reset()
 
     # ---------------------------------------------------------------- events
@@ -214,6 +220,7 @@ class TruePlant:
         self._bounds = (float(bounds[0]), float(bounds[1]))
         if self._run is not None:
             self._run.set_bounds(*self._bounds)
+            self._run.substeps = substeps
 
     def reset(self, coords0: np.ndarray | None = None, eta0: np.ndarray | None = None) -> None:
         """Back to the nominal parameters, no event applied; with ``coords0`` (and ``eta0``,
@@ -232,11 +239,13 @@ class TruePlant:
             self._coords[:] = coords0
             self._eta[:] = eta
             self.robot.configuration(self._coords, out=self._q)
+            self.advance, self.record = self._advance_numpy, self._record_numpy
             return
-        if self._run is None:
-            self._run = RK4Stepper(self)
-        self._run.set_bounds(*self._bounds)
-        self._run.load(np.asarray(coords0, dtype=float), np.asarray(eta, dtype=float))
+        run = self._run = self._run or RK4Stepper(self)
+        run.set_bounds(*self._bounds)
+        run.substeps = self._substeps
+        run.load(np.asarray(coords0, dtype=float), np.asarray(eta, dtype=float))
+        self.advance, self.record = run.advance, run.record
 
     # ------------------------------------------------------ the Plant protocol
     def state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -254,16 +263,10 @@ class TruePlant:
             return run.q
         return self._q
 
-    def advance(self, tau: np.ndarray, dt: float) -> int:
-        """One control period ``dt`` with ``tau`` held: ``substeps`` RK4 steps of
-        ``dt / substeps``. Returns :data:`OK`, :data:`STATE_NONFINITE` or
-        :data:`STATE_BEYOND_BOUNDS`; raises what ``cho_factor`` would for a singular or
-        non-finite reduced model."""
+    def _advance_numpy(self, tau: np.ndarray, dt: float) -> int:
+        """:attr:`advance` on the numpy path: ``substeps`` steps of :func:`rk4_step`."""
         substeps = self._substeps
         h = dt / substeps
-        run = self._run
-        if run is not None and self.path != "numpy":
-            return run.step(tau, h, substeps)
         coords, eta = self._coords, self._eta
         for _ in range(substeps):
             coords, eta = rk4_step(self, coords, eta, tau, h)
@@ -277,12 +280,10 @@ class TruePlant:
             return STATE_BEYOND_BOUNDS
         return OK
 
-    def record(self, k: int, tau: np.ndarray, torque_bound: float, log: SimulationLog) -> bool:
-        """Row ``k`` of ``log.coords``, ``log.eta``, ``log.tau`` from the state and ``tau``;
-        whether every torque entry is finite and within ``torque_bound``."""
-        run = self._run
-        if run is not None and self.path != "numpy":
-            return run.record(k, tau, torque_bound, log)
+    def _record_numpy(
+        self, k: int, tau: np.ndarray, torque_bound: float, log: SimulationLog
+    ) -> bool:
+        """:attr:`record` on the numpy path."""
         log.coords[k] = self._coords
         log.eta[k] = self._eta
         log.tau[k] = tau
@@ -400,6 +401,8 @@ class RK4Stepper:
         #: Pinocchio configuration of the current state (read-only view)
         self.q: np.ndarray = self.pack.q
         self._n = plant.robot.n
+        #: RK4 steps per :meth:`advance`
+        self.substeps = 1
         self.set_bounds(float("inf"), float("inf"))
 
     def set_bounds(self, position: float, velocity: float) -> None:
@@ -414,14 +417,16 @@ class RK4Stepper:
         pack.eta[:] = eta
         self.kern.prepare(pack.coords, pack.eta, pack.ip, pack.w)
 
-    def step(self, tau: np.ndarray, h: float, substeps: int = 1) -> int:
-        """``substeps`` RK4 steps of length ``h`` with ``tau`` (float64, size n) held.
+    def advance(self, tau: np.ndarray, dt: float) -> int:
+        """:attr:`substeps` RK4 steps of length ``dt / substeps`` with ``tau`` (float64,
+        size n) held.
 
         Returns the kernels' status of the final state (``OK``, ``STATE_NONFINITE`` or
         ``STATE_BEYOND_BOUNDS`` against :meth:`set_bounds`); raises what ``cho_factor``
         would for a singular or non-finite reduced model.
         """
-        plant = self.plant
+        plant, substeps = self.plant, self.substeps
+        h = dt / substeps
         dyn = plant.dynamics
         model, data = dyn.model, dyn.data
         n, friction, disturbance = self._n, plant.friction, plant.disturbance
@@ -474,7 +479,7 @@ def rk4_step(
         robot = plant.robot
         if is_vector(coords, robot.nv) and is_vector(eta, robot.n) and is_vector(tau, robot.n):
             stepper.load(coords, eta)
-            stepper.step(tau, float(h))
+            stepper.advance(tau, float(h))  # substeps = 1
             return stepper.coords.copy(), stepper.eta.copy()
     f = plant.derivatives
     c1, e1 = f(coords, eta, tau)
