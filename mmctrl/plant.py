@@ -18,6 +18,7 @@ Reduced forward dynamics:
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -40,12 +41,16 @@ __all__ = [
     "STATE_NONFINITE",
     "Plant",
     "RK4Stepper",
+    "Recorder",
     "TruePlant",
     "UncertaintyEvent",
     "rk4_step",
 ]
 
 INF = float("inf")
+
+#: ``record(k, tau) -> bool`` of one run (:meth:`Plant.recorder`)
+Recorder = Callable[[int, np.ndarray], bool]
 
 
 #: what each event value may be (the scenario keys take the same ranges)
@@ -106,8 +111,9 @@ class Plant(Protocol):
     One control period is :meth:`advance` with the torque held (the plant's own substeps
     inside, set with :meth:`configure`); the state is read through :meth:`state` and
     :meth:`configuration`, views that :meth:`reset` and :meth:`advance` update in place
-    (the simulator reads them once). :meth:`record` writes row ``k`` of the log's state
-    and torque and checks the torque (a plant may do it in a compiled kernel). Events
+    (the simulator reads them once). :meth:`recorder` returns the run's ``record(k, tau)``,
+    which writes row ``k`` of the log's state and torque and checks the torque (a plant
+    may do it in a compiled kernel). Events
     (:class:`UncertaintyEvent`) come from the plant's own schedule (:meth:`next_event_time`,
     :meth:`advance_to`) or one at a time (:meth:`apply_event`). :meth:`validity` returns
     the physical-validity signals of the last period (the reduced model has none; a contact
@@ -126,7 +132,7 @@ class Plant(Protocol):
 
     def configuration(self) -> np.ndarray: ...
 
-    def record(self, k: int, tau: np.ndarray, torque_bound: float, log: SimulationLog) -> bool: ...
+    def recorder(self, log: SimulationLog, torque_bound: float) -> Recorder: ...
 
     def next_event_time(self) -> float: ...
 
@@ -178,12 +184,10 @@ class TruePlant:
         self._q = np.zeros(robot.nq)
         self._substeps = 1
         self._bounds = (INF, INF)
-        #: one control period (:meth:`Plant.advance`) and the log of a tick
-        #: (:meth:`Plant.record`): bound by :meth:`reset` to the implementation of the path
-        #: (the kernels' on the compiled and interpreted paths), so the simulator's loop
-        #: calls them directly
+        #: one control period (:meth:`Plant.advance`): bound by :meth:`reset` to the
+        #: implementation of the path (the kernels' on the compiled and interpreted paths),
+        #: so the simulator's loop calls it directly
         self.advance: Callable[[np.ndarray, float], int] = self._advance_numpy
-        self.record: Callable[[int, np.ndarray, float, SimulationLog], bool] = self._record_numpy
         self.reset()
 
     # ---------------------------------------------------------------- events
@@ -239,13 +243,13 @@ class TruePlant:
             self._coords[:] = coords0
             self._eta[:] = eta
             self.robot.configuration(self._coords, out=self._q)
-            self.advance, self.record = self._advance_numpy, self._record_numpy
+            self.advance = self._advance_numpy
             return
         run = self._run = self._run or RK4Stepper(self)
         run.set_bounds(*self._bounds)
         run.substeps = self._substeps
         run.load(np.asarray(coords0, dtype=float), np.asarray(eta, dtype=float))
-        self.advance, self.record = run.advance, run.record
+        self.advance = run.advance
 
     # ------------------------------------------------------ the Plant protocol
     def state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -280,14 +284,23 @@ class TruePlant:
             return STATE_BEYOND_BOUNDS
         return OK
 
-    def _record_numpy(
-        self, k: int, tau: np.ndarray, torque_bound: float, log: SimulationLog
-    ) -> bool:
-        """:attr:`record` on the numpy path."""
-        log.coords[k] = self._coords
-        log.eta[k] = self._eta
-        log.tau[k] = tau
-        return bool(np.all(np.isfinite(tau)) and np.max(np.abs(tau), initial=0.0) <= torque_bound)
+    def recorder(self, log: SimulationLog, torque_bound: float) -> Recorder:
+        """``record(k, tau)`` for this run: row ``k`` of ``log.coords``, ``log.eta``,
+        ``log.tau`` from the state and ``tau``; whether every torque entry is finite and
+        within ``torque_bound``. One kernel call on the compiled and interpreted paths."""
+        run = self._run
+        if run is not None and self.path != "numpy":
+            return run.recorder(log, torque_bound)
+        coords, eta = self._coords, self._eta
+
+        def record(k: int, tau: np.ndarray) -> bool:
+            log.coords[k] = coords
+            log.eta[k] = eta
+            log.tau[k] = tau
+            finite = bool(np.all(np.isfinite(tau)))
+            return finite and bool(np.max(np.abs(tau), initial=0.0) <= torque_bound)
+
+        return record
 
     def validity(self) -> dict[str, float]:
         """Physical-validity signals: none for the reduced model (it is valid by construction)."""
@@ -458,10 +471,13 @@ class RK4Stepper:
                 raise solve_error(status)
         return status
 
-    def record(self, k: int, tau: np.ndarray, bound: float, log: SimulationLog) -> bool:
-        """Row ``k`` of the log's state and torque in one kernel call; whether ``tau`` is ok."""
-        ip, w = self.pack.ip, self.pack.w
-        return bool(self.kern.record(k, tau, bound, log.coords, log.eta, log.tau, ip, w))
+    def recorder(self, log: SimulationLog, bound: float) -> Recorder:
+        """``record(k, tau)``: row ``k`` of the log's state and torque in one kernel call;
+        whether ``tau`` is finite and within ``bound``."""
+        pack = self.pack
+        return functools.partial(  # type: ignore[no-any-return]
+            self.kern.record, pack.ip, pack.w, log.coords, log.eta, log.tau, float(bound)
+        )
 
 
 def rk4_step(

@@ -127,7 +127,7 @@ def simulate(
     are logged, and handed to the controller). The plant is any :class:`~mmctrl.plant.Plant`
     (docs/plants.md): the loop resets it to the initial state, then per tick applies the
     events due, runs the controller, has the plant log its state and the torque
-    (:meth:`~mmctrl.plant.Plant.record`: on a :class:`~mmctrl.plant.TruePlant` on a kernel
+    (:meth:`~mmctrl.plant.Plant.recorder`: on a :class:`~mmctrl.plant.TruePlant` on a kernel
     path, one kernel call) and advances it by one period. A controller with a packed tick
     (:meth:`Controller.packed`: the built-in ones on their kernel paths) writes torque and
     signals straight into row ``k`` of one preallocated array (the log's signals are views
@@ -300,7 +300,7 @@ def _run(
         )
 
     torque_bound = float(bounds.torque)
-    record, advance = plant.record, plant.advance
+    record, advance = plant.recorder(log, torque_bound), plant.advance
     next_event = plant.next_event_time()
     for k in range(steps + 1):
         t = k * dt
@@ -308,7 +308,7 @@ def _run(
             plant.advance_to(t)
             next_event = plant.next_event_time()
         tau = tick(k, t)
-        if not record(k, tau, torque_bound, log):
+        if not record(k, tau):
             why = f"torque {np.round(tau, 3).tolist()} is not finite or beyond bounds"
             raise diverged(k, why)
         if progress is not None:

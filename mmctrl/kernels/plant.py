@@ -371,16 +371,18 @@ def rk4_first(
 
 
 def record(
-    k: int,
-    tau: np.ndarray,
-    bound: float,
+    ip: np.ndarray,
+    w: np.ndarray,
     log_coords: np.ndarray,
     log_eta: np.ndarray,
     log_tau: np.ndarray,
-    ip: np.ndarray,
-    w: np.ndarray,
+    bound: float,
+    k: int,
+    tau: np.ndarray,
 ) -> bool:
-    """Row ``k`` of the state and torque logs from the pack's state and ``tau``; ``tau_ok``."""
+    """Row ``k`` of the state and torque logs from the pack's state and ``tau``; ``tau_ok``.
+
+    The arguments that stay the same for a run come first (the plant binds them once)."""
     coords, eta = ip[O_COORDS], ip[O_ETA]
     for i in range(ip[NV]):
         log_coords[k, i] = w[coords + i]
