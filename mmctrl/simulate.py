@@ -154,14 +154,9 @@ def simulate(
         )
     reference.check_robot(len(robot.arm_joints), robot.name)
     size: dict[str, Any] = {"nv": robot.nv, "n": robot.n, "n_arm": len(robot.arm_joints)}
-    steps = check_run_size(
-        duration=duration,
-        dt=dt,
-        substeps=substeps,
-        memory_budget=memory_budget,
-        max_substeps=max_substeps,
-        **size,
-    )
+    size.update(duration=duration, dt=dt, substeps=substeps)
+    size.update(memory_budget=memory_budget, max_substeps=max_substeps)
+    steps = check_run_size(**size)
     if steps < 1:
         raise ParameterError(f"duration {duration} s is shorter than one control period {dt} s")
     rows = steps + 1
@@ -173,15 +168,7 @@ def simulate(
     packed = controller.packed()
     if packed is not None:
         _check_packed(packed, controller.name, robot.n)
-        check_run_size(  # again with the controller's own signal count
-            duration=duration,
-            dt=dt,
-            substeps=substeps,
-            memory_budget=memory_budget,
-            max_substeps=max_substeps,
-            signals=packed.size,
-            **size,
-        )
+        check_run_size(signals=packed.size, **size)  # again with the controller's signals
     log = _new_log(plant, controller, table, t_grid, dt, substeps, steps, meta)
     if packed is not None:
         tick = _packed_ticks(plant, packed, table, log)
