@@ -256,12 +256,12 @@ class _Evaluator:
             import multiprocessing
             from concurrent.futures import ProcessPoolExecutor
 
-            from .sweep.engines import _worker_init
+            from .sweep.engines import worker_init
 
             self._pool = ProcessPoolExecutor(
                 max_workers=self.workers,
                 mp_context=multiprocessing.get_context("spawn"),
-                initializer=_worker_init,
+                initializer=worker_init,
                 initargs=(os.getpid(),),
             )
         from concurrent.futures.process import BrokenProcessPool
@@ -461,13 +461,16 @@ def _tune_one(
     startup = max(1, min(10, trials // 3))
     kill = os.environ.get(_TEST_KILL, "")
 
+    study_id = storage.get_study_id_from_name(study.study_name)
+
     def evaluate(batch: Sequence[Any]) -> None:
         tasks = [t for trial in batch for t in _tasks(scenario, name, samples, trial.params)]
         rows = evaluator.rows(tasks)
         k = len(samples)
         for j, trial in enumerate(batch):  # told in trial order
             value, bad = _mean_scores(objective, rows[j * k : (j + 1) * k])
-            storage.set_trial_user_attr(trial._trial_id, "failed_runs", bad)
+            trial_id = storage.get_trial_id_from_study_id_trial_number(study_id, trial.number)
+            storage.set_trial_user_attr(trial_id, "failed_runs", bad)
             study.tell(trial.number, value)
             if progress is not None:
                 progress(name, trial.number, study.best_value)

@@ -74,9 +74,9 @@ def private_attributes(source: str) -> list[str]:
                 continue
             owner = node.value
             if isinstance(owner, ast.Name) and (
-                owner.id in ("self", "cls", "sys", "etree") or owner.id.startswith("_")
+                owner.id in ("self", "cls", "sys", "os", "etree") or owner.id.startswith("_")
             ):
-                continue  # its own, or a library's (lxml's etree._Element is its public type)
+                continue  # its own, or a library's (lxml's etree._Element, os._exit are public)
             if isinstance(owner, ast.Call) and ast.unparse(owner.func) == "super":
                 continue
             found.append(f"{ast.unparse(owner)}.{node.attr} (line {node.lineno})")
@@ -87,8 +87,6 @@ def test_no_private_names_across_modules() -> None:
     """No module imports another's private names or reads another object's private
     attributes (``self._x`` and ``cls._x`` are the module's own)."""
     for path in sorted((ROOT / "mmctrl").rglob("*.py")):
-        if path.name.startswith("sweep"):
-            continue  # the sweep package is being reorganised separately
         source = path.read_text(encoding="utf-8")
         assert private_imports(source) == [], path
         assert private_attributes(source) == [], path

@@ -26,15 +26,7 @@ from mmctrl.errors import ParameterError, ScenarioError
 
 #: modules whose signatures the kernel refactor of issue 13 is rewriting; each joins the
 #: rule (leaves this set) once that refactor lands
-KERNEL_REFACTOR = {
-    "mmctrl.controllers.kinematic",
-    "mmctrl.controllers.tracking",
-    "mmctrl.dynamics",
-    "mmctrl.metrics",
-    "mmctrl.plant",
-    "mmctrl.reference",
-    "mmctrl.simulate",
-}
+KERNEL_REFACTOR: set[str] = set()
 
 
 def _public_modules() -> Iterator[Any]:

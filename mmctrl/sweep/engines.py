@@ -36,6 +36,7 @@ __all__ = [
     "local_rows",
     "one_line",
     "run_task",
+    "worker_init",
 ]
 
 
@@ -114,8 +115,9 @@ def _watch_parent(parent: int) -> None:
         time.sleep(0.5)
 
 
-def _worker_init(parent: int) -> None:
-    """Local workers: leave Ctrl-C to the sweep, and exit if the sweep process dies."""
+def worker_init(parent: int) -> None:
+    """Local workers (of a sweep or a tuning): leave Ctrl-C to the parent process ``parent``,
+    and exit if it dies."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
 
@@ -193,7 +195,7 @@ def _pool_rows(
     executor = ProcessPoolExecutor(
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
-        initializer=_worker_init,
+        initializer=worker_init,
         initargs=(os.getpid(),),
     )
     inflight: dict[Future[dict[str, Any]], SweepTask] = {}
