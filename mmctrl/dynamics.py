@@ -72,7 +72,11 @@ def solve_error(status: int) -> Exception:
 
 
 def make_pack(robot: Robot, S: np.ndarray, Bbar: np.ndarray) -> plant_kernels.Pack:
-    """The plant kernels' buffers (:class:`mmctrl.kernels.plant.Pack`) of ``robot``."""
+    """The plant kernels' buffers (:class:`mmctrl.kernels.plant.Pack`) of ``robot``.
+
+    ``S`` (nv x n): the selection matrix (:func:`selection_matrix`); ``Bbar`` (n x n): the
+    reduced input matrix ``S^T B``.
+    """
     iq_c, iv_c, iq_l, iv_l = robot.joint_index_pairs
     return plant_kernels.Pack(
         robot.nq,
@@ -90,7 +94,7 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 
 
 def selection_matrix(robot: Robot) -> np.ndarray:
-    """``S`` (nv x n): ``v = S eta`` for ``eta = (v, omega, arm joint rates)``."""
+    """``S`` (nv x n) of ``robot``: ``v = S eta`` for ``eta = (v, omega, arm joint rates)``."""
     S = np.zeros((robot.nv, robot.n))
     S[0, 0] = 1.0  # v_x = v
     S[2, 1] = 1.0  # omega
@@ -104,7 +108,8 @@ def selection_matrix(robot: Robot) -> np.ndarray:
 
 
 def constraint_matrix(robot: Robot) -> np.ndarray:
-    """``A`` (3 x nv) with ``A v = 0``: no side slip, then rolling of right and left wheel."""
+    """``A`` (3 x nv) of ``robot`` with ``A v = 0``: no side slip, then rolling of right and
+    left wheel."""
     A = np.zeros((3, robot.nv))
     A[0, 1] = 1.0
     for row, wheel in enumerate((robot.right_wheel, robot.left_wheel), start=1):
@@ -115,7 +120,7 @@ def constraint_matrix(robot: Robot) -> np.ndarray:
 
 
 def input_matrix(robot: Robot) -> np.ndarray:
-    """``B`` (nv x n): generalized forces of ``tau = (tau_R, tau_L, arm torques)``."""
+    """``B`` (nv x n) of ``robot``: generalized forces of ``tau = (tau_R, tau_L, arm torques)``."""
     B = np.zeros((robot.nv, robot.n))
     B[robot.right_wheel.v_index, 0] = 1.0
     B[robot.left_wheel.v_index, 1] = 1.0
@@ -150,6 +155,8 @@ def interaction(
 
     ``f_{of,by} = Mbar_{of,by} etadot_by + Cbar_{of,by} eta_by``; e.g. ``of="base",
     by="right"`` is the paper's ``fbar_vr`` and ``of="right", by="base"`` its ``f_rv``.
+    ``terms``: the reduced model at the state; ``eta``, ``eta_dot`` (n): the reduced
+    velocity and its rate.
     """
     i, j = terms.subsystems[of], terms.subsystems[by]
     return np.asarray(terms.Mbar[np.ix_(i, j)] @ eta_dot[j] + terms.Cbar[np.ix_(i, j)] @ eta[j])
@@ -311,7 +318,11 @@ class ReducedDynamics:
 def mass_derivative(
     dyn: ReducedDynamics, q: np.ndarray, eta: np.ndarray, h: float = 1e-6
 ) -> np.ndarray:
-    """``d(Mbar)/dt`` along ``v = S eta`` by central differences on the configuration manifold."""
+    """``d(Mbar)/dt`` along ``v = S eta`` by central differences on the configuration manifold.
+
+    ``dyn``: the reduced model; ``q``: a Pinocchio configuration; ``eta`` (n): the reduced
+    velocity; ``h``: the time step [s] of the differences.
+    """
     v = dyn.velocity(eta)
     q_plus = pin.integrate(dyn.model, q, v * h)
     q_minus = pin.integrate(dyn.model, q, -v * h)
@@ -325,7 +336,8 @@ def invariant_checks(
 
     ``AS_max_abs``: max |A S|; ``Mbar_spd``: Mbar symmetric positive definite;
     ``passivity_max_abs``: max |N + N^T| for ``N = dMbar/dt - 2 Cbar`` (zero when N is
-    skew-symmetric); ``nle_max_abs``: max |C v + g - nle|.
+    skew-symmetric); ``nle_max_abs``: max |C v + g - nle|. ``dyn``: the reduced model
+    checked; ``q``: a Pinocchio configuration; ``eta`` (n): the reduced velocity.
     """
     Mbar = dyn.mass(q)
     sym = float(np.max(np.abs(Mbar - Mbar.T)))

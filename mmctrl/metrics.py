@@ -51,12 +51,12 @@ def arm_error(log: SimulationLog) -> np.ndarray:
 
 
 def position_error(log: SimulationLog) -> np.ndarray:
-    """The overall position error vector (N+1, 3 + n_arm)."""
+    """The overall position error vector (N+1, 3 + n_arm) of the run's ``log``."""
     return np.column_stack([platform_error(log), arm_error(log)])
 
 
 def velocity_error(log: SimulationLog) -> np.ndarray:
-    """``e_s = V_cd - eta`` (N+1, n)."""
+    """``e_s = V_cd - eta`` (N+1, n) of the run's ``log``."""
     if "e_s" in log.signals:
         return np.asarray(log.signals["e_s"])
     ref = np.column_stack([log.ref_velocity, log.dq_d])
@@ -64,7 +64,10 @@ def velocity_error(log: SimulationLog) -> np.ndarray:
 
 
 def cumulative(log: SimulationLog, values: np.ndarray) -> np.ndarray:
-    """Running time integral (trapezoidal) of a per-tick series, starting at 0."""
+    """Running time integral (trapezoidal) of a per-tick series, starting at 0.
+
+    ``values`` (N+1, ...): the series on the time grid ``log.t`` of the run's ``log``.
+    """
     from scipy.integrate import cumulative_trapezoid  # 0.3 s to import: only when needed
 
     return np.asarray(cumulative_trapezoid(values, log.t, initial=0.0))
@@ -90,7 +93,7 @@ def _cause(message: str) -> str:
 
 
 def metrics(log: SimulationLog) -> dict[str, float | str | None]:
-    """The scalar metrics of a run (see the module docstring)."""
+    """The scalar metrics of a run from its ``log`` (see the module docstring)."""
     t = log.t
     t_end = float(t[-1]) if len(t) else 0.0
     status = log.status
@@ -115,7 +118,10 @@ def metrics(log: SimulationLog) -> dict[str, float | str | None]:
 
 
 def not_run(status: str = "interrupted", cause: str = "") -> dict[str, float | str | None]:
-    """The metrics of a run that produced no log (e.g. stopped by Ctrl-C)."""
+    """The metrics of a run that produced no log (e.g. stopped by Ctrl-C).
+
+    ``status``: the run's status; ``cause``: why it did not run (default: the status).
+    """
     out: dict[str, float | str | None] = dict.fromkeys(SCORED)
     out.update(duration=None, status=status, t_end=None, cause=cause or status)
     return out

@@ -485,6 +485,8 @@ def rk4_step(
 ) -> tuple[np.ndarray, np.ndarray]:
     """One classical RK4 step of length ``h`` [s] with ``tau`` held constant.
 
+    From the state ``coords`` (nv) and ``eta`` (n); returns the new ``(coords, eta)``.
+
     On a :class:`TruePlant` on a kernel path (:attr:`TruePlant.path`), the four stages run
     in place in the kernels of :mod:`mmctrl.kernels.plant` (compiled, or run by CPython);
     any other plant (or input that is not a float64 vector) goes through

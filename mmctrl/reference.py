@@ -114,7 +114,7 @@ def _columns(*cols: np.ndarray | float, size: int) -> np.ndarray:
 
 
 def sample_row(sample: ReferenceSample) -> np.ndarray:
-    """A :class:`ReferenceSample` as one :meth:`Reference.table` row."""
+    """The :class:`ReferenceSample` ``sample`` as one :meth:`Reference.table` row."""
     base = sample.base
     return np.concatenate(
         [

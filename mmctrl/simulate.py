@@ -116,7 +116,9 @@ def simulate(
     initial reduced velocity (zero by default). ``progress(k, N)`` is called every
     control tick. ``observer(k, log)`` is called once row ``k`` of the log is written (a
     live viewer reads the log as it grows; it must not change it). Returns the log; raises
-    ``SimulationDiverged`` (with ``.log``) if the state blows up.
+    ``SimulationDiverged`` (with ``.log``) if the state blows up. ``dt`` [s] is the control
+    period (``substeps`` plant steps per tick); ``bounds`` (:class:`Bounds`) the limits
+    beyond which the run diverged; ``meta`` extra entries of the log's ``meta``.
 
     Before anything is allocated the run is checked against the limits of
     :mod:`mmctrl.limits`: ``substeps <= max_substeps`` (default 1,000) and the log's

@@ -119,7 +119,11 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
 
 
 def tracking_error(pose: np.ndarray, pose_r: np.ndarray) -> np.ndarray:
-    """``e = T_e (q_r - q)`` (eq. 8) with ``e3`` wrapped; poses ``(..., 3)`` = (x, y, th)."""
+    """``e = T_e (q_r - q)`` (eq. 8) with ``e3`` wrapped; poses ``(..., 3)`` = (x, y, th).
+
+    ``pose``: the measured platform pose ``q``; ``pose_r``: the reference pose ``q_r``
+    [m, m, rad].
+    """
     pose = np.asarray(pose, dtype=float)
     pose_r = np.asarray(pose_r, dtype=float)
     dx = pose_r[..., 0] - pose[..., 0]
@@ -137,7 +141,11 @@ def _rates(
 def error_rate(
     e: np.ndarray, eta_v: np.ndarray, v_r: float | np.ndarray, omega_r: float | np.ndarray
 ) -> np.ndarray:
-    """``e_dot`` of the unicycle tracking error at base velocity ``eta_v = (v, omega)``."""
+    """``e_dot`` of the unicycle tracking error at base velocity ``eta_v = (v, omega)``.
+
+    ``e``: the tracking error ``(..., 3)`` (:func:`tracking_error`); ``v_r``, ``omega_r``:
+    the reference's velocities [m/s, rad/s].
+    """
     e = np.asarray(e, dtype=float)
     eta_v = np.asarray(eta_v, dtype=float)
     return _pack(
@@ -154,6 +162,10 @@ def kanayama_law(
     ``v_c = v_r cos e3 + k1 e1``, ``omega_c = omega_r + k2 v_r e2 + k3 v_r sin e3``.
     Returns ``(cmd, cmd_dot)``, each ``(..., 2)`` = (v_c, omega_c) [m/s, rad/s] and
     their derivatives [m/s^2, rad/s^2].
+
+    ``e``: the tracking error ``(..., 3)``; ``eta_v``: the measured base velocity
+    ``(v, omega)``, ``(..., 2)``; ``ref``: the reference's base sample (``v_r``,
+    ``omega_r`` and their derivatives); ``gains``: :class:`KanayamaGains`.
     """
     e = np.asarray(e, dtype=float)
     eta_v = np.asarray(eta_v, dtype=float)
@@ -174,6 +186,8 @@ def kanayama_lyapunov(e: np.ndarray, gains: KanayamaGains) -> np.ndarray:
 
     Along the closed loop with perfect velocity tracking,
     ``V1_dot = -k1 e1^2 - (k3/k2) v_r sin^2 e3 <= 0`` (for ``v_r >= 0``).
+
+    ``e``: the tracking error ``(..., 3)``; ``gains``: :class:`KanayamaGains`.
     """
     e = np.asarray(e, dtype=float)
     return np.asarray(0.5 * (e[..., 0] ** 2 + e[..., 1] ** 2) + (1.0 - _cos(e[..., 2])) / gains.k2)
@@ -184,6 +198,8 @@ def kanayama_coupling(e: np.ndarray, gains: KanayamaGains) -> np.ndarray:
 
     ``c = (e1, sin(e3)/k2)``: the backstepping cross term a torque law cancels to keep
     ``V1 + e_v^T Mbar_v e_v / 2`` non-increasing.
+
+    ``e``: the tracking error ``(..., 3)``; ``gains``: :class:`KanayamaGains`.
     """
     e = np.asarray(e, dtype=float)
     return _pack(e[..., 0], _sin(e[..., 2]) / gains.k2)
@@ -271,6 +287,10 @@ def tsai_law(
 
     with :func:`tsai_phi`. Raises ParameterError if ``1 + alpha e1 <= 0``.
     Returns ``(cmd, cmd_dot)``, each ``(..., 2)``.
+
+    ``e``: the tracking error ``(..., 3)``; ``eta_v``: the measured base velocity
+    ``(v, omega)``, ``(..., 2)``; ``ref``: the reference's base sample (``v_r``,
+    ``omega_r`` and their derivatives); ``gains``: :class:`TsaiGains`.
     """
     e = np.asarray(e, dtype=float)
     eta_v = np.asarray(eta_v, dtype=float)
@@ -305,6 +325,8 @@ def tsai_lyapunov(e: np.ndarray, gains: TsaiGains) -> np.ndarray:
     Along the closed loop with perfect velocity tracking,
     ``V_dot = -k1 e1^2 - k2 ebar3^2 - v_r e2 sin(alpha e2)``, which is ``<= 0`` for
     ``v_r >= 0`` and ``|alpha e2| <= pi``.
+
+    ``e``: the tracking error ``(..., 3)``; ``gains``: :class:`TsaiGains`.
     """
     e = np.asarray(e, dtype=float)
     eb = e[..., 2] + gains.alpha * e[..., 1]
@@ -312,7 +334,10 @@ def tsai_lyapunov(e: np.ndarray, gains: TsaiGains) -> np.ndarray:
 
 
 def tsai_coupling(e: np.ndarray, gains: TsaiGains) -> np.ndarray:
-    """``c = (e1, (1 + alpha e1) ebar3 / delta)``: see :func:`kanayama_coupling`."""
+    """``c = (e1, (1 + alpha e1) ebar3 / delta)``: see :func:`kanayama_coupling`.
+
+    ``e``: the tracking error ``(..., 3)``; ``gains``: :class:`TsaiGains`.
+    """
     e = np.asarray(e, dtype=float)
     e1 = e[..., 0]
     eb = e[..., 2] + gains.alpha * e[..., 1]
@@ -332,6 +357,10 @@ def arm_law(
 
     ``alpha_dot = -K (qdot - qdot_d) + qddot_d`` with the measured rates ``qdot``.
     Returns ``(alpha, alpha_dot, z1)`` [rad/s, rad/s^2, rad].
+
+    ``q``, ``dq``: the measured arm joint positions [rad] and rates [rad/s]; ``q_d``,
+    ``dq_d``, ``ddq_d``: the desired positions, rates and accelerations [rad, rad/s,
+    rad/s^2]; ``K``: the gain [1/s], a scalar or one per joint.
     """
     z1 = np.asarray(q, dtype=float) - q_d
     alpha = -K * z1 + dq_d

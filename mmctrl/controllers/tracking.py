@@ -158,7 +158,8 @@ class TrackingParams(Params):
 
 
 def is_case_a(nominal: ReducedDynamics) -> bool:
-    """Whether the robot carries arms: the defaults then follow Case A, else Case B."""
+    """Whether the robot of ``nominal`` (its reduced model) carries arms: the defaults then
+    follow Case A, else Case B."""
     return bool(nominal.robot.arm_joints)
 
 
@@ -183,13 +184,14 @@ def block_mask(subsystems: Mapping[str, np.ndarray], n: int) -> np.ndarray:
 
 
 def frobenius(a: np.ndarray) -> float:
-    """Frobenius norm (cheaper than ``np.linalg.norm`` on small arrays)."""
+    """Frobenius norm of the array ``a`` (cheaper than ``np.linalg.norm`` on small arrays)."""
     return math.sqrt(float(np.vdot(a, a)))
 
 
 def velocity_error_energy(e_s: np.ndarray, Mbar: np.ndarray, mask: np.ndarray) -> float:
     """``sum_j e_j^T Mbar_jj e_j / 2`` over the subsystems (the e_v, z_j2 terms of V_b, eq. 32).
 
+    ``e_s`` (n): the velocity error ``V_cd - eta``; ``Mbar`` (n, n): the reduced inertia;
     ``mask`` is :func:`block_mask` of the subsystems.
     """
     return 0.5 * float(e_s @ (Mbar * mask) @ e_s)

@@ -88,7 +88,8 @@ def default_path() -> str:
 
 def resolve_path(path: str | None, what: str = "kernels") -> str:
     """``path`` checked (``None``: :func:`default_path`); :class:`PathUnavailable` when
-    ``"compiled"`` is asked for and numba does not import, ValueError for an unknown name."""
+    ``"compiled"`` is asked for and numba does not import, ValueError for an unknown name.
+    ``what`` names the caller in the error messages."""
     if path is None:
         return default_path()
     if path not in PATHS:

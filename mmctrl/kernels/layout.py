@@ -34,12 +34,12 @@ BASE_WIDTH = len(BASE_COLUMNS)
 
 
 def reference_width(n_arm: int) -> int:
-    """Entries of a reference row: the base columns and 3 per arm joint."""
+    """Entries of a reference row: the base columns and 3 per arm joint (``n_arm`` joints)."""
     return BASE_WIDTH + 3 * n_arm
 
 
 def arm_columns(n_arm: int) -> tuple[slice, slice, slice]:
-    """The slices of ``q_d``, ``dq_d`` and ``ddq_d`` in a reference row."""
+    """The slices of ``q_d``, ``dq_d`` and ``ddq_d`` in a reference row, for ``n_arm`` joints."""
     b = BASE_WIDTH
     return slice(b, b + n_arm), slice(b + n_arm, b + 2 * n_arm), slice(b + 2 * n_arm, None)
 
@@ -81,6 +81,9 @@ class Layout:
 
 
 def view(ip: np.ndarray, w: np.ndarray, slot: int, start: int, size: int) -> np.ndarray:
-    """A view of ``size`` entries of ``w`` at ``start`` within the float segment ``slot``."""
+    """A view of ``size`` entries of ``w`` at ``start`` within the float segment ``slot``.
+
+    ``ip``: the int64 array whose header entry ``ip[slot]`` is the segment's offset in ``w``.
+    """
     o = int(ip[slot]) + start
     return w[o : o + size]

@@ -254,32 +254,50 @@ def _set_inputs(
 
 
 def configure(coords: np.ndarray, q: np.ndarray, ip: np.ndarray) -> None:
-    """``q`` (nq) of ``coords`` (nv), as :meth:`mmctrl.robot.Robot.configuration`."""
+    """``q`` (nq) of ``coords`` (nv), as :meth:`mmctrl.robot.Robot.configuration`.
+
+    ``ip``: the pack's :data:`PLANT` header and index maps (the joints' index pairs).
+    """
     _configure(coords, 0, ip, q, 0)
 
 
 def lift_vector(eta: np.ndarray, out: np.ndarray, ip: np.ndarray, w: np.ndarray) -> None:
-    """``out = S eta``."""
+    """``out = S eta``.
+
+    ``ip``, ``w``: the pack's :data:`PLANT` header and index maps, and its float64 buffer.
+    """
     lift(eta, 0, ip, w, out, 0)
 
 
 def project_vector(x: np.ndarray, out: np.ndarray, ip: np.ndarray, w: np.ndarray) -> None:
-    """``out = S^T x``."""
+    """``out = S^T x``.
+
+    ``ip``, ``w``: the pack's :data:`PLANT` header and index maps, and its float64 buffer.
+    """
     project(x, ip, w, out, 0)
 
 
 def reduce_upper(M: np.ndarray, out: np.ndarray, ip: np.ndarray, w: np.ndarray) -> None:
-    """``out = S^T M S`` for symmetric ``M`` given by its upper triangle; ``out`` C-contiguous."""
+    """``out = S^T M S`` for symmetric ``M`` given by its upper triangle; ``out`` C-contiguous.
+
+    ``ip``, ``w``: the pack's :data:`PLANT` header and index maps, and its float64 buffer.
+    """
     _reduce_upper(M, ip, w, out.reshape(out.size), 0)
 
 
 def reduce_full(M: np.ndarray, out: np.ndarray, ip: np.ndarray, w: np.ndarray) -> None:
-    """``out = S^T M S`` for a general ``M``; ``out`` C-contiguous."""
+    """``out = S^T M S`` for a general ``M``; ``out`` C-contiguous.
+
+    ``ip``, ``w``: the pack's :data:`PLANT` header and index maps, and its float64 buffer.
+    """
     reduce(M, False, ip, w, out.reshape(out.size), 0)
 
 
 def prepare(coords: np.ndarray, eta: np.ndarray, ip: np.ndarray, w: np.ndarray) -> None:
-    """``q``, ``v = S eta`` and ``coords_dot`` of ``(coords, eta)`` into the pack's views."""
+    """``q``, ``v = S eta`` and ``coords_dot`` of ``(coords, eta)`` into the pack's views.
+
+    ``ip``, ``w``: the pack's :data:`PLANT` header and index maps, and its float64 buffer.
+    """
     nv, n = ip[NV], ip[N]
     for i in range(nv):
         w[ip[O_CS] + i] = coords[i]
@@ -299,7 +317,12 @@ def forward(
     ip: np.ndarray,
     w: np.ndarray,
 ) -> int:
-    """``out = Mbar^-1 (Bbar tau - S^T nle - fr * eta - dist)``; returns a status."""
+    """``out = Mbar^-1 (Bbar tau - S^T nle - fr * eta - dist)``; returns a status.
+
+    ``M``: Pinocchio's crba (upper triangle read) and ``nle`` its nonlinear effects at the
+    state; ``fr`` (n): viscous friction coefficients; ``dist`` (n): the disturbance.
+    ``ip``, ``w``: the pack's :data:`PLANT` header and index maps, and its float64 buffer.
+    """
     _set_inputs(tau, fr, dist, ip, w)
     es = ip[O_ES]
     for a in range(ip[N]):
@@ -315,6 +338,7 @@ def rk4_stage(s: int, M: np.ndarray, nle: np.ndarray, ip: np.ndarray, w: np.ndar
     stage 0 of the next step at it (so :attr:`Pack.q` is then the new state's
     configuration) and returns ``STATE_NONFINITE`` / ``STATE_BEYOND_BOUNDS`` / ``OK``.
     The step's inputs come from :func:`rk4_first`; :func:`prepare` starts from a new state.
+    ``ip``, ``w``: the pack's :data:`PLANT` header and index maps, and its float64 buffer.
     """
     nv, n = ip[NV], ip[N]
     kc, ke = ip[O_KC], ip[O_KE]
@@ -363,7 +387,9 @@ def rk4_first(
     """Stage 0 of an RK4 step of length ``h`` with ``tau``, friction and disturbance held.
 
     The pack must be prepared at its state (:func:`prepare`, or the previous step's
-    stage 3): ``M``, ``nle`` are Pinocchio's at the pack's ``q``, ``v``.
+    stage 3): ``M``, ``nle`` are Pinocchio's at the pack's ``q``, ``v``. ``fr`` (n): the
+    viscous friction coefficients (``fr * eta``); ``dist`` (n): the disturbance force.
+    ``ip``, ``w``: the pack's :data:`PLANT` header and index maps, and its float64 buffer.
     """
     w[ip[O_H]] = h
     _set_inputs(tau, fr, dist, ip, w)
@@ -382,7 +408,10 @@ def record(
 ) -> bool:
     """Row ``k`` of the state and torque logs from the pack's state and ``tau``; ``tau_ok``.
 
-    The arguments that stay the same for a run come first (the plant binds them once)."""
+    The arguments that stay the same for a run come first (the plant binds them once):
+    ``ip``, ``w`` (the pack's :data:`PLANT` header and float64 buffer), the log's arrays
+    ``log_coords`` (rows x nv), ``log_eta`` and ``log_tau`` (rows x n), and ``bound``, the
+    torque bound [N m]."""
     coords, eta = ip[O_COORDS], ip[O_ETA]
     for i in range(ip[NV]):
         log_coords[k, i] = w[coords + i]
@@ -395,7 +424,8 @@ def record(
 
 
 def tau_ok(tau: np.ndarray, bound: float) -> bool:
-    """Every entry finite and none with ``|tau_i| > bound`` (the numpy path's test)."""
+    """Every entry of the torque ``tau`` (n) finite and none with ``|tau_i| > bound``
+    (the numpy path's test)."""
     for i in range(len(tau)):  # noqa: SIM110
         if not math.isfinite(tau[i]) or abs(tau[i]) > bound:
             return False

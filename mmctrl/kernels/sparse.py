@@ -59,7 +59,11 @@ def csc_columns(S: np.ndarray) -> tuple[list[int], list[int], list[float]]:
 
 
 def lift(src: np.ndarray, s0: int, ip: np.ndarray, w: np.ndarray, dst: np.ndarray, d0: int) -> None:
-    """``dst[d0:d0+nv] = S src[s0:s0+n]``."""
+    """``dst[d0:d0+nv] = S src[s0:s0+n]``.
+
+    ``ip``, ``w``: any kernel layout's header (starting with :data:`SPARSE`) and float64
+    buffer, which hold ``S`` in CSC.
+    """
     cp, rw, sv = ip[CP], ip[RW], ip[SV]
     for i in range(ip[NV]):
         dst[d0 + i] = 0.0
@@ -70,7 +74,11 @@ def lift(src: np.ndarray, s0: int, ip: np.ndarray, w: np.ndarray, dst: np.ndarra
 
 
 def project(src: np.ndarray, ip: np.ndarray, w: np.ndarray, dst: np.ndarray, d0: int) -> None:
-    """``dst[d0:d0+n] = S^T src``."""
+    """``dst[d0:d0+n] = S^T src``.
+
+    ``ip``, ``w``: any kernel layout's header (starting with :data:`SPARSE`) and float64
+    buffer, which hold ``S`` in CSC.
+    """
     cp, rw, sv = ip[CP], ip[RW], ip[SV]
     for a in range(ip[N]):
         acc = 0.0
@@ -85,6 +93,8 @@ def reduce(
     """``dst[d0:d0+n*n] = S^T M S`` (row-major); ``upper``: M symmetric, read above the diagonal.
 
     With ``upper`` the result is exactly symmetric (crba fills the upper triangle only).
+    ``ip``, ``w``: any kernel layout's header (starting with :data:`SPARSE`) and float64
+    buffer, which hold ``S`` in CSC.
     """
     n, cp, rw, sv = ip[N], ip[CP], ip[RW], ip[SV]
     for a in range(n):

@@ -35,6 +35,9 @@ def bsc_kinematics(
     """BSC, part 1: kinematics, the cross term c(e) and ``v = S eta`` (for the Coriolis matrix).
 
     ``dt`` is not used (BSC has no states): the ticks all take the same leading arguments.
+    ``ip``, ``w``: the tick's :data:`~.common.TICK` header and index maps, and its
+    float64 buffer; ``coords`` (nv), ``eta`` (n): the measured state; ``ref``: the
+    reference row; ``v`` (nv): written; ``out``: the tick's output vector (:mod:`.common`).
     """
     status = kinematics(ip, w, coords, eta, ref, out)
     if status != OK:
@@ -50,6 +53,8 @@ def bsc_torque(ip: Vec, w: Vec, eta: Vec, M: Vec, C: Vec, g: Vec, out: Vec) -> i
     ``M``, ``C``, ``g``: Pinocchio's crba, Coriolis matrix and gravity at ``(q, S eta)``.
     ``out`` scalars: V_kin, lyapunov (``V_b``). Returns :data:`SINGULAR` when a diagonal
     block of ``Mbar`` is singular (where ``np.linalg.solve`` raises).
+    ``ip``, ``w``: the tick's :data:`~.common.TICK` header and index maps, and its
+    float64 buffer (after :func:`bsc_kinematics`).
     """
     n, narm = ip[N], ip[NARM]
     oz = n + 3

@@ -146,7 +146,12 @@ def wrap(angle: float) -> float:
 
 
 def block_energy(ip: Vec, w: Vec, m0: int, x: Vec, x0: int) -> float:
-    """``sum_j x_j^T Mbar_jj x_j / 2`` over the subsystems (:func:`velocity_error_energy`)."""
+    """``sum_j x_j^T Mbar_jj x_j / 2`` over the subsystems (:func:`velocity_error_energy`).
+
+    ``ip``, ``w``: the tick's :data:`~.common.TICK` header and index maps, and its
+    float64 buffer; ``m0``: the offset in ``w`` of the row-major ``Mbar`` (n x n);
+    ``x``, ``x0``: the vector and the offset of its n entries.
+    """
     n, sub = ip[N], ip[I_SUB]
     acc = 0.0
     for s in range(ip[NSUB]):
@@ -161,6 +166,7 @@ def block_energy(ip: Vec, w: Vec, m0: int, x: Vec, x0: int) -> float:
 
 
 def sum_squares(w: Vec, start: int, size: int) -> float:
+    """``w[start]^2 + ... + w[start+size-1]^2``, summed left to right (``size`` entries)."""
     acc = 0.0
     for i in range(start, start + size):
         acc += w[i] * w[i]
@@ -176,6 +182,8 @@ def kinematics(ip: Vec, w: Vec, coords: Vec, eta: Vec, ref: Vec, out: Vec) -> in
     :class:`~mmctrl.controllers.kinematic.KinematicLaw` term by term (``kanayama_law``,
     ``tsai_law`` with ``tsai_phi``, ``arm_law`` and their Lyapunov functions). Returns
     :data:`ALPHA_BOUND` (with ``e`` written) when Tsai's ``1 + alpha e1 > 0`` fails.
+    ``ip``, ``w``: the tick's :data:`~.common.TICK` header and index maps, and its
+    float64 buffer (gains at ``W_GAIN``); ``coords`` (nv), ``eta`` (n): the measured state.
     """
     n, narm = ip[N], ip[NARM]
     oe = n
@@ -272,7 +280,12 @@ def kinematics(ip: Vec, w: Vec, coords: Vec, eta: Vec, ref: Vec, out: Vec) -> in
 
 
 def coupling(ip: Vec, w: Vec, out: Vec, d0: int) -> None:
-    """The base law's backstepping cross term c(e) (``kanayama_coupling``, ``tsai_coupling``)."""
+    """The base law's backstepping cross term c(e) (``kanayama_coupling``, ``tsai_coupling``).
+
+    ``ip``, ``w``: the tick's :data:`~.common.TICK` header and index maps, and its
+    float64 buffer; reads ``e`` from ``out`` (after :func:`kinematics`) and writes
+    c (2) at ``w[d0:d0+2]``.
+    """
     g, oe = ip[W_GAIN], ip[N]
     e1, e2, e3 = out[oe], out[oe + 1], out[oe + 2]
     w[d0] = e1
@@ -287,7 +300,8 @@ def solve_block(w: Vec, m0: int, n: int, ip: Vec, p0: int, m: int, rhs: int, wor
     """Solve ``Mbar[idx, idx] x = w[rhs:rhs+m]`` in place, ``idx = ip[p0:p0+m]``.
 
     Gaussian elimination with partial pivoting (LAPACK ``gesv``'s algorithm) on a copy in
-    ``w[work:work+m*m]``; returns :data:`SINGULAR` on an exactly zero pivot.
+    ``w[work:work+m*m]``; returns :data:`SINGULAR` on an exactly zero pivot. ``Mbar`` is
+    row-major (n x n) at ``w[m0:]``.
     """
     for r in range(m):
         for c in range(m):

@@ -18,6 +18,9 @@ def ctc_accel(
     The caller then evaluates ``pin.rnea(q, v, a) = M S u + C S eta + g``, whose projection
     ``S^T`` is ``Mbar u + Cbar eta + Gbar`` (``Sdot = 0``): one Pinocchio call instead of
     crba, nonLinearEffects and a matrix product. ``out`` scalars: V_kin, lyapunov.
+    ``ip``, ``w``: the tick's :data:`~.common.TICK` header and index maps, and its
+    float64 buffer; ``coords`` (nv), ``eta`` (n): the measured state; ``ref``: the
+    reference row.
     """
     status = kinematics(ip, w, coords, eta, ref, out)
     if status != OK:
@@ -38,7 +41,10 @@ def ctc_accel(
 
 
 def ctc_torque(ip: Vec, w: Vec, tau_joint: Vec, out: Vec) -> int:
-    """CTC, part 2: ``tau = Bbar^-1 S^T tau_joint`` into ``out[:n]``."""
+    """CTC, part 2: ``tau = Bbar^-1 S^T tau_joint`` into ``out[:n]``.
+
+    ``ip``, ``w``: the tick's :data:`~.common.TICK` header and index maps, and its float64 buffer.
+    """
     n, t = ip[N], ip[W_TMP] + ip[N]
     project(tau_joint, ip, w, w, t)
     matvec(w, ip[W_BINV], n, w, t, out, 0)

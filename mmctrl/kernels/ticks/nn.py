@@ -39,6 +39,8 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
     ``dt < 0`` on the first tick after a reset (nothing to integrate). States in ``w``:
     ``W`` (hidden x n) then ``V`` (n_x x hidden), row-major; their rates follow at ``W_DX``.
     ``out`` extras: f_hat (n); scalars: V_kin, lyapunov, W_norm, V_norm.
+    ``ip``: the tick's :data:`~.common.TICK` header and index maps; ``coords`` (nv),
+    ``eta`` (n): the measured state; ``ref``: the reference row; ``M``: crba at q.
     """
     n, narm, hid, nx = ip[N], ip[NARM], ip[NHID], ip[NX]
     oW, dW = ip[W_X], ip[W_DX]

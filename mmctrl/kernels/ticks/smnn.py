@@ -49,7 +49,9 @@ def smnn_tick(
     ``W_DX``, same layout): the surface integral (n), ``W`` (n x k), ``V`` (k x n), ``m``,
     ``c`` (k each), ``psi``. ``M``: crba at q; ``bias``: the reduced ``Cbar eta + Gbar``
     (read only with ``model_feedforward``). ``out`` extras: S, U_nn, U_s (n each); scalars:
-    V_kin, lyapunov, psi, W_norm, V_norm, m_norm, c_min, layer.
+    V_kin, lyapunov, psi, W_norm, V_norm, m_norm, c_min, layer. ``ip``: the tick's
+    :data:`~.common.TICK` header and index maps; ``coords`` (nv): the measured coordinates;
+    ``ref``: the reference row.
     """
     n, narm, k = ip[N], ip[NARM], ip[NHID]
     oI, dI = ip[W_X], ip[W_DX]
