@@ -490,13 +490,7 @@ class Actuators:
         actuator_step(
             cmd,
             rates,
-            self.effort,
-            self.velocity,
-            self.max_step,
-            self.lag_a,
-            self.fifo,
-            self.head,
-            self.y,
+            *self.kernel_args(),
             result,
             self.active,
         )
