@@ -355,6 +355,18 @@ def _vector(
     return out
 
 
+def float_vectors(
+    a: Any, size_a: int, b: Any, size_b: int, needs: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """``a`` and ``b`` as contiguous float64 vectors of sizes ``size_a`` and ``size_b``;
+    otherwise a :class:`ParameterError` that reads ``needs`` and the two shapes given."""
+    va = np.ascontiguousarray(a, dtype=np.float64)
+    vb = np.ascontiguousarray(b, dtype=np.float64)
+    if va.shape != (size_a,) or vb.shape != (size_b,):
+        raise ParameterError(f"{needs}, got {va.shape} and {vb.shape}")
+    return va, vb
+
+
 def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.ascontiguousarray(a, dtype=np.float64)
     a.setflags(write=False)
@@ -479,13 +491,13 @@ class Actuators:
         """The applied torque of this tick for the command ``tau_cmd`` (n) at the joint
         velocities ``joint_velocity`` (n, tau order); advances the state. ``out``: the
         array to write into (a new one otherwise); :attr:`active` holds the flags."""
-        cmd = np.ascontiguousarray(tau_cmd, dtype=np.float64)
-        rates = np.ascontiguousarray(joint_velocity, dtype=np.float64)
-        if cmd.shape != (self.n,) or rates.shape != (self.n,):
-            raise ParameterError(
-                f"step needs {self.n} commands and {self.n} joint velocities, got "
-                f"{cmd.shape} and {rates.shape}"
-            )
+        cmd, rates = float_vectors(
+            tau_cmd,
+            self.n,
+            joint_velocity,
+            self.n,
+            f"step needs {self.n} commands and {self.n} joint velocities",
+        )
         result = np.empty(self.n) if out is None else out
         actuator_step(
             cmd,

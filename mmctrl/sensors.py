@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 
 from ._ranges import NON_NEGATIVE, Range
-from .actuators import check_latency
+from .actuators import check_latency, float_vectors
 from .errors import ParameterError
 
 __all__ = ["BLOCK", "KERNELS", "Sensors", "quantise", "sensor_step"]
@@ -343,13 +343,13 @@ class Sensors:
         """The reading ``(coords_m, eta_m)`` the controller gets at this tick, from the true
         ``coords`` (nv), ``eta`` (n) and wheel angles (right, left; default: read from
         ``coords`` at ``wheel_index``); advances the state (one tick)."""
-        c = np.ascontiguousarray(coords, dtype=np.float64)
-        e = np.ascontiguousarray(eta, dtype=np.float64)
-        if c.shape != (self.nv,) or e.shape != (self.n,):
-            raise ParameterError(
-                f"measure needs coords of size {self.nv} and eta of size {self.n}, got "
-                f"{c.shape} and {e.shape}"
-            )
+        c, e = float_vectors(
+            coords,
+            self.nv,
+            eta,
+            self.n,
+            f"measure needs coords of size {self.nv} and eta of size {self.n}",
+        )
         if wheel_angles is None:
             if self.wheel_index.min() < 0:
                 raise ParameterError("measure needs the wheel angles (no wheel_index)")
