@@ -131,15 +131,11 @@ def compare_paired(
     n = int(d.size)
     out: dict[str, Any] = {"a": a, "b": b, "metric": metric, "n": n}
     if n == 0:
-        out.update(
-            a_lower=None,
-            b_lower=None,
-            median_difference=None,
-            ci95=None,
-            wilcoxon_p=None,
-            better=None,
-            verdict=f"{metric}: no sample where both {a} and {b} ran ok",
+        # the keys of the comparison below, in its order, all None
+        none = dict.fromkeys(
+            ("a_lower", "b_lower", "median_difference", "ci95", "wilcoxon_p", "better")
         )
+        out.update(none, verdict=f"{metric}: no sample where both {a} and {b} ran ok")
         return out
     a_lower, b_lower = float(np.mean(d < 0)), float(np.mean(d > 0))
     median = float(np.median(d))
