@@ -45,6 +45,39 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
+def _plot_two(axes: Any, results: Mapping[str, Any], pick: Any, **style: Any) -> None:
+    """Per controller, the two series ``pick(log)`` against ``t`` on ``axes[0]`` and
+    ``axes[1]``, in the controller's colour (``style``: more ``plot`` keywords)."""
+    for i, (name, r) in enumerate(results.items()):
+        top, bottom = pick(r.log)
+        axes[0].plot(r.log.t, top, color=colour(name, i), **style, label=name)
+        axes[1].plot(r.log.t, bottom, color=colour(name, i), **style, label=name)
+
+
+def _finish_two(
+    fig: Any,
+    axes: Any,
+    path: Path,
+    ylabels: tuple[str, str],
+    title: str,
+    *,
+    symlog: bool = False,
+    legend: bool = True,
+) -> Path:
+    """Labels, title (top panel), grid and legends of a two-panel figure over ``t``; saved."""
+    axes[0].set_ylabel(ylabels[0])
+    axes[1].set_ylabel(ylabels[1])
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title(title)
+    for ax in axes:
+        if symlog:
+            ax.set_yscale("symlog", linthresh=10.0)
+        ax.grid(alpha=0.3)
+        if legend:
+            ax.legend()
+    return _save(fig, path)
+
+
 def figure_xy(results: Mapping[str, Any], path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(6.0, 5.5))
     first = next(iter(results.values())).log
@@ -63,21 +96,22 @@ def figure_xy(results: Mapping[str, Any], path: Path) -> Path:
 
 def figure_sse(results: Mapping[str, Any], path: Path) -> Path:
     fig, axes = plt.subplots(2, 1, figsize=(7.0, 6.0), sharex=True)
-    for i, (name, r) in enumerate(results.items()):
-        log = r.log
-        sse_p = cumulative(log, np.sum(position_error(log) ** 2, axis=1))
-        sse_v = cumulative(log, np.sum(velocity_error(log) ** 2, axis=1))
-        axes[0].plot(log.t, sse_p, color=colour(name, i), label=name)
-        axes[1].plot(log.t, sse_v, color=colour(name, i), label=name)
-    axes[0].set_ylabel("SSE position [m² s, rad² s]")
-    axes[0].set_title("Running SSE of the overall position error (e1, e2, e3, arm joints)")
-    axes[1].set_ylabel("SSE velocity [(m/s)² s, (rad/s)² s]")
+    _plot_two(
+        axes,
+        results,
+        lambda log: (
+            cumulative(log, np.sum(position_error(log) ** 2, axis=1)),
+            cumulative(log, np.sum(velocity_error(log) ** 2, axis=1)),
+        ),
+    )
     axes[1].set_title("Running SSE of the velocity error e_s")
-    axes[1].set_xlabel("t [s]")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend()
-    return _save(fig, path)
+    return _finish_two(
+        fig,
+        axes,
+        path,
+        ("SSE position [m² s, rad² s]", "SSE velocity [(m/s)² s, (rad/s)² s]"),
+        "Running SSE of the overall position error (e1, e2, e3, arm joints)",
+    )
 
 
 def figure_effort(results: Mapping[str, Any], path: Path) -> Path:
@@ -137,33 +171,21 @@ def figure_velocities(results: Mapping[str, Any], path: Path) -> Path:
     first = next(iter(results.values())).log
     axes[0].plot(first.t, first.ref_velocity[:, 0], "k--", lw=1, label="v_r")
     axes[1].plot(first.t, first.ref_velocity[:, 1], "k--", lw=1, label="omega_r")
-    for i, (name, r) in enumerate(results.items()):
-        axes[0].plot(r.log.t, r.log.eta[:, 0], color=colour(name, i), label=name)
-        axes[1].plot(r.log.t, r.log.eta[:, 1], color=colour(name, i), label=name)
-    axes[0].set_ylabel("v [m/s]")
-    axes[1].set_ylabel("omega [rad/s]")
-    axes[1].set_xlabel("t [s]")
-    axes[0].set_title("Platform velocities")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend()
-    return _save(fig, path)
+    _plot_two(axes, results, lambda log: (log.eta[:, 0], log.eta[:, 1]))
+    return _finish_two(fig, axes, path, ("v [m/s]", "omega [rad/s]"), "Platform velocities")
 
 
 def figure_torques(results: Mapping[str, Any], path: Path) -> Path:
     fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
-    for i, (name, r) in enumerate(results.items()):
-        axes[0].plot(r.log.t, r.log.tau[:, 0], color=colour(name, i), lw=0.9, label=name)
-        axes[1].plot(r.log.t, r.log.tau[:, 1], color=colour(name, i), lw=0.9, label=name)
-    axes[0].set_ylabel("tau right wheel [N m]")
-    axes[1].set_ylabel("tau left wheel [N m]")
-    axes[1].set_xlabel("t [s]")
-    axes[0].set_title("Wheel torques")
-    for ax in axes:
-        ax.set_yscale("symlog", linthresh=10.0)
-        ax.grid(alpha=0.3)
-        ax.legend()
-    return _save(fig, path)
+    _plot_two(axes, results, lambda log: (log.tau[:, 0], log.tau[:, 1]), lw=0.9)
+    return _finish_two(
+        fig,
+        axes,
+        path,
+        ("tau right wheel [N m]", "tau left wheel [N m]"),
+        "Wheel torques",
+        symlog=True,
+    )
 
 
 def figure_sliding(results: Mapping[str, Any], path: Path) -> Path:
@@ -171,19 +193,20 @@ def figure_sliding(results: Mapping[str, Any], path: Path) -> Path:
     fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
     if not with_s:
         axes[0].text(0.5, 0.5, "no controller reports a sliding surface", ha="center")
-    for i, (name, r) in enumerate(with_s.items()):
-        S = r.log.signals["S"].reshape(len(r.log), -1)
-        axes[0].plot(r.log.t, S[:, 0], color=colour(name, i), label=name)
-        axes[1].plot(r.log.t, S[:, 1], color=colour(name, i), label=name)
-    axes[0].set_ylabel("S_v [m/s]")
-    axes[1].set_ylabel("S_omega [rad/s]")
-    axes[1].set_xlabel("t [s]")
-    axes[0].set_title("Sliding surfaces S = e_s + lambda int e_s (base components)")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        if with_s:
-            ax.legend()
-    return _save(fig, path)
+
+    def surfaces(log: Any) -> tuple[np.ndarray, np.ndarray]:
+        S = log.signals["S"].reshape(len(log), -1)
+        return S[:, 0], S[:, 1]
+
+    _plot_two(axes, with_s, surfaces)
+    return _finish_two(
+        fig,
+        axes,
+        path,
+        ("S_v [m/s]", "S_omega [rad/s]"),
+        "Sliding surfaces S = e_s + lambda int e_s (base components)",
+        legend=bool(with_s),
+    )
 
 
 def _arm_groups(log: Any) -> dict[str, list[str]]:
