@@ -609,9 +609,46 @@ def _add_override_options(p: argparse.ArgumentParser, what: str) -> None:
     )
 
 
-def _add_scenario_options(p: argparse.ArgumentParser) -> None:
+def _add_scenario_argument(p: argparse.ArgumentParser) -> None:
+    """The positional ``scenario`` and ``--package-dir`` (read by :func:`_scenario`)."""
     p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
     _add_package_dir_option(p)
+
+
+def _add_study_parser(sub: Any, name: str, help: str, description: str) -> argparse.ArgumentParser:
+    """Add ``mmctrl NAME`` (sweep, tune: many runs of a scenario) with its scenario argument."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        name, epilog=EXIT_CODES, help=help, description=description
+    )
+    _add_scenario_argument(p)
+    return p
+
+
+def _add_size_option(p: argparse.ArgumentParser, flag: str, help: str) -> None:
+    """The required count ``flag N`` of sweep and tune (``--samples``, ``--trials``): a
+    larger N on an existing ``--out`` extends that study."""
+    p.add_argument(flag, type=COUNT.argtype(), required=True, metavar="N", help=help)
+
+
+def _add_vary_option(p: argparse.ArgumentParser, help: str, **kw: Any) -> None:
+    """``--vary KEY=DIST`` (repeatable; :func:`_vary_args` reads it); ``kw``: more of
+    ``add_argument`` (``required`` or ``default``)."""
+    p.add_argument("--vary", action="append", metavar="KEY=DIST", help=help, **kw)
+
+
+def _add_workers_option(p: Any, help: str, **kw: Any) -> None:
+    """``--workers K`` (local processes) on ``p``, a parser or a group of one."""
+    p.add_argument("--workers", type=COUNT.argtype(), metavar="K", help=help, **kw)
+
+
+def _add_summary_options(p: argparse.ArgumentParser, quiet_help: str) -> None:
+    """``--quiet`` and ``--json`` (the summary as one JSON object) of sweep and tune."""
+    p.add_argument("--quiet", action="store_true", help=quiet_help)
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+
+
+def _add_scenario_options(p: argparse.ArgumentParser) -> None:
+    _add_scenario_argument(p)
     p.add_argument("--out", help="output folder (default results/<scenario>)")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -738,9 +775,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
     """Add ``mmctrl sweep`` to the subparsers (:mod:`mmctrl.sweep` runs it)."""
-    p: argparse.ArgumentParser = sub.add_parser(
+    p = _add_study_parser(
+        sub,
         "sweep",
-        epilog=EXIT_CODES,
         help="Monte Carlo sweep: random variants of a scenario, every controller on each",
         description=(
             "Run SAMPLES random variants of a scenario (values drawn for each --vary KEY) "
@@ -749,32 +786,20 @@ def _add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
             "the same command again resumes an interrupted sweep."
         ),
     )
-    p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
-    _add_package_dir_option(p)
-    p.add_argument(
+    _add_size_option(  # maximum: the sweep's budget
+        p,
         "--samples",
-        type=COUNT.argtype(),  # maximum: the sweep's budget
-        required=True,
-        metavar="N",
-        help="number of samples, at most 1000000 (a larger N on an existing --out extends "
-        "that sweep)",
+        "number of samples, at most 1000000 (a larger N on an existing --out extends that sweep)",
     )
-    p.add_argument(
-        "--vary",
-        action="append",
-        required=True,
-        metavar="KEY=DIST",
-        help="a scenario value and its distribution: uniform(a,b), normal(mu,sigma) or "
+    _add_vary_option(
+        p,
+        "a scenario value and its distribution: uniform(a,b), normal(mu,sigma) or "
         "choice(a,b,...), e.g. controllers.hsmnn.k_v=uniform(2,20) (repeatable)",
+        required=True,
     )
     p.add_argument("--controllers", metavar="A,B,...", help="controllers (default: all)")
     engine = p.add_mutually_exclusive_group()
-    engine.add_argument(
-        "--workers",
-        type=COUNT.argtype(),
-        metavar="K",
-        help="local worker processes (default: all cores)",
-    )
+    _add_workers_option(engine, "local worker processes (default: all cores)")
     engine.add_argument(
         "--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask distributed scheduler"
     )
@@ -791,13 +816,11 @@ def _add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="on a resume, run again the rows with status error (a worker that died, ...)",
     )
-    p.add_argument(
-        "--quiet",
-        action="store_true",
-        help="no progress bar and no summary: one line at the end, only if some runs were "
+    _add_summary_options(
+        p,
+        "no progress bar and no summary: one line at the end, only if some runs were "
         "refused or failed",
     )
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=_sweep)
     return p
 
@@ -860,9 +883,9 @@ def _sweep(args: argparse.Namespace) -> int:
 
 def _add_tune_parser(sub: Any) -> argparse.ArgumentParser:
     """Add ``mmctrl tune`` to the subparsers (:mod:`mmctrl.tune` runs it)."""
-    p: argparse.ArgumentParser = sub.add_parser(
+    p = _add_study_parser(
+        sub,
         "tune",
-        epilog=EXIT_CODES,
         help="tune controllers' gains with Optuna on training samples of a scenario",
         description=(
             "Search each controller's tunable gains (docs/tuning.md) with a seeded TPE sampler "
@@ -874,15 +897,11 @@ def _add_tune_parser(sub: Any) -> argparse.ArgumentParser:
             "only: a Dask --scheduler is not supported yet."
         ),
     )
-    p.add_argument("scenario", help="scenario TOML file or built-in name (case-a, case-b, ...)")
-    _add_package_dir_option(p)
     p.add_argument("--controllers", required=True, metavar="A,B,...", help="controllers to tune")
-    p.add_argument(
+    _add_size_option(
+        p,
         "--trials",
-        type=COUNT.argtype(),
-        required=True,
-        metavar="N",
-        help="completed trials per controller (a larger N on an existing --out extends it)",
+        "completed trials per controller (a larger N on an existing --out extends it)",
     )
     p.add_argument(
         "--objective",
@@ -892,12 +911,8 @@ def _add_tune_parser(sub: Any) -> argparse.ArgumentParser:
         "numbers, + - * / and parentheses, e.g. 'sse_position + 0.001 * effort'; a run that "
         "diverged or failed counts 1e9",
     )
-    p.add_argument(
-        "--vary",
-        action="append",
-        default=[],
-        metavar="KEY=DIST",
-        help="randomise the training samples as mmctrl sweep --vary does (repeatable)",
+    _add_vary_option(
+        p, "randomise the training samples as mmctrl sweep --vary does (repeatable)", default=[]
     )
     p.add_argument(
         "--train",
@@ -919,18 +934,15 @@ def _add_tune_parser(sub: Any) -> argparse.ArgumentParser:
         "with --seed + 1) and compare them pair by pair (default 0: none)",
     )
     _add_override_options(p, "fix a scenario value, e.g. dt=0.002")
-    p.add_argument(
-        "--workers",
-        type=COUNT.argtype(),
-        default=1,
-        metavar="K",
-        help="trials evaluated at a time, on K local processes (default 1: in this process; "
+    _add_workers_option(
+        p,
+        "trials evaluated at a time, on K local processes (default 1: in this process; "
         "the best gains are reproducible for the same --seed and --workers)",
+        default=1,
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (the study too)")
     p.add_argument("--no-figures", action="store_true", help="skip the tuning-curve figure")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    _add_summary_options(p, "no progress lines")
     p.set_defaults(func=_tune)
     return p
 

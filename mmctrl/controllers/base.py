@@ -31,11 +31,7 @@ class Measurement:
     eta: np.ndarray  # (n,) reduced velocity (v, omega, arm joint rates)
 
     def __init__(self, t: float, coords: np.ndarray, q: np.ndarray, eta: np.ndarray) -> None:
-        d = self.__dict__
-        d["t"] = t
-        d["coords"] = coords
-        d["q"] = q
-        d["eta"] = eta
+        self.__dict__.update(t=t, coords=coords, q=q, eta=eta)  # frozen: no __setattr__
 
 
 @dataclasses.dataclass(frozen=True, init=False)
