@@ -373,6 +373,13 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
+#: the arrays of :meth:`Actuators.kernel_args`, as a fixed-size tuple (so that
+#: ``*kernel_args()`` type-checks as 7 arguments of :func:`actuator_step`)
+KernelArgs = tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+]
+
+
 class Actuators:
     """The actuators of a robot (module docstring): configuration, state and one tick.
 
@@ -464,7 +471,7 @@ class Actuators:
         self.y[:] = 0.0
         self.active[:] = 0
 
-    def kernel_args(self) -> tuple[np.ndarray, ...]:
+    def kernel_args(self) -> KernelArgs:
         """The configuration and state arguments of :func:`actuator_step`, in order
         (``effort, velocity, max_step, lag_a, fifo, head, y``)."""
         return (

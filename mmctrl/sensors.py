@@ -204,6 +204,21 @@ def _counts(value: Any, what: str) -> float:
     return 2.0 * math.pi / int(value)
 
 
+#: the arrays of :meth:`Sensors.kernel_args`, as a fixed-size tuple (so that
+#: ``*kernel_args()`` type-checks as 9 arguments of :func:`sensor_step`)
+KernelArgs = tuple[
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+]
+
+
 class Sensors:
     """The sensors of a robot (module docstring): configuration, generator, state.
 
@@ -319,7 +334,7 @@ class Sensors:
         self._next += 1
         return row
 
-    def kernel_args(self) -> tuple[np.ndarray, ...]:
+    def kernel_args(self) -> KernelArgs:
         """The configuration and state arguments of :func:`sensor_step` after ``z``, in
         order (``sigma, arm_index, wheel_index, delta, enc, prev, started, fifo, head``)."""
         return (

@@ -677,20 +677,16 @@ def _write_report(
 ) -> dict[str, Path]:
     from .document import Block, Figure, Heading, Paragraph, Table, render_html, render_markdown
     from .outputs import atomic_write_text
+    from .sweep.report import report_opening
 
-    doc: list[Block] = [
-        Heading(1, f"Tuning: {summary['scenario']}"),
-        Paragraph(
-            [
-                ("", "Objective "),
-                ("code", str(summary["objective"])),
-                (
-                    "",
-                    f", the mean over {summary['train']} training sample(s); a run that "
-                    f"diverged or failed counts {PENALTY:g}.",
-                ),
-            ]
-        ),
+    doc: list[Block] = report_opening(
+        f"Tuning: {summary['scenario']}",
+        "Objective ",
+        str(summary["objective"]),
+        f", the mean over {summary['train']} training sample(s); a run that "
+        f"diverged or failed counts {PENALTY:g}.",
+    )
+    doc += [
         Heading(2, "Best against default gains"),
         Table(
             [["controller", "trials", "default objective", "best objective"]]

@@ -46,6 +46,7 @@ __all__ = [
     "key_label",
     "problem_line",
     "report_document",
+    "report_opening",
     "summarize",
     "summary_lines",
     "write_figures",
@@ -311,6 +312,12 @@ def _caption(name: str, summary: Mapping[str, Any]) -> str:
     return stem
 
 
+def report_opening(title: str, label: str, code: str, rest: str) -> list[Block]:
+    """The first blocks of a study's report (sweep, tune): the heading ``title``, then one
+    paragraph of ``label``, ``code`` (set as code) and ``rest``."""
+    return [Heading(1, title), Paragraph([("", label), ("code", code), ("", rest)])]
+
+
 def report_document(
     summary: Mapping[str, Any], out: Path, figures: Mapping[str, Path] | None = None
 ) -> list[Block]:
@@ -320,22 +327,15 @@ def report_document(
     to it); ``figures``: name -> PNG path.
     """
     setup = _setup_lines(summary)
-    doc: list[Block] = [
-        Heading(1, f"Sweep of {summary['scenario']}"),
-        Paragraph(
-            [
-                ("", "Scenario "),
-                ("code", str(summary["scenario_source"])),
-                (
-                    "",
-                    f", {summary['samples']} samples (seed {summary['seed']}), "
-                    f"{summary['rows']} of {summary['expected_rows']} runs"
-                    + "".join(f"; {line}" for line in setup)
-                    + ".",
-                ),
-            ]
-        ),
-    ]
+    doc = report_opening(
+        f"Sweep of {summary['scenario']}",
+        "Scenario ",
+        str(summary["scenario_source"]),
+        f", {summary['samples']} samples (seed {summary['seed']}), "
+        f"{summary['rows']} of {summary['expected_rows']} runs"
+        + "".join(f"; {line}" for line in setup)
+        + ".",
+    )
     overrides = summary.get("overrides") or {}
     if overrides:
         doc += [
