@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 
 from ._ranges import NON_NEGATIVE, Range
-from .actuators import check_latency
+from .actuators import check_latency, float_vectors
 from .errors import ParameterError
 
 __all__ = ["BLOCK", "KERNELS", "Sensors", "quantise", "sensor_step"]
@@ -204,6 +204,21 @@ def _counts(value: Any, what: str) -> float:
     return 2.0 * math.pi / int(value)
 
 
+#: the arrays of :meth:`Sensors.kernel_args`, as a fixed-size tuple (so that
+#: ``*kernel_args()`` type-checks as 9 arguments of :func:`sensor_step`)
+KernelArgs = tuple[
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+]
+
+
 class Sensors:
     """The sensors of a robot (module docstring): configuration, generator, state.
 
@@ -319,7 +334,7 @@ class Sensors:
         self._next += 1
         return row
 
-    def kernel_args(self) -> tuple[np.ndarray, ...]:
+    def kernel_args(self) -> KernelArgs:
         """The configuration and state arguments of :func:`sensor_step` after ``z``, in
         order (``sigma, arm_index, wheel_index, delta, enc, prev, started, fifo, head``)."""
         return (
@@ -343,13 +358,13 @@ class Sensors:
         """The reading ``(coords_m, eta_m)`` the controller gets at this tick, from the true
         ``coords`` (nv), ``eta`` (n) and wheel angles (right, left; default: read from
         ``coords`` at ``wheel_index``); advances the state (one tick)."""
-        c = np.ascontiguousarray(coords, dtype=np.float64)
-        e = np.ascontiguousarray(eta, dtype=np.float64)
-        if c.shape != (self.nv,) or e.shape != (self.n,):
-            raise ParameterError(
-                f"measure needs coords of size {self.nv} and eta of size {self.n}, got "
-                f"{c.shape} and {e.shape}"
-            )
+        c, e = float_vectors(
+            coords,
+            self.nv,
+            eta,
+            self.n,
+            f"measure needs coords of size {self.nv} and eta of size {self.n}",
+        )
         if wheel_angles is None:
             if self.wheel_index.min() < 0:
                 raise ParameterError("measure needs the wheel angles (no wheel_index)")
@@ -364,15 +379,7 @@ class Sensors:
             e,
             wheels,
             self.normals(),
-            self.sigma,
-            self.arm_index,
-            self.wheel_index,
-            self.delta,
-            self.enc,
-            self.prev,
-            self.started,
-            self.fifo,
-            self.head,
+            *self.kernel_args(),
             out_c,
             out_e,
         )

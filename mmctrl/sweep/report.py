@@ -46,6 +46,7 @@ __all__ = [
     "key_label",
     "problem_line",
     "report_document",
+    "report_opening",
     "summarize",
     "summary_lines",
     "write_figures",
@@ -131,15 +132,11 @@ def compare_paired(
     n = int(d.size)
     out: dict[str, Any] = {"a": a, "b": b, "metric": metric, "n": n}
     if n == 0:
-        out.update(
-            a_lower=None,
-            b_lower=None,
-            median_difference=None,
-            ci95=None,
-            wilcoxon_p=None,
-            better=None,
-            verdict=f"{metric}: no sample where both {a} and {b} ran ok",
+        # the keys of the comparison below, in its order, all None
+        none = dict.fromkeys(
+            ("a_lower", "b_lower", "median_difference", "ci95", "wilcoxon_p", "better")
         )
+        out.update(none, verdict=f"{metric}: no sample where both {a} and {b} ran ok")
         return out
     a_lower, b_lower = float(np.mean(d < 0)), float(np.mean(d > 0))
     median = float(np.median(d))
@@ -315,6 +312,12 @@ def _caption(name: str, summary: Mapping[str, Any]) -> str:
     return stem
 
 
+def report_opening(title: str, label: str, code: str, rest: str) -> list[Block]:
+    """The first blocks of a study's report (sweep, tune): the heading ``title``, then one
+    paragraph of ``label``, ``code`` (set as code) and ``rest``."""
+    return [Heading(1, title), Paragraph([("", label), ("code", code), ("", rest)])]
+
+
 def report_document(
     summary: Mapping[str, Any], out: Path, figures: Mapping[str, Path] | None = None
 ) -> list[Block]:
@@ -324,22 +327,15 @@ def report_document(
     to it); ``figures``: name -> PNG path.
     """
     setup = _setup_lines(summary)
-    doc: list[Block] = [
-        Heading(1, f"Sweep of {summary['scenario']}"),
-        Paragraph(
-            [
-                ("", "Scenario "),
-                ("code", str(summary["scenario_source"])),
-                (
-                    "",
-                    f", {summary['samples']} samples (seed {summary['seed']}), "
-                    f"{summary['rows']} of {summary['expected_rows']} runs"
-                    + "".join(f"; {line}" for line in setup)
-                    + ".",
-                ),
-            ]
-        ),
-    ]
+    doc = report_opening(
+        f"Sweep of {summary['scenario']}",
+        "Scenario ",
+        str(summary["scenario_source"]),
+        f", {summary['samples']} samples (seed {summary['seed']}), "
+        f"{summary['rows']} of {summary['expected_rows']} runs"
+        + "".join(f"; {line}" for line in setup)
+        + ".",
+    )
     overrides = summary.get("overrides") or {}
     if overrides:
         doc += [
