@@ -42,8 +42,8 @@ Limits from the URDF: :func:`actuator_limits` reads each actuated joint's ``<lim
 effort=... velocity=...>`` (wheels too; a joint without ``<limit>`` is unlimited) and
 applies glob-pattern overrides.
 
-Not in the simulation loop yet: :func:`mmctrl.simulate.simulate` still applies the
-controller's torque unchanged.
+In the simulation loop: :func:`mmctrl.simulate.simulate` (``actuators=``) passes every
+command through :meth:`Actuators.step` (an identity model is skipped).
 """
 
 from __future__ import annotations

@@ -46,7 +46,9 @@ class RunResult:
         paper), ``sse_velocity`` (the integral of ``|e_s|^2``), ``effort`` [N m s] (the
         integral of ``sum_i |tau_i|``), ``final_position_error`` (``|p_e(t_end)|``),
         ``duration`` [s] (the logged time, shorter than the scenario's if it diverged) and
-        ``status`` (``"ok"``, or why the run stopped, e.g. ``"diverged"``).
+        ``status`` (``"ok"``, or why the run stopped, e.g. ``"diverged"``); the actuator
+        metrics ``peak_tau_cmd``, ``peak_tau`` [N m] and ``saturation`` (per actuator, the
+        fraction of the time at its effort limit).
 
     ``status`` is ``metrics["status"]``.
     """
@@ -92,6 +94,11 @@ def run_controller(
     nominal = ReducedDynamics(robot)  # the controller's model: never the plant's
     controller = scenario.make_controller(name, nominal)
     plant = TruePlant(robot, built.events)
+    spec = scenario.table.get("plant", {})
+    # only a scenario with the table gets the model (its default limits = "urdf" is not in
+    # force for scenarios without one yet); an identity model is skipped by simulate()
+    actuators = scenario.actuators(robot) if "actuators" in spec else None
+    sensors = scenario.sensors(robot) if "sensors" in spec else None
     params = getattr(controller, "params", None)
     meta = {
         "scenario": scenario.name,
@@ -118,6 +125,8 @@ def run_controller(
             progress=progress,
             meta=meta,
             observer=observer,
+            actuators=actuators,
+            sensors=sensors,
         )
     except SimulationDiverged as exc:
         log = exc.log
@@ -182,6 +191,9 @@ SUMMARY_KEYS = (
     "status",
     "t_end",
     "cause",
+    "peak_tau_cmd",
+    "peak_tau",
+    "saturation",
 )
 
 

@@ -121,16 +121,22 @@ def check_fps(
 
 
 def estimate_log_bytes(
-    rows: float, nv: int, n: int, n_arm: int, signals: int | None = None
+    rows: float,
+    nv: int,
+    n: int,
+    n_arm: int,
+    signals: int | None = None,
+    actuated: bool = False,
 ) -> float:
     """Bytes the simulator holds for a log of ``rows`` rows (a float; never overflows).
 
     One row: ``t`` (1), ``coords`` (nv), ``eta`` and ``tau`` (2 n), the reference pose
     and velocity (5), ``q_d`` and ``dq_d`` (2 n_arm), the reference table read on the
     control grid (7 + 2 n_arm) and the controller's signals (``signals`` floats per row;
-    ``6 n + 8`` when not known, more than the built-in controllers log).
+    ``6 n + 8`` when not known, more than the built-in controllers log); with
+    ``actuated`` (actuators in the loop) also the commanded torque ``tau_cmd`` (n).
     """
-    extra = 6 * n + 8 if signals is None else signals
+    extra = (6 * n + 8 if signals is None else signals) + (n if actuated else 0)
     per_row = 1 + nv + 2 * n + 5 + 2 * n_arm + 7 + 2 * n_arm + extra
     return float(rows) * per_row * _FLOAT
 
@@ -149,6 +155,7 @@ def check_run_size(
     max_substeps: int | None = None,
     where: str = "",
     how: str = "budget",
+    actuated: bool = False,
 ) -> int:
     """Check a run's size before anything is allocated; return the number of log rows.
 
@@ -160,7 +167,8 @@ def check_run_size(
 
     The run: ``duration`` and ``dt`` [s], ``substeps`` per period, ``nv`` velocity
     coordinates, ``n`` reduced coordinates, ``n_arm`` arm joints, ``signals`` logged signal
-    columns (default: an estimate); ``where`` begins the error messages.
+    columns (default: an estimate), ``actuated``: actuators in the loop (the log also holds
+    ``tau_cmd``); ``where`` begins the error messages.
     """
     budget = MEMORY_BUDGET if memory_budget is None else float(memory_budget)
     cap = MAX_SUBSTEPS if max_substeps is None else int(max_substeps)
@@ -178,7 +186,7 @@ def check_run_size(
         )
     ratio = duration / dt  # may be inf for 1e300 / 1e-12
     rows = ratio + 1.0 if math.isfinite(ratio) else math.inf
-    need = estimate_log_bytes(rows, nv, n, n_arm, signals) * max(1, controllers)
+    need = estimate_log_bytes(rows, nv, n, n_arm, signals, actuated) * max(1, controllers)
     if not need <= budget:
         runs = f" ({controllers} controllers)" if controllers > 1 else ""
         size = f"{rows:.3g} rows" if math.isfinite(rows) else "an unbounded number of rows"

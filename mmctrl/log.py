@@ -148,7 +148,12 @@ class SimulationLog:
         ``lyapunov``, sliding surface, adaptive states ...).
     meta:
         JSON-ready facts of the run: scenario, controller and its parameters, robot,
-        the names above, ``dt``, ``status`` and ``message``.
+        the names above, ``dt``, ``status`` and ``message`` (with actuators in the loop
+        also ``effort_limits``, one per tau entry, ``None``: unlimited).
+    tau_cmd:
+        ``(N+1, n)`` the controller's command when actuators (docs/model.md section 8.1)
+        stood between it and the plant (``tau`` is then the applied torque); ``None``
+        otherwise: the command is ``tau`` itself (:attr:`commanded`).
 
     :meth:`save` / :meth:`load` keep everything (``.npz``); :meth:`to_csv` writes the flat
     :meth:`columns`, optionally thinned.
@@ -164,6 +169,12 @@ class SimulationLog:
     dq_d: np.ndarray  # (N+1, n_arm) desired arm velocities
     signals: dict[str, np.ndarray]  # controller-reported signals, (N+1, ...) each
     meta: dict[str, Any]  # robot, names, dt, controller, status, message
+    tau_cmd: np.ndarray | None = None  # (N+1, n) commanded torque; None: equal to tau
+
+    @property
+    def commanded(self) -> np.ndarray:
+        """The controller's torque command per tick: :attr:`tau_cmd`, else :attr:`tau`."""
+        return self.tau if self.tau_cmd is None else self.tau_cmd
 
     @property
     def status(self) -> str:
@@ -185,6 +196,7 @@ class SimulationLog:
             dq_d=self.dq_d[:length],
             signals={k: v[:length] for k, v in self.signals.items()},
             meta=dict(self.meta),
+            tau_cmd=None if self.tau_cmd is None else self.tau_cmd[:length],
         )
 
     # ------------------------------------------------------------------- I/O
@@ -194,8 +206,10 @@ class SimulationLog:
         arrays = {
             f.name: getattr(self, f.name)
             for f in dataclasses.fields(self)
-            if f.name not in ("signals", "meta")
+            if f.name not in ("signals", "meta", "tau_cmd")
         }
+        if self.tau_cmd is not None:
+            arrays["tau_cmd"] = self.tau_cmd
         arrays.update({f"signal__{k}": v for k, v in self.signals.items()})
         with atomic_path(path) as tmp, tmp.open("wb") as fh:
             np.savez_compressed(fh, meta=np.array(json.dumps(self.meta)), **arrays)
@@ -223,8 +237,10 @@ class SimulationLog:
                 fields = {
                     f.name: data[f.name]
                     for f in dataclasses.fields(cls)
-                    if f.name not in ("signals", "meta")
+                    if f.name not in ("signals", "meta", "tau_cmd")
                 }
+                if "tau_cmd" in data.files:
+                    fields["tau_cmd"] = data["tau_cmd"]
         except (OSError, KeyError, ValueError, RecursionError, zipfile.BadZipFile) as exc:
             reason = " ".join(str(exc).split())[:200]
             raise MmctrlError(f"{path}: not an mmctrl simulation log ({reason})") from None
@@ -241,6 +257,8 @@ class SimulationLog:
             cols[f"eta.{name}"] = self.eta[:, i]
         for i, name in enumerate(meta.get("tau_names", range(self.tau.shape[1]))):
             cols[f"tau.{name}"] = self.tau[:, i]
+            if self.tau_cmd is not None:
+                cols[f"tau_cmd.{name}"] = self.tau_cmd[:, i]
         for i, name in enumerate(("x", "y", "theta")):
             cols[f"ref.{name}"] = self.ref_pose[:, i]
         cols["ref.v"] = self.ref_velocity[:, 0]
@@ -295,6 +313,8 @@ def _check_shapes(
         a = fields[name]
         if a.ndim != 2 or a.shape[0] != n or a.shape[1] != widths.get(name, a.shape[1]):
             raise _refuse(path, f"{name} has shape {a.shape}, expected ({n}, ...)")
+    if "tau_cmd" in fields and fields["tau_cmd"].shape != fields["tau"].shape:
+        raise _refuse(path, "tau_cmd and tau differ in shape")
     for first, second in (("eta", "tau"), ("q_d", "dq_d")):
         if fields[first].shape != fields[second].shape:
             raise _refuse(path, f"{first} and {second} differ in shape")

@@ -9,6 +9,14 @@
   the logged ticks; the effort exactly, as ``sum_k sum_i |tau_i,k| dt`` over the applied
   (zero-order-hold) inputs; ``final_position_error = |p_e(t_end)|``.
 
+Actuator metrics (docs/model.md section 8.1), of the applied rows (all but the last):
+``peak_tau_cmd`` and ``peak_tau`` [N m], the largest ``|tau_cmd_i|`` (the controller's
+command) and ``|tau_i|`` (applied) over every actuator, and ``saturation``, per actuator
+(``meta["tau_names"]``) the fraction of the time its applied torque was at its effort
+limit (``meta["effort_limits"]``; ``None`` for an actuator without one, every actuator of
+a run without actuators in the loop). Like the scored metrics they are ``None`` unless the
+run finished.
+
 Every run also carries ``status`` (``"ok"``, ``"diverged"``; ``"interrupted"`` for a run a
 Ctrl-C stopped, see :func:`not_run`), ``t_end`` (the last logged time [s]) and ``cause`` (why
 a run did not finish: the divergence message, ``""`` if ok). A run that did not finish is
@@ -18,17 +26,21 @@ at t = 0 has SSE 0): its scored metrics (:data:`SCORED`) are ``None``.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .controllers.kinematic import wrap_angle
 from .log import SimulationLog
 
 __all__ = [
+    "ACTUATOR_METRICS",
     "SCORED",
     "cumulative",
     "metrics",
     "not_run",
     "position_error",
+    "saturation",
     "velocity_error",
     "wrap_angle",
 ]
@@ -82,6 +94,9 @@ def effort_rate(log: SimulationLog) -> np.ndarray:
     return np.asarray(np.sum(np.abs(log.tau), axis=1))
 
 
+#: the actuator metrics (module docstring); ``None`` unless its status is ``"ok"``
+ACTUATOR_METRICS = ("peak_tau_cmd", "peak_tau", "saturation")
+
 #: the metrics that score a run; ``None`` unless its status is ``"ok"``
 SCORED = ("sse_position", "sse_velocity", "effort", "final_position_error")
 
@@ -92,12 +107,33 @@ def _cause(message: str) -> str:
     return tail.strip() if sep and head.startswith("diverged at t") else str(message).strip()
 
 
-def metrics(log: SimulationLog) -> dict[str, float | str | None]:
-    """The scalar metrics of a run from its ``log`` (see the module docstring)."""
+def saturation(log: SimulationLog) -> dict[str, float | None]:
+    """Actuator name -> the fraction of the applied rows of ``log`` (all but the last) its
+    applied torque was at its effort limit (``None``: no limit, or no actuators in the loop)."""
+    names = list(log.meta.get("tau_names", range(log.tau.shape[1])))
+    limits = log.meta.get("effort_limits") or [None] * len(names)
+    applied = log.tau[:-1] if len(log.t) > 1 else log.tau
+    out: dict[str, float | None] = {}
+    for i, (name, limit) in enumerate(zip(names, limits)):
+        if limit is None or not applied.shape[0]:
+            out[str(name)] = None
+            continue
+        at = np.abs(applied[:, i]) >= float(limit) * (1.0 - 1e-12)
+        out[str(name)] = float(np.count_nonzero(at)) / applied.shape[0]
+    return out
+
+
+def _peak(values: np.ndarray) -> float:
+    rows = values[:-1] if values.shape[0] > 1 else values
+    return float(np.max(np.abs(rows), initial=0.0))
+
+
+def metrics(log: SimulationLog) -> dict[str, Any]:
+    """The metrics of a run from its ``log`` (see the module docstring)."""
     t = log.t
     t_end = float(t[-1]) if len(t) else 0.0
     status = log.status
-    out: dict[str, float | str | None] = dict.fromkeys(SCORED)
+    out: dict[str, Any] = dict.fromkeys(SCORED)
     if status == "ok":
         p = position_error(log)
         es = velocity_error(log)
@@ -109,6 +145,11 @@ def metrics(log: SimulationLog) -> dict[str, float | str | None]:
             final_position_error=float(np.linalg.norm(p[-1])),
         )
     out.update(
+        peak_tau_cmd=_peak(log.commanded) if status == "ok" else None,
+        peak_tau=_peak(log.tau) if status == "ok" else None,
+        saturation=saturation(log) if status == "ok" else None,
+    )
+    out.update(
         duration=t_end,
         status=status,
         t_end=t_end,
@@ -117,11 +158,11 @@ def metrics(log: SimulationLog) -> dict[str, float | str | None]:
     return out
 
 
-def not_run(status: str = "interrupted", cause: str = "") -> dict[str, float | str | None]:
+def not_run(status: str = "interrupted", cause: str = "") -> dict[str, Any]:
     """The metrics of a run that produced no log (e.g. stopped by Ctrl-C).
 
     ``status``: the run's status; ``cause``: why it did not run (default: the status).
     """
-    out: dict[str, float | str | None] = dict.fromkeys(SCORED)
+    out: dict[str, Any] = dict.fromkeys((*SCORED, *ACTUATOR_METRICS))
     out.update(duration=None, status=status, t_end=None, cause=cause or status)
     return out

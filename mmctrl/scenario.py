@@ -51,7 +51,7 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     friction = 4.0             # viscous, reduced coordinates (number or list of n)
     disturbance = [-5, 10, 10, 10, 10, 10]
 
-    [plant.actuators]          # optional (docs/model.md section 8; not applied by runs yet)
+    [plant.actuators]          # optional (docs/model.md section 8; only with the table)
     limits = "urdf"            # "urdf" (default) or "none"; effort/velocity override by glob
     effort = { "right_arm_*" = 150.0 }   # [N m]; velocity = {...} [rad/s]
     rate = 5000.0              # slew limit [N m/s]; lag = 0.005 [s]: number or table
@@ -512,6 +512,24 @@ class Scenario:
         parts = key.split(".")
         if parts[0] == "limits" and len(parts) == 2:
             table.setdefault("limits", {})  # --set limits.memory=... needs no [limits] table
+        if parts[0] == "plant" and len(parts) >= 3 and parts[1] in ("actuators", "sensors"):
+            plant = table.setdefault("plant", {})  # nor --set plant.sensors.seed=1 a table
+            if isinstance(plant, dict):
+                sub = plant.setdefault(parts[1], {})
+                if (
+                    isinstance(sub, dict)
+                    and len(parts) == 4
+                    and parts[2]
+                    in (
+                        "effort",
+                        "velocity",
+                        "rate",
+                        "lag",
+                        "noise",
+                        "encoder_counts",
+                    )
+                ):
+                    sub.setdefault(parts[2], {})
         source = origin or self.source
         node: Any = table
         for i, part in enumerate(parts[:-1]):
@@ -818,14 +836,14 @@ class Scenario:
             TruePlant(robot, events)  # checks link names and sizes against the robot
         except MmctrlError as exc:
             raise ScenarioError(f"{c.where('uncertainty')}: uncertainty: {exc}") from None
-        if "plant" in t:  # joint names and sizes against the robot (not applied yet)
+        if "plant" in t:  # joint names and sizes against the robot
             self.actuators(robot)
             self.sensors(robot)
         return Built(robot, reference, coords, eta0, tuple(events))
 
     def actuators(self, robot: Any) -> Any:
         """The :class:`~mmctrl.actuators.Actuators` of ``[plant.actuators]`` for ``robot``
-        (``limits`` default ``"urdf"``; not applied by :func:`mmctrl.simulate.simulate` yet).
+        (``limits`` default ``"urdf"``; applied by runs of a scenario with the table).
         """
         from .actuators import Actuators
 
@@ -847,8 +865,8 @@ class Scenario:
 
     def sensors(self, robot: Any) -> Any:
         """The :class:`~mmctrl.sensors.Sensors` of ``[plant.sensors]`` for ``robot`` (``seed``
-        default: the scenario's ``seed``, else 0; not applied by
-        :func:`mmctrl.simulate.simulate` yet)."""
+        default: the scenario's ``seed``, else 0; applied by runs of a scenario with the
+        table)."""
         from .sensors import Sensors
 
         spec = self.table.get("plant", {}).get("sensors", {})

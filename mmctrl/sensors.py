@@ -39,8 +39,8 @@ reference (CONTRIBUTING.md, "Fast paths"); the normal draws are made in numpy, o
 kernel, in blocks of :data:`BLOCK` ticks (the same stream as one tick at a time).
 :class:`Sensors` holds the configuration, the generator and the state.
 
-Not in the simulation loop yet: :func:`mmctrl.simulate.simulate` still gives controllers
-the true state.
+In the simulation loop: :func:`mmctrl.simulate.simulate` (``sensors=``) gives controllers
+:meth:`Sensors.measure` of the true state (an identity model is skipped).
 """
 
 from __future__ import annotations

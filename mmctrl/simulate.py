@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from .actuators import Actuators, joint_rates
 from .controllers.base import Controller, ControlOutput, Measurement, PackedTick
 from .errors import DimensionError, ParameterError, SimulationDiverged
 from .kernels.layout import arm_columns
@@ -29,6 +30,7 @@ from .limits import MAX_SUBSTEPS, MEMORY_BUDGET, check_run_size
 from .log import SimulationLog
 from .plant import STATE_BEYOND_BOUNDS, STATE_NONFINITE, Plant, rk4_step
 from .reference import Reference, ReferenceSample
+from .sensors import Sensors
 
 __all__ = ["Bounds", "OpenLoop", "Tick", "rk4_step", "simulate"]
 
@@ -109,6 +111,8 @@ def simulate(
     progress: Callable[[int, int], None] | None = None,
     meta: dict[str, Any] | None = None,
     observer: Callable[[int, SimulationLog], None] | None = None,
+    actuators: Actuators | None = None,
+    sensors: Sensors | None = None,
 ) -> SimulationLog:
     """Run ``controller`` against ``plant`` for ``duration`` seconds.
 
@@ -136,6 +140,16 @@ def simulate(
     of its columns), with no per-tick objects; otherwise ``controller.compute`` is called
     with a :class:`Measurement` and a :class:`ReferenceSample` per tick. Both give the same
     numbers (bit for bit when the same kernels run) and raise the same errors.
+
+    ``actuators`` (:class:`~mmctrl.actuators.Actuators`) and ``sensors``
+    (:class:`~mmctrl.sensors.Sensors`, docs/model.md section 8) stand between the controller
+    and the plant when given and not the identity (an identity model is skipped: the run is
+    the one without it, bit for bit). Per tick, after the events: ``sensors.measure`` on
+    the true state gives the coordinates, configuration and eta the controller sees; the
+    controller's command ``tau_cmd`` goes through ``actuators.step`` (at the joint rates of
+    the true eta), and the applied torque is logged as ``tau`` (the command as
+    ``tau_cmd``) and held while the plant advances. Both are reset first; their ``dt``
+    must be the run's.
     """
     robot = plant.robot
     duration = _check_positive("duration", duration)
@@ -164,6 +178,29 @@ def simulate(
     rows = steps + 1
     t_grid = np.arange(rows) * dt
     table = _reference_table(reference, t_grid, robot.name)
+    acting = actuators is not None and not actuators.is_identity
+    sensing = sensors is not None and not sensors.is_identity
+    for model, on in ((actuators, acting), (sensors, sensing)):
+        if on and model is not None and model.dt != dt:
+            raise ParameterError(
+                f"{type(model).__name__} made for dt = {model.dt:g} s, the run's dt is {dt:g} s"
+            )
+    if acting:
+        assert actuators is not None
+        if actuators.n != robot.n or actuators.wheel is None:
+            raise DimensionError(
+                f"actuators for {actuators.n} joints (made with Actuators.for_robot?), "
+                f"{robot.name} has {robot.n} ({', '.join(robot.tau_names)})"
+            )
+        size["actuated"] = True
+        check_run_size(**size)
+    if sensing:
+        assert sensors is not None
+        if (sensors.nv, sensors.n) != (robot.nv, robot.n):
+            raise DimensionError(
+                f"sensors for nv = {sensors.nv}, n = {sensors.n}; {robot.name} has "
+                f"nv = {robot.nv}, n = {robot.n}"
+            )
     plant.configure(substeps=substeps, bounds=(bounds.position, bounds.velocity))
     plant.reset(coords, eta)
     controller.reset()
@@ -172,11 +209,66 @@ def simulate(
         _check_packed(packed, controller.name, robot.n)
         check_run_size(signals=packed.size, **size)  # again with the controller's signals
     log = _new_log(plant, controller, table, t_grid, dt, substeps, steps, meta)
+    seen = plant.state(), plant.configuration()  # what the controller reads
+    if sensing:
+        assert sensors is not None
+        sensors.reset()
+        seen = (np.empty(robot.nv), np.empty(robot.n)), np.empty(robot.nq)
     if packed is not None:
-        tick = _packed_ticks(plant, packed, table, log)
+        tick = _packed_ticks(plant, packed, table, log, seen)
     else:
-        tick = _computed_ticks(plant, controller, table, log)
+        tick = _computed_ticks(plant, controller, table, log, seen)
+    if sensing:
+        assert sensors is not None
+        tick = _sensed(plant, sensors, tick, seen)
+    if acting:
+        assert actuators is not None
+        actuators.reset()
+        log.tau_cmd = np.full_like(log.tau, np.nan)
+        log.meta["effort_limits"] = [
+            None if math.isinf(e) else e for e in actuators.effort.tolist()
+        ]
+        tick = _actuated(plant, actuators, tick, log.tau_cmd)
     return _run(plant, controller, tick, log, steps, dt, bounds, progress, observer)
+
+
+def _sensed(
+    plant: Plant,
+    sensors: Sensors,
+    tick: Tick,
+    seen: tuple[tuple[np.ndarray, np.ndarray], np.ndarray],
+) -> Tick:
+    """``tick`` after a reading of the true state into the arrays the controller reads."""
+    (coords, eta), configuration = plant.state(), plant.robot.configuration
+    (coords_m, eta_m), q_m = seen
+    measure = sensors.measure
+
+    def sensed(k: int, t: float) -> np.ndarray:
+        c, e = measure(coords, eta)
+        coords_m[:] = c
+        eta_m[:] = e
+        configuration(coords_m, out=q_m)
+        return tick(k, t)
+
+    return sensed
+
+
+def _actuated(plant: Plant, actuators: Actuators, tick: Tick, tau_cmd: np.ndarray) -> Tick:
+    """``tick`` whose command goes through the actuators (at the true joint rates): the
+    command logged in ``tau_cmd``, the applied torque returned."""
+    _, eta = plant.state()
+    wheel, n = actuators.wheel, actuators.n
+    assert wheel is not None
+    rates, applied = np.empty(n), np.empty(n)
+    step = actuators.step
+
+    def actuated(k: int, t: float) -> np.ndarray:
+        cmd = tick(k, t)
+        tau_cmd[k] = cmd
+        joint_rates(eta, wheel, rates)
+        return step(cmd, rates, out=applied)
+
+    return actuated
 
 
 def _new_log(
@@ -221,13 +313,20 @@ def _new_log(
     )
 
 
-def _packed_ticks(plant: Plant, packed: PackedTick, table: np.ndarray, log: SimulationLog) -> Tick:
+def _packed_ticks(
+    plant: Plant,
+    packed: PackedTick,
+    table: np.ndarray,
+    log: SimulationLog,
+    seen: tuple[tuple[np.ndarray, np.ndarray], np.ndarray],
+) -> Tick:
     """The fused tick: the controller writes torque and signals into row ``k`` of one array
-    whose columns are the log's signals; the state is read from the plant's views."""
+    whose columns are the log's signals; the state is read from ``seen``, ``((coords, eta),
+    q)`` (the plant's views, or the sensors' reading)."""
     out_rows = np.full((table.shape[0], packed.size), np.nan)
     for name, start, stop, scalar in packed.signals:
         log.signals[name] = out_rows[:, start] if scalar else out_rows[:, start:stop]
-    (coords, eta), q = plant.state(), plant.configuration()
+    (coords, eta), q = seen
     inner, n = packed.tick, plant.robot.n
 
     def tick(k: int, t: float) -> np.ndarray:
@@ -239,11 +338,16 @@ def _packed_ticks(plant: Plant, packed: PackedTick, table: np.ndarray, log: Simu
 
 
 def _computed_ticks(
-    plant: Plant, controller: Controller, table: np.ndarray, log: SimulationLog
+    plant: Plant,
+    controller: Controller,
+    table: np.ndarray,
+    log: SimulationLog,
+    seen: tuple[tuple[np.ndarray, np.ndarray], np.ndarray],
 ) -> Tick:
-    """``controller.compute`` with a :class:`Measurement` and a :class:`ReferenceSample`;
-    its torque checked, its signals logged as they come."""
-    (coords, eta), q = plant.state(), plant.configuration()
+    """``controller.compute`` with a :class:`Measurement` (of ``seen``, ``((coords, eta),
+    q)``) and a :class:`ReferenceSample`; its torque checked, its signals logged as they
+    come."""
+    (coords, eta), q = seen
     robot, signals, rows = plant.robot, log.signals, table.shape[0]
 
     def tick(k: int, t: float) -> np.ndarray:

@@ -142,9 +142,9 @@ def test_bad_parameters_are_refused(dual_arm) -> None:
 def test_compiled_kernel_is_bit_identical_to_interpreted(dual_arm) -> None:
     pytest.importorskip("numba")
     from mmctrl import sensors
-    from mmctrl._kernels import compile_family
+    from mmctrl.kernels.family import Family
 
-    fast = compile_family(sensors, sensors.KERNELS)
+    fast = Family([sensors], sensors.KERNELS, ()).compiled()
     kwargs = dict(NOISE, counts_wheels=1000, counts_arms=4096, latency=3, seed=5)
     a, b = _sensors(dual_arm, **kwargs), _sensors(dual_arm, **kwargs)
     rng = np.random.default_rng(6)
