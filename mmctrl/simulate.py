@@ -22,9 +22,10 @@ from typing import Any
 
 import numpy as np
 
-from .actuators import Actuators, joint_rates
+from .actuators import Actuators
 from .controllers.base import Controller, ControlOutput, Measurement, PackedTick
 from .errors import DimensionError, ParameterError, SimulationDiverged
+from .kernels.family import Family
 from .kernels.layout import arm_columns
 from .limits import MAX_SUBSTEPS, MEMORY_BUDGET, check_run_size
 from .log import SimulationLog
@@ -232,6 +233,21 @@ def simulate(
     return _run(plant, controller, tick, log, steps, dt, bounds, progress, observer)
 
 
+def _model_kernels(plant: Plant, module: Any) -> Any:
+    """The kernels of ``module`` (:mod:`mmctrl.actuators`, :mod:`mmctrl.sensors`) on the
+    plant's path: compiled by numba on the compiled path, else the plain functions run by
+    CPython on the arrays (their bit-identical reference)."""
+    if getattr(plant, "path", "numpy") != "compiled":
+        return module
+    family = _FAMILIES.get(module.__name__)
+    if family is None:
+        family = _FAMILIES[module.__name__] = Family([module], module.KERNELS, ())
+    return family.compiled()
+
+
+_FAMILIES: dict[str, Family] = {}
+
+
 def _sensed(
     plant: Plant,
     sensors: Sensors,
@@ -239,14 +255,20 @@ def _sensed(
     seen: tuple[tuple[np.ndarray, np.ndarray], np.ndarray],
 ) -> Tick:
     """``tick`` after a reading of the true state into the arrays the controller reads."""
+    from . import sensors as module
+
     (coords, eta), configuration = plant.state(), plant.robot.configuration
     (coords_m, eta_m), q_m = seen
-    measure = sensors.measure
+    if sensors.wheel_index.min() < 0:
+        raise ParameterError("the sensors need the wheel angles' entries (Sensors.for_robot)")
+    right, left = sensors.wheel_index.tolist()
+    step = _model_kernels(plant, module).sensor_step
+    normals, args, wheels = sensors.normals, sensors.kernel_args(), np.empty(2)
 
     def sensed(k: int, t: float) -> np.ndarray:
-        c, e = measure(coords, eta)
-        coords_m[:] = c
-        eta_m[:] = e
+        wheels[0] = coords[right]
+        wheels[1] = coords[left]
+        step(coords, eta, wheels, normals(), *args, coords_m, eta_m)
         configuration(coords_m, out=q_m)
         return tick(k, t)
 
@@ -256,17 +278,22 @@ def _sensed(
 def _actuated(plant: Plant, actuators: Actuators, tick: Tick, tau_cmd: np.ndarray) -> Tick:
     """``tick`` whose command goes through the actuators (at the true joint rates): the
     command logged in ``tau_cmd``, the applied torque returned."""
+    from . import actuators as module
+
     _, eta = plant.state()
     wheel, n = actuators.wheel, actuators.n
     assert wheel is not None
-    rates, applied = np.empty(n), np.empty(n)
-    step = actuators.step
+    rates, applied, active = np.empty(n), np.empty(n), actuators.active
+    kern = _model_kernels(plant, module)
+    step, joint_rates = kern.actuator_step, kern.joint_rates
+    args = actuators.kernel_args()
 
     def actuated(k: int, t: float) -> np.ndarray:
         cmd = tick(k, t)
         tau_cmd[k] = cmd
         joint_rates(eta, wheel, rates)
-        return step(cmd, rates, out=applied)
+        step(tau_cmd[k], rates, *args, applied, active)
+        return applied
 
     return actuated
 

@@ -156,3 +156,48 @@ def test_tau_cmd_is_saved_and_loaded(tmp_path: Path) -> None:
     assert "tau_cmd.wheel_right_joint" in back.columns()
     plain = run_controller(_case_a(), "bsc").log
     assert SimulationLog.load(plain.save(tmp_path / "plain.npz")).tau_cmd is None
+
+
+def test_the_models_give_the_same_numbers_on_every_path(dual_arm) -> None:  # type: ignore[no-untyped-def]
+    from mmctrl.actuators import Actuators
+    from mmctrl.dynamics import ReducedDynamics
+    from mmctrl.kernels.family import numba_available
+    from mmctrl.plant import TruePlant
+    from mmctrl.sensors import Sensors
+
+    built = load_scenario("case-a").build()
+    seen: dict[str, list[np.ndarray]] = {}
+
+    class Watching(OpenLoop):
+        def compute(self, t, state, ref):  # type: ignore[no-untyped-def]
+            seen[self.path].append(np.concatenate([state.coords, state.q, state.eta]))
+            return type(super().compute(t, state, ref))(np.sin(40.0 * t + np.arange(6)) * 80.0)
+
+        def packed(self):  # type: ignore[no-untyped-def]
+            return None
+
+    logs = {}
+    paths = ["interpreted", "numpy"] + (["compiled"] if numba_available() else [])
+    for path in paths:
+        seen[path] = []
+        controller = Watching(ReducedDynamics(dual_arm))
+        controller.path = path
+        act = Actuators.for_robot(
+            dual_arm, 0.001, effort={"wheel_*": 30.0}, lag=0.004, rate=2e4, latency=2
+        )
+        sens = Sensors.for_robot(
+            dual_arm, 0.001, noise_pose=[0.01, 0.01, 0.001], noise_eta=0.02,
+            counts_wheels=4096, counts_arms=8192, latency=1, seed=9,
+        )  # fmt: skip
+        plant = TruePlant(dual_arm, built.events, path=path)
+        logs[path] = simulate(
+            plant, controller, built.reference, built.coords0, duration=0.1,
+            actuators=act, sensors=sens,
+        )  # fmt: skip
+        assert np.all(np.abs(logs[path].tau[:, :2]) <= 30.0)
+    if "compiled" in logs:
+        a, b = logs["compiled"], logs["interpreted"]
+        for field in ("coords", "eta", "tau", "tau_cmd"):
+            assert getattr(a, field).tobytes() == getattr(b, field).tobytes(), field
+        assert np.array(seen["compiled"]).tobytes() == np.array(seen["interpreted"]).tobytes()
+    np.testing.assert_allclose(logs["numpy"].tau, logs["interpreted"].tau, rtol=1e-6, atol=1e-6)
