@@ -137,7 +137,12 @@ def test_run_json_and_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
         "status",
         "t_end",
         "cause",
+        "peak_tau_cmd",  # the actuator metrics (no actuators: tau_cmd is tau, no limits)
+        "peak_tau",
+        "saturation",
     }
+    assert m["peak_tau_cmd"] == m["peak_tau"] > 0
+    assert set(m["saturation"].values()) == {None}
     assert m["status"] == "ok"
     for name in ("hsmnn.npz", "hsmnn.csv", "metrics.json", "xy.png", "sse.png", "effort.png"):
         assert (out / name).is_file(), name
