@@ -54,12 +54,12 @@ def measure(name: str, dt: float, number: int, repeat: int) -> dict[str, float]:
     tau[:2] += (0.3 * robot.radius, 0.1 * robot.radius)
 
     reduced = TruePlant(robot)
-    stepper = reduced._stepper()
+    stepper = reduced.shared_stepper()
     assert stepper is not None
     stepper.load(coords, eta)
 
     def reduced_step() -> None:
-        stepper.step(tau, dt)
+        stepper.advance(tau, dt)
 
     plant = MujocoPlant(robot, MujocoSettings())
     plant.reset(coords, eta)
