@@ -20,7 +20,17 @@ from mmctrl.kernels import ticks
 from mmctrl.kernels.family import Family
 from mmctrl.kernels.layout import Layout
 from mmctrl.kernels.sparse import N, matvec
-from mmctrl.kernels.ticks.common import NARM, O_F, OK, W_BINV, W_GV, W_TMP, kinematics
+from mmctrl.kernels.ticks.common import (
+    F_LYAP,
+    F_VKIN,
+    O_ES,
+    O_F,
+    OK,
+    W_BINV,
+    W_GV,
+    W_TMP,
+    kinematics,
+)
 
 
 # 1. the loop: plain Python on the buffers, explicit loops, sums left to right
@@ -38,7 +48,7 @@ def pd_tick(
     if status != OK:
         return status
     n = ip[N]
-    oes = n + 3 + ip[NARM]  # e_s in out (the common output layout)
+    oes = ip[O_ES]  # e_s in out (its offset, from the declared output layout)
     gv, tmp = ip[W_GV], ip[W_TMP]
     ss = 0.0
     for i in range(n):
@@ -46,7 +56,8 @@ def pd_tick(
         w[tmp + i] = w[gv + i] * es
         ss += es * es
     matvec(w, ip[W_BINV], n, w, tmp, out, 0)  # tau = Bbar^-1 (K e_s)
-    out[ip[O_F] + 1] = out[ip[O_F]] + 0.5 * ss  # lyapunov
+    of = ip[O_F]  # the scalars (common.SCALARS: V_kin, lyapunov)
+    out[of + F_LYAP] = out[of + F_VKIN] + 0.5 * ss
     return OK
 
 
@@ -72,10 +83,9 @@ class PD(TrackingController):
         self.K = self._vector("K", self.n, self.eta_description)
 
     # 3. the layout: the controller's segments in the declared header (tick.TICK)
-    def _layout(self, lay: Layout) -> tuple[int, int]:
+    def _layout(self, lay: Layout) -> None:
         lay.floats(W_GV, self.K)
         lay.floats(W_TMP, self.n)
-        return 0, 2  # no extra arrays; two scalars (V_kin, lyapunov)
 
     def _run_tick(self, dt: float, coords: Any, eta: Any, q: Any, ref: Any, out: Any) -> None:
         status = self._ticks.pd_tick(self._ip, self._w, dt, coords, eta, ref, out)

@@ -13,6 +13,8 @@ from mmctrl.dynamics import ReducedDynamics
 from mmctrl.kernels import plant, sparse
 from mmctrl.kernels.family import PathUnavailable, numba_available
 from mmctrl.kernels.ticks import common
+from mmctrl.kernels.ticks import nn as ticks_nn
+from mmctrl.kernels.ticks import smnn as ticks_smnn
 from mmctrl.plant import TruePlant
 from mmctrl.reference import ArmSinusoids, Line, Reference
 from mmctrl.robot import Robot
@@ -27,6 +29,14 @@ def test_declared_headers_match_their_slot_numbers(module: object, names: tuple[
     assert len(set(names)) == len(names)
     for slot, name in enumerate(names):
         assert getattr(module, name, getattr(sparse, name, None)) == slot, name
+
+
+@pytest.mark.parametrize("module", [ticks_nn, ticks_smnn])
+def test_tick_headers_follow_the_common_one(module: object) -> None:
+    header = module.HEADER  # type: ignore[attr-defined]
+    for slot, name in enumerate(header, start=len(common.TICK)):
+        assert getattr(module, name) == slot, name
+    assert set(module.STATE_SLOTS) == set(module.STATES.names)  # type: ignore[attr-defined]
 
 
 def run_pd(robot: Robot, path: str) -> tuple[np.ndarray, np.ndarray]:

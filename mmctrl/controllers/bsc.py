@@ -112,7 +112,7 @@ class BSC(TrackingController):
             if name != "base"
         ]
 
-    def _layout(self, lay: Layout) -> tuple[int, int]:
+    def _layout(self, lay: Layout) -> None:
         n = self.n
         p = self.params
         lay.set(tick.FLAGS, tick.CROSS_TERM * p.cross_term + tick.INTERACTION * p.interaction)
@@ -120,7 +120,6 @@ class BSC(TrackingController):
         lay.floats(tick.W_CBAR, n * n)
         lay.floats(tick.W_TMP, 2 + 3 * n + n * n)  # c(e), a, Gbar, rhs, workspace
         self._v = np.zeros(self.robot.nv)  # S eta, handed to the Coriolis matrix
-        return 0, 2
 
     def _run_tick(self, dt: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:
         ticks, ip, w, v = self._ticks, self._ip, self._w, self._v

@@ -66,12 +66,11 @@ class CTC(TrackingController):
     def _setup(self) -> None:
         self.K4 = self._vector("K4", self.n, self.eta_description)
 
-    def _layout(self, lay: Layout) -> tuple[int, int]:
+    def _layout(self, lay: Layout) -> None:
         lay.floats(tick.W_GV, self.K4)
         lay.floats(tick.W_TMP, 2 * self.n)
         self._v = np.zeros(self.robot.nv)  # S eta and S u, handed to pin.rnea
         self._a = np.zeros(self.robot.nv)
-        return 0, 2
 
     def _run_tick(self, dt: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:
         ticks, ip, w, v, a = self._ticks, self._ip, self._w, self._v, self._a

@@ -116,6 +116,9 @@ class NN(TrackingController):
     params_class = NNParams
     params: NNParams
     has_tick = True
+    tick_header = nn_tick.HEADER
+    out_extras = nn_tick.OUT_EXTRAS
+    out_scalars = nn_tick.OUT_SCALARS
 
     def _setup(self) -> None:
         p = self.params
@@ -133,7 +136,7 @@ class NN(TrackingController):
         self.n_x = n_x
         self.K4 = self._vector("K4", self.n, self.eta_description)
 
-    def _layout(self, lay: Layout) -> tuple[int, int]:
+    def _layout(self, lay: Layout) -> None:
         p, n, n_x = self.params, self.n, self.n_x
         assert p.hidden is not None
         hid = p.hidden
@@ -141,11 +144,13 @@ class NN(TrackingController):
         lay.set(tick.NX, n_x)
         lay.floats(tick.W_PAR, [getattr(p, name) for name in nn_tick.PARAMETERS])
         lay.floats(tick.W_GV, self.K4)
-        size = hid * n + n_x * hid
+        dims = {"n": n, "hidden": hid, "n_x": n_x}
+        size = nn_tick.STATES.size(dims)
         lay.floats(tick.W_X, size)  # W (hidden x n), V (n_x x hidden)
         lay.floats(tick.W_DX, size)
+        lay.offsets(nn_tick.STATE_SLOTS, nn_tick.STATES.offsets(dims))
+        self._states = nn_tick.STATES.slices(dims)
         lay.floats(tick.W_TMP, n_x + 4 * hid + n)
-        return n, 4
 
     def _reset_states(self) -> None:
         # W and V are views of the tick buffer (on the numpy path too), updated in place
@@ -153,8 +158,9 @@ class NN(TrackingController):
         rng = np.random.default_rng(p.seed)
         assert p.hidden is not None
         hid, n = p.hidden, self.n
-        self.W = self._view(tick.W_X, 0, hid * n).reshape(hid, n)
-        self.V = self._view(tick.W_X, hid * n, self.n_x * hid).reshape(self.n_x, hid)
+        W, V = self._states["W"], self._states["V"]
+        self.W = self._view(tick.W_X, W.start, W.stop - W.start).reshape(hid, n)
+        self.V = self._view(tick.W_X, V.start, V.stop - V.start).reshape(self.n_x, hid)
         self.W[...] = 0.0
         self.V[...] = rng.uniform(-p.V_init, p.V_init, size=(self.n_x, hid))
         self._rates: tuple[np.ndarray, np.ndarray] | None = None
@@ -171,13 +177,6 @@ class NN(TrackingController):
         status = self._ticks.nn_tick(self._ip, self._w, dt, coords, eta, ref, M, out)
         if status:
             raise self._failed(status, out)
-
-    def _extra_slots(self) -> list[tuple[str, int, int, bool]]:
-        return [
-            self._array_slot("f_hat", 6),
-            self._scalar_slot("W_norm", 2),
-            self._scalar_slot("V_norm", 3),
-        ]
 
     def _control(
         self, dt: float | None, state: Measurement, ref: ReferenceSample, kin: KinematicOutput

@@ -196,6 +196,12 @@ class SMNN(TrackingController):
     params_class: ClassVar[type[TrackingParams]] = SMNNParams
     params: SMNNParams
     has_tick = True
+    tick_header = smnn_tick.HEADER
+    out_extras = smnn_tick.OUT_EXTRAS
+    out_scalars = smnn_tick.OUT_SCALARS
+    out_slots = smnn_tick.OUT_SLOTS
+    #: the logged signals in the order of the numpy path's
+    signal_order = ("S", "psi", "U_nn", "U_s", "W_norm", "V_norm", "m_norm", "c_min", "layer")
 
     def _proportional_gain(self) -> np.ndarray:
         """``k_v`` of eq. (22); zero for SMNN."""
@@ -214,7 +220,7 @@ class SMNN(TrackingController):
         self.lam = self._vector("lambda_", self.n, self.eta_description)
         self.k_v = self._proportional_gain()
 
-    def _layout(self, lay: Layout) -> tuple[int, int]:
+    def _layout(self, lay: Layout) -> None:
         p, n, k = self.params, self.n, self.hidden
         lay.set(tick.NHID, k)
         lay.set(tick.SWITCH, SWITCHING.index(p.switching))
@@ -226,13 +232,15 @@ class SMNN(TrackingController):
         )
         lay.floats(tick.W_PAR, [getattr(p, name) for name in smnn_tick.PARAMETERS])
         lay.floats(tick.W_GV, np.concatenate([self.lam, self.k_v]))
-        size = n + 2 * n * k + 2 * k + 1
+        dims = {"n": n, "hidden": k}
+        size = smnn_tick.STATES.size(dims)
         lay.floats(tick.W_X, size)  # integral, W (n x k), V (k x n), m, c, psi
         lay.floats(tick.W_DX, size)
+        lay.offsets(smnn_tick.STATE_SLOTS, smnn_tick.STATES.offsets(dims))
+        self._states = smnn_tick.STATES.slices(dims)
         lay.floats(tick.W_TMP, 4 * k + 3 * n)
         self._no_bias = np.zeros(n)
         self._model_ff = p.model_feedforward
-        return 3 * n, 8
 
     @property
     def psi(self) -> float:
@@ -248,14 +256,18 @@ class SMNN(TrackingController):
         p = self.params
         rng = np.random.default_rng(p.seed)
         k, n, a = self.hidden, self.n, p.init_scale
-        view = self._view
-        X = tick.W_X
-        self.integral = view(X, 0, n)
-        self.W = view(X, n, n * k).reshape(n, k)
-        self.V = view(X, n + n * k, k * n).reshape(k, n)
-        self.m = view(X, n + 2 * n * k, k)
-        self.c = view(X, n + 2 * n * k + k, k)
-        self._psi_at = int(self._ip[X]) + n + 2 * n * k + 2 * k
+        at = self._states  # the declared state segments (smnn_tick.STATES)
+
+        def view(name: str) -> np.ndarray:
+            sl = at[name]
+            return self._view(tick.W_X, sl.start, sl.stop - sl.start)
+
+        self.integral = view("integral")
+        self.W = view("W").reshape(n, k)
+        self.V = view("V").reshape(k, n)
+        self.m = view("m")
+        self.c = view("c")
+        self._psi_at = int(self._ip[tick.W_X]) + at["psi"].start
         self.W[...] = rng.uniform(-a, a, size=(n, k))
         self.V[...] = rng.uniform(-a, a, size=(k, n))
         self.m[...] = rng.uniform(-a, a, size=k)
@@ -284,20 +296,6 @@ class SMNN(TrackingController):
         status = self._ticks.smnn_tick(self._ip, self._w, dt, coords, eta, ref, M, bias, out)
         if status:
             raise self._failed(status, out)
-
-    def _extra_slots(self) -> list[tuple[str, int, int, bool]]:
-        scalar, array = self._scalar_slot, self._array_slot
-        return [
-            array("S", 6),
-            scalar("psi", 2),
-            array("U_nn", 7),
-            array("U_s", 8),
-            scalar("W_norm", 3),
-            scalar("V_norm", 4),
-            scalar("m_norm", 5),
-            scalar("c_min", 6),
-            scalar("layer", 7),
-        ]
 
     def _control(
         self, dt: float | None, state: Measurement, ref: ReferenceSample, kin: KinematicOutput

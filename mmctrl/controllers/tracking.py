@@ -45,7 +45,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -54,7 +54,15 @@ from ..dynamics import ReducedDynamics
 from ..errors import DimensionError, ParameterError
 from ..kernels import ticks
 from ..kernels.family import Family, PathUnavailable, default_path, resolve_path
-from ..kernels.layout import BASE_WIDTH, Layout, arm_columns, reference_width, view
+from ..kernels.layout import (
+    BASE_WIDTH,
+    Layout,
+    Segment,
+    Segments,
+    arm_columns,
+    reference_width,
+    view,
+)
 from ..kernels.sparse import CP, NNZ, NV, RW, SV, N, csc_columns
 from ..kernels.ticks import common as tick
 from ..reference import ReferenceSample
@@ -218,6 +226,18 @@ class TrackingController(Controller, abc.ABC):
     #: tick of its own declares a :class:`~mmctrl.kernels.family.Family` of
     #: :data:`mmctrl.kernels.ticks.MODULES` and its module (CONTRIBUTING.md)
     tick_family: ClassVar[Family] = ticks.FAMILY
+    #: the tick's own header slots after :data:`~mmctrl.kernels.ticks.common.TICK` (the
+    #: names its module declares and binds to ``range(len(TICK), ...)``)
+    tick_header: ClassVar[tuple[str, ...]] = ()
+    #: the tick's output arrays after the common ones (sizes in ``n``, ``n_arm``), and its
+    #: scalars, the common :data:`~mmctrl.kernels.ticks.common.SCALARS` first: the output
+    #: vector's declared layout, from which every offset and logged signal's slot follows
+    out_extras: ClassVar[Segments] = Segments()
+    out_scalars: ClassVar[tuple[str, ...]] = tick.SCALARS
+    #: header slots (of :attr:`tick_header`) that receive the offsets of output extras
+    out_slots: ClassVar[Mapping[str, int]] = {}
+    #: the order of the controller's own logged signals (``None``: the order of ``out``)
+    signal_order: ClassVar[Sequence[str] | None] = None
 
     def __init__(
         self,
@@ -272,13 +292,13 @@ class TrackingController(Controller, abc.ABC):
     ) -> tuple[np.ndarray, dict[str, np.ndarray | float], float]:
         """``(tau, extra signals, lyapunov)``; store the state rates for the next tick."""
 
-    def _layout(self, lay: Layout) -> tuple[int, int]:
-        """Add the controller's entries to the tick buffers; ``(extra array entries, scalars)``.
+    def _layout(self, lay: Layout) -> None:
+        """Add the controller's entries to the tick buffers (its output vector is declared
+        by :attr:`out_extras` and :attr:`out_scalars`).
 
         Called once at construction by controllers with a tick (also on the numpy path,
         where the buffers hold the states); the common entries are already in ``lay``.
         """
-        return 0, 2
 
     # ------------------------------------------------------------ the interface
     def reset(self) -> None:
@@ -290,7 +310,7 @@ class TrackingController(Controller, abc.ABC):
     def lyapunov(self) -> float | None:
         out = self._last_out
         if out is not None:
-            return float(out[self._f0 + 1])
+            return float(out[self._f0 + tick.F_LYAP])
         return self._lyapunov
 
     def _vector(self, name: str, size: int, what: str) -> np.ndarray:
@@ -375,7 +395,7 @@ class TrackingController(Controller, abc.ABC):
         """The tick buffers ``ip``, ``w`` and the layout of the output vector."""
         robot, n = self.robot, self.n
         narm = len(robot.arm_joints)
-        lay = Layout(tick.TICK)
+        lay = Layout((*tick.TICK, *self.tick_header))
         lay.set(N, n)
         lay.set(NV, robot.nv)
         lay.set(tick.NARM, narm)
@@ -403,26 +423,37 @@ class TrackingController(Controller, abc.ABC):
         lay.floats(tick.W_KARM, self.kinematics.K_arm)
         lay.floats(tick.W_BINV, self.Bbar_inv)
         lay.floats(tick.W_MBAR, n * n)
-        extra, scalars = self._layout(lay)
-        o_x = 4 * n + 3 + narm
-        lay.set(tick.O_X, o_x)
-        lay.set(tick.O_F, o_x + extra)
+        self._layout(lay)
+        self._build_out(lay, {"n": n, "n_arm": narm})
         self._ip, self._w = lay.build()
-        self._out_size = o_x + extra + scalars
-        self._f0 = o_x + extra
-        self._slices = (
-            slice(0, n),  # tau
-            slice(n, n + 3),  # e
-            slice(n + 3, n + 3 + narm),  # z1
-            *(
-                slice(n + 3 + narm + i * n, n + 3 + narm + (i + 1) * n)
-                for i in range(3 + extra // n)
-            ),
-        )  # e_s, V_cd, V_cd_dot, then the extra arrays of n entries each
         nominal = self.nominal
         self._model, self._data = nominal.model, nominal.data
         self._eta_shape, self._coords_shape, self._arm_shape = (n,), (robot.nv,), (narm,)
-        self._build_slots()
+
+    def _build_out(self, lay: Layout, dims: Mapping[str, int]) -> None:
+        """The output vector from its declaration: header offsets, size, signal slots."""
+        scalars = self.out_scalars
+        if tuple(scalars[: len(tick.SCALARS)]) != tick.SCALARS:
+            raise ValueError(f"{type(self).__name__}.out_scalars must start with {tick.SCALARS}")
+        common, extras = tick.OUT, self.out_extras
+        floats = Segments(*(Segment(name, 1, True) for name in scalars))
+        out = common + extras + floats
+        offsets = out.offsets(dims)
+        assert offsets["tau"] == 0  # the ticks write the torque at out[0]
+        lay.offsets(tick.OUT_SLOTS, offsets)
+        lay.offsets(self.out_slots, offsets)
+        first = extras.names[0] if extras.names else scalars[0]
+        lay.set(tick.O_X, offsets[first])
+        lay.set(tick.O_F, offsets[scalars[0]])
+        self._out_size = out.size(dims)
+        self._f0 = offsets[scalars[0]]
+        signals = out.signals(dims)
+        own = [name for name in (*extras.names, *scalars) if name not in tick.SCALARS]
+        order = list(self.signal_order) if self.signal_order is not None else own
+        if sorted(order) != sorted(own):
+            raise ValueError(f"{type(self).__name__}.signal_order must name {own}")
+        names = (*common.names[1:], *tick.SCALARS, *order)
+        self._slots = [(name, *signals[name]) for name in names]
 
     def _view(self, slot: int, start: int, size: int) -> np.ndarray:
         """A view of ``size`` entries of ``w`` at ``start`` within the segment of ``slot``."""
@@ -493,19 +524,6 @@ class TrackingController(Controller, abc.ABC):
             return None  # the numpy path: the simulator calls compute()
         return PackedTick(self._packed_tick, self._out_size, tuple(self._slots))
 
-    def _extra_slots(self) -> list[tuple[str, int, int, bool]]:
-        """The controller's own signals after the common ones, as :attr:`PackedTick.signals`."""
-        return []
-
-    def _build_slots(self) -> None:
-        f0 = self._f0
-        slots = [
-            (name, sl.start, sl.stop, False)
-            for name, sl in zip(("e", "z1", "e_s", "V_cd", "V_cd_dot"), self._slices[1:6])
-        ]
-        slots += [("V_kin", f0, f0 + 1, True), ("lyapunov", f0 + 1, f0 + 2, True)]
-        self._slots = slots + self._extra_slots()
-
     def _signals_of(self, out: np.ndarray) -> dict[str, np.ndarray | float]:
         """The logged signals of a tick's output vector (arrays are views of ``out``)."""
         return {
@@ -513,22 +531,12 @@ class TrackingController(Controller, abc.ABC):
             for name, start, stop, scalar in self._slots
         }
 
-    def _scalar_slot(self, name: str, index: int) -> tuple[str, int, int, bool]:
-        """Signal ``name`` at scalar ``index`` of the tick's output (0: V_kin, 1: lyapunov)."""
-        at = self._f0 + index
-        return (name, at, at + 1, True)
-
-    def _array_slot(self, name: str, index: int) -> tuple[str, int, int, bool]:
-        """Signal ``name`` at array ``index`` of :attr:`_slices` (6: the first extra array)."""
-        sl = self._slices[index]
-        return (name, sl.start, sl.stop, False)
-
     def _failed(self, status: int, out: np.ndarray) -> Exception:
         """The numpy path's exception for a tick's status."""
         if status == tick.ALPHA_BOUND:
             gains = self.kinematics.gains
             assert isinstance(gains, TsaiGains)
-            return alpha_bound_error(float(out[self.n]), gains.alpha)
+            return alpha_bound_error(float(out[int(self._ip[tick.O_E])]), gains.alpha)
         if status == tick.SINGULAR:
             return np.linalg.LinAlgError("Singular matrix")
         return RuntimeError(f"{self.name}: tick failed with status {status}")  # pragma: no cover

@@ -5,13 +5,17 @@ from __future__ import annotations
 from ..sparse import lift, matvec, project, reduce
 from .common import (
     CROSS_TERM,
+    F_LYAP,
+    F_VKIN,
     FLAGS,
     I_SID,
     I_SUB,
     INTERACTION,
-    NARM,
     NSUB,
+    O_ES,
     O_F,
+    O_VD,
+    O_Z1,
     OK,
     W_BINV,
     W_CBAR,
@@ -56,10 +60,7 @@ def bsc_torque(ip: Vec, w: Vec, eta: Vec, M: Vec, C: Vec, g: Vec, out: Vec) -> i
     ``ip``, ``w``: the tick's :data:`~.common.TICK` header and index maps, and its
     float64 buffer (after :func:`bsc_kinematics`).
     """
-    n, narm = ip[N], ip[NARM]
-    oz = n + 3
-    oes = oz + narm
-    ovd = oes + 2 * n
+    n, oz, oes, ovd = ip[N], ip[O_Z1], ip[O_ES], ip[O_VD]
     mb, cb = ip[W_MBAR], ip[W_CBAR]
     cpl = ip[W_TMP]
     acc_ = cpl + 2  # commanded accelerations a (n)
@@ -99,7 +100,7 @@ def bsc_torque(ip: Vec, w: Vec, eta: Vec, M: Vec, C: Vec, g: Vec, out: Vec) -> i
                 w[acc_ + i] = out[ovd + i] + w[rhs + r]
             else:
                 w[acc_ + i] = out[ovd + i] - w[rhs + r]
-    lyap = out[ip[O_F]] + block_energy(ip, w, mb, out, oes)
+    lyap = out[ip[O_F] + F_VKIN] + block_energy(ip, w, mb, out, oes)
     if (ip[FLAGS] & INTERACTION) == 0:  # Mbar * mask, Cbar * mask
         sid = ip[I_SID]
         for i in range(n):
@@ -116,5 +117,5 @@ def bsc_torque(ip: Vec, w: Vec, eta: Vec, M: Vec, C: Vec, g: Vec, out: Vec) -> i
             ce += w[cb + i * n + j] * eta[j]
         w[rhs + i] = ma + ce + w[gbar + i]
     matvec(w, ip[W_BINV], n, w, rhs, out, 0)
-    out[ip[O_F] + 1] = lyap
+    out[ip[O_F] + F_LYAP] = lyap
     return OK

@@ -39,13 +39,16 @@ holds sizes, options and index maps, its first entries named by the slots below 
 entries are offsets into ``w``); ``w`` (float64) holds gains, constant matrices, the
 controller's states and their rates, and scratch. :class:`~mmctrl.kernels.layout.Layout`
 builds both. Every tick writes the torque and
-all logged signals into one fresh vector ``out``:
+all logged signals into one fresh vector ``out``, declared as :data:`OUT` (offsets in the
+header at :data:`OUT_SLOTS`), the tick's extra arrays (from ``ip[O_X]``), then the scalars
+(:data:`SCALARS` and the tick's own, from ``ip[O_F]``):
 
     tau (n) | e (3) | z1 (n_arm) | e_s (n) | V_cd (n) | V_cd_dot (n) | extras | V_kin, lyapunov, ...
 
-(extras and the trailing scalars per controller: see each tick). Functions return a status
-(:data:`OK`, :data:`ALPHA_BOUND`, :data:`SINGULAR`) that the Python side turns into the
-numpy path's exceptions.
+The Python side computes every offset from these declarations
+(:class:`~mmctrl.kernels.layout.Segments`) and names the logged signals from them.
+Functions return a status (:data:`OK`, :data:`ALPHA_BOUND`, :data:`SINGULAR`) that the
+Python side turns into the numpy path's exceptions.
 """
 
 from __future__ import annotations
@@ -54,7 +57,7 @@ import math
 
 import numpy as np
 
-from ..layout import BASE_WIDTH
+from ..layout import BASE_WIDTH, Segments
 from ..sparse import OK, SPARSE, N
 
 #: a float64 (or int64) vector: the kernels' flat arguments
@@ -63,6 +66,8 @@ Vec = np.ndarray
 __all__ = [
     "ALPHA_BOUND",
     "CROSS_TERM",
+    "F_LYAP",
+    "F_VKIN",
     "FLAGS",
     "INTERACTION",
     "I_ARM",
@@ -78,11 +83,19 @@ __all__ = [
     "NSUB",
     "NX",
     "OK",
+    "OUT",
+    "OUT_SLOTS",
+    "O_E",
+    "O_ES",
     "O_F",
+    "O_VC",
+    "O_VD",
     "O_X",
+    "O_Z1",
     "RATES",
     "SAMPLED_LAYER",
     "SAT",
+    "SCALARS",
     "SERIES_LIMIT",
     "SGN",
     "SINGULAR",
@@ -123,12 +136,29 @@ TICK = (
     *("I_ARM", "I_SUB", "I_SID"),
     *("W_GAIN", "W_KARM", "W_BINV", "W_MBAR", "W_CBAR", "W_PAR", "W_GV", "W_X", "W_DX", "W_TMP"),
     *("O_X", "O_F"),
+    *("O_E", "O_Z1", "O_ES", "O_VC", "O_VD"),
 )
 # the slot numbers, in the order of TICK (tests/test_kernels.py checks the two agree)
 NARM, LAW, NSUB, NHID, NX, SWITCH, FLAGS, RATES = range(6, 14)
 I_ARM, I_SUB, I_SID = range(14, 17)
 W_GAIN, W_KARM, W_BINV, W_MBAR, W_CBAR, W_PAR, W_GV, W_X, W_DX, W_TMP = range(17, 27)
 O_X, O_F = range(27, 29)
+O_E, O_Z1, O_ES, O_VC, O_VD = range(29, 34)
+
+#: the segments of ``out`` every tick writes first (the controller's extras follow, then
+#: :data:`SCALARS`); :data:`OUT_SLOTS` names the header entries of their offsets
+OUT = Segments(
+    ("tau", "n"),
+    ("e", 3),
+    ("z1", "n_arm"),
+    ("e_s", "n"),
+    ("V_cd", "n"),
+    ("V_cd_dot", "n"),
+)
+OUT_SLOTS = {"e": O_E, "z1": O_Z1, "e_s": O_ES, "V_cd": O_VC, "V_cd_dot": O_VD}
+#: the scalars every tick writes at ``ip[O_F]``, in this order (a tick adds its own after)
+SCALARS = ("V_kin", "lyapunov")
+F_VKIN, F_LYAP = range(len(SCALARS))
 
 KANAYAMA, TSAI = 0, 1  # LAW
 SGN, TANH, SAT = 0, 1, 2  # SWITCH
@@ -186,11 +216,7 @@ def kinematics(ip: Vec, w: Vec, coords: Vec, eta: Vec, ref: Vec, out: Vec) -> in
     float64 buffer (gains at ``W_GAIN``); ``coords`` (nv), ``eta`` (n): the measured state.
     """
     n, narm = ip[N], ip[NARM]
-    oe = n
-    oz = oe + 3
-    oes = oz + narm
-    ovc = oes + n
-    ovd = ovc + n
+    oe, oz, oes, ovc, ovd = ip[O_E], ip[O_Z1], ip[O_ES], ip[O_VC], ip[O_VD]
     vr, wr, vr_dot, wr_dot = ref[3], ref[4], ref[5], ref[6]
     th = coords[2]
     dx = ref[0] - coords[0]
@@ -275,7 +301,7 @@ def kinematics(ip: Vec, w: Vec, coords: Vec, eta: Vec, ref: Vec, out: Vec) -> in
         v_arm += z * z
     for i in range(n):
         out[oes + i] = out[ovc + i] - eta[i]
-    out[ip[O_F]] = v_base + 0.5 * v_arm
+    out[ip[O_F] + F_VKIN] = v_base + 0.5 * v_arm
     return OK
 
 
@@ -286,7 +312,7 @@ def coupling(ip: Vec, w: Vec, out: Vec, d0: int) -> None:
     float64 buffer; reads ``e`` from ``out`` (after :func:`kinematics`) and writes
     c (2) at ``w[d0:d0+2]``.
     """
-    g, oe = ip[W_GAIN], ip[N]
+    g, oe = ip[W_GAIN], ip[O_E]
     e1, e2, e3 = out[oe], out[oe + 1], out[oe + 2]
     w[d0] = e1
     if ip[LAW] == TSAI:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..sparse import lift, matvec, project
-from .common import NARM, O_F, OK, W_BINV, W_GV, W_TMP, N, Vec, kinematics
+from .common import F_LYAP, O_ES, O_F, O_VD, OK, W_BINV, W_GV, W_TMP, N, Vec, kinematics
 
 __all__ = ["ctc_accel", "ctc_torque"]
 
@@ -25,9 +25,7 @@ def ctc_accel(
     status = kinematics(ip, w, coords, eta, ref, out)
     if status != OK:
         return status
-    n, narm = ip[N], ip[NARM]
-    oes = n + 3 + narm
-    ovd = oes + 2 * n
+    n, oes, ovd = ip[N], ip[O_ES], ip[O_VD]
     gv, u = ip[W_GV], ip[W_TMP]
     ss = 0.0
     for i in range(n):
@@ -36,7 +34,7 @@ def ctc_accel(
         ss += es * es
     lift(eta, 0, ip, w, v, 0)
     lift(w, u, ip, w, a, 0)
-    out[ip[O_F] + 1] = 0.5 * ss
+    out[ip[O_F] + F_LYAP] = 0.5 * ss
     return OK
 
 

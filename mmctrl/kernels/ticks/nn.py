@@ -4,15 +4,21 @@ from __future__ import annotations
 
 import math
 
+from ..layout import Segments
 from ..sparse import matvec, reduce
 from .common import (
-    NARM,
+    F_LYAP,
+    F_VKIN,
     NHID,
     NX,
+    O_ES,
     O_F,
+    O_VC,
     O_X,
     OK,
     RATES,
+    SCALARS,
+    TICK,
     W_BINV,
     W_DX,
     W_GV,
@@ -26,11 +32,22 @@ from .common import (
     sum_squares,
 )
 
-__all__ = ["PARAMETERS", "nn_tick"]
+__all__ = ["HEADER", "OUT_EXTRAS", "OUT_SCALARS", "PARAMETERS", "STATES", "STATE_SLOTS", "nn_tick"]
 
 #: the W_PAR segment: these NNParams fields, in this order
 PARAMETERS = ("F", "G", "kappa", "K_Z", "Z_M")
 P_F, P_G, P_KAPPA, P_KZ, P_ZM = range(len(PARAMETERS))
+
+#: the states at W_X (their rates at W_DX, the same layout)
+STATES = Segments(("W", "hidden * n"), ("V", "n_x * hidden"))
+#: the tick's header slots after TICK: the offsets of the states within W_X (and W_DX)
+HEADER = ("X_W", "X_V")
+X_W, X_V = range(len(TICK), len(TICK) + len(HEADER))
+STATE_SLOTS = {"W": X_W, "V": X_V}
+#: the tick's output arrays after the common ones, and its scalars
+OUT_EXTRAS = Segments(("f_hat", "n"))
+OUT_SCALARS = (*SCALARS, "W_norm", "V_norm")
+F_WNORM, F_VNORM = range(len(SCALARS), len(OUT_SCALARS))
 
 
 def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec, out: Vec) -> int:
@@ -42,17 +59,17 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
     ``ip``: the tick's :data:`~.common.TICK` header and index maps; ``coords`` (nv),
     ``eta`` (n): the measured state; ``ref``: the reference row; ``M``: crba at q.
     """
-    n, narm, hid, nx = ip[N], ip[NARM], ip[NHID], ip[NX]
-    oW, dW = ip[W_X], ip[W_DX]
-    oV, dV = oW + hid * n, dW + hid * n
+    n, hid, nx = ip[N], ip[NHID], ip[NX]
+    oW, dW = ip[W_X] + ip[X_W], ip[W_DX] + ip[X_W]
+    oV, dV = ip[W_X] + ip[X_V], ip[W_DX] + ip[X_V]
     if dt >= 0.0 and ip[RATES] == 1:
+        x0, d0 = ip[W_X], ip[W_DX]  # W and V, one loop over the whole state segment
         for i in range(hid * n + nx * hid):
-            w[oW + i] = w[oW + i] + dt * w[dW + i]
+            w[x0 + i] = w[x0 + i] + dt * w[d0 + i]
     status = kinematics(ip, w, coords, eta, ref, out)
     if status != OK:
         return status
-    oes = n + 3 + narm
-    ovc = oes + n
+    oes, ovc = ip[O_ES], ip[O_VC]
     ox, of = ip[O_X], ip[O_F]
     par, gv = ip[W_PAR], ip[W_GV]
     F, G, kappa = w[par + P_F], w[par + P_G], w[par + P_KAPPA]
@@ -65,7 +82,7 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
     tb = we + hid
     for i in range(n):
         w[x + i] = eta[i]
-    for i in range(2 * n):  # V_cd then V_cd_dot
+    for i in range(2 * n):  # V_cd then V_cd_dot (adjacent in out)
         w[x + n + i] = out[ovc + i]
     w[x + nx - 1] = 1.0
     for j in range(hid):
@@ -113,7 +130,7 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
         for j in range(n):
             row += w[mb + i * n + j] * out[oes + j]
         quad += out[oes + i] * row
-    out[of + 1] = out[of] + 0.5 * quad
-    out[of + 2] = W_norm
-    out[of + 3] = V_norm
+    out[of + F_LYAP] = out[of + F_VKIN] + 0.5 * quad
+    out[of + F_WNORM] = W_norm
+    out[of + F_VNORM] = V_norm
     return OK

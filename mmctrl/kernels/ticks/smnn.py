@@ -4,21 +4,27 @@ from __future__ import annotations
 
 import math
 
+from ..layout import Segments
 from ..sparse import matvec, reduce
 from .common import (
+    F_LYAP,
+    F_VKIN,
     FLAGS,
     KINEMATIC_FF,
     MODEL_FF,
-    NARM,
     NHID,
+    O_ES,
     O_F,
+    O_VD,
     O_X,
     OK,
     RATES,
     SAMPLED_LAYER,
     SAT,
+    SCALARS,
     SWITCH,
     TANH,
+    TICK,
     W_BINV,
     W_DX,
     W_GV,
@@ -33,11 +39,41 @@ from .common import (
     sum_squares,
 )
 
-__all__ = ["PARAMETERS", "smnn_tick"]
+__all__ = [
+    "HEADER",
+    "OUT_EXTRAS",
+    "OUT_SCALARS",
+    "OUT_SLOTS",
+    "PARAMETERS",
+    "STATES",
+    "STATE_SLOTS",
+    "smnn_tick",
+]
 
 #: the W_PAR segment: these SMNNParams fields, in this order
 PARAMETERS = ("eta1", "eta2", "eta3", "eta4", "eta5", "boundary_layer", "c_min")
 P_ETA1, P_ETA2, P_ETA3, P_ETA4, P_ETA5, P_LAYER, P_CMIN = range(len(PARAMETERS))
+
+#: the states at W_X (their rates at W_DX, the same layout); ``c`` and ``psi`` last (the
+#: tick integrates the segments before ``c`` in one loop, then clips ``c``)
+STATES = Segments(
+    ("integral", "n"),
+    ("W", "n * hidden"),
+    ("V", "hidden * n"),
+    ("m", "hidden"),
+    ("c", "hidden"),
+    ("psi", 1),
+)
+#: the tick's output arrays after the common ones (S at ``ip[O_X]``), and its scalars
+OUT_EXTRAS = Segments(("S", "n"), ("U_nn", "n"), ("U_s", "n"))
+OUT_SCALARS = (*SCALARS, "psi", "W_norm", "V_norm", "m_norm", "c_min", "layer")
+F_PSI, F_WNORM, F_VNORM, F_MNORM, F_CMIN, F_LAYER = range(len(SCALARS), len(OUT_SCALARS))
+#: the tick's header slots after TICK: offsets of U_nn, U_s in ``out``, and of the states
+#: within W_X (and W_DX)
+HEADER = ("O_UNN", "O_US", "X_INTEGRAL", "X_W", "X_V", "X_M", "X_C", "X_PSI")
+O_UNN, O_US, X_INTEGRAL, X_W, X_V, X_M, X_C, X_PSI = range(len(TICK), len(TICK) + len(HEADER))
+OUT_SLOTS = {"U_nn": O_UNN, "U_s": O_US}
+STATE_SLOTS = {"integral": X_INTEGRAL, "W": X_W, "V": X_V, "m": X_M, "c": X_C, "psi": X_PSI}
 
 
 def smnn_tick(
@@ -53,31 +89,31 @@ def smnn_tick(
     :data:`~.common.TICK` header and index maps; ``coords`` (nv): the measured coordinates;
     ``ref``: the reference row.
     """
-    n, narm, k = ip[N], ip[NARM], ip[NHID]
-    oI, dI = ip[W_X], ip[W_DX]
-    oW = oI + n
-    oV = oW + n * k
-    om = oV + k * n
-    oc = om + k
-    ops = oc + k
+    n, k = ip[N], ip[NHID]
+    x0, d0 = ip[W_X], ip[W_DX]
+    oI, dI = x0 + ip[X_INTEGRAL], d0 + ip[X_INTEGRAL]
+    oW, dW = x0 + ip[X_W], d0 + ip[X_W]
+    oV, dV = x0 + ip[X_V], d0 + ip[X_V]
+    om, dm = x0 + ip[X_M], d0 + ip[X_M]
+    oc, dc = x0 + ip[X_C], d0 + ip[X_C]
+    ops, dps = x0 + ip[X_PSI], d0 + ip[X_PSI]
     par = ip[W_PAR]
     if dt >= 0.0 and ip[RATES] == 1:
-        for i in range(ops - oI - k):  # integral, W, V, m
-            w[oI + i] = w[oI + i] + dt * w[dI + i]
+        for i in range(ip[X_C]):  # the segments before c: integral, W, V, m
+            w[x0 + i] = w[x0 + i] + dt * w[d0 + i]
         c_min = w[par + P_CMIN]
         for j in range(k):
-            cj = w[oc + j] + dt * w[dI + oc - oI + j]
+            cj = w[oc + j] + dt * w[dc + j]
             if cj < c_min:
                 cj = c_min
             w[oc + j] = cj
-        w[ops] = w[ops] + dt * w[dI + ops - oI]
+        w[ops] = w[ops] + dt * w[dps]
     status = kinematics(ip, w, coords, eta, ref, out)
     if status != OK:
         return status
-    oes = n + 3 + narm
-    ovd = oes + 2 * n
+    oes, ovd = ip[O_ES], ip[O_VD]
     oS, of = ip[O_X], ip[O_F]
-    oU, oUs = oS + n, oS + 2 * n
+    oU, oUs = ip[O_UNN], ip[O_US]
     gv = ip[W_GV]  # lambda (n) then k_v (n)
     sg = ip[W_TMP]  # sigma, sigma_v, sigma_c, back (k each), sw, U, generalized (n each)
     sv = sg + k
@@ -162,14 +198,14 @@ def smnn_tick(
         w[dI + i] = out[oes + i]
         S = out[oS + i]
         for j in range(k):
-            w[dI + oW - oI + i * k + j] = eta1 * (S * w[sg + j])
+            w[dW + i * k + j] = eta1 * (S * w[sg + j])
     for j in range(k):
         row = w[sv + j] * w[bk + j]
         for i in range(n):
-            w[dI + oV - oI + j * n + i] = eta2 * (row * out[oes + i])
-        w[dI + om - oI + j] = eta3 * -w[sv + j] * w[bk + j]
-        w[dI + oc - oI + j] = eta4 * w[sc + j] * w[bk + j]
-    w[dI + ops - oI] = eta5 * s_sw
+            w[dV + j * n + i] = eta2 * (row * out[oes + i])
+        w[dm + j] = eta3 * -w[sv + j] * w[bk + j]
+        w[dc + j] = eta4 * w[sc + j] * w[bk + j]
+    w[dps] = eta5 * s_sw
     ip[RATES] = 1
     c_low = w[oc]  # np.min: NaN propagates
     for j in range(1, k):
@@ -179,11 +215,11 @@ def smnn_tick(
             break
         if cj < c_low:
             c_low = cj
-    out[of + 1] = out[of] + block_energy(ip, w, mb, out, oes) + 0.5 * ss
-    out[of + 2] = psi
-    out[of + 3] = math.sqrt(sum_squares(w, oW, n * k))
-    out[of + 4] = math.sqrt(sum_squares(w, oV, k * n))
-    out[of + 5] = math.sqrt(sum_squares(w, om, k))
-    out[of + 6] = c_low
-    out[of + 7] = layer
+    out[of + F_LYAP] = out[of + F_VKIN] + block_energy(ip, w, mb, out, oes) + 0.5 * ss
+    out[of + F_PSI] = psi
+    out[of + F_WNORM] = math.sqrt(sum_squares(w, oW, n * k))
+    out[of + F_VNORM] = math.sqrt(sum_squares(w, oV, k * n))
+    out[of + F_MNORM] = math.sqrt(sum_squares(w, om, k))
+    out[of + F_CMIN] = c_low
+    out[of + F_LAYER] = layer
     return OK
