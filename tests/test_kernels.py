@@ -37,6 +37,7 @@ def test_tick_headers_follow_the_common_one(module: object) -> None:
     for slot, name in enumerate(header, start=len(common.TICK)):
         assert getattr(module, name) == slot, name
     assert set(module.STATE_SLOTS) == set(module.STATES.names)  # type: ignore[attr-defined]
+    assert set(module.SCRATCH_SLOTS) == set(module.SCRATCH.names)  # type: ignore[attr-defined]
 
 
 def run_pd(robot: Robot, path: str) -> tuple[np.ndarray, np.ndarray]:

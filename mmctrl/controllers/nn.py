@@ -150,7 +150,7 @@ class NN(TrackingController):
         lay.floats(tick.W_DX, size)
         lay.offsets(nn_tick.STATE_SLOTS, nn_tick.STATES.offsets(dims))
         self._states = nn_tick.STATES.slices(dims)
-        lay.floats(tick.W_TMP, n_x + 4 * hid + n)
+        lay.segments(tick.W_TMP, nn_tick.SCRATCH, dims, nn_tick.SCRATCH_SLOTS)
 
     def _reset_states(self) -> None:
         # W and V are views of the tick buffer (on the numpy path too), updated in place

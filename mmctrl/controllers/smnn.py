@@ -238,7 +238,7 @@ class SMNN(TrackingController):
         lay.floats(tick.W_DX, size)
         lay.offsets(smnn_tick.STATE_SLOTS, smnn_tick.STATES.offsets(dims))
         self._states = smnn_tick.STATES.slices(dims)
-        lay.floats(tick.W_TMP, 4 * k + 3 * n)
+        lay.segments(tick.W_TMP, smnn_tick.SCRATCH, dims, smnn_tick.SCRATCH_SLOTS)
         self._no_bias = np.zeros(n)
         self._model_ff = p.model_feedforward
 

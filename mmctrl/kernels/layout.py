@@ -134,6 +134,15 @@ class Layout:
     def set(self, slot: int, value: int) -> None:
         self.header[slot] = int(value)
 
+    def segments(
+        self, slot: int, segments: Segments, dims: Mapping[str, int], slots: Mapping[str, int]
+    ) -> dict[str, slice]:
+        """Reserve the float segment ``slot`` for the declared ``segments`` (zeros) and set
+        header entry ``slots[name]`` to each one's offset within it; the slices, for views."""
+        self.floats(slot, segments.size(dims))
+        self.offsets(slots, segments.offsets(dims))
+        return segments.slices(dims)
+
     def offsets(self, slots: Mapping[str, int], offsets: Mapping[str, int]) -> None:
         """Set header entry ``slots[name]`` to ``offsets[name]`` for every name of ``slots``
         (the offsets of :meth:`Segments.offsets`)."""

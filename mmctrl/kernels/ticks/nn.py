@@ -32,7 +32,17 @@ from .common import (
     sum_squares,
 )
 
-__all__ = ["HEADER", "OUT_EXTRAS", "OUT_SCALARS", "PARAMETERS", "STATES", "STATE_SLOTS", "nn_tick"]
+__all__ = [
+    "HEADER",
+    "OUT_EXTRAS",
+    "OUT_SCALARS",
+    "PARAMETERS",
+    "SCRATCH",
+    "SCRATCH_SLOTS",
+    "STATES",
+    "STATE_SLOTS",
+    "nn_tick",
+]
 
 #: the W_PAR segment: these NNParams fields, in this order
 PARAMETERS = ("F", "G", "kappa", "K_Z", "Z_M")
@@ -40,10 +50,28 @@ P_F, P_G, P_KAPPA, P_KZ, P_ZM = range(len(PARAMETERS))
 
 #: the states at W_X (their rates at W_DX, the same layout)
 STATES = Segments(("W", "hidden * n"), ("V", "n_x * hidden"))
+#: the scratch at W_TMP
+SCRATCH = Segments(
+    ("x", "n_x"),
+    ("h", "hidden"),
+    ("sigma", "hidden"),
+    ("dsigma", "hidden"),
+    ("We", "hidden"),
+    ("tau_bar", "n"),
+)
 #: the tick's header slots after TICK: the offsets of the states within W_X (and W_DX)
-HEADER = ("X_W", "X_V")
-X_W, X_V = range(len(TICK), len(TICK) + len(HEADER))
+#: and of the scratch within W_TMP
+HEADER = ("X_W", "X_V", "T_X", "T_H", "T_SIG", "T_DSIG", "T_WE", "T_TAU")
+X_W, X_V, T_X, T_H, T_SIG, T_DSIG, T_WE, T_TAU = range(len(TICK), len(TICK) + len(HEADER))
 STATE_SLOTS = {"W": X_W, "V": X_V}
+SCRATCH_SLOTS = {
+    "x": T_X,
+    "h": T_H,
+    "sigma": T_SIG,
+    "dsigma": T_DSIG,
+    "We": T_WE,
+    "tau_bar": T_TAU,
+}
 #: the tick's output arrays after the common ones, and its scalars
 OUT_EXTRAS = Segments(("f_hat", "n"))
 OUT_SCALARS = (*SCALARS, "W_norm", "V_norm")
@@ -74,12 +102,9 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
     par, gv = ip[W_PAR], ip[W_GV]
     F, G, kappa = w[par + P_F], w[par + P_G], w[par + P_KAPPA]
     K_Z, Z_M = w[par + P_KZ], w[par + P_ZM]
-    x = ip[W_TMP]  # x (n_x), h, sig, dsig, W e (hidden each), tau_bar (n)
-    h = x + nx
-    sg = h + hid
-    ds = sg + hid
-    we = ds + hid
-    tb = we + hid
+    t0 = ip[W_TMP]  # x (n_x), h, sig, dsig, W e (hidden each), tau_bar (n)
+    x, h, sg, ds = t0 + ip[T_X], t0 + ip[T_H], t0 + ip[T_SIG], t0 + ip[T_DSIG]
+    we, tb = t0 + ip[T_WE], t0 + ip[T_TAU]
     for i in range(n):
         w[x + i] = eta[i]
     for i in range(2 * n):  # V_cd then V_cd_dot (adjacent in out)

@@ -45,6 +45,8 @@ __all__ = [
     "OUT_SCALARS",
     "OUT_SLOTS",
     "PARAMETERS",
+    "SCRATCH",
+    "SCRATCH_SLOTS",
     "STATES",
     "STATE_SLOTS",
     "smnn_tick",
@@ -68,12 +70,37 @@ STATES = Segments(
 OUT_EXTRAS = Segments(("S", "n"), ("U_nn", "n"), ("U_s", "n"))
 OUT_SCALARS = (*SCALARS, "psi", "W_norm", "V_norm", "m_norm", "c_min", "layer")
 F_PSI, F_WNORM, F_VNORM, F_MNORM, F_CMIN, F_LAYER = range(len(SCALARS), len(OUT_SCALARS))
-#: the tick's header slots after TICK: offsets of U_nn, U_s in ``out``, and of the states
-#: within W_X (and W_DX)
-HEADER = ("O_UNN", "O_US", "X_INTEGRAL", "X_W", "X_V", "X_M", "X_C", "X_PSI")
-O_UNN, O_US, X_INTEGRAL, X_W, X_V, X_M, X_C, X_PSI = range(len(TICK), len(TICK) + len(HEADER))
+#: the scratch at W_TMP
+SCRATCH = Segments(
+    ("sigma", "hidden"),
+    ("sigma_v", "hidden"),
+    ("sigma_c", "hidden"),
+    ("back", "hidden"),
+    ("sw", "n"),
+    ("U", "n"),
+    ("generalized", "n"),
+)
+#: the tick's header slots after TICK: offsets of U_nn, U_s in ``out``, of the states
+#: within W_X (and W_DX) and of the scratch within W_TMP
+HEADER = (
+    *("O_UNN", "O_US"),
+    *("X_INTEGRAL", "X_W", "X_V", "X_M", "X_C", "X_PSI"),
+    *("T_SIG", "T_SIGV", "T_SIGC", "T_BACK", "T_SW", "T_U", "T_GEN"),
+)
+O_UNN, O_US = range(len(TICK), len(TICK) + 2)
+X_INTEGRAL, X_W, X_V, X_M, X_C, X_PSI = range(len(TICK) + 2, len(TICK) + 8)
+T_SIG, T_SIGV, T_SIGC, T_BACK, T_SW, T_U, T_GEN = range(len(TICK) + 8, len(TICK) + 15)
 OUT_SLOTS = {"U_nn": O_UNN, "U_s": O_US}
 STATE_SLOTS = {"integral": X_INTEGRAL, "W": X_W, "V": X_V, "m": X_M, "c": X_C, "psi": X_PSI}
+SCRATCH_SLOTS = {
+    "sigma": T_SIG,
+    "sigma_v": T_SIGV,
+    "sigma_c": T_SIGC,
+    "back": T_BACK,
+    "sw": T_SW,
+    "U": T_U,
+    "generalized": T_GEN,
+}
 
 
 def smnn_tick(
@@ -115,13 +142,9 @@ def smnn_tick(
     oS, of = ip[O_X], ip[O_F]
     oU, oUs = ip[O_UNN], ip[O_US]
     gv = ip[W_GV]  # lambda (n) then k_v (n)
-    sg = ip[W_TMP]  # sigma, sigma_v, sigma_c, back (k each), sw, U, generalized (n each)
-    sv = sg + k
-    sc = sv + k
-    bk = sc + k
-    sw = bk + k
-    uu = sw + n
-    gen = uu + n
+    t0 = ip[W_TMP]  # sigma, sigma_v, sigma_c, back (k each), sw, U, generalized (n each)
+    sg, sv, sc, bk = t0 + ip[T_SIG], t0 + ip[T_SIGV], t0 + ip[T_SIGC], t0 + ip[T_BACK]
+    sw, uu, gen = t0 + ip[T_SW], t0 + ip[T_U], t0 + ip[T_GEN]
     ss = 0.0
     for i in range(n):  # sliding surface, eq. (14)
         S = out[oes + i] + w[gv + i] * w[oI + i]
