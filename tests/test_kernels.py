@@ -12,7 +12,9 @@ from example_pd import PD
 from mmctrl.dynamics import ReducedDynamics
 from mmctrl.kernels import plant, sparse
 from mmctrl.kernels.family import PathUnavailable, numba_available
+from mmctrl.kernels.ticks import bsc as ticks_bsc
 from mmctrl.kernels.ticks import common
+from mmctrl.kernels.ticks import ctc as ticks_ctc
 from mmctrl.kernels.ticks import nn as ticks_nn
 from mmctrl.kernels.ticks import smnn as ticks_smnn
 from mmctrl.plant import TruePlant
@@ -31,12 +33,13 @@ def test_declared_headers_match_their_slot_numbers(module: object, names: tuple[
         assert getattr(module, name, getattr(sparse, name, None)) == slot, name
 
 
-@pytest.mark.parametrize("module", [ticks_nn, ticks_smnn])
+@pytest.mark.parametrize("module", [ticks_ctc, ticks_bsc, ticks_nn, ticks_smnn])
 def test_tick_headers_follow_the_common_one(module: object) -> None:
     header = module.HEADER  # type: ignore[attr-defined]
     for slot, name in enumerate(header, start=len(common.TICK)):
         assert getattr(module, name) == slot, name
-    assert set(module.STATE_SLOTS) == set(module.STATES.names)  # type: ignore[attr-defined]
+    if hasattr(module, "STATES"):
+        assert set(module.STATE_SLOTS) == set(module.STATES.names)  # type: ignore[attr-defined]
     assert set(module.SCRATCH_SLOTS) == set(module.SCRATCH.names)  # type: ignore[attr-defined]
 
 

@@ -51,6 +51,7 @@ import pinocchio as pin
 
 from ..dynamics import ReducedDynamics
 from ..kernels.layout import Layout
+from ..kernels.ticks import bsc as bsc_tick
 from ..kernels.ticks import common as tick
 from ..reference import ReferenceSample
 from ._params import flag, gain
@@ -99,6 +100,7 @@ class BSC(TrackingController):
     params_class = BSCParams
     params: BSCParams
     has_tick = True
+    tick_header = bsc_tick.HEADER
 
     def _setup(self) -> None:
         self.K4 = self._vector("K4", 2, "base velocity (v, omega)")
@@ -118,7 +120,7 @@ class BSC(TrackingController):
         lay.set(tick.FLAGS, tick.CROSS_TERM * p.cross_term + tick.INTERACTION * p.interaction)
         lay.floats(tick.W_GV, np.concatenate([self.K4, self.K_b]))
         lay.floats(tick.W_CBAR, n * n)
-        lay.floats(tick.W_TMP, 2 + 3 * n + n * n)  # c(e), a, Gbar, rhs, workspace
+        lay.segments(tick.W_TMP, bsc_tick.SCRATCH, {"n": n}, bsc_tick.SCRATCH_SLOTS)
         self._v = np.zeros(self.robot.nv)  # S eta, handed to the Coriolis matrix
 
     def _run_tick(self, dt: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:

@@ -30,6 +30,7 @@ import pinocchio as pin
 from ..dynamics import ReducedDynamics
 from ..kernels.layout import Layout
 from ..kernels.ticks import common as tick
+from ..kernels.ticks import ctc as ctc_tick
 from ..reference import ReferenceSample
 from ._params import gain
 from .base import Measurement
@@ -62,13 +63,14 @@ class CTC(TrackingController):
     params_class = CTCParams
     params: CTCParams
     has_tick = True
+    tick_header = ctc_tick.HEADER
 
     def _setup(self) -> None:
         self.K4 = self._vector("K4", self.n, self.eta_description)
 
     def _layout(self, lay: Layout) -> None:
         lay.floats(tick.W_GV, self.K4)
-        lay.floats(tick.W_TMP, 2 * self.n)
+        lay.segments(tick.W_TMP, ctc_tick.SCRATCH, {"n": self.n}, ctc_tick.SCRATCH_SLOTS)
         self._v = np.zeros(self.robot.nv)  # S eta and S u, handed to pin.rnea
         self._a = np.zeros(self.robot.nv)
 

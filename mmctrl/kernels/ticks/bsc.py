@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ..layout import Segments
 from ..sparse import lift, matvec, project, reduce
 from .common import (
     CROSS_TERM,
@@ -17,6 +18,7 @@ from .common import (
     O_VD,
     O_Z1,
     OK,
+    TICK,
     W_BINV,
     W_CBAR,
     W_GV,
@@ -30,7 +32,15 @@ from .common import (
     solve_block,
 )
 
-__all__ = ["bsc_kinematics", "bsc_torque"]
+__all__ = ["HEADER", "SCRATCH", "SCRATCH_SLOTS", "bsc_kinematics", "bsc_torque"]
+
+#: the scratch at W_TMP: c(e), the commanded accelerations a, Gbar, the block right-hand
+#: side (up to n) and the elimination workspace (up to n*n)
+SCRATCH = Segments(("c", 2), ("a", "n"), ("Gbar", "n"), ("rhs", "n"), ("work", "n * n"))
+#: the tick's header slots after TICK: the offsets of the scratch within W_TMP
+HEADER = ("T_C", "T_A", "T_GBAR", "T_RHS", "T_WORK")
+T_C, T_A, T_GBAR, T_RHS, T_WORK = range(len(TICK), len(TICK) + len(HEADER))
+SCRATCH_SLOTS = {"c": T_C, "a": T_A, "Gbar": T_GBAR, "rhs": T_RHS, "work": T_WORK}
 
 
 def bsc_kinematics(
@@ -46,7 +56,7 @@ def bsc_kinematics(
     status = kinematics(ip, w, coords, eta, ref, out)
     if status != OK:
         return status
-    coupling(ip, w, out, ip[W_TMP])
+    coupling(ip, w, out, ip[W_TMP] + ip[T_C])
     lift(eta, 0, ip, w, v, 0)
     return OK
 
@@ -62,11 +72,9 @@ def bsc_torque(ip: Vec, w: Vec, eta: Vec, M: Vec, C: Vec, g: Vec, out: Vec) -> i
     """
     n, oz, oes, ovd = ip[N], ip[O_Z1], ip[O_ES], ip[O_VD]
     mb, cb = ip[W_MBAR], ip[W_CBAR]
-    cpl = ip[W_TMP]
-    acc_ = cpl + 2  # commanded accelerations a (n)
-    gbar = acc_ + n  # Gbar (n)
-    rhs = gbar + n  # block right-hand side (up to n)
-    work = rhs + n  # elimination workspace (up to n*n)
+    t0 = ip[W_TMP]  # c(e), a, Gbar, rhs, workspace (SCRATCH)
+    cpl, acc_, gbar = t0 + ip[T_C], t0 + ip[T_A], t0 + ip[T_GBAR]
+    rhs, work = t0 + ip[T_RHS], t0 + ip[T_WORK]
     gv = ip[W_GV]  # K4 (2) then K_b (n_arm)
     sub, nsub = ip[I_SUB], ip[NSUB]
     idx0 = sub + nsub + 1

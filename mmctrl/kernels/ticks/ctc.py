@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+from ..layout import Segments
 from ..sparse import lift, matvec, project
-from .common import F_LYAP, O_ES, O_F, O_VD, OK, W_BINV, W_GV, W_TMP, N, Vec, kinematics
+from .common import F_LYAP, O_ES, O_F, O_VD, OK, TICK, W_BINV, W_GV, W_TMP, N, Vec, kinematics
 
-__all__ = ["ctc_accel", "ctc_torque"]
+__all__ = ["HEADER", "SCRATCH", "SCRATCH_SLOTS", "ctc_accel", "ctc_torque"]
+
+#: the scratch at W_TMP: u (n), then ``S^T tau_joint`` (n)
+SCRATCH = Segments(("u", "n"), ("projected", "n"))
+#: the tick's header slots after TICK: the offsets of the scratch within W_TMP
+HEADER = ("T_U", "T_PROJ")
+T_U, T_PROJ = range(len(TICK), len(TICK) + len(HEADER))
+SCRATCH_SLOTS = {"u": T_U, "projected": T_PROJ}
 
 
 def ctc_accel(
@@ -26,7 +34,7 @@ def ctc_accel(
     if status != OK:
         return status
     n, oes, ovd = ip[N], ip[O_ES], ip[O_VD]
-    gv, u = ip[W_GV], ip[W_TMP]
+    gv, u = ip[W_GV], ip[W_TMP] + ip[T_U]
     ss = 0.0
     for i in range(n):
         es = out[oes + i]
@@ -43,7 +51,7 @@ def ctc_torque(ip: Vec, w: Vec, tau_joint: Vec, out: Vec) -> int:
 
     ``ip``, ``w``: the tick's :data:`~.common.TICK` header and index maps, and its float64 buffer.
     """
-    n, t = ip[N], ip[W_TMP] + ip[N]
+    n, t = ip[N], ip[W_TMP] + ip[T_PROJ]
     project(tau_joint, ip, w, w, t)
     matvec(w, ip[W_BINV], n, w, t, out, 0)
     return OK
