@@ -29,7 +29,7 @@ import pinocchio as pin
 from ._ranges import ANY, NON_NEGATIVE
 from .dynamics import ReducedDynamics, is_vector, make_pack, plant_kernel_set, solve_error
 from .errors import DimensionError, ParameterError
-from .kernels.family import resolve_path
+from .kernels.family import direct, resolve_path
 from .kernels.plant import OK, STATE_BEYOND_BOUNDS, STATE_NONFINITE, STATE_TIPPED
 from .robot import Robot
 
@@ -435,7 +435,7 @@ class RK4Stepper:
     """Classical RK4 of a :class:`TruePlant` in place on a work pack (compiled or interpreted path).
 
     The state lives in :attr:`coords` and :attr:`eta` (views into the pack): set it with
-    :meth:`load`, advance it with :meth:`step`. Per stage: ``crba``, ``nonLinearEffects``
+    :meth:`load`, advance it with :meth:`advance`. Per stage: ``crba``, ``nonLinearEffects``
     and one kernel that reduces, solves, accumulates the stage and prepares the next
     stage's ``q`` and ``v`` (the last stage prepares the next step's first, so that
     :attr:`q` is always the configuration of the current state). The plant's current
@@ -456,10 +456,11 @@ class RK4Stepper:
         self._n = plant.robot.n
         #: RK4 steps per :meth:`advance`
         self.substeps = 1
+        self._stage: Any = self.kern.rk4_stage
         self.set_bounds(float("inf"), float("inf"))
 
     def set_bounds(self, position: float, velocity: float) -> None:
-        """Bounds for :meth:`step`'s status: ``|x|, |y| <= position``, ``|eta| <= velocity``."""
+        """Bounds for :meth:`advance`'s status: ``|x|, |y| <= position``, ``|eta| <= velocity``."""
         self.pack.bounds[0] = position
         self.pack.bounds[1] = velocity
 
@@ -469,6 +470,18 @@ class RK4Stepper:
         pack.coords[:] = coords
         pack.eta[:] = eta
         self.kern.prepare(pack.coords, pack.eta, pack.ip, pack.w)
+        # the stages' arguments are the pack's buffers and Pinocchio's results, whose types
+        # are fixed: their compiled entry point, without the dispatcher (0.1 us a call)
+        dyn = self.plant.dynamics
+        model, data, q = dyn.model, dyn.data, pack.q
+        self._stage = direct(
+            self.kern.rk4_stage,
+            1,
+            pin.crba(model, data, q),
+            pin.nonLinearEffects(model, data, q, pack.v),
+            pack.ip,
+            pack.w,
+        )
 
     def advance(self, tau: np.ndarray, dt: float) -> int:
         """:attr:`substeps` RK4 steps of length ``dt / substeps`` with ``tau`` (float64,
@@ -492,7 +505,7 @@ class RK4Stepper:
             )
         kern, pack = self.kern, self.pack
         ip, w, q, v = pack.ip, pack.w, pack.q, pack.v
-        crba, nle, first, stage = pin.crba, pin.nonLinearEffects, kern.rk4_first, kern.rk4_stage
+        crba, nle, first, stage = pin.crba, pin.nonLinearEffects, kern.rk4_first, self._stage
         status = 0
         for _ in range(substeps):
             # a status of -1, -2 or k > 0 is what cho_factor/cho_solve raise; -3, -4 (the

@@ -25,7 +25,7 @@ import numpy as np
 from .actuators import Actuators
 from .controllers.base import Controller, ControlOutput, Measurement, PackedTick
 from .errors import DimensionError, ParameterError, SimulationDiverged, SimulationTipped
-from .kernels.family import Family
+from .kernels.family import Family, direct
 from .kernels.layout import arm_columns
 from .limits import MAX_SUBSTEPS, MEMORY_BUDGET, check_run_size
 from .log import SimulationLog
@@ -258,23 +258,6 @@ def _model_kernels(plant: Plant, module: Any) -> Any:
 _FAMILIES: dict[str, Family] = {}
 
 
-def _direct(kernel: Any, *args: Any) -> Any:
-    """``kernel`` to be called with arrays of the types of ``args`` every tick: a numba
-    kernel's compiled entry point for exactly these types (compiled now if need be), which
-    skips the dispatcher's per-call type resolution; a plain function is returned as is.
-    The arrays a tick passes must keep these types (they are the run's own buffers)."""
-    overloads = getattr(kernel, "overloads", None)
-    if overloads is None:
-        return kernel
-    try:
-        signature = tuple(kernel.typeof_pyval(a) for a in args)
-        if signature not in overloads:
-            kernel.compile(signature)
-        return overloads[signature].entry_point
-    except Exception:  # an internal of numba moved: the dispatcher still works
-        return kernel
-
-
 class _SensorKernel(NamedTuple):
     """A reading of the true state per tick: ``step(coords, eta, ip, w, reading)`` (the
     compiled :func:`~mmctrl.sensors.sensor_tick`; true: call ``refill``), then
@@ -318,7 +301,7 @@ def _sensor_kernel(
     reading = q_m.base  # seen: views of the one reading (coords, eta, q)
     assert reading is not None and reading.size == robot.nv + robot.n + robot.nq
     args = (coords, eta, sensors.ip, sensors.w, reading)
-    step = _direct(_model_kernels(plant, module).sensor_tick, *args)
+    step = direct(_model_kernels(plant, module).sensor_tick, *args)
     configure = None if known else robot.configuration
     return _SensorKernel(step, args, sensors.refill, configure, coords_m, q_m)
 
@@ -329,7 +312,7 @@ def _actuator_kernel(plant: Plant, actuators: Actuators, tau_cmd: np.ndarray) ->
 
     _, eta = plant.state()
     w, ip = actuators.w, actuators.ip
-    step = _direct(_model_kernels(plant, module).actuator_tick, tau_cmd[0], tau_cmd, 0, eta, w, ip)
+    step = direct(_model_kernels(plant, module).actuator_tick, tau_cmd[0], tau_cmd, 0, eta, w, ip)
     return _ActuatorKernel(step, tau_cmd, eta, w, ip, actuators.applied)
 
 

@@ -7,13 +7,14 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from example_pd import PD
 
 from mmctrl.controllers import make_controller
 from mmctrl.dynamics import ReducedDynamics
 from mmctrl.kernels import plant, sparse, ticks
-from mmctrl.kernels.family import PathUnavailable, numba_available
+from mmctrl.kernels.family import PathUnavailable, direct, numba_available
 from mmctrl.kernels.ticks import bsc as ticks_bsc
 from mmctrl.kernels.ticks import common
 from mmctrl.kernels.ticks import ctc as ticks_ctc
@@ -172,3 +173,28 @@ def test_the_listed_shared_kernels_are_compiled_inlined_and_the_others_are_not()
         expected = "always" if name in sparse.INLINE else "never"
         assert space[name].targetoptions["inline"] == expected, name
     assert space["_set_inputs"].targetoptions["inline"] == "never"
+
+
+def test_direct_hands_back_plain_functions_and_the_compiled_entry_for_the_types_given(
+    base_only: Robot,
+) -> None:
+    def add_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> int:
+        for i in range(a.shape[0]):
+            out[i] = a[i] + b[i]
+        return a.shape[0]
+
+    assert direct(add_into, np.zeros(2), np.zeros(2), np.zeros(2)) is add_into
+    if not numba_available():
+        return
+    stepper = TruePlant(base_only, path="compiled").shared_stepper()
+    assert stepper is not None
+    stepper.load(np.array([0.1, -0.2, 0.3, 0.5, -0.5]), np.array([0.4, -0.1]))
+    dyn, pack = stepper.plant.dynamics, stepper.pack
+    M = pin.crba(dyn.model, dyn.data, pack.q)
+    b = pin.nonLinearEffects(dyn.model, dyn.data, pack.q, pack.v)
+    kern = stepper.kern.rk4_stage
+    entry = direct(kern, 1, M, b, pack.ip, pack.w)
+    assert entry is not kern and not hasattr(entry, "overloads")  # not the dispatcher
+    w_entry, w_kern = pack.w.copy(), pack.w.copy()
+    assert entry(1, M, b, pack.ip.copy(), w_entry) == kern(1, M, b, pack.ip.copy(), w_kern)
+    assert np.array_equal(w_entry, w_kern, equal_nan=True)

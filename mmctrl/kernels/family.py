@@ -42,6 +42,7 @@ __all__ = [
     "Path",
     "PathUnavailable",
     "default_path",
+    "direct",
     "interpreted",
     "numba_available",
     "pure_python_forced",
@@ -198,6 +199,28 @@ class Family:
     def kernels(self, path: str) -> types.SimpleNamespace:
         """The entry points of ``path`` (``"compiled"`` or ``"interpreted"``)."""
         return self.compiled() if path == "compiled" else self.interpreted()
+
+
+def direct(kernel: Any, *args: Any) -> Any:
+    """``kernel`` to be called with arguments of the types of ``args`` on every call: a
+    numba kernel's compiled entry point for exactly these types (compiled now if need
+    be), which skips the dispatcher's type resolution (about 0.1 us per call of five
+    arrays); a plain function (the interpreted path) is returned as is.
+
+    The entry point does not check its arguments: an array of another dtype or layout is
+    read as if it had these, so hand it only buffers whose types are fixed (a run's own
+    buffers, Pinocchio's results). If numba's internals moved, the dispatcher is returned.
+    """
+    overloads = getattr(kernel, "overloads", None)
+    if overloads is None:
+        return kernel
+    try:
+        signature = tuple(kernel.typeof_pyval(a) for a in args)
+        if signature not in overloads:
+            kernel.compile(signature)
+        return overloads[signature].entry_point
+    except Exception:  # an internal of numba moved: the dispatcher still works
+        return kernel
 
 
 _SPACES: dict[str, dict[str, Any]] = {}  # module name -> the compiled copies' globals
