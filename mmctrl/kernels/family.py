@@ -20,7 +20,9 @@ shared :mod:`mmctrl.kernels.sparse` they call). The same functions run on three 
 :func:`resolve_path` turns a requested path into one that runs, or raises
 :class:`PathUnavailable`; :func:`default_path` is ``"compiled"`` when numba imports and
 ``"interpreted"`` otherwise or when ``MMCTRL_PURE_PYTHON=1`` is set. This module imports
-numba only inside :meth:`Family.compiled` and :func:`numba_available`.
+numba only inside :meth:`Family.compiled` and :func:`numba_available`. :func:`direct`
+gives a compiled kernel's entry point for fixed argument types (no dispatcher per call),
+for the hot calls whose arguments are a run's own buffers.
 """
 
 from __future__ import annotations
