@@ -2,24 +2,34 @@
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
-# Two stamps: `make demo` needs the runtime dependencies only (`pip install -e .`);
-# `make test` adds the dev extra (pytest, ruff, mypy, ...). Each is redone when
-# pyproject.toml changes.
+# Every install takes the exact versions (and hashes) of the lock files in requirements/
+# (made by `make lock`, see CONTRIBUTING.md): `make demo` the runtime lock, `make test` the
+# dev lock (the runtime lock plus pytest, ruff, mypy, ...). mmctrl itself is installed
+# editable with no dependencies of its own resolution. Two stamps, each redone when
+# pyproject.toml or its lock changes.
+RUNTIME_LOCK := requirements/runtime.lock
+DEV_LOCK := requirements/dev.lock
 RUNTIME_STAMP := $(VENV)/.mmctrl-runtime
 DEV_STAMP := $(VENV)/.mmctrl-dev
+PIP_LOCKED := -m pip install --quiet --require-hashes --no-deps
+PIP_SELF := -m pip install --quiet --no-deps --no-build-isolation -e .
+LATEST_VENV ?= .venv-latest
+UV_COMPILE := compile --quiet --python-version 3.11 --python-platform x86_64-manylinux_2_28 \
+	--generate-hashes --no-header
 
-.PHONY: setup setup-dev demo test lint typecheck unit browser benchmark clean
+.PHONY: setup setup-dev demo test test-latest lock lint typecheck unit browser benchmark clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
 
-$(RUNTIME_STAMP): pyproject.toml | $(PY)
-	$(PY) -m pip install --quiet -e .
+$(RUNTIME_STAMP): pyproject.toml $(RUNTIME_LOCK) | $(PY)
+	$(PY) $(PIP_LOCKED) -r $(RUNTIME_LOCK)
+	$(PY) $(PIP_SELF)
 	@touch $@
 
-$(DEV_STAMP): pyproject.toml | $(PY)
-	$(PY) -m pip install --quiet -e '.[dev]'
+$(DEV_STAMP): pyproject.toml $(DEV_LOCK) | $(PY)
+	$(PY) $(PIP_LOCKED) -r $(DEV_LOCK)
+	$(PY) $(PIP_SELF)
 	@touch $(RUNTIME_STAMP) $@
 
 setup: $(RUNTIME_STAMP)
@@ -44,8 +54,8 @@ browser:
 	  else echo "warning: chromium not found; browser tests will be skipped"; fi; }
 
 lint: setup-dev
-	$(PY) -m ruff check mmctrl tests demos benchmarks
-	$(PY) -m ruff format --check mmctrl tests demos benchmarks
+	$(PY) -m ruff check mmctrl tests demos benchmarks requirements
+	$(PY) -m ruff format --check mmctrl tests demos benchmarks requirements
 
 typecheck: setup-dev
 	$(PY) -m mypy mmctrl
@@ -55,8 +65,24 @@ unit: setup-dev
 
 test: setup-dev browser lint typecheck unit
 
+# Drift check for users who install mmctrl without the lock (not part of CI): a throwaway
+# environment from pyproject.toml's ranges at their newest versions; prints the versions
+# that differ from the lock, then runs the suite with bit-exact pins read as tolerances.
+test-latest:
+	rm -rf $(LATEST_VENV)
+	$(PYTHON) -m venv $(LATEST_VENV)
+	$(LATEST_VENV)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[dev]'
+	$(LATEST_VENV)/bin/python requirements/drift.py $(DEV_LOCK)
+	MMCTRL_DRIFT=1 $(LATEST_VENV)/bin/python -m pytest -q
+
+# Refresh the lock files (needs `uv`: pip install uv); then run `make test` and re-measure
+# README's figures (CONTRIBUTING.md, "The lock file").
+lock:
+	uv pip $(UV_COMPILE) pyproject.toml requirements/build.in -o $(RUNTIME_LOCK)
+	uv pip $(UV_COMPILE) pyproject.toml requirements/build.in --extra dev -c $(RUNTIME_LOCK) -o $(DEV_LOCK)
+
 benchmark: setup-dev
 	$(PY) benchmarks/closed_loop.py
 
 clean:
-	rm -rf results .pytest_cache .mypy_cache .ruff_cache
+	rm -rf results .pytest_cache .mypy_cache .ruff_cache $(LATEST_VENV)

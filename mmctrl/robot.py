@@ -1060,7 +1060,12 @@ def _find_wheels(
             f"{path}: wheel(s) {', '.join(missing)} carry no cylinder or sphere geometry to "
             "read the radius from; give it with --radius R (or [robot] radius in a scenario)"
         )
-    r = radius_override if radius_override is not None else float(np.mean(list(radii.values())))
+    if radius_override is not None:
+        r = radius_override
+    else:
+        # every radius is known here (a missing one was refused above)
+        known = [value for value in radii.values() if value is not None]
+        r = sum(known) / len(known)
     wheels = [
         Wheel(
             joint=model.names[jid],
