@@ -217,7 +217,7 @@ def metrics(log: SimulationLog) -> dict[str, Any]:
             sse_position=sse_position,
             sse_velocity=sse_velocity,
             effort=float(np.sum(applied)),
-            final_position_error=float(np.linalg.norm(p[-1])),
+            final_position_error=float(np.sqrt(np.sum(p[-1] ** 2))),
             sse_velocity_ref=_trapezoid(np.sum(reference_velocity_error(log) ** 2, axis=1), t),
             sse_position_base=_trapezoid(np.sum(p[:, :3] ** 2, axis=1), t),
             sse_total=sse_position + sse_velocity,

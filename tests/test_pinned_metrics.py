@@ -1,16 +1,25 @@
-"""Every metric of the shipped scenarios, pinned to the values the code gave before the
-kernel refactor (issue 13): a refactor of the fast path must leave them bit for bit.
-tiago-dual-circle was re-pinned when its actuators got the URDF's limits by default
-(issue 14); case-a and case-b say ``limits = "none"`` and kept theirs.
+"""Every metric of the shipped scenarios, pinned: a refactor of the fast path must leave
+them bit for bit.
 
-The values were printed with ``repr`` from ``run_scenario`` on the unmodified code (the
-default path: compiled when numba imports). HSMNN's adaptation amplifies a last-bit
-difference, so anything short of equality means the arithmetic changed.
+First pinned before the kernel refactor (issue 13); tiago-dual-circle re-pinned when its
+actuators got the URDF's limits by default (issue 14). Re-pinned under the lock file
+(requirements/dev.lock): the final position error is now summed by numpy itself rather than
+by BLAS's ``dot`` (whose kernel, and so its last digit, depends on the CPU: case-b's CTC and
+SMNN final errors moved by one ulp), and tiago-dual-circle's CTC metrics moved in the 15th
+digit with the project's machines (an AVX-512 Xeon before, an AVX2 EPYC now; the package
+versions the same), under every OpenBLAS kernel and numpy SIMD level this machine runs.
+
+The values were printed with ``repr`` from ``run_scenario`` (the default path: compiled
+when numba imports). HSMNN's adaptation amplifies a last-bit difference, so anything short
+of equality means the arithmetic changed. Under ``make test-latest`` (``MMCTRL_DRIFT=1``:
+dependency versions other than the lock's) the pins become tolerances: ten times each run's
+measured one-ulp sensitivity (``tests/drift.py``), at least 1e-9 relative.
 """
 
 from __future__ import annotations
 
 import pytest
+from drift import ONE_ULP, same
 
 from mmctrl import load_scenario, run_scenario
 
@@ -32,7 +41,7 @@ PINNED = {
             5.247232487759962,
             21.02672225432523,
             60.213135513395464,
-            0.12795289227319806,
+            0.1279528922731981,
             "ok",
         ),
         "nn": (1.3879683857436118, 12.003887985401693, 63.25378714076354, 0.01564157610751, "ok"),
@@ -40,7 +49,7 @@ PINNED = {
             2.000463938466533,
             5.067596928483957,
             62.49043784655638,
-            3.504285350649794e-07,
+            3.5042853506497947e-07,
             "ok",
         ),
         "hsmnn": (
@@ -57,10 +66,10 @@ PINNED = {
     # the values pinned before (1.0473859909874494, ... and 0.3057270747571932, ...)
     "tiago-dual-circle": {
         "ctc": (
-            2.9546753843248514,
-            93.28522052932743,
-            4394.50887962017,
-            0.3431726410443394,
+            2.9546753843248483,
+            93.28522052932729,
+            4394.508879620171,
+            0.3431726410443393,
             "ok",
         ),
         "hsmnn": (
@@ -92,7 +101,7 @@ PINNED_READINGS = {
     },
     "tiago-dual-circle": {
         # under its URDF limits (the default since the actuator issue), re-pinned with them
-        "ctc": (23.983606181774064, 0.18235045513528444, 96.23989591365229),
+        "ctc": (23.983606181774007, 0.18235045513528467, 96.23989591365213),
         "hsmnn": (1038.8778441980498, 114.83193226244418, 28182.86918722138),
     },
 }
@@ -106,9 +115,10 @@ def test_every_metric_is_pinned(scenario: str) -> None:
     assert sorted(results) == sorted(expected)
     for name, values in expected.items():
         got = tuple(results[name].metrics[k] for k in KEYS)
-        assert got == values, f"{scenario}/{name}: {dict(zip(KEYS, got))}"
+        assert same(got, values, ONE_ULP[scenario][name], True), f"{scenario}/{name}: {got}"
         readings = tuple(results[name].metrics[k] for k in READING_KEYS)
-        assert readings == PINNED_READINGS[scenario][name], f"{scenario}/{name}: {readings}"
+        want = PINNED_READINGS[scenario][name]
+        assert same(readings, want, ONE_ULP[scenario][name], False), (scenario, name, readings)
         m = results[name].metrics
         assert m["sse_total"] == m["sse_position"] + m["sse_velocity"]
         if scenario == "case-b":  # no arms: the platform-only reading is the overall one

@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from drift import DRIFT, ONE_ULP, tolerance
 
 import mmctrl
 
@@ -21,6 +22,8 @@ COLUMNS = {
     "effort [N m s]": "effort",
     "final position error": "final_position_error",
 }
+#: the order of tests/drift.py's sensitivities
+METRICS = ("sse_position", "sse_velocity", "effort", "final_position_error")
 CASES = {
     "Case A": "case-a",
     "Case B": "case-b",
@@ -47,6 +50,15 @@ def readme_tables(text: str) -> dict[str, dict[str, dict[str, str]]]:
         metrics = [COLUMNS[h] for h in header[1:]]
         out[CASES[case]] = {r[0].lower(): dict(zip(metrics, r[1:], strict=True)) for r in body}
     return out
+
+
+def within_drift(value: float, like: str, sensitivity: tuple[float, ...], index: int) -> bool:
+    """In drift mode (``make test-latest``): ``value`` within its run's drift tolerance
+    (tests/drift.py) of the printed ``like``, plus half a unit of its last printed digit."""
+    shown = float(like)
+    half = 0.5 * 10.0 ** (int(like.split("e")[1]) if "e" in like else 0)
+    digits = len(like.split("e")[0].partition(".")[2])
+    return abs(value - shown) <= abs(shown) * tolerance(sensitivity, index) + half * 10.0**-digits
 
 
 def printed(value: float, like: str) -> str:
@@ -87,8 +99,11 @@ def test_readme_numbers_match_fresh_runs(scenario):
     for name, row in table.items():
         assert results[name].status == "ok"
         for metric, text in row.items():
-            fresh = printed(float(results[name].metrics[metric]), text)
-            if fresh != text:
+            value = float(results[name].metrics[metric])
+            fresh = printed(value, text)
+            if fresh != text and not (
+                DRIFT and within_drift(value, text, ONE_ULP[scenario][name], METRICS.index(metric))
+            ):
                 wrong.append(f"{name} {metric}: README {text}, run {fresh}")
     assert not wrong, f"README's {scenario} table has drifted:\n" + "\n".join(wrong)
 
@@ -157,6 +172,10 @@ def test_readme_plants_numbers_match_fresh_runs(scenario):
         for column, text in row.items():
             plant, _ = PLANT_COLUMNS[column]
             fresh = cell(runs[plant][name].metrics, column, text)
+            if DRIFT:  # no one-ulp sensitivity measured on MuJoCo: the status word only
+                fresh, text = fresh.split(" at ")[0], text.split(" at ")[0]
+                if column != "MuJoCo: status":
+                    continue
             if fresh != text:
                 wrong.append(f"{name} {column}: README {text}, run {fresh}")
     assert not wrong, f"README's {scenario} row on both plants has drifted:\n" + "\n".join(wrong)
