@@ -71,7 +71,7 @@ test: setup-dev browser lint typecheck unit
 test-latest:
 	rm -rf $(LATEST_VENV)
 	$(PYTHON) -m venv $(LATEST_VENV)
-	$(LATEST_VENV)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[dev]'
+	$(LATEST_VENV)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[dev]' -r requirements/build.in
 	$(LATEST_VENV)/bin/python requirements/drift.py $(DEV_LOCK)
 	MMCTRL_DRIFT=1 $(LATEST_VENV)/bin/python -m pytest -q
 
