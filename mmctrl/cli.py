@@ -169,6 +169,7 @@ def _inspect(args: argparse.Namespace) -> int:
         auto_lock_casters=not args.no_auto_lock_casters,
         max_joints=args.max_joints,
         max_depth=args.max_depth,
+        max_geometries=args.max_geometries,
     )
     joints = _parse_assignments(args.joint, "--joint")
     coords = robot.coordinates((0.0, 0.0, 0.0), joints)
@@ -804,7 +805,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-joints",
         type=int,
         metavar="N",
-        help="accept a URDF with up to N joints (default 256; memory grows with N^3)",
+        help="accept a URDF with up to N joints that move (default 200; memory grows with N^3)",
+    )
+    p.add_argument(
+        "--max-geometries",
+        type=int,
+        metavar="N",
+        help="accept a URDF with up to N <visual> and <collision> elements (default 1000)",
     )
     p.add_argument(
         "--max-depth",

@@ -7,9 +7,15 @@ that names the limit and how to raise it.
 =============================  ===========  ==============================================
 limit                          default      raise it with
 =============================  ===========  ==============================================
-joints in a URDF               256          ``[robot] max_joints`` (scenario key),
-                                            ``inspect --max-joints``,
+joints that move in a URDF     200          ``[robot] max_joints`` (scenario key),
+(every type but fixed)                      ``inspect --max-joints``,
                                             ``load_robot(max_joints=...)``
+visual and collision elements  1,000        ``[robot] max_geometries``,
+in a URDF                                   ``inspect --max-geometries``,
+                                            ``load_robot(max_geometries=...)``
+bytes of the mesh files a      32 MB        ``[robot] max_mesh_bytes``,
+robot load opens (all                       ``load_robot(max_mesh_bytes=...)``
+together)
 kinematic tree depth (joints   256          ``[robot] max_depth``, ``inspect --max-depth``,
 from the root to a leaf)                    ``load_robot(max_depth=...)``; never beyond
                                             :data:`HARD_MAX_DEPTH`
@@ -25,9 +31,15 @@ actuator and sensor latency    10,000       :data:`MAX_LATENCY` (Python only)
 sweep samples                  1,000,000    :data:`MAX_SAMPLES` (Python only)
 =============================  ===========  ==============================================
 
-Why these numbers: Pinocchio's memory grows with the cube of the number of joints (an
-``inspect`` of a 256-joint robot takes about 1.3 GB, 400 joints 4.4 GB), and its URDF
-parser recurses once per tree level (a 4,000-level chain overflows its stack). A run
+Why these numbers: Pinocchio's model data takes about 64 nv^3 bytes (nv: the coordinates
+of the joints that move, fixed joints are merged away): 0.54 GB for 200 joints, 1.04 GB
+for 254 (an ``inspect`` of a 254-joint chain took 1.2 GB and 30 s, 400 joints 4.4 GB),
+and its URDF parser recurses once per tree level (a 4,000-level chain overflows its
+stack). Its geometry build grows faster than the square of the shapes (1,000 boxes
+1.7 s, 5,000 boxes 120 s). A mesh costs about 20 bytes of memory per byte of binary STL
+once Pinocchio has built its collision structure (a 50 MB STL took 1.25 GB); only the
+visual meshes of a drawing robot and a wheel's meshes when its radius comes from them
+are opened (:mod:`mmctrl.robot`). A run
 keeps every logged row in memory (:func:`estimate_log_bytes`). The replay and live frame
 rate (``--fps``) must be a finite number > 0 and at most the control rate ``1/dt``
 (:func:`check_fps`: the command line refuses a faster rate, a replay of saved logs
@@ -43,9 +55,11 @@ from .errors import ParameterError
 __all__ = [
     "HARD_MAX_DEPTH",
     "MAX_DEPTH",
+    "MAX_GEOMETRIES",
     "MAX_HIDDEN",
     "MAX_JOINTS",
     "MAX_LATENCY",
+    "MAX_MESH_BYTES",
     "MAX_SAMPLES",
     "MAX_SUBSTEPS",
     "MEMORY_BUDGET",
@@ -55,8 +69,15 @@ __all__ = [
     "format_bytes",
 ]
 
-MAX_JOINTS = 256
-"""Default largest number of ``<joint>`` elements in a URDF."""
+MAX_JOINTS = 200
+"""Default largest number of ``<joint>`` elements that move (every type but ``fixed``) in
+a URDF."""
+
+MAX_GEOMETRIES = 1000
+"""Default largest number of ``<visual>`` and ``<collision>`` elements in a URDF."""
+
+MAX_MESH_BYTES = 32_000_000
+"""Default largest total size [bytes] of the mesh files one robot load opens."""
 
 MAX_DEPTH = 256
 """Default largest depth of the kinematic tree (joints on the longest root-to-leaf path)."""

@@ -17,6 +17,23 @@ Mesh names:
 A mesh outside the roots, missing, or not a regular file raises :class:`UntrustedFileError`
 (one line naming the mesh and the flag). Textures are cosmetic: one outside the roots, missing
 or not an image is dropped (the mesh keeps its colour) with an :class:`AssetWarning`.
+
+Mesh formats (:data:`MESH_FORMATS`, by extension, as the loaders choose theirs): Pinocchio
+hands a mesh to assimp, which follows the file's own references (a glTF buffer, an OBJ
+``mtllib``), and trimesh also reads textures; so a mesh is accepted only in a format whose
+references mmctrl reads and confines before any loader opens the file:
+
+* STL: no references;
+* OBJ: every ``mtllib``/``maplib`` name, and every texture name of those material files
+  (``map_Kd``, ``bump``, ...), must resolve inside the roots (``call``/``csh`` refused);
+* PLY: every header ``comment TextureFile`` name inside the roots;
+* glTF (``.gltf``) and GLB (``.glb``): every ``uri`` of the JSON (buffers, images, any
+  extension) a ``data:`` URI or a relative name inside the roots; a GLB's own binary chunk
+  is fine;
+* COLLADA (``.dae``): assimp reads no external file; the viewer's textures are confined by
+  :func:`dae_with_textures`.
+
+Any other extension is refused in one line naming the mesh and these formats.
 """
 
 from __future__ import annotations
@@ -33,12 +50,16 @@ from typing import Any
 from .errors import RobotDescriptionError
 
 __all__ = [
+    "MESH_FORMATS",
+    "MESH_LIMIT_HINT",
     "PACKAGE_HINT",
     "AssetRoots",
     "AssetWarning",
     "UntrustedFileError",
     "asset_roots",
+    "confined_geometry",
     "confined_geometry_xml",
+    "confined_resolver",
     "dae_with_textures",
     "inside",
     "loader_reason",
@@ -59,6 +80,24 @@ _IMAGE_MAGIC: tuple[tuple[bytes, str], ...] = (
     (b"BM", "image/bmp"),
 )
 _MAX_TEXTURE_BYTES = 64 * 2**20  # [B] a larger texture is dropped
+
+#: The mesh formats accepted (lower-case extension -> name); see the module docstring.
+MESH_FORMATS: dict[str, str] = {
+    ".stl": "STL",
+    ".obj": "OBJ",
+    ".ply": "PLY",
+    ".dae": "COLLADA",
+    ".gltf": "glTF",
+    ".glb": "GLB",
+}
+#: How a user raises the mesh size limit (quoted in its error).
+MESH_LIMIT_HINT = "[robot] max_mesh_bytes in the scenario or load_robot(max_mesh_bytes=...)"
+
+_LINE = 1 << 16  # [B] OBJ, MTL and PLY header lines are read in pieces of at most this
+_MAX_HEADER = 1 << 20  # [B] a PLY header longer than this is refused
+_OBJ_REFERENCES = frozenset({b"mtllib", b"maplib"})
+_OBJ_REFUSED = frozenset({b"call", b"csh"})  # include another file, run a command
+_MTL_TEXTURES = frozenset({b"bump", b"disp", b"decal", b"refl", b"norm"})
 
 
 class UntrustedFileError(RobotDescriptionError):
@@ -107,6 +146,7 @@ class AssetRoots:
 
     urdf: Path
     packages: tuple[Path, ...] = ()
+    max_mesh_bytes: int | None = None  # a larger mesh file is refused (None: no limit)
 
     @property
     def folders(self) -> tuple[Path, ...]:
@@ -127,26 +167,37 @@ class AssetRoots:
 
 
 def asset_roots(
-    urdf: str | os.PathLike[str], package_dirs: Sequence[str | os.PathLike[str]] = ()
+    urdf: str | os.PathLike[str],
+    package_dirs: Sequence[str | os.PathLike[str]] = (),
+    max_mesh_bytes: int | None = None,
 ) -> AssetRoots:
     """The roots of a URDF: its real folder, ``package_dirs`` (must exist), ``ROS_PACKAGE_PATH``.
 
-    ``urdf``: the URDF file.
+    ``urdf``: the URDF file; ``max_mesh_bytes``: the largest mesh file accepted (None: any).
     """
     packages = real_folders(package_dirs)
     for extra in real_folders(ros_package_path(), strict=False):
         if extra not in packages:
             packages.append(extra)
-    return AssetRoots(Path(os.path.realpath(os.fspath(urdf))), tuple(packages))
+    real = Path(os.path.realpath(os.fspath(urdf)))
+    return AssetRoots(real, tuple(packages), max_mesh_bytes)
 
 
 def resolve_mesh(filename: str, roots: AssetRoots) -> Path:
-    """The real, confined path of a URDF ``<mesh filename>`` (see the module docstring).
+    """The real, confined path of a URDF ``<mesh filename>`` (see the module docstring):
+    inside the roots, in one of :data:`MESH_FORMATS`, every file it refers to inside the
+    roots, and no larger than ``roots.max_mesh_bytes``.
 
     ``filename`` as written in the URDF; ``roots``: the URDF's :class:`AssetRoots`.
     """
-    name = filename.strip()
     what = f"mesh {filename!r}"
+    real = _mesh_path(filename, roots, what)
+    check_mesh_file(real, roots, what)
+    return real
+
+
+def _mesh_path(filename: str, roots: AssetRoots, what: str) -> Path:
+    name = filename.strip()
     if name.startswith("package://"):
         rest = name[len("package://") :]
         package, _, inner = rest.partition("/")
@@ -176,6 +227,182 @@ def resolve_mesh(filename: str, roots: AssetRoots) -> Path:
     return roots.confine(path, what)
 
 
+def check_mesh_file(real: Path, roots: AssetRoots, what: str) -> None:
+    """Refuse the confined mesh file ``real`` unless its format is accepted, its size within
+    ``roots.max_mesh_bytes`` and every file it names inside the roots (module docstring).
+
+    ``what`` names the mesh in the error.
+    """
+    where = f"{roots.urdf}: {what}"
+    suffix = real.suffix.lower()
+    if suffix not in MESH_FORMATS:
+        accepted = ", ".join(f"{kind} ({ext})" for ext, kind in MESH_FORMATS.items())
+        raise UntrustedFileError(
+            f"{where}: the mesh format {suffix or '(no extension)'!r} is not accepted "
+            f"(accepted: {accepted}); convert the mesh to one of them"
+        )
+    size = real.stat().st_size
+    if roots.max_mesh_bytes is not None and size > roots.max_mesh_bytes:
+        raise UntrustedFileError(
+            f"{where}: {real} is {size} bytes, over the limit of {roots.max_mesh_bytes} bytes "
+            f"for a robot's mesh files; raise it with {MESH_LIMIT_HINT}"
+        )
+    folders = roots.folders
+    if suffix == ".obj":
+        _check_obj(real, folders, where)
+    elif suffix == ".ply":
+        _check_ply(real, folders, where)
+    elif suffix in (".gltf", ".glb"):
+        _check_gltf(real, folders, where)
+
+
+def _refuse_outside(base: Path, name: str, folders: Sequence[Path], where: str, kind: str) -> None:
+    """Refuse ``name`` (a reference read in a mesh file of folder ``base``) unless every way a
+    loader may read it (as written, ``\\`` as ``/``, percent-decoded) lies inside ``folders``."""
+    from urllib.parse import unquote
+
+    text = name.strip()
+    forms = {text, text.replace("\\", "/"), unquote(text), unquote(text).replace("\\", "/")}
+    for form in forms:
+        path = form.removeprefix("file://")
+        real = Path(os.path.realpath(base / path)) if path else base
+        if not inside(real, folders):
+            raise UntrustedFileError(
+                f"{where}: its {kind} {_short(text)!r} resolves to {real}, outside the trusted "
+                f"folders; a mesh may name only files inside them ({PACKAGE_HINT})"
+            )
+
+
+def _short(text: str, limit: int = 200) -> str:
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def _line_starts(path: Path) -> Iterable[bytes]:
+    """The first piece (at most ``_LINE`` bytes) of every line of ``path``, streamed."""
+    with path.open("rb") as fh:
+        start = True
+        while piece := fh.readline(_LINE):
+            if start:
+                yield piece
+            start = piece.endswith(b"\n")
+
+
+def _names(rest: bytes) -> list[str]:
+    """The names a reference statement may mean: the whole rest of the line and each word."""
+    text = os.fsdecode(rest.strip())
+    return [text, *text.split()] if text else []
+
+
+def _check_obj(real: Path, folders: Sequence[Path], where: str) -> None:
+    for line in _line_starts(real):
+        words = line.split(None, 1)
+        if not words:
+            continue
+        keyword = words[0].lower()
+        if keyword in _OBJ_REFUSED:
+            raise UntrustedFileError(
+                f"{where}: the OBJ statement {os.fsdecode(words[0])!r} (another file or a "
+                "command) is not accepted"
+            )
+        if keyword not in _OBJ_REFERENCES:
+            continue
+        rest = words[1] if len(words) > 1 else b""
+        for name in _names(rest):
+            _refuse_outside(real.parent, name, folders, where, "material library")
+        if keyword == b"mtllib":
+            for name in _names(rest):
+                mtl = Path(os.path.realpath(real.parent / name))
+                if mtl.is_file():
+                    _check_mtl(mtl, folders, where)
+
+
+def _check_mtl(mtl: Path, folders: Sequence[Path], where: str) -> None:
+    for line in _line_starts(mtl):
+        words = line.split(None, 1)
+        if not words:
+            continue
+        keyword = words[0].lower()
+        if keyword.startswith(b"map_") or keyword in _MTL_TEXTURES:
+            for name in _names(words[1] if len(words) > 1 else b""):
+                _refuse_outside(mtl.parent, name, folders, f"{where} ({mtl.name})", "texture")
+
+
+def _check_ply(real: Path, folders: Sequence[Path], where: str) -> None:
+    with real.open("rb") as fh:
+        head = fh.read(_MAX_HEADER)
+    end = head.find(b"end_header")
+    if not head.startswith(b"ply") or end < 0:
+        raise UntrustedFileError(f"{where}: {real} is not a PLY file (no ply ... end_header)")
+    for line in head[:end].splitlines():
+        words = line.split()
+        if len(words) >= 2 and words[0] == b"comment" and words[1].lower() == b"texturefile":
+            rest = line.split(None, 2)[2] if len(words) > 2 else b""
+            for name in _names(rest):
+                _refuse_outside(real.parent, name, folders, where, "texture")
+
+
+def _gltf_json(real: Path, where: str) -> Any:
+    import json
+    import struct
+
+    data = real.read_bytes()
+    if real.suffix.lower() == ".glb":
+        if len(data) < 20 or data[:4] != b"glTF":
+            raise UntrustedFileError(f"{where}: {real} is not a GLB file (no glTF header)")
+        version, _total, length, kind = struct.unpack_from("<IIII", data, 4)
+        # version 2: the first chunk is JSON; version 1: the content follows, format 0 = JSON
+        if (version, kind) not in ((2, 0x4E4F534A), (1, 0)):
+            raise UntrustedFileError(f"{where}: {real}: GLB version {version} is not read")
+        data = data[20 : 20 + length]
+    try:
+        return json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        raise UntrustedFileError(f"{where}: {real} is not glTF (its JSON does not parse)") from None
+
+
+def _check_gltf(real: Path, folders: Sequence[Path], where: str) -> None:
+    stack = [_gltf_json(real, where)]
+    while stack:  # every "uri" at any depth: buffers, images, shaders, extensions
+        item = stack.pop()
+        if isinstance(item, dict):
+            for key, value in item.items():
+                if key == "uri":
+                    if not isinstance(value, str):
+                        raise UntrustedFileError(f"{where}: a glTF uri that is not text")
+                    if value.startswith("data:"):
+                        continue
+                    if re.match(r"[A-Za-z][A-Za-z0-9+.-]*:", value):
+                        raise UntrustedFileError(
+                            f"{where}: the glTF uri {_short(value)!r} is neither data: nor a "
+                            "relative file name"
+                        )
+                    if value.startswith("/"):
+                        raise UntrustedFileError(
+                            f"{where}: the glTF uri {_short(value)!r} is an absolute path; a "
+                            "glTF may name files only relative to itself"
+                        )
+                    _refuse_outside(real.parent, value, folders, where, "glTF uri")
+                else:
+                    stack.append(value)
+        elif isinstance(item, list):
+            stack.extend(item)
+
+
+def confined_resolver(mesh: Path, roots: AssetRoots) -> Any:
+    """A trimesh resolver for ``mesh`` (already confined) that reads only files inside the
+    roots: trimesh follows a mesh's material libraries, textures and buffers itself."""
+    from trimesh.resolvers import FilePathResolver
+
+    folders = roots.folders
+
+    class _Confined(FilePathResolver):  # type: ignore[misc]
+        def get(self, name: str) -> bytes:
+            _refuse_outside(Path(self.parent), name, folders, str(mesh), "reference")
+            return bytes(super().get(name))
+
+    return _Confined(str(mesh))
+
+
 _CPP_WHERE = re.compile(r"From file: .*? at line: \d+ message: ")
 
 
@@ -197,9 +424,12 @@ def _xml_parser() -> Any:
     )
 
 
-def confined_geometry_xml(roots: AssetRoots, kind: str, *, meshes: bool = True) -> str:
+def confined_geometry(
+    roots: AssetRoots, kind: str, *, meshes: bool = True
+) -> tuple[str, tuple[Path, ...]]:
     """The URDF text with every ``<mesh>`` of ``kind`` (``visual`` or ``collision``) replaced
-    by its real, confined path, for Pinocchio to load exactly those files.
+    by its real, confined path (:func:`resolve_mesh`), for Pinocchio to load exactly those
+    files, and those files (each once).
 
     ``meshes=False``: the ``kind`` elements holding meshes are removed instead (nothing is
     opened; primitives such as wheel cylinders stay). URDF ``<texture>`` elements are removed
@@ -212,14 +442,22 @@ def confined_geometry_xml(roots: AssetRoots, kind: str, *, meshes: bool = True) 
     root = etree.parse(str(roots.urdf), _xml_parser()).getroot()
     for texture in list(root.iter("texture")):
         texture.getparent().remove(texture)
+    files: dict[Path, None] = {}
     for link in root.iter("link"):
         for element in list(link.findall(kind)):
             for mesh in element.iter("mesh"):
                 if not meshes:
                     link.remove(element)
                     break
-                mesh.set("filename", str(resolve_mesh(mesh.get("filename", ""), roots)))
-    return str(etree.tostring(root, encoding="unicode"))
+                real = resolve_mesh(mesh.get("filename", ""), roots)
+                files[real] = None
+                mesh.set("filename", str(real))
+    return str(etree.tostring(root, encoding="unicode")), tuple(files)
+
+
+def confined_geometry_xml(roots: AssetRoots, kind: str, *, meshes: bool = True) -> str:
+    """The text of :func:`confined_geometry`."""
+    return confined_geometry(roots, kind, meshes=meshes)[0]
 
 
 # ---------------------------------------------------------------------------- textures

@@ -51,12 +51,15 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from . import limits
 from ._ranges import one_line
 from .errors import RobotDescriptionError, RobotWarning, did_you_mean
 from .resources import (
+    MESH_LIMIT_HINT,
     AssetRoots,
     asset_roots,
-    confined_geometry_xml,
+    confined_geometry,
+    confined_resolver,
     loader_reason,
     resolve_mesh,
 )
@@ -352,6 +355,8 @@ def load_robot(
     auto_lock_casters: bool = True,
     max_joints: int | None = None,
     max_depth: int | None = None,
+    max_geometries: int | None = None,
+    max_mesh_bytes: int | None = None,
 ) -> Robot:
     """Load a mobile manipulator.
 
@@ -391,10 +396,17 @@ def load_robot(
         any of whose joints is named in ``wheels``, ``arms`` or ``lock`` is left to that
         choice; ``False`` leaves every caster to the caller (unlocked casters become arm
         joints, which no controller can drive: lock them yourself).
-    max_joints, max_depth:
-        the largest number of URDF joints and kinematic-tree depth accepted (defaults
-        :data:`mmctrl.limits.MAX_JOINTS` and :data:`mmctrl.limits.MAX_DEPTH`, 256 each),
-        checked before Pinocchio reads the file.
+    max_joints, max_depth, max_geometries:
+        the largest number of URDF joints that move, kinematic-tree depth and ``<visual>``
+        plus ``<collision>`` elements accepted (defaults :data:`mmctrl.limits.MAX_JOINTS`,
+        200, :data:`mmctrl.limits.MAX_DEPTH`, 256, :data:`mmctrl.limits.MAX_GEOMETRIES`,
+        1,000), checked before Pinocchio reads the file.
+    max_mesh_bytes:
+        the largest total size of the mesh files opened (default
+        :data:`mmctrl.limits.MAX_MESH_BYTES`, 32 MB), checked before any is read. Only
+        visual meshes (with ``visuals``) and a wheel's meshes, when its radius is read from
+        them, are opened: collision meshes are never loaded (nothing here uses them; the
+        wheel and caster shapes are primitives).
     package_dirs:
         folders searched for ``package://`` meshes; with the URDF's own folder tree and
         ``ROS_PACKAGE_PATH``, the only folders meshes are read from (:mod:`mmctrl.resources`).
@@ -406,8 +418,13 @@ def load_robot(
     if repair_inertia is None:
         repair_inertia = bool(defaults.get("repair_inertia", False))
     summary = check_urdf(
-        path, repair_inertia=repair_inertia, max_joints=max_joints, max_depth=max_depth
+        path,
+        repair_inertia=repair_inertia,
+        max_joints=max_joints,
+        max_depth=max_depth,
+        max_geometries=max_geometries,
     )
+    mesh_budget = _mesh_budget(max_mesh_bytes)
     name = name or summary.name or path.stem
     inertials = _link_inertials(path)
     mimics, transmitted = _urdf_actuation(path)
@@ -415,10 +432,11 @@ def load_robot(
 
     full = _build_model(path)
     _apply_inertia_repairs(full, summary.inertia_repairs, inertials)
-    roots = asset_roots(path, dirs)
-    # visual meshes are opened only when something draws (primitives always stay)
+    roots = asset_roots(path, dirs, mesh_budget)
+    # visual meshes are opened only when something draws, collision meshes never (the
+    # primitives always stay: wheels and casters are found from cylinders and spheres)
     geometries = [
-        _build_geometry(full, roots, pin.GeometryType.COLLISION, meshes=True),
+        _build_geometry(full, roots, pin.GeometryType.COLLISION, meshes=False),
         _build_geometry(full, roots, pin.GeometryType.VISUAL, meshes=visuals),
     ]
     movable = [full.names[j] for j in range(2, full.njoints)]
@@ -841,6 +859,8 @@ def load_robot_spec(spec: Mapping[str, Any], *, visuals: bool = False) -> Robot:
         auto_lock_casters=spec.get("auto_lock_casters", True),
         max_joints=spec.get("max_joints"),
         max_depth=spec.get("max_depth"),
+        max_geometries=spec.get("max_geometries"),
+        max_mesh_bytes=spec.get("max_mesh_bytes"),
         package_dirs=spec.get("package_dirs", ()),
         visuals=visuals,
     )
@@ -862,11 +882,31 @@ def _build_model(path: Path) -> pin.Model:
         ) from None
 
 
+def _mesh_budget(value: int | None) -> int:
+    if value is None:
+        return limits.MAX_MESH_BYTES
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise RobotDescriptionError(f"max_mesh_bytes must be an integer >= 1, got {value!r}")
+    return value
+
+
+def _check_mesh_total(roots: AssetRoots, files: Sequence[Path]) -> None:
+    """Refuse mesh files whose total size is over ``roots.max_mesh_bytes``, before any is read."""
+    total = sum(f.stat().st_size for f in dict.fromkeys(files))
+    if roots.max_mesh_bytes is not None and total > roots.max_mesh_bytes:
+        raise RobotDescriptionError(
+            f"{roots.urdf}: its {_count(list(dict.fromkeys(files)), 'mesh file', 'mesh files')} "
+            f"take {total} bytes, over the limit of {roots.max_mesh_bytes} bytes; raise it "
+            f"with {MESH_LIMIT_HINT}"
+        )
+
+
 def _build_geometry(
     model: pin.Model, roots: AssetRoots, kind: pin.GeometryType, *, meshes: bool
 ) -> pin.GeometryModel:
     name = str(kind).split(".")[-1].lower()
-    xml = confined_geometry_xml(roots, name, meshes=meshes)  # confined, resolved meshes
+    xml, files = confined_geometry(roots, name, meshes=meshes)  # confined, resolved meshes
+    _check_mesh_total(roots, files)
     try:
         return pin.buildGeomFromUrdfString(model, xml, kind, package_dirs=[])
     except (ValueError, RuntimeError, OSError) as exc:
@@ -1102,12 +1142,22 @@ def _mesh_wheel_radius(path: Path, summary: Any, joint: str, roots: AssetRoots) 
             str(path), load_meshes=False, build_scene_graph=False, filename_handler=resolve
         )
         link = urdf.link_map[info.child]
+    except Exception:  # an unreadable file: the caller asks for an explicit radius
+        return None
+    items = [
+        (item, item.geometry.mesh)
+        for item in (*link.collisions, *link.visuals)
+        if item.geometry is not None and item.geometry.mesh is not None
+    ]
+    # confined, in an accepted format, within the size limit (refused, not skipped)
+    files = [resolve_mesh(mesh.filename, roots) for _, mesh in items]
+    _check_mesh_total(roots, files)
+    try:
         radii = []
-        for item in (*link.collisions, *link.visuals):
-            mesh = item.geometry.mesh if item.geometry is not None else None
-            if mesh is None:
-                continue
-            shape: Any = trimesh.load(resolve(mesh.filename), force="mesh")
+        for real, (item, mesh) in zip(files, items, strict=True):
+            # trimesh follows a mesh's references itself: only inside the roots
+            resolver = confined_resolver(real, roots)
+            shape: Any = trimesh.load(str(real), force="mesh", resolver=resolver)
             vertices = np.array(shape.vertices, dtype=float)
             if mesh.scale is not None:
                 vertices = vertices * np.asarray(mesh.scale, dtype=float)

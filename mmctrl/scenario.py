@@ -20,8 +20,10 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     [robot.arms]               # optional where detectable: arm -> joints in chain order
     right = ["right_arm_joint1", "right_arm_joint2"]
     auto_lock_casters = true   # optional: lock the detected passive casters at 0
-    max_joints = 256           # optional: raise the URDF size limits (see mmctrl.limits)
+    max_joints = 200           # optional: raise the URDF size limits (see mmctrl.limits)
     max_depth = 256
+    max_geometries = 1000
+    max_mesh_bytes = 32000000
     [robot.lock]               # optional: joint name or glob pattern -> value [rad or m]
     "caster_*" = 0.0           # (quote patterns; an exact name wins over a pattern)
 
@@ -158,6 +160,8 @@ NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
     "robot.lock.*": (ANY, "scalar"),
     "robot.max_joints": (Range(1, None, integer=True), "scalar"),
     "robot.max_depth": (Range(1, None, integer=True), "scalar"),  # at most HARD_MAX_DEPTH
+    "robot.max_geometries": (Range(1, None, integer=True), "scalar"),
+    "robot.max_mesh_bytes": (Range(1, None, integer=True), "scalar"),
     "limits.memory": (Range(0.0, None, open_low=True), "scalar"),  # bytes
     "limits.substeps": (Range(1, None, integer=True), "scalar"),
     "reference.base.center": (ANY, "vector"),
@@ -368,6 +372,8 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "robot.auto_lock_casters",
     "robot.max_joints",
     "robot.max_depth",
+    "robot.max_geometries",
+    "robot.max_mesh_bytes",
     "robot.package_dirs",
     # (further [robot] keys go here, each with its row in docs/scenarios.md)
     # [reference]

@@ -304,6 +304,7 @@ def check_urdf(
     repair_inertia: bool = False,
     max_joints: int | None = None,
     max_depth: int | None = None,
+    max_geometries: int | None = None,
 ) -> UrdfSummary:
     """Strictly parse and validate a URDF and return its :class:`UrdfSummary`.
 
@@ -312,18 +313,22 @@ def check_urdf(
     the network is never used, XML errors are never recovered from. Every problem raises
     RobotDescriptionError with a one-line message that starts with the path.
 
-    ``max_joints`` (default :data:`mmctrl.limits.MAX_JOINTS`, 256) bounds the number of
-    ``<joint>`` elements and ``max_depth`` (default :data:`mmctrl.limits.MAX_DEPTH`, 256, at
-    most :data:`mmctrl.limits.HARD_MAX_DEPTH`) the depth of the kinematic tree; both are
-    checked right after parsing, before any per-link work, so an oversized file never
-    reaches Pinocchio (whose memory grows with the cube of the joints and whose parser
-    recurses once per level).
+    ``max_joints`` (default :data:`mmctrl.limits.MAX_JOINTS`, 200) bounds the number of
+    ``<joint>`` elements that move (every type but ``fixed``), ``max_depth`` (default
+    :data:`mmctrl.limits.MAX_DEPTH`, 256, at most :data:`mmctrl.limits.HARD_MAX_DEPTH`) the
+    depth of the kinematic tree and ``max_geometries`` (default
+    :data:`mmctrl.limits.MAX_GEOMETRIES`, 1,000) the ``<visual>`` and ``<collision>``
+    elements; all are checked right after parsing, before any per-link work, so an
+    oversized file never reaches Pinocchio (whose memory grows with the cube of the moving
+    joints, whose geometry build with a power of the shapes, and whose parser recurses once
+    per level).
 
     ``repair_inertia``: replace invalid inertias by the nearest valid ones (recorded in
     ``inertia_repairs``) instead of refusing them.
     """
     joint_cap = _limit_argument("max_joints", max_joints, limits.MAX_JOINTS, None)
     depth_cap = _limit_argument("max_depth", max_depth, limits.MAX_DEPTH, limits.HARD_MAX_DEPTH)
+    geometry_cap = _limit_argument("max_geometries", max_geometries, limits.MAX_GEOMETRIES, None)
     if text is None:
         file_path, text = read_urdf_text(path)
     else:
@@ -331,7 +336,7 @@ def check_urdf(
     try:
         data = _screen_text(text)
         root = _parse_xml(data)
-        return _check_tree(file_path, root, repair_inertia, joint_cap, depth_cap)
+        return _check_tree(file_path, root, repair_inertia, joint_cap, depth_cap, geometry_cap)
     except _CheckError as exc:
         raise _error(file_path, str(exc)) from None
 
@@ -818,6 +823,8 @@ def _joint_info(joint: etree._Element, name: str) -> tuple[JointInfo, str | None
 
 
 def _check_root_element(root: etree._Element) -> str:
+    if root.tag != "robot" and etree.QName(root).localname == "robot":
+        _check_namespaces(root)  # a namespaced <robot>: say so
     if root.tag != "robot":
         raise _CheckError(f"root element is <{_clean(str(root.tag))}>, expected <robot>")
     name = root.get("name")
@@ -828,7 +835,30 @@ def _check_root_element(root: etree._Element) -> str:
             f"contains the xacro element <{_clean(str(el.tag))}> (line {el.sourceline}); "
             "run xacro first"
         )
+    _check_namespaces(root)
     return name
+
+
+def _check_namespaces(root: etree._Element) -> None:
+    """Refuse an element in an XML namespace outside ``<gazebo>`` extensions.
+
+    The URDF parsers disagree on them: Pinocchio's and MuJoCo's (tinyxml) read
+    ``<visual xmlns="urn:x">`` as ``<visual>`` and skip ``<x:visual>``, yourdfpy and lxml
+    (these checks) skip both; a namespaced ``<visual>`` would load a mesh nothing checked.
+    Gazebo blocks, which no parser here reads, may hold namespaced plugin elements.
+    """
+    for el in root.iter():
+        if not isinstance(el.tag, str) or etree.QName(el).namespace is None:
+            continue
+        if any(a.tag == "gazebo" for a in el.iterancestors()):
+            continue
+        local = _clean(etree.QName(el).localname)
+        raise _CheckError(
+            f"element <{local}> (line {el.sourceline}) is in the XML namespace "
+            f"{_quote(str(etree.QName(el).namespace))}; URDF elements take no namespace "
+            f"(Pinocchio would read it as <{local}>, other parsers skip it): remove the "
+            "xmlns declaration or the prefix"
+        )
 
 
 def _unique_names(elements: list[etree._Element], kind: str) -> list[str]:
@@ -945,6 +975,7 @@ def _check_tree(
     repair_inertia: bool = False,
     max_joints: int = limits.MAX_JOINTS,
     max_depth: int = limits.MAX_DEPTH,
+    max_geometries: int = limits.MAX_GEOMETRIES,
 ) -> UrdfSummary:
     robot_name = _check_root_element(root)
     link_els = root.findall("link")
@@ -952,11 +983,21 @@ def _check_tree(
     for kind, count in (("links", len(link_els)), ("joints", len(joint_els))):
         if count > MAX_ELEMENTS:
             raise _CheckError(f"has {count} {kind}, over the limit of {MAX_ELEMENTS}")
-    if len(joint_els) > max_joints:
+    moving = sum(1 for el in joint_els if el.get("type") != "fixed")
+    if moving > max_joints:
         raise _CheckError(
-            f"has {len(joint_els)} joints, over the limit of {max_joints}; raise it with "
-            f"[robot] max_joints = {len(joint_els)} in the scenario, --max-joints "
-            f"{len(joint_els)} or load_robot(max_joints={len(joint_els)})"
+            f"has {moving} joints that move (fixed ones not counted), over the limit of "
+            f"{max_joints} (Pinocchio's model data takes about 64 nv^3 bytes); raise it with "
+            f"[robot] max_joints = {moving} in the scenario, --max-joints {moving} or "
+            f"load_robot(max_joints={moving})"
+        )
+    shapes = sum(len(el.findall("visual")) + len(el.findall("collision")) for el in link_els)
+    if shapes > max_geometries:
+        raise _CheckError(
+            f"has {shapes} <visual> and <collision> elements, over the limit of "
+            f"{max_geometries} (Pinocchio's geometry build grows faster than their square); "
+            f"raise it with [robot] max_geometries = {shapes} in the scenario, "
+            f"--max-geometries {shapes} or load_robot(max_geometries={shapes})"
         )
     _check_depth(root, joint_els, max_depth)
     if not link_els:

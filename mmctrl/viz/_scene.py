@@ -294,18 +294,29 @@ def confined_visualizer(model: Any, visual_model: Any, asset_roots: Sequence[Any
     from pinocchio.visualize import MeshcatVisualizer
     from pinocchio.visualize.meshcat_visualizer import DaeMeshGeometry
 
-    from ..resources import PACKAGE_HINT, UntrustedFileError, dae_with_textures, inside
+    from ..resources import (
+        MESH_FORMATS,
+        PACKAGE_HINT,
+        UntrustedFileError,
+        dae_with_textures,
+        inside,
+    )
 
     roots = None if asset_roots is None else [Path(os.path.realpath(r)) for r in asset_roots]
     if roots is not None:
         for go in visual_model.geometryObjects:
             mesh = str(go.meshPath)
-            if mesh and Path(mesh).suffix.lower() in (".dae", ".obj", ".stl"):
+            if mesh and Path(mesh).suffix:  # a file (primitives are named BOX, SPHERE, ...)
                 real = Path(os.path.realpath(mesh))
                 if not inside(real, roots):
                     raise UntrustedFileError(
                         f"visual {go.name!r}: mesh {mesh} lies outside the trusted folders "
                         f"({PACKAGE_HINT})"
+                    )
+                if real.suffix.lower() not in MESH_FORMATS:
+                    raise UntrustedFileError(
+                        f"visual {go.name!r}: mesh {mesh}: the format {real.suffix!r} is not "
+                        f"accepted (accepted: {', '.join(MESH_FORMATS)})"
                     )
 
     class _Confined(MeshcatVisualizer):  # type: ignore[misc]

@@ -58,7 +58,8 @@ def robot_for_log(
     if not spec:
         raise MmctrlError("the log does not say which robot it was recorded on (no robot_spec)")
     if isinstance(spec, dict):  # a log cannot raise the URDF size limits (mmctrl.limits)
-        spec = {k: v for k, v in spec.items() if k not in ("max_joints", "max_depth")}
+        raisers = ("max_joints", "max_depth", "max_geometries", "max_mesh_bytes")
+        spec = {k: v for k, v in spec.items() if k not in raisers}
     if trusted is not None:
         spec = _trusted_spec(spec, [*trusted, *package_dirs])
     if package_dirs:
