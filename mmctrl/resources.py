@@ -28,8 +28,8 @@ references mmctrl reads and confines before any loader opens the file:
   (``map_Kd``, ``bump``, ...), must resolve inside the roots (``call``/``csh`` refused);
 * PLY: every header ``comment TextureFile`` name inside the roots;
 * glTF (``.gltf``) and GLB (``.glb``): every ``uri`` of the JSON (buffers, images, any
-  extension) a ``data:`` URI or a relative name inside the roots; a GLB's own binary chunk
-  is fine;
+  extension) a ``data:`` URI or a file name (no other scheme) inside the roots; a GLB's
+  own binary chunk is fine;
 * COLLADA (``.dae``): assimp reads no external file; the viewer's textures are confined by
   :func:`dae_with_textures`.
 
@@ -375,11 +375,6 @@ def _check_gltf(real: Path, folders: Sequence[Path], where: str) -> None:
                         raise UntrustedFileError(
                             f"{where}: the glTF uri {_short(value)!r} is neither data: nor a "
                             "relative file name"
-                        )
-                    if value.startswith("/"):
-                        raise UntrustedFileError(
-                            f"{where}: the glTF uri {_short(value)!r} is an absolute path; a "
-                            "glTF may name files only relative to itself"
                         )
                     _refuse_outside(real.parent, value, folders, where, "glTF uri")
                 else:

@@ -986,8 +986,8 @@ def _check_tree(
     moving = sum(1 for el in joint_els if el.get("type") != "fixed")
     if moving > max_joints:
         raise _CheckError(
-            f"has {moving} joints that move (fixed ones not counted), over the limit of "
-            f"{max_joints} (Pinocchio's model data takes about 64 nv^3 bytes); raise it with "
+            f"has {moving} joints, over the limit of {max_joints} joints that move (fixed "
+            "ones not counted; Pinocchio's model data takes about 64 nv^3 bytes); raise it with "
             f"[robot] max_joints = {moving} in the scenario, --max-joints {moving} or "
             f"load_robot(max_joints={moving})"
         )

@@ -105,7 +105,7 @@ def assert_refused(args: list[str], cwd: Path, *needles: str) -> str:
 
 def test_10000_link_chain_refused_before_pinocchio(tmp_path: Path) -> None:
     urdf = chain_urdf(tmp_path / "chain.urdf", 10_000)
-    line = assert_refused(["inspect", str(urdf)], tmp_path, "10002 joints", "limit of 256")
+    line = assert_refused(["inspect", str(urdf)], tmp_path, "10002 joints", "limit of 200")
     assert "--max-joints" in line and "max_joints" in line  # says how to raise it
 
 
@@ -122,7 +122,7 @@ def test_oversized_urdf_never_reaches_pinocchio(tmp_path: Path, monkeypatch: Any
 
     monkeypatch.setattr(robot_module.pin, "buildModelFromUrdf", boom)
     urdf = chain_urdf(tmp_path / "chain.urdf", 10_000)
-    with pytest.raises(RobotDescriptionError, match="over the limit of 256"):
+    with pytest.raises(RobotDescriptionError, match="over the limit of 200"):
         robot_module.load_robot(urdf)
     # raising the joint limit leaves the depth limit, which never exceeds the hard one
     with pytest.raises(RobotDescriptionError, match="more than 256 joints deep"):
@@ -318,7 +318,7 @@ def test_a_log_cannot_raise_the_joint_limit(tmp_path: Path) -> None:
     urdf = chain_urdf(tmp_path / "chain.urdf", 400)
     spec = {"source": str(urdf), "max_joints": 100_000, "max_depth": 1000}
     log: Any = SimpleNamespace(meta={"robot_spec": spec})
-    with pytest.raises(RobotDescriptionError, match="402 joints, over the limit of 256"):
+    with pytest.raises(RobotDescriptionError, match="402 joints, over the limit of 200"):
         robot_for_log(log)
 
 
@@ -356,3 +356,110 @@ def test_dask_killed_worker_is_an_error_row(tmp_path: Path, monkeypatch: Any) ->
         )
     assert [r["status"] for r in result.rows] == ["error", "ok"]
     assert "KilledWorker" in result.rows[0]["message"]
+
+
+# ------------------------------------------------------------------ geometry and meshes
+
+
+def shapes_urdf(path: Path, boxes: int, extra: str = "") -> Path:
+    """The chain robot without links, its base carrying ``boxes`` collision boxes."""
+    text = chain_urdf(path, 0).read_text()
+    many = "".join(
+        f'<collision><origin xyz="{0.001 * i} 0 0"/><geometry><box size="0.1 0.1 0.1"/>'
+        "</geometry></collision>"
+        for i in range(boxes)
+    )
+    text = text.replace(
+        f'<link name="base_link">{_INERTIAL}', f'<link name="base_link">{_INERTIAL}{many}{extra}'
+    )
+    path.write_text(text)
+    return path
+
+
+def sparse_stl(path: Path, triangles: int) -> Path:
+    """A binary STL of ``triangles`` (degenerate) triangles, its body a hole in the file."""
+    with path.open("wb") as fh:
+        fh.write(b"\0" * 80 + triangles.to_bytes(4, "little"))
+        fh.truncate(84 + 50 * triangles)
+    return path
+
+
+@pytest.mark.parametrize("boxes", [5_000, 20_000])
+def test_thousands_of_collision_boxes_refused_before_pinocchio(tmp_path: Path, boxes: int) -> None:
+    urdf = shapes_urdf(tmp_path / "boxes.urdf", boxes)
+    line = assert_refused(["inspect", str(urdf)], tmp_path, f"{boxes + 2} <visual> and")
+    assert "over the limit of 1000" in line and "--max-geometries" in line
+    assert "max_geometries" in line
+
+
+def test_geometry_limit_raised(tmp_path: Path) -> None:
+    from mmctrl.robot import load_robot
+
+    urdf = shapes_urdf(tmp_path / "boxes.urdf", 20)
+    with pytest.raises(RobotDescriptionError, match="22 <visual> and <collision> elements"):
+        load_robot(urdf, max_geometries=10, visuals=False)
+    assert load_robot(urdf, max_geometries=22, visuals=False).radius == pytest.approx(0.1)
+
+
+def test_a_254_joint_chain_refused_before_pinocchio(tmp_path: Path) -> None:
+    urdf = chain_urdf(tmp_path / "chain.urdf", 252)
+    line = assert_refused(["inspect", str(urdf)], tmp_path, "254 joints, over the limit of 200")
+    assert "--max-joints" in line and "max_joints" in line
+
+
+def test_fixed_joints_are_not_counted(tmp_path: Path) -> None:
+    from mmctrl.urdf_check import check_urdf
+
+    text = chain_urdf(tmp_path / "chain.urdf", 300).read_text()
+    fixed = tmp_path / "fixed.urdf"
+    fixed.write_text(text.replace('type="revolute"', 'type="fixed"'))
+    assert len(check_urdf(fixed).joints) == 302
+
+
+def test_a_50mb_collision_stl_is_never_opened(tmp_path: Path) -> None:
+    """Physics needs no collision mesh: inspect does not read it (it took 29 s and 1.25 GB)."""
+    (tmp_path / "robot").mkdir()
+    sparse_stl(tmp_path / "robot" / "big.stl", 1_000_000)
+    mesh = '<collision><geometry><mesh filename="big.stl"/></geometry></collision>'
+    urdf = shapes_urdf(tmp_path / "robot" / "mm.urdf", 0, mesh)
+    code, err, wall, peak = run_cli(["inspect", str(urdf)], tmp_path)
+    assert code == 0, err
+    assert peak < RSS_BYTES, f"{peak / 1e6:.0f} MB"
+
+
+def test_a_50mb_visual_stl_refused_before_reading(tmp_path: Path) -> None:
+    (tmp_path / "robot").mkdir()
+    sparse_stl(tmp_path / "robot" / "big.stl", 1_000_000)
+    mesh = '<visual><geometry><mesh filename="big.stl"/></geometry></visual>'
+    urdf = shapes_urdf(tmp_path / "robot" / "mm.urdf", 0, mesh)
+    (tmp_path / "sc.toml").write_text(
+        f'name = "big"\nduration = 0.01\ndt = 0.001\n[robot]\nurdf = "{urdf}"\n'
+        '[reference.base]\ntype = "line"\nstart = [0.0, 0.0]\nheading_deg = 0.0\n'
+        "speed = 0.2\n[initial]\npose = [0.0, 0.05, 0.0]\n"
+        '[controllers.ctc]\nkinematic = "kanayama"\n'
+    )
+    args = ["run", "sc.toml", "--quiet", "--no-figures", "--out", str(tmp_path / "out")]
+    args += ["--replay", str(tmp_path / "out" / "r.html")]
+    line = assert_refused(args, tmp_path, "50000084 bytes", "over the limit of 32000000")
+    assert "max_mesh_bytes" in line
+    assert not (tmp_path / "out" / "metrics.json").exists()
+
+
+def test_the_mesh_files_together_are_limited(tmp_path: Path) -> None:
+    from mmctrl.robot import load_robot
+
+    (tmp_path / "robot").mkdir()
+    meshes = ""
+    for name in ("a.stl", "b.stl"):
+        sparse_stl(tmp_path / "robot" / name, 10)
+        meshes += f'<visual><geometry><mesh filename="{name}"/></geometry></visual>'
+    urdf = shapes_urdf(tmp_path / "robot" / "mm.urdf", 0, meshes)
+    with pytest.raises(
+        RobotDescriptionError,
+        match="2 mesh files take 1168 bytes, over the limit of 1000.*max_mesh_bytes",
+    ):
+        load_robot(urdf, max_mesh_bytes=1000)
+    with pytest.raises(RobotDescriptionError, match="584 bytes, over the limit of 500"):
+        load_robot(urdf, max_mesh_bytes=500)
+    assert len(load_robot(urdf, max_mesh_bytes=1168).visual_model.geometryObjects) == 4
+    assert load_robot(urdf, max_mesh_bytes=10, visuals=False).visual_model is None
