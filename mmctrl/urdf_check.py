@@ -848,8 +848,8 @@ def _check_namespaces(root: etree._Element) -> None:
     Gazebo blocks, which no parser here reads, may hold namespaced plugin elements.
     """
     for el in root.iter():
-        if not isinstance(el.tag, str) or etree.QName(el).namespace is None:
-            continue
+        if not isinstance(el.tag, str) or not el.tag.startswith("{"):
+            continue  # comments, processing instructions, un-namespaced elements
         if any(a.tag == "gazebo" for a in el.iterancestors()):
             continue
         local = _clean(etree.QName(el).localname)

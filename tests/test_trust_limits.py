@@ -384,10 +384,22 @@ def sparse_stl(path: Path, triangles: int) -> Path:
     return path
 
 
+def small_stl(path: Path, triangles: int) -> Path:
+    """A binary STL of ``triangles`` small real triangles."""
+    import struct
+
+    body = b"".join(
+        struct.pack("<12fH", 0, 0, 1, 0, 0, 0.01 * i, 0.1, 0, 0.01 * i, 0, 0.1, 0.01 * i, 0)
+        for i in range(triangles)
+    )
+    path.write_bytes(b"\0" * 80 + struct.pack("<I", triangles) + body)
+    return path
+
+
 @pytest.mark.parametrize("boxes", [5_000, 20_000])
 def test_thousands_of_collision_boxes_refused_before_pinocchio(tmp_path: Path, boxes: int) -> None:
     urdf = shapes_urdf(tmp_path / "boxes.urdf", boxes)
-    line = assert_refused(["inspect", str(urdf)], tmp_path, f"{boxes + 2} <visual> and")
+    line = assert_refused(["inspect", str(urdf)], tmp_path, f"{boxes + 4} <visual> and")
     assert "over the limit of 1000" in line and "--max-geometries" in line
     assert "max_geometries" in line
 
@@ -396,9 +408,9 @@ def test_geometry_limit_raised(tmp_path: Path) -> None:
     from mmctrl.robot import load_robot
 
     urdf = shapes_urdf(tmp_path / "boxes.urdf", 20)
-    with pytest.raises(RobotDescriptionError, match="22 <visual> and <collision> elements"):
+    with pytest.raises(RobotDescriptionError, match="24 <visual> and <collision> elements"):
         load_robot(urdf, max_geometries=10, visuals=False)
-    assert load_robot(urdf, max_geometries=22, visuals=False).radius == pytest.approx(0.1)
+    assert load_robot(urdf, max_geometries=24, visuals=False).radius == pytest.approx(0.1)
 
 
 def test_a_254_joint_chain_refused_before_pinocchio(tmp_path: Path) -> None:
@@ -410,10 +422,12 @@ def test_a_254_joint_chain_refused_before_pinocchio(tmp_path: Path) -> None:
 def test_fixed_joints_are_not_counted(tmp_path: Path) -> None:
     from mmctrl.urdf_check import check_urdf
 
-    text = chain_urdf(tmp_path / "chain.urdf", 300).read_text()
+    chain = chain_urdf(tmp_path / "chain.urdf", 250)
+    with pytest.raises(RobotDescriptionError, match="252 joints, over the limit of 200"):
+        check_urdf(chain)
     fixed = tmp_path / "fixed.urdf"
-    fixed.write_text(text.replace('type="revolute"', 'type="fixed"'))
-    assert len(check_urdf(fixed).joints) == 302
+    fixed.write_text(chain.read_text().replace('type="revolute"', 'type="fixed"'))
+    assert len(check_urdf(fixed).joints) == 252
 
 
 def test_a_50mb_collision_stl_is_never_opened(tmp_path: Path) -> None:
@@ -451,7 +465,7 @@ def test_the_mesh_files_together_are_limited(tmp_path: Path) -> None:
     (tmp_path / "robot").mkdir()
     meshes = ""
     for name in ("a.stl", "b.stl"):
-        sparse_stl(tmp_path / "robot" / name, 10)
+        small_stl(tmp_path / "robot" / name, 10)
         meshes += f'<visual><geometry><mesh filename="{name}"/></geometry></visual>'
     urdf = shapes_urdf(tmp_path / "robot" / "mm.urdf", 0, meshes)
     with pytest.raises(
