@@ -779,7 +779,7 @@ def test_long_chain_passes() -> None:
         return "".join(parts)
 
     start = time.perf_counter()
-    with pytest.raises(RobotDescriptionError, match="9999 joints, over the limit of 256"):
+    with pytest.raises(RobotDescriptionError, match="9999 joints, over the limit of 200"):
         check_urdf(FAKE_PATH, chain(10_000))
     count = 1001  # 1000 joints deep: the hard limit
     summary = check_urdf(FAKE_PATH, chain(count), max_joints=count, max_depth=count - 1)
