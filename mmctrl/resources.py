@@ -57,6 +57,7 @@ __all__ = [
     "AssetWarning",
     "UntrustedFileError",
     "asset_roots",
+    "check_mesh_file",
     "confined_geometry",
     "confined_geometry_xml",
     "confined_resolver",

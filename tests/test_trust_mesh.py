@@ -384,3 +384,19 @@ def test_no_process_opens_the_outside_file(world: Path, case: str, command: str)
     secrets = ("secret_key.txt", "secret.mtl", "secret.ply")
     assert [line for line in lines if any(s in line for s in secrets)] == []
     assert leaked(world / "out", MARKER) == [] and holds_vertices(world / "out") == []
+
+
+@pytest.mark.skipif(STRACE is None, reason="strace is not installed")
+def test_a_dae_texture_outside_is_never_opened(world: Path) -> None:
+    """COLLADA stays accepted: assimp reads no texture, the viewer drops the outside one."""
+    from test_trust_files import DAE
+
+    (world / "secret.png").write_bytes(b"\x89PNG\r\n\x1a\n" + SECRET)
+    images = '<image id="img"><init_from>../../secret.png</init_from></image>'
+    _, log = robot_with(world, _file("part.dae", DAE.format(images=images).encode()))
+    code, err, lines = opened(["replay", str(log), "-o", "out/r.html"], world, world / "t.txt")
+    assert code == 0, err
+    assert "dropped" in err
+    assert any("part.dae" in line for line in lines)  # the trace works
+    assert [line for line in lines if "secret.png" in line] == []
+    assert leaked(world / "out", MARKER) == []
