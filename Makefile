@@ -44,14 +44,18 @@ demo: setup
 	@echo "Replays: results/case-a/replay.html and results/case-b/replay.html"
 	@echo "Run mmctrl yourself: $(VENV)/bin/mmctrl --help (or: source $(VENV)/bin/activate)"
 
-# Headless Chromium for the browser tests of the meshcat replay (Debian's package).
+# Debian's packages some tests use: headless Chromium (the meshcat replay's browser tests)
+# and strace (the trust tests that no file outside the robot's folders is opened). Each is
+# installed when missing and we are root with apt; otherwise its tests are skipped.
 browser:
-	@command -v chromium >/dev/null 2>&1 || { \
+	@missing=""; command -v chromium >/dev/null 2>&1 || missing="chromium"; \
+	command -v strace >/dev/null 2>&1 || missing="$$missing strace"; \
+	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-	    echo "installing Debian's chromium for the browser tests"; \
-	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
-	      || echo "warning: could not install chromium; browser tests will be skipped"; \
-	  else echo "warning: chromium not found; browser tests will be skipped"; fi; }
+	    echo "installing Debian's$$missing for the tests"; \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null) \
+	      || echo "warning: could not install$$missing; their tests will be skipped"; \
+	  else echo "warning:$$missing not found; their tests will be skipped"; fi; fi
 
 lint: setup-dev
 	$(PY) -m ruff check mmctrl tests demos benchmarks requirements
