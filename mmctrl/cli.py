@@ -44,6 +44,7 @@ import numpy as np
 from ._ranges import ANY, COUNT, DURATION, FPS, LENGTH, PORT, POSITIVE, SECONDS, SEED, one_line
 from .errors import MmctrlError
 from .log import MAX_LOG_BYTES
+from .outputs import json_text
 from .scenario import PLANT_ENGINES
 
 __all__ = ["EXIT_DIVERGED", "EXIT_INTERRUPTED", "EXIT_REFUSED", "build_parser", "main"]
@@ -204,7 +205,7 @@ def _inspect(args: argparse.Namespace) -> int:
         "checks": checks,
     }
     if args.json:
-        print(json.dumps(info, indent=2))
+        print(json_text(info), end="")
         return 0
     print(robot.describe())
     print(f"  source: {robot.source}")
@@ -293,21 +294,25 @@ def _progress_factory(enabled: bool) -> Any:
     return progress_factory(enabled)
 
 
-def _split_names(text: str | None) -> list[str] | None:
+def _split_names(text: str | None, what: str = "--controllers") -> list[str] | None:
+    """The names of a comma-separated option (``what``: the option, for the message)."""
     if text is None:
         return None
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
-        raise MmctrlError("--controllers: expected a comma-separated list of names")
+        raise MmctrlError(f"{what}: expected a comma-separated list of names")
     return names
 
 
-def _inputs(scenario: Any) -> list[Path]:
-    """The files a run reads (never overwritten without --force)."""
-    paths = [Path(scenario.source)]
+def _inputs(scenario: Any, *more: Any) -> list[Path]:
+    """The files a run reads (never overwritten without --force): the scenario, its robot
+    and ``more`` (``--gains``)."""
+    from .outputs import input_files
+
+    paths = [scenario.source, *(m for m in more if m is not None)]
     with contextlib.suppress(MmctrlError, KeyError, TypeError, ValueError):
-        paths.append(Path(str(scenario.robot_spec()["source"])))
-    return [p for p in paths if p.is_file()]
+        paths.append(str(scenario.robot_spec()["source"]))
+    return input_files(*paths)
 
 
 def _metric(value: Any, width: int, spec: str) -> str:
@@ -359,7 +364,8 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
     for name in planned_names:
         scenario.controller_params(name)  # unknown names: refused before --out is created
     tuned_scenario, tuned_names = _tuned_variant(args, scenario, planned_names)
-    with OutputFolder(out, force=args.force, inputs=_inputs(scenario)) as folder:
+    inputs = _inputs(scenario, getattr(args, "gains", None))
+    with OutputFolder(out, force=args.force, inputs=inputs) as folder:
         # refuse before simulating: every file this command will write
         planned = [f"{n}.{ext}" for n in planned_names for ext in ("npz", "csv")]
         planned.append("metrics.json")
@@ -399,7 +405,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
         if interrupted:
             folder.finish()
             if args.json:
-                print(json.dumps(data))
+                print(json_text(data, indent=None), end="")
             else:
                 _print_summary(data)
             done = ", ".join(results) or "none"
@@ -482,7 +488,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
         data["claims"] = claims
         data["claims_readings"] = readings
     if args.json:
-        print(json.dumps(data))
+        print(json_text(data, indent=None), end="")
     else:
         _print_summary(data)
         print(f"wrote {len(written)} files to {out}")
@@ -588,10 +594,10 @@ def _compare_plants(args: argparse.Namespace) -> int:
     """``compare --plants A,B``: the comparison on each plant into ``<out>/<plant>/`` (its
     own report, logs and figures), then ``plants.md`` and ``plants.html`` in ``<out>``: the
     controllers on every plant side by side and the claims per plant."""
-    from .outputs import OutputFolder
+    from .outputs import OutputFolder, read_regular
     from .plants_report import write_plants_report
 
-    plants = _split_names(args.plants) or []
+    plants = _split_names(args.plants, "--plants") or []
     for plant in plants:
         if plant not in PLANT_ENGINES:
             raise MmctrlError(
@@ -609,15 +615,19 @@ def _compare_plants(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("results") / scenario.name
     _preflight_outputs(args, out)
     codes, runs = [], {}
-    for plant in plants:
-        sub = argparse.Namespace(**{**vars(args), "plant": plant, "out": str(out / plant)})
-        code = _run_and_write(sub, _split_names(args.controllers), report=True)
-        if code == EXIT_INTERRUPTED:
-            return code
-        codes.append(code)
-        runs[plant] = json.loads((out / plant / "metrics.json").read_text())["controllers"]
-    with OutputFolder(out, force=args.force, inputs=_inputs(scenario)) as folder:
-        folder.plan(["plants.md", "plants.html"])
+    inputs = _inputs(scenario, getattr(args, "gains", None))
+    with OutputFolder(out, force=args.force, inputs=inputs) as folder:
+        folder.plan(["plants.md", "plants.html"])  # refused before any plant runs
+        for plant in plants:
+            folder.subfolder(plant)  # each plant's own --out: not a link
+        for plant in plants:
+            sub = argparse.Namespace(**{**vars(args), "plant": plant, "out": str(out / plant)})
+            code = _run_and_write(sub, _split_names(args.controllers), report=True)
+            if code == EXIT_INTERRUPTED:
+                return code
+            codes.append(code)
+            raw = read_regular(out / plant / "metrics.json", follow=False) or b"{}"
+            runs[plant] = json.loads(raw)["controllers"]
         folder.begin()
         for path in write_plants_report(scenario, runs, out):
             folder.wrote(path)
@@ -667,7 +677,11 @@ def _replay(args: argparse.Namespace) -> int:
 
     for log in args.logs:
         if not Path(log).is_file():
-            problem = "is a folder" if Path(log).is_dir() else "does not exist"
+            problem = "does not exist"
+            if Path(log).is_dir():
+                problem = "is a folder"
+            elif Path(log).exists():
+                problem = "is not a regular file (a FIFO, socket or device)"
             raise MmctrlError(f"replay: {log}: {problem}; give a log (.npz) written by mmctrl")
     _writable_target(Path(args.output), "-o", folder=False)
     check_fps(args.fps)
@@ -742,6 +756,16 @@ def _add_vary_option(p: argparse.ArgumentParser, help: str, **kw: Any) -> None:
     """``--vary KEY=DIST`` (repeatable; :func:`_vary_args` reads it); ``kw``: more of
     ``add_argument`` (``required`` or ``default``)."""
     p.add_argument("--vary", action="append", metavar="KEY=DIST", help=help, **kw)
+
+
+def _add_force_option(p: argparse.ArgumentParser) -> None:
+    """``--force`` of sweep and tune: as run's (docs/trust.md)."""
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite files in --out that mmctrl did not write (links and special files "
+        "are refused regardless)",
+    )
 
 
 def _add_workers_option(p: Any, help: str, **kw: Any) -> None:
@@ -929,6 +953,7 @@ def _add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--overwrite", action="store_true", help="discard a different sweep found in --out"
     )
+    _add_force_option(p)
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--parquet", action="store_true", help="also write runs.parquet (needs pyarrow)")
     p.add_argument(
@@ -978,13 +1003,14 @@ def _sweep(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
         parquet=args.parquet,
         retry_errors=args.retry_errors,
+        force=args.force,
     )
     summary = result.summary
     problems = problem_line(summary)
     code = EXIT_REFUSED if problems else 0
     report = result.files["report.html"]
     if args.json:
-        print(json.dumps(summary))
+        print(json_text(summary, indent=None), end="")
     elif not args.quiet:
         for line in summary_lines(summary):  # the last one names the refused runs, if any
             print(line)
@@ -1075,6 +1101,7 @@ def _add_tune_parser(sub: Any) -> argparse.ArgumentParser:
         "more, then scored as a failed run",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (the study too)")
+    _add_force_option(p)
     p.add_argument("--no-figures", action="store_true", help="skip the tuning-curve figure")
     _add_summary_options(p, "no progress lines")
     p.set_defaults(func=_tune)
@@ -1108,9 +1135,10 @@ def _fair(args: argparse.Namespace) -> int:
         plants=PLANTS if args.plant is None else (args.plant,),
         progress=progress,
         figures=not args.no_figures,
+        force=args.force,
     )
     if args.json:
-        print(json.dumps(summary))
+        print(json_text(summary, indent=None), end="")
     elif not args.quiet:
         for plant, cases in summary["plants"].items():
             for case, c in cases.items():
@@ -1161,10 +1189,11 @@ def _tune(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
         test=args.test or 0,
         scheduler=args.scheduler,
+        force=args.force,
     )
     summary = result.summary
     if args.json:
-        print(json.dumps(summary))
+        print(json_text(summary, indent=None), end="")
     elif not args.quiet:
         for name, c in summary["controllers"].items():
             gains = ", ".join(f"{k} = {v:.6g}" for k, v in c["best_params"].items())

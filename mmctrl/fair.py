@@ -110,6 +110,7 @@ def run_fair_study(
     cases: Sequence[str] = tuple(STUDIES),
     progress: Callable[[str, int, float], None] | None = None,
     figures: bool = True,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Run the ``paper-fair`` study (module docstring) into ``out``; returns its summary.
 
@@ -118,9 +119,11 @@ def run_fair_study(
     ``seed``: of the samples and samplers; ``workers`` / ``scheduler``: as
     :func:`mmctrl.tune.run_tune`; ``plants``: the plants to run on (``"reduced"``, or a
     ``plant.engine`` value); ``cases``: a subset of :data:`STUDIES`; ``progress``: as
-    ``run_tune``'s (the controller named ``CASE/NAME``); ``figures``: the tuning curves.
+    ``run_tune``'s (the controller named ``CASE/NAME``); ``figures``: the tuning curves;
+    ``force``: overwrite files in ``out`` (and the cases' folders) that mmctrl did not write
+    (:class:`mmctrl.outputs.OutputFolder`).
     """
-    from .tune import run_tune
+    from .outputs import OutputFolder
 
     if test < 1:
         raise FairError(f"--test must be an integer >= 1 for the fair study, got {test!r}")
@@ -130,6 +133,54 @@ def run_fair_study(
     if not plants or len(set(plants)) != len(plants):
         raise FairError(f"--study paper-fair: plants must be distinct names, got {list(plants)}")
     root = Path(out)
+    with OutputFolder(root, force=force) as folder:
+        folder.plan(["summary.json", "report.md", "report.html"])
+        for plant in plants:  # each case's own --out: no link on the way there
+            for case in cases:
+                folder.subfolder(f"{plant}/{case}")
+        folder.claim()
+        summary = _run_cases(
+            root,
+            trials,
+            train,
+            test,
+            duration,
+            seed,
+            workers,
+            scheduler,
+            plants,
+            cases,
+            progress,
+            figures,
+            force,
+        )
+        merged = {**_earlier_plants(root, summary), **summary["plants"]}
+        summary["plants"] = {p: merged[p] for p in sorted(merged, key=_plant_order)}
+        folder.begin()
+        for path in _write(root, summary):
+            folder.wrote(path)
+        folder.finish()
+    return summary
+
+
+def _run_cases(
+    root: Path,
+    trials: int,
+    train: int,
+    test: int,
+    duration: float | None,
+    seed: int,
+    workers: int,
+    scheduler: str | None,
+    plants: Sequence[str],
+    cases: Sequence[str],
+    progress: Callable[[str, int, float], None] | None,
+    figures: bool,
+    force: bool,
+) -> dict[str, Any]:
+    """Tune and judge every case on every plant (:func:`run_fair_study`'s arguments)."""
+    from .tune import run_tune
+
     summary: dict[str, Any] = {
         "study": "paper-fair",
         "objective": OBJECTIVE,
@@ -162,12 +213,10 @@ def run_fair_study(
                 progress=tell,
                 figures=figures,
                 test=test,
+                force=force,
             )
             cases_out[case] = _case_summary(scenario, spec, tuned, where)
         summary["plants"][plant] = cases_out
-    merged = {**_earlier_plants(root, summary), **summary["plants"]}
-    summary["plants"] = {p: merged[p] for p in sorted(merged, key=_plant_order)}
-    _write(root, summary)
     return summary
 
 
@@ -179,9 +228,12 @@ def _earlier_plants(root: Path, summary: Mapping[str, Any]) -> dict[str, Any]:
     """The plants of an earlier run of the same study (the same budget, horizon and
     objective) into ``root`` that this one did not run, so the combined report keeps them;
     ``{}`` when there is none or it differs."""
+    from .outputs import read_regular
+
+    raw = read_regular(root / "summary.json", follow=False)  # a link or FIFO: refused
     try:
-        earlier = json.loads((root / "summary.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        earlier = json.loads(b"" if raw is None else raw)
+    except ValueError:
         return {}
     same = ("study", "objective", "budget", "duration")
     if not isinstance(earlier, dict) or any(earlier.get(k) != summary[k] for k in same):
@@ -196,6 +248,7 @@ def _case_summary(scenario: Any, spec: Mapping[str, Any], tuned: Any, where: Pat
     """One case's results: the tuning, the held-out comparisons, the claims matrix."""
     from .claims import claims_matrix, row_results
     from .experiment import run_scenario
+    from .outputs import read_regular
     from .sweep.spec import read_table
     from .tune import apply_gains
 
@@ -205,7 +258,10 @@ def _case_summary(scenario: Any, spec: Mapping[str, Any], tuned: Any, where: Pat
     samples: dict[str, list[dict[str, Any]]] = {}
     for label in ("tuned", "default"):
         folder = where / f"heldout-{label}"
-        sweep = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+        raw = read_regular(folder / "summary.json", follow=False)
+        if raw is None:
+            raise FairError(f"{folder / 'summary.json'}: missing; run the study again")
+        sweep = json.loads(raw)
         between[label] = [c for c in sweep["comparisons"] if c["metric"] in _COMPARED]
         rows = read_table(folder)
         by: dict[int, list[dict[str, Any]]] = {}
@@ -236,10 +292,10 @@ def _case_summary(scenario: Any, spec: Mapping[str, Any], tuned: Any, where: Pat
     }
 
 
-def _write(root: Path, summary: Mapping[str, Any]) -> None:
+def _write(root: Path, summary: Mapping[str, Any]) -> list[Path]:
     from .claims import matrix_table
     from .document import Block, Bullets, Heading, Paragraph, Table, render_html, render_markdown
-    from .outputs import atomic_write_text, record_written
+    from .outputs import atomic_write_text, json_text
 
     budget = summary["budget"]
     doc: list[Block] = [
@@ -305,10 +361,8 @@ def _write(root: Path, summary: Mapping[str, Any]) -> None:
                     ),
                     Table(matrix_table(c["claims"])),
                 ]
-    root.mkdir(parents=True, exist_ok=True)
-    files = [
-        atomic_write_text(root / "summary.json", json.dumps(summary, indent=2) + "\n"),
+    return [
+        atomic_write_text(root / "summary.json", json_text(summary)),
         atomic_write_text(root / "report.md", render_markdown(doc)),
         atomic_write_text(root / "report.html", render_html(doc)),
     ]
-    record_written(files)

@@ -1113,14 +1113,20 @@ def load_scenario(source: str | os.PathLike[str]) -> Scenario:
 
     ``source``: the file path or the name.
     """
+    from .outputs import read_regular
+
     text = os.fspath(source)
     path = Path(text)
-    if not path.is_file():
-        if path.suffix == ".toml" or os.sep in text:
+    named = path.suffix == ".toml" or os.sep in text  # a file, not a built-in name
+    if not path.exists() or (path.is_dir() and not named):
+        if named:
             raise ScenarioError(f"{text}: scenario file does not exist")
         path = builtin_scenario_path(text)
-    try:
-        table = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a BOM is dropped
+    try:  # a FIFO, socket or device is refused before a byte is read (never waited on)
+        raw = read_regular(path, what="scenario")
+        if raw is None:
+            raise FileNotFoundError(2, "no such file")
+        table = tomllib.loads(raw.decode("utf-8-sig"))  # a BOM is dropped
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{path}: cannot read the scenario ({exc})") from None
     except tomllib.TOMLDecodeError as exc:

@@ -80,6 +80,8 @@ PENALTY = 1e9
 #: the longest objective expression accepted
 _MAX_OBJECTIVE = 500
 _TEST_KILL = "MMCTRL_TUNE_TEST_KILL"
+#: the files a tuning writes in its folder (and the tuning curve, with figures)
+_OUTPUTS = ("tune.json", "study.db", "best.toml", "summary.json", "report.md", "report.html")
 _TEST_WORKER_KILL = "MMCTRL_TUNE_TEST_WORKER_KILL"
 
 
@@ -403,13 +405,14 @@ def _spec(
 
 
 def _check_spec(out: Path, spec: Mapping[str, Any]) -> None:
-    from .outputs import atomic_write_text
+    from .outputs import atomic_write_text, json_text, read_regular
 
     path = out / "tune.json"
-    if path.exists():
+    raw = read_regular(path, follow=False)  # a FIFO or a link: refused, never waited on
+    if raw is not None:
         try:
-            old = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
+            old = json.loads(raw.decode("utf-8"))
+        except ValueError:
             raise TuneError(f"{path}: unreadable; choose another --out") from None
         differ = sorted(k for k in set(spec) | set(old) if spec.get(k) != old.get(k))
         if differ:
@@ -420,7 +423,7 @@ def _check_spec(out: Path, spec: Mapping[str, Any]) -> None:
     elif (out / "study.db").exists():
         raise TuneError(f"{out}: holds a study.db without tune.json; choose another --out")
     else:
-        atomic_write_text(path, json.dumps(spec, indent=2) + "\n")
+        atomic_write_text(path, json_text(spec))
 
 
 def run_tune(
@@ -438,6 +441,7 @@ def run_tune(
     figures: bool = True,
     test: int = 0,
     scheduler: str | None = None,
+    force: bool = False,
 ) -> TuneResult:
     """Tune each of ``controllers`` on ``scenario`` for ``trials`` completed trials.
 
@@ -453,10 +457,12 @@ def run_tune(
     (``tcp://HOST:PORT``, the cluster ``mmctrl sweep --scheduler`` uses): the training runs
     (``workers`` trials x ``train`` samples at a time) and the held-out sweeps run there;
     a run whose worker dies is submitted again, then scored as failed (:data:`DASK_RETRIES`).
+    ``force``: overwrite files in ``out`` that mmctrl did not write (as ``run --force``;
+    :class:`mmctrl.outputs.OutputFolder`); links and special files are refused regardless.
     """
     import optuna
 
-    from .outputs import folder_lock
+    from .outputs import OutputFolder, check_inside, input_files
 
     obj = objective if isinstance(objective, Objective) else parse_objective(objective)
     dists = normalise_vary(vary or {})
@@ -484,7 +490,13 @@ def run_tune(
     samples = plan_samples(scenario, dists, train, seed) if dists else [{}]
     out = Path(out)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    with folder_lock(out):
+    with OutputFolder(out, force=force, inputs=input_files(scenario.source)) as folder:
+        folder.plan(_OUTPUTS + (("figures/tuning_curve.png",) if figures else ()))
+        for sidecar in ("-journal", "-wal", "-shm"):  # SQLite's own files beside the study
+            check_inside(out, f"study.db{sidecar}")
+        for label in ("tuned", "default") if test else ():
+            folder.subfolder(f"heldout-{label}")
+        folder.claim()  # listed before they exist: a killed tuning resumes
         _check_spec(out, _spec(scenario, obj, dists, train, seed))
         storage = optuna.storages.RDBStorage(
             f"sqlite:///{out.resolve() / 'study.db'}",
@@ -514,9 +526,20 @@ def run_tune(
         if test:
             best = {name: _selected(study)[0] for name, study in studies.items()}
             heldout = held_out(
-                scenario, best, dists, test, seed + 1, obj, out, workers, scheduler=scheduler
+                scenario,
+                best,
+                dists,
+                test,
+                seed + 1,
+                obj,
+                out,
+                workers,
+                scheduler=scheduler,
+                force=force,
             )
-        return _write_outputs(out, scenario, obj, studies, spaces, len(samples), figures, heldout)
+        return _write_outputs(
+            out, scenario, obj, studies, spaces, len(samples), figures, heldout, folder
+        )
 
 
 def _tune_one(
@@ -606,9 +629,14 @@ def load_gains(path: str | os.PathLike[str]) -> dict[str, dict[str, float]]:
     """
     import tomllib
 
+    from .outputs import read_regular
+
     where = Path(path)
-    try:
-        table = tomllib.loads(where.read_text(encoding="utf-8"))
+    try:  # a FIFO or a device: refused before a byte is read (never waited on)
+        raw = read_regular(where, what="--gains")
+        if raw is None:
+            raise FileNotFoundError(2, "no such file")
+        table = tomllib.loads(raw.decode("utf-8"))
     except OSError as exc:
         raise TuneError(f"--gains {where}: cannot read ({exc.strerror or exc})") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -654,6 +682,7 @@ def held_out(
     out: Path,
     workers: int,
     scheduler: str | None = None,
+    force: bool = False,
 ) -> dict[str, Any]:
     """The tuned and the shipped gains on ``samples`` fresh samples, compared pair by pair.
 
@@ -664,7 +693,8 @@ def held_out(
     ``scheduler``. Per controller: the mean
     ``objective`` of each (failed runs scored :data:`PENALTY`) and the paired comparison
     of the per-sample objectives (Wilcoxon signed-rank, bootstrap interval; the sweep's
-    :func:`~mmctrl.sweep.report.compare_paired`).
+    :func:`~mmctrl.sweep.report.compare_paired`). ``force``: the sweeps' (a file there
+    mmctrl did not write).
     """
     from .sweep import run_sweep
     from .sweep.report import compare_paired
@@ -685,6 +715,7 @@ def held_out(
             progress=False,
             overwrite=True,
             figures=False,
+            force=force,
         )
         rows = sorted(result.rows, key=lambda r: int(r["sample"]))
         scores[label] = {
@@ -752,8 +783,9 @@ def _write_outputs(
     train: int,
     figures: bool,
     heldout: dict[str, Any] | None = None,
+    folder: Any = None,
 ) -> TuneResult:
-    from .outputs import atomic_write_text, record_written
+    from .outputs import atomic_write_text, json_text
 
     controllers: dict[str, Any] = {}
     curves: dict[str, list[float]] = {}
@@ -779,15 +811,18 @@ def _write_outputs(
     }
     if heldout is not None:
         summary["heldout"] = heldout
+    if folder is not None:
+        folder.begin(keep=("tune.json",))  # the previous summary, report, figure go first
     files = {"study.db": out / "study.db", "tune.json": out / "tune.json"}
     files["best.toml"] = atomic_write_text(out / "best.toml", best_toml(best))
-    files["summary.json"] = atomic_write_text(
-        out / "summary.json", json.dumps(summary, indent=2) + "\n"
-    )
+    files["summary.json"] = atomic_write_text(out / "summary.json", json_text(summary))
     if figures:
         files["figures/tuning_curve.png"] = _curve_figure(curves, objective, out / "figures")
     files.update(_write_report(out, summary, spaces, files.get("figures/tuning_curve.png")))
-    record_written(files.values())
+    if folder is not None:
+        for path in files.values():
+            folder.wrote(path)
+        folder.finish()
     return TuneResult(out, summary, files, curves)
 
 

@@ -505,7 +505,7 @@ def test_one_sweep_at_a_time_per_folder(tmp_path: Path) -> None:
     fcntl = pytest.importorskip("fcntl")
     with (tmp_path / ".lock").open("w") as f:
         fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        with pytest.raises(SweepError, match="another sweep is running"):
+        with pytest.raises(MmctrlError, match="another mmctrl command"):
             run_sweep(scenario(), VARY, 2, CONTROLLERS, out=tmp_path, progress=False)
     assert not (tmp_path / "runs.csv").exists()
 

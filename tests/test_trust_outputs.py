@@ -152,7 +152,7 @@ def test_second_concurrent_compare_on_one_out_is_refused(
             first.send_signal(signal.SIGCONT)
         assert code == 2
         line = _one_line_error(capsys.readouterr().err)
-        assert "another mmctrl command (run, compare or sweep) is writing to this folder" in line
+        assert "another mmctrl command (run, compare, sweep or tune) is writing to this folder" in line
         _, err = first.communicate(timeout=60)
         assert first.returncode == 0, err
     finally:

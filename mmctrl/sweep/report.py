@@ -38,7 +38,7 @@ from ..document import (
     render_markdown,
 )
 from ..metrics import PRIMARY
-from ..outputs import atomic_write_text
+from ..outputs import atomic_path, atomic_write_text
 from ..palette import controller_colour
 from .table import ACTUATOR, METRICS, is_invalid_draw
 
@@ -51,6 +51,7 @@ __all__ = [
     "report_opening",
     "summarize",
     "summary_lines",
+    "figure_names",
     "write_figures",
     "write_report",
 ]
@@ -465,6 +466,14 @@ def _safe(name: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
 
 
+def figure_names(spec: Mapping[str, Any]) -> list[str]:
+    """The PNG files :func:`write_figures` writes for a sweep of ``spec`` (in its folder).
+
+    ``spec``: the sweep's (:func:`~mmctrl.sweep.spec.make_spec`).
+    """
+    return [f"{metric}.png" for metric in PRIMARY] + [f"vs_{_safe(k)}.png" for k in spec["vary"]]
+
+
 def write_figures(
     rows: Sequence[Mapping[str, Any]], spec: Mapping[str, Any], folder: Path
 ) -> dict[str, Path]:
@@ -530,6 +539,7 @@ def write_figures(
 
 def _save(fig: Any, path: Path, plt: Any) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
     plt.close(fig)
     return path

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import os
 import sys
 from collections.abc import Callable, Generator, Iterator, Mapping, Sequence
@@ -14,11 +13,12 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ParameterError, ScenarioError
+from ..outputs import OutputFolder, atomic_write_text, json_text
 from ..scenario import Scenario
 from .distributions import Distribution
 from .engines import SweepTask, dask_rows, default_workers, local_rows
 from .plan import iter_samples, normalise_vary
-from .spec import locked, make_spec, prepare_out
+from .spec import make_spec, prepare_out
 from .table import append_row, pyarrow_module, typed_row, write_cells, write_parquet
 
 __all__ = ["SweepResult", "run_sweep"]
@@ -68,6 +68,7 @@ def run_sweep(
     on_row: Callable[[dict[str, Any]], None] | None = None,
     parquet: bool = False,
     retry_errors: bool = False,
+    force: bool = False,
 ) -> SweepResult:
     """Run ``samples`` variants of ``scenario`` with every controller; write ``out``.
 
@@ -88,6 +89,11 @@ def run_sweep(
 
     ``seed``: of the draws (:func:`plan_samples`); ``progress``: a progress bar on stderr;
     ``figures``: also write the PNG figures.
+
+    Files in ``out`` follow :class:`mmctrl.outputs.OutputFolder`'s rules: a file there that
+    mmctrl did not write (not in the folder's manifest), or the scenario file, is refused
+    before anything runs unless ``force``; a link or special file where the sweep would
+    write or read is refused whatever ``force`` says.
     """
     if parquet:
         pyarrow_module()  # a clear error now, not after the runs
@@ -100,8 +106,18 @@ def run_sweep(
         raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
     out = Path(out)
     spec = make_spec(scenario, dists, samples, seed, names)
-    with locked(out):
+    source = Path(scenario.source)
+    inputs = [source] if source.is_file() else []
+    from .report import figure_names
+
+    with OutputFolder(out, force=force, inputs=inputs) as folder:
+        planned = ["sweep.json", "runs.csv", "summary.json", "report.md", "report.html"]
+        planned += ["runs.parquet"] if parquet else []
+        planned += [f"figures/{n}" for n in figure_names(spec)] if figures else []
+        folder.plan(planned)  # a user's file, a link, a FIFO: refused before any run
+        folder.claim()  # listed before they exist: a killed sweep resumes
         return _sweep_locked(
+            folder,
             scenario,
             plan,
             names,
@@ -120,6 +136,7 @@ def run_sweep(
 
 
 def _sweep_locked(
+    folder: OutputFolder,
     scenario: Scenario,
     plan: Iterator[dict[str, Any]],
     names: list[str],
@@ -167,17 +184,19 @@ def _sweep_locked(
     write_cells(out / "runs.csv", columns, cells)
     typed = [typed_row(r, keys) for r in cells]
     summary = summarize(typed, spec)
+    folder.begin(keep=("sweep.json",))  # the previous summary, report and figures go first
     files: dict[str, Path] = {"runs.csv": out / "runs.csv", "sweep.json": out / "sweep.json"}
     if parquet:
         files["runs.parquet"] = write_parquet(typed, columns, out / "runs.parquet")
-    path = out / "summary.json"
-    path.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    files["summary.json"] = path
+    files["summary.json"] = atomic_write_text(out / "summary.json", json_text(summary))
     if figures:
         files.update(write_figures(typed, spec, out / "figures"))
     figs = {k: v for k, v in files.items() if k.endswith(".png")}
     files["report.md"] = write_report(summary, out, figs)
     files["report.html"] = out / "report.html"
+    for path in files.values():
+        folder.wrote(path)
+    folder.finish()
     return SweepResult(out, spec, typed, summary, files, max(todo, 0), len(done))
 
 
@@ -205,7 +224,9 @@ def _stream(
         dynamic_ncols=True,
     )
     try:
-        with path.open("a", encoding="utf-8", newline="") as f, contextlib.closing(rows):
+        flags = os.O_WRONLY | os.O_APPEND | os.O_CLOEXEC | getattr(os, "O_NOFOLLOW", 0)
+        handle = os.fdopen(os.open(path, flags), "a", encoding="utf-8", newline="")
+        with handle as f, contextlib.closing(rows):
             for row in rows:
                 cells = append_row(f, columns, row)
                 finished[(int(row["sample"]), str(row["controller"]))] = cells

@@ -14,6 +14,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from ..outputs import atomic_write_text, folder_lock, json_text, read_regular
 from ..scenario import Scenario
 from .distributions import Distribution
 from .plan import SPEC_VERSION
@@ -71,11 +72,12 @@ SPEC_IDENTITY = ("version", "scenario", "scenario_sha256", "vary", "seed")
 
 def read_spec(path: Path) -> dict[str, Any] | None:
     """The spec in ``path`` (a ``sweep.json``), or None if there is none."""
-    if not path.exists():
+    raw = read_regular(path, follow=False)  # a FIFO or a link: refused, never waited on
+    if raw is None:
         return None
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
+        data = json.loads(raw.decode("utf-8"))
+    except ValueError as exc:
         raise SweepError(f"{path}: unreadable sweep spec ({exc}); use --overwrite") from None
     if not isinstance(data, dict):
         raise SweepError(f"{path}: not a sweep spec; use --overwrite")
@@ -129,12 +131,8 @@ def prepare_out(
     spec_path, runs = out / "sweep.json", out / "runs.csv"
     columns = spec["columns"]
     old = read_spec(spec_path)
-    if overwrite:
+    if overwrite:  # the previous sweep's figures and reports go when the new ones are written
         runs.unlink(missing_ok=True)
-        figures = out / "figures"
-        if figures.is_dir():
-            for png in figures.glob("*.png"):
-                png.unlink()
         old = None
     elif old is None and runs.exists():
         raise SweepError(f"{runs} exists without a sweep.json; use --overwrite to start over")
@@ -146,7 +144,7 @@ def prepare_out(
                 "arguments (more samples or controllers extend it), or use --overwrite or "
                 "another --out"
             )
-    spec_path.write_text(json.dumps(spec, indent=2) + "\n", encoding="utf-8")
+    atomic_write_text(spec_path, json_text(spec))
     if not runs.exists():
         write_cells(runs, columns, [])
         return [], 0
@@ -188,18 +186,9 @@ def table_differences(old: Any, new: Any) -> list[str]:
 
 @contextlib.contextmanager
 def locked(out: Path) -> Iterator[None]:
-    """Hold ``out/.lock`` (an advisory lock the OS drops if the process dies)."""
-    out.mkdir(parents=True, exist_ok=True)
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not on POSIX
-        yield
-        return
-    with (out / ".lock").open("w") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            raise SweepError(f"{out}: another sweep is running in this folder") from None
+    """Hold ``out/.lock`` (:func:`mmctrl.outputs.folder_lock`: an advisory lock the OS
+    drops if the process dies, the lock file opened without following a link)."""
+    with folder_lock(out):
         yield
 
 

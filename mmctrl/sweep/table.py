@@ -14,7 +14,6 @@ import contextlib
 import csv
 import io
 import json
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ import numpy as np
 
 from ..errors import MmctrlError, ParameterError
 from ..metrics import SCORED
+from ..outputs import atomic_path, read_regular
 
 __all__ = [
     "ACTUATOR",
@@ -156,7 +156,8 @@ def write_parquet(rows: Sequence[Mapping[str, Any]], columns: Sequence[str], pat
         except (pa.ArrowInvalid, pa.ArrowTypeError):
             arrays[name] = pa.array([None if v is None else str(v) for v in values], pa.string())
     table = pa.table(arrays)
-    pa.parquet.write_table(table, path)
+    with atomic_path(path) as tmp:
+        pa.parquet.write_table(table, tmp)
     return path
 
 
@@ -171,7 +172,8 @@ def read_cells(path: Path, columns: Sequence[str]) -> tuple[list[dict[str, str]]
 
     ``path``: the file; ``columns``: the sweep's (its header must be these).
     """
-    text = path.read_text(encoding="utf-8")
+    raw = read_regular(path, follow=False)  # a FIFO or a link: refused, never waited on
+    text = "" if raw is None else raw.decode("utf-8")
     if not text:
         return [], 0
     dropped = 0
@@ -216,13 +218,11 @@ def write_cells(path: Path, columns: Sequence[str], rows: Sequence[Mapping[str, 
 
     ``path``: the file; ``columns``: its header; ``rows``: text cells by column.
     """
-    tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("w", encoding="utf-8", newline="") as f:
+    with atomic_path(path) as tmp, tmp.open("w", encoding="utf-8", newline="") as f:
         writer = csv.writer(f, lineterminator="\n")
         writer.writerow(columns)
         for cells in rows:
             writer.writerow([cells[c] for c in columns])
-    os.replace(tmp, path)
 
 
 def append_row(f: Any, columns: Sequence[str], row: Mapping[str, Any]) -> dict[str, str]:
