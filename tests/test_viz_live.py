@@ -283,13 +283,15 @@ def _ws_session(port: int, headers: dict[str, str]) -> tuple[int | None, list[di
     return asyncio.run(run())
 
 
-def _http_get(port: int, host: str, path: str = "/static/") -> int:
+def _http_get(port: int, host: str, path: str = "/static/", origin: str | None = None) -> int:
     import http.client
 
     conn = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
     try:
         conn.putrequest("GET", path, skip_host=True)
         conn.putheader("Host", host)
+        if origin is not None:
+            conn.putheader("Origin", origin)
         conn.endheaders()
         resp = conn.getresponse()
         resp.read()
@@ -310,10 +312,18 @@ def test_foreign_host_or_origin_is_refused_loopback_gets_the_scene(robot):
             {"Host": f"127.0.0.1:{port}", "Origin": "http://attacker.example:7000"},
             {"Host": f"127.0.0.1:{port}", "Origin": f"http://127.0.0.1:{port + 1}"},
             {"Host": f"localhost:{port + 1}"},
+            # docs/trust.md: http:// only (the server speaks no TLS; issue 28)
+            {"Host": f"127.0.0.1:{port}", "Origin": f"https://127.0.0.1:{port}"},
+            {"Host": f"localhost:{port}", "Origin": f"HTTPS://localhost:{port}"},
+            {"Host": f"127.0.0.1:{port}", "Origin": "null"},
         ]
         for headers in refused:
             code, got = _ws_session(port, headers)
             assert code == 403 and got == [], headers
+        # a page's request for the viewer names its Origin only across origins: refused too
+        assert _http_get(port, f"127.0.0.1:{port}", origin=f"https://127.0.0.1:{port}") == 403
+        assert _http_get(port, f"127.0.0.1:{port}", origin="http://attacker.example") == 403
+        assert _http_get(port, f"127.0.0.1:{port}", origin=f"http://127.0.0.1:{port}") == 200
         assert _http_get(port, "attacker.example:7000") == 403
         assert _http_get(port, f"attacker.example:{port}", "/static/main.min.js") == 403
         assert _http_get(port, "127.0.0.1") == 403  # the port is part of the check

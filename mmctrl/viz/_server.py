@@ -95,8 +95,16 @@ def make_bridge(host: str, web_port: int, strict: bool, max_tries: int, out: Any
         bridge: Any
 
         def host_ok(self) -> bool:
-            value = self.request.headers.get("Host", "")  # type: ignore[attr-defined]
-            return value.strip().lower() in self.bridge.allowed_hosts
+            """The Host is a loopback name with the served port, and an Origin, if the
+            request has one, is ``http://`` + such a host. Checked here for every request:
+            tornado's own cross-origin test (6.6) compares only the Origin's host with the
+            Host header, scheme ignored (``https://127.0.0.1:PORT`` passed), and trusts
+            ``Sec-Fetch-Site``."""
+            headers = self.request.headers  # type: ignore[attr-defined]
+            value = headers.get("Host", "")
+            if value.strip().lower() not in self.bridge.allowed_hosts:
+                return False
+            return origin_allowed(headers.get("Origin"), self.bridge.allowed_hosts)
 
     class GuardedStatic(HostCheck, StaticFileHandlerNoCache):
         def initialize(self, bridge: Any, **kwargs: Any) -> None:  # type: ignore[override]
@@ -105,13 +113,13 @@ def make_bridge(host: str, web_port: int, strict: bool, max_tries: int, out: Any
 
         def prepare(self) -> None:
             if not self.host_ok():
-                raise tornado.web.HTTPError(403, "Host not allowed")
+                raise tornado.web.HTTPError(403, "Host or Origin not allowed")
 
     class GuardedWebSocket(HostCheck, WebSocketHandler):
         async def get(self, *args: Any, **kwargs: Any) -> None:
             if not self.host_ok():
                 self.set_status(403)
-                self.finish("Host not allowed")
+                self.finish("Host or Origin not allowed")
                 return
             await super().get(*args, **kwargs)
 
