@@ -123,7 +123,8 @@ def run_fair_study(
     ``force``: overwrite files in ``out`` (and the cases' folders) that mmctrl did not write
     (:class:`mmctrl.outputs.OutputFolder`).
     """
-    from .outputs import OutputFolder
+    from .outputs import OutputFolder, check_folder
+    from .tune import tune_outputs
 
     if test < 1:
         raise FairError(f"--test must be an integer >= 1 for the fair study, got {test!r}")
@@ -135,9 +136,11 @@ def run_fair_study(
     root = Path(out)
     with OutputFolder(root, force=force) as folder:
         folder.plan(["summary.json", "report.md", "report.html"])
-        for plant in plants:  # each case's own --out: no link on the way there
+        for plant in plants:  # every case's files, before the first case runs
             for case in cases:
-                folder.subfolder(f"{plant}/{case}")
+                for sub, files in tune_outputs(figures, test).items():
+                    where = folder.subfolder("/".join(p for p in (plant, case, sub) if p))
+                    check_folder(where, files, force=force)
         folder.claim()
         summary = _run_cases(
             root,

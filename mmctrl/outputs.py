@@ -51,6 +51,7 @@ __all__ = [
     "atomic_path",
     "atomic_write_bytes",
     "atomic_write_text",
+    "check_folder",
     "check_inside",
     "check_target",
     "folder_lock",
@@ -303,6 +304,28 @@ def check_target(
             "refusing to overwrite it "
             "(remove it, choose another output, or pass --force)"
         )
+
+
+def check_folder(
+    folder: str | os.PathLike[str],
+    names: Iterable[str],
+    *,
+    force: bool = False,
+    inputs: Iterable[str | os.PathLike[str]] = (),
+) -> None:
+    """Refuse now what a later step will refuse in ``folder`` (a held-out sweep's, a fair
+    study case's): a link or special file on the way to one of ``names``, or one that exists
+    and ``folder``'s own manifest does not list (unless ``force``), or an input. Creates
+    nothing; the step itself checks again under its lock.
+
+    ``folder``: the folder (need not exist); ``names``: the files the step writes there
+    (relative); ``force``, ``inputs``: as :func:`check_target`.
+    """
+    base = Path(folder)
+    listed = _read_manifest(base) if base.is_dir() else set()
+    for name in names:
+        target = check_inside(base, name)
+        check_target(target, inputs=inputs, force=force, known=listed, key=name)
 
 
 def input_files(*paths: str | os.PathLike[str]) -> list[Path]:

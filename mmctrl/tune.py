@@ -68,6 +68,7 @@ __all__ = [
     "held_out",
     "load_gains",
     "TuneError",
+    "tune_outputs",
     "TuneResult",
     "parse_objective",
     "run_tune",
@@ -80,8 +81,7 @@ PENALTY = 1e9
 #: the longest objective expression accepted
 _MAX_OBJECTIVE = 500
 _TEST_KILL = "MMCTRL_TUNE_TEST_KILL"
-#: the files a tuning writes in its folder (and the tuning curve, with figures)
-_OUTPUTS = ("tune.json", "study.db", "best.toml", "summary.json", "report.md", "report.html")
+
 _TEST_WORKER_KILL = "MMCTRL_TUNE_TEST_WORKER_KILL"
 
 
@@ -404,6 +404,19 @@ def _spec(
     }
 
 
+def tune_outputs(figures: bool, test: int) -> dict[str, list[str]]:
+    """The files a tuning writes: folder (relative to its ``--out``, ``""`` for itself) ->
+    file names in it (each folder has its own manifest), with ``figures`` and ``test`` as
+    :func:`run_tune`'s."""
+    from .sweep import sweep_outputs
+
+    own = ["tune.json", "study.db", "best.toml", "summary.json", "report.md", "report.html"]
+    files = {"": own + (["figures/tuning_curve.png"] if figures else [])}
+    for label in ("tuned", "default") if test else ():
+        files[f"heldout-{label}"] = sweep_outputs([], figures=False)
+    return files
+
+
 def _check_spec(out: Path, spec: Mapping[str, Any]) -> None:
     from .outputs import atomic_write_text, json_text, read_regular
 
@@ -462,7 +475,7 @@ def run_tune(
     """
     import optuna
 
-    from .outputs import OutputFolder, check_inside, input_files
+    from .outputs import OutputFolder, check_folder, check_inside, input_files
 
     obj = objective if isinstance(objective, Objective) else parse_objective(objective)
     dists = normalise_vary(vary or {})
@@ -491,11 +504,14 @@ def run_tune(
     out = Path(out)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     with OutputFolder(out, force=force, inputs=input_files(scenario.source)) as folder:
-        folder.plan(_OUTPUTS + (("figures/tuning_curve.png",) if figures else ()))
+        inputs = input_files(scenario.source)
+        for sub, files in tune_outputs(figures, test).items():  # refused before any trial
+            if not sub:
+                folder.plan(files)
+            else:
+                check_folder(folder.subfolder(sub), files, force=force, inputs=inputs)
         for sidecar in ("-journal", "-wal", "-shm"):  # SQLite's own files beside the study
             check_inside(out, f"study.db{sidecar}")
-        for label in ("tuned", "default") if test else ():
-            folder.subfolder(f"heldout-{label}")
         folder.claim()  # listed before they exist: a killed tuning resumes
         _check_spec(out, _spec(scenario, obj, dists, train, seed))
         storage = optuna.storages.RDBStorage(

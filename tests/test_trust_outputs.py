@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -152,7 +153,9 @@ def test_second_concurrent_compare_on_one_out_is_refused(
             first.send_signal(signal.SIGCONT)
         assert code == 2
         line = _one_line_error(capsys.readouterr().err)
-        assert "another mmctrl command (run, compare, sweep or tune) is writing to this folder" in line
+        assert (
+            "another mmctrl command (run, compare, sweep or tune) is writing to this folder" in line
+        )
         _, err = first.communicate(timeout=60)
         assert first.returncode == 0, err
     finally:
@@ -410,3 +413,256 @@ def test_a_new_run_removes_the_old_reports_before_the_old_metrics(
         folder.begin()
     assert removed and removed[-1] == "metrics.json"
     assert set(removed) == set(names)
+
+
+# ------------------------------------------------------------------ every command (issue 28)
+
+TUNE = ["--controllers", "ctc", "--trials", "2", "--objective", "sse_position", "--quiet"]
+VARY = ["--vary", "initial.pose.0=uniform(1.9, 2.1)"]
+#: each subcommand that writes into --out D, with a short horizon and few trials or samples
+COMMANDS: dict[str, list[str]] = {
+    "run": ["run", "case-b", "--controller", "ctc", "--quiet"],
+    "compare": ["compare", "case-b", "--controllers", "ctc", "--no-studies", "--quiet"],
+    "sweep": ["sweep", "case-b", "--controllers", "ctc", "--samples", "2", *VARY]
+    + ["--workers", "1", "--quiet"],
+    "tune": ["tune", "case-b", *TUNE],
+    "tune --test": ["tune", "case-b", *TUNE, *VARY, "--test", "2", "--no-figures"],
+    "paper-fair": ["tune", "--study", "paper-fair", "--trials", "1", "--train", "1"]
+    + ["--test", "1", "--plant", "reduced", "--quiet"],
+}
+#: (command, a file it writes in --out): the user's file there must survive the command
+USER_FILES = [
+    ("run", "metrics.json"),
+    ("run", "ctc.npz"),
+    ("run", "sse.png"),
+    ("compare", "report.html"),
+    ("compare", "report.md"),
+    ("sweep", "report.html"),
+    ("sweep", "report.md"),
+    ("sweep", "summary.json"),
+    ("sweep", "runs.csv"),
+    ("sweep", "figures/sse_position.png"),
+    ("tune", "report.html"),
+    ("tune", "report.md"),
+    ("tune", "summary.json"),
+    ("tune", "best.toml"),
+    ("tune", "figures/tuning_curve.png"),
+    ("tune", "study.db"),
+    ("tune --test", "heldout-tuned/runs.csv"),
+    ("tune --test", "heldout-tuned/summary.json"),
+    ("tune --test", "heldout-default/report.html"),
+    ("paper-fair", "summary.json"),
+    ("paper-fair", "report.html"),
+    ("paper-fair", "reduced/case-b/best.toml"),
+    ("paper-fair", "reduced/case-b/heldout-default/summary.json"),
+]
+
+
+def _command(name: str, out: Path, *more: str) -> list[str]:
+    return [*COMMANDS[name], "--duration", "0.05", "--out", str(out), *more]
+
+
+def _user_file(path: Path) -> bytes:
+    """The user's own file at ``path``: a SQLite database for ``study.db``, else text."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.name == "study.db":
+        import sqlite3
+
+        with contextlib.closing(sqlite3.connect(path)) as db:
+            db.execute("CREATE TABLE notes (text)")
+            db.commit()
+    else:
+        path.write_text(f"the user's {path.name}\n")
+    return path.read_bytes()
+
+
+@pytest.mark.parametrize(("command", "name"), USER_FILES, ids=[f"{c}:{n}" for c, n in USER_FILES])
+def test_a_users_file_in_out_is_never_overwritten(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str, name: str
+) -> None:
+    out = tmp_path / "out"
+    before = _user_file(out / name)
+    assert main(_command(command, out)) == 2
+    line = _one_line_error(capsys.readouterr().err)
+    assert name.rsplit("/", 1)[-1] in line and "--force" in line, line
+    assert (out / name).read_bytes() == before
+    # refused before anything ran: no result beside it
+    made = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    assert made <= {name, ".lock"}, made
+
+
+@pytest.mark.parametrize("command", ["sweep", "tune"])
+def test_force_overwrites_a_users_file_but_keeps_the_others(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str
+) -> None:
+    out = tmp_path / "out"
+    target = out / "report.md"
+    _user_file(target)
+    keep = _user_file(out / "figures" / "holiday.png")
+    notes = _user_file(out / "notes.txt")
+    assert main(_command(command, out, "--force")) == 0
+    capsys.readouterr()
+    assert target.read_text().startswith("#")  # mmctrl's report now
+    assert (out / "figures" / "holiday.png").read_bytes() == keep
+    assert (out / "notes.txt").read_bytes() == notes
+    assert main(_command(command, out)) == 0  # listed now: the same command again is fine
+
+
+def test_tune_test_keeps_the_users_files_in_its_held_out_folders(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``tune --test`` once deleted heldout-tuned/figures/holiday.png (the sweep's
+    --overwrite removed every PNG there); the --out given as a link to a folder is fine."""
+    real = tmp_path / "real"
+    holiday = _user_file(real / "heldout-tuned" / "figures" / "holiday.png")
+    notes = _user_file(real / "heldout-default" / "notes.txt")
+    out = tmp_path / "link"
+    out.symlink_to(real, target_is_directory=True)
+    assert main(_command("tune --test", out)) == 0
+    capsys.readouterr()
+    assert (real / "heldout-tuned" / "figures" / "holiday.png").read_bytes() == holiday
+    assert (real / "heldout-default" / "notes.txt").read_bytes() == notes
+    assert (real / "heldout-tuned" / "runs.csv").is_file() and (real / "best.toml").is_file()
+    for path in real.rglob("*.json"):  # every JSON mmctrl wrote is strict JSON
+        json.loads(path.read_text(), parse_constant=_no_constant)
+
+
+#: (command, link in --out, what it points to): a link mmctrl would write, open, lock or
+#: remove through is refused, --force or not
+LINKS = [
+    ("sweep", "summary.json", "file"),
+    ("sweep", ".lock", "file"),
+    ("sweep", "figures", "folder"),
+    ("run", ".lock", "dangling"),
+    ("run", MANIFEST, "file"),
+    ("compare", "report.html", "file"),
+    ("tune", "summary.json", "file"),
+    ("tune", ".lock", "file"),
+    ("tune", "study.db", "dangling"),
+    ("tune", "study.db", "file"),
+    ("tune", "study.db-journal", "dangling"),
+    ("tune", "figures", "folder"),
+    ("tune --test", "heldout-tuned", "folder"),
+    ("paper-fair", "reduced", "folder"),
+    ("paper-fair", "summary.json", "file"),
+]
+
+
+@pytest.mark.parametrize(("command", "name", "kind"), LINKS, ids=[":".join(x) for x in LINKS])
+@pytest.mark.parametrize("force", [False, True], ids=["", "force"])
+def test_links_in_out_are_refused(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    command: str,
+    name: str,
+    kind: str,
+    force: bool,
+) -> None:
+    out, elsewhere = tmp_path / "out", tmp_path / "elsewhere"
+    out.mkdir()
+    elsewhere.mkdir()
+    victim = elsewhere / "victim.db"
+    content = _user_file(victim)
+    target = {"file": victim, "folder": elsewhere, "dangling": elsewhere / "new.db"}[kind]
+    (out / name).symlink_to(target)
+    assert main(_command(command, out, *(["--force"] if force else []))) == 2
+    line = _one_line_error(capsys.readouterr().err)
+    assert "symbolic link" in line and name in line, line
+    assert victim.read_bytes() == content
+    assert sorted(p.name for p in elsewhere.iterdir()) == ["victim.db"]  # nothing new there
+    assert (out / name).is_symlink()
+
+
+def test_replay_refuses_to_write_through_a_link(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    assert main([*COMMANDS["run"], "--duration", "0.05", "--no-figures", "--out", str(out)]) == 0
+    victim = tmp_path / "victim.txt"
+    victim.write_text("the user's\n")
+    (out / "replay.html").symlink_to(victim)
+    capsys.readouterr()
+    for force in ([], ["--force"]):
+        assert main(["replay", str(out / "ctc.npz"), "-o", str(out / "replay.html"), *force]) == 2
+        assert "symbolic link" in _one_line_error(capsys.readouterr().err)
+    assert victim.read_text() == "the user's\n"
+
+
+# ------------------------------------------------------------------ special files (FIFOs)
+
+#: (command, the FIFO's name in --out, or None: a FIFO given as an option's value)
+FIFOS = [
+    ("compare", None),  # compare --gains FIFO
+    ("run", None),  # run FIFO.toml: the scenario
+    ("tune", "tune.json"),
+    ("tune", MANIFEST),
+    ("tune", "study.db"),
+    ("sweep", "sweep.json"),
+    ("sweep", "runs.csv"),
+    ("sweep", ".lock"),
+    ("run", MANIFEST),
+]
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs")
+@pytest.mark.parametrize(("command", "name"), FIFOS, ids=[f"{c}:{n}" for c, n in FIFOS])
+def test_a_fifo_is_refused_at_once(tmp_path: Path, command: str, name: str | None) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    fifo = out / name if name is not None else tmp_path / "pipe.toml"
+    os.mkfifo(fifo)
+    args = _command(command, out)
+    if name is None and command == "compare":
+        args += ["--gains", str(fifo)]
+    elif name is None:
+        args[1] = str(fifo)
+    start = time.monotonic()
+    try:
+        proc = subprocess.run(_cli(*args), capture_output=True, text=True, timeout=20)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"{command} with a FIFO at {fifo.name}: still waiting after 20 s")
+    assert time.monotonic() - start < 20
+    assert proc.returncode == 2, proc.stderr
+    line = _one_line_error(proc.stderr)
+    assert fifo.name in line and "FIFO" in line, line
+
+
+# ------------------------------------------------------------------ strict JSON
+
+
+def _no_constant(name: str) -> None:
+    raise AssertionError(f"not JSON: {name}")
+
+
+def test_json_text_is_strict_json() -> None:
+    from mmctrl.outputs import json_text
+
+    data = {"a": float("-inf"), "b": [float("nan"), 1.5, {"c": float("inf")}], "d": "x"}
+    text = json_text(data)
+    assert json.loads(text, parse_constant=_no_constant) == {
+        "a": None,
+        "b": [None, 1.5, {"c": None}],
+        "d": "x",
+    }
+    assert data["a"] == float("-inf")  # the caller's data is left as it was
+
+
+def test_a_non_finite_trial_value_is_null_in_summary_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import mmctrl.tune
+
+    monkeypatch.setattr(mmctrl.tune, "_score", lambda objective, row: float("-inf"))
+    out = tmp_path / "out"
+    assert main(_command("tune", out, "--no-figures")) == 0
+    capsys.readouterr()
+    summary = json.loads((out / "summary.json").read_text(), parse_constant=_no_constant)
+    assert summary["controllers"]["ctc"]["best_objective"] is None
+    assert main(_command("tune", out, "--no-figures", "--json")) == 0
+    json.loads(capsys.readouterr().out, parse_constant=_no_constant)
+
+
+def test_an_empty_plants_list_names_plants(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["compare", "case-b", "--plants", "", "--duration", "0.05", "--quiet"]) == 2
+    line = _one_line_error(capsys.readouterr().err)
+    assert "--plants" in line and "--controllers" not in line

@@ -75,7 +75,7 @@ from __future__ import annotations
 from .distributions import Distribution, parse_distribution, parse_vary
 from .engines import SweepTask, run_task
 from .plan import iter_samples, plan_samples, validate_key
-from .run import SweepResult, run_sweep
+from .run import SweepResult, run_sweep, sweep_outputs
 from .spec import read_table
 from .table import METRICS, SweepError, write_parquet
 
@@ -92,6 +92,7 @@ __all__ = [
     "write_parquet",
     "read_table",
     "run_sweep",
+    "sweep_outputs",
     "run_task",
     "validate_key",
 ]

@@ -469,7 +469,8 @@ def _safe(name: str) -> str:
 def figure_names(spec: Mapping[str, Any]) -> list[str]:
     """The PNG files :func:`write_figures` writes for a sweep of ``spec`` (in its folder).
 
-    ``spec``: the sweep's (:func:`~mmctrl.sweep.spec.make_spec`).
+    ``spec``: the sweep's (:func:`~mmctrl.sweep.spec.make_spec`; only its ``vary`` keys
+    are read).
     """
     return [f"{metric}.png" for metric in PRIMARY] + [f"vs_{_safe(k)}.png" for k in spec["vary"]]
 

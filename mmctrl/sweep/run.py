@@ -21,7 +21,7 @@ from .plan import iter_samples, normalise_vary
 from .spec import make_spec, prepare_out
 from .table import append_row, pyarrow_module, typed_row, write_cells, write_parquet
 
-__all__ = ["SweepResult", "run_sweep"]
+__all__ = ["SweepResult", "run_sweep", "sweep_outputs"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,6 +49,17 @@ def _controller_names(scenario: Scenario, controllers: Sequence[str] | None) -> 
         raise ParameterError(f"controllers: each name once, got {', '.join(names)}")
     for name in names:
         scenario.controller_params(name)
+    return names
+
+
+def sweep_outputs(keys: Sequence[str], figures: bool, parquet: bool = False) -> list[str]:
+    """The files a sweep writes in its folder (relative names), for the varied ``keys``,
+    with ``figures`` and ``parquet`` as :func:`run_sweep`'s."""
+    from .report import figure_names
+
+    names = ["sweep.json", "runs.csv", "summary.json", "report.md", "report.html"]
+    names += ["runs.parquet"] if parquet else []
+    names += [f"figures/{n}" for n in figure_names({"vary": keys})] if figures else []
     return names
 
 
@@ -108,13 +119,9 @@ def run_sweep(
     spec = make_spec(scenario, dists, samples, seed, names)
     source = Path(scenario.source)
     inputs = [source] if source.is_file() else []
-    from .report import figure_names
-
     with OutputFolder(out, force=force, inputs=inputs) as folder:
-        planned = ["sweep.json", "runs.csv", "summary.json", "report.md", "report.html"]
-        planned += ["runs.parquet"] if parquet else []
-        planned += [f"figures/{n}" for n in figure_names(spec)] if figures else []
-        folder.plan(planned)  # a user's file, a link, a FIFO: refused before any run
+        # a user's file, a link, a FIFO: refused before any run
+        folder.plan(sweep_outputs(list(dists), figures, parquet))
         folder.claim()  # listed before they exist: a killed sweep resumes
         return _sweep_locked(
             folder,
