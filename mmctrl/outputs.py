@@ -4,9 +4,9 @@
   plus the file's suffix) and renamed into place with :func:`os.replace`, so a file under
   its final name is always complete: a killed process leaves at most a hidden temporary
   file, which the next command writing into that folder removes.
-* A folder an ``mmctrl run``, ``compare`` or ``sweep`` writes into is locked for the whole
-  command (``fcntl.flock`` on ``FOLDER/.lock``, the lock sweep takes; the OS drops it when
-  the process dies): a second command on the same folder is refused.
+* A folder an ``mmctrl run``, ``compare``, ``sweep`` or ``tune`` writes into is locked for
+  the whole command (``fcntl.flock`` on ``FOLDER/.lock``; the OS drops it when the process
+  dies): a second command on the same folder is refused.
 * ``FOLDER/.mmctrl-manifest.json`` lists the files mmctrl wrote in the folder. A file that
   exists and is not listed there (the user's own file) or that is an input of the command
   is never overwritten unless ``force``. When a run writes a folder, the files of the
@@ -392,12 +392,14 @@ def folder_lock(folder: Path) -> Iterator[None]:
 
 
 class OutputFolder:
-    """The ``--out`` folder of one run or compare, locked while it is open.
+    """The ``--out`` folder of one command (run, compare, sweep, tune, the fair study),
+    locked while it is open.
 
     Use::
 
         with OutputFolder(out, force=..., inputs=...) as folder:
             folder.plan(["metrics.json", ...])      # refuses before anything is computed
+            folder.claim()                          # (a resumable command: list them now)
             ...                                    # simulate
             folder.begin()                          # removes the previous summaries
             ... write files, folder.wrote(path) ...

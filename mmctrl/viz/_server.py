@@ -8,8 +8,10 @@ scene tree and WebSocket bridge, but:
 
 * the web server binds ``--host`` (an IPv4 loopback address) only;
 * every HTTP and WebSocket request must carry ``Host: 127.0.0.1:PORT``, ``localhost:PORT`` or
-  ``[::1]:PORT`` (PORT the served port), else it gets 403; a WebSocket's ``Origin`` must be
-  absent or ``http://`` followed by one of those hosts; messages from pages are ignored;
+  ``[::1]:PORT`` (PORT the served port), else it gets 403; a request's ``Origin`` (the
+  WebSocket's and any other) must be absent or ``http://`` followed by one of those hosts
+  (``https://`` is refused: tornado's own check ignores the scheme); messages from pages are
+  ignored;
 * there is no ZMQ socket: commands arrive on this process's stdin from the process that
   started it, and replies leave on its stdout. No port to connect to, nothing to authenticate.
 
