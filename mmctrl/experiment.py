@@ -10,7 +10,6 @@ This is the public Python API the CLI uses::
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -19,7 +18,7 @@ from .dynamics import ReducedDynamics
 from .errors import ScenarioError, SimulationDiverged
 from .log import SimulationLog
 from .metrics import VALIDITY_METRICS, metrics, not_run
-from .outputs import atomic_write_text
+from .outputs import atomic_write_text, json_text
 from .plant import Plant, TruePlant
 from .scenario import Built, Scenario
 from .simulate import simulate
@@ -270,7 +269,7 @@ def write_results(
         written[f"{name}.npz"] = result.log.save(out / f"{name}.npz")
         written[f"{name}.csv"] = result.log.to_csv(out / f"{name}.csv", every=csv_every)
     path = out / "metrics.json"
-    atomic_write_text(path, json.dumps(summary(scenario, results, interrupted), indent=2) + "\n")
+    atomic_write_text(path, json_text(summary(scenario, results, interrupted)))
     written["metrics.json"] = path
     if figures and results:
         from .plotting import all_figures
