@@ -29,8 +29,11 @@ applied torque ``y_j``, held over ``[t_j, t_j + dt)``, in this order:
 
 A limit that is absent is ``inf`` in the arrays (``None`` in the API): unlimited effort,
 velocity or rate, and ``T = 0`` means no lag. NaN commands pass through as NaN (the plant
-then stops the run as diverged). A wheel's joint velocity is its spin rate,
-``w = s (v - y_w omega) / r`` (docs/model.md section 2.2; :func:`joint_rates`).
+then stops the run as diverged). On the reduced plant a wheel's joint velocity is its spin
+rate under the rolling constraint, ``w = s (v - y_w omega) / r`` (docs/model.md section
+2.2; :func:`joint_rates`); a plant whose wheels can slip (MuJoCo) hands the actuators the
+joints' own velocities instead (:meth:`mmctrl.plant.Plant.joint_speeds`,
+:func:`actuator_tick_at`), so a slipping wheel is limited at its real spin.
 
 The arithmetic is in plain loops on flat float64 arrays (:func:`actuator_step`,
 :func:`joint_rates`, listed in :data:`KERNELS`) that numba compiles unchanged and CPython
@@ -74,6 +77,7 @@ __all__ = [
     "actuator_limits",
     "actuator_step",
     "actuator_tick",
+    "actuator_tick_at",
     "check_latency",
     "joint_rates",
     "per_joint",
@@ -82,7 +86,7 @@ __all__ = [
 ]
 
 #: the plain-Python kernels of this module (compiled as a family by numba)
-KERNELS = ("actuator_step", "actuator_tick", "joint_rates")
+KERNELS = ("actuator_step", "actuator_tick", "actuator_tick_at", "joint_rates")
 
 #: flags of :func:`actuator_step` (``active[i]``, a sum of these): which limits acted
 EFFORT = 1  # the (delayed) command was beyond the effort limit
@@ -231,14 +235,33 @@ def actuator_tick(
     the ``rates`` scratch, then :func:`actuator_step` writes the applied torque into
     ``applied``. ``w`` (float64) and ``ip`` (int64) are laid out by :data:`FLOATS` and
     :data:`INTS` (``ip``'s header, :data:`HEADER`, holds the latency and every segment's
-    offset)."""
+    offset). For a plant whose wheels roll without slipping (the reduced plant)."""
     n = eta.shape[0]
+    r0 = ip[H_RATES]
+    w0 = ip[H_WHEEL]
+    joint_rates(eta, w[w0 : w0 + 4], w[r0 : r0 + n])
+    _tick(cmd, log, k, n, w, ip)
+
+
+def actuator_tick_at(
+    cmd: np.ndarray, log: np.ndarray, k: int, speeds: np.ndarray, w: np.ndarray, ip: np.ndarray
+) -> None:
+    """:func:`actuator_tick` at the joints' own velocities ``speeds`` (n, tau order), as a
+    contact plant measures them (a slipping wheel spins faster than ``eta`` says), rather
+    than the rolling constraint's rates of ``eta``."""
+    n = speeds.shape[0]
+    r0 = ip[H_RATES]
+    for i in range(n):
+        w[r0 + i] = speeds[i]
+    _tick(cmd, log, k, n, w, ip)
+
+
+def _tick(cmd: np.ndarray, log: np.ndarray, k: int, n: int, w: np.ndarray, ip: np.ndarray) -> None:
+    """The rest of a tick once the ``rates`` scratch holds the joint velocities: the command
+    logged in row ``k`` of ``log``, then :func:`actuator_step`."""
     for i in range(n):
         log[k, i] = cmd[i]
     r0 = ip[H_RATES]
-    rates = w[r0 : r0 + n]
-    w0 = ip[H_WHEEL]
-    joint_rates(eta, w[w0 : w0 + 4], rates)
     e0 = ip[H_EFFORT]
     v0 = ip[H_VELOCITY]
     s0 = ip[H_MAX_STEP]
@@ -250,7 +273,7 @@ def actuator_tick(
     c0 = ip[H_ACTIVE]
     actuator_step(
         cmd[:n],
-        rates,
+        w[r0 : r0 + n],
         w[e0 : e0 + n],
         w[v0 : v0 + n],
         w[s0 : s0 + n],

@@ -755,6 +755,7 @@ class MujocoPlant(EventSchedule):
         # the state views of the protocol (updated in place by reset and advance)
         self._coords = np.zeros(robot.nv)
         self._eta = np.zeros(robot.n)
+        self._speeds = np.zeros(robot.n)  # the tau joints' own velocities (joint_speeds)
         self._q = np.zeros(robot.nq)
         self._theta = 0.0
         self._bounds = (math.inf, math.inf)
@@ -916,6 +917,7 @@ class MujocoPlant(EventSchedule):
             self.problem = self._instability(start, dt, before)
             self._coords[:] = np.nan
             self._eta[:] = np.nan
+            self._speeds[:] = np.nan
             return STATE_NONFINITE
         return self._update()
 
@@ -988,9 +990,11 @@ class MujocoPlant(EventSchedule):
         if not finite:
             coords[:] = np.nan
             eta[:] = np.nan
+            self._speeds[:] = np.nan
             self.robot.configuration(coords, out=self._q)
             self.problem = "the state is not finite"
             return STATE_NONFINITE
+        np.take(self._qvel_view, self._tau_dofs, out=self._speeds)
         self.robot.configuration(coords, out=self._q)
         pitch, roll, speed, planar, self._theta, slip_right, slip_left = out.tolist()
         position, velocity = self._bounds
@@ -1021,6 +1025,13 @@ class MujocoPlant(EventSchedule):
         """The Pinocchio configuration of the current state: a view that :meth:`reset` and
         :meth:`advance` update (read-only for the caller)."""
         return self._q
+
+    def joint_speeds(self) -> np.ndarray:
+        """The actuated joints' own velocities in ``robot.tau_names`` order [rad/s or m/s],
+        MuJoCo's ``qvel`` of their joints: a view that :meth:`reset` and :meth:`advance`
+        update (read-only for the caller). A slipping wheel spins faster than the rolling
+        constraint's rate of ``eta``; the actuators' velocity limits read these."""
+        return self._speeds
 
     def recorder(self, log: SimulationLog, torque_bound: float) -> Recorder:
         """``record(k, tau)`` for this run: row ``k`` of ``log.coords``, ``log.eta`` and

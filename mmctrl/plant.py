@@ -233,6 +233,8 @@ class Plant(Protocol):
 
     def validity(self) -> dict[str, float]: ...
 
+    def joint_speeds(self) -> np.ndarray | None: ...
+
 
 class TruePlant(EventSchedule):
     """The simulated robot: its own Pinocchio model, perturbed by events over time.
@@ -364,6 +366,11 @@ class TruePlant(EventSchedule):
     def validity(self) -> dict[str, float]:
         """Physical-validity signals: none for the reduced model (it is valid by construction)."""
         return {}
+
+    def joint_speeds(self) -> None:
+        """None: the wheels roll without slipping, so the actuated joints' velocities are
+        the rolling constraint's rates of ``eta`` (:func:`mmctrl.actuators.joint_rates`)."""
+        return None
 
     def apply_event(self, event: UncertaintyEvent) -> None:
         """Apply one event now (its time is not checked; :meth:`advance_to` keeps the

@@ -147,8 +147,8 @@ def simulate(
     and the plant when given and not the identity (an identity model is skipped: the run is
     the one without it, bit for bit). Per tick, after the events: ``sensors.measure`` on
     the true state gives the coordinates, configuration and eta the controller sees; the
-    controller's command ``tau_cmd`` goes through ``actuators.step`` (at the joint rates of
-    the true eta), and the applied torque is logged as ``tau`` (the command as
+    controller's command ``tau_cmd`` goes through ``actuators.step`` (at the true joint rates:
+    the plant's ``joint_speeds()``, or the rolling constraint's rates of the true eta), and the applied torque is logged as ``tau`` (the command as
     ``tau_cmd``) and held while the plant advances. Both are reset first; their ``dt``
     must be the run's.
     """
@@ -273,7 +273,8 @@ class _SensorKernel(NamedTuple):
 
 class _ActuatorKernel(NamedTuple):
     """The actuators per tick: ``step(cmd, tau_cmd, k, eta, w, ip)`` (the compiled
-    :func:`~mmctrl.actuators.actuator_tick`) writes the torque into ``applied``."""
+    :func:`~mmctrl.actuators.actuator_tick`; ``actuator_tick_at`` with the plant's joint
+    speeds in place of ``eta``) writes the torque into ``applied``."""
 
     step: Any
     tau_cmd: np.ndarray
@@ -307,13 +308,19 @@ def _sensor_kernel(
 
 
 def _actuator_kernel(plant: Plant, actuators: Actuators, tau_cmd: np.ndarray) -> _ActuatorKernel:
-    """The actuators' tick at the true joint rates, the command logged in ``tau_cmd``."""
+    """The actuators' tick at the true joint rates (the plant's :meth:`joint_speeds`, or
+    the rolling constraint's rates of its ``eta``), the command logged in ``tau_cmd``."""
     from . import actuators as module
 
-    _, eta = plant.state()
+    speeds = plant.joint_speeds()
+    kernels = _model_kernels(plant, module)
+    if speeds is None:  # the rolling constraint's rates of eta
+        kernel, speeds = kernels.actuator_tick, plant.state()[1]
+    else:  # the joints' own velocities (a slipping wheel's real spin)
+        kernel = kernels.actuator_tick_at
     w, ip = actuators.w, actuators.ip
-    step = direct(_model_kernels(plant, module).actuator_tick, tau_cmd[0], tau_cmd, 0, eta, w, ip)
-    return _ActuatorKernel(step, tau_cmd, eta, w, ip, actuators.applied)
+    step = direct(kernel, tau_cmd[0], tau_cmd, 0, speeds, w, ip)
+    return _ActuatorKernel(step, tau_cmd, speeds, w, ip, actuators.applied)
 
 
 def _sensed(sense: _SensorKernel, tick: Tick) -> Tick:

@@ -20,6 +20,7 @@ from mmctrl.controllers.base import ControlOutput
 from mmctrl.dynamics import ReducedDynamics
 from mmctrl.errors import SimulationTipped
 from mmctrl.plant import TruePlant
+from mmctrl.reference import ArmSinusoids, Circle, Reference
 from mmctrl.robot import Robot
 from mmctrl.sensors import Sensors
 from mmctrl.simulate import OpenLoop, simulate
@@ -142,6 +143,23 @@ def test_an_actuator_limit_holds_on_the_mujoco_plant(dual_arm: Robot) -> None:
     assert np.array_equal(plant.data.ctrl, log.tau[-2])  # the last applied row reached MuJoCo
 
 
+def test_velocity_limits_read_the_wheels_real_spin_on_mujoco() -> None:
+    """Case B's CTC with the wheels limited to 20 rad/s: its first torques (up to 39 N m)
+    break traction, and a slipping wheel spins faster than the rolling constraint's
+    ``s (v - y_w omega) / r`` says. The limit reads MuJoCo's joint speed, so a wheel stays
+    within 20 rad/s plus what one period's torque can add, ``max |tau| dt / I`` (I = m r^2
+    / 2 of case-b's 0.25 kg wheels); read from the no-slip rate it spun to 5,320 rad/s."""
+    scenario = load_scenario("case-b").with_value("plant.engine", "mujoco")
+    scenario = scenario.with_value("duration", 0.5)
+    scenario = scenario.with_value("plant.actuators.velocity", {"wheel_*": 20.0})
+    log = run_controller(scenario, "ctc").log
+    spin = np.diff(log.coords[:, 3:5], axis=0) / np.diff(log.t)[:, None]  # mean per period
+    inertia = 0.5 * 0.25 * 0.05**2
+    bound = 20.0 + np.max(np.abs(log.tau[:, :2])) * 1e-3 / inertia
+    assert np.max(np.abs(log.signals["slip_right"])) > 1.0  # the wheels do slip
+    assert 20.0 < np.max(np.abs(spin)) <= bound, (np.max(np.abs(spin)), bound)
+
+
 class _Recording(OpenLoop):
     """A constant torque; records the measurement it is given."""
 
@@ -155,6 +173,24 @@ class _Recording(OpenLoop):
 
     def packed(self) -> None:
         return None
+
+
+def test_wheel_encoders_read_mujocos_wheel_angles_on_a_slipping_wheel(base_only: Robot) -> None:
+    """Wheel encoders on MuJoCo read the wheels' own joint angles: 8 N m on each wheel of
+    the base breaks traction, so the encoder velocity ``r s (dQ(theta)) / dt`` runs ahead
+    of the base's true v, and each reading is MuJoCo's wheel angle quantised."""
+    counts = 4096
+    sensors = Sensors.for_robot(base_only, 1e-3, counts_wheels=counts)
+    plant = MujocoPlant(base_only, settings=MujocoSettings(wheel_mass=0.25))
+    ctrl = _Recording(ReducedDynamics(base_only), np.array([8.0, 8.0]))
+    reference = Reference(Circle((0.0, 0.0), 1.0, 1.0), ArmSinusoids.zeros(0))  # not read
+    coords0 = base_only.neutral_coordinates()
+    log = simulate(plant, ctrl, reference, coords0, duration=0.1, sensors=sensors)
+    seen = np.array(ctrl.seen)
+    delta = 2 * np.pi / counts
+    assert len(seen) == len(log.t)
+    assert np.max(np.abs(seen[:, 3:5] - log.coords[:, 3:5])) <= delta / 2 + 1e-12
+    assert seen[-1, 5] > 2.0 * log.eta[-1, 0] > 0.0  # the encoders' v: the wheels' spin
 
 
 def test_sensor_noise_with_one_seed_is_the_same_on_both_plants(dual_arm: Robot) -> None:
