@@ -147,10 +147,10 @@ def simulate(
     and the plant when given and not the identity (an identity model is skipped: the run is
     the one without it, bit for bit). Per tick, after the events: ``sensors.measure`` on
     the true state gives the coordinates, configuration and eta the controller sees; the
-    controller's command ``tau_cmd`` goes through ``actuators.step`` (at the true joint rates:
-    the plant's ``joint_speeds()``, or the rolling constraint's rates of the true eta), and the applied torque is logged as ``tau`` (the command as
-    ``tau_cmd``) and held while the plant advances. Both are reset first; their ``dt``
-    must be the run's.
+    controller's command ``tau_cmd`` goes through ``actuators.step`` at the true joint rates
+    (the plant's ``joint_speeds()``, or the rolling constraint's rates of the true eta),
+    and the applied torque is logged as ``tau`` (the command as ``tau_cmd``) and held while
+    the plant advances. Both are reset first; their ``dt`` must be the run's.
     """
     robot = plant.robot
     duration = _check_positive("duration", duration)
