@@ -203,6 +203,9 @@ def _inspect(args: argparse.Namespace) -> int:
         "Gbar": terms.Gbar.tolist(),
         "checks": checks,
     }
+    rest = _rest_on_mujoco(robot, args.support)
+    if rest is not None:
+        info["supports"], info["rest_loads"] = rest
     if args.json:
         print(json.dumps(info, indent=2))
         return 0
@@ -232,7 +235,27 @@ def _inspect(args: argparse.Namespace) -> int:
         f"  checks: max|A S| = {checks['AS_max_abs']:.2e}, Mbar SPD = {checks['Mbar_spd']}, "
         f"max|N + N^T| = {checks['passivity_max_abs']:.2e}"
     )
+    if rest is not None:
+        supports, loads = rest
+        where = ", ".join(f"{k} ({x:g}, {y:g}; r {r:g})" for k, (x, y, r) in supports.items())
+        print(f"  supports on the MuJoCo plant (x, y from P0 [m]): {where}")
+        total = sum(loads.values())
+        shares = ", ".join(f"{k} {100 * v / total:.1f} %" for k, v in loads.items() if v or k[0] != "c")
+        print(f"  weight at rest on MuJoCo ({total:.4g} N): {shares}")
     return 0
+
+
+def _rest_on_mujoco(
+    robot: Any, declared: list[tuple[float, float]]
+) -> tuple[dict[str, tuple[float, float, float]], dict[str, float]] | None:
+    """The MuJoCo plant's supports and normal loads [N] at rest (settled; the arms held),
+    None without the mujoco package."""
+    from .mujoco_plant import MujocoPlant, mujoco_available
+
+    if not mujoco_available():
+        return None
+    plant = MujocoPlant(robot, supports=declared or None)
+    return plant.supports(), plant.contact_loads()
 
 
 def _scenario(args: argparse.Namespace) -> Any:
@@ -242,6 +265,10 @@ def _scenario(args: argparse.Namespace) -> Any:
     scenario = apply_overrides(scenario, args.set, args.duration)
     if getattr(args, "plant", None) is not None:  # the override plant.engine=...
         scenario = scenario.with_value("plant.engine", args.plant, origin=f"--plant {args.plant}")
+    if getattr(args, "support", None):  # the override robot.supports=...
+        points = [list(point) for point in args.support]
+        text = " ".join(f"--support {x:g},{y:g}" for x, y in args.support)
+        scenario = scenario.with_value("robot.supports", points, origin=text)
     return scenario
 
 
@@ -704,6 +731,32 @@ def _add_override_options(p: argparse.ArgumentParser, what: str) -> None:
         help="the true plant: reduced (the default: the reduced model) or mujoco (MuJoCo "
         "contact physics); the same as --set plant.engine=...",
     )
+    _add_support_option(p)
+
+
+def _add_support_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--support",
+        action="append",
+        default=[],
+        type=_support_point,
+        metavar="X,Y",
+        help="a support point of the base on the MuJoCo plant [m, P0's frame], for a URDF "
+        "that models none (repeatable; the same as [robot] supports, which it replaces)",
+    )
+
+
+def _support_point(text: str) -> tuple[float, float]:
+    """``--support X,Y``: two numbers within the range of ``[robot] supports``."""
+    from .scenario import NUMERIC_KEYS
+
+    rng = NUMERIC_KEYS["robot.supports"][0]
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"must be X,Y (two numbers in m), got {text!r}")
+    parse = rng.argtype()
+    x, y = (float(parse(part.strip())) for part in parts)
+    return x, y
 
 
 def _add_scenario_argument(p: argparse.ArgumentParser, optional: bool = False) -> None:
@@ -793,6 +846,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="URDF path, bundled name (dual-arm, diff-drive-base) or example-robot-data name",
     )
     _add_robot_options(p)
+    _add_support_option(p)
     p.add_argument(
         "--joint",
         action="append",

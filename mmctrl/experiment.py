@@ -87,7 +87,9 @@ def make_plant(scenario: Scenario, built: Built) -> Plant:
     if scenario.plant_engine == "mujoco":
         from .mujoco_plant import MujocoPlant
 
-        return MujocoPlant(built.robot, built.events, settings=scenario.mujoco_settings())
+        settings = scenario.mujoco_settings()
+        supports = scenario.supports()
+        return MujocoPlant(built.robot, built.events, settings=settings, supports=supports)
     return TruePlant(built.robot, built.events)
 
 

@@ -76,6 +76,10 @@ if TYPE_CHECKING:
 __all__ = [
     "CONES",
     "INTEGRATORS",
+    "SLIDE_SPEED",
+    "SLIDING_FRICTION",
+    "STICK_SPEED",
+    "SUPPORT_TOUCH",
     "MASSLESS_LINK_FLOOR",
     "MujocoPlant",
     "VALIDITY_SIGNALS",
@@ -90,6 +94,14 @@ __all__ = [
 #: ``[plant.mujoco] integrator`` and ``cone`` (MuJoCo's names)
 INTEGRATORS = ("RK4", "implicitfast", "implicit", "Euler")
 CONES = ("elliptic", "pyramidal")
+#: ``[plant.mujoco] sliding_friction``: who computes a sliding wheel's friction
+SLIDING_FRICTION = ("coulomb", "mujoco")
+#: [m/s] a wheel whose contact point slips faster than this slides (Coulomb friction
+#: ``mu N`` against the slip, MuJoCo's contact frictionless); MuJoCo's own friction holds
+#: a rolling wheel to about 2 mm/s (docs/plants.md section 5)
+SLIDE_SPEED = 0.02
+#: [m/s] a sliding wheel slower than this (or whose slip turned back) sticks again
+STICK_SPEED = 0.005
 _PREFIX = "mmctrl_"  # names of everything this module adds to the model
 _INERTIA_FLOOR = 1e-12  # [kg m^2] added to the diagonal of a repaired inertia
 #: [kg, kg m^2] mass and principal moments MuJoCo gets for a massless link that a joint
@@ -105,6 +117,7 @@ VALIDITY_SIGNALS = (
     "lift_off",
     "roll",
     "pitch",
+    "support_margin",
     "chassis_contact",
     "tipped",
 )
@@ -161,8 +174,15 @@ class MujocoSettings:
     * ``settle_time`` [s]: the base settles on its contacts for this long before t = 0,
       with the planar pose and the joints held (a zero-penetration start gives a slip
       spike);
-    * ``tip_angle`` [rad]: roll or pitch beyond it counts as tipped over;
-    * ``joint_limits``: keep the URDF's joint limits (off: the reduced plant has none).
+    * ``tip_angle`` [rad]: roll or pitch beyond it counts as tipped over too (``None``, the
+      default: only the geometric criterion, the projected centre of mass outside the
+      support polygon, :meth:`MujocoPlant.support_margin`);
+    * ``joint_limits``: keep the URDF's joint limits (off: the reduced plant has none);
+    * ``sliding_friction``: ``coulomb`` (a wheel that slides, :data:`SLIDE_SPEED`, gets
+      Coulomb's ``mu N`` against its slip and a frictionless MuJoCo contact, until it
+      sticks again, :data:`STICK_SPEED`) or ``mujoco`` (MuJoCo's own friction throughout:
+      its convex cone raises a sliding contact's normal force with the slip, so the base
+      hops and yaws too fast, docs/plants.md section 7).
     """
 
     timestep: float = 1e-3
@@ -174,15 +194,18 @@ class MujocoSettings:
     iterations: int = 100
     noslip_iterations: int = 0
     impratio: float = 1.0
-    wheel_friction: float = 2.0
+    wheel_friction: float = 1.0
     wheel_mass: float = 0.0
     settle_time: float = 0.1
-    tip_angle: float = 0.5
+    tip_angle: float | None = None
     joint_limits: bool = False
+    sliding_friction: str = "coulomb"
 
     def __post_init__(self) -> None:
         for name in ("timestep", "tolerance", "impratio", "wheel_friction", "tip_angle"):
             value = getattr(self, name)
+            if name == "tip_angle" and value is None:
+                continue
             number = isinstance(value, (int, float)) and not isinstance(value, bool)
             if not (number and math.isfinite(value) and value > 0):
                 raise ParameterError(f"[plant.mujoco] {name} must be a finite number > 0")
@@ -196,6 +219,11 @@ class MujocoSettings:
             raise ParameterError(
                 f"[plant.mujoco] integrator must be one of {', '.join(INTEGRATORS)}, "
                 f"got {self.integrator!r}"
+            )
+        if self.sliding_friction not in SLIDING_FRICTION:
+            raise ParameterError(
+                "[plant.mujoco] sliding_friction must be coulomb or mujoco, got "
+                f"{self.sliding_friction!r}"
             )
         if self.cone not in CONES:
             raise ParameterError(
@@ -286,19 +314,34 @@ def _link_offset(robot: Robot) -> np.ndarray:
     return -np.asarray(frame.placement.translation, dtype=float)
 
 
-def support_points(robot: Robot) -> list[tuple[np.ndarray, float]]:
+#: [m] a sphere of the URDF's root link whose lowest point is this close to the ground at
+#: rest is a support (:func:`support_points`)
+SUPPORT_TOUCH = 1e-3
+
+
+def support_points(
+    robot: Robot, declared: Sequence[Sequence[float]] | None = None
+) -> list[tuple[np.ndarray, float]]:
     """Support spheres of the base: ``(centre relative to P0 [m], radius [m])`` each.
 
     * One per passive caster of :attr:`Robot.casters`: centred on the caster wheel's axle
       (its link frame at the locked configuration), with the axle's height above the ground
       as radius, so the sphere touches the ground exactly where the caster does.
-    * A robot without casters (its URDF models none, as both bundled robots) needs them
-      too, or the base pitches about the axle: two spheres of radius ``r / 2`` on the base's
-      centre line (y = 0), at the front and rear ends of the root link's primitive
-      collision geometry (its footprint along x, less the radius), or at ``x = ±b`` when
-      the root link has none. With the spheres frictionless and massless the planar motion
-      is the reduced model's; their placement only sets the support polygon (which way
-      and how easily the robot tips) and how the weight is shared with the wheels.
+    * One per sphere of the URDF's root link (a ``<visual>`` or a ``<collision>``) whose
+      lowest point touches the ground at rest (within :data:`SUPPORT_TOUCH`): a caster or
+      a skid drawn as a ball (the dual-arm robot's front caster at x = 1.1 m), the sphere
+      itself.
+    * ``declared`` (``[robot] supports = [[x, y], ...]``, ``--support X,Y``): for a URDF
+      that models none, a sphere of radius ``r / 2`` touching the ground at each ``(x,
+      y)`` [m] of P0's frame; given, it replaces the two below.
+    * A robot with none of these needs them too, or the base pitches about the axle: two
+      spheres of radius ``r / 2`` on the base's centre line (y = 0), at the front and rear
+      ends of the root link's primitive collision geometry (its footprint along x, less
+      the radius), or at ``x = ±b`` when the root link has none (the base robot of Case B).
+
+    Frictionless and massless, they leave the planar motion to the wheels; their placement
+    sets the support polygon (which way and how easily the robot tips) and, with the
+    contacts' equal compliance, how the weight is shared with the wheels.
     """
     model = robot.model
     out: list[tuple[np.ndarray, float]] = []
@@ -311,15 +354,44 @@ def support_points(robot: Robot) -> list[tuple[np.ndarray, float]]:
         centre = np.array(model.frames[fid].placement.translation, dtype=float)
         if centre[2] > 1e-4:
             out.append((centre, float(centre[2])))
+    for centre, radius in _root_spheres(robot):
+        if abs(centre[2] - radius) <= SUPPORT_TOUCH:
+            out.append((centre, radius))
+    radius = 0.5 * robot.radius
+    if declared:
+        out += [(np.array([float(x), float(y), radius]), radius) for x, y in declared]
     if out:
         return out
-    radius = 0.5 * robot.radius
     footprint = _root_footprint(robot)
     if footprint is None:
         front, rear = robot.half_track, -robot.half_track
     else:
         rear, front = footprint[0] + radius, footprint[1] - radius
     return [(np.array([x, 0.0, radius]), radius) for x in (front, rear)]
+
+
+def _root_spheres(robot: Robot) -> list[tuple[np.ndarray, float]]:
+    """The spheres of the URDF's root link, visuals and collisions: ``(centre relative to
+    P0, radius)``."""
+    root = _urdf_root(robot.source)
+    name = _root_link(robot)
+    offset = _link_offset(robot)
+    out = []
+    for link in root.iter("link"):
+        if link.get("name") != name:
+            continue
+        for item in [*link.findall("visual"), *link.findall("collision")]:
+            sphere = item.find("geometry/sphere")
+            if sphere is None:
+                continue
+            origin = item.find("origin")
+            xyz = np.zeros(3)
+            if origin is not None:
+                xyz = np.array([float(v) for v in origin.get("xyz", "0 0 0").split()])
+            found = (xyz - offset, float(sphere.get("radius", "0")))
+            if not any(np.array_equal(found[0], c) and found[1] == r for c, r in out):
+                out.append(found)  # a ball drawn and collided once
+    return out
 
 
 def _root_primitives(robot: Robot) -> list[tuple[str, np.ndarray, np.ndarray]]:
@@ -395,9 +467,14 @@ def _quat_rot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.asarray(R @ v)
 
 
-def build_spec(robot: Robot, settings: MujocoSettings | None = None) -> Any:
+def build_spec(
+    robot: Robot,
+    settings: MujocoSettings | None = None,
+    supports: Sequence[Sequence[float]] | None = None,
+) -> Any:
     """The ``mujoco.MjSpec`` of ``robot`` with the contact and solver ``settings`` (default
-    :class:`MujocoSettings`); see the module docstring for what is built."""
+    :class:`MujocoSettings`) and the declared ``supports`` (:func:`support_points`); see the
+    module docstring for what is built."""
     mujoco = _mujoco()
     settings = settings or MujocoSettings()
     if robot.source is None:
@@ -517,7 +594,7 @@ def build_spec(robot: Robot, settings: MujocoSettings | None = None) -> Any:
             mass=0.0,
         )
         pair(f"wheel_{side}", name, 3, settings.wheel_friction)
-    for k, (centre, radius) in enumerate(support_points(robot)):
+    for k, (centre, radius) in enumerate(support_points(robot, supports)):
         name = f"{_PREFIX}support_{k}"
         base.add_geom(
             name=name,
@@ -628,9 +705,14 @@ def _fix_joint(spec: Any, joint: Any, value: float) -> None:
     spec.delete(joint)
 
 
-def build_model(robot: Robot, settings: MujocoSettings | None = None) -> Any:
-    """The compiled ``mujoco.MjModel`` of :func:`build_spec` for ``robot`` and ``settings``."""
-    spec = build_spec(robot, settings)
+def build_model(
+    robot: Robot,
+    settings: MujocoSettings | None = None,
+    supports: Sequence[Sequence[float]] | None = None,
+) -> Any:
+    """The compiled ``mujoco.MjModel`` of :func:`build_spec` for ``robot``, ``settings`` and
+    ``supports``."""
+    spec = build_spec(robot, settings, supports)
     try:
         return spec.compile()
     except ValueError as exc:
@@ -669,6 +751,7 @@ class MujocoPlant(EventSchedule):
         *,
         settings: MujocoSettings | None = None,
         path: str | None = None,
+        supports: Sequence[Sequence[float]] | None = None,
     ) -> None:
         mujoco = _mujoco()
         self._mj = mujoco
@@ -679,7 +762,7 @@ class MujocoPlant(EventSchedule):
         self.events = tuple(sorted(events, key=lambda e: e.time))
         for event in self.events:
             check_event(robot, event)
-        self.model = build_model(robot, self.settings)
+        self.model = build_model(robot, self.settings, supports)
         self.data = mujoco.MjData(self.model)
         # mj_setConst uses the MjData it is given as scratch and leaves it at qpos0 (MuJoCo
         # 4.1): it gets its own, so recomputing the constants never moves the live state
@@ -733,7 +816,8 @@ class MujocoPlant(EventSchedule):
         wheel_mass = [float(m.body_mass[body]) for body in self._wheel_bodies]
         self._floored_wheels = max(wheel_mass) <= MASSLESS_LINK_FLOOR
         self._period = (math.nan, 0)  # (dt, MuJoCo steps) of the last advance
-        self._tip_angle = float(self.settings.tip_angle)
+        tip = self.settings.tip_angle
+        self._tip_angle = math.inf if tip is None else float(tip)
         # the state read (mmctrl.kernels.mujoco; the numpy path has no formula of its own)
         kernel_path = "interpreted" if self.path == "numpy" else self.path
         self._read = MUJOCO_KERNELS.kernels(kernel_path).read_state
@@ -756,13 +840,29 @@ class MujocoPlant(EventSchedule):
         self._coords = np.zeros(robot.nv)
         self._eta = np.zeros(robot.n)
         self._speeds = np.zeros(robot.n)  # the tau joints' own velocities (joint_speeds)
+        # Coulomb friction of sliding wheels (settings.sliding_friction)
+        self._coulomb = self.settings.sliding_friction == "coulomb"
+        self._wheel_pairs = [m.pair(f"{_PREFIX}pair_wheel_{side}").id for side in ("right", "left")]
+        ground = m.geom(_PREFIX + "ground").id
+        self._pair_geoms = [
+            int(m.pair_geom2[i] if m.pair_geom1[i] == ground else m.pair_geom1[i])
+            for i in range(m.npair)
+        ]
+        self._sliding = [False, False]
+        self._slip_dir = np.zeros((2, 2))  # the last slip direction of each sliding wheel
+        self._vel6, self._force6 = np.zeros(6), np.zeros(6)
         self._q = np.zeros(robot.nq)
         self._theta = 0.0
         self._bounds = (math.inf, math.inf)
         self._validity: dict[str, float] = {}
+        self._tip_edge = ""
         #: why the last :meth:`advance` did not return ``OK`` (``""`` if it did)
         self.problem = ""
+        self._polygon = np.zeros((0, 3))  # support polygon corners, root body frame
+        self._polygon_names: list[str] = []
         self.reset(robot.neutral_coordinates(), np.zeros(robot.n))
+        self._polygon, self._polygon_names = self._support_polygon()
+        self._update()
 
     # ------------------------------------------------------------ coordinates
     def velocity_map(self, theta: float) -> np.ndarray:
@@ -829,11 +929,12 @@ class MujocoPlant(EventSchedule):
             getattr(m, name)[:] = value
         self.friction = np.zeros(robot.n)
         self.disturbance = np.zeros(robot.n)
+        self._stick_all()
         self._held = False
         self._applied = 0
         self.problem = ""
         if coords0 is None:
-            self._mj.mj_setConst(m, self._scratch)
+            self._set_const()
             self._count_unstable()
             return
         coords0 = np.array(coords0, dtype=float).ravel()
@@ -844,7 +945,7 @@ class MujocoPlant(EventSchedule):
                 f"({', '.join(robot.coordinate_names)}), eta {robot.n}; got "
                 f"{coords0.size} and {eta0.size}"
             )
-        self._mj.mj_setConst(m, self._scratch)
+        self._set_const()
         self._mj.mj_resetData(m, d)
         self._theta = float(coords0[2])
         self._set_pose(coords0, 0.0, 0.0, 0.0)
@@ -909,7 +1010,15 @@ class MujocoPlant(EventSchedule):
             d.qfrc_applied[:] = 0.0
         self._applied_force = self._held or generalized is not None
         start = float(d.time)
-        self._mj.mj_step(m, d, steps)
+        if self._coulomb and (
+            self._sliding[0]
+            or self._sliding[1]
+            or self._out[5] > SLIDE_SPEED
+            or self._out[6] > SLIDE_SPEED
+        ):
+            self._step_sliding(steps)
+        else:
+            self._mj.mj_step(m, d, steps)
         now = self._warnings.tolist()
         before = self._unstable_counts
         if [now[kind] for kind in self._unstable] != before:
@@ -920,6 +1029,224 @@ class MujocoPlant(EventSchedule):
             self._speeds[:] = np.nan
             return STATE_NONFINITE
         return self._update()
+
+    def _support_polygon(self) -> tuple[np.ndarray, list[str]]:
+        """The corners of the support polygon, counter-clockwise: the centres of the wheel
+        and support spheres (their contact points lie straight below them whatever the
+        tilt) in the root body frame, those on the convex hull of their ground projections
+        at the level rest state; and their names (``wheel_right``, ``support_0``, ...)."""
+        m, d = self.model, self.data
+        names = ["wheel_right", "wheel_left"] + [
+            m.geom(i).name.removeprefix(_PREFIX)
+            for i in range(m.ngeom)
+            if m.geom(i).name.startswith(_PREFIX + "support_")
+        ]
+        R = np.array(d.xmat[self._base]).reshape(3, 3)
+        origin = np.array(d.xpos[self._base])
+        local = [R.T @ (np.array(d.geom_xpos[m.geom(_PREFIX + n).id]) - origin) for n in names]
+        from scipy.spatial import ConvexHull  # 2-D: corners counter-clockwise
+
+        order = ConvexHull(np.array([c[:2] for c in local])).vertices.tolist()
+        return np.array([local[i] for i in order]), [names[i] for i in order]
+
+    def support_margin(self) -> tuple[float, str]:
+        """The signed horizontal distance [m] of the robot's centre of mass from the edge of
+        the support polygon it is nearest (> 0 inside, < 0 outside: statically it tips
+        over that edge), and the edge (``"support_1-wheel_left"``), for the current state.
+
+        The polygon's corners are the wheel and support spheres' contact points (below
+        their centres), moved with the base; the centre of mass is MuJoCo's of the whole
+        robot (``subtree_com`` of the root body)."""
+        d = self.data
+        b = self._base
+        x = d.xmat[b]
+        o = d.xpos[b]
+        com = d.subtree_com[b]
+        corners = self._polygon
+        k = len(corners)
+        if k < 3:  # pragma: no cover - two wheels and at least one support
+            return math.inf, ""
+        pts = []
+        for i in range(k):
+            cx, cy, cz = corners[i]
+            pts.append(
+                (
+                    float(o[0] + x[0] * cx + x[1] * cy + x[2] * cz),
+                    float(o[1] + x[3] * cx + x[4] * cy + x[5] * cz),
+                )
+            )
+        px, py = float(com[0]), float(com[1])
+        best, edge = math.inf, 0
+        for i in range(k):
+            ax, ay = pts[i]
+            bx, by = pts[(i + 1) % k]
+            ex, ey = bx - ax, by - ay
+            dist = (ex * (py - ay) - ey * (px - ax)) / math.hypot(ex, ey)
+            if dist < best:
+                best, edge = dist, i
+        names = self._polygon_names
+        return best, f"{names[edge]}-{names[(edge + 1) % k]}"
+
+    def contact_loads(self) -> dict[str, float]:
+        """The ground's normal force [N] on each wheel and support (``wheel_right``,
+        ``wheel_left``, ``support_0``, ...; 0 off the ground) in the current state, and on
+        the chassis (``chassis``, all its geoms together), from MuJoCo's contact forces
+        (``mj_forward`` on the state: its accelerations and contacts are recomputed)."""
+        m, d, mj = self.model, self.data, self._mj
+        mj.mj_forward(m, d)
+        names = {g: m.geom(g).name.removeprefix(_PREFIX) for g in self._pair_geoms}
+        out = {n: 0.0 for n in names.values() if not n.startswith("chassis_")}
+        out["chassis"] = 0.0
+        for i in range(d.ncon):
+            contact = d.contact[i]
+            g1, g2 = int(contact.geom1), int(contact.geom2)
+            name = names.get(g2, names.get(g1))
+            if name is None:  # pragma: no cover - only the explicit pairs collide
+                continue
+            mj.mj_contactForce(m, d, i, self._force6)
+            key = "chassis" if name.startswith("chassis_") else name
+            out[key] += float(self._force6[0])
+        return out
+
+    def supports(self) -> dict[str, tuple[float, float, float]]:
+        """The support spheres: name -> ``(x, y, radius)`` [m], centre in P0's frame."""
+        m = self.model
+        out = {}
+        for g in self._pair_geoms:
+            name = m.geom(g).name.removeprefix(_PREFIX)
+            if name.startswith("support_"):
+                x, y, _ = np.asarray(m.geom_pos[g]) - self._offset
+                out[name] = (float(x), float(y), float(m.geom_size[g][0]))
+        return out
+
+    def static_tip_angles(self) -> dict[str, float]:
+        """The static tip-over angle [rad] about each edge of the support polygon, from the
+        current state (the level rest state after :meth:`reset`): the turn of the whole
+        robot about the line through the edge's two sphere centres (a sphere foot pivots
+        about its centre, so both keep touching the ground) that brings the centre of mass
+        into the vertical plane of that line. For a line on the ground it is ``atan(distance
+        of the centre of mass's projection from the edge / its height)``."""
+        d = self.data
+        b = self._base
+        R = np.array(d.xmat[b]).reshape(3, 3)
+        o = np.array(d.xpos[b])
+        com = np.array(d.subtree_com[b])
+        pts = [R @ c + o for c in self._polygon]
+        k = len(pts)
+        up = np.array([0.0, 0.0, 1.0])
+        out = {}
+        for i in range(k):
+            a, c = pts[i], pts[(i + 1) % k]
+            u = (c - a) / np.linalg.norm(c - a)
+            p = com - a
+            p = p - (p @ u) * u  # from the axis to the centre of mass, across it
+            n = np.cross(up, u)
+            n = n / np.linalg.norm(n)  # the vertical plane's normal, towards the inside
+            w = np.cross(u, n)  # in that plane, across the axis, upwards
+            name = f"{self._polygon_names[i]}-{self._polygon_names[(i + 1) % k]}"
+            out[name] = math.atan2(float(p @ n), float(p @ w))
+        return out
+
+    def _set_const(self) -> None:
+        """``mj_setConst`` (on the scratch data), then the contacts' equal compliance.
+
+        With ``settings.solref`` None (the default) every ground pair gets the time
+        constant ``2 h sqrt(w_max / w_i)``, damping ratio 1, with ``w_i`` MuJoCo's
+        translational inverse weight of its body at ``qpos0`` (``body_invweight0``, which
+        sets the contact's regularisation ``R_i``): MuJoCo's static contact force is then
+        ``f_i = K_i imp^2 p_i / ((1 - imp) w_i)`` with ``K_i`` proportional to ``w_i``, the
+        same force-penetration law ``p -> f`` for every contact (wheels, supports and
+        chassis), the stiffest contact at MuJoCo's stiffest time constant ``2 h``. The
+        weight is then shared as by equal springs (docs/plants.md section 7), not by the
+        bodies' inverse weights. Redone after every change of the masses (events)."""
+        m = self.model
+        self._mj.mj_setConst(m, self._scratch)
+        if self.settings.solref is not None:
+            return
+        weights = [float(m.body_invweight0[m.geom_bodyid[g], 0]) for g in self._pair_geoms]
+        top = max(weights)
+        h = float(m.opt.timestep)
+        for i, w in enumerate(weights):
+            m.pair_solref[i, 0] = 2.0 * h * math.sqrt(top / w)
+            m.pair_solref[i, 1] = 1.0
+
+    def _stick_all(self) -> None:
+        """Both wheels back on MuJoCo's friction (``condim = 3``)."""
+        for k in range(2):
+            self._sliding[k] = False
+            self.model.pair_dim[self._wheel_pairs[k]] = 3
+
+    def _slip(self, k: int) -> tuple[float, float]:
+        """The ground-plane velocity [m/s] of wheel ``k``'s material at the sphere's lowest
+        point (``mj_forward`` done)."""
+        m, d, vel = self.model, self.data, self._vel6
+        self._mj.mj_objectVelocity(m, d, self._mj.mjtObj.mjOBJ_GEOM, self._wheel_geoms[k], vel, 0)
+        r = self.robot.radius
+        # v + w x (0, 0, -r)
+        return float(vel[3] - r * vel[1]), float(vel[4] + r * vel[0])
+
+    def _normal_force(self, k: int) -> float:
+        """Wheel ``k``'s ground normal force [N] (0 without contact; ``mj_forward`` done)."""
+        m, d = self.model, self.data
+        geom = self._wheel_geoms[k]
+        total = 0.0
+        for i in range(d.ncon):
+            contact = d.contact[i]
+            if int(contact.geom1) == geom or int(contact.geom2) == geom:
+                self._mj.mj_contactForce(m, d, i, self._force6)
+                total += float(self._force6[0])
+        return total
+
+    def _step_sliding(self, steps: int) -> None:
+        """``steps`` MuJoCo steps, one at a time, with Coulomb friction on sliding wheels.
+
+        At each step's start (``mj_forward``): a wheel whose contact point slips faster
+        than :data:`SLIDE_SPEED` slides, one that slips slower than :data:`STICK_SPEED` or
+        whose slip turned by more than 90 degrees since the last step sticks. A sliding
+        wheel's MuJoCo contact is frictionless (``condim = 1``: its normal force is MuJoCo's
+        without the convex cone's coupling to the slip) and the force ``-mu N s / |s|``
+        (``N`` that normal force, ``s`` the slip velocity) acts at its contact point, held
+        over the step with the events' forces."""
+        m, d, mj = self.model, self.data, self._mj
+        held = d.qfrc_applied.copy()  # the events' forces of this period
+        mu, r = self.settings.wheel_friction, self.robot.radius
+        point = np.zeros(3)
+        force = np.zeros(3)
+        for _ in range(steps):
+            mj.mj_forward(m, d)
+            changed = False
+            slips = []
+            for k in range(2):
+                sx, sy = self._slip(k)
+                speed = math.hypot(sx, sy)
+                slips.append((sx, sy, speed))
+                if self._sliding[k]:
+                    back = sx * self._slip_dir[k, 0] + sy * self._slip_dir[k, 1] < 0.0
+                    if speed < STICK_SPEED or back:
+                        self._sliding[k] = False
+                        m.pair_dim[self._wheel_pairs[k]] = 3
+                        changed = True
+                elif speed > SLIDE_SPEED:
+                    self._sliding[k] = True
+                    m.pair_dim[self._wheel_pairs[k]] = 1
+                    changed = True
+            if changed:
+                mj.mj_forward(m, d)  # the normal forces with the contacts' new friction
+            d.qfrc_applied[:] = held
+            for k in range(2):
+                if not self._sliding[k]:
+                    continue
+                sx, sy, speed = slips[k]
+                self._slip_dir[k] = (sx / speed, sy / speed)
+                normal = self._normal_force(k)
+                force[0] = -mu * normal * self._slip_dir[k, 0]
+                force[1] = -mu * normal * self._slip_dir[k, 1]
+                point[:] = d.geom_xpos[self._wheel_geoms[k]]
+                point[2] -= r
+                body = self._wheel_bodies[k]
+                mj.mj_applyFT(m, d, force, np.zeros(3), point, body, d.qfrc_applied)
+            mj.mj_step(m, d)
+        d.qfrc_applied[:] = held
 
     def _count_unstable(self) -> None:
         """Remember MuJoCo's counts of the warnings that mean an unstable step."""
@@ -1004,9 +1331,17 @@ class MujocoPlant(EventSchedule):
         signals = self._validity = self._signals(pitch, roll, slip_right, slip_left)
         if signals["tipped"]:
             contact = ", chassis on the ground" if signals["chassis_contact"] else ""
+            margin = signals["support_margin"]
+            if margin < 0.0:
+                why = (
+                    f"its centre of mass {-margin * 1e3:.3g} mm outside the support polygon, "
+                    f"over the edge {self._tip_edge}"
+                )
+            else:
+                why = f"the tilt beyond tip_angle {self._tip_angle:g} rad"
             self.problem = (
-                f"the base tipped over (roll {roll:.3g} rad, pitch {pitch:.3g} rad, "
-                f"tip_angle {self._tip_angle:g} rad{contact})"
+                f"the base tipped over ({why}; roll {roll:.3g} rad, pitch {pitch:.3g} rad"
+                f"{contact})"
             )
             return STATE_TIPPED
         self.problem = ""
@@ -1074,7 +1409,7 @@ class MujocoPlant(EventSchedule):
             quat = np.empty(4)
             self._mj.mju_mat2Quat(quat, axes.ravel())
             m.body_iquat[body] = quat
-        self._mj.mj_setConst(m, self._scratch)
+        self._set_const()
         if event.friction is not None:
             self.friction = self.friction + event.friction
         if event.disturbance is not None:
@@ -1089,10 +1424,13 @@ class MujocoPlant(EventSchedule):
           the sphere's lowest point (0 when rolling without slip);
         * ``lift_off_right``, ``lift_off_left``, ``lift_off``: the wheel has no ground
           contact;
-        * ``roll``, ``pitch`` [rad] of the base; ``chassis_contact``: a chassis geom of the
-          root link touches the ground;
-        * ``tipped``: ``|roll|`` or ``|pitch|`` beyond ``settings.tip_angle``, or a chassis
-          contact.
+        * ``roll``, ``pitch`` [rad] of the base;
+        * ``support_margin`` [m]: :meth:`support_margin`, the centre of mass's horizontal
+          distance inside the support polygon (negative outside);
+        * ``chassis_contact``: a chassis geom of the root link touches the ground (a
+          validity signal of its own: a scrape is not a tip-over);
+        * ``tipped``: the centre of mass outside the support polygon (``support_margin <
+          0``), or ``|roll|`` or ``|pitch|`` beyond ``settings.tip_angle`` when it is set.
         """
         return dict(self._validity)
 
@@ -1108,6 +1446,7 @@ class MujocoPlant(EventSchedule):
         left = 0.0 if left_geom in touching else 1.0
         chassis = 0.0 if self._chassis.isdisjoint(touching) else 1.0
         tip = self._tip_angle
+        margin, self._tip_edge = self.support_margin()
         return {
             "slip_right": slip_right,
             "slip_left": slip_left,
@@ -1116,8 +1455,9 @@ class MujocoPlant(EventSchedule):
             "lift_off": max(right, left),
             "roll": roll,
             "pitch": pitch,
+            "support_margin": margin,
             "chassis_contact": chassis,
-            "tipped": float(abs(roll) > tip or abs(pitch) > tip or chassis > 0),
+            "tipped": float(margin < 0.0 or abs(roll) > tip or abs(pitch) > tip),
         }
 
 

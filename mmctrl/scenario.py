@@ -158,6 +158,7 @@ NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
     "robot.lock.*": (ANY, "scalar"),
     "robot.max_joints": (Range(1, None, integer=True), "scalar"),
     "robot.max_depth": (Range(1, None, integer=True), "scalar"),  # at most HARD_MAX_DEPTH
+    "robot.supports": (Range(-100.0, 100.0), "vector"),  # [[x, y], ...] [m] of P0's frame
     "limits.memory": (Range(0.0, None, open_low=True), "scalar"),  # bytes
     "limits.substeps": (Range(1, None, integer=True), "scalar"),
     "reference.base.center": (ANY, "vector"),
@@ -369,6 +370,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "robot.max_joints",
     "robot.max_depth",
     "robot.package_dirs",
+    "robot.supports",
     # (further [robot] keys go here, each with its row in docs/scenarios.md)
     # [reference]
     "reference",
@@ -460,6 +462,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "plant.mujoco.settle_time",
     "plant.mujoco.tip_angle",
     "plant.mujoco.joint_limits",
+    "plant.mujoco.sliding_friction",
 )
 
 
@@ -628,6 +631,12 @@ class Scenario:
             raise c.fail("robot.auto_lock_casters", "must be true or false")
         if "lock" in robot:
             c.table(robot["lock"], "robot.lock", None)
+        if "supports" in robot:
+            supports = robot["supports"]
+            if not isinstance(supports, list) or not supports:
+                raise c.fail("robot.supports", "must be a list of [x, y] points [m]")
+            for i, point in enumerate(supports):
+                c.vector(point, f"robot.supports[{i}]", 2)
         ref = c.table(t["reference"], "reference", keys_under("reference"), ("base",))
         base = c.table(
             ref["base"],
@@ -715,10 +724,11 @@ class Scenario:
     def _check_mujoco(self, c: _Checker, plant: Mapping[str, Any]) -> None:
         """``[plant.mujoco]``: keys, types and the settings' own checks (numbers: the
         :data:`NUMERIC_KEYS` loop); ``dt`` a whole number of MuJoCo timesteps."""
-        from .mujoco_plant import CONES, INTEGRATORS, MujocoSettings
+        from .mujoco_plant import CONES, INTEGRATORS, SLIDING_FRICTION, MujocoSettings
 
         table = c.table(plant["mujoco"], "plant.mujoco", keys_under("plant.mujoco"))
-        for key, choices in (("integrator", INTEGRATORS), ("cone", CONES)):
+        texts = (("integrator", INTEGRATORS), ("cone", CONES))
+        for key, choices in (*texts, ("sliding_friction", SLIDING_FRICTION)):
             if key in table:
                 c.text(table[key], f"plant.mujoco.{key}", choices)
         if "joint_limits" in table and not isinstance(table["joint_limits"], bool):
@@ -747,6 +757,12 @@ class Scenario:
     def plant_engine(self) -> str:
         """``[plant] engine``: ``"reduced"`` (the default) or ``"mujoco"``."""
         return str(self.table.get("plant", {}).get("engine", "reduced"))
+
+    def supports(self) -> list[tuple[float, float]] | None:
+        """``[robot] supports``: the declared support points ``(x, y)`` [m] of P0's frame
+        for the MuJoCo plant (:func:`mmctrl.mujoco_plant.support_points`), None if not set."""
+        points = self.table["robot"].get("supports")
+        return None if points is None else [(float(x), float(y)) for x, y in points]
 
     def mujoco_settings(self) -> Any:
         """The :class:`~mmctrl.mujoco_plant.MujocoSettings` of ``[plant.mujoco]`` (the

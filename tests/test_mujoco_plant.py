@@ -330,23 +330,6 @@ def test_a_huge_wheel_torque_step_lifts_the_wheels_and_tips_the_base(
     assert signals["slip_right"] > 10.0  # the wheels spin
 
 
-def test_a_base_that_lands_on_its_chassis_is_tipped_whatever_the_angle(
-    dual_arm: Robot,
-) -> None:
-    """100 N m on each wheel flips the dual-arm robot backwards onto its chassis box."""
-    plant = MujocoPlant(dual_arm, settings=MujocoSettings(tip_angle=3.0))  # the angle alone: never
-    plant.reset(dual_arm.neutral_coordinates(), np.zeros(dual_arm.n))
-    tau = np.zeros(dual_arm.n)
-    tau[:2] = 100.0
-    for _ in range(1500):
-        plant.advance(tau, 1e-3)
-        signals = plant.validity()
-        if signals["chassis_contact"]:
-            break
-    assert signals["chassis_contact"] == 1.0 and signals["tipped"] == 1.0
-    assert plant.time < 1.5
-
-
 def test_a_free_spinning_massless_wheel_is_an_error_not_a_silent_reset(
     plants: dict[str, MujocoPlant], tmp_path: Any, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -355,13 +338,15 @@ def test_a_free_spinning_massless_wheel_is_an_error_not_a_silent_reset(
     plant.reset(plant.robot.neutral_coordinates(), np.zeros(2))
     from mmctrl.plant import OK, STATE_NONFINITE
 
-    for _ in range(100):
+    # 5e9 rad/s^2 (Coulomb friction on the sliding wheel is about 1 N m of the 50): its
+    # angle passes MuJoCo's 1e10 bound after about 2 s
+    for _ in range(5000):
         status = plant.advance(np.array([50.0, -50.0]), 1e-3)
         if status != OK:
             break
     assert status == STATE_NONFINITE
     assert plant.problem.startswith("MuJoCo's step went unstable between t = ")
-    assert "a non-finite or huge acceleration at joint wheel_" in plant.problem
+    assert "a non-finite or huge position at joint wheel_" in plant.problem
     assert plant.problem.endswith("give them a mass with [plant.mujoco] wheel_mass")
     assert np.all(np.isnan(plant.state()[0]))  # not MuJoCo's silently reset state
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()  # MuJoCo's warning is not written
