@@ -240,7 +240,9 @@ def _inspect(args: argparse.Namespace) -> int:
         where = ", ".join(f"{k} ({x:g}, {y:g}; r {r:g})" for k, (x, y, r) in supports.items())
         print(f"  supports on the MuJoCo plant (x, y from P0 [m]): {where}")
         total = sum(loads.values())
-        shares = ", ".join(f"{k} {100 * v / total:.1f} %" for k, v in loads.items() if v or k[0] != "c")
+        shares = ", ".join(
+            f"{k} {100 * v / total:.1f} %" for k, v in loads.items() if v or k[0] != "c"
+        )
         print(f"  weight at rest on MuJoCo ({total:.4g} N): {shares}")
     return 0
 

@@ -376,7 +376,7 @@ def _root_spheres(robot: Robot) -> list[tuple[np.ndarray, float]]:
     root = _urdf_root(robot.source)
     name = _root_link(robot)
     offset = _link_offset(robot)
-    out = []
+    out: list[tuple[np.ndarray, float]] = []
     for link in root.iter("link"):
         if link.get("name") != name:
             continue
@@ -1340,8 +1340,7 @@ class MujocoPlant(EventSchedule):
             else:
                 why = f"the tilt beyond tip_angle {self._tip_angle:g} rad"
             self.problem = (
-                f"the base tipped over ({why}; roll {roll:.3g} rad, pitch {pitch:.3g} rad"
-                f"{contact})"
+                f"the base tipped over ({why}; roll {roll:.3g} rad, pitch {pitch:.3g} rad{contact})"
             )
             return STATE_TIPPED
         self.problem = ""

@@ -79,13 +79,15 @@ def test_case_a_start_lifts_a_wheel_then_tips_the_base_and_the_run_ends_tipped()
     assert result.status == "tipped" and log.meta["plant"] == "mujoco"
     first_lift = float(log.t[np.argmax(log.signals["lift_off"] > 0.5)])
     assert log.signals["lift_off"][0] == 0.0 and 0.0 < first_lift <= 0.02, first_lift
-    # the log is kept up to and including the tipped state
+    # the log is kept up to and including the tipped state: the centre of mass behind the
+    # axle (the wheels' edge of the support polygon, the base pitched back over 1 rad)
+    margin = log.signals["support_margin"]
+    assert margin[-1] < 0.0 and np.all(margin[:-1] >= 0.0) and log.signals["tipped"][-1] == 1.0
     tilt = np.maximum(np.abs(log.signals["roll"]), np.abs(log.signals["pitch"]))
-    assert tilt[-1] > 0.5 and np.all(tilt[:-1] <= 0.5) and log.signals["tipped"][-1] == 1.0
-    assert m["t_end"] == pytest.approx(log.t[-1]) and m["t_end"] < 0.4
+    assert tilt[-1] > 1.0 and m["t_end"] == pytest.approx(log.t[-1]) and m["t_end"] < 0.4
     assert all(m[k] is None for k in ("sse_position", "sse_velocity", "effort"))
-    assert m["max_tilt"] == pytest.approx(tilt[-1]) and m["liftoff_time"] > 0.5
-    assert "tipped over" in m["cause"] and "tip_angle 0.5 rad" in m["cause"]
+    assert m["max_tilt"] == pytest.approx(np.max(tilt)) and m["liftoff_time"] > 0.1
+    assert "outside the support polygon, over the edge wheel_left-wheel_right" in m["cause"]
     from mmctrl.report import check_claims
 
     claims = check_claims(
@@ -310,7 +312,7 @@ def test_engine_mujoco_without_mujoco_is_one_line_exit_2(tmp_path: Path) -> None
 
 def test_compare_plants_side_by_side(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "cmp"
-    argv = ["compare", "case-a", "--plants", "reduced,mujoco", "--duration", "0.12"]
+    argv = ["compare", "case-a", "--plants", "reduced,mujoco", "--duration", "0.25"]
     code = main([*argv, "--out", str(out), "--no-figures", "--no-studies", "--quiet"])
     capsys.readouterr()
     assert code == 3  # on MuJoCo both controllers tip over
@@ -355,20 +357,20 @@ def test_a_sweep_and_a_tuning_on_the_mujoco_plant(
 def test_replay_of_mujoco_logs_a_tipped_one_included(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """``mmctrl replay`` on MuJoCo logs (validity signals among their signals): an ok run and
-    a tipped one, whose animation ends where its log does."""
+    """``mmctrl replay`` on MuJoCo logs (validity signals among their signals): two runs
+    that tipped at different times, each animation ending where its log does."""
     pytest.importorskip("meshcat")
     import re
 
     from mmctrl.log import SimulationLog
 
     out = tmp_path / "run"
-    argv = ["run", "case-b", "--plant", "mujoco", "--duration", "0.3", "--out", str(out)]
-    assert main([*argv, "--quiet", "--no-figures"]) == 3  # smnn and hsmnn tip over
+    argv = ["run", "case-a", "--plant", "mujoco", "--duration", "0.3", "--out", str(out)]
+    assert main([*argv, "--quiet", "--no-figures"]) == 3  # hsmnn and bsc tip over
     capsys.readouterr()
     tipped = SimulationLog.load(out / "hsmnn.npz")
-    ok = SimulationLog.load(out / "ctc.npz")
-    assert tipped.meta["status"] == "tipped" and ok.meta["status"] == "ok"
+    later = SimulationLog.load(out / "bsc.npz")
+    assert tipped.meta["status"] == "tipped" and later.meta["status"] == "tipped"
     assert "slip_right" in tipped.signals and tipped.signals["tipped"][-1] == 1.0
 
     def duration(*logs: str) -> float:
@@ -379,19 +381,19 @@ def test_replay_of_mujoco_logs_a_tipped_one_included(
         assert config is not None
         return float(json.loads(config.group(1))["duration"])
 
-    end = float(tipped.t[-1])
-    assert 0.2 < end < 0.3
+    end, last = float(tipped.t[-1]), float(later.t[-1])
+    assert 0.1 < end < last - 1 / 30 < 0.3
     assert end - 1 / 30 < duration("hsmnn.npz") <= end  # frames at 30 per second
-    assert 0.3 - 1 / 30 < duration("ctc.npz", "hsmnn.npz") <= 0.3
+    assert last - 1 / 30 < duration("bsc.npz", "hsmnn.npz") <= last
 
 
 def test_a_sweep_counts_tipped_runs_in_its_table_and_lines(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """Case A's start tips the base over within 0.1 s on MuJoCo: the sweep's report table
+    """Case A's start tips the base over within 0.3 s on MuJoCo: the sweep's report table
     has a tipped column, its terminal line and summary count them, none is scored."""
     out = tmp_path / "sweep"
-    argv = ["sweep", "case-a", "--plant", "mujoco", "--duration", "0.12", "--samples", "2"]
+    argv = ["sweep", "case-a", "--plant", "mujoco", "--duration", "0.3", "--samples", "2"]
     argv += ["--vary", "controllers.hsmnn.k_v=uniform(2,20)", "--controllers", "hsmnn"]
     code = main([*argv, "--workers", "1", "--out", str(out), "--no-figures"])
     printed = capsys.readouterr().out
@@ -409,11 +411,11 @@ def test_a_dask_sweep_on_the_mujoco_plant_equals_the_local_one(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """Dask workers build the MuJoCo plant from the scenario they are sent, as local ones do:
-    the same rows, tipped runs included (Case A's start tips the base at about 0.09 s)."""
+    the same rows, tipped runs included (Case A's start tips the base at 0.14-0.2 s)."""
     import csv
 
     distributed = pytest.importorskip("distributed")
-    common = ["case-a", "--plant", "mujoco", "--duration", "0.12", "--quiet", "--no-figures"]
+    common = ["case-a", "--plant", "mujoco", "--duration", "0.3", "--quiet", "--no-figures"]
     common += ["--vary", "controllers.hsmnn.k_v=uniform(2,20)", "--samples", "2"]
     common += ["--controllers", "hsmnn,bsc"]
     codes = [main(["sweep", *common, "--workers", "1", "--out", str(tmp_path / "local")])]

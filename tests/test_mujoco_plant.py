@@ -360,13 +360,14 @@ def test_supports_are_where_the_casters_are(
     assert len(points) == 4
     assert all(abs(centre[2] - radius) < 1e-12 for centre, radius in points)
     assert sorted(np.sign(c[0]) for c, _ in points) == [-1, -1, 1, 1]
-    # no casters: front and rear ends of the chassis box, on the centre line
-    front, rear = support_points(dual_arm)
-    assert front[0][0] == pytest.approx(0.3 + 1.0 - 0.075) and rear[0][0] == pytest.approx(
-        0.3 - 1.0 + 0.075
-    )
-    assert front[0][1] == 0.0 and front[1] == pytest.approx(0.075)
+    # the dual-arm URDF's front caster: a visual sphere touching the ground at x = 1.1 m
+    ((centre, radius),) = support_points(dual_arm)
+    assert centre == pytest.approx([1.1, 0.0, 0.05]) and radius == pytest.approx(0.05)
+    # none modelled: front and rear ends of the chassis box, on the centre line
     assert [c[0] for c, _ in support_points(base_only)] == pytest.approx([0.375, -0.375])
+    # declared ([robot] supports, --support): spheres of r / 2 touching the ground there
+    declared = support_points(base_only, [(0.3, 0.1), (-0.3, -0.1)])
+    assert [c.tolist() for c, _ in declared] == [[0.3, 0.1, 0.025], [-0.3, -0.1, 0.025]]
 
 
 def test_bad_settings_and_inputs_are_clear_errors(plants: dict[str, MujocoPlant]) -> None:
@@ -500,8 +501,9 @@ def test_bounds_a_non_finite_state_and_the_attitude_of_a_tilted_base(
     assert signals["roll"] == pytest.approx(roll, abs=1e-12) and roll == pytest.approx(0.2)
     assert signals["pitch"] == pytest.approx(pitch, abs=1e-12) and pitch == pytest.approx(-0.3)
     assert signals["lift_off"] == 1.0 and signals["tipped"] == 0.0  # in the air
-    plant._set_pose(coords, 0.5, 0.0, 0.6)
-    assert plant._update() == STATE_TIPPED and "pitch 0.6 rad" in plant.problem
+    plant._set_pose(coords, 0.5, 0.0, -1.3)  # the centre of mass behind the axle
+    assert plant._update() == STATE_TIPPED and "pitch -1.3 rad" in plant.problem
+    assert "outside the support polygon, over the edge wheel_left-wheel_right" in plant.problem
     plant.data.qvel[plant._arm_dofs[0]] = np.nan
     assert plant._update() == STATE_NONFINITE
     assert np.all(np.isnan(plant.state()[1]))
