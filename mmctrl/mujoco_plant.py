@@ -14,11 +14,16 @@ The MuJoCo model (:func:`build_spec`) is imported from the URDF with ``mujoco.Mj
   visual-only), visuals and mesh geoms are dropped before the import (none is needed for
   physics, so no ``package://`` file is opened);
 * a sphere of radius ``r`` in each driving-wheel body, paired with the ground with
-  ``condim = 3`` and friction ``wheel_friction`` (default 2);
+  ``condim = 3`` and friction ``wheel_friction`` (default 1); while a wheel slides its pair
+  is frictionless and the plant applies Coulomb's ``mu N`` against the slip
+  (``sliding_friction``, :meth:`MujocoPlant.advance`);
 * massless, frictionless (``condim = 1``) support spheres on the base: one per passive caster
-  (:attr:`Robot.casters`), and for a robot without casters two on the base's centre line
-  (see :func:`support_points`), each with its own pair so it never takes the ground's
-  friction;
+  (:attr:`Robot.casters`), one per ground-touching sphere of the root link's visuals or
+  collisions, the declared ``supports``, and for a robot with none of these two on the
+  base's centre line (see :func:`support_points`), each with its own pair so it never
+  takes the ground's friction;
+* every ground pair the same force-penetration law (``solref`` None, the default:
+  :meth:`MujocoPlant._set_const`), so the weight is shared as by equal springs;
 * a ground pair (``condim = 3``, friction 1) for each primitive collision geom of the URDF
   root link that clears the ground at rest: its contact is the *chassis contact* of
   :meth:`MujocoPlant.validity`;

@@ -36,7 +36,7 @@ def robots(base_only: Robot) -> dict[str, Robot]:
 
 def _plant(robot: Robot, **kwargs: Any) -> MujocoPlant:
     """Case B's base with case-b.toml's 0.25 kg wheels; the others as they are."""
-    settings = MujocoSettings(wheel_mass=0.25) if robot.name == "differential_drive_base" else None
+    settings = MujocoSettings(wheel_mass=0.25) if robot.name == "diff-drive-base" else None
     return MujocoPlant(robot, settings=settings, **kwargs)
 
 
