@@ -752,7 +752,7 @@ def _support_point(text: str) -> tuple[float, float]:
     """``--support X,Y``: two numbers within the range of ``[robot] supports``."""
     from .scenario import NUMERIC_KEYS
 
-    rng = NUMERIC_KEYS["robot.supports"][0]
+    rng = NUMERIC_KEYS["robot.supports.*"][0]
     parts = text.split(",")
     if len(parts) != 2:
         raise argparse.ArgumentTypeError(f"must be X,Y (two numbers in m), got {text!r}")

@@ -865,8 +865,10 @@ class MujocoPlant(EventSchedule):
         self.problem = ""
         self._polygon = np.zeros((0, 3))  # support polygon corners, root body frame
         self._polygon_names: list[str] = []
+        self._corners: list[tuple[float, ...]] = []
         self.reset(robot.neutral_coordinates(), np.zeros(robot.n))
         self._polygon, self._polygon_names = self._support_polygon()
+        self._corners = [tuple(c) for c in self._polygon.tolist()]
         self._update()
 
     # ------------------------------------------------------------ coordinates
@@ -1064,23 +1066,17 @@ class MujocoPlant(EventSchedule):
         robot (``subtree_com`` of the root body)."""
         d = self.data
         b = self._base
-        x = d.xmat[b]
-        o = d.xpos[b]
-        com = d.subtree_com[b]
-        corners = self._polygon
+        x = d.xmat[b].tolist()  # Python floats: a few microseconds for the whole loop
+        o = d.xpos[b].tolist()
+        px, py, _ = d.subtree_com[b].tolist()
+        corners = self._corners
         k = len(corners)
-        if k < 3:  # pragma: no cover - two wheels and at least one support
+        if k < 3:  # the first reset, before the polygon is known
             return math.inf, ""
-        pts = []
-        for i in range(k):
-            cx, cy, cz = corners[i]
-            pts.append(
-                (
-                    float(o[0] + x[0] * cx + x[1] * cy + x[2] * cz),
-                    float(o[1] + x[3] * cx + x[4] * cy + x[5] * cz),
-                )
-            )
-        px, py = float(com[0]), float(com[1])
+        pts = [
+            (o[0] + x[0] * cx + x[1] * cy + x[2] * cz, o[1] + x[3] * cx + x[4] * cy + x[5] * cz)
+            for cx, cy, cz in corners
+        ]
         best, edge = math.inf, 0
         for i in range(k):
             ax, ay = pts[i]

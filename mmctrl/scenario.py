@@ -158,7 +158,7 @@ NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
     "robot.lock.*": (ANY, "scalar"),
     "robot.max_joints": (Range(1, None, integer=True), "scalar"),
     "robot.max_depth": (Range(1, None, integer=True), "scalar"),  # at most HARD_MAX_DEPTH
-    "robot.supports": (Range(-100.0, 100.0), "vector"),  # [[x, y], ...] [m] of P0's frame
+    "robot.supports.*": (Range(-100.0, 100.0), "vector"),  # [[x, y], ...] [m] of P0's frame
     "limits.memory": (Range(0.0, None, open_low=True), "scalar"),  # bytes
     "limits.substeps": (Range(1, None, integer=True), "scalar"),
     "reference.base.center": (ANY, "vector"),
@@ -635,8 +635,10 @@ class Scenario:
             supports = robot["supports"]
             if not isinstance(supports, list) or not supports:
                 raise c.fail("robot.supports", "must be a list of [x, y] points [m]")
+            rng = NUMERIC_KEYS["robot.supports.*"][0]
             for i, point in enumerate(supports):
-                c.vector(point, f"robot.supports[{i}]", 2)
+                for j, value in enumerate(c.vector(point, f"robot.supports[{i}]", 2)):
+                    c.number(value, f"robot.supports[{i}][{j}]", rng)
         ref = c.table(t["reference"], "reference", keys_under("reference"), ("base",))
         base = c.table(
             ref["base"],

@@ -255,6 +255,10 @@ def test_engine_selection_by_key_and_by_plant_option(
         ("plant.mujoco.joint_limits=1", "joint_limits=1: must be true or false"),
         ("plant.engine='bullet'", "must be one of reduced, mujoco, got 'bullet'"),
         ("plant.mujoco.wheel_mass=-1", "wheel_mass=-1: must be a finite number >= 0 and <="),
+        ("plant.mujoco.sliding_friction='ice'", "must be one of coulomb, mujoco, got 'ice'"),
+        ("robot.supports=[[0.3]]", "robot.supports[0]: must have 2 entries, got 1"),
+        ("robot.supports=[[0.3, 500]]", "supports[0][1]: must be a finite number in [-100, 100]"),
+        ("robot.supports=0.3", "must be a list of [x, y] points [m]"),
     ],
 )
 def test_bad_mujoco_settings_exit_2_with_one_line(
@@ -294,6 +298,36 @@ def test_case_b_on_mujoco_gives_its_wheels_mass_and_an_unstable_step_says_so() -
     cause = floored.metrics["cause"]
     assert floored.status == "diverged" and floored.metrics["t_end"] < 0.01, cause
     assert "MuJoCo's step went unstable between t = " in cause and "wheel_mass" in cause
+
+
+def test_declared_supports_by_key_and_option_and_inspect_prints_the_shares(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """``[robot] supports`` and ``--support X,Y`` put support spheres where they say (in
+    place of Case B's two default ones); ``inspect`` prints the supports and each contact's
+    share of the weight at rest: Case A's three points (its URDF's front caster at x = 1.1 m)
+    by statics, its centre of mass 0.284 m ahead of the axle."""
+    from mmctrl.experiment import make_plant
+
+    scenario = load_scenario("case-b").with_value("plant.engine", "mujoco")
+    declared = scenario.with_value("robot.supports", [[0.3, 0.1], [-0.3, -0.1]])
+    assert declared.supports() == [(0.3, 0.1), (-0.3, -0.1)]
+    plant = make_plant(declared, declared.build())
+    assert plant.supports() == {
+        "support_0": pytest.approx((0.3, 0.1, 0.025)),
+        "support_1": pytest.approx((-0.3, -0.1, 0.025)),
+    }
+    assert main(["inspect", "dual-arm"]) == 0
+    out = capsys.readouterr().out
+    assert "supports on the MuJoCo plant (x, y from P0 [m]): support_0 (1.1, 0; r 0.05)" in out
+    assert "support_0 25.8 %, wheel_right 37.1 %, wheel_left 37.1 %" in out
+    assert main(["inspect", "diff-drive-base", "--support=-0.3,0", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["supports"] == {"support_0": [-0.3, 0.0, 0.025]}
+    assert info["rest_loads"]["support_0"] < 0.1  # of 98 N: the centre of mass is at x = 0
+    with pytest.raises(SystemExit) as exit_info:
+        main(["inspect", "diff-drive-base", "--support", "1,2,3"])
+    assert exit_info.value.code == 2 and "must be X,Y" in capsys.readouterr().err
 
 
 def test_engine_mujoco_without_mujoco_is_one_line_exit_2(tmp_path: Path) -> None:
