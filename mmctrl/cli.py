@@ -251,12 +251,16 @@ def _rest_on_mujoco(
     robot: Any, declared: list[tuple[float, float]]
 ) -> tuple[dict[str, tuple[float, float, float]], dict[str, float]] | None:
     """The MuJoCo plant's supports and normal loads [N] at rest (settled; the arms held),
-    None without the mujoco package."""
+    None without the mujoco package or when MuJoCo cannot build the robot (the reduced
+    model's figures do not need it; a run on MuJoCo says why)."""
     from .mujoco_plant import MujocoPlant, mujoco_available
 
     if not mujoco_available():
         return None
-    plant = MujocoPlant(robot, supports=declared or None)
+    try:
+        plant = MujocoPlant(robot, supports=declared or None)
+    except MmctrlError:
+        return None
     return plant.supports(), plant.contact_loads()
 
 
