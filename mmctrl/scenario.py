@@ -162,6 +162,7 @@ NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
     "robot.max_depth": (Range(1, None, integer=True), "scalar"),  # at most HARD_MAX_DEPTH
     "robot.max_geometries": (Range(1, None, integer=True), "scalar"),
     "robot.max_mesh_bytes": (Range(1, None, integer=True), "scalar"),
+    "robot.supports.*": (Range(-100.0, 100.0), "vector"),  # [[x, y], ...] [m] of P0's frame
     "limits.memory": (Range(0.0, None, open_low=True), "scalar"),  # bytes
     "limits.substeps": (Range(1, None, integer=True), "scalar"),
     "reference.base.center": (ANY, "vector"),
@@ -375,6 +376,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "robot.max_geometries",
     "robot.max_mesh_bytes",
     "robot.package_dirs",
+    "robot.supports",
     # (further [robot] keys go here, each with its row in docs/scenarios.md)
     # [reference]
     "reference",
@@ -466,6 +468,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "plant.mujoco.settle_time",
     "plant.mujoco.tip_angle",
     "plant.mujoco.joint_limits",
+    "plant.mujoco.sliding_friction",
 )
 
 
@@ -634,6 +637,14 @@ class Scenario:
             raise c.fail("robot.auto_lock_casters", "must be true or false")
         if "lock" in robot:
             c.table(robot["lock"], "robot.lock", None)
+        if "supports" in robot:
+            supports = robot["supports"]
+            if not isinstance(supports, list) or not supports:
+                raise c.fail("robot.supports", "must be a list of [x, y] points [m]")
+            rng = NUMERIC_KEYS["robot.supports.*"][0]
+            for i, point in enumerate(supports):
+                for j, value in enumerate(c.vector(point, f"robot.supports[{i}]", 2)):
+                    c.number(value, f"robot.supports[{i}][{j}]", rng)
         ref = c.table(t["reference"], "reference", keys_under("reference"), ("base",))
         base = c.table(
             ref["base"],
@@ -721,10 +732,11 @@ class Scenario:
     def _check_mujoco(self, c: _Checker, plant: Mapping[str, Any]) -> None:
         """``[plant.mujoco]``: keys, types and the settings' own checks (numbers: the
         :data:`NUMERIC_KEYS` loop); ``dt`` a whole number of MuJoCo timesteps."""
-        from .mujoco_plant import CONES, INTEGRATORS, MujocoSettings
+        from .mujoco_plant import CONES, INTEGRATORS, SLIDING_FRICTION, MujocoSettings
 
         table = c.table(plant["mujoco"], "plant.mujoco", keys_under("plant.mujoco"))
-        for key, choices in (("integrator", INTEGRATORS), ("cone", CONES)):
+        texts = (("integrator", INTEGRATORS), ("cone", CONES))
+        for key, choices in (*texts, ("sliding_friction", SLIDING_FRICTION)):
             if key in table:
                 c.text(table[key], f"plant.mujoco.{key}", choices)
         if "joint_limits" in table and not isinstance(table["joint_limits"], bool):
@@ -753,6 +765,12 @@ class Scenario:
     def plant_engine(self) -> str:
         """``[plant] engine``: ``"reduced"`` (the default) or ``"mujoco"``."""
         return str(self.table.get("plant", {}).get("engine", "reduced"))
+
+    def supports(self) -> list[tuple[float, float]] | None:
+        """``[robot] supports``: the declared support points ``(x, y)`` [m] of P0's frame
+        for the MuJoCo plant (:func:`mmctrl.mujoco_plant.support_points`), None if not set."""
+        points = self.table["robot"].get("supports")
+        return None if points is None else [(float(x), float(y)) for x, y in points]
 
     def mujoco_settings(self) -> Any:
         """The :class:`~mmctrl.mujoco_plant.MujocoSettings` of ``[plant.mujoco]`` (the

@@ -20,6 +20,7 @@ from mmctrl.controllers.base import ControlOutput
 from mmctrl.dynamics import ReducedDynamics
 from mmctrl.errors import SimulationTipped
 from mmctrl.plant import TruePlant
+from mmctrl.reference import ArmSinusoids, Circle, Reference
 from mmctrl.robot import Robot
 from mmctrl.sensors import Sensors
 from mmctrl.simulate import OpenLoop, simulate
@@ -78,13 +79,15 @@ def test_case_a_start_lifts_a_wheel_then_tips_the_base_and_the_run_ends_tipped()
     assert result.status == "tipped" and log.meta["plant"] == "mujoco"
     first_lift = float(log.t[np.argmax(log.signals["lift_off"] > 0.5)])
     assert log.signals["lift_off"][0] == 0.0 and 0.0 < first_lift <= 0.02, first_lift
-    # the log is kept up to and including the tipped state
+    # the log is kept up to and including the tipped state: the centre of mass behind the
+    # axle (the wheels' edge of the support polygon, the base pitched back over 1 rad)
+    margin = log.signals["support_margin"]
+    assert margin[-1] < 0.0 and np.all(margin[:-1] >= 0.0) and log.signals["tipped"][-1] == 1.0
     tilt = np.maximum(np.abs(log.signals["roll"]), np.abs(log.signals["pitch"]))
-    assert tilt[-1] > 0.5 and np.all(tilt[:-1] <= 0.5) and log.signals["tipped"][-1] == 1.0
-    assert m["t_end"] == pytest.approx(log.t[-1]) and m["t_end"] < 0.4
+    assert tilt[-1] > 1.0 and m["t_end"] == pytest.approx(log.t[-1]) and m["t_end"] < 0.4
     assert all(m[k] is None for k in ("sse_position", "sse_velocity", "effort"))
-    assert m["max_tilt"] == pytest.approx(tilt[-1]) and m["liftoff_time"] > 0.5
-    assert "tipped over" in m["cause"] and "tip_angle 0.5 rad" in m["cause"]
+    assert m["max_tilt"] == pytest.approx(np.max(tilt)) and m["liftoff_time"] > 0.1
+    assert "outside the support polygon, over the edge wheel_left-wheel_right" in m["cause"]
     from mmctrl.report import check_claims
 
     claims = check_claims(
@@ -142,6 +145,23 @@ def test_an_actuator_limit_holds_on_the_mujoco_plant(dual_arm: Robot) -> None:
     assert np.array_equal(plant.data.ctrl, log.tau[-2])  # the last applied row reached MuJoCo
 
 
+def test_velocity_limits_read_the_wheels_real_spin_on_mujoco() -> None:
+    """Case B's CTC with the wheels limited to 20 rad/s: its first torques (up to 39 N m)
+    break traction, and a slipping wheel spins faster than the rolling constraint's
+    ``s (v - y_w omega) / r`` says. The limit reads MuJoCo's joint speed, so a wheel stays
+    within 20 rad/s plus what one period's torque can add, ``max |tau| dt / I`` (I = m r^2
+    / 2 of case-b's 0.25 kg wheels); read from the no-slip rate it spun to 5,320 rad/s."""
+    scenario = load_scenario("case-b").with_value("plant.engine", "mujoco")
+    scenario = scenario.with_value("duration", 0.5)
+    scenario = scenario.with_value("plant.actuators.velocity", {"wheel_*": 20.0})
+    log = run_controller(scenario, "ctc").log
+    spin = np.diff(log.coords[:, 3:5], axis=0) / np.diff(log.t)[:, None]  # mean per period
+    inertia = 0.5 * 0.25 * 0.05**2
+    bound = 20.0 + np.max(np.abs(log.tau[:, :2])) * 1e-3 / inertia
+    assert np.max(np.abs(log.signals["slip_right"])) > 1.0  # the wheels do slip
+    assert 20.0 < np.max(np.abs(spin)) <= bound, (np.max(np.abs(spin)), bound)
+
+
 class _Recording(OpenLoop):
     """A constant torque; records the measurement it is given."""
 
@@ -155,6 +175,24 @@ class _Recording(OpenLoop):
 
     def packed(self) -> None:
         return None
+
+
+def test_wheel_encoders_read_mujocos_wheel_angles_on_a_slipping_wheel(base_only: Robot) -> None:
+    """Wheel encoders on MuJoCo read the wheels' own joint angles: 8 N m on each wheel of
+    the base breaks traction, so the encoder velocity ``r s (dQ(theta)) / dt`` runs ahead
+    of the base's true v, and each reading is MuJoCo's wheel angle quantised."""
+    counts = 4096
+    sensors = Sensors.for_robot(base_only, 1e-3, counts_wheels=counts)
+    plant = MujocoPlant(base_only, settings=MujocoSettings(wheel_mass=0.25))
+    ctrl = _Recording(ReducedDynamics(base_only), np.array([8.0, 8.0]))
+    reference = Reference(Circle((0.0, 0.0), 1.0, 1.0), ArmSinusoids.zeros(0))  # not read
+    coords0 = base_only.neutral_coordinates()
+    log = simulate(plant, ctrl, reference, coords0, duration=0.1, sensors=sensors)
+    seen = np.array(ctrl.seen)
+    delta = 2 * np.pi / counts
+    assert len(seen) == len(log.t)
+    assert np.max(np.abs(seen[:, 3:5] - log.coords[:, 3:5])) <= delta / 2 + 1e-12
+    assert seen[-1, 5] > 2.0 * log.eta[-1, 0] > 0.0  # the encoders' v: the wheels' spin
 
 
 def test_sensor_noise_with_one_seed_is_the_same_on_both_plants(dual_arm: Robot) -> None:
@@ -217,6 +255,10 @@ def test_engine_selection_by_key_and_by_plant_option(
         ("plant.mujoco.joint_limits=1", "joint_limits=1: must be true or false"),
         ("plant.engine='bullet'", "must be one of reduced, mujoco, got 'bullet'"),
         ("plant.mujoco.wheel_mass=-1", "wheel_mass=-1: must be a finite number >= 0 and <="),
+        ("plant.mujoco.sliding_friction='ice'", "must be one of coulomb, mujoco, got 'ice'"),
+        ("robot.supports=[[0.3]]", "robot.supports[0]: must have 2 entries, got 1"),
+        ("robot.supports=[[0.3, 500]]", "supports[0][1]: must be a finite number in [-100, 100]"),
+        ("robot.supports=0.3", "must be a list of [x, y] points [m]"),
     ],
 )
 def test_bad_mujoco_settings_exit_2_with_one_line(
@@ -258,6 +300,36 @@ def test_case_b_on_mujoco_gives_its_wheels_mass_and_an_unstable_step_says_so() -
     assert "MuJoCo's step went unstable between t = " in cause and "wheel_mass" in cause
 
 
+def test_declared_supports_by_key_and_option_and_inspect_prints_the_shares(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """``[robot] supports`` and ``--support X,Y`` put support spheres where they say (in
+    place of Case B's two default ones); ``inspect`` prints the supports and each contact's
+    share of the weight at rest: Case A's three points (its URDF's front caster at x = 1.1 m)
+    by statics, its centre of mass 0.284 m ahead of the axle."""
+    from mmctrl.experiment import make_plant
+
+    scenario = load_scenario("case-b").with_value("plant.engine", "mujoco")
+    declared = scenario.with_value("robot.supports", [[0.3, 0.1], [-0.3, -0.1]])
+    assert declared.supports() == [(0.3, 0.1), (-0.3, -0.1)]
+    plant = make_plant(declared, declared.build())
+    assert plant.supports() == {
+        "support_0": pytest.approx((0.3, 0.1, 0.025)),
+        "support_1": pytest.approx((-0.3, -0.1, 0.025)),
+    }
+    assert main(["inspect", "dual-arm"]) == 0
+    out = capsys.readouterr().out
+    assert "supports on the MuJoCo plant (x, y from P0 [m]): support_0 (1.1, 0; r 0.05)" in out
+    assert "support_0 25.8 %, wheel_right 37.1 %, wheel_left 37.1 %" in out
+    assert main(["inspect", "diff-drive-base", "--support=-0.3,0", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["supports"] == {"support_0": [-0.3, 0.0, 0.025]}
+    assert info["rest_loads"]["support_0"] < 0.1  # of 98 N: the centre of mass is at x = 0
+    with pytest.raises(SystemExit) as exit_info:
+        main(["inspect", "diff-drive-base", "--support", "1,2,3"])
+    assert exit_info.value.code == 2 and "must be X,Y" in capsys.readouterr().err
+
+
 def test_engine_mujoco_without_mujoco_is_one_line_exit_2(tmp_path: Path) -> None:
     code = (
         "import sys; sys.modules['mujoco'] = None\n"
@@ -274,7 +346,7 @@ def test_engine_mujoco_without_mujoco_is_one_line_exit_2(tmp_path: Path) -> None
 
 def test_compare_plants_side_by_side(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "cmp"
-    argv = ["compare", "case-a", "--plants", "reduced,mujoco", "--duration", "0.12"]
+    argv = ["compare", "case-a", "--plants", "reduced,mujoco", "--duration", "0.25"]
     code = main([*argv, "--out", str(out), "--no-figures", "--no-studies", "--quiet"])
     capsys.readouterr()
     assert code == 3  # on MuJoCo both controllers tip over
@@ -319,20 +391,20 @@ def test_a_sweep_and_a_tuning_on_the_mujoco_plant(
 def test_replay_of_mujoco_logs_a_tipped_one_included(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """``mmctrl replay`` on MuJoCo logs (validity signals among their signals): an ok run and
-    a tipped one, whose animation ends where its log does."""
+    """``mmctrl replay`` on MuJoCo logs (validity signals among their signals): two runs
+    that tipped at different times, each animation ending where its log does."""
     pytest.importorskip("meshcat")
     import re
 
     from mmctrl.log import SimulationLog
 
     out = tmp_path / "run"
-    argv = ["run", "case-b", "--plant", "mujoco", "--duration", "0.3", "--out", str(out)]
-    assert main([*argv, "--quiet", "--no-figures"]) == 3  # smnn and hsmnn tip over
+    argv = ["run", "case-a", "--plant", "mujoco", "--duration", "0.3", "--out", str(out)]
+    assert main([*argv, "--quiet", "--no-figures"]) == 3  # hsmnn and bsc tip over
     capsys.readouterr()
     tipped = SimulationLog.load(out / "hsmnn.npz")
-    ok = SimulationLog.load(out / "ctc.npz")
-    assert tipped.meta["status"] == "tipped" and ok.meta["status"] == "ok"
+    later = SimulationLog.load(out / "bsc.npz")
+    assert tipped.meta["status"] == "tipped" and later.meta["status"] == "tipped"
     assert "slip_right" in tipped.signals and tipped.signals["tipped"][-1] == 1.0
 
     def duration(*logs: str) -> float:
@@ -343,19 +415,19 @@ def test_replay_of_mujoco_logs_a_tipped_one_included(
         assert config is not None
         return float(json.loads(config.group(1))["duration"])
 
-    end = float(tipped.t[-1])
-    assert 0.2 < end < 0.3
+    end, last = float(tipped.t[-1]), float(later.t[-1])
+    assert 0.1 < end < last - 1 / 30 < 0.3
     assert end - 1 / 30 < duration("hsmnn.npz") <= end  # frames at 30 per second
-    assert 0.3 - 1 / 30 < duration("ctc.npz", "hsmnn.npz") <= 0.3
+    assert last - 1 / 30 < duration("bsc.npz", "hsmnn.npz") <= last
 
 
 def test_a_sweep_counts_tipped_runs_in_its_table_and_lines(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """Case A's start tips the base over within 0.1 s on MuJoCo: the sweep's report table
+    """Case A's start tips the base over within 0.3 s on MuJoCo: the sweep's report table
     has a tipped column, its terminal line and summary count them, none is scored."""
     out = tmp_path / "sweep"
-    argv = ["sweep", "case-a", "--plant", "mujoco", "--duration", "0.12", "--samples", "2"]
+    argv = ["sweep", "case-a", "--plant", "mujoco", "--duration", "0.3", "--samples", "2"]
     argv += ["--vary", "controllers.hsmnn.k_v=uniform(2,20)", "--controllers", "hsmnn"]
     code = main([*argv, "--workers", "1", "--out", str(out), "--no-figures"])
     printed = capsys.readouterr().out
@@ -373,11 +445,11 @@ def test_a_dask_sweep_on_the_mujoco_plant_equals_the_local_one(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """Dask workers build the MuJoCo plant from the scenario they are sent, as local ones do:
-    the same rows, tipped runs included (Case A's start tips the base at about 0.09 s)."""
+    the same rows, tipped runs included (Case A's start tips the base at 0.14-0.2 s)."""
     import csv
 
     distributed = pytest.importorskip("distributed")
-    common = ["case-a", "--plant", "mujoco", "--duration", "0.12", "--quiet", "--no-figures"]
+    common = ["case-a", "--plant", "mujoco", "--duration", "0.3", "--quiet", "--no-figures"]
     common += ["--vary", "controllers.hsmnn.k_v=uniform(2,20)", "--samples", "2"]
     common += ["--controllers", "hsmnn,bsc"]
     codes = [main(["sweep", *common, "--workers", "1", "--out", str(tmp_path / "local")])]
