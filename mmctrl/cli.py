@@ -1037,7 +1037,8 @@ def _add_tune_parser(sub: Any) -> argparse.ArgumentParser:
         metavar="EXPR",
         help="to minimise: metrics (sse_position, sse_velocity, effort, final_position_error, "
         "sse_velocity_ref, sse_position_base, sse_total), numbers, + - * / and parentheses, "
-        "e.g. 'sse_position + 0.001 * effort'; a run that diverged or failed counts 1e9",
+        "e.g. 'sse_position + 0.001 * effort'; a trial with a run that diverged, tipped or "
+        "failed ranks after every trial whose runs all finished",
     )
     _add_vary_option(
         p, "randomise the training samples as mmctrl sweep --vary does (repeatable)", default=[]
@@ -1092,9 +1093,9 @@ def _fair(args: argparse.Namespace) -> int:
             "controllers, objective and randomisation)"
         )
 
-    def progress(name: str, trial: int, best: float) -> None:
+    def progress(name: str, trial: int, best: str) -> None:
         if not (args.quiet or args.json):
-            print(f"{name}: trial {trial} done, best objective {best:.6g}", file=sys.stderr)
+            print(f"{name}: trial {trial} done, best objective {best}", file=sys.stderr)
 
     summary = run_fair_study(
         args.out,
@@ -1121,7 +1122,7 @@ def _fair(args: argparse.Namespace) -> int:
 
 
 def _tune(args: argparse.Namespace) -> int:
-    from .tune import TuneError, parse_objective, run_tune
+    from .tune import TuneError, objective_text, parse_objective, run_tune
 
     if args.scheduler is not None and not _SCHEDULER.match(args.scheduler):
         raise MmctrlError(f"--scheduler {args.scheduler!r}: expected tcp://HOST:PORT")
@@ -1143,9 +1144,9 @@ def _tune(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     vary = _vary_args(args.vary)
 
-    def progress(name: str, trial: int, best: float) -> None:
+    def progress(name: str, trial: int, best: str) -> None:
         if not (args.quiet or args.json):
-            print(f"{name}: trial {trial} done, best objective {best:.6g}", file=sys.stderr)
+            print(f"{name}: trial {trial} done, best objective {best}", file=sys.stderr)
 
     result = run_tune(
         scenario,
@@ -1168,9 +1169,12 @@ def _tune(args: argparse.Namespace) -> int:
     elif not args.quiet:
         for name, c in summary["controllers"].items():
             gains = ", ".join(f"{k} = {v:.6g}" for k, v in c["best_params"].items())
+            runs = summary["train"]
+            best = objective_text(c["best_objective"], c["best_failed_runs"], runs)
+            default = objective_text(c["default_objective"], c["default_failed_runs"], runs)
             print(
-                f"{name}: best {c['best_objective']:.6g} (default gains "
-                f"{c['default_objective']:.6g}) after {c['trials']} trials: {gains}"
+                f"{name}: best {best} (default gains {default}) after {c['trials']} "
+                f"trials: {gains or 'the shipped gains kept'}"
             )
         for c in summary.get("heldout", {}).get("controllers", {}).values():
             print(f"held out: {c['comparison']['verdict']}")

@@ -108,7 +108,7 @@ def run_fair_study(
     scheduler: str | None = None,
     plants: Sequence[str] = PLANTS,
     cases: Sequence[str] = tuple(STUDIES),
-    progress: Callable[[str, int, float], None] | None = None,
+    progress: Callable[[str, int, str], None] | None = None,
     figures: bool = True,
 ) -> dict[str, Any]:
     """Run the ``paper-fair`` study (module docstring) into ``out``; returns its summary.
@@ -144,7 +144,7 @@ def run_fair_study(
             scenario = _scenario(case, plant, duration)
             where = root / plant / case
 
-            def tell(name: str, trial: int, best: float, case: str = case) -> None:
+            def tell(name: str, trial: int, best: str, case: str = case) -> None:
                 if progress is not None:
                     progress(f"{case}/{name}", trial, best)
 
@@ -240,8 +240,10 @@ def _write(root: Path, summary: Mapping[str, Any]) -> None:
     from .claims import matrix_table
     from .document import Block, Bullets, Heading, Paragraph, Table, render_html, render_markdown
     from .outputs import atomic_write_text, record_written
+    from .tune import objective_text
 
     budget = summary["budget"]
+    train, test = int(budget["train"]), int(budget["test"])
     doc: list[Block] = [
         Heading(1, "Fair study: paper-fair"),
         Paragraph(
@@ -249,7 +251,9 @@ def _write(root: Path, summary: Mapping[str, Any]) -> None:
             f"TPE search, each the mean of the objective {summary['objective']} over the same "
             f"{budget['train']} randomised training samples; then compared on "
             f"{budget['test']} held-out samples none was tuned on (seed {budget['seed']}; "
-            "a run that diverged or failed scores 1e9). Horizon: "
+            "a run that diverged, tipped over or failed has no objective: the means are over "
+            "the finished runs, with the failed ones counted beside them, and a tuning ranks "
+            "a trial with a failed run after every trial whose runs all finished). Horizon: "
             + (f"{summary['duration']:g} s (overridden)" if summary["duration"] else "as shipped")
             + "."
         ),
@@ -280,12 +284,25 @@ def _write(root: Path, summary: Mapping[str, Any]) -> None:
                         [
                             name,
                             str(t["trials"]),
-                            f"{t['default_objective']:.4g}",
-                            f"{t['best_objective']:.4g}",
-                            f"{c['tuned_vs_default'][name]['default_objective']:.4g}",
-                            f"{c['tuned_vs_default'][name]['tuned_objective']:.4g}",
-                            str(c["tuned_vs_default"][name]["comparison"]["verdict"]),
+                            objective_text(
+                                t["default_objective"], t["default_failed_runs"], train, 4
+                            ),
+                            objective_text(t["best_objective"], t["best_failed_runs"], train, 4),
+                            objective_text(
+                                held[name]["default_objective"],
+                                held[name]["default_failed_runs"],
+                                test,
+                                4,
+                            ),
+                            objective_text(
+                                held[name]["tuned_objective"],
+                                held[name]["tuned_failed_runs"],
+                                test,
+                                4,
+                            ),
+                            str(held[name]["comparison"]["verdict"]),
                         ]
+                        for held in [c["tuned_vs_default"]]
                         for name, t in c["tuning"].items()
                     ]
                 ),

@@ -23,6 +23,10 @@ hidden neurons of a network    10,000       :data:`MAX_HIDDEN` (Python only)
 actuator and sensor latency    10,000       :data:`MAX_LATENCY` (Python only)
 (control periods)
 sweep samples                  1,000,000    :data:`MAX_SAMPLES` (Python only)
+tuning trials (``--trials``,   10,000       :data:`MAX_TRIALS` (Python only)
+the rows of a ``study.db``)
+training samples of a tuning   10,000       :data:`MAX_TRAIN` (Python only)
+(``--train``)
 =============================  ===========  ==============================================
 
 Why these numbers: Pinocchio's memory grows with the cube of the number of joints (an
@@ -47,6 +51,8 @@ __all__ = [
     "MAX_JOINTS",
     "MAX_LATENCY",
     "MAX_SAMPLES",
+    "MAX_TRAIN",
+    "MAX_TRIALS",
     "MAX_SUBSTEPS",
     "MEMORY_BUDGET",
     "check_fps",
@@ -75,7 +81,15 @@ MAX_HIDDEN = 10_000
 """Largest number of hidden neurons of a controller's network (``hidden``)."""
 
 MAX_SAMPLES = 1_000_000
-"""Largest number of samples of one sweep."""
+"""Largest number of samples of one sweep (also of ``mmctrl tune --test``, a sweep)."""
+
+MAX_TRIALS = 10_000
+"""Largest number of trials of a tuning: ``--trials`` and the rows of the ``trials`` table
+of a ``study.db`` it resumes, counted before Optuna loads them (Optuna holds every trial in
+memory: a 100,000-trial study took about 1 GB and a minute to load)."""
+
+MAX_TRAIN = 10_000
+"""Largest number of training samples of a tuning (``--train``): every trial runs each."""
 
 MAX_LATENCY = 10_000
 """Largest actuator or sensor latency [control periods]: each sizes a FIFO of that many

@@ -8,22 +8,29 @@ minimise the **objective**, an expression of the metrics (:func:`parse_objective
 the sweep's planner (:func:`mmctrl.sweep.plan_samples` with ``--vary``; the same samples for
 every controller). Without ``--vary`` the scenario itself is the one training sample.
 
-Penalty: a training run that diverged or failed counts :data:`PENALTY` (1e9) as its
-objective, and so does a non-finite objective; so a trial with one diverged sample out of
-``K`` scores at least ``1e9 / K``, worse than any trial whose runs all finished (for an
-objective below 1e9). ``default_objective`` is the shipped gains (the scenario as given)
-on the same training samples, scored the same way.
+Failed runs: a training run that diverged, tipped over or failed, or whose objective is
+not finite, has no objective. A trial is ranked by the key (failed runs, mean objective
+over its finished runs): a trial with a failed run ranks after every trial whose runs all
+finished, whatever the objective's scale or sign (a trial where every run failed has no
+mean and ranks last among those with as many failed runs). Optuna is told a trial whose
+runs all finished as ``COMPLETE`` with its mean, and one with a failed run as ``PRUNED``
+(its intermediate value: the mean over its finished runs, at the step of how many
+finished), which TPE ranks after every complete trial. ``default_objective`` is the shipped
+gains (the scenario as given) on the same training samples, ranked by the same key.
 
 Reproducible and resumable: the study lives in ``DIR/study.db`` (SQLite through Optuna's
 RDB storage: every ask and tell is one transaction, so a process killed at any instant,
 SIGKILL included, leaves the database consistent, and SQLite's locks let other processes
 read it). Trials are asked ``workers`` at a time, the sampler seeded afresh for each
-from (seed, controller, trial number), and told in trial order, so the same command (the
-same ``workers``) gives the same trials and best gains. A trial asked but never told (the process
-was killed) is found on the next run with its parameters and evaluated then, under its
-own number: no trial is lost, and none is asked twice (a trial killed before all its
-parameters were stored is marked failed and never counted). With one worker a resumed
-tuning is the same as one never interrupted; with more, the trials asked after the kill
+from (seed, controller, the trial's index among the trials that count: every trial but
+those failed by a kill), and told in trial order, so the same command (the same
+``workers``) gives the same trials and best gains. A trial asked but never told (the
+process was killed) is found on the next run with its parameters and evaluated then, under
+its own number: no trial is lost, and none is asked twice. A trial killed before all its
+parameters were stored is marked failed and never counted: the next trial is asked with
+the seed it had, so it draws the same parameters. With one worker a resumed tuning is the
+same as one never interrupted (the same parameters and objectives in the same order; trial
+numbers after a kill mid-ask are one higher); with more, the trials asked after the kill
 may differ (the killed batch's trials are told later than they would have been).
 Running the command again with more trials extends it.
 
@@ -33,8 +40,14 @@ scenario and, one ``KEY=VALUE`` at a time, by ``--set``), ``summary.json``, ``re
 ``report.html`` and ``figures/tuning_curve.png``; with ``test``, the held-out sweeps
 ``heldout-tuned`` and ``heldout-default`` (:func:`held_out`).
 
-Test hook: ``MMCTRL_TUNE_TEST_KILL=CONTROLLER:TRIAL`` makes the tuner kill itself with
-SIGKILL once that trial is asked (for the tests of resuming only).
+A ``study.db`` is checked before Optuna opens it (:func:`check_study_db`): an SQLite file
+of Optuna's current schema, at most :data:`mmctrl.limits.MAX_TRIALS` trials, each trial's
+parameters the controller's tunable gains within their ranges, finite values; anything else
+is refused in one line naming the file.
+
+Test hook: ``MMCTRL_TUNE_TEST_KILL=CONTROLLER:TRIAL[:PARAMS]`` makes the tuner kill itself
+with SIGKILL once that trial is asked (with ``PARAMS``: once that many of its parameters
+are stored; for the tests of resuming only).
 """
 
 from __future__ import annotations
@@ -44,15 +57,18 @@ import dataclasses
 import json
 import math
 import os
+import re
 import signal
 import zlib
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from ._ranges import Range
 from .controllers import CONTROLLERS
 from .controllers._params import Tunable, tunable_gains
 from .errors import MmctrlError, ParameterError
+from .limits import MAX_SAMPLES, MAX_TRAIN, MAX_TRIALS
 from .scenario import Scenario
 from .sweep.distributions import Distribution
 from .sweep.engines import SweepTask, one_line, run_task
@@ -62,11 +78,13 @@ from .sweep.table import METRICS
 
 __all__ = [
     "DASK_RETRIES",
-    "PENALTY",
     "Objective",
+    "Ranked",
     "apply_gains",
+    "check_study_db",
     "held_out",
     "load_gains",
+    "objective_text",
     "TuneError",
     "TuneResult",
     "parse_objective",
@@ -75,8 +93,6 @@ __all__ = [
     "tunable_table",
 ]
 
-#: the objective of a training run that diverged or failed (and of a non-finite objective)
-PENALTY = 1e9
 #: the longest objective expression accepted
 _MAX_OBJECTIVE = 500
 _TEST_KILL = "MMCTRL_TUNE_TEST_KILL"
@@ -134,7 +150,7 @@ def parse_objective(text: str) -> Objective:
     ``+ - * /``, unary minus and parentheses. Anything else (a function call, an attribute,
     another name, ``**``) raises ParameterError naming it. Parsed with :mod:`ast` and walked
     against that whitelist; never evaluated by Python. A division by zero gives infinity
-    (then :data:`PENALTY`).
+    (then the run counts as failed).
 
     ``text``: e.g. ``"sse_position + 0.001 * effort"``.
     """
@@ -179,12 +195,59 @@ def parse_objective(text: str) -> Objective:
     return Objective(text.strip(), tree, tuple(dict.fromkeys(names)))
 
 
-def _score(objective: Objective, row: Mapping[str, Any]) -> float:
-    """One training run's objective: :data:`PENALTY` if it did not finish ok."""
+def _score(objective: Objective, row: Mapping[str, Any]) -> float | None:
+    """One training run's objective: None if it did not finish ok or is not finite."""
     if row.get("status") != "ok" or any(row.get(k) is None for k in objective.names):
-        return PENALTY
+        return None
     value = objective({k: float(row[k]) for k in objective.names})
-    return value if math.isfinite(value) else PENALTY
+    return value if math.isfinite(value) else None
+
+
+@dataclasses.dataclass(frozen=True, order=True)
+class Ranked:
+    """The place of a set of runs (a trial, the shipped gains) in a tuning's ranking:
+    fewer failed runs first, then the lower mean objective over the finished runs (none:
+    every run failed, last). Compare two with ``<``.
+
+    ``failed``: runs that diverged, tipped over, failed or gave a non-finite objective;
+    ``objective``: the mean objective over the others (None when there are none);
+    ``runs``: how many runs in all.
+    """
+
+    failed: int
+    objective: float | None = dataclasses.field(compare=False)
+    runs: int = dataclasses.field(compare=False)
+    _key: float = dataclasses.field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        key = math.inf if self.objective is None else float(self.objective)
+        object.__setattr__(self, "_key", key)
+
+    def __str__(self) -> str:
+        return objective_text(self.objective, self.failed, self.runs)
+
+
+def objective_text(objective: float | None, failed: int, runs: int, digits: int = 6) -> str:
+    """A mean objective as reports print it: ``0.412``, ``0.412 (1 of 8 runs failed)``, or
+    ``every run failed (8 of 8)``; never a sentinel number.
+
+    ``objective``: the mean over the finished runs (None: none finished); ``failed`` of
+    ``runs`` failed; ``digits``: significant digits.
+    """
+    if objective is None:
+        return f"every run failed ({failed} of {runs})"
+    text = f"{objective:.{digits}g}"
+    return f"{text} ({failed} of {runs} runs failed)" if failed else text
+
+
+def _rank(objective: Objective, rows: Sequence[Mapping[str, Any]]) -> Ranked:
+    """The place of ``rows`` (one set of training runs) in the ranking (:class:`Ranked`)."""
+    scores = [_score(objective, r) for r in rows]
+    done = [v for v in scores if v is not None]
+    mean = sum(done) / len(done) if done else None
+    if mean is not None and not math.isfinite(mean):  # finite terms, an overflowing sum
+        mean, done = None, []
+    return Ranked(len(scores) - len(done), mean, len(scores))
 
 
 # ------------------------------------------------------------------ declarations
@@ -235,7 +298,8 @@ class TuneResult:
     out: Path
     summary: dict[str, Any]
     files: dict[str, Path]
-    curves: dict[str, list[float]]  #: per controller, each completed trial's objective
+    #: per controller, each told trial's objective in trial order (None: a run failed)
+    curves: dict[str, list[float | None]]
 
 
 def _seed(*parts: int) -> int:
@@ -249,7 +313,7 @@ def _name_key(name: str) -> int:
 
 
 #: a training run whose Dask worker died under it (KilledWorker) is submitted again this
-#: many times before it is recorded as a failed run (scored :data:`PENALTY`)
+#: many times before it is recorded as a failed run
 DASK_RETRIES = 1
 
 
@@ -378,11 +442,6 @@ def _tasks(
     ]
 
 
-def _mean_scores(objective: Objective, rows: Sequence[Mapping[str, Any]]) -> tuple[float, int]:
-    scores = [_score(objective, r) for r in rows]
-    return sum(scores) / len(scores), sum(r.get("status") != "ok" for r in rows)
-
-
 def _spec(
     scenario: Scenario,
     objective: Objective,
@@ -391,14 +450,13 @@ def _spec(
     seed: int,
 ) -> dict[str, Any]:
     return {
-        "version": 1,
+        "version": 2,  # 2: failed runs ranked after finished ones (no 1e9 penalty)
         "scenario": scenario.name,
         "scenario_sha256": table_hash(scenario.table),
         "objective": objective.text,
         "vary": {k: str(d) for k, d in vary.items()},
         "train": train,
         "seed": seed,
-        "penalty": PENALTY,
     }
 
 
@@ -423,6 +481,28 @@ def _check_spec(out: Path, spec: Mapping[str, Any]) -> None:
         atomic_write_text(path, json.dumps(spec, indent=2) + "\n")
 
 
+#: each size argument of a tuning: its range and the limit it is checked against (``None``:
+#: none beyond a 64-bit integer), checked before any work
+_SIZES: dict[str, tuple[Range, str | None]] = {
+    "trials": (Range(1, MAX_TRIALS, integer=True), "mmctrl.limits.MAX_TRIALS"),
+    "train": (Range(1, MAX_TRAIN, integer=True), "mmctrl.limits.MAX_TRAIN"),
+    "test": (Range(0, MAX_SAMPLES, integer=True), "mmctrl.limits.MAX_SAMPLES, a sweep's"),
+    "workers": (Range(1, None, integer=True), None),
+    "seed": (Range(0, None, integer=True), None),
+}
+
+
+def _check_sizes(**values: Any) -> None:
+    """Each size argument (``trials``, ``train``, ``test``, ``workers``, ``seed``) against
+    its range and limit (:data:`_SIZES`), before anything runs."""
+    for label, value in values.items():
+        allowed, limit = _SIZES[label]
+        problem = allowed.problem(value)
+        if problem is not None:
+            where = f" (the limit: {limit})" if limit else ""
+            raise TuneError(f"--{label} {problem}{where}")
+
+
 def run_tune(
     scenario: Scenario,
     controllers: Sequence[str],
@@ -434,7 +514,7 @@ def run_tune(
     train: int = 1,
     seed: int = 0,
     workers: int = 1,
-    progress: Callable[[str, int, float], None] | None = None,
+    progress: Callable[[str, int, str], None] | None = None,
     figures: bool = True,
     test: int = 0,
     scheduler: str | None = None,
@@ -447,7 +527,8 @@ def run_tune(
     controller's sampler. ``workers``: trials evaluated at a time, on that many local
     processes (1: in this process). ``out``: the folder of the study and its outputs; the
     same call resumes an interrupted tuning, a larger ``trials`` extends it.
-    ``progress(controller, trial, best)`` is called after each told trial; ``figures``:
+    ``progress(controller, trial, best)`` is called after each told trial (``best``: the
+    best trial's objective as reports print it, :func:`objective_text`); ``figures``:
     also write the tuning-curve figure. ``test``: held-out samples (0: none), drawn from
     ``vary`` with ``seed + 1`` (:func:`held_out`). ``scheduler``: a Dask scheduler's address
     (``tcp://HOST:PORT``, the cluster ``mmctrl sweep --scheduler`` uses): the training runs
@@ -468,17 +549,7 @@ def run_tune(
     spaces = {name: _space(name) for name in names}
     for name in names:
         scenario.controller_params(name)  # the controller must be in the scenario
-    checks = (
-        ("trials", trials, 1),
-        ("train", train, 1),
-        ("workers", workers, 1),
-        ("test", test, 0),
-    )
-    for label, value, low in checks:
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise TuneError(f"--{label} must be an integer >= {low}, got {value!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise TuneError(f"--seed must be an integer >= 0, got {seed!r}")
+    _check_sizes(trials=trials, train=train, workers=workers, test=test, seed=seed)
     if test and not dists:
         raise TuneError("--test needs --vary: held-out samples are drawn from its distributions")
     samples = plan_samples(scenario, dists, train, seed) if dists else [{}]
@@ -486,10 +557,7 @@ def run_tune(
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     with folder_lock(out):
         _check_spec(out, _spec(scenario, obj, dists, train, seed))
-        storage = optuna.storages.RDBStorage(
-            f"sqlite:///{out.resolve() / 'study.db'}",
-            engine_kwargs={"connect_args": {"timeout": 60}},
-        )
+        storage = _open_storage(optuna, out / "study.db", spaces, len(samples))
         evaluator = _Evaluator(workers, scheduler)
         try:
             studies = {
@@ -519,6 +587,207 @@ def run_tune(
         return _write_outputs(out, scenario, obj, studies, spaces, len(samples), figures, heldout)
 
 
+#: the tables of Optuna's RDB schema a study.db must hold (Optuna 3.2 and later)
+_TABLES = frozenset(
+    {
+        "studies",
+        "study_directions",
+        "study_user_attributes",
+        "study_system_attributes",
+        "trials",
+        "trial_user_attributes",
+        "trial_system_attributes",
+        "trial_params",
+        "trial_values",
+        "trial_intermediate_values",
+        "version_info",
+        "alembic_version",
+    }
+)
+#: trial states Optuna stores
+_STATES = ("RUNNING", "COMPLETE", "PRUNED", "FAIL", "WAITING")
+
+
+def check_study_db(
+    path: str | os.PathLike[str], spaces: Mapping[str, Mapping[str, Tunable]], runs: int
+) -> None:
+    """Check an existing ``study.db`` before Optuna opens it; TuneError (one line naming the
+    file and the problem) if it is not an SQLite database of Optuna's tables, holds more
+    than :data:`mmctrl.limits.MAX_TRIALS` trials, or, in a study of ``spaces`` (controller
+    -> its tunable gains), a trial state, parameter (name, value, range), objective or
+    attribute mmctrl does not write (``runs``: the training runs per trial). The schema
+    version is checked by :func:`_open_storage`.
+
+    ``path``: the file (nothing to check when it does not exist).
+    """
+    import sqlite3
+    from urllib.parse import quote
+
+    where = Path(path)
+    if not where.exists():
+        return
+    if not where.is_file():
+        raise TuneError(f"{where}: not a regular file; choose another --out")
+    try:
+        with where.open("rb") as f:
+            header = f.read(16)
+    except OSError as exc:
+        raise TuneError(f"{where}: cannot read ({exc.strerror or exc})") from None
+    if header != b"SQLite format 3\x00":
+        raise TuneError(f"{where}: not an SQLite database; choose another --out")
+    uri = f"file:{quote(str(where.resolve()))}?mode=ro"
+    try:
+        con = sqlite3.connect(uri, uri=True, timeout=60)
+    except sqlite3.Error as exc:
+        raise TuneError(f"{where}: cannot open ({one_line(str(exc))})") from None
+    try:
+        _check_study_rows(con, where, spaces, runs)
+    except sqlite3.Error as exc:
+        raise TuneError(
+            f"{where}: a damaged or truncated database ({one_line(str(exc))}); choose another --out"
+        ) from None
+    finally:
+        con.close()
+
+
+def _check_study_rows(
+    con: Any, where: Path, spaces: Mapping[str, Mapping[str, Tunable]], runs: int
+) -> None:
+    """The checks of :func:`check_study_db` on the open database ``con``."""
+    (check,) = con.execute("PRAGMA quick_check(1)").fetchone()
+    if check != "ok":
+        raise TuneError(
+            f"{where}: a damaged database ({one_line(str(check))}); choose another --out"
+        )
+    tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    missing = sorted(_TABLES - tables)
+    if missing:
+        raise TuneError(
+            f"{where}: not an Optuna study database (no table {missing[0]!r}); choose another --out"
+        )
+    (count,) = con.execute("SELECT COUNT(*) FROM trials").fetchone()
+    if count > MAX_TRIALS:
+        raise TuneError(
+            f"{where}: holds {count} trials, over the limit of {MAX_TRIALS} "
+            "(mmctrl.limits.MAX_TRIALS); choose another --out"
+        )
+    studies = {
+        name: sid
+        for sid, name in con.execute("SELECT study_id, study_name FROM studies")
+        if name in spaces
+    }
+    for name, sid in studies.items():
+        space = spaces[name]
+        at = f"{where}: study {name!r}"
+        for key, value in con.execute(
+            "SELECT key, value_json FROM study_user_attributes WHERE study_id = ?", (sid,)
+        ):
+            _check_attr(at, key, value, runs)
+        for number, state, key, value in con.execute(
+            "SELECT t.number, t.state, p.param_name, p.param_value FROM trials t "
+            "LEFT JOIN trial_params p ON p.trial_id = t.trial_id WHERE t.study_id = ?",
+            (sid,),
+        ):
+            trial = f"{at}, trial {number}"
+            if state not in _STATES:
+                raise TuneError(f"{trial}: unknown state {state!r}")
+            if key is None:
+                continue
+            gain = space.get(key)
+            if gain is None:
+                known = ", ".join(repr(k) for k in space)
+                raise TuneError(
+                    f"{trial}: unknown parameter {one_line(repr(key))[:80]}; "
+                    f"{name}'s tunable gains: {known}"
+                )
+            if not _in_range(value, gain.low, gain.high):
+                raise TuneError(
+                    f"{trial}: parameter {key} = {value!r} is not a number in "
+                    f"[{gain.low:g}, {gain.high:g}]"
+                )
+        for number, value, kind in con.execute(
+            "SELECT t.number, v.value, v.value_type FROM trials t "
+            "JOIN trial_values v ON v.trial_id = t.trial_id WHERE t.study_id = ?",
+            (sid,),
+        ):
+            if kind != "FINITE" or not _in_range(value, -math.inf, math.inf):
+                shown = value if kind == "FINITE" else kind
+                raise TuneError(f"{at}, trial {number}: objective {shown!r} is not finite")
+        for number, key, value in con.execute(
+            "SELECT t.number, a.key, a.value_json FROM trials t "
+            "JOIN trial_user_attributes a ON a.trial_id = t.trial_id WHERE t.study_id = ?",
+            (sid,),
+        ):
+            _check_attr(f"{at}, trial {number}", key, value, runs)
+
+
+def _in_range(value: Any, low: float, high: float) -> bool:
+    return (
+        isinstance(value, (int, float))
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+        and low <= value <= high
+    )
+
+
+#: the user attributes mmctrl stores: on a study (the shipped gains' place) and on a trial
+_ATTRS = ("runs", "default_objective", "default_failed", "failed_runs")
+
+
+def _check_attr(where: str, key: Any, text: Any, runs: int) -> None:
+    """One stored user attribute (``key``, its JSON ``text``) as mmctrl writes it: the
+    objective a finite number or null, a count of failed runs an integer in [0, runs]."""
+    if key not in _ATTRS:
+        raise TuneError(f"{where}: unknown attribute {one_line(repr(key))[:80]}")
+    try:
+        value = json.loads(text) if isinstance(text, str) else text
+    except ValueError:
+        value = text
+    if key == "default_objective":
+        ok = value is None or _in_range(value, -math.inf, math.inf)
+        want = "a finite number or null"
+    elif key == "runs":
+        ok = value == runs and isinstance(value, int) and not isinstance(value, bool)
+        want = f"{runs} (the training samples)"
+    else:
+        ok = isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= runs
+        want = f"an integer in [0, {runs}]"
+    if not ok:
+        raise TuneError(f"{where}: {key} = {one_line(repr(value))[:80]}, expected {want}")
+
+
+def _open_storage(
+    optuna: Any, path: Path, spaces: Mapping[str, Mapping[str, Tunable]], runs: int
+) -> Any:
+    """Optuna's storage on ``path`` (created if missing), after :func:`check_study_db` and
+    a check that its schema is the one this Optuna writes (no upgrade, no table created in
+    a file that has them not)."""
+    exists = path.exists()
+    check_study_db(path, spaces, runs)
+    try:
+        storage = optuna.storages.RDBStorage(
+            f"sqlite:///{path.resolve()}",
+            engine_kwargs={"connect_args": {"timeout": 60}},
+            skip_compatibility_check=exists,
+            skip_table_creation=exists,
+        )
+        if exists:
+            version, head = storage.get_current_version(), storage.get_head_version()
+            if version != head:
+                raise TuneError(
+                    f"{path}: Optuna schema {one_line(str(version))[:40]!r}, this Optuna "
+                    f"({optuna.__version__}) reads {head!r}; choose another --out"
+                )
+    except TuneError:
+        raise
+    except Exception as exc:  # sqlalchemy's errors on a database the checks let through
+        raise TuneError(
+            f"{path}: not a study Optuna can open ({type(exc).__name__}: "
+            f"{one_line(str(exc))[:200]}); choose another --out"
+        ) from None
+    return storage
+
+
 def _tune_one(
     optuna: Any,
     storage: Any,
@@ -530,26 +799,27 @@ def _tune_one(
     trials: int,
     seed: int,
     evaluator: _Evaluator,
-    progress: Callable[[str, int, float], None] | None,
+    progress: Callable[[str, int, str], None] | None,
 ) -> Any:
-    """One controller's study, run until it holds ``trials`` completed trials."""
-    from optuna.distributions import FloatDistribution
+    """One controller's study, run until it holds ``trials`` told trials (``COMPLETE``:
+    every run finished; ``PRUNED``: a run failed)."""
     from optuna.trial import TrialState
 
     study = optuna.create_study(
         study_name=name, storage=storage, direction="minimize", load_if_exists=True
     )
+    study_id = storage.get_study_id_from_name(study.study_name)
+    if "runs" not in study.user_attrs:
+        study.set_user_attr("runs", len(samples))
     if "default_objective" not in study.user_attrs:
         tasks = _tasks(scenario, name, samples, {})
         rows = evaluator.rows(tasks, [f"{name}:default:{t.sample}" for t in tasks])
-        value, bad = _mean_scores(objective, rows)
-        study.set_user_attr("default_objective", value)
-        study.set_user_attr("default_failed", bad)
-    dists = {k: FloatDistribution(t.low, t.high, log=t.log) for k, t in space.items()}
+        place = _rank(objective, rows)
+        study.set_user_attr("default_failed", place.failed)
+        study.set_user_attr("default_objective", place.objective)
     startup = max(1, min(10, trials // 3))
     kill = os.environ.get(_TEST_KILL, "")
-
-    study_id = storage.get_study_id_from_name(study.study_name)
+    told = (TrialState.COMPLETE, TrialState.PRUNED)
 
     def evaluate(batch: Sequence[Any]) -> None:
         tasks, tags = [], []
@@ -560,35 +830,50 @@ def _tune_one(
         rows = evaluator.rows(tasks, tags)
         k = len(samples)
         for j, trial in enumerate(batch):  # told in trial order
-            value, bad = _mean_scores(objective, rows[j * k : (j + 1) * k])
+            place = _rank(objective, rows[j * k : (j + 1) * k])
             trial_id = storage.get_trial_id_from_study_id_trial_number(study_id, trial.number)
-            storage.set_trial_user_attr(trial_id, "failed_runs", bad)
-            study.tell(trial.number, value)
+            storage.set_trial_user_attr(trial_id, "failed_runs", place.failed)
+            if not place.failed:
+                study.tell(trial.number, place.objective)
+            else:  # ranked after every complete trial, by TPE too
+                if place.objective is not None:
+                    storage.set_trial_intermediate_value(
+                        trial_id, place.runs - place.failed, place.objective
+                    )
+                study.tell(trial.number, state=TrialState.PRUNED)
             if progress is not None:
-                progress(name, trial.number, study.best_value)
+                progress(name, trial.number, str(_best(study)[1]))
 
     # trials asked but never told (a killed run): evaluated now, under their own numbers
     orphans = []
     for frozen in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        if set(frozen.params) == set(dists):
+        if set(frozen.params) == set(space):
             orphans.append(frozen)
         else:  # killed while its parameters were stored: never evaluated, never counted
             study.tell(frozen.number, state=TrialState.FAIL)
     if orphans:
         evaluate(orphans)
     while True:
-        done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+        done = len(study.get_trials(deepcopy=False, states=told))
         if done >= trials:
             break
         batch = []
         for _ in range(min(evaluator.workers, trials - done)):
-            number = len(study.get_trials(deepcopy=False))  # the number the next ask gets
+            # the trial's index among those that count (not the ones a kill failed), so a
+            # resumed tuning seeds each trial as one never interrupted would
+            index = len(study.get_trials(deepcopy=False, states=(*told, TrialState.RUNNING)))
             study.sampler = optuna.samplers.TPESampler(
-                seed=_seed(seed, _name_key(name), number), n_startup_trials=startup
+                seed=_seed(seed, _name_key(name), index), n_startup_trials=startup
             )
-            trial = study.ask(dists)
+            trial = study.ask()
+            hook = kill.split(":")
+            stop = len(hook) in (2, 3) and hook[:2] == [name, str(trial.number)]
+            for i, (key, gain) in enumerate(space.items()):
+                if stop and len(hook) == 3 and hook[2] == str(i):
+                    os.kill(os.getpid(), signal.SIGKILL)  # test hook: killed mid-ask
+                trial.suggest_float(key, gain.low, gain.high, log=gain.log)
             batch.append(trial)
-            if kill == f"{name}:{trial.number}":
+            if stop and len(hook) == 2:
                 os.kill(os.getpid(), signal.SIGKILL)  # test hook: a killed tuning
         evaluate(batch)
     return study
@@ -662,8 +947,9 @@ def held_out(
     ``vary`` with ``seed`` (the tuning's seed + 1, so the draws are independent of the
     training samples), on ``workers`` local processes or the Dask cluster at
     ``scheduler``. Per controller: the mean
-    ``objective`` of each (failed runs scored :data:`PENALTY`) and the paired comparison
-    of the per-sample objectives (Wilcoxon signed-rank, bootstrap interval; the sweep's
+    ``objective`` of each over its finished runs with the number of failed runs, and the
+    paired comparison of the per-sample objectives on the samples where both finished (the
+    verdict names the failed runs) (Wilcoxon signed-rank, bootstrap interval; the sweep's
     :func:`~mmctrl.sweep.report.compare_paired`).
     """
     from .sweep import run_sweep
@@ -671,7 +957,7 @@ def held_out(
 
     names = list(best)
     tuned = apply_gains(scenario, best)
-    scores: dict[str, dict[str, list[float]]] = {}
+    runs: dict[str, dict[str, list[dict[str, Any]]]] = {}
     for label, variant in (("tuned", tuned), ("default", scenario)):
         result = run_sweep(
             variant,
@@ -687,19 +973,27 @@ def held_out(
             figures=False,
         )
         rows = sorted(result.rows, key=lambda r: int(r["sample"]))
-        scores[label] = {
-            n: [_score(objective, r) for r in rows if r["controller"] == n] for n in names
-        }
+        runs[label] = {n: [r for r in rows if r["controller"] == n] for n in names}
     controllers: dict[str, Any] = {}
     for name in names:
-        a, b = scores["tuned"][name], scores["default"][name]
-        diffs = [x - y for x, y in zip(a, b, strict=True)]
+        a, b = (runs[label][name] for label in ("tuned", "default"))
+        mine, shipped = _rank(objective, a), _rank(objective, b)
+        pairs = [(_score(objective, x), _score(objective, y)) for x, y in zip(a, b, strict=True)]
+        diffs = [x - y for x, y in pairs if x is not None and y is not None]
+        comparison = compare_paired(
+            f"{name} tuned", f"{name} default", "objective", diffs, seed=seed
+        )
+        if mine.failed or shipped.failed:
+            comparison["verdict"] += (
+                f"; failed runs (not compared): tuned {mine.failed} of {samples}, "
+                f"default {shipped.failed} of {samples}"
+            )
         controllers[name] = {
-            "tuned_objective": sum(a) / len(a),
-            "default_objective": sum(b) / len(b),
-            "comparison": compare_paired(
-                f"{name} tuned", f"{name} default", "objective", diffs, seed=seed
-            ),
+            "tuned_objective": mine.objective,
+            "tuned_failed_runs": mine.failed,
+            "default_objective": shipped.objective,
+            "default_failed_runs": shipped.failed,
+            "comparison": comparison,
         }
     return {"samples": samples, "seed": seed, "controllers": controllers}
 
@@ -707,40 +1001,94 @@ def held_out(
 # ------------------------------------------------------------------ outputs
 
 
-def _best(study: Any) -> tuple[dict[str, float], float, list[float]]:
+def _place(study: Any, trial: Any) -> Ranked:
+    """A told trial's place in the ranking (:class:`Ranked`)."""
     from optuna.trial import TrialState
 
-    complete = sorted(
-        study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: t.number
+    runs = int(study.user_attrs.get("runs", 0))
+    failed = int(trial.user_attrs.get("failed_runs", 0))
+    if trial.state == TrialState.COMPLETE and not failed:
+        return Ranked(0, float(trial.value), runs)
+    value = None if trial.value is None else float(trial.value)
+    return Ranked(max(failed, 1), value, runs)
+
+
+def _best(study: Any) -> tuple[dict[str, float], Ranked, list[float | None]]:
+    """The best told trial's gains and place, and each told trial's objective in trial order
+    (None for a trial with a failed run). The best: the lowest :class:`Ranked`, then the
+    lowest trial number."""
+    from optuna.trial import TrialState
+
+    told = sorted(
+        study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)),
+        key=lambda t: t.number,
     )
-    values = [float(t.value) for t in complete]
-    best = min(complete, key=lambda t: (t.value, t.number))
-    return {k: float(v) for k, v in best.params.items()}, float(best.value), values
+    places = [_place(study, t) for t in told]
+    curve = [p.objective if not p.failed else None for p in places]
+    best, place = min(zip(told, places), key=lambda tp: (tp[1], tp[0].number))
+    return {k: float(v) for k, v in best.params.items()}, place, curve
 
 
-def _selected(study: Any) -> tuple[dict[str, float], float, bool]:
+def _default_place(study: Any) -> Ranked:
+    value = study.user_attrs["default_objective"]
+    runs = int(study.user_attrs.get("runs", 0))
+    return Ranked(
+        int(study.user_attrs.get("default_failed", 0)),
+        None if value is None else float(value),
+        runs,
+    )
+
+
+def _selected(study: Any) -> tuple[dict[str, float], Ranked, bool]:
     """The gains the tuning selects: the best trial's, or the shipped gains (``{}``) when
-    they scored lower on the same training samples (the shipped gains are a candidate like
-    any trial, for every controller alike); with that objective and whether they were kept."""
-    params, value, _ = _best(study)
-    default = float(study.user_attrs["default_objective"])
-    if default <= value:
+    they rank no lower on the same training samples (the shipped gains are a candidate like
+    any trial, for every controller alike; :class:`Ranked`: fewer failed runs, then the
+    lower mean objective); with their place and whether the shipped gains were kept."""
+    params, place, _ = _best(study)
+    default = _default_place(study)
+    if not place < default:
         return {}, default, True
-    return params, value, False
+    return params, place, False
 
 
 def best_toml(best: Mapping[str, Mapping[str, float]]) -> str:
     """The TOML fragment of the best gains: one ``[controllers.NAME]`` table each.
 
-    ``best``: controller -> gain -> value (floats written exactly, ``repr``).
+    ``best``: controller -> gain -> value (floats written exactly, ``repr``; every name
+    written as a TOML key, quoted unless it is a bare key, so no name can add a table).
     """
     parts = ["# best gains found by mmctrl tune (merge into a scenario, or --set each)"]
     for name, gains in best.items():
-        parts.append(f"\n[controllers.{name}]")
+        parts.append(f"\n[controllers.{_toml_key_text(name)}]")
         if not gains:
-            parts.append("# the shipped gains scored lower than every trial: kept as they are")
-        parts.extend(f"{k} = {float(v)!r}" for k, v in gains.items())
+            parts.append("# the shipped gains ranked no lower than every trial: kept as they are")
+        for k, v in gains.items():
+            value = float(v)
+            if not math.isfinite(value):
+                raise TuneError(f"best.toml: {name}.{k} = {value!r} is not a finite number")
+            parts.append(f"{_toml_key_text(k)} = {value!r}")
     return "\n".join(parts) + "\n"
+
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _toml_key_text(key: str) -> str:
+    """``key`` as a TOML key: bare when it may be, else a basic string with ``"``, ``\\``
+    and every control character escaped (TOML 1.0, section Keys)."""
+    if _BARE_KEY.fullmatch(key):
+        return key
+    out = []
+    for ch in key:
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        elif 0xD800 <= ord(ch) <= 0xDFFF:  # a lone surrogate: not text TOML can hold
+            raise TuneError(f"best.toml: the key {key!r} is not valid text")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
 
 
 def _write_outputs(
@@ -756,25 +1104,34 @@ def _write_outputs(
     from .outputs import atomic_write_text, record_written
 
     controllers: dict[str, Any] = {}
-    curves: dict[str, list[float]] = {}
+    curves: dict[str, list[float | None]] = {}
     best: dict[str, dict[str, float]] = {}
     for name, study in studies.items():
         _, _, values = _best(study)
-        params, value, kept = _selected(study)
+        params, place, kept = _selected(study)
+        unknown = sorted(set(params) - set(spaces[name]))
+        if unknown:  # check_study_db refuses them; never written into best.toml
+            raise TuneError(
+                f"{out / 'study.db'}: study {name!r}: unknown parameter "
+                f"{one_line(repr(unknown[0]))[:80]}"
+            )
+        default = _default_place(study)
         best[name] = params
         curves[name] = values
         controllers[name] = {
             "best_params": params,
-            "best_objective": value,
-            "default_objective": float(study.user_attrs["default_objective"]),
+            "best_objective": place.objective,
+            "best_failed_runs": place.failed,
+            "default_objective": default.objective,
+            "default_failed_runs": default.failed,
             "trials": len(values),
+            "failed_trials": sum(v is None for v in values),
             "shipped_kept": kept,
         }
     summary = {
         "scenario": scenario.name,
         "objective": objective.text,
         "train": train,
-        "penalty": PENALTY,
         "controllers": controllers,
     }
     if heldout is not None:
@@ -791,7 +1148,9 @@ def _write_outputs(
     return TuneResult(out, summary, files, curves)
 
 
-def _curve_figure(curves: Mapping[str, list[float]], objective: Objective, folder: Path) -> Path:
+def _curve_figure(
+    curves: Mapping[str, list[float | None]], objective: Objective, folder: Path
+) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -804,10 +1163,11 @@ def _curve_figure(curves: Mapping[str, list[float]], objective: Objective, folde
     positive = True
     for name, values in curves.items():
         running, best = [], math.inf
-        for v in values:
-            best = min(best, v)
-            running.append(best)
-        positive = positive and all(v > 0 for v in running)
+        for v in values:  # a trial with a failed run (None) ranks after every finished one
+            if v is not None:
+                best = min(best, v)
+            running.append(best if math.isfinite(best) else math.nan)
+        positive = positive and all(not v <= 0 for v in running)
         ax.step(range(1, len(running) + 1), running, where="post", label=name)
     if positive:
         ax.set_yscale("log")
@@ -833,12 +1193,14 @@ def _write_report(
     from .outputs import atomic_write_text
     from .sweep.report import report_opening
 
+    runs = int(summary["train"])
     doc: list[Block] = report_opening(
         f"Tuning: {summary['scenario']}",
         "Objective ",
         str(summary["objective"]),
-        f", the mean over {summary['train']} training sample(s); a run that "
-        f"diverged or failed counts {PENALTY:g}.",
+        f", the mean over {summary['train']} training sample(s). A run that diverged, "
+        "tipped over or failed has no objective: a trial with one ranks after every trial "
+        "whose runs all finished (then by its failed runs and the mean over its finished ones).",
     )
     doc += [
         Heading(2, "Best against default gains"),
@@ -848,8 +1210,8 @@ def _write_report(
                 [
                     name,
                     str(c["trials"]),
-                    f"{c['default_objective']:.6g}",
-                    f"{c['best_objective']:.6g}",
+                    objective_text(c["default_objective"], c["default_failed_runs"], runs),
+                    objective_text(c["best_objective"], c["best_failed_runs"], runs),
                     "shipped gains" if c.get("shipped_kept") else "best trial",
                 ]
                 for name, c in summary["controllers"].items()
@@ -884,8 +1246,12 @@ def _write_report(
                 + [
                     [
                         name,
-                        f"{c['default_objective']:.6g}",
-                        f"{c['tuned_objective']:.6g}",
+                        objective_text(
+                            c["default_objective"], c["default_failed_runs"], heldout["samples"]
+                        ),
+                        objective_text(
+                            c["tuned_objective"], c["tuned_failed_runs"], heldout["samples"]
+                        ),
                         str(c["comparison"]["verdict"]),
                     ]
                     for name, c in heldout["controllers"].items()

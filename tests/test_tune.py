@@ -18,7 +18,7 @@ from mmctrl.controllers import CONTROLLERS
 from mmctrl.controllers._params import tunable_gains
 from mmctrl.errors import ParameterError
 from mmctrl.scenario import Scenario, load_scenario
-from mmctrl.tune import PENALTY, TuneError, parse_objective, run_tune, tunable_table
+from mmctrl.tune import TuneError, parse_objective, run_tune, tunable_table
 
 ROOT = Path(__file__).resolve().parents[1]
 TRIALS = 10
@@ -74,7 +74,7 @@ def test_every_controller_declares_gains_and_docs_list_them() -> None:
         assert tunable_gains(entry[1]), name
     text = (ROOT / "docs" / "tuning.md").read_text(encoding="utf-8")
     assert tunable_table() in text, "docs/tuning.md: regenerate the table from tunable_table()"
-    assert f"{PENALTY:g}" in text
+    assert "ranks after every trial whose runs all finished" in text
 
 
 # ------------------------------------------------------------------ tuning
