@@ -18,7 +18,7 @@ from mmctrl.errors import ScenarioError
 from mmctrl.log import SimulationLog
 from mmctrl.metrics import metrics
 from mmctrl.scenario import load_scenario
-from mmctrl.tune import PENALTY, TuneError, load_gains, run_tune
+from mmctrl.tune import TuneError, load_gains, run_tune
 
 # ------------------------------------------------------------------ metric readings
 
@@ -221,7 +221,7 @@ def test_tune_on_dask_retries_or_records_a_dying_worker(
     a, b = local.curves["ctc"], remote.curves["ctc"]
     assert len(b) == 4
     assert b[0] == a[0] and b[1] == a[1]  # the retried trial: as if no worker died
-    assert b[2] >= PENALTY / 2 > a[2]  # recorded: one of its two runs failed
+    assert b[2] is None and a[2] is not None  # recorded: one of its two runs failed
     assert b[3] == a[3]  # asked in the same batch: the same gains, the same value
     import optuna
 
@@ -229,8 +229,10 @@ def test_tune_on_dask_retries_or_records_a_dying_worker(
         study_name="ctc", storage=f"sqlite:///{tmp_path / 'dask' / 'study.db'}"
     )
     trials = sorted(study.trials, key=lambda t: t.number)
-    assert [(t.number, t.state.name) for t in trials] == [(n, "COMPLETE") for n in range(4)]
+    states = [(t.number, t.state.name) for t in trials]
+    assert states == [(0, "COMPLETE"), (1, "COMPLETE"), (2, "PRUNED"), (3, "COMPLETE")]
     assert [t.user_attrs["failed_runs"] for t in trials] == [0, 0, 1, 0]
+    assert remote.summary["controllers"]["ctc"]["failed_trials"] == 1
 
 
 # ------------------------------------------------------------------ the paper-fair study
