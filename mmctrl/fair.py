@@ -189,7 +189,24 @@ def _earlier_plants(root: Path, summary: Mapping[str, Any]) -> dict[str, Any]:
     plants = earlier.get("plants")
     if not isinstance(plants, dict):
         return {}
-    return {p: c for p, c in plants.items() if p in PLANTS and p not in summary["plants"]}
+    return {
+        p: c
+        for p, c in plants.items()
+        if p in PLANTS and p not in summary["plants"] and _counts_failed_runs(c)
+    }
+
+
+def _counts_failed_runs(cases: Any) -> bool:
+    """Whether an earlier plant's cases count their failed runs (a summary written before
+    failed runs were ranked last scored each 1e9 instead, which the report cannot show)."""
+    try:
+        return all(
+            "best_failed_runs" in t and "tuned_failed_runs" in c["tuned_vs_default"][n]
+            for c in cases.values()
+            for n, t in c["tuning"].items()
+        )
+    except (AttributeError, KeyError, TypeError):
+        return False
 
 
 def _case_summary(scenario: Any, spec: Mapping[str, Any], tuned: Any, where: Path) -> dict:

@@ -307,3 +307,53 @@ def test_a_second_plant_joins_the_combined_report(tmp_path: Path) -> None:
     assert main([*base[:3], "--trials", "2", *base[5:], "--plant", "reduced"]) == 0
     other = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     assert list(other["plants"]) == ["reduced"]
+
+
+def test_the_fair_report_counts_failed_runs_rather_than_printing_a_score(
+    tmp_path: Path,
+) -> None:
+    from mmctrl import fair
+
+    verdict = "objective: ctc tuned lower on 2 of 2 samples; failed runs (not compared): ..."
+    case = {
+        "controllers": ["ctc"],
+        "vary": {"initial.pose.0": "uniform(1.8, 2.2)"},
+        "folder": "reduced/case-b",
+        "tuning": {
+            "ctc": {
+                "trials": 4,
+                "best_objective": 3.5,
+                "best_failed_runs": 0,
+                "default_objective": None,
+                "default_failed_runs": 2,
+            }
+        },
+        "tuned_vs_default": {
+            "ctc": {
+                "tuned_objective": 2.25,
+                "tuned_failed_runs": 1,
+                "default_objective": None,
+                "default_failed_runs": 3,
+                "comparison": {"verdict": verdict},
+            }
+        },
+        "between_controllers": {"tuned": [], "default": []},
+        "claims": [],
+    }
+    summary = {
+        "study": "paper-fair",
+        "objective": fair.OBJECTIVE,
+        "budget": {"trials": 4, "train": 2, "test": 3, "seed": 0},
+        "duration": None,
+        "plants": {"reduced": {"case-b": case}},
+    }
+    fair._write(tmp_path, summary)  # type: ignore[arg-type]
+    report = (tmp_path / "report.md").read_text(encoding="utf-8")
+    assert "every run failed (2 of 2)" in report and "every run failed (3 of 3)" in report
+    assert "2.25 (1 of 3 runs failed)" in report and "1e+09" not in report
+    assert fair._earlier_plants(tmp_path, {**summary, "plants": {}}) == summary["plants"]
+    # an earlier summary that scored failed runs 1e9 is not merged into the report
+    old = json.loads(json.dumps(summary))
+    del old["plants"]["reduced"]["case-b"]["tuning"]["ctc"]["best_failed_runs"]
+    (tmp_path / "summary.json").write_text(json.dumps(old), encoding="utf-8")
+    assert fair._earlier_plants(tmp_path, {**summary, "plants": {}}) == {}
