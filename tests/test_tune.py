@@ -305,11 +305,13 @@ def test_an_empty_gains_table_round_trips(tmp_path: Path) -> None:
 # ------------------------------------------------------------------ failed runs rank last
 
 
-def fake_runs(monkeypatch: pytest.MonkeyPatch, scale: float, default_fails: bool = False) -> list:
+def fake_runs(
+    monkeypatch: pytest.MonkeyPatch, scale: float, default_fails: bool = False, none: bool = False
+) -> list:
     """Training runs without simulating: a CTC run with K4 > 20 tips over, one with a lower
     K4 finishes with ``sse_position = scale * (30 - K4)`` (the higher K4, the lower, up to
     the edge where it tips); the shipped gains (no K4 given) score ``scale * 29`` or tip
-    (``default_fails``). Returns the list of K4 values run, in order."""
+    (``default_fails``); with ``none`` any run raises. Returns the K4 values run, in order."""
     from mmctrl import tune
 
     seen: list = []
@@ -317,6 +319,8 @@ def fake_runs(monkeypatch: pytest.MonkeyPatch, scale: float, default_fails: bool
     def run_task(task: Any) -> dict[str, Any]:
         k4 = task.values.get("controllers.ctc.K4")
         seen.append(k4)
+        if none:
+            raise RuntimeError("a run started")
         row = {"sample": task.sample, "controller": task.controller}
         if (k4 is None and default_fails) or (k4 is not None and k4 > 20):
             return {**row, "status": "tipped"}
@@ -460,7 +464,7 @@ def test_every_size_argument_is_refused_before_any_run(
 ) -> None:
     import time
 
-    seen = fake_runs(monkeypatch, 1.0)
+    seen = fake_runs(monkeypatch, 1.0, none=True)
     sizes = {"--trials": "2", "--train": "2", "--test": "2", flag: value}
     argv = ["tune", "case-b", "--controllers", "ctc", "--objective", "sse_position"]
     argv += ["--vary", "uncertainty.0.link_mass.base_link=uniform(0, 40)", "--no-figures"]
