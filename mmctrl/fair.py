@@ -108,7 +108,7 @@ def run_fair_study(
     scheduler: str | None = None,
     plants: Sequence[str] = PLANTS,
     cases: Sequence[str] = tuple(STUDIES),
-    progress: Callable[[str, int, float], None] | None = None,
+    progress: Callable[[str, int, str], None] | None = None,
     figures: bool = True,
     force: bool = False,
 ) -> dict[str, Any]:
@@ -177,7 +177,7 @@ def _run_cases(
     scheduler: str | None,
     plants: Sequence[str],
     cases: Sequence[str],
-    progress: Callable[[str, int, float], None] | None,
+    progress: Callable[[str, int, str], None] | None,
     figures: bool,
     force: bool,
 ) -> dict[str, Any]:
@@ -198,7 +198,7 @@ def _run_cases(
             scenario = _scenario(case, plant, duration)
             where = root / plant / case
 
-            def tell(name: str, trial: int, best: float, case: str = case) -> None:
+            def tell(name: str, trial: int, best: str, case: str = case) -> None:
                 if progress is not None:
                     progress(f"{case}/{name}", trial, best)
 
@@ -244,7 +244,24 @@ def _earlier_plants(root: Path, summary: Mapping[str, Any]) -> dict[str, Any]:
     plants = earlier.get("plants")
     if not isinstance(plants, dict):
         return {}
-    return {p: c for p, c in plants.items() if p in PLANTS and p not in summary["plants"]}
+    return {
+        p: c
+        for p, c in plants.items()
+        if p in PLANTS and p not in summary["plants"] and _counts_failed_runs(c)
+    }
+
+
+def _counts_failed_runs(cases: Any) -> bool:
+    """Whether an earlier plant's cases count their failed runs (a summary written before
+    failed runs were ranked last scored each 1e9 instead, which the report cannot show)."""
+    try:
+        return all(
+            "best_failed_runs" in t and "tuned_failed_runs" in c["tuned_vs_default"][n]
+            for c in cases.values()
+            for n, t in c["tuning"].items()
+        )
+    except (AttributeError, KeyError, TypeError):
+        return False
 
 
 def _case_summary(scenario: Any, spec: Mapping[str, Any], tuned: Any, where: Path) -> dict:
@@ -299,8 +316,10 @@ def _write(root: Path, summary: Mapping[str, Any]) -> list[Path]:
     from .claims import matrix_table
     from .document import Block, Bullets, Heading, Paragraph, Table, render_html, render_markdown
     from .outputs import atomic_write_text, json_text
+    from .tune import objective_text
 
     budget = summary["budget"]
+    train, test = int(budget["train"]), int(budget["test"])
     doc: list[Block] = [
         Heading(1, "Fair study: paper-fair"),
         Paragraph(
@@ -308,7 +327,9 @@ def _write(root: Path, summary: Mapping[str, Any]) -> list[Path]:
             f"TPE search, each the mean of the objective {summary['objective']} over the same "
             f"{budget['train']} randomised training samples; then compared on "
             f"{budget['test']} held-out samples none was tuned on (seed {budget['seed']}; "
-            "a run that diverged or failed scores 1e9). Horizon: "
+            "a run that diverged, tipped over or failed has no objective: the means are over "
+            "the finished runs, with the failed ones counted beside them, and a tuning ranks "
+            "a trial with a failed run after every trial whose runs all finished). Horizon: "
             + (f"{summary['duration']:g} s (overridden)" if summary["duration"] else "as shipped")
             + "."
         ),
@@ -339,12 +360,25 @@ def _write(root: Path, summary: Mapping[str, Any]) -> list[Path]:
                         [
                             name,
                             str(t["trials"]),
-                            f"{t['default_objective']:.4g}",
-                            f"{t['best_objective']:.4g}",
-                            f"{c['tuned_vs_default'][name]['default_objective']:.4g}",
-                            f"{c['tuned_vs_default'][name]['tuned_objective']:.4g}",
-                            str(c["tuned_vs_default"][name]["comparison"]["verdict"]),
+                            objective_text(
+                                t["default_objective"], t["default_failed_runs"], train, 4
+                            ),
+                            objective_text(t["best_objective"], t["best_failed_runs"], train, 4),
+                            objective_text(
+                                held[name]["default_objective"],
+                                held[name]["default_failed_runs"],
+                                test,
+                                4,
+                            ),
+                            objective_text(
+                                held[name]["tuned_objective"],
+                                held[name]["tuned_failed_runs"],
+                                test,
+                                4,
+                            ),
+                            str(held[name]["comparison"]["verdict"]),
                         ]
+                        for held in [c["tuned_vs_default"]]
                         for name, t in c["tuning"].items()
                     ]
                 ),
