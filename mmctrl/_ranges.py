@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import MESSAGE_CHARS, clip, shown
+
 __all__ = ["INVALID", "MAX_INT", "MAX_MAGNITUDE", "Range", "one_line"]
 
 #: the largest magnitude of a physical value or gain (|x| <= 1e9): far beyond any robot,
@@ -72,14 +74,14 @@ class Range:
     def problem(self, value: Any) -> str | None:
         """``None`` if ``value`` is allowed, else ``"must be ..., got ..."``."""
         if self.coerce(value) is INVALID:
-            return f"must be {self.describe()}, got {value!r}"
+            return f"must be {self.describe()}, got {shown(value)}"
         return None
 
     def check(self, value: Any) -> Any:
         """``value`` as a float (or int); ValueError with :meth:`problem` if not allowed."""
         out = self.coerce(value)
         if out is INVALID:
-            raise ValueError(f"must be {self.describe()}, got {value!r}")
+            raise ValueError(f"must be {self.describe()}, got {shown(value)}")
         return out
 
     def coerce(self, value: Any) -> Any:
@@ -112,10 +114,10 @@ class Range:
                 value: Any = int(text) if self.integer else float(text)
             except ValueError:
                 raise argparse.ArgumentTypeError(
-                    f"must be {self.describe()}, got {text!r}"
+                    f"must be {self.describe()}, got {shown(text)}"
                 ) from None
             if self.coerce(value) is INVALID:
-                raise argparse.ArgumentTypeError(f"must be {self.describe()}, got {text!r}")
+                raise argparse.ArgumentTypeError(f"must be {self.describe()}, got {shown(text)}")
             return self.coerce(value)
 
         parse.__name__ = "number"
@@ -143,7 +145,8 @@ SECONDS = Range(0.0, None)  # a wait [s]
 
 
 def one_line(text: Any) -> str:
-    """A message as one line; a native (C++) error keeps its text, not its file/line.
+    """A message as one line of at most :data:`~mmctrl.errors.MESSAGE_CHARS` characters
+    (:func:`~mmctrl.errors.clip`); a native (C++) error keeps its text, not its file/line.
 
     Pinocchio and coal report ``From file: ... in function: ... at line: ... message:
     ... Hint: ...`` over several lines; what is left is the message.
@@ -164,4 +167,4 @@ def one_line(text: Any) -> str:
         if kept and not kept[-1].endswith("(") and not line.startswith(")"):
             kept[-1] += ";"
         kept.append(line)
-    return " ".join(kept).replace("( ", "(").replace(" )", ")")
+    return clip(" ".join(kept).replace("( ", "(").replace(" )", ")"), MESSAGE_CHARS)

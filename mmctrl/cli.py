@@ -42,7 +42,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from ._ranges import ANY, COUNT, DURATION, FPS, LENGTH, PORT, POSITIVE, SECONDS, SEED, one_line
-from .errors import MmctrlError
+from .errors import MmctrlError, shown
 from .log import MAX_LOG_BYTES
 from .scenario import PLANT_ENGINES
 
@@ -276,8 +276,13 @@ _SCHEDULER = re.compile(r"^(?:[a-z]+://)?(?:\[[0-9A-Fa-f:.]+\]|[^\s:/\[\]]+):\d{
 def _preflight_sweep(args: argparse.Namespace) -> None:
     """The checks of sweep before it plans anything: its folder and scheduler address."""
     _writable_target(Path(args.out), "--out", folder=True)
-    if getattr(args, "scheduler", None) is not None and not _SCHEDULER.match(args.scheduler):
-        raise MmctrlError(f"--scheduler {args.scheduler!r}: expected tcp://HOST:PORT")
+    scheduler = getattr(args, "scheduler", None)
+    if scheduler is not None:
+        if not _SCHEDULER.match(scheduler):
+            raise MmctrlError(f"--scheduler {shown(scheduler)}: expected tcp://HOST:PORT")
+        from .sweep.engines import check_scheduler
+
+        check_scheduler(scheduler)  # bounded: before the study or the sweep's folder
 
 
 def _preflight_outputs(args: argparse.Namespace, out: Path) -> None:
@@ -1124,7 +1129,7 @@ def _tune(args: argparse.Namespace) -> int:
     from .tune import TuneError, parse_objective, run_tune
 
     if args.scheduler is not None and not _SCHEDULER.match(args.scheduler):
-        raise MmctrlError(f"--scheduler {args.scheduler!r}: expected tcp://HOST:PORT")
+        raise MmctrlError(f"--scheduler {shown(args.scheduler)}: expected tcp://HOST:PORT")
     if args.study is not None:
         return _fair(args)
     for flag in ("scenario", "controllers", "trials", "objective"):

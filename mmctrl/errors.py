@@ -12,6 +12,29 @@ import difflib
 from collections.abc import Iterable
 from typing import Any
 
+#: the most characters of a value an error message echoes (:func:`shown`)
+ECHO_CHARS = 200
+#: the most characters of a whole error message (:func:`clip`, the command line's backstop)
+MESSAGE_CHARS = 2000
+
+
+__all__ = [
+    "ECHO_CHARS",
+    "MESSAGE_CHARS",
+    "DimensionError",
+    "MmctrlError",
+    "OutputError",
+    "ParameterError",
+    "RobotDescriptionError",
+    "RobotWarning",
+    "ScenarioError",
+    "SimulationDiverged",
+    "SimulationTipped",
+    "clip",
+    "did_you_mean",
+    "shown",
+]
+
 
 class MmctrlError(Exception):
     """Base class of every error mmctrl raises on purpose."""
@@ -70,3 +93,31 @@ def did_you_mean(name: str, choices: Iterable[str]) -> str:
     quoted = [repr(c) for c in close]
     listed = quoted[0] if len(quoted) == 1 else f"{', '.join(quoted[:-1])} or {quoted[-1]}"
     return f"; did you mean {listed}?"
+
+
+def clip(text: str, limit: int = ECHO_CHARS) -> str:
+    """``text`` cut to at most ``limit`` characters: its head, ``" ... "`` and its tail, so a
+    message built around a huge value keeps both what it is about and the allowed range.
+
+    ``text``: any text; ``limit``: the most characters kept (at least 20).
+    """
+    limit = max(20, int(limit))
+    if len(text) <= limit:
+        return text
+    tail = limit // 4
+    return f"{text[: limit - tail - 5]} ... {text[len(text) - tail :]}"
+
+
+def shown(value: Any, limit: int = ECHO_CHARS) -> str:
+    """``repr(value)`` as an error message echoes it: at most ``limit`` characters
+    (:func:`clip`), so a 4 MB array or string gives a short line; a value too deep or too
+    long to print at all (5,000 nested lists, an integer of more than 4,300 digits) is
+    named by its type.
+
+    ``value``: the value echoed; ``limit``: the most characters shown.
+    """
+    try:
+        text = repr(value)
+    except (RecursionError, ValueError):
+        return f"<a {type(value).__name__} too large to show>"
+    return clip(text, limit)

@@ -87,7 +87,12 @@ def make_plant(scenario: Scenario, built: Built) -> Plant:
     if scenario.plant_engine == "mujoco":
         from .mujoco_plant import MujocoPlant
 
-        return MujocoPlant(built.robot, built.events, settings=scenario.mujoco_settings())
+        return MujocoPlant(
+            built.robot,
+            built.events,
+            settings=scenario.mujoco_settings(),
+            max_steps=scenario.max_mujoco_steps,
+        )
     return TruePlant(built.robot, built.events)
 
 

@@ -19,6 +19,14 @@ memory of a run's logs         2 GB         ``[limits] memory`` (bytes), e.g.
 RK4 substeps per control tick  1,000        ``[limits] substeps``, e.g.
                                             ``--set limits.substeps=5000``;
                                             ``simulate(max_substeps=...)``
+MuJoCo steps per control       1,000        ``[limits] mujoco_steps``, e.g.
+period (dt / timestep)                      ``--set limits.mujoco_steps=5000``;
+                                            ``MujocoPlant(max_steps=...)``
+MuJoCo steps of the settle     100,000      :data:`MAX_SETTLE_STEPS` (Python only)
+(settle_time / timestep)
+bytes of a TOML file (a        1 MiB        :data:`MAX_TOML_BYTES` (Python only)
+scenario, ``--gains``)
+nesting of a TOML value        100          :data:`MAX_TOML_DEPTH` (Python only)
 hidden neurons of a network    10,000       :data:`MAX_HIDDEN` (Python only)
 actuator and sensor latency    10,000       :data:`MAX_LATENCY` (Python only)
 (control periods)
@@ -37,8 +45,12 @@ lowers it).
 from __future__ import annotations
 
 import math
+import os
+import stat
+import sys
+from typing import Any
 
-from .errors import ParameterError
+from .errors import MmctrlError, ParameterError, clip, shown
 
 __all__ = [
     "HARD_MAX_DEPTH",
@@ -47,10 +59,19 @@ __all__ = [
     "MAX_JOINTS",
     "MAX_LATENCY",
     "MAX_SAMPLES",
+    "MAX_MUJOCO_STEPS",
+    "MAX_SETTLE_STEPS",
     "MAX_SUBSTEPS",
+    "MAX_TOML_BYTES",
+    "MAX_TOML_DEPTH",
     "MEMORY_BUDGET",
+    "SCHEDULER_TIMEOUT",
     "check_fps",
+    "check_mujoco_steps",
     "check_run_size",
+    "check_toml_value",
+    "load_user_toml",
+    "read_user_text",
     "estimate_log_bytes",
     "format_bytes",
 ]
@@ -71,6 +92,20 @@ MEMORY_BUDGET = 2_000_000_000
 MAX_SUBSTEPS = 1000
 """Default largest number of RK4 substeps per control period."""
 
+MAX_MUJOCO_STEPS = 1000
+"""Default largest number of MuJoCo steps per control period (``dt / timestep``)."""
+
+MAX_SETTLE_STEPS = 100_000
+"""Largest number of MuJoCo steps of the settle before t = 0 (``settle_time / timestep``)."""
+
+MAX_TOML_BYTES = 1 << 20
+"""Largest TOML file a user hands in (a scenario, ``--gains``, a ``best.toml``) [bytes],
+1 MiB: the shipped scenarios take a few kB."""
+
+MAX_TOML_DEPTH = 32
+"""Deepest nesting of tables and arrays in a TOML file or ``--set`` value: a scenario's
+deepest key is 4 levels; Python's TOML parser recurses once per level."""
+
 MAX_HIDDEN = 10_000
 """Largest number of hidden neurons of a controller's network (``hidden``)."""
 
@@ -80,6 +115,11 @@ MAX_SAMPLES = 1_000_000
 MAX_LATENCY = 10_000
 """Largest actuator or sensor latency [control periods]: each sizes a FIFO of that many
 torques or readings (``[plant.actuators] latency``, ``[plant.sensors] latency``)."""
+
+SCHEDULER_TIMEOUT = 5.0
+"""Longest wait [s] for a Dask scheduler (``--scheduler``) to accept a connection and
+complete Dask's handshake; a closed port, a silent listener or a peer that does not speak
+Dask is refused after it."""
 
 _FLOAT = 8  # bytes per logged number (float64)
 
@@ -208,3 +248,164 @@ def check_run_size(
             f"duration, raise dt, or raise the budget with {raise_with}"
         )
     return int(round(ratio))
+
+
+def check_mujoco_steps(
+    *,
+    dt: float,
+    timestep: float,
+    settle_time: float,
+    max_steps: int | None = None,
+    where: str = "",
+    how: str = "plant",
+) -> int:
+    """The MuJoCo steps of one control period, ``round(dt / timestep)``, checked before any
+    is taken: at most ``max_steps`` (default :data:`MAX_MUJOCO_STEPS`), and the settle's
+    ``settle_time / timestep`` at most :data:`MAX_SETTLE_STEPS`; ParameterError (one line,
+    naming the key, the steps and the limit and how to raise it) otherwise. A count too
+    large to represent (``1e-3 / 1e-300``) is refused the same way.
+
+    ``dt`` [s]: the control period; ``timestep`` and ``settle_time`` [s]: ``[plant.mujoco]``;
+    ``where`` begins the messages; ``how``: ``"scenario"`` names the scenario key that
+    raises the limit, otherwise the keyword of :class:`~mmctrl.mujoco_plant.MujocoPlant`.
+    """
+    cap = MAX_MUJOCO_STEPS if max_steps is None else int(max_steps)
+    prefix = f"{where}: " if where else ""
+    ratio = dt / timestep
+    if not ratio <= cap + 0.5:  # also inf and nan
+        steps = f"{ratio:.0f}" if ratio < 1e15 else f"{ratio:.3g}"
+        steps = steps if math.isfinite(ratio) else "unboundedly many"
+        want = f"{math.ceil(ratio)}" if ratio < 1e15 else "STEPS"
+        raise_with = (
+            f"--set limits.mujoco_steps={want} ([limits] mujoco_steps)"
+            if how == "scenario"
+            else f"max_steps={want}"
+        )
+        raise ParameterError(
+            f"{prefix}plant.mujoco.timestep {timestep:g} s gives {steps} MuJoCo steps per "
+            f"control period (dt = {dt:g} s), over the limit of {cap}; raise the timestep, "
+            f"or raise the limit with {raise_with}"
+        )
+    settle = settle_time / timestep
+    if not settle <= MAX_SETTLE_STEPS + 0.5:
+        raise ParameterError(
+            f"{prefix}plant.mujoco.settle_time {settle_time:g} s at timestep {timestep:g} s "
+            f"is {settle:.3g} MuJoCo steps, over the limit of {MAX_SETTLE_STEPS} "
+            "(mmctrl.limits.MAX_SETTLE_STEPS); raise the timestep or shorten settle_time"
+        )
+    return int(round(ratio))
+
+
+def read_user_text(
+    path: str | os.PathLike[str],
+    what: str,
+    *,
+    limit: int = MAX_TOML_BYTES,
+    error: type[MmctrlError] = ParameterError,
+) -> str:
+    """The text of a file the user hands in, read as UTF-8 (a BOM dropped), at most
+    ``limit`` bytes: the one reader of every such TOML file (scenario, ``--gains``,
+    ``best.toml``). Only a regular file is read: a FIFO, a socket or a device (``/dev/zero``)
+    is refused without reading (opened non-blocking, checked with ``fstat``), and a file
+    over ``limit`` after at most ``limit + 1`` bytes.
+
+    ``path``: the file; ``what`` begins every message (``--gains best.toml``); ``error``:
+    the MmctrlError subclass raised, with one line naming the problem.
+    """
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(os.fspath(path), flags)
+    except FileNotFoundError:
+        raise error(f"{what}: no such file") from None
+    except OSError as exc:
+        raise error(f"{what}: cannot read ({exc.strerror or type(exc).__name__})") from None
+    try:
+        info = os.fstat(fd)
+        if stat.S_ISDIR(info.st_mode):
+            raise error(f"{what}: is a folder, not a file")
+        if not stat.S_ISREG(info.st_mode):
+            raise error(f"{what}: not a regular file (a device, FIFO or socket); not read")
+        over = f"over the limit of {limit} bytes (mmctrl.limits.MAX_TOML_BYTES)"
+        if info.st_size > limit:
+            raise error(f"{what}: the file is {info.st_size} bytes, {over}")
+        chunks: list[bytes] = []
+        size = 0
+        while size <= limit:  # a file growing while read stops at limit + 1 bytes
+            chunk = os.read(fd, min(1 << 20, limit + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        if size > limit:
+            raise error(f"{what}: the file is {over}")
+    except OSError as exc:
+        raise error(f"{what}: cannot read ({exc.strerror or type(exc).__name__})") from None
+    finally:
+        os.close(fd)
+    try:
+        return b"".join(chunks).decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise error(f"{what}: not UTF-8 (invalid byte at offset {exc.start})") from None
+
+
+def check_toml_value(
+    value: Any, what: str, error: type[MmctrlError] = ParameterError, depth: int = MAX_TOML_DEPTH
+) -> None:
+    """Refuse a parsed TOML value nested deeper than ``depth`` tables and arrays or holding
+    an integer beyond 64 bits (TOML's integers are 64-bit; Python's parser does not check),
+    one line naming the key; walked without recursion.
+
+    ``value``: the parsed table or value; ``what`` begins the messages; ``error``: the
+    MmctrlError subclass raised.
+    """
+    stack: list[tuple[Any, str, int]] = [(value, "", 0)]
+    while stack:
+        node, key, level = stack.pop()
+        where = f"{what}: {clip(key)}" if key else what
+        if isinstance(node, (dict, list)):
+            if level >= depth:
+                raise error(
+                    f"{where}: nested deeper than {depth} tables and arrays "
+                    "(mmctrl.limits.MAX_TOML_DEPTH)"
+                )
+            items = node.items() if isinstance(node, dict) else enumerate(node)
+            for k, v in items:
+                stack.append((v, f"{key}.{k}" if key else str(k), level + 1))
+        elif isinstance(node, int) and not isinstance(node, bool) and not -(2**63) <= node < 2**63:
+            raise error(
+                f"{where}: the integer {shown(node, 40)} does not fit in 64 bits "
+                "(TOML integers are 64-bit)"
+            )
+
+
+def load_user_toml(
+    path: str | os.PathLike[str],
+    what: str,
+    *,
+    error: type[MmctrlError] = ParameterError,
+    invalid: str = "not valid TOML",
+) -> dict[str, Any]:
+    """A TOML file the user hands in, read by :func:`read_user_text` (bounded, regular
+    files only), parsed, and checked by :func:`check_toml_value` (nesting, 64-bit
+    integers); every problem one line, as ``error``.
+
+    ``path``: the file; ``what`` begins the messages; ``invalid``: the words of a parse
+    error (``"not valid TOML"``).
+    """
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+
+    text = read_user_text(path, what, error=error)
+    try:
+        table = tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, ValueError) as exc:  # ValueError: a 5,000-digit integer
+        raise error(f"{what}: {invalid} ({clip(' '.join(str(exc).split()))})") from None
+    except RecursionError:
+        raise error(
+            f"{what}: nested deeper than {MAX_TOML_DEPTH} tables and arrays "
+            "(mmctrl.limits.MAX_TOML_DEPTH)"
+        ) from None
+    check_toml_value(table, what, error)
+    return table

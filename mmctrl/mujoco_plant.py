@@ -56,6 +56,7 @@ from .errors import (
 from .kernels.family import resolve_path
 from .kernels.mujoco import FAMILY as MUJOCO_KERNELS
 from .kernels.mujoco import OUT_SIZE as MUJOCO_OUT
+from .limits import MAX_MUJOCO_STEPS, check_mujoco_steps
 from .plant import (
     OK,
     STATE_BEYOND_BOUNDS,
@@ -651,7 +652,9 @@ class MujocoPlant(EventSchedule):
     :meth:`advance_to`, as model edits); ``settings`` the contact and solver settings
     (:class:`MujocoSettings`, ``[plant.mujoco]``); ``path`` the kernel path of the actuator
     and sensor models the simulator runs around this plant (:mod:`mmctrl.kernels.family`;
-    the plant itself is MuJoCo's). :meth:`advance` returns the status of the plant protocol
+    the plant itself is MuJoCo's); ``max_steps`` the most MuJoCo steps per control period
+    (:func:`mmctrl.limits.check_mujoco_steps`, checked before any step). :meth:`advance`
+    returns the status of the plant protocol
     (``OK``, ``STATE_NONFINITE``, ``STATE_BEYOND_BOUNDS``) or ``STATE_TIPPED`` when the
     base tipped over (:meth:`validity`). Not thread-safe (one per thread).
 
@@ -669,7 +672,10 @@ class MujocoPlant(EventSchedule):
         *,
         settings: MujocoSettings | None = None,
         path: str | None = None,
+        max_steps: int = MAX_MUJOCO_STEPS,
     ) -> None:
+        #: the most MuJoCo steps per control period (mmctrl.limits.check_mujoco_steps)
+        self.max_steps = int(max_steps)
         mujoco = _mujoco()
         self._mj = mujoco
         self.robot = robot
@@ -847,7 +853,9 @@ class MujocoPlant(EventSchedule):
         self._mj.mj_resetData(m, d)
         self._theta = float(coords0[2])
         self._set_pose(coords0, 0.0, 0.0, 0.0)
-        steps = int(round(self.settings.settle_time / m.opt.timestep))
+        h = m.opt.timestep  # the settle's steps bounded (dt = h: no period checked here)
+        check_mujoco_steps(dt=h, timestep=h, settle_time=self.settings.settle_time)
+        steps = int(round(self.settings.settle_time / h))
         free = self._free_v
         for _ in range(steps):
             d.qvel[:] = 0.0
@@ -888,6 +896,12 @@ class MujocoPlant(EventSchedule):
         """
         m, d = self.model, self.data
         if dt != self._period[0]:
+            check_mujoco_steps(
+                dt=dt,
+                timestep=m.opt.timestep,
+                settle_time=self.settings.settle_time,
+                max_steps=self.max_steps,
+            )
             steps = int(round(dt / m.opt.timestep))
             if steps < 1 or abs(steps * m.opt.timestep - dt) > 1e-9 * max(dt, 1.0):
                 raise ParameterError(

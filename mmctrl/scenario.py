@@ -96,7 +96,7 @@ import numpy as np
 
 from ._ranges import ANY, LENGTH, MAX_STEPS, NON_NEGATIVE, POSITIVE, Range
 from .actuators import LATENCY_RANGE, LIMIT_SOURCES
-from .errors import MmctrlError, ScenarioError, did_you_mean
+from .errors import MmctrlError, ScenarioError, did_you_mean, shown
 from .sensors import COUNTS_RANGE
 
 if sys.version_info >= (3, 11):
@@ -160,6 +160,7 @@ NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
     "robot.max_depth": (Range(1, None, integer=True), "scalar"),  # at most HARD_MAX_DEPTH
     "limits.memory": (Range(0.0, None, open_low=True), "scalar"),  # bytes
     "limits.substeps": (Range(1, None, integer=True), "scalar"),
+    "limits.mujoco_steps": (Range(1, None, integer=True), "scalar"),
     "reference.base.center": (ANY, "vector"),
     "reference.base.start": (ANY, "vector"),
     "reference.base.radius": (POSITIVE, "scalar"),
@@ -420,6 +421,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "limits",
     "limits.memory",
     "limits.substeps",
+    "limits.mujoco_steps",
     # [plant.actuators], [plant.sensors] (mmctrl.actuators, mmctrl.sensors)
     "plant",
     "plant.actuators",
@@ -804,21 +806,40 @@ class Scenario:
 
         return int(self.table.get("limits", {}).get("substeps", MAX_SUBSTEPS))
 
+    @property
+    def max_mujoco_steps(self) -> int:
+        """``[limits] mujoco_steps``, default :data:`mmctrl.limits.MAX_MUJOCO_STEPS`."""
+        from .limits import MAX_MUJOCO_STEPS
+
+        return int(self.table.get("limits", {}).get("mujoco_steps", MAX_MUJOCO_STEPS))
+
     def check_run_size(self, robot: Any, controllers: int = 1) -> int:
         """Refuse a run whose logs (``controllers`` of them) would exceed ``[limits]
-        memory`` or whose substeps exceed ``[limits] substeps``, before anything is
-        allocated; return the number of control steps.
+        memory``, whose substeps exceed ``[limits] substeps`` or whose MuJoCo steps per
+        control period exceed ``[limits] mujoco_steps``, before anything is allocated;
+        return the number of control steps.
 
         The estimate counts what the plant's models add: the commanded torque ``tau_cmd``
         logged beside ``tau`` when the actuators are in the loop (not the identity), and
         the actuators' and sensors' latency FIFOs and the sensors' block of normals."""
-        from .limits import check_run_size
+        from .limits import check_mujoco_steps, check_run_size
 
         actuated, buffers = self._model_buffers(robot)
         c = self._checker()
         # the --set/--duration that made the run this large, else the file
-        given = [c.where(k) for k in ("duration", "dt", "substeps", "limits")]
+        given = [c.where(k) for k in ("duration", "dt", "substeps", "limits", "plant")]
         where = ", ".join(dict.fromkeys(w for w in given if w != self.source)) or self.source
+        if self.plant_engine == "mujoco":  # MuJoCo's steps per period, before the settle
+            mj = self.mujoco_settings()
+            given = [c.where(k) for k in ("dt", "limits", "plant")]
+            check_mujoco_steps(
+                dt=self.dt,
+                timestep=mj.timestep,
+                settle_time=mj.settle_time,
+                max_steps=self.max_mujoco_steps,
+                where=", ".join(dict.fromkeys(w for w in given if w != self.source)) or self.source,
+                how="scenario",
+            )
         return check_run_size(
             duration=self.duration,
             dt=self.dt,
@@ -1079,10 +1100,19 @@ def _child(node: Any, part: str, key: str, source: str) -> Any:
 
 def toml_literal(text: str) -> Any:
     """A ``--set`` value: a TOML literal (number, string, array, boolean) or bare text."""
+    from .limits import MAX_TOML_DEPTH, check_toml_value
+
     try:
-        return tomllib.loads(f"value = {text}")["value"]
-    except tomllib.TOMLDecodeError:
+        value = tomllib.loads(f"value = {text}")["value"]
+    except (tomllib.TOMLDecodeError, ValueError):  # ValueError: a 5,000-digit integer
         return text
+    except RecursionError:
+        raise ScenarioError(
+            f"--set value {shown(text, 60)}: nested deeper than {MAX_TOML_DEPTH} arrays and "
+            "tables (mmctrl.limits.MAX_TOML_DEPTH)"
+        ) from None
+    check_toml_value(value, f"--set value {shown(text, 60)}", ScenarioError)
+    return value
 
 
 def apply_overrides(
@@ -1119,10 +1149,7 @@ def load_scenario(source: str | os.PathLike[str]) -> Scenario:
         if path.suffix == ".toml" or os.sep in text:
             raise ScenarioError(f"{text}: scenario file does not exist")
         path = builtin_scenario_path(text)
-    try:
-        table = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a BOM is dropped
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: cannot read the scenario ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
+    from .limits import load_user_toml  # bounded, regular files only (a BOM is dropped)
+
+    table = load_user_toml(path, str(path), error=ScenarioError)
     return Scenario(table, str(path), path.parent)

@@ -52,7 +52,7 @@ from typing import Any
 
 from .controllers import CONTROLLERS
 from .controllers._params import Tunable, tunable_gains
-from .errors import MmctrlError, ParameterError
+from .errors import MmctrlError, ParameterError, shown
 from .scenario import Scenario
 from .sweep.distributions import Distribution
 from .sweep.engines import SweepTask, one_line, run_task
@@ -604,15 +604,10 @@ def load_gains(path: str | os.PathLike[str]) -> dict[str, dict[str, float]]:
 
     ``path``: the file (as ``mmctrl tune`` writes it, or written by hand).
     """
-    import tomllib
+    from .limits import load_user_toml  # bounded, regular files only
 
     where = Path(path)
-    try:
-        table = tomllib.loads(where.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise TuneError(f"--gains {where}: cannot read ({exc.strerror or exc})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise TuneError(f"--gains {where}: not TOML ({one_line(str(exc))})") from None
+    table = load_user_toml(where, f"--gains {where}", error=TuneError, invalid="not TOML")
     extra = sorted(set(table) - {"controllers"})
     if extra or not isinstance(table.get("controllers"), dict) or not table["controllers"]:
         what = f"unknown key {extra[0]!r}" if extra else "no [controllers.NAME] table"
@@ -624,7 +619,8 @@ def load_gains(path: str | os.PathLike[str]) -> dict[str, dict[str, float]]:
         for key, value in gains.items():
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise TuneError(
-                    f"--gains {where}: controllers.{name}.{key}: expected a number, got {value!r}"
+                    f"--gains {where}: controllers.{name}.{key}: expected a number, "
+                    f"got {shown(value)}"
                 )
         out[str(name)] = {str(k): float(v) for k, v in gains.items()}
     return out

@@ -23,7 +23,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from ..errors import MmctrlError
+from ..errors import MmctrlError, clip
 from ..scenario import Scenario
 from .plan import vary_label
 from .table import ACTUATOR, INVALID_DRAW, METRICS, SweepError
@@ -31,6 +31,7 @@ from .table import ACTUATOR, INVALID_DRAW, METRICS, SweepError
 __all__ = [
     "SweepTask",
     "actuator_columns",
+    "check_scheduler",
     "dask_client",
     "dask_rows",
     "default_workers",
@@ -267,31 +268,81 @@ def _pool_rows(
                     process.terminate()
 
 
-def dask_client(address: str) -> Any:
+def dask_client(address: str, timeout: float | None = None) -> Any:
     """A ``distributed.Client`` of the scheduler at ``address`` (``tcp://HOST:PORT``), of a
     sweep or a tuning; SweepError (one line) if the package is missing or it cannot
-    connect."""
+    connect within ``timeout`` seconds (default :data:`mmctrl.limits.SCHEDULER_TIMEOUT`).
+
+    Dask bounds its connect by ``timeout`` but not the handshake that follows it (a
+    listener that accepts and stays silent waits forever; one that sends garbage or a
+    1 TiB frame header fails inside ``Client.__init__`` and leaves a client whose
+    ``__del__`` blocks 30 s). So the handshake is first made once on a connection of its
+    own, bounded by ``timeout``, and only a peer that completes it gets a ``Client``
+    (whose own connect, handshake and first replies Dask bounds by the same timeout).
+    """
+    seconds = check_scheduler(address, timeout)
+    from distributed import Client
+
     try:
-        from distributed import Client
+        return Client(address, set_as_default=False, timeout=seconds)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise SweepError(f"cannot connect to the Dask scheduler {address}: {exc}") from None
+
+
+def check_scheduler(address: str, timeout: float | None = None) -> float:
+    """Connect to the Dask scheduler at ``address`` and complete Dask's handshake within
+    ``timeout`` seconds (default :data:`mmctrl.limits.SCHEDULER_TIMEOUT`; returned), on a
+    private event loop in a thread of its own, then drop the connection. SweepError (one
+    line) on any failure: the package missing, a closed port, a silent listener, garbage,
+    a huge frame header."""
+    import asyncio
+    from concurrent.futures import ThreadPoolExecutor
+
+    from ..limits import SCHEDULER_TIMEOUT
+
+    try:
+        from distributed.comm import connect
     except ImportError:
         raise SweepError(
             "--scheduler needs the package distributed (pip install distributed)"
         ) from None
-    try:
-        return Client(address, set_as_default=False, timeout=15)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise SweepError(f"cannot connect to the Dask scheduler {address}: {exc}") from None
+    seconds = SCHEDULER_TIMEOUT if timeout is None else float(timeout)
+
+    async def probe() -> None:
+        comm = await asyncio.wait_for(connect(address, timeout=seconds), seconds)
+        comm.abort()
+
+    with ThreadPoolExecutor(1, thread_name_prefix="mmctrl-dask-probe") as pool:
+        try:
+            pool.submit(asyncio.run, probe()).result()
+        except (TimeoutError, asyncio.TimeoutError):
+            raise SweepError(
+                f"cannot connect to the Dask scheduler {address}: no Dask handshake within "
+                f"{seconds:g} s (mmctrl.limits.SCHEDULER_TIMEOUT); is it a Dask scheduler?"
+            ) from None
+        except Exception as exc:  # garbage, a huge frame header (MemoryError), a reset
+            reason = one_line(f"{type(exc).__name__}: {exc}")
+            raise SweepError(
+                f"cannot connect to the Dask scheduler {address}: {clip(reason)}"
+            ) from None
+    return seconds
 
 
 def dask_rows(tasks: Iterator[SweepTask], address: str) -> Generator[dict[str, Any], None, None]:
     """Rows of ``tasks`` run on a Dask cluster; a bounded number in flight at a time. A
     task whose workers the scheduler saw die (KilledWorker) is an error row.
 
-    ``address``: the scheduler's, ``tcp://HOST:PORT``.
+    ``address``: the scheduler's, ``tcp://HOST:PORT``; it is connected to at once
+    (:func:`dask_client`), before the first row is asked for.
     """
+    return _dask_stream(tasks, address, dask_client(address))
+
+
+def _dask_stream(
+    tasks: Iterator[SweepTask], address: str, client: Any
+) -> Generator[dict[str, Any], None, None]:
     from distributed import as_completed as dask_completed
 
-    client = dask_client(address)
     futures: dict[Any, SweepTask] = {}
     try:
         try:
