@@ -60,7 +60,7 @@ from typing import Any
 import numpy as np
 
 from ._ranges import NON_NEGATIVE, POSITIVE, Range
-from .errors import ParameterError, did_you_mean
+from .errors import ParameterError, did_you_mean, shown
 from .kernels.layout import Segments
 
 __all__ = [
@@ -374,7 +374,9 @@ def actuator_limits(
     exact name or glob pattern (:func:`per_joint`: ``{"right_arm_*": 150.0}``).
     """
     if limits not in LIMIT_SOURCES:
-        raise ParameterError(f"limits must be one of {', '.join(LIMIT_SOURCES)}, got {limits!r}")
+        raise ParameterError(
+            f"limits must be one of {', '.join(LIMIT_SOURCES)}, got {shown(limits)}"
+        )
     names = tuple(robot.tau_names)
     found = getattr(robot, "urdf_limits", {}) if limits == "urdf" else {}
     eff: dict[str, float | None] = {n: _urdf_value(found.get(n, (None, None))[0]) for n in names}

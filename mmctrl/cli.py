@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import json
 import os
 import re
@@ -1191,12 +1192,16 @@ def _show_warning(
     file: Any = None,
     line: str | None = None,
 ) -> None:
-    """mmctrl's own warnings as one line on stderr; others as Python prints them."""
+    """mmctrl's own warnings as one line on stderr, a library's UserWarning too (MuJoCo's
+    compiler warns through Python, naming a source line of ours: the line is left out);
+    others as Python prints them."""
     from .errors import RobotWarning
     from .resources import AssetWarning
 
     if issubclass(category, (RobotWarning, AssetWarning)):
         print(f"mmctrl: warning: {message}", file=sys.stderr)
+    elif issubclass(category, UserWarning):
+        print(f"mmctrl: warning: {category.__name__}: {one_line(message)}", file=sys.stderr)
     else:
         _PYTHON_SHOWWARNING(message, category, filename, lineno, file, line)
 
@@ -1235,6 +1240,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("mmctrl: interrupted", file=sys.stderr)
             return 130
         except Exception as exc:  # a bug: one line, not a traceback (MMCTRL_DEBUG=1: both)
+            if isinstance(exc, OSError) and exc.errno == errno.ENAMETOOLONG:
+                # a path the user gave (a --set robot.urdf of 100 kB) no file system takes
+                name = shown("" if exc.filename is None else exc.filename, 80)
+                print(f"mmctrl: error: file name too long: {name}", file=sys.stderr)
+                return 2
             if os.environ.get("MMCTRL_DEBUG"):
                 raise
             what = f"{type(exc).__name__}: {one_line(exc)}"

@@ -147,9 +147,9 @@ def check_fps(
     try:
         value = float(fps)
     except (TypeError, ValueError):
-        raise ParameterError(f"{what} must be a number > 0 [1/s], got {fps!r}") from None
+        raise ParameterError(f"{what} must be a number > 0 [1/s], got {shown(fps)}") from None
     if not math.isfinite(value) or value <= 0:
-        raise ParameterError(f"{what} must be a finite number > 0 [1/s], got {fps!r}")
+        raise ParameterError(f"{what} must be a finite number > 0 [1/s], got {shown(fps)}")
     if dt is not None and math.isfinite(dt) and dt > 0 and value > 1.0 / dt:
         if refuse:
             raise ParameterError(

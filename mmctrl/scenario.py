@@ -96,7 +96,7 @@ import numpy as np
 
 from ._ranges import ANY, LENGTH, MAX_STEPS, NON_NEGATIVE, POSITIVE, Range
 from .actuators import LATENCY_RANGE, LIMIT_SOURCES
-from .errors import MmctrlError, ScenarioError, did_you_mean, shown
+from .errors import MmctrlError, ScenarioError, clip, did_you_mean, shown
 from .sensors import COUNTS_RANGE
 
 if sys.version_info >= (3, 11):
@@ -319,7 +319,7 @@ class _Checker:
                 raise self.fail(key, "a single number needs a known size")
             return np.full(size, number)
         if not isinstance(value, (list, tuple)):
-            raise self.fail(key, f"must be a list of numbers, got {value!r}")
+            raise self.fail(key, f"must be a list of numbers, got {shown(value)}")
         out = np.array(
             [float(self.number(v, f"{key}[{i}]")) for i, v in enumerate(value)], dtype=float
         )
@@ -329,14 +329,14 @@ class _Checker:
 
     def text(self, value: Any, key: str, choices: Sequence[str] | None = None) -> str:
         if not isinstance(value, str):
-            raise self.fail(key, f"must be text, got {value!r}")
+            raise self.fail(key, f"must be text, got {shown(value)}")
         if choices is not None and value not in choices:
-            raise self.fail(key, f"must be one of {', '.join(choices)}, got {value!r}")
+            raise self.fail(key, f"must be one of {', '.join(choices)}, got {shown(value)}")
         return value
 
     def names(self, value: Any, key: str, size: int | None = None) -> list[str]:
         if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
-            raise self.fail(key, f"must be a list of names, got {value!r}")
+            raise self.fail(key, f"must be a list of names, got {shown(value)}")
         if size is not None and len(value) != size:
             raise self.fail(key, f"must have {size} names, got {len(value)}")
         return list(value)
@@ -1098,8 +1098,13 @@ def _child(node: Any, part: str, key: str, source: str) -> Any:
     raise ScenarioError(f"{source}: {key}: {type(node).__name__} value holds no keys")
 
 
-def toml_literal(text: str) -> Any:
-    """A ``--set`` value: a TOML literal (number, string, array, boolean) or bare text."""
+def toml_literal(text: str, origin: str = "--set") -> Any:
+    """A ``--set`` value: a TOML literal (number, string, array, boolean) or bare text;
+    one nested deeper than :data:`mmctrl.limits.MAX_TOML_DEPTH` or holding an integer
+    beyond 64 bits is refused (ScenarioError, its message beginning with ``origin``).
+
+    ``text``: the value as given.
+    """
     from .limits import MAX_TOML_DEPTH, check_toml_value
 
     try:
@@ -1108,10 +1113,10 @@ def toml_literal(text: str) -> Any:
         return text
     except RecursionError:
         raise ScenarioError(
-            f"--set value {shown(text, 60)}: nested deeper than {MAX_TOML_DEPTH} arrays and "
-            "tables (mmctrl.limits.MAX_TOML_DEPTH)"
+            f"{origin}: nested deeper than {MAX_TOML_DEPTH} arrays and tables "
+            "(mmctrl.limits.MAX_TOML_DEPTH)"
         ) from None
-    check_toml_value(value, f"--set value {shown(text, 60)}", ScenarioError)
+    check_toml_value(value, origin, ScenarioError)
     return value
 
 
@@ -1130,9 +1135,8 @@ def apply_overrides(
         if not sep or not key.strip():
             raise ScenarioError(f"--set {item!r}: expected KEY=VALUE")
         key = key.strip()
-        scenario = scenario.with_value(
-            key, toml_literal(value.strip()), origin=f"--set {key}={value.strip()}"
-        )
+        origin = clip(f"--set {key}={value.strip()}")  # a 100 kB value: its head and tail
+        scenario = scenario.with_value(key, toml_literal(value.strip(), origin), origin=origin)
     if duration is not None:
         scenario = scenario.with_value("duration", duration, origin=f"--duration {duration:g}")
     return scenario

@@ -50,6 +50,7 @@ import numpy as np
 from lxml import etree
 
 from mmctrl import limits
+from mmctrl._ranges import MAX_MAGNITUDE, Range
 from mmctrl.errors import RobotDescriptionError
 
 __all__ = [
@@ -76,6 +77,8 @@ _AXIS_JOINT_TYPES = frozenset({"revolute", "continuous", "prismatic", "planar"})
 _LIMITED_JOINT_TYPES = frozenset({"revolute", "prismatic"})
 _INERTIA_NAMES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 _PD_RELATIVE_TOL = 1e-12
+_PHYSICAL = Range(0.0, MAX_MAGNITUDE)  # a link's mass [kg]
+_MOMENT = Range(-MAX_MAGNITUDE, MAX_MAGNITUDE)  # an inertia entry [kg m^2]
 _TRIANGLE_RELATIVE_TOL = 1e-9
 _MIN_AXIS_NORM = 1e-12
 _XACRO_NAMESPACES = ("http://www.ros.org/wiki/xacro", "http://ros.org/wiki/xacro")
@@ -657,6 +660,12 @@ def _link_mass(
     values = tuple(_required_number(inertia_el, a, f"{where} inertia") for a in _INERTIA_NAMES)
     if mass < 0.0:
         raise _CheckError(f"{where} mass value is {mass:g}, must be >= 0")
+    # an absurd mass or inertia (1e30 kg) makes MuJoCo's and Pinocchio's mass matrices
+    # singular in double precision: refused, naming the allowed range
+    for label, value in (("mass value [kg]", mass), *zip(_INERTIA_NAMES, values)):
+        bad = (_PHYSICAL if label.startswith("mass") else _MOMENT).problem(value)
+        if bad is not None:
+            raise _CheckError(f"{where} {label} {bad}")
     if mass == 0.0:
         if any(v != 0.0 for v in values):
             if not repair:

@@ -22,7 +22,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 
 from .._ranges import INVALID, MAX_INT, MAX_MAGNITUDE, Range
-from ..errors import DimensionError, ParameterError
+from ..errors import DimensionError, ParameterError, shown
 
 __all__ = [
     "Params",
@@ -60,7 +60,7 @@ class Tunable:
         if not (0.0 < self.low < self.high < MAX_MAGNITUDE):
             raise ValueError(f"tunable range needs 0 < low < high, got ({self.low}, {self.high})")
         if self.scale not in ("log", "linear"):
-            raise ValueError(f"tunable scale must be 'log' or 'linear', got {self.scale!r}")
+            raise ValueError(f"tunable scale must be 'log' or 'linear', got {shown(self.scale)}")
 
     @property
     def log(self) -> bool:
@@ -175,7 +175,7 @@ def _is_real(value: Any) -> bool:
 
 
 def _bad(where: str, name: str, spec: Mapping[str, Any], value: Any) -> ParameterError:
-    exc = ParameterError(f"{where} must be {_range_text(spec)}, got {value!r}")
+    exc = ParameterError(f"{where} must be {_range_text(spec)}, got {shown(value)}")
     exc.field = name  # type: ignore[attr-defined]  # the scenario names its --set key
     return exc
 

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import ParameterError, shown
 from ..kernels.ticks.common import (
     SERIES_LIMIT,
     kanayama_turn,
@@ -404,7 +404,8 @@ class KinematicLaw:
     ) -> None:
         if law not in KINEMATIC_LAWS:
             raise ParameterError(
-                f"kinematic law must be one of {', '.join(map(repr, KINEMATIC_LAWS))}, got {law!r}"
+                f"kinematic law must be one of {', '.join(map(repr, KINEMATIC_LAWS))}, "
+                f"got {shown(law)}"
             )
         expected = KanayamaGains if law == "kanayama" else TsaiGains
         if not isinstance(gains, expected):

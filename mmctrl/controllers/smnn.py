@@ -88,7 +88,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..dynamics import ReducedDynamics
-from ..errors import DimensionError, ParameterError
+from ..errors import DimensionError, ParameterError, shown
 from ..kernels.layout import Layout
 from ..kernels.ticks import common as tick
 from ..kernels.ticks import smnn as smnn_tick
@@ -126,7 +126,7 @@ def switch(S: np.ndarray, kind: str, boundary_layer: float) -> np.ndarray:
     if kind == "sat":
         return np.clip(S / boundary_layer, -1.0, 1.0)
     raise ParameterError(
-        f"switching must be one of {', '.join(map(repr, SWITCHING))}, got {kind!r}"
+        f"switching must be one of {', '.join(map(repr, SWITCHING))}, got {shown(kind)}"
     )
 
 

@@ -51,7 +51,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 
 from ..dynamics import ReducedDynamics
-from ..errors import DimensionError, ParameterError
+from ..errors import DimensionError, ParameterError, shown
 from ..kernels import ticks
 from ..kernels.family import Family, PathUnavailable, default_path, resolve_path
 from ..kernels.layout import (
@@ -119,7 +119,7 @@ class TrackingParams(Params):
         if not isinstance(value, Mapping):
             raise ParameterError(
                 f"{owner}.kinematic_gains must be KanayamaGains, TsaiGains or a mapping of "
-                f"their fields, got {value!r}"
+                f"their fields, got {shown(value)}"
             )
         law = self.kinematic
         if law is None:

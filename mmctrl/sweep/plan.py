@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ParameterError, ScenarioError
+from ..errors import ParameterError, ScenarioError, shown
 from ..scenario import Scenario
 from .distributions import Distribution, parse_distribution
 from .table import LEAD, TAIL
@@ -171,7 +171,7 @@ def iter_samples(
 
     dists = normalise_vary(vary)
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise ParameterError(f"samples must be an integer >= 1, got {samples!r}")
+        raise ParameterError(f"samples must be an integer >= 1, got {shown(samples)}")
     if samples > MAX_SAMPLES:
         raise ParameterError(
             f"samples {samples} is over the limit of {MAX_SAMPLES} samples per sweep "
@@ -179,7 +179,7 @@ def iter_samples(
             "folders with different --seed"
         )
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
+        raise ParameterError(f"seed must be an integer >= 0, got {shown(seed)}")
     for key, dist in dists.items():
         validate_key(scenario, key, dist)
     return draw_plan(dists, samples, seed)

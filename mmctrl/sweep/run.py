@@ -13,7 +13,7 @@ from collections.abc import Callable, Generator, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..errors import ParameterError, ScenarioError
+from ..errors import ParameterError, ScenarioError, shown
 from ..scenario import Scenario
 from .distributions import Distribution
 from .engines import SweepTask, dask_rows, default_workers, local_rows
@@ -97,7 +97,7 @@ def run_sweep(
     if workers is not None and scheduler is not None:
         raise ParameterError("give workers or scheduler, not both")
     if workers is not None and (isinstance(workers, bool) or workers < 1):
-        raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
+        raise ParameterError(f"workers must be an integer >= 1, got {shown(workers)}")
     out = Path(out)
     spec = make_spec(scenario, dists, samples, seed, names)
     with locked(out):
