@@ -1151,8 +1151,10 @@ def load_scenario(source: str | os.PathLike[str]) -> Scenario:
     path = Path(text)
     if not path.is_file():
         if path.suffix == ".toml" or os.sep in text:
-            raise ScenarioError(f"{text}: scenario file does not exist")
-        path = builtin_scenario_path(text)
+            if not path.exists():  # a folder or a FIFO: read_user_text says which
+                raise ScenarioError(f"{text}: scenario file does not exist")
+        else:
+            path = builtin_scenario_path(text)
     from .limits import load_user_toml  # bounded, regular files only (a BOM is dropped)
 
     table = load_user_toml(path, str(path), error=ScenarioError)
