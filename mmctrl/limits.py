@@ -26,7 +26,9 @@ MuJoCo steps of the settle     100,000      :data:`MAX_SETTLE_STEPS` (Python onl
 (settle_time / timestep)
 bytes of a TOML file (a        1 MiB        :data:`MAX_TOML_BYTES` (Python only)
 scenario, ``--gains``)
-nesting of a TOML value        100          :data:`MAX_TOML_DEPTH` (Python only)
+nesting of a TOML value        32           :data:`MAX_TOML_DEPTH` (Python only)
+wait for a Dask scheduler's    5 s          :data:`SCHEDULER_TIMEOUT`,
+connect and handshake                       ``dask_client(timeout=...)``
 hidden neurons of a network    10,000       :data:`MAX_HIDDEN` (Python only)
 actuator and sensor latency    10,000       :data:`MAX_LATENCY` (Python only)
 (control periods)

@@ -28,6 +28,7 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     [limits]                   # optional: raise a run's resource limits (mmctrl.limits)
     memory = 2e9               # bytes the logs of a run (all controllers) may take
     substeps = 1000            # largest number of RK4 substeps per control period
+    mujoco_steps = 1000        # largest number of MuJoCo steps per control period
 
     [reference.base]
     type = "circle"            # circle: center, radius, speed, phase (optional, rad)
