@@ -317,9 +317,7 @@ def read_user_text(
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
     try:
         fd = os.open(os.fspath(path), flags)
-    except FileNotFoundError:
-        raise error(f"{what}: no such file") from None
-    except OSError as exc:
+    except OSError as exc:  # "cannot read (No such file or directory)"
         raise error(f"{what}: cannot read ({exc.strerror or type(exc).__name__})") from None
     try:
         info = os.fstat(fd)

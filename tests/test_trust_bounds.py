@@ -376,7 +376,7 @@ def test_reading_user_text_is_bounded(tmp_path: Path) -> None:
         read_user_text(path, "a", limit=4, error=ScenarioError)
     with pytest.raises(ScenarioError, match="is a folder"):
         read_user_text(tmp_path, "a", error=ScenarioError)
-    with pytest.raises(ScenarioError, match="no such file"):
+    with pytest.raises(ScenarioError, match="cannot read .No such file"):
         read_user_text(tmp_path / "none", "a", error=ScenarioError)
     path.write_bytes(b"x = '\xff'\n")
     with pytest.raises(ScenarioError, match="not UTF-8"):
