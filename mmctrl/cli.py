@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import json
 import os
 import re
@@ -42,7 +43,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from ._ranges import ANY, COUNT, DURATION, FPS, LENGTH, PORT, POSITIVE, SECONDS, SEED, one_line
-from .errors import MmctrlError
+from .errors import MmctrlError, shown
 from .log import MAX_LOG_BYTES
 from .outputs import json_text
 from .scenario import PLANT_ENGINES
@@ -311,8 +312,13 @@ _SCHEDULER = re.compile(r"^(?:[a-z]+://)?(?:\[[0-9A-Fa-f:.]+\]|[^\s:/\[\]]+):\d{
 def _preflight_sweep(args: argparse.Namespace) -> None:
     """The checks of sweep before it plans anything: its folder and scheduler address."""
     _writable_target(Path(args.out), "--out", folder=True)
-    if getattr(args, "scheduler", None) is not None and not _SCHEDULER.match(args.scheduler):
-        raise MmctrlError(f"--scheduler {args.scheduler!r}: expected tcp://HOST:PORT")
+    scheduler = getattr(args, "scheduler", None)
+    if scheduler is not None:
+        if not _SCHEDULER.match(scheduler):
+            raise MmctrlError(f"--scheduler {shown(scheduler)}: expected tcp://HOST:PORT")
+        from .sweep.engines import check_scheduler
+
+        check_scheduler(scheduler)  # bounded: before the study or the sweep's folder
 
 
 def _preflight_outputs(args: argparse.Namespace, out: Path) -> None:
@@ -1220,7 +1226,7 @@ def _tune(args: argparse.Namespace) -> int:
     from .tune import TuneError, objective_text, parse_objective, run_tune
 
     if args.scheduler is not None and not _SCHEDULER.match(args.scheduler):
-        raise MmctrlError(f"--scheduler {args.scheduler!r}: expected tcp://HOST:PORT")
+        raise MmctrlError(f"--scheduler {shown(args.scheduler)}: expected tcp://HOST:PORT")
     if args.study is not None:
         return _fair(args)
     for flag in ("scenario", "controllers", "trials", "objective"):
@@ -1286,12 +1292,16 @@ def _show_warning(
     file: Any = None,
     line: str | None = None,
 ) -> None:
-    """mmctrl's own warnings as one line on stderr; others as Python prints them."""
+    """mmctrl's own warnings as one line on stderr, a library's UserWarning too (MuJoCo's
+    compiler warns through Python, naming a source line of ours: the line is left out);
+    others as Python prints them."""
     from .errors import RobotWarning
     from .resources import AssetWarning
 
     if issubclass(category, (RobotWarning, AssetWarning)):
         print(f"mmctrl: warning: {message}", file=sys.stderr)
+    elif issubclass(category, UserWarning):
+        print(f"mmctrl: warning: {category.__name__}: {one_line(message)}", file=sys.stderr)
     else:
         _PYTHON_SHOWWARNING(message, category, filename, lineno, file, line)
 
@@ -1330,6 +1340,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("mmctrl: interrupted", file=sys.stderr)
             return 130
         except Exception as exc:  # a bug: one line, not a traceback (MMCTRL_DEBUG=1: both)
+            if isinstance(exc, OSError) and exc.errno == errno.ENAMETOOLONG:
+                # a path the user gave (a --set robot.urdf of 100 kB) no file system takes
+                name = shown("" if exc.filename is None else exc.filename, 80)
+                print(f"mmctrl: error: file name too long: {name}", file=sys.stderr)
+                return 2
             if os.environ.get("MMCTRL_DEBUG"):
                 raise
             what = f"{type(exc).__name__}: {one_line(exc)}"

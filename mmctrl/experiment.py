@@ -86,9 +86,13 @@ def make_plant(scenario: Scenario, built: Built) -> Plant:
     if scenario.plant_engine == "mujoco":
         from .mujoco_plant import MujocoPlant
 
-        settings = scenario.mujoco_settings()
-        supports = scenario.supports()
-        return MujocoPlant(built.robot, built.events, settings=settings, supports=supports)
+        return MujocoPlant(
+            built.robot,
+            built.events,
+            settings=scenario.mujoco_settings(),
+            supports=scenario.supports(),
+            max_steps=scenario.max_mujoco_steps,
+        )
     return TruePlant(built.robot, built.events)
 
 

@@ -30,6 +30,7 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     [limits]                   # optional: raise a run's resource limits (mmctrl.limits)
     memory = 2e9               # bytes the logs of a run (all controllers) may take
     substeps = 1000            # largest number of RK4 substeps per control period
+    mujoco_steps = 1000        # largest number of MuJoCo steps per control period
 
     [reference.base]
     type = "circle"            # circle: center, radius, speed, phase (optional, rad)
@@ -98,7 +99,7 @@ import numpy as np
 
 from ._ranges import ANY, LENGTH, MAX_STEPS, NON_NEGATIVE, POSITIVE, Range
 from .actuators import LATENCY_RANGE, LIMIT_SOURCES
-from .errors import MmctrlError, ScenarioError, did_you_mean
+from .errors import MmctrlError, ScenarioError, clip, did_you_mean, shown
 from .sensors import COUNTS_RANGE
 
 if sys.version_info >= (3, 11):
@@ -165,6 +166,7 @@ NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
     "robot.supports.*": (Range(-100.0, 100.0), "vector"),  # [[x, y], ...] [m] of P0's frame
     "limits.memory": (Range(0.0, None, open_low=True), "scalar"),  # bytes
     "limits.substeps": (Range(1, None, integer=True), "scalar"),
+    "limits.mujoco_steps": (Range(1, None, integer=True), "scalar"),
     "reference.base.center": (ANY, "vector"),
     "reference.base.start": (ANY, "vector"),
     "reference.base.radius": (POSITIVE, "scalar"),
@@ -323,7 +325,7 @@ class _Checker:
                 raise self.fail(key, "a single number needs a known size")
             return np.full(size, number)
         if not isinstance(value, (list, tuple)):
-            raise self.fail(key, f"must be a list of numbers, got {value!r}")
+            raise self.fail(key, f"must be a list of numbers, got {shown(value)}")
         out = np.array(
             [float(self.number(v, f"{key}[{i}]")) for i, v in enumerate(value)], dtype=float
         )
@@ -333,14 +335,14 @@ class _Checker:
 
     def text(self, value: Any, key: str, choices: Sequence[str] | None = None) -> str:
         if not isinstance(value, str):
-            raise self.fail(key, f"must be text, got {value!r}")
+            raise self.fail(key, f"must be text, got {shown(value)}")
         if choices is not None and value not in choices:
-            raise self.fail(key, f"must be one of {', '.join(choices)}, got {value!r}")
+            raise self.fail(key, f"must be one of {', '.join(choices)}, got {shown(value)}")
         return value
 
     def names(self, value: Any, key: str, size: int | None = None) -> list[str]:
         if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
-            raise self.fail(key, f"must be a list of names, got {value!r}")
+            raise self.fail(key, f"must be a list of names, got {shown(value)}")
         if size is not None and len(value) != size:
             raise self.fail(key, f"must have {size} names, got {len(value)}")
         return list(value)
@@ -428,6 +430,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "limits",
     "limits.memory",
     "limits.substeps",
+    "limits.mujoco_steps",
     # [plant.actuators], [plant.sensors] (mmctrl.actuators, mmctrl.sensors)
     "plant",
     "plant.actuators",
@@ -828,21 +831,40 @@ class Scenario:
 
         return int(self.table.get("limits", {}).get("substeps", MAX_SUBSTEPS))
 
+    @property
+    def max_mujoco_steps(self) -> int:
+        """``[limits] mujoco_steps``, default :data:`mmctrl.limits.MAX_MUJOCO_STEPS`."""
+        from .limits import MAX_MUJOCO_STEPS
+
+        return int(self.table.get("limits", {}).get("mujoco_steps", MAX_MUJOCO_STEPS))
+
     def check_run_size(self, robot: Any, controllers: int = 1) -> int:
         """Refuse a run whose logs (``controllers`` of them) would exceed ``[limits]
-        memory`` or whose substeps exceed ``[limits] substeps``, before anything is
-        allocated; return the number of control steps.
+        memory``, whose substeps exceed ``[limits] substeps`` or whose MuJoCo steps per
+        control period exceed ``[limits] mujoco_steps``, before anything is allocated;
+        return the number of control steps.
 
         The estimate counts what the plant's models add: the commanded torque ``tau_cmd``
         logged beside ``tau`` when the actuators are in the loop (not the identity), and
         the actuators' and sensors' latency FIFOs and the sensors' block of normals."""
-        from .limits import check_run_size
+        from .limits import check_mujoco_steps, check_run_size
 
         actuated, buffers = self._model_buffers(robot)
         c = self._checker()
         # the --set/--duration that made the run this large, else the file
-        given = [c.where(k) for k in ("duration", "dt", "substeps", "limits")]
+        given = [c.where(k) for k in ("duration", "dt", "substeps", "limits", "plant")]
         where = ", ".join(dict.fromkeys(w for w in given if w != self.source)) or self.source
+        if self.plant_engine == "mujoco":  # MuJoCo's steps per period, before the settle
+            mj = self.mujoco_settings()
+            given = [c.where(k) for k in ("dt", "limits", "plant")]
+            check_mujoco_steps(
+                dt=self.dt,
+                timestep=mj.timestep,
+                settle_time=mj.settle_time,
+                max_steps=self.max_mujoco_steps,
+                where=", ".join(dict.fromkeys(w for w in given if w != self.source)) or self.source,
+                how="scenario",
+            )
         return check_run_size(
             duration=self.duration,
             dt=self.dt,
@@ -1101,12 +1123,26 @@ def _child(node: Any, part: str, key: str, source: str) -> Any:
     raise ScenarioError(f"{source}: {key}: {type(node).__name__} value holds no keys")
 
 
-def toml_literal(text: str) -> Any:
-    """A ``--set`` value: a TOML literal (number, string, array, boolean) or bare text."""
+def toml_literal(text: str, origin: str = "--set") -> Any:
+    """A ``--set`` value: a TOML literal (number, string, array, boolean) or bare text;
+    one nested deeper than :data:`mmctrl.limits.MAX_TOML_DEPTH` or holding an integer
+    beyond 64 bits is refused (ScenarioError, its message beginning with ``origin``).
+
+    ``text``: the value as given.
+    """
+    from .limits import MAX_TOML_DEPTH, check_toml_value
+
     try:
-        return tomllib.loads(f"value = {text}")["value"]
-    except tomllib.TOMLDecodeError:
+        value = tomllib.loads(f"value = {text}")["value"]
+    except (tomllib.TOMLDecodeError, ValueError):  # ValueError: a 5,000-digit integer
         return text
+    except RecursionError:
+        raise ScenarioError(
+            f"{origin}: nested deeper than {MAX_TOML_DEPTH} arrays and tables "
+            "(mmctrl.limits.MAX_TOML_DEPTH)"
+        ) from None
+    check_toml_value(value, origin, ScenarioError)
+    return value
 
 
 def apply_overrides(
@@ -1124,9 +1160,8 @@ def apply_overrides(
         if not sep or not key.strip():
             raise ScenarioError(f"--set {item!r}: expected KEY=VALUE")
         key = key.strip()
-        scenario = scenario.with_value(
-            key, toml_literal(value.strip()), origin=f"--set {key}={value.strip()}"
-        )
+        origin = clip(f"--set {key}={value.strip()}")  # a 100 kB value: its head and tail
+        scenario = scenario.with_value(key, toml_literal(value.strip(), origin), origin=origin)
     if duration is not None:
         scenario = scenario.with_value("duration", duration, origin=f"--duration {duration:g}")
     return scenario
@@ -1137,7 +1172,6 @@ def load_scenario(source: str | os.PathLike[str]) -> Scenario:
 
     ``source``: the file path or the name.
     """
-    from .outputs import read_regular
 
     text = os.fspath(source)
     path = Path(text)
@@ -1146,13 +1180,7 @@ def load_scenario(source: str | os.PathLike[str]) -> Scenario:
         if named:
             raise ScenarioError(f"{text}: scenario file does not exist")
         path = builtin_scenario_path(text)
-    try:  # a FIFO, socket or device is refused before a byte is read (never waited on)
-        raw = read_regular(path, what="scenario")
-        if raw is None:
-            raise FileNotFoundError(2, "no such file")
-        table = tomllib.loads(raw.decode("utf-8-sig"))  # a BOM is dropped
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: cannot read the scenario ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
+    from .limits import load_user_toml  # bounded, regular files only (a BOM is dropped)
+
+    table = load_user_toml(path, str(path), error=ScenarioError)
     return Scenario(table, str(path), path.parent)

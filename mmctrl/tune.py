@@ -67,7 +67,7 @@ from typing import Any
 from ._ranges import Range
 from .controllers import CONTROLLERS
 from .controllers._params import Tunable, tunable_gains
-from .errors import MmctrlError, ParameterError
+from .errors import MmctrlError, ParameterError, shown
 from .limits import MAX_SAMPLES, MAX_TRAIN, MAX_TRIALS
 from .scenario import Scenario
 from .sweep.distributions import Distribution
@@ -928,20 +928,10 @@ def load_gains(path: str | os.PathLike[str]) -> dict[str, dict[str, float]]:
 
     ``path``: the file (as ``mmctrl tune`` writes it, or written by hand).
     """
-    import tomllib
-
-    from .outputs import read_regular
+    from .limits import load_user_toml  # bounded, regular files only
 
     where = Path(path)
-    try:  # a FIFO or a device: refused before a byte is read (never waited on)
-        raw = read_regular(where, what="--gains")
-        if raw is None:
-            raise FileNotFoundError(2, "no such file")
-        table = tomllib.loads(raw.decode("utf-8"))
-    except OSError as exc:
-        raise TuneError(f"--gains {where}: cannot read ({exc.strerror or exc})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise TuneError(f"--gains {where}: not TOML ({one_line(str(exc))})") from None
+    table = load_user_toml(where, f"--gains {where}", error=TuneError, invalid="not TOML")
     extra = sorted(set(table) - {"controllers"})
     if extra or not isinstance(table.get("controllers"), dict) or not table["controllers"]:
         what = f"unknown key {extra[0]!r}" if extra else "no [controllers.NAME] table"
@@ -953,7 +943,8 @@ def load_gains(path: str | os.PathLike[str]) -> dict[str, dict[str, float]]:
         for key, value in gains.items():
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise TuneError(
-                    f"--gains {where}: controllers.{name}.{key}: expected a number, got {value!r}"
+                    f"--gains {where}: controllers.{name}.{key}: expected a number, "
+                    f"got {shown(value)}"
                 )
         out[str(name)] = {str(k): float(v) for k, v in gains.items()}
     return out

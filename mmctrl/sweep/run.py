@@ -12,7 +12,7 @@ from collections.abc import Callable, Generator, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..errors import ParameterError, ScenarioError
+from ..errors import ParameterError, ScenarioError, shown
 from ..outputs import OutputFolder, atomic_write_text, json_text
 from ..scenario import Scenario
 from .distributions import Distribution
@@ -114,7 +114,7 @@ def run_sweep(
     if workers is not None and scheduler is not None:
         raise ParameterError("give workers or scheduler, not both")
     if workers is not None and (isinstance(workers, bool) or workers < 1):
-        raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
+        raise ParameterError(f"workers must be an integer >= 1, got {shown(workers)}")
     out = Path(out)
     spec = make_spec(scenario, dists, samples, seed, names)
     source = Path(scenario.source)
