@@ -60,6 +60,7 @@ sys.path.insert(1, str(Path(__file__).resolve().parents[1]))
 
 from _timing import bare_pinocchio_cost, machine_info, overhead_ratio  # noqa: E402
 
+from mmctrl import assembly  # noqa: E402
 from mmctrl.controllers import CONTROLLERS  # noqa: E402
 from mmctrl.controllers.base import Controller, ControlOutput, PackedTick  # noqa: E402
 from mmctrl.dynamics import ReducedDynamics  # noqa: E402
@@ -185,12 +186,16 @@ class _Constant(Controller):
 
 def make(scenario: Scenario, name: str, path: str) -> Any:
     """The controller of a row: ``name`` on ``path``, or a floor (``floor``, path the kind)."""
-    built = scenario.build()
+    built = assembly.build(scenario)
     nominal = ReducedDynamics(built.robot)
     if name == "floor":
-        like = scenario.make_controller("hsmnn", nominal).packed() if path == "signals" else None
+        like = (
+            assembly.make_controller(scenario, "hsmnn", nominal).packed()
+            if path == "signals"
+            else None
+        )
         return _Constant(nominal, like)
-    controller = scenario.make_controller(name, nominal)
+    controller = assembly.make_controller(scenario, name, nominal)
     if path in ("interpreted", "pure"):
         controller = type(controller)(nominal, controller.params, path="interpreted")
     return controller
@@ -200,14 +205,14 @@ def run_case(
     scenario: Scenario, name: str, *, path: str, repeat: int, breakdown: bool
 ) -> dict[str, Any]:
     """``repeat`` timed closed-loop runs of one controller, the bare cost around each."""
-    built = scenario.build()
+    built = assembly.build(scenario)
     robot = built.robot
     controller = make(scenario, name, path)
     plant = TruePlant(robot, built.events, path="interpreted" if path == "pure" else None)
     substeps = int(scenario.table.get("substeps", 1))
     dt, duration = scenario.dt, scenario.duration
-    actuators = scenario.actuators(robot)
-    sensors = scenario.sensors(robot) if "sensors" in scenario.table.get("plant", {}) else None
+    actuators = assembly.make_actuators(scenario, robot)
+    sensors = assembly.run_sensors(scenario, robot)
 
     def simulate_with(ctrl: Any, reference: Any, seconds: float) -> int:
         log = simulate(

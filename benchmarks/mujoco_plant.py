@@ -46,6 +46,7 @@ sys.path.insert(1, str(Path(__file__).resolve().parents[1]))
 
 from _timing import machine_info, median_time  # noqa: E402
 
+from mmctrl import assembly  # noqa: E402
 from mmctrl.dynamics import ReducedDynamics  # noqa: E402
 from mmctrl.errors import RobotWarning  # noqa: E402
 from mmctrl.mujoco_plant import MujocoPlant, MujocoSettings  # noqa: E402
@@ -114,14 +115,13 @@ def closed_loop(
     import time
 
     from mmctrl import load_scenario
-    from mmctrl.experiment import make_plant
     from mmctrl.simulate import simulate
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RobotWarning)
         scenario = load_scenario(scenario_name).with_value("duration", duration)
         scenario = scenario.with_value("uncertainty", [])
-        built = scenario.build()
+        built = assembly.build(scenario)
     robot, reference = built.robot, built.reference
     start = reference.sample(0.0)
     coords = robot.coordinates(tuple(start.base.pose), dict(zip(robot.arm_joints, start.q_d)))
@@ -130,8 +130,8 @@ def closed_loop(
     best: dict[str, float] = {}
     for _ in range(repeat):
         for engine in ("reduced", "mujoco"):
-            plant = make_plant(scenario.with_value("plant.engine", engine), built)
-            ctrl = scenario.make_controller(controller, ReducedDynamics(robot))
+            plant = assembly.make_plant(scenario.with_value("plant.engine", engine), built)
+            ctrl = assembly.make_controller(scenario, controller, ReducedDynamics(robot))
             t0, c0 = time.perf_counter(), time.process_time()
             log = simulate(plant, ctrl, reference, coords, eta, duration=duration, dt=scenario.dt)
             wall, cpu = time.perf_counter() - t0, time.process_time() - c0

@@ -337,6 +337,7 @@ def _print_summary(data: dict[str, Any]) -> None:
 
 
 def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bool) -> int:
+    from .assembly import build
     from .experiment import RunInterrupted, run_scenario, summary, write_results
     from .limits import check_fps
     from .outputs import OutputFolder, record_written
@@ -381,7 +382,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
                 else:
                     # visual meshes are loaded (and checked, before the runs) only when
                     # something draws
-                    built = scenario.build(visuals=True) if replay_path is not None else None
+                    built = build(scenario, visuals=True) if replay_path is not None else None
                     results = run_scenario(scenario, names, progress=progress, built=built)
         except RunInterrupted as exc:
             results, interrupted = exc.results, exc.interrupted
@@ -540,10 +541,11 @@ def _run_live(
     if not 0 <= args.port <= 65535:
         raise MmctrlError(f"--port {args.port}: expected 0 to 65535")
 
+    from .assembly import build
     from .experiment import run_scenario
     from .viz.live import LiveViewer, LiveViewerError
 
-    built = scenario.build(visuals=True)
+    built = build(scenario, visuals=True)
     robot = built.robot
     every = max(1, int(round(1.0 / (args.fps * scenario.dt))))
     realtime = None if args.realtime <= 0 else args.realtime

@@ -15,19 +15,17 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from .dynamics import ReducedDynamics
+from .assembly import Built, assemble, build, check_run_size
 from .errors import ScenarioError, SimulationDiverged
 from .log import SimulationLog
 from .metrics import VALIDITY_METRICS, metrics, not_run
 from .outputs import atomic_write_text
-from .plant import Plant, TruePlant
-from .scenario import Built, Scenario
+from .scenario import Scenario
 from .simulate import simulate
 
 __all__ = [
     "RunInterrupted",
     "RunResult",
-    "make_plant",
     "run_controller",
     "run_scenario",
     "write_results",
@@ -79,18 +77,6 @@ class RunInterrupted(KeyboardInterrupt):
         self.interrupted = list(interrupted)
 
 
-def make_plant(scenario: Scenario, built: Built) -> Plant:
-    """The true plant of ``scenario`` (``[plant] engine``, docs/plants.md) for its ``built``
-    objects (robot and events): :class:`~mmctrl.plant.TruePlant` (``"reduced"``, the
-    default; MuJoCo is never imported) or :class:`~mmctrl.mujoco_plant.MujocoPlant`
-    (``"mujoco"``, with the ``[plant.mujoco]`` settings)."""
-    if scenario.plant_engine == "mujoco":
-        from .mujoco_plant import MujocoPlant
-
-        return MujocoPlant(built.robot, built.events, settings=scenario.mujoco_settings())
-    return TruePlant(built.robot, built.events)
-
-
 def run_controller(
     scenario: Scenario,
     name: str,
@@ -105,19 +91,11 @@ def run_controller(
     ``"diverged"``.
 
     ``name``: a controller of the scenario's ``[controllers]``; ``built``: the scenario's
-    objects if already built (:meth:`Scenario.build`); ``progress(k, steps)`` is called per
+    objects if already built (:func:`mmctrl.assembly.build`); ``progress(k, steps)`` is called per
     tick; ``observer(k, log)`` sees every logged tick (a live viewer).
     """
-    built = scenario.build() if built is None else built
-    robot = built.robot
-    nominal = ReducedDynamics(robot)  # the controller's model: never the plant's
-    controller = scenario.make_controller(name, nominal)
-    plant = make_plant(scenario, built)
-    # every scenario has actuators (default limits = "urdf": a scenario says limits = "none"
-    # to run unlimited); sensors only with the table. An identity model is skipped by
-    # simulate(), so an unlimited run is the one without the model, bit for bit.
-    actuators = scenario.actuators(robot)
-    sensors = scenario.sensors(robot) if "sensors" in scenario.table.get("plant", {}) else None
+    parts = assemble(scenario, name, built=built)
+    built, controller = parts.built, parts.controller
     params = getattr(controller, "params", None)
     meta = {
         "scenario": scenario.name,
@@ -132,7 +110,7 @@ def run_controller(
     }
     try:
         log = simulate(
-            plant,
+            parts.plant,
             controller,
             built.reference,
             built.coords0,
@@ -145,8 +123,8 @@ def run_controller(
             progress=progress,
             meta=meta,
             observer=observer,
-            actuators=actuators,
-            sensors=sensors,
+            actuators=parts.actuators,
+            sensors=parts.sensors,
         )
     except SimulationDiverged as exc:  # and SimulationTipped
         log = exc.log
@@ -188,8 +166,8 @@ def run_scenario(
         raise ScenarioError(f"{scenario.source}: no controllers to run")
     for name in names:
         scenario.controller_params(name)  # fail early on unknown names
-    built = scenario.build() if built is None else built
-    steps = scenario.check_run_size(built.robot, len(names))  # all logs, before any run
+    built = build(scenario) if built is None else built
+    steps = check_run_size(scenario, built.robot, len(names))  # all logs, before any run
     results: dict[str, RunResult] = {}
     try:
         for name in names:

@@ -106,6 +106,7 @@ else:  # pragma: no cover
 
 __all__ = [
     "BUILTIN_SCENARIOS",
+    "Checker",
     "NUMERIC_KEYS",
     "PLANT_ENGINES",
     "SCENARIO_KEYS",
@@ -253,7 +254,7 @@ def _origin_key(key: str) -> str:
     return key.replace("[", ".").replace("]", "")
 
 
-class _Checker:
+class Checker:
     """Walks a TOML table, checking keys and types; errors name the key and file.
 
     ``origins`` maps the dotted keys changed after loading (``--set``) to how they were
@@ -493,7 +494,8 @@ assert {k for r, o in _BASE_TYPES.values() for k in (*r, *o)} == set(
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Scenario:
-    """A validated scenario table; :meth:`build` turns it into simulation objects."""
+    """A validated scenario table: data only; :mod:`mmctrl.assembly` turns it into the
+    objects of a run (robot, reference, controllers, plant)."""
 
     table: dict[str, Any]
     source: str = "<scenario>"
@@ -599,11 +601,13 @@ class Scenario:
         return node
 
     # --------------------------------------------------------------- checking
-    def _checker(self) -> _Checker:
-        return _Checker(self.source, self.origins)
+    def checker(self) -> Checker:
+        """The :class:`Checker` of this scenario's values: errors name the key and the file,
+        or the ``--set`` that changed it."""
+        return Checker(self.source, self.origins)
 
     def _check_static(self) -> None:
-        c = self._checker()
+        c = self.checker()
         t = c.table(
             self.table, "", _TOP, ("name", "duration", "dt", "robot", "reference", "initial")
         )
@@ -680,9 +684,10 @@ class Scenario:
             )
         self._check_controllers(c, controllers)
 
-    def _check_plant(self, c: _Checker, value: Any) -> None:
+    def _check_plant(self, c: Checker, value: Any) -> None:
         """``[plant.actuators]`` and ``[plant.sensors]``: keys and types (numbers: the
-        :data:`NUMERIC_KEYS` loop; joint names: :meth:`actuators`, against the robot)."""
+        :data:`NUMERIC_KEYS` loop; joint names: :func:`mmctrl.assembly.make_actuators`,
+        against the robot)."""
         plant = c.table(value, "plant", keys_under("plant"))
         if "actuators" in plant:
             act = c.table(plant["actuators"], "plant.actuators", keys_under("plant.actuators"))
@@ -712,7 +717,7 @@ class Scenario:
         if "mujoco" in plant:
             self._check_mujoco(c, plant)
 
-    def _check_mujoco(self, c: _Checker, plant: Mapping[str, Any]) -> None:
+    def _check_mujoco(self, c: Checker, plant: Mapping[str, Any]) -> None:
         """``[plant.mujoco]``: keys, types and the settings' own checks (numbers: the
         :data:`NUMERIC_KEYS` loop); ``dt`` a whole number of MuJoCo timesteps."""
         from .mujoco_plant import CONES, INTEGRATORS, MujocoSettings
@@ -748,14 +753,7 @@ class Scenario:
         """``[plant] engine``: ``"reduced"`` (the default) or ``"mujoco"``."""
         return str(self.table.get("plant", {}).get("engine", "reduced"))
 
-    def mujoco_settings(self) -> Any:
-        """The :class:`~mmctrl.mujoco_plant.MujocoSettings` of ``[plant.mujoco]`` (the
-        defaults without the table); imports no MuJoCo."""
-        from .mujoco_plant import MujocoSettings
-
-        return MujocoSettings.from_table(self.table.get("plant", {}).get("mujoco", {}))
-
-    def _check_controllers(self, c: _Checker, controllers: Mapping[str, Any]) -> None:
+    def _check_controllers(self, c: Checker, controllers: Mapping[str, Any]) -> None:
         """Each known controller's table against its parameter dataclass (no robot needed)."""
         from .controllers import CONTROLLERS
 
@@ -766,14 +764,16 @@ class Scenario:
             try:
                 entry[1].from_mapping(params)
             except MmctrlError as exc:
-                raise self._controller_error(c, name, exc) from None
+                raise self.controller_error(name, exc) from None
 
-    def _controller_error(self, c: _Checker, name: str, exc: MmctrlError) -> ScenarioError:
+    def controller_error(self, name: str, exc: MmctrlError) -> ScenarioError:
+        """The one-line error about controller ``name``'s table, from the parameter error
+        ``exc`` (naming the key, and the file or the ``--set`` that gave it)."""
         field = getattr(exc, "field", None)
         key = f"controllers.{name}" + (f".{field}" if field else "")
-        return ScenarioError(f"{c.where(key)}: controllers.{name}: {exc}")
+        return ScenarioError(f"{self.checker().where(key)}: controllers.{name}: {exc}")
 
-    # --------------------------------------------------------------- building
+    # ----------------------------------------------------------- derived values
     def robot_spec(self) -> dict[str, Any]:
         """The ``[robot]`` table with ``source`` resolved (a path relative to the file)."""
         from .robot import BUNDLED_ROBOTS
@@ -804,51 +804,6 @@ class Scenario:
 
         return int(self.table.get("limits", {}).get("substeps", MAX_SUBSTEPS))
 
-    def check_run_size(self, robot: Any, controllers: int = 1) -> int:
-        """Refuse a run whose logs (``controllers`` of them) would exceed ``[limits]
-        memory`` or whose substeps exceed ``[limits] substeps``, before anything is
-        allocated; return the number of control steps.
-
-        The estimate counts what the plant's models add: the commanded torque ``tau_cmd``
-        logged beside ``tau`` when the actuators are in the loop (not the identity), and
-        the actuators' and sensors' latency FIFOs and the sensors' block of normals."""
-        from .limits import check_run_size
-
-        actuated, buffers = self._model_buffers(robot)
-        c = self._checker()
-        # the --set/--duration that made the run this large, else the file
-        given = [c.where(k) for k in ("duration", "dt", "substeps", "limits")]
-        where = ", ".join(dict.fromkeys(w for w in given if w != self.source)) or self.source
-        return check_run_size(
-            duration=self.duration,
-            dt=self.dt,
-            substeps=int(self.table.get("substeps", 1)),
-            nv=robot.nv,
-            n=robot.n,
-            n_arm=len(robot.arm_joints),
-            controllers=controllers,
-            memory_budget=self.memory_budget,
-            max_substeps=self.max_substeps,
-            where=where,
-            how="scenario",
-            actuated=actuated,
-            buffers=buffers,
-        )
-
-    def _model_buffers(self, robot: Any) -> tuple[bool, int]:
-        """Whether the actuators are in the loop, and the floats the actuators' and
-        sensors' buffers hold (:meth:`check_run_size`)."""
-        from .sensors import BLOCK
-
-        act = self.actuators(robot)
-        actuated = not act.is_identity
-        buffers = int(act.fifo.size) if actuated else 0
-        if "sensors" in self.table.get("plant", {}):
-            sen = self.sensors(robot)
-            if not sen.is_identity:
-                buffers += int(sen.fifo.size) + BLOCK * sen.width + sen.prev.size
-        return actuated, buffers
-
     def with_package_dirs(self, folders: Sequence[str | os.PathLike[str]]) -> Scenario:
         """A copy whose ``[robot] package_dirs`` starts with ``folders`` (made absolute)."""
         if not folders:
@@ -860,162 +815,6 @@ class Scenario:
             *robot.get("package_dirs", []),
         ]
         return dataclasses.replace(self, table=table)
-
-    def load_robot(self, *, visuals: bool = False) -> Any:
-        """The robot; its visual meshes are loaded only if ``visuals`` (something draws)."""
-        from .robot import load_robot_spec
-
-        try:
-            return load_robot_spec(self.robot_spec(), visuals=visuals)
-        except MmctrlError as exc:
-            raise ScenarioError(f"{self._checker().where('robot')}: robot: {exc}") from None
-
-    def build(self, robot: Any = None, *, visuals: bool = False) -> Built:
-        """Robot, reference, initial state and events, checked against the robot (its visual
-        meshes loaded only if ``visuals``)."""
-        from .plant import UncertaintyEvent
-        from .reference import ArmSinusoids, Circle, Lemniscate, Line, Reference
-
-        c = self._checker()
-        robot = self.load_robot(visuals=visuals) if robot is None else robot
-        self.check_run_size(robot)  # before the reference or a log is allocated
-        t = self.table
-        subsystems = robot.subsystems()
-        n_arm = len(robot.arm_joints)
-
-        base = t["reference"]["base"]
-        kind = base["type"]
-        if kind == "circle":
-            base_ref: Any = Circle(
-                tuple(c.vector(base["center"], "reference.base.center", 2)),  # type: ignore[arg-type]
-                c.number(base["radius"], "reference.base.radius"),
-                c.number(base["speed"], "reference.base.speed"),
-                c.number(base.get("phase", 0.0), "reference.base.phase"),
-            )
-        elif kind == "line":
-            base_ref = Line(
-                tuple(c.vector(base["start"], "reference.base.start", 2)),  # type: ignore[arg-type]
-                math.radians(c.number(base["heading_deg"], "reference.base.heading_deg")),
-                c.number(base["speed"], "reference.base.speed"),
-            )
-        else:
-            base_ref = Lemniscate(
-                tuple(c.vector(base["center"], "reference.base.center", 2)),  # type: ignore[arg-type]
-                c.number(base["size"], "reference.base.size"),
-                c.number(base["period"], "reference.base.period"),
-            )
-
-        params = {k: np.zeros(n_arm) for k in _ARM_REF}
-        arm_refs = t["reference"].get("arms", {})
-        for arm, spec in arm_refs.items():
-            idx = self._arm_indices(c, subsystems, arm, f"reference.arms.{arm}")
-            for key in _ARM_REF:
-                if key in spec:
-                    params[key][idx - 2] = c.vector(
-                        spec[key], f"reference.arms.{arm}.{key}", len(idx), broadcast=True
-                    )
-        reference = Reference(base_ref, ArmSinusoids(**params))
-
-        initial = t["initial"]
-        pose = c.vector(initial["pose"], "initial.pose", 3)
-        coords = robot.coordinates((pose[0], pose[1], math.radians(pose[2])))
-        arm_cols = robot.arm_coordinate_indices()
-        for arm, values in initial.get("arms", {}).items():
-            idx = self._arm_indices(c, subsystems, arm, f"initial.arms.{arm}")
-            coords[arm_cols[idx - 2]] = c.vector(
-                values, f"initial.arms.{arm}", len(idx), broadcast=True
-            )
-        eta0 = np.zeros(robot.n)
-        if "velocity" in initial:
-            eta0 = c.vector(initial["velocity"], "initial.velocity", robot.n)
-
-        events = []
-        for i, e in enumerate(t.get("uncertainty", [])):
-            kwargs: dict[str, Any] = {
-                "time": float(e["time"]),
-                "link_mass": e.get("link_mass", {}),
-                "link_inertia": e.get("link_inertia", {}),
-            }
-            for key in ("friction", "disturbance"):
-                if key in e:
-                    kwargs[key] = c.vector(
-                        e[key], f"uncertainty.{i}.{key}", robot.n, broadcast=True
-                    )
-            events.append(UncertaintyEvent(**kwargs))
-        try:
-            from .plant import TruePlant
-
-            TruePlant(robot, events)  # checks link names and sizes against the robot
-        except MmctrlError as exc:
-            raise ScenarioError(f"{c.where('uncertainty')}: uncertainty: {exc}") from None
-        self.actuators(robot)  # joint names and sizes against the robot (always: urdf default)
-        if "sensors" in t.get("plant", {}):
-            self.sensors(robot)
-        if self.plant_engine == "mujoco":  # [plant.mujoco] against the robot
-            from .mujoco_plant import check_wheel_mass
-
-            try:
-                check_wheel_mass(robot, self.mujoco_settings().wheel_mass)
-            except MmctrlError as exc:
-                raise c.fail(
-                    "plant.mujoco.wheel_mass", str(exc).split("wheel_mass: ", 1)[-1]
-                ) from None
-        return Built(robot, reference, coords, eta0, tuple(events))
-
-    def actuators(self, robot: Any) -> Any:
-        """The :class:`~mmctrl.actuators.Actuators` of ``[plant.actuators]`` for ``robot``
-        (``limits`` default ``"urdf"``, also without the table; applied by every run).
-        """
-        from .actuators import Actuators
-
-        spec = self.table.get("plant", {}).get("actuators", {})
-        try:
-            return Actuators.for_robot(
-                robot,
-                self.dt,
-                limits=spec.get("limits", "urdf"),
-                effort=spec.get("effort"),
-                velocity=spec.get("velocity"),
-                rate=spec.get("rate"),
-                lag=spec.get("lag"),
-                latency=spec.get("latency", 0),
-            )
-        except MmctrlError as exc:
-            where = self._checker().where("plant.actuators")
-            raise ScenarioError(f"{where}: plant.actuators: {exc}") from None
-
-    def sensors(self, robot: Any) -> Any:
-        """The :class:`~mmctrl.sensors.Sensors` of ``[plant.sensors]`` for ``robot`` (``seed``
-        default: the scenario's ``seed``, else 0; applied by runs of a scenario with the
-        table)."""
-        from .sensors import Sensors
-
-        spec = self.table.get("plant", {}).get("sensors", {})
-        noise = spec.get("noise", {})
-        counts = spec.get("encoder_counts", {})
-        try:
-            return Sensors.for_robot(
-                robot,
-                self.dt,
-                noise_pose=noise.get("pose"),
-                noise_arms=noise.get("arms"),
-                noise_eta=noise.get("eta"),
-                counts_wheels=counts.get("wheels"),
-                counts_arms=counts.get("arms"),
-                latency=spec.get("latency", 0),
-                seed=spec.get("seed", self.table.get("seed", 0)),
-            )
-        except MmctrlError as exc:
-            where = self._checker().where("plant.sensors")
-            raise ScenarioError(f"{where}: plant.sensors: {exc}") from None
-
-    def _arm_indices(
-        self, c: _Checker, subsystems: Mapping[str, np.ndarray], arm: str, key: str
-    ) -> np.ndarray:
-        if arm not in subsystems or arm == "base":
-            known = [a for a in subsystems if a != "base"]
-            raise c.fail(key, f"no arm {arm!r} on this robot; arms: {', '.join(known) or 'none'}")
-        return np.asarray(subsystems[arm])
 
     def controller_params(self, name: str) -> dict[str, Any]:
         controllers = self.table.get("controllers", {})
@@ -1029,30 +828,6 @@ class Scenario:
                 f"{did_you_mean(name, controllers)}"
             )
         return dict(controllers[name])
-
-    def make_controller(self, name: str, nominal: Any) -> Any:
-        from .controllers import CONTROLLERS, make_controller
-
-        params = self.controller_params(name)
-        entry = CONTROLLERS.get(name)
-        takes_seed = entry is not None and "seed" in {f.name for f in dataclasses.fields(entry[1])}
-        if takes_seed and "seed" in self.table and "seed" not in params:
-            params["seed"] = self.table["seed"]
-        try:
-            return make_controller(name, nominal, **params)
-        except MmctrlError as exc:
-            raise self._controller_error(self._checker(), name, exc) from None
-
-
-@dataclasses.dataclass(frozen=True)
-class Built:
-    """A scenario turned into the objects a simulation needs."""
-
-    robot: Any
-    reference: Any
-    coords0: np.ndarray
-    eta0: np.ndarray
-    events: tuple[Any, ...]
 
 
 def _index(node: list[Any], part: str, key: str, source: str) -> int:

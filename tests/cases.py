@@ -15,13 +15,15 @@ from typing import Any
 
 import numpy as np
 
+from mmctrl import assembly
+from mmctrl.assembly import Built
 from mmctrl.controllers import CONTROLLERS, TrackingController, make_controller
 from mmctrl.dynamics import ReducedDynamics
 from mmctrl.log import SimulationLog
 from mmctrl.plant import TruePlant
 from mmctrl.reference import Reference
 from mmctrl.robot import Robot
-from mmctrl.scenario import Built, Scenario, load_scenario
+from mmctrl.scenario import Scenario, load_scenario
 from mmctrl.simulate import simulate
 
 
@@ -29,7 +31,7 @@ from mmctrl.simulate import simulate
 def built(scenario: str) -> Built:
     """A shipped scenario's robot, reference, initial state and events, built once per test
     session (never modified)."""
-    return load_scenario(scenario).build()
+    return assembly.build(load_scenario(scenario))
 
 
 def every_controller(scenario: Scenario) -> Scenario:

@@ -9,6 +9,7 @@ import re
 import numpy as np
 import pytest
 
+from mmctrl import assembly
 from mmctrl.actuators import (
     EFFORT,
     RATE,
@@ -252,21 +253,21 @@ def _case_a(plant=None):  # type: ignore[no-untyped-def]
 
 def test_scenario_tables_build_the_models(dual_arm) -> None:
     scenario = _case_a(PLANT)
-    act = scenario.actuators(dual_arm)
+    act = assembly.make_actuators(scenario, dual_arm)
     assert act.latency == 1 and act.dt == scenario.dt
     assert act.effort.tolist() == [60.0, math.inf, 500.0, 500.0, 150.0, 150.0]
     assert act.velocity.tolist() == [20.0, 20.0, 10.0, 10.0, 10.0, 10.0]
     assert act.rate.tolist() == [5000.0] * 6
     assert act.lag.tolist() == [0.01, 0.01, 0.005, 0.0, 0.0, 0.0]
-    sen = scenario.sensors(dual_arm)
+    sen = assembly.make_sensors(scenario, dual_arm)
     assert sen.latency == 2 and sen.seed == 1 and not sen.is_identity
     assert sen.delta.tolist() == [2 * math.pi / 4096, 2 * math.pi / 65536]
     # case-a says limits = "none" (the paper's idealisation) ...
-    assert _case_a().actuators(dual_arm).is_identity
+    assert assembly.make_actuators(_case_a(), dual_arm).is_identity
     # ... without [plant]: URDF limits, exact readings
-    assert _case_a({}).actuators(dual_arm).effort.tolist()[2:] == [500.0] * 4
-    assert _case_a({}).sensors(dual_arm).is_identity
-    none = _case_a({"actuators": {"limits": "none"}}).actuators(dual_arm)
+    assert assembly.make_actuators(_case_a({}), dual_arm).effort.tolist()[2:] == [500.0] * 4
+    assert assembly.make_sensors(_case_a({}), dual_arm).is_identity
+    none = assembly.make_actuators(_case_a({"actuators": {"limits": "none"}}), dual_arm)
     assert none.is_identity
 
 
@@ -315,16 +316,16 @@ def test_scenario_joint_names_are_checked_against_the_robot(dual_arm) -> None:
 
     bad = {"actuators": {"effort": {"wheel_middle_joint": 1.0}}}
     with pytest.raises(ScenarioError, match="s.toml: plant.actuators: effort: no actuated joint"):
-        _case_a(bad).actuators(dual_arm)
+        assembly.make_actuators(_case_a(bad), dual_arm)
     with pytest.raises(ScenarioError, match="s.toml: plant.actuators: effort: no actuated joint"):
-        _case_a(bad).build(dual_arm)  # build checks them too
+        assembly.build(_case_a(bad), dual_arm)  # build checks them too
     bad = {"sensors": {"noise": {"arms": [0.1, 0.2]}}}
     with pytest.raises(ScenarioError, match="s.toml: plant.sensors: noise arms must have 4"):
-        _case_a(bad).sensors(dual_arm)
-    _case_a(PLANT).build(dual_arm)
+        assembly.make_sensors(_case_a(bad), dual_arm)
+    assembly.build(_case_a(PLANT), dual_arm)
     long = {"sensors": {"latency": 10001}}
     with pytest.raises(ScenarioError, match=r"latency must be .*\[0, 10000\].*MAX_LATENCY"):
-        _case_a(long).build(dual_arm)
+        assembly.build(_case_a(long), dual_arm)
 
 
 def test_latency_limit_is_raisable_in_python(monkeypatch: pytest.MonkeyPatch) -> None:

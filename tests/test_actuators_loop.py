@@ -11,6 +11,7 @@ import pytest
 from conftest import edit_urdf
 from lxml import etree
 
+from mmctrl import assembly
 from mmctrl.controllers import CONTROLLERS
 from mmctrl.experiment import run_controller, summary
 from mmctrl.metrics import metrics
@@ -74,7 +75,7 @@ def _bare_run(scenario: Scenario, name: str):  # type: ignore[no-untyped-def]
     from mmctrl.experiment import RunResult
 
     bare = case_a(scenario.duration)
-    log = bare.run(scenario.make_controller(name, bare.nominal))
+    log = bare.run(assembly.make_controller(scenario, name, bare.nominal))
     return RunResult(name, log, metrics(log))
 
 
@@ -104,7 +105,7 @@ def test_latency_shifts_the_command(k: int, path: str, dual_arm) -> None:  # typ
 
     if path == "compiled":
         pytest.importorskip("numba")
-    built = load_scenario("case-a").build()
+    built = assembly.build(load_scenario("case-a"))
     rng = np.random.default_rng(k)
     taus = rng.normal(0.0, 5.0, (60, dual_arm.n))
 
@@ -176,7 +177,7 @@ def test_the_models_give_the_same_numbers_on_every_path(dual_arm) -> None:  # ty
     from mmctrl.plant import TruePlant
     from mmctrl.sensors import Sensors
 
-    built = load_scenario("case-a").build()
+    built = assembly.build(load_scenario("case-a"))
     seen: dict[str, list[np.ndarray]] = {}
 
     class Watching(OpenLoop):

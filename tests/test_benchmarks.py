@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from mmctrl import assembly
+
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
@@ -53,13 +55,13 @@ def test_closed_loop_features_all_turns_every_model_on() -> None:
     from closed_loop import scenario_for
 
     scenario = scenario_for("case-a", ["hsmnn"], 0.05, "all")
-    robot = scenario.load_robot()
-    act, sen = scenario.actuators(robot), scenario.sensors(robot)
+    robot = assembly.load_robot(scenario)
+    act, sen = assembly.make_actuators(scenario, robot), assembly.make_sensors(scenario, robot)
     assert act.latency == 1 and sen.latency == 2
     assert np.isfinite(act.effort).all() and np.isfinite(act.velocity).all()
     assert np.all(act.lag_a < 1.0) and np.isfinite(act.rate).all()
     assert np.all(sen.sigma > 0) and np.all(sen.delta > 0)
-    assert scenario_for("case-a", ["hsmnn"], 0.05).actuators(robot).is_identity
+    assert assembly.make_actuators(scenario_for("case-a", ["hsmnn"], 0.05), robot).is_identity
 
 
 @pytest.mark.parametrize("extra", [["--breakdown", "--floor"], ["--paths", "interpreted", "pure"]])

@@ -37,6 +37,8 @@ import numpy as np
 import pytest
 from cases import every_controller, run_built
 
+from mmctrl import assembly
+from mmctrl.assembly import Built
 from mmctrl.controllers import CONTROLLERS, HSMNN, TrackingController, make_controller
 from mmctrl.controllers.base import Measurement
 from mmctrl.dynamics import ReducedDynamics
@@ -60,7 +62,7 @@ from mmctrl.reference import (
     sample_row,
 )
 from mmctrl.robot import Robot
-from mmctrl.scenario import Built, Scenario, load_scenario
+from mmctrl.scenario import Scenario, load_scenario
 from mmctrl.simulate import Bounds, simulate
 
 NAMES = tuple(CONTROLLERS)
@@ -87,7 +89,7 @@ def scenario(case: str) -> Scenario:
 @functools.cache
 def objects(case: str) -> Built:
     """The scenario's simulation objects, built once (the tests copy what they change)."""
-    return scenario(case).build()
+    return assembly.build(scenario(case))
 
 
 def compute_loop(cls: type[TrackingController]) -> type[TrackingController]:
@@ -98,7 +100,7 @@ def compute_loop(cls: type[TrackingController]) -> type[TrackingController]:
 def controller(case: str, name: str, path: str, nominal: ReducedDynamics | None = None) -> Any:
     sc = scenario(case)
     nominal = ReducedDynamics(objects(case).robot) if nominal is None else nominal
-    ctrl = sc.make_controller(name, nominal)
+    ctrl = assembly.make_controller(sc, name, nominal)
     if path == "compute":  # the compiled kernels, through compute() (no fused loop)
         ctrl = compute_loop(type(ctrl))(nominal, ctrl.params, path="compiled")
         assert ctrl.path == "compiled" and ctrl.packed() is None

@@ -11,13 +11,15 @@ import numpy as np
 import pytest
 from cases import every_controller, run_built
 
+from mmctrl import assembly
 from mmctrl.actuators import joint_rates, wheel_rows
+from mmctrl.assembly import Built
 from mmctrl.controllers import CONTROLLERS
 from mmctrl.dynamics import ReducedDynamics
 from mmctrl.experiment import run_controller
 from mmctrl.kernels.family import numba_available
 from mmctrl.plant import TruePlant
-from mmctrl.scenario import Built, Scenario, load_scenario
+from mmctrl.scenario import Scenario, load_scenario
 
 #: short horizons [s]: the first instants, where the commands are largest
 HORIZON = {"case-a-limited": 1.0, "tiago-dual-realistic": 0.5}
@@ -30,7 +32,7 @@ def _scenario(name: str) -> Scenario:
 
 @functools.cache
 def _built(name: str) -> Built:
-    return _scenario(name).build()
+    return assembly.build(_scenario(name))
 
 
 @functools.cache
@@ -45,7 +47,7 @@ def test_applied_torque_within_the_limits(scenario: str, name: str) -> None:
     result = _limited_runs(scenario)[name]
     log = result.log  # type: ignore[attr-defined]
     robot = _built(scenario).robot
-    act = _scenario(scenario).actuators(robot)
+    act = assembly.make_actuators(_scenario(scenario), robot)
     effort, velocity = act.effort, act.velocity
     assert np.isfinite(effort).all() and np.isfinite(velocity).all()  # every joint limited
     assert log.meta["effort_limits"] == effort.tolist()
@@ -97,10 +99,10 @@ def test_every_feature_on_compiled_equals_interpreted(name: str) -> None:
     logs = {}
     for path in ("compiled", "interpreted"):
         nominal = ReducedDynamics(robot)
-        ctrl = sc.make_controller(name, nominal)
+        ctrl = assembly.make_controller(sc, name, nominal)
         ctrl = type(ctrl)(nominal, ctrl.params, path=path)
         assert ctrl.path == path and ctrl.packed() is not None
-        act, sen = sc.actuators(robot), sc.sensors(robot)
+        act, sen = assembly.make_actuators(sc, robot), assembly.make_sensors(sc, robot)
         assert not act.is_identity and not sen.is_identity and act.latency == 1
         plant = TruePlant(robot, built.events, path=path)
         logs[path] = run_built(sc, built, plant, ctrl, actuators=act, sensors=sen)
@@ -129,12 +131,12 @@ def test_fused_tick_equals_the_composed_one(models: str) -> None:
     robot = built.robot
     logs = {}
     for fused in (True, False):
-        ctrl = sc.make_controller("hsmnn", ReducedDynamics(robot))
+        ctrl = assembly.make_controller(sc, "hsmnn", ReducedDynamics(robot))
         assert ctrl.packed() is not None
         if not fused:
             ctrl.packed = lambda: None  # type: ignore[method-assign]
-        act = sc.actuators(robot) if models != "sensors" else None
-        sen = sc.sensors(robot) if models != "actuators" else None
+        act = assembly.make_actuators(sc, robot) if models != "sensors" else None
+        sen = assembly.make_sensors(sc, robot) if models != "actuators" else None
         plant = TruePlant(robot, built.events)
         logs[fused] = run_built(sc, built, plant, ctrl, actuators=act, sensors=sen)
     a, b = logs[True], logs[False]

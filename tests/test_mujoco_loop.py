@@ -26,6 +26,7 @@ from mmctrl.simulate import OpenLoop, simulate
 
 pytest.importorskip("mujoco")
 
+from mmctrl import assembly  # noqa: E402
 from mmctrl.mujoco_plant import VALIDITY_SIGNALS, MujocoPlant, MujocoSettings  # noqa: E402
 
 
@@ -126,7 +127,7 @@ def test_an_actuator_limit_holds_on_the_mujoco_plant(dual_arm: Robot) -> None:
     from cases import case_a
 
     case = case_a(duration=0.05, uncertain=False)
-    built = load_scenario("case-a").build(dual_arm)
+    built = assembly.build(load_scenario("case-a"), dual_arm)
     actuators = Actuators.for_robot(dual_arm, 1e-3, limits="none", effort={"wheel_*": 30.0})
     plant = MujocoPlant(dual_arm)
     log = simulate(
@@ -249,7 +250,7 @@ def test_case_b_on_mujoco_gives_its_wheels_mass_and_an_unstable_step_says_so() -
     once and the run's cause says so."""
     scenario = load_scenario("case-b").with_value("plant.engine", "mujoco")
     scenario = scenario.with_value("duration", 0.1)
-    assert scenario.mujoco_settings().wheel_mass == 0.25
+    assert assembly.mujoco_settings(scenario).wheel_mass == 0.25
     result = run_controller(scenario, "hsmnn")
     assert result.status == "ok" and result.metrics["max_slip"] > 10.0
     floored = run_controller(scenario.with_value("plant.mujoco.wheel_mass", 0.0), "hsmnn")

@@ -12,6 +12,7 @@ import pytest
 from conftest import edit_urdf
 from lxml import etree
 
+from mmctrl import assembly
 from mmctrl.cli import main
 from mmctrl.errors import MmctrlError, ParameterError, RobotDescriptionError, RobotWarning
 from mmctrl.robot import bundled_urdf, load_robot
@@ -173,7 +174,7 @@ def test_scenario_lock_table_takes_patterns(caster_urdf: Path, tmp_path: Path) -
     path = tmp_path / "casters.toml"
     path.write_text(text)
     with pytest.warns(RobotWarning, match="caster_back_swivel"):
-        robot = load_scenario(path).load_robot()
+        robot = assembly.load_robot(load_scenario(path))
     assert robot.locked == {"caster_back_wheel": 0.5, "caster_front_wheel": 0.5}
     path.write_text(text.replace("auto_lock_casters = false", "auto_lock_casters = 1"))
     with pytest.raises(MmctrlError, match="auto_lock_casters: must be true or false"):

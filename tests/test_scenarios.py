@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from mmctrl import assembly
 from mmctrl.cli import main
 from mmctrl.errors import ScenarioError
 from mmctrl.experiment import run_scenario
@@ -25,7 +26,7 @@ def test_builtin_scenarios_load_and_build() -> None:
         "tiago-dual-circle",
         "tiago-dual-realistic",
     } <= set(BUILTIN_SCENARIOS)
-    a = load_scenario("case-a").build()
+    a = assembly.build(load_scenario("case-a"))
     assert a.robot.n == 6 and len(a.events) == 1
     ev = a.events[0]
     assert ev.time == 0.5 and ev.link_mass["base_link"] == 50.0
@@ -37,7 +38,7 @@ def test_builtin_scenarios_load_and_build() -> None:
         j1, j2 = names.index(f"{arm}_arm_joint1"), names.index(f"{arm}_arm_joint2")
         assert sample.q_d[j1] == pytest.approx(0.0) and sample.q_d[j2] == pytest.approx(1.0)
     assert list(a.coords0[a.robot.arm_coordinate_indices()]) == [-1.0] * 4
-    b = load_scenario("case-b").build()
+    b = assembly.build(load_scenario("case-b"))
     e = b.reference.sample(0.0).base.pose - b.coords0[:3]
     assert b.robot.n == 2 and e[0] == pytest.approx(-1.0) and e[1] == pytest.approx(1.0)
 
@@ -88,12 +89,12 @@ def test_bad_scenarios_name_key_and_file(tmp_path: Path, edit, message: str) -> 
     path = _write(tmp_path, edit(GOOD))
     with pytest.raises(ScenarioError, match=message) as info:
         scenario = load_scenario(path)
-        scenario.build()
+        assembly.build(scenario)
         for name in scenario.controller_names:
             from mmctrl.dynamics import ReducedDynamics
 
-            built = scenario.build()
-            scenario.make_controller(name, ReducedDynamics(built.robot))
+            built = assembly.build(scenario)
+            assembly.make_controller(scenario, name, ReducedDynamics(built.robot))
     assert str(path) in str(info.value)
 
 
@@ -195,7 +196,7 @@ def test_scenario_from_code_equals_the_file() -> None:
     path = ROOT / "mmctrl" / "scenarios" / "case-b.toml"
     from_file = load_scenario(path)
     from_dict = Scenario.from_dict(from_file.table, source="in code")
-    assert from_dict.build().coords0.tolist() == from_file.build().coords0.tolist()
+    assert assembly.build(from_dict).coords0.tolist() == assembly.build(from_file).coords0.tolist()
 
 
 @pytest.mark.parametrize("script", sorted((ROOT / "demos").glob("*.py")), ids=lambda p: p.name)

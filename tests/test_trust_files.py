@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mmctrl import assembly
 from mmctrl.cli import build_parser, main
 from mmctrl.errors import MmctrlError, ScenarioError
 from mmctrl.log import SimulationLog
@@ -337,9 +338,9 @@ def test_scenario_package_dirs_are_relative_to_the_scenario_file(
 
     scenario = load_scenario(world / "robot" / "sc.toml")
     assert scenario.robot_spec()["package_dirs"] == [str((world / "pkgs").resolve())]
-    robot = scenario.build(visuals=True).robot
+    robot = assembly.build(scenario, visuals=True).robot
     assert str((package / "mypkg" / "meshes" / "m.obj").resolve()) in _mesh_paths(robot)
-    assert scenario.build().robot.visual_model is None  # no drawing: no visual meshes
+    assert assembly.build(scenario).robot.visual_model is None  # no drawing: no visual meshes
     with pytest.raises(ScenarioError, match="robot.package_dirs"):
         Scenario.from_dict({**scenario.table, "robot": {"urdf": "x.urdf", "package_dirs": 3}})
 

@@ -17,7 +17,7 @@ from typing import Any
 import psutil
 import pytest
 
-from mmctrl import limits
+from mmctrl import assembly, limits
 from mmctrl.errors import ParameterError, RobotDescriptionError
 from mmctrl.scenario import Scenario, load_scenario
 from mmctrl.sweep import iter_samples, plan_samples, read_table, run_sweep
@@ -170,12 +170,12 @@ def test_compare_budget_counts_every_controller() -> None:
 
     # one log of 2000 s at 1 kHz fits 2 GB, four of them do not
     sc = load_scenario("case-b").with_value("duration", 2000.0)
-    robot = sc.load_robot()
-    assert sc.check_run_size(robot, 1) == 2_000_000
+    robot = assembly.load_robot(sc)
+    assert assembly.check_run_size(sc, robot, 1) == 2_000_000
     with pytest.raises(ParameterError, match=r"\(4 controllers\)"):
         run_scenario(sc)
     # the budget is raisable by a key
-    assert sc.with_value("limits.memory", 1e10).check_run_size(robot, 4) == 2_000_000
+    assert assembly.check_run_size(sc.with_value("limits.memory", 1e10), robot, 4) == 2_000_000
 
 
 def test_run_size_counts_the_actuator_and_sensor_buffers() -> None:
@@ -186,13 +186,13 @@ def test_run_size_counts_the_actuator_and_sensor_buffers() -> None:
     from mmctrl.sensors import BLOCK
 
     sc = load_scenario("case-a").with_value("duration", 10.0)
-    robot = sc.load_robot()
+    robot = assembly.load_robot(sc)
     nv, n, na = robot.nv, robot.n, len(robot.arm_joints)
     rows = 10_001
 
     def fits(scenario: Scenario, budget: float) -> bool:
         try:
-            scenario.with_value("limits.memory", budget).check_run_size(robot, 2)
+            assembly.check_run_size(scenario.with_value("limits.memory", budget), robot, 2)
         except ParameterError as exc:
             assert "memory budget" in str(exc)
             return False
@@ -220,7 +220,7 @@ def test_simulate_checks_before_allocating() -> None:
     from mmctrl.simulate import OpenLoop, simulate
 
     sc = load_scenario("case-b")
-    built = sc.build()
+    built = assembly.build(sc)
     plant = TruePlant(built.robot, ())
     ctrl = OpenLoop(ReducedDynamics(built.robot))
     kw: dict[str, Any] = {"duration": 1e300, "dt": 1e-12}
@@ -306,8 +306,8 @@ def test_scenario_key_raises_the_joint_limit(tmp_path: Path) -> None:
     urdf = chain_urdf(tmp_path / "chain.urdf", 12)
     sc = load_scenario("case-b").with_value("robot.urdf", str(urdf))
     with pytest.raises(Exception, match=r"14 joints, over the limit of 10.*max_joints"):
-        sc.with_value("robot.max_joints", 10).load_robot()
-    assert len(sc.with_value("robot.max_joints", 14).load_robot().arm_joints) == 12
+        assembly.load_robot(sc.with_value("robot.max_joints", 10))
+    assert len(assembly.load_robot(sc.with_value("robot.max_joints", 14)).arm_joints) == 12
 
 
 def test_a_log_cannot_raise_the_joint_limit(tmp_path: Path) -> None:
