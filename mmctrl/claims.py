@@ -1,4 +1,11 @@
-"""The paper's claims under every reading of the metrics and under several sets of gains.
+"""Claims: ``"A.metric OP [k *] B.metric"`` parsed and judged on runs, under every reading
+of the metrics and under several sets of gains.
+
+:func:`split_claim` parses a claim, :func:`check_claims` judges claims on one set of runs
+(holds / does not hold / not comparable, for a run that did not finish) and
+:func:`claim_verdict` words one verdict; the reports (:mod:`mmctrl.report`,
+:mod:`mmctrl.plants_report`, :mod:`mmctrl.fair`) import them from here and nothing here
+imports a report.
 
 The paper does not say against what its velocity SSE is taken, nor whether its position SSE
 counts the arm joints, and some verdicts flip with the reading (docs/tuning.md, "Claims
@@ -11,28 +18,102 @@ joints (``sse_position``, ``sse_position_base``), and both as position + velocit
 different metrics, is read as stated only.
 
 Each reading is then judged under each set of gains given (e.g. ``default`` and ``tuned``):
-on one set of runs (holds / does not hold / not comparable, as
-:func:`mmctrl.report.check_claims`), or on several samples (held-out runs), where the cell
-counts the samples on which it holds among those where it could be judged. The result is
+on one set of runs (as :func:`check_claims`), or on several samples (held-out runs), where
+the cell counts the samples on which it holds among those where it could be judged. The result is
 one table: claim x reading x gains (:func:`claims_matrix`, :func:`matrix_table`).
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 from types import SimpleNamespace
 from typing import Any
 
-from .report import check_claims, claim_verdict, split_claim
+from .errors import ScenarioError
+from .metrics import SCORED
 
 __all__ = [
     "ALTERNATIVES",
     "READING_LABELS",
+    "check_claims",
+    "claim_verdict",
     "claims_matrix",
     "matrix_table",
     "readings",
     "row_results",
+    "split_claim",
 ]
+
+_CLAIM = re.compile(
+    r"^\s*(?P<a>[\w-]+)\.(?P<ma>\w+)\s*(?P<op><=|>=|<|>)\s*(?:(?P<factor>[0-9.eE+-]+)\s*\*\s*)?"
+    r"(?P<b>[\w-]+)\.(?P<mb>\w+)\s*$"
+)
+
+
+def split_claim(claim: str) -> dict[str, str]:
+    """The parts of ``claim`` (``"A.metric OP [k *] B.metric"``): ``a``, ``ma``, ``op``,
+    ``factor`` (``""`` if none), ``b``, ``mb``; a malformed claim or an unknown metric
+    raises ScenarioError naming it."""
+    m = _CLAIM.match(claim)
+    if m is None:
+        raise ScenarioError(
+            f"claim {claim!r}: expected 'controller.metric < [factor *] controller.metric'"
+        )
+    for metric in (m["ma"], m["mb"]):
+        if metric not in SCORED:
+            raise ScenarioError(
+                f"claim {claim!r}: unknown metric {metric!r}; metrics: {', '.join(SCORED)}"
+            )
+    return {k: m[k] or "" for k in ("a", "ma", "op", "factor", "b", "mb")}
+
+
+def check_claims(claims: Sequence[str], results: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Evaluate claims ``"A.metric OP [k *] B.metric"`` on the runs.
+
+    ``claims``: the scenario's ``[report] claims``; ``results``: name -> run result.
+    """
+    out: list[dict[str, Any]] = []
+    for claim in claims:
+        m = split_claim(claim)
+        a, b = m["a"], m["b"]
+        if a not in results or b not in results:
+            out.append({"claim": claim, "holds": None, "why": "controller not run"})
+            continue
+        unfinished = [_unfinished(n, results[n].metrics) for n in dict.fromkeys((a, b))]
+        reasons = [r for r in unfinished if r]
+        if reasons:
+            why = f"not comparable ({'; '.join(reasons)})"
+            out.append({"claim": claim, "holds": None, "why": why, "left": None, "right": None})
+            continue
+        va = float(results[a].metrics[m["ma"]])
+        vb = float(results[b].metrics[m["mb"]]) * float(m["factor"] or 1.0)
+        holds = {"<": va < vb, "<=": va <= vb, ">": va > vb, ">=": va >= vb}[m["op"]]
+        out.append({"claim": claim, "holds": bool(holds), "left": va, "right": vb})
+    return out
+
+
+def _unfinished(name: str, m: Mapping[str, Any]) -> str:
+    """Why a run's metrics are not comparable (``""`` if it finished)."""
+    status = str(m.get("status", "ok"))
+    if status == "ok":
+        return ""
+    cause = str(m.get("cause") or "")
+    if status in ("diverged", "tipped") and m.get("t_end") is not None:
+        text = f"{name} {status} at t = {float(m['t_end']):.6g} s"
+        return f"{text}: {cause}" if cause else text
+    return f"{name} {status}" + (f": {cause}" if cause and cause != status else "")
+
+
+def claim_verdict(claim: Mapping[str, Any]) -> str:
+    """``holds``, ``does not hold`` or why it was not judged (``not comparable (...)``).
+
+    ``claim``: one item of :func:`check_claims`.
+    """
+    if claim["holds"] is None:
+        return str(claim.get("why") or "not checked")
+    return "holds" if claim["holds"] else "does not hold"
+
 
 #: metric -> how the table names that reading
 READING_LABELS = {

@@ -425,7 +425,8 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
                 record_written([replay])
         claims = None
         if report:
-            from .report import check_claims, claim_verdict, write_report
+            from .claims import check_claims, claim_verdict
+            from .report import write_report
 
             figures = {k: v for k, v in written.items() if k.endswith(".png")}
             rel_replay = None

@@ -4,7 +4,7 @@
 metrics (the MuJoCo plant's with its validity metrics), and the scenario's claims judged on
 each plant; each plant's own report, logs and figures are in ``<out>/<plant>/``. A run that
 did not finish (diverged, tipped over) shows "—" for its scored metrics and makes the claims
-that involve it "not comparable" (:func:`mmctrl.report.check_claims`).
+that involve it "not comparable" (:func:`mmctrl.claims.check_claims`).
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from .claims import check_claims, claim_verdict
 from .document import (
     Block,
     Bullets,
@@ -26,7 +27,7 @@ from .document import (
     render_markdown,
 )
 from .outputs import atomic_write_text
-from .report import MISSING, check_claims, claim_verdict
+from .report import MISSING
 
 __all__ = ["plants_document", "write_plants_report"]
 

@@ -1,8 +1,9 @@
 """Comparison reports: ``report.md`` and a self-contained ``report.html``.
 
 Claims a scenario makes (its ``[report] claims`` list, e.g.
-``"hsmnn.sse_position < bsc.sse_position"``) are evaluated against the runs and
-reported as holding or not, with the numbers: a report never hides a failed claim.
+``"hsmnn.sse_position < bsc.sse_position"``) are evaluated against the runs
+(:mod:`mmctrl.claims`) and reported as holding or not, with the numbers: a report never
+hides a failed claim.
 A claim involving a run that did not finish (diverged, tipped over on the MuJoCo plant,
 interrupted) is not judged:
 it reads ``not comparable (ctc diverged at t = 0.012 s: <cause>)``, and the metrics of
@@ -11,11 +12,11 @@ such a run show as "—" in the tables.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from .claims import check_claims, claim_verdict, claims_matrix, matrix_table
 from .document import (
     Banner,
     Block,
@@ -30,94 +31,19 @@ from .document import (
     render_html,
     render_markdown,
 )
-from .errors import ScenarioError
-from .metrics import SCORED
 from .outputs import atomic_write_text
 
 __all__ = [
     "ACTUATOR_HEADERS",
     "actuator_cells",
-    "check_claims",
-    "claim_verdict",
     "readings_section",
     "report_document",
     "saturation_cell",
-    "split_claim",
     "write_report",
 ]
 
 #: a table cell for a metric that is not comparable (a run that did not finish)
 MISSING = "\u2014"
-
-_METRICS = SCORED
-_CLAIM = re.compile(
-    r"^\s*(?P<a>[\w-]+)\.(?P<ma>\w+)\s*(?P<op><=|>=|<|>)\s*(?:(?P<factor>[0-9.eE+-]+)\s*\*\s*)?"
-    r"(?P<b>[\w-]+)\.(?P<mb>\w+)\s*$"
-)
-
-
-def split_claim(claim: str) -> dict[str, str]:
-    """The parts of ``claim`` (``"A.metric OP [k *] B.metric"``): ``a``, ``ma``, ``op``,
-    ``factor`` (``""`` if none), ``b``, ``mb``; a malformed claim or an unknown metric
-    raises ScenarioError naming it."""
-    m = _CLAIM.match(claim)
-    if m is None:
-        raise ScenarioError(
-            f"claim {claim!r}: expected 'controller.metric < [factor *] controller.metric'"
-        )
-    for metric in (m["ma"], m["mb"]):
-        if metric not in _METRICS:
-            raise ScenarioError(
-                f"claim {claim!r}: unknown metric {metric!r}; metrics: {', '.join(_METRICS)}"
-            )
-    return {k: m[k] or "" for k in ("a", "ma", "op", "factor", "b", "mb")}
-
-
-def check_claims(claims: Sequence[str], results: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """Evaluate claims ``"A.metric OP [k *] B.metric"`` on the runs.
-
-    ``claims``: the scenario's ``[report] claims``; ``results``: name -> run result.
-    """
-    out: list[dict[str, Any]] = []
-    for claim in claims:
-        m = split_claim(claim)
-        a, b = m["a"], m["b"]
-        if a not in results or b not in results:
-            out.append({"claim": claim, "holds": None, "why": "controller not run"})
-            continue
-        unfinished = [_unfinished(n, results[n].metrics) for n in dict.fromkeys((a, b))]
-        reasons = [r for r in unfinished if r]
-        if reasons:
-            why = f"not comparable ({'; '.join(reasons)})"
-            out.append({"claim": claim, "holds": None, "why": why, "left": None, "right": None})
-            continue
-        va = float(results[a].metrics[m["ma"]])
-        vb = float(results[b].metrics[m["mb"]]) * float(m["factor"] or 1.0)
-        holds = {"<": va < vb, "<=": va <= vb, ">": va > vb, ">=": va >= vb}[m["op"]]
-        out.append({"claim": claim, "holds": bool(holds), "left": va, "right": vb})
-    return out
-
-
-def _unfinished(name: str, m: Mapping[str, Any]) -> str:
-    """Why a run's metrics are not comparable (``""`` if it finished)."""
-    status = str(m.get("status", "ok"))
-    if status == "ok":
-        return ""
-    cause = str(m.get("cause") or "")
-    if status in ("diverged", "tipped") and m.get("t_end") is not None:
-        text = f"{name} {status} at t = {float(m['t_end']):.6g} s"
-        return f"{text}: {cause}" if cause else text
-    return f"{name} {status}" + (f": {cause}" if cause and cause != status else "")
-
-
-def claim_verdict(claim: Mapping[str, Any]) -> str:
-    """``holds``, ``does not hold`` or why it was not judged (``not comparable (...)``).
-
-    ``claim``: one item of :func:`check_claims`.
-    """
-    if claim["holds"] is None:
-        return str(claim.get("why") or "not checked")
-    return "holds" if claim["holds"] else "does not hold"
 
 
 def _cell(value: Any, spec: str) -> str:
@@ -328,8 +254,6 @@ def readings_section(claims: Sequence[str], gains: Mapping[str, Any]) -> list[Bl
 
     ``claims``: the scenario's; ``gains``: label -> runs (as ``claims_matrix`` takes them).
     """
-    from .claims import claims_matrix, matrix_table
-
     if not claims:
         return []
     labels = " and ".join(gains)

@@ -86,7 +86,7 @@ def test_case_a_start_lifts_a_wheel_then_tips_the_base_and_the_run_ends_tipped()
     assert all(m[k] is None for k in ("sse_position", "sse_velocity", "effort"))
     assert m["max_tilt"] == pytest.approx(tilt[-1]) and m["liftoff_time"] > 0.5
     assert "tipped over" in m["cause"] and "tip_angle 0.5 rad" in m["cause"]
-    from mmctrl.report import check_claims
+    from mmctrl.claims import check_claims
 
     claims = check_claims(
         ["hsmnn.sse_position < bsc.sse_position"], {"hsmnn": result, "bsc": result}

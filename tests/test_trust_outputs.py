@@ -347,8 +347,9 @@ def test_sweep_summary_says_how_many_rows_it_skipped(tmp_path: Path) -> None:
 def test_claims_and_study_tables_with_unfinished_runs() -> None:
     from types import SimpleNamespace
 
+    from mmctrl.claims import check_claims, claim_verdict
     from mmctrl.metrics import not_run
-    from mmctrl.report import _study_table, check_claims, claim_verdict
+    from mmctrl.report import _study_table
 
     ok = {"sse_position": 1.0, "status": "ok", "t_end": 1.0, "cause": ""}
     diverged = {
