@@ -315,7 +315,7 @@ def test_output_paths_are_checked_before_the_run(
     def refuse(*args: Any, **kwargs: Any) -> str:
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr("mmctrl.cli.tempfile.mkdtemp", refuse)
+    monkeypatch.setattr("mmctrl.cli.common.tempfile.mkdtemp", refuse)
     code, err = _call([*RUN, "--out", "ro/out"], capsys)
     _assert_clean(code, err, True, "unwritable")
     assert "cannot write in" in err and "Permission denied" in err
@@ -378,10 +378,12 @@ def test_warnings_wait_for_the_outcome_and_bugs_are_one_line(
 
         return run
 
-    monkeypatch.setattr("mmctrl.cli._list", overflow_then(ParameterError("bad value")))
+    monkeypatch.setattr(
+        "mmctrl.cli.inspect.list_command", overflow_then(ParameterError("bad value"))
+    )
     code, err = _call(["list"], capsys)
     assert code == 2 and err == "mmctrl: error: bad value\n"
-    monkeypatch.setattr("mmctrl.cli._list", overflow_then(KeyError("oops")))
+    monkeypatch.setattr("mmctrl.cli.inspect.list_command", overflow_then(KeyError("oops")))
     code, err = _call(["list"], capsys)
     assert code == 1 and err.count("\n") == 1 and "internal error: KeyError" in err
     assert "please report" in err and "Traceback" not in err
@@ -390,7 +392,7 @@ def test_warnings_wait_for_the_outcome_and_bugs_are_one_line(
         warnings.warn("overflow encountered", RuntimeWarning, stacklevel=1)
         return 0
 
-    monkeypatch.setattr("mmctrl.cli._list", overflow_then_ok)
+    monkeypatch.setattr("mmctrl.cli.inspect.list_command", overflow_then_ok)
     code, err = _call(["list"], capsys)
     assert code == 0 and err == "mmctrl: warning: RuntimeWarning: overflow encountered\n"
 

@@ -1,0 +1,172 @@
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+import numpy as np
+
+from .common import add_robot_options, parse_arms, parse_assignments, parse_wheels
+
+__all__ = ["add_inspect_parser", "add_list_parser", "inspect_command", "list_command"]
+
+
+def add_inspect_parser(sub: Any) -> None:
+    """Add ``mmctrl inspect`` to the subparsers ``sub``."""
+    p = sub.add_parser("inspect", help="load a robot and print its reduced model")
+    p.add_argument(
+        "robot",
+        help="URDF path, bundled name (dual-arm, diff-drive-base) or example-robot-data name",
+    )
+    add_robot_options(p)
+    p.add_argument(
+        "--joint",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="joint value for the evaluated configuration (repeatable)",
+    )
+    p.add_argument(
+        "--max-joints",
+        type=int,
+        metavar="N",
+        help="accept a URDF with up to N joints (default 256; memory grows with N^3)",
+    )
+    p.add_argument(
+        "--max-depth",
+        type=int,
+        metavar="N",
+        help="accept a kinematic tree up to N joints deep (default 256, at most 1000)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=inspect_command)
+
+
+def add_list_parser(sub: Any) -> None:
+    """Add ``mmctrl list`` to the subparsers ``sub``."""
+    p = sub.add_parser("list", help="list built-in scenarios, controllers and robots")
+    p.set_defaults(func=list_command)
+
+
+def inspect_command(args: argparse.Namespace) -> int:
+    """``mmctrl inspect``: load a robot and print its reduced model (or ``--json``).
+
+    ``args``: the parsed command line.
+    """
+    from ..actuators import unlimited_joints
+    from ..dynamics import ReducedDynamics, invariant_checks
+    from ..robot import load_robot
+
+    robot = load_robot(
+        args.robot,
+        wheels=parse_wheels(args.wheels),
+        arms=parse_arms(args.arm),
+        lock=parse_assignments(args.lock, "--lock"),
+        radius=args.radius,
+        half_track=args.half_track,
+        package_dirs=args.package_dir,
+        visuals=False,
+        auto_lock_casters=not args.no_auto_lock_casters,
+        max_joints=args.max_joints,
+        max_depth=args.max_depth,
+    )
+    joints = parse_assignments(args.joint, "--joint")
+    coords = robot.coordinates((0.0, 0.0, 0.0), joints)
+    dyn = ReducedDynamics(robot)
+    q = robot.configuration(coords)
+    terms = dyn.terms(q, np.zeros(robot.n))
+    rng = np.random.default_rng(0)
+    checks = invariant_checks(dyn, q, rng.uniform(-1.0, 1.0, robot.n))
+    info: dict[str, Any] = {
+        "robot": robot.name,
+        "source": str(robot.source),
+        "nq": robot.nq,
+        "nv": robot.nv,
+        "reduced_dim": robot.n,
+        "wheels": {
+            "right": robot.right_wheel.joint,
+            "left": robot.left_wheel.joint,
+            "radius": robot.radius,
+            "half_track": robot.half_track,
+        },
+        "arms": {k: list(v) for k, v in robot.arms.items()},
+        "arm_joints": list(robot.arm_joints),
+        "eta": list(robot.eta_names),
+        "tau": list(robot.tau_names),
+        "unlimited": {k: list(v) for k, v in unlimited_joints(robot).items()},
+        "locked": robot.locked,
+        "casters": [list(c) for c in robot.casters],
+        "extra_arm_joints": list(robot.extra_joints),
+        "joint_values": joints,
+        "Mbar": terms.Mbar.tolist(),
+        "Bbar": terms.Bbar.tolist(),
+        "Gbar": terms.Gbar.tolist(),
+        "checks": checks,
+    }
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(robot.describe())
+    print(f"  source: {robot.source}")
+    print(f"  eta = ({', '.join(robot.eta_names)})")
+    print(f"  tau = ({', '.join(robot.tau_names)})")
+    print(
+        "  unlimited (no URDF <limit>): "
+        + "; ".join(f"{k} {', '.join(v) or 'none'}" for k, v in info["unlimited"].items())
+    )
+    if robot.casters:
+        from ..robot import name_list
+
+        casters = [j for chain in robot.casters for j in chain]
+        print(f"  casters: {len(robot.casters)} detected and locked ({name_list(casters)})")
+    if robot.locked:
+        print(f"  locked: {len(robot.locked)} joints")
+    where = "the neutral configuration"
+    if joints:
+        where = ", ".join(f"{k} = {v:g}" for k, v in joints.items()) + " (other joints at 0)"
+    with np.printoptions(precision=4, suppress=True, linewidth=120):
+        print(f"  Mbar at {where}:\n{terms.Mbar}")
+        print(f"  Bbar:\n{terms.Bbar}")
+        print(f"  Gbar: {terms.Gbar}")
+    print(
+        f"  checks: max|A S| = {checks['AS_max_abs']:.2e}, Mbar SPD = {checks['Mbar_spd']}, "
+        f"max|N + N^T| = {checks['passivity_max_abs']:.2e}"
+    )
+    return 0
+
+
+def _first_line(text: Any) -> str:
+    lines = str(text).strip().splitlines()
+    return lines[0] if lines else ""
+
+
+def list_command(args: argparse.Namespace) -> int:
+    """``mmctrl list``: the built-in scenarios, the controllers and the robots.
+
+    ``args``: the parsed command line.
+    """
+    from ..controllers import CONTROLLERS
+    from ..robot import BUNDLED_ROBOTS
+    from ..robots_erd import wheeled_example_robot_names
+    from ..scenario import BUILTIN_SCENARIOS, load_scenario
+
+    print("scenarios:")
+    for name in BUILTIN_SCENARIOS:
+        sc = load_scenario(name)
+        print(f"  {name:<20} {_first_line(sc.table.get('description', ''))}")
+    print("controllers:")
+    for name, entry in CONTROLLERS.items():
+        doc = (entry[0].__doc__ or "").strip().splitlines()
+        print(f"  {name:<20} {doc[0] if doc else ''}")
+    print("robots (bundled):")
+    for name, (filename, _) in BUNDLED_ROBOTS.items():
+        print(f"  {name:<20} urdf/{filename}")
+    erd, four_wheel = wheeled_example_robot_names()
+    if erd:
+        print(f"robots (example-robot-data, wheeled): {', '.join(erd)}")
+    if four_wheel:
+        print(
+            "robots (example-robot-data, several driving axles; need --wheels RIGHT,LEFT and "
+            f"--lock on the other wheels): {', '.join(four_wheel)}"
+        )
+    return 0
