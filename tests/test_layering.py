@@ -39,6 +39,10 @@ STAGES: tuple[tuple[str, tuple[str, ...]], ...] = (
     # LAYOUT-STAGES-END
 )
 
+#: stages neither of which imports the other, whatever their order in :data:`STAGES`: the
+#: controllers see only the nominal model, never a plant, and a plant never a controller
+SIBLINGS: tuple[tuple[str, str], ...] = (("controllers", "plants"),)
+
 
 def module_name(path: Path, root: Path = ROOT) -> str:
     """The dotted name of the module at ``path`` under the package folder ``root``."""
@@ -169,6 +173,19 @@ def test_mmctrl_has_no_import_cycle() -> None:
     graph = GRAPH
     assert len(graph) > 60 and "mmctrl.assembly" in graph
     assert find_cycle(graph) == [], " -> ".join(find_cycle(graph))
+
+
+def test_sibling_stages_do_not_import_each_other() -> None:
+    names = [name for name, _ in STAGES]
+    found = [
+        f"{module} -> {target}"
+        for module, targets in sorted(GRAPH.items())
+        for target in sorted(targets)
+        for a, b in SIBLINGS
+        for x, y in ((a, b), (b, a))
+        if names[stage_of(module)] == x and names[stage_of(target)] == y
+    ]
+    assert found == []
 
 
 def test_every_module_has_a_stage() -> None:
