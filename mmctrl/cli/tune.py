@@ -144,8 +144,8 @@ def _fair(args: argparse.Namespace) -> int:
 
 
 def tune_command(args: argparse.Namespace) -> int:
-    """``mmctrl tune``: tune controllers' gains (:func:`mmctrl.tune.run_tune`), or ``--study paper-
-    fair``.
+    """``mmctrl tune``: tune controllers' gains (:func:`mmctrl.tune.run_tune`), or
+    ``--study paper-fair``.
 
     ``args``: the parsed command line."""
     from ..tune import TuneError, parse_objective, run_tune
