@@ -220,3 +220,30 @@ def test_replay_command_on_saved_logs(tmp_path: Path) -> None:
     text = page.read_text()
     assert "ctc" in text and "hsmnn" in text and page.stat().st_size < 5e6
     assert main(["replay", str(tmp_path / "missing.npz"), "-o", str(page)]) == 2
+
+
+def test_the_scenario_is_data_and_assembly_builds_the_parts() -> None:
+    """``Scenario`` holds and validates the table only; :mod:`mmctrl.assembly` builds."""
+    import ast
+    from pathlib import Path
+
+    from mmctrl.plant import TruePlant
+
+    for method in ("build", "actuators", "sensors", "mujoco_settings", "make_controller"):
+        assert not hasattr(Scenario, method), method
+    for method in ("load_robot", "check_run_size"):
+        assert not hasattr(Scenario, method), method
+    source = Path(assembly.__file__).with_name("scenario.py").read_text(encoding="utf-8")
+    imported = {
+        node.module
+        for node in ast.walk(ast.parse(source))
+        if isinstance(node, ast.ImportFrom) and node.module
+    }
+    # names and ranges only, no simulation objects (plants, references, the dynamics)
+    assert not imported & {"plant", "reference", "dynamics", "simulate", "kernels"}, imported
+    scenario = load_scenario("case-b")
+    parts = assembly.assemble(scenario, "ctc")
+    assert isinstance(parts.plant, TruePlant) and parts.sensors is None
+    assert parts.controller.nominal is parts.nominal
+    assert parts.built.robot is parts.nominal.robot
+    assert parts.actuators.is_identity  # case-b says limits = "none"
