@@ -8,25 +8,15 @@ from typing import Any
 
 from .._ranges import COUNT, SEED
 from ..errors import MmctrlError
-from .common import (
-    SCHEDULER,
-    add_override_options,
-    add_size_option,
-    add_study_parser,
-    add_summary_options,
-    add_vary_option,
-    add_workers_option,
-    scenario_from_args,
-    split_names,
-    vary_args,
-)
+from . import common as opts
+from .common import SCHEDULER, scenario_from_args, split_names, vary_args
 
 __all__ = ["add_tune_parser", "tune_command"]
 
 
 def add_tune_parser(sub: Any) -> argparse.ArgumentParser:
     """Add ``mmctrl tune`` to the subparsers ``sub`` (:mod:`mmctrl.tune` runs it)."""
-    p = add_study_parser(
+    p = opts.add_study_parser(
         sub,
         "tune",
         help="tune controllers' gains with Optuna on training samples of a scenario",
@@ -49,7 +39,7 @@ def add_tune_parser(sub: Any) -> argparse.ArgumentParser:
         "and compares them on held-out samples (docs/tuning.md)",
     )
     p.add_argument("--controllers", metavar="A,B,...", help="controllers to tune")
-    add_size_option(
+    opts.add_size_option(
         p,
         "--trials",
         "completed trials per controller (a larger N on an existing --out extends it)",
@@ -62,7 +52,7 @@ def add_tune_parser(sub: Any) -> argparse.ArgumentParser:
         "sse_velocity_ref, sse_position_base, sse_total), numbers, + - * / and parentheses, "
         "e.g. 'sse_position + 0.001 * effort'; a run that diverged or failed counts 1e9",
     )
-    add_vary_option(
+    opts.add_vary_option(
         p, "randomise the training samples as mmctrl sweep --vary does (repeatable)", default=[]
     )
     p.add_argument(
@@ -82,8 +72,8 @@ def add_tune_parser(sub: Any) -> argparse.ArgumentParser:
         help="then run the tuned and the shipped gains on M fresh samples of --vary (drawn "
         "with --seed + 1) and compare them pair by pair (default 0: none)",
     )
-    add_override_options(p, "fix a scenario value, e.g. dt=0.002")
-    add_workers_option(
+    opts.add_override_options(p, "fix a scenario value, e.g. dt=0.002")
+    opts.add_workers_option(
         p,
         "trials evaluated at a time, on K local processes (default 1: in this process; "
         "the best gains are reproducible for the same --seed and --workers; with "
@@ -99,7 +89,7 @@ def add_tune_parser(sub: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (the study too)")
     p.add_argument("--no-figures", action="store_true", help="skip the tuning-curve figure")
-    add_summary_options(p, "no progress lines")
+    opts.add_summary_options(p, "no progress lines")
     p.set_defaults(func=tune_command)
     return p
 
