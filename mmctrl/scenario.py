@@ -20,8 +20,10 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     [robot.arms]               # optional where detectable: arm -> joints in chain order
     right = ["right_arm_joint1", "right_arm_joint2"]
     auto_lock_casters = true   # optional: lock the detected passive casters at 0
-    max_joints = 256           # optional: raise the URDF size limits (see mmctrl.limits)
+    max_joints = 200           # optional: raise the URDF size limits (see mmctrl.limits)
     max_depth = 256
+    max_geometries = 1000
+    max_mesh_bytes = 32000000
     [robot.lock]               # optional: joint name or glob pattern -> value [rad or m]
     "caster_*" = 0.0           # (quote patterns; an exact name wins over a pattern)
 
@@ -159,6 +161,8 @@ NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
     "robot.lock.*": (ANY, "scalar"),
     "robot.max_joints": (Range(1, None, integer=True), "scalar"),
     "robot.max_depth": (Range(1, None, integer=True), "scalar"),  # at most HARD_MAX_DEPTH
+    "robot.max_geometries": (Range(1, None, integer=True), "scalar"),
+    "robot.max_mesh_bytes": (Range(1, None, integer=True), "scalar"),
     "limits.memory": (Range(0.0, None, open_low=True), "scalar"),  # bytes
     "limits.substeps": (Range(1, None, integer=True), "scalar"),
     "reference.base.center": (ANY, "vector"),
@@ -369,6 +373,8 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "robot.auto_lock_casters",
     "robot.max_joints",
     "robot.max_depth",
+    "robot.max_geometries",
+    "robot.max_mesh_bytes",
     "robot.package_dirs",
     # (further [robot] keys go here, each with its row in docs/scenarios.md)
     # [reference]
@@ -888,14 +894,20 @@ def load_scenario(source: str | os.PathLike[str]) -> Scenario:
 
     ``source``: the file path or the name.
     """
+    from .outputs import read_regular
+
     text = os.fspath(source)
     path = Path(text)
-    if not path.is_file():
-        if path.suffix == ".toml" or os.sep in text:
+    named = path.suffix == ".toml" or os.sep in text  # a file, not a built-in name
+    if not path.exists() or (path.is_dir() and not named):
+        if named:
             raise ScenarioError(f"{text}: scenario file does not exist")
         path = builtin_scenario_path(text)
-    try:
-        table = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a BOM is dropped
+    try:  # a FIFO, socket or device is refused before a byte is read (never waited on)
+        raw = read_regular(path, what="scenario")
+        if raw is None:
+            raise FileNotFoundError(2, "no such file")
+        table = tomllib.loads(raw.decode("utf-8-sig"))  # a BOM is dropped
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{path}: cannot read the scenario ({exc})") from None
     except tomllib.TOMLDecodeError as exc:

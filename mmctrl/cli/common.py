@@ -20,6 +20,7 @@ __all__ = [
     "EXIT_REFUSED",
     "SCHEDULER",
     "Parser",
+    "add_force_option",
     "add_override_options",
     "add_package_dir_option",
     "add_robot_options",
@@ -29,7 +30,7 @@ __all__ = [
     "add_summary_options",
     "add_vary_option",
     "add_workers_option",
-    "input_files",
+    "run_inputs",
     "parse_arms",
     "parse_assignments",
     "parse_wheels",
@@ -222,26 +223,26 @@ def preflight_sweep(args: argparse.Namespace) -> None:
         raise MmctrlError(f"--scheduler {args.scheduler!r}: expected tcp://HOST:PORT")
 
 
-def split_names(text: str | None) -> list[str] | None:
-    """A comma-separated list of names (``--controllers``, ``--plants``).
-
-    ``text``: the argument (``None`` without the option).
-    """
+def split_names(text: str | None, what: str = "--controllers") -> list[str] | None:
+    """The names of a comma-separated option (``what``: the option, for the message). ``text``: the
+    argument (``None`` without the option)."""
     if text is None:
         return None
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
-        raise MmctrlError("--controllers: expected a comma-separated list of names")
+        raise MmctrlError(f"{what}: expected a comma-separated list of names")
     return names
 
 
-def input_files(scenario: Any) -> list[Path]:
-    """The files a run reads (never overwritten without --force). ``scenario``: the loaded
-    scenario."""
-    paths = [Path(scenario.source)]
+def run_inputs(scenario: Any, *more: Any) -> list[Path]:
+    """The files a run reads (never overwritten without --force): the scenario, its robot
+    and ``more`` (``--gains``). ``scenario``: the loaded scenario."""
+    from ..outputs import input_files
+
+    paths = [scenario.source, *(m for m in more if m is not None)]
     with contextlib.suppress(MmctrlError, KeyError, TypeError, ValueError):
-        paths.append(Path(str(scenario.robot_spec()["source"])))
-    return [p for p in paths if p.is_file()]
+        paths.append(str(scenario.robot_spec()["source"]))
+    return input_files(*paths)
 
 
 def add_override_options(p: argparse.ArgumentParser, what: str) -> None:
@@ -331,3 +332,13 @@ def vary_args(items: Sequence[str]) -> dict[str, Any]:
             raise MmctrlError(f"--vary {key}: given twice")
         vary[key] = dist
     return vary
+
+
+def add_force_option(p: argparse.ArgumentParser) -> None:
+    """``--force`` of sweep and tune: as run's (docs/trust.md). ``p``: the parser."""
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite files in --out that mmctrl did not write (links and special files "
+        "are refused regardless)",
+    )

@@ -1,11 +1,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
 import numpy as np
 
+from ..outputs import json_text
 from .common import add_robot_options, parse_arms, parse_assignments, parse_wheels
 
 __all__ = ["add_inspect_parser", "add_list_parser", "inspect_command", "list_command"]
@@ -30,7 +30,13 @@ def add_inspect_parser(sub: Any) -> None:
         "--max-joints",
         type=int,
         metavar="N",
-        help="accept a URDF with up to N joints (default 256; memory grows with N^3)",
+        help="accept a URDF with up to N joints that move (default 200; memory grows with N^3)",
+    )
+    p.add_argument(
+        "--max-geometries",
+        type=int,
+        metavar="N",
+        help="accept a URDF with up to N <visual> and <collision> elements (default 1000)",
     )
     p.add_argument(
         "--max-depth",
@@ -69,6 +75,7 @@ def inspect_command(args: argparse.Namespace) -> int:
         auto_lock_casters=not args.no_auto_lock_casters,
         max_joints=args.max_joints,
         max_depth=args.max_depth,
+        max_geometries=args.max_geometries,
     )
     joints = parse_assignments(args.joint, "--joint")
     coords = robot.coordinates((0.0, 0.0, 0.0), joints)
@@ -104,7 +111,7 @@ def inspect_command(args: argparse.Namespace) -> int:
         "checks": checks,
     }
     if args.json:
-        print(json.dumps(info, indent=2))
+        print(json_text(info), end="")
         return 0
     print(robot.describe())
     print(f"  source: {robot.source}")

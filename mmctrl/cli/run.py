@@ -11,6 +11,7 @@ from typing import Any
 from .._ranges import FPS, PORT, POSITIVE, SECONDS, one_line
 from ..errors import MmctrlError
 from ..log import MAX_LOG_BYTES
+from ..outputs import json_text
 from ..scenario import PLANT_ENGINES
 from .common import (
     EXIT_CODES,
@@ -19,7 +20,7 @@ from .common import (
     add_override_options,
     add_package_dir_option,
     add_scenario_argument,
-    input_files,
+    run_inputs,
     scenario_from_args,
     split_names,
     writable_target,
@@ -194,7 +195,8 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
     for name in planned_names:
         scenario.controller_params(name)  # unknown names: refused before --out is created
     tuned_scenario, tuned_names = _tuned_variant(args, scenario, planned_names)
-    with OutputFolder(out, force=args.force, inputs=input_files(scenario)) as folder:
+    inputs = run_inputs(scenario, getattr(args, "gains", None))
+    with OutputFolder(out, force=args.force, inputs=inputs) as folder:
         # refuse before simulating: every file this command will write
         planned = [f"{n}.{ext}" for n in planned_names for ext in ("npz", "csv")]
         planned.append("metrics.json")
@@ -234,7 +236,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
         if interrupted:
             folder.finish()
             if args.json:
-                print(json.dumps(data))
+                print(json_text(data, indent=None), end="")
             else:
                 _print_summary(data)
             done = ", ".join(results) or "none"
@@ -318,7 +320,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
         data["claims"] = claims
         data["claims_readings"] = readings
     if args.json:
-        print(json.dumps(data))
+        print(json_text(data, indent=None), end="")
     else:
         _print_summary(data)
         print(f"wrote {len(written)} files to {out}")
@@ -433,10 +435,10 @@ def _compare_plants(args: argparse.Namespace) -> int:
     """``compare --plants A,B``: the comparison on each plant into ``<out>/<plant>/`` (its
     own report, logs and figures), then ``plants.md`` and ``plants.html`` in ``<out>``: the
     controllers on every plant side by side and the claims per plant."""
-    from ..outputs import OutputFolder
+    from ..outputs import OutputFolder, read_regular
     from ..plants_report import write_plants_report
 
-    plants = split_names(args.plants) or []
+    plants = split_names(args.plants, "--plants") or []
     for plant in plants:
         if plant not in PLANT_ENGINES:
             raise MmctrlError(
@@ -454,15 +456,19 @@ def _compare_plants(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("results") / scenario.name
     _preflight_outputs(args, out)
     codes, runs = [], {}
-    for plant in plants:
-        sub = argparse.Namespace(**{**vars(args), "plant": plant, "out": str(out / plant)})
-        code = _run_and_write(sub, split_names(args.controllers), report=True)
-        if code == EXIT_INTERRUPTED:
-            return code
-        codes.append(code)
-        runs[plant] = json.loads((out / plant / "metrics.json").read_text())["controllers"]
-    with OutputFolder(out, force=args.force, inputs=input_files(scenario)) as folder:
-        folder.plan(["plants.md", "plants.html"])
+    inputs = run_inputs(scenario, getattr(args, "gains", None))
+    with OutputFolder(out, force=args.force, inputs=inputs) as folder:
+        folder.plan(["plants.md", "plants.html"])  # refused before any plant runs
+        for plant in plants:
+            folder.subfolder(plant)  # each plant's own --out: not a link
+        for plant in plants:
+            sub = argparse.Namespace(**{**vars(args), "plant": plant, "out": str(out / plant)})
+            code = _run_and_write(sub, split_names(args.controllers), report=True)
+            if code == EXIT_INTERRUPTED:
+                return code
+            codes.append(code)
+            raw = read_regular(out / plant / "metrics.json", follow=False) or b"{}"
+            runs[plant] = json.loads(raw)["controllers"]
         folder.begin()
         for path in write_plants_report(scenario, runs, out):
             folder.wrote(path)
@@ -483,7 +489,11 @@ def replay_command(args: argparse.Namespace) -> int:
 
     for log in args.logs:
         if not Path(log).is_file():
-            problem = "is a folder" if Path(log).is_dir() else "does not exist"
+            problem = "does not exist"
+            if Path(log).is_dir():
+                problem = "is a folder"
+            elif Path(log).exists():
+                problem = "is not a regular file (a FIFO, socket or device)"
             raise MmctrlError(f"replay: {log}: {problem}; give a log (.npz) written by mmctrl")
     writable_target(Path(args.output), "-o", folder=False)
     check_fps(args.fps)

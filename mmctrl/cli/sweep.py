@@ -1,13 +1,14 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from typing import Any
 
 from .._ranges import SEED
+from ..outputs import json_text
 from .common import (
     EXIT_REFUSED,
+    add_force_option,
     add_override_options,
     add_size_option,
     add_study_parser,
@@ -59,6 +60,7 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--overwrite", action="store_true", help="discard a different sweep found in --out"
     )
+    add_force_option(p)
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--parquet", action="store_true", help="also write runs.parquet (needs pyarrow)")
     p.add_argument(
@@ -99,13 +101,14 @@ def sweep_command(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
         parquet=args.parquet,
         retry_errors=args.retry_errors,
+        force=args.force,
     )
     summary = result.summary
     problems = problem_line(summary)
     code = EXIT_REFUSED if problems else 0
     report = result.files["report.html"]
     if args.json:
-        print(json.dumps(summary))
+        print(json_text(summary, indent=None), end="")
     elif not args.quiet:
         for line in summary_lines(summary):  # the last one names the refused runs, if any
             print(line)

@@ -1,13 +1,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
 from .._ranges import COUNT, SEED
 from ..errors import MmctrlError
+from ..outputs import json_text
 from . import common as opts
 from .common import SCHEDULER, scenario_from_args, split_names, vary_args
 
@@ -88,6 +88,7 @@ def add_tune_parser(sub: Any) -> argparse.ArgumentParser:
         "more, then scored as a failed run",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (the study too)")
+    opts.add_force_option(p)
     p.add_argument("--no-figures", action="store_true", help="skip the tuning-curve figure")
     opts.add_summary_options(p, "no progress lines")
     p.set_defaults(func=tune_command)
@@ -121,9 +122,10 @@ def _fair(args: argparse.Namespace) -> int:
         plants=PLANTS if args.plant is None else (args.plant,),
         progress=progress,
         figures=not args.no_figures,
+        force=args.force,
     )
     if args.json:
-        print(json.dumps(summary))
+        print(json_text(summary, indent=None), end="")
     elif not args.quiet:
         for plant, cases in summary["plants"].items():
             for case, c in cases.items():
@@ -134,8 +136,8 @@ def _fair(args: argparse.Namespace) -> int:
 
 
 def tune_command(args: argparse.Namespace) -> int:
-    """``mmctrl tune``: tune controllers' gains (:func:`mmctrl.tune.run_tune`), or
-    ``--study paper-fair``.
+    """``mmctrl tune``: tune controllers' gains (:func:`mmctrl.tune.run_tune`), or ``--study
+    paper-fair``.
 
     ``args``: the parsed command line."""
     from ..tune import TuneError, parse_objective, run_tune
@@ -178,10 +180,11 @@ def tune_command(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
         test=args.test or 0,
         scheduler=args.scheduler,
+        force=args.force,
     )
     summary = result.summary
     if args.json:
-        print(json.dumps(summary))
+        print(json_text(summary, indent=None), end="")
     elif not args.quiet:
         for name, c in summary["controllers"].items():
             gains = ", ".join(f"{k} = {v:.6g}" for k, v in c["best_params"].items())
