@@ -27,6 +27,7 @@ from mmctrl.simulate import OpenLoop, simulate
 
 pytest.importorskip("mujoco")
 
+from mmctrl import assembly  # noqa: E402
 from mmctrl.mujoco_plant import VALIDITY_SIGNALS, MujocoPlant, MujocoSettings  # noqa: E402
 
 
@@ -88,7 +89,7 @@ def test_case_a_start_lifts_a_wheel_then_tips_the_base_and_the_run_ends_tipped()
     assert all(m[k] is None for k in ("sse_position", "sse_velocity", "effort"))
     assert m["max_tilt"] == pytest.approx(np.max(tilt)) and m["liftoff_time"] > 0.1
     assert "outside the support polygon, over the edge wheel_left-wheel_right" in m["cause"]
-    from mmctrl.report import check_claims
+    from mmctrl.claims import check_claims
 
     claims = check_claims(
         ["hsmnn.sse_position < bsc.sse_position"], {"hsmnn": result, "bsc": result}
@@ -129,7 +130,7 @@ def test_an_actuator_limit_holds_on_the_mujoco_plant(dual_arm: Robot) -> None:
     from cases import case_a
 
     case = case_a(duration=0.05, uncertain=False)
-    built = load_scenario("case-a").build(dual_arm)
+    built = assembly.build(load_scenario("case-a"), dual_arm)
     actuators = Actuators.for_robot(dual_arm, 1e-3, limits="none", effort={"wheel_*": 30.0})
     plant = MujocoPlant(dual_arm)
     log = simulate(
@@ -291,7 +292,7 @@ def test_case_b_on_mujoco_gives_its_wheels_mass_and_an_unstable_step_says_so() -
     once and the run's cause says so."""
     scenario = load_scenario("case-b").with_value("plant.engine", "mujoco")
     scenario = scenario.with_value("duration", 0.1)
-    assert scenario.mujoco_settings().wheel_mass == 0.25
+    assert assembly.mujoco_settings(scenario).wheel_mass == 0.25
     result = run_controller(scenario, "hsmnn")
     assert result.status == "ok" and result.metrics["max_slip"] > 10.0
     floored = run_controller(scenario.with_value("plant.mujoco.wheel_mass", 0.0), "hsmnn")
@@ -307,12 +308,12 @@ def test_declared_supports_by_key_and_option_and_inspect_prints_the_shares(
     place of Case B's two default ones); ``inspect`` prints the supports and each contact's
     share of the weight at rest: Case A's three points (its URDF's front caster at x = 1.1 m)
     by statics, its centre of mass 0.284 m ahead of the axle."""
-    from mmctrl.experiment import make_plant
+    from mmctrl.assembly import build, make_plant
 
     scenario = load_scenario("case-b").with_value("plant.engine", "mujoco")
     declared = scenario.with_value("robot.supports", [[0.3, 0.1], [-0.3, -0.1]])
     assert declared.supports() == [(0.3, 0.1), (-0.3, -0.1)]
-    plant = make_plant(declared, declared.build())
+    plant = make_plant(declared, build(declared))
     assert plant.supports() == {
         "support_0": pytest.approx((0.3, 0.1, 0.025)),
         "support_1": pytest.approx((-0.3, -0.1, 0.025)),
