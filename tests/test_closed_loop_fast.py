@@ -189,7 +189,7 @@ def test_fused_loop_leaves_the_controller_as_compute_does(name: str) -> None:
         simulate(plant, ctrl, built.reference, built.coords0, built.eta0, duration=0.3, dt=sc.dt)
     a, b = ctrls
     assert a.lyapunov() == b.lyapunov() and isinstance(a.lyapunov(), float)
-    for attr in ("W", "V", "m", "c", "psi", "integral"):
+    for attr in ("W", "V", "m", "c", "psi", "integral", "xi"):
         if hasattr(a, attr):
             np.testing.assert_array_equal(getattr(a, attr), getattr(b, attr), err_msg=attr)
 
@@ -309,6 +309,12 @@ VARIANTS = [
     ("hsmnn", {}),
     ("hsmnn", {"switching": "tanh", "sampled_layer": False, "model_feedforward": True}),
     ("hsmnn", {"kinematic": "other", "psi_init": 50.0}),
+    # saturation-aware adaptation (controllers.saturation): the command clipped, xi fed,
+    # the projection active (psi above psi_max, W outside its ball)
+    ("nn", {"effort_limit": 3.0, "weight_bound": 1e-3}),
+    ("smnn", {"effort_limit": 3.0, "weight_bound": 0.05, "psi_max": 1.0, "psi_init": 50.0}),
+    ("hsmnn", {"effort_limit": 3.0, "K_xi": 2.0}),
+    ("hsmnn", {"effort_limit": 3.0, "anti_windup": False}),
 ]
 
 
@@ -344,7 +350,7 @@ def test_interpreted_path_matches_the_numpy_formulas_per_tick(
         assert isinstance(a.signals["lyapunov"], float) and a.signals["lyapunov"] == (
             ref_ctrl.lyapunov()
         )
-    for attr in ("W", "V", "m", "c", "psi", "integral"):
+    for attr in ("W", "V", "m", "c", "psi", "integral", "xi"):
         if hasattr(spec_ctrl, attr):
             assert rel_err(getattr(ref_ctrl, attr), getattr(spec_ctrl, attr)) <= 1e-12, attr
 
@@ -596,7 +602,7 @@ def test_a_subclass_that_overrides_compute_is_called(dual_arm: Robot) -> None:
     assert make_controller("bsc", Nominal(dual_arm), path="numpy").path == "numpy"
     # the numpy path reads and adapts the same state buffers: reset and seeds behave alike
     a, b = make_controller("hsmnn", nominal, path="interpreted"), HSMNN(nominal, path="numpy")
-    for attr in ("W", "V", "m", "c", "psi", "integral"):
+    for attr in ("W", "V", "m", "c", "psi", "integral", "xi"):
         np.testing.assert_array_equal(getattr(a, attr), getattr(b, attr))
 
 

@@ -62,6 +62,15 @@ from ..reference import ReferenceSample
 from ._params import gain, integer, number
 from .base import Measurement
 from .kinematic import KinematicOutput
+from .saturation import (
+    MARGIN,
+    SaturationParams,
+    effort_vector,
+    project_ball,
+    reachable,
+    saturate,
+    saturation_deficit,
+)
 from .tracking import TrackingController, TrackingParams, Vec, frobenius, is_case_a, neutral_inertia
 
 _crba = pin.crba
@@ -75,8 +84,12 @@ def logistic(h: np.ndarray) -> np.ndarray:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class NNParams(TrackingParams):
+class NNParams(SaturationParams, TrackingParams):
     """Parameters of the Fierro-Lewis NN controller (see the module docstring).
+
+    The saturation-aware fields (:class:`~.saturation.SaturationParams`): ``anti_windup``,
+    ``effort_limit``, ``K_xi`` and ``weight_bound`` (the ball of ``W``; None: ``2 |Bbar| E``,
+    infinite without effort limits).
 
     ``None`` fields take robot-dependent defaults (ours): ``hidden`` 80 neurons with
     arms (Case A), 10 base-only (Case B); ``K4`` = 20 s^-1 (Case A) or 10 s^-1 (Case B)
@@ -131,6 +144,12 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         assert p.hidden is not None
         self.hidden = p.hidden
         self.K4 = self._vector("K4", self.n, self.eta_description)
+        self.effort = effort_vector(p.effort_limit, self.n, f"actuator of {self.robot.name}")
+        self.Bbar = np.array(self.nominal.Bbar, dtype=float)
+        g = reachable(self.Bbar, self.effort)
+        self.weight_bound = (
+            p.weight_bound if p.weight_bound is not None else MARGIN * float(np.sqrt(g @ g))
+        )
 
     def _dims(self) -> dict[str, int]:
         return {"hidden": self.hidden, "n_x": self.n_x}
@@ -138,7 +157,10 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
     def _layout(self, lay: Layout) -> None:
         lay.set(tick.NHID, self.hidden)
         lay.set(tick.NX, self.n_x)
-        lay.floats(tick.W_GV, self.K4)
+        p = self.params
+        lay.set(tick.FLAGS, tick.ANTI_WINDUP * p.anti_windup)
+        bounds = [p.K_xi, self.weight_bound]
+        lay.floats(tick.W_GV, np.concatenate([self.K4, self.effort, self.Bbar.ravel(), bounds]))
 
     def _reset_states(self) -> None:
         # W and V are views of the tick buffer (on the numpy path too), updated in place
@@ -146,19 +168,24 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         rng = np.random.default_rng(p.seed)
         assert p.hidden is not None
         hid, n = p.hidden, self.n
-        W, V = self._states["W"], self._states["V"]
+        W, V, xi = self._states["W"], self._states["V"], self._states["xi"]
+        self.xi = self._view(tick.W_X, xi.start, n)
+        self.xi[...] = 0.0
         self.W = self._view(tick.W_X, W.start, W.stop - W.start).reshape(hid, n)
         self.V = self._view(tick.W_X, V.start, V.stop - V.start).reshape(self.n_x, hid)
         self.W[...] = 0.0
         self.V[...] = rng.uniform(-p.V_init, p.V_init, size=(self.n_x, hid))
-        self._rates: tuple[np.ndarray, np.ndarray] | None = None
+        self._rates: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._ip[tick.RATES] = 0
 
     def _integrate(self, dt: float) -> None:
         if self._rates is not None:
-            W_dot, V_dot = self._rates
+            W_dot, V_dot, xi_dot = self._rates
+            self.xi += dt * xi_dot
             self.W += dt * W_dot
             self.V += dt * V_dot
+            if self.params.anti_windup:  # projection (inactive inside the ball)
+                project_ball(self.W, self.weight_bound)
 
     def _tick_inputs(self, eta: Vec, q: Vec) -> tuple[Vec, ...]:
         return (_crba(self._model, self._data, q),)
@@ -178,10 +205,16 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         Z_norm = float(np.hypot(W_norm, V_norm))
         tau_bar = f_hat + self.K4 * e + p.K_Z * (Z_norm + p.Z_M) * e
         tau = self.Bbar_inv @ tau_bar
+        Mbar = self.nominal.mass(state.q)
+        xi = self.xi.copy()
+        xi_dot = np.zeros(self.n)
+        if p.anti_windup:  # the command saturated; e_s - xi drives the adaptation
+            tau, dtau, clipped = saturate(tau, self.effort)
+            xi_dot = -p.K_xi * xi - saturation_deficit(Mbar, self.Bbar, dtau, clipped)
+            e = e - xi
         e_norm = frobenius(e)
         W_dot = p.F * (np.outer(sig - dsig * h, e) - p.kappa * e_norm * self.W)
         V_dot = p.G * (np.outer(x, dsig * (self.W @ e)) - p.kappa * e_norm * self.V)
-        self._rates = (W_dot, V_dot)
-        Mbar = self.nominal.mass(state.q)
-        lyap = kin.lyapunov + 0.5 * float(e @ Mbar @ e)
-        return tau, {"f_hat": f_hat, "W_norm": W_norm, "V_norm": V_norm}, lyap
+        self._rates = (W_dot, V_dot, xi_dot)
+        lyap = kin.lyapunov + 0.5 * float(kin.e_s @ Mbar @ kin.e_s)
+        return tau, {"f_hat": f_hat, "xi": xi, "W_norm": W_norm, "V_norm": V_norm}, lyap

@@ -96,6 +96,15 @@ from ..reference import ReferenceSample
 from ._params import choice, flag, gain, integer, number
 from .base import Measurement
 from .kinematic import KinematicOutput
+from .saturation import (
+    MARGIN,
+    SaturationParams,
+    effort_vector,
+    project_ball,
+    reachable,
+    saturate,
+    saturation_deficit,
+)
 from .tracking import (
     TrackingController,
     TrackingParams,
@@ -147,8 +156,12 @@ def rbf_layer(
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class SMNNParams(TrackingParams):
+class SMNNParams(SaturationParams, TrackingParams):
     """Parameters of SMNN (and, with ``k_v``, of HSMNN); see the module docstring.
+
+    The saturation-aware fields (:class:`~.saturation.SaturationParams`: ``anti_windup``,
+    ``effort_limit``, ``K_xi``, ``weight_bound``) and ``psi_max``, the switching gain's
+    bound (None: ``2 max |Mbar_0^-1 Bbar| E``, infinite without effort limits).
 
     ``hidden = None`` gives 10 neurons with arms (Case A, net 6-10-6), 6 base-only
     (Case B, net 2-6-2). ``n_inputs`` / ``n_outputs`` may be given to assert the network
@@ -177,6 +190,7 @@ class SMNNParams(TrackingParams):
     seed: int = integer(0, low=0)
     kinematic_feedforward: bool = flag(True)
     model_feedforward: bool = flag(False)
+    psi_max: float | None = number(None, optional=True)
 
     def _check(self) -> None:
         super()._check()
@@ -194,7 +208,9 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
 
     params: SMNNParams
     #: the logged signals in the order of the numpy path's
-    signal_order = ("S", "psi", "U_nn", "U_s", "W_norm", "V_norm", "m_norm", "c_min", "layer")
+    signal_order = (
+        *("S", "psi", "U_nn", "U_s", "W_norm", "V_norm", "m_norm", "c_min", "layer", "xi"),
+    )
 
     def _proportional_gain(self) -> np.ndarray:
         """``k_v`` of eq. (22); zero for SMNN."""
@@ -212,6 +228,20 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
         self.hidden = p.hidden
         self.lam = self._vector("lambda_", self.n, self.eta_description)
         self.k_v = self._proportional_gain()
+        self._saturation_setup()
+
+    def _saturation_setup(self) -> None:
+        """The effort limits, ``Bbar`` and the projection bounds (:mod:`.saturation`)."""
+        p = self.params
+        self.effort = effort_vector(p.effort_limit, self.n, f"actuator of {self.robot.name}")
+        self.Bbar = np.array(self.nominal.Bbar, dtype=float)
+        robot = self.robot
+        Mbar0 = self.nominal.mass(robot.configuration(robot.neutral_coordinates()))
+        a = reachable(np.linalg.solve(Mbar0, self.Bbar), self.effort)
+        self.weight_bound = (
+            p.weight_bound if p.weight_bound is not None else MARGIN * float(np.sqrt(a @ a))
+        )
+        self.psi_max = p.psi_max if p.psi_max is not None else MARGIN * float(np.max(a))
 
     def _dims(self) -> dict[str, int]:
         return {"hidden": self.hidden}
@@ -224,9 +254,13 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
             tick.FLAGS,
             tick.SAMPLED_LAYER * p.sampled_layer
             + tick.KINEMATIC_FF * p.kinematic_feedforward
-            + tick.MODEL_FF * p.model_feedforward,
+            + tick.MODEL_FF * p.model_feedforward
+            + tick.ANTI_WINDUP * p.anti_windup,
         )
-        lay.floats(tick.W_GV, np.concatenate([self.lam, self.k_v]))
+        bounds = [p.K_xi, self.weight_bound, self.psi_max]
+        lay.floats(
+            tick.W_GV, np.concatenate([self.lam, self.k_v, self.effort, self.Bbar.ravel(), bounds])
+        )
         self._no_bias = np.zeros(n)
         self._model_ff = p.model_feedforward
 
@@ -250,6 +284,7 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
             sl = at[name]
             return self._view(tick.W_X, sl.start, sl.stop - sl.start)
 
+        self.xi = view("xi")
         self.integral = view("integral")
         self.W = view("W").reshape(n, k)
         self.V = view("V").reshape(k, n)
@@ -262,21 +297,27 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
         self.c[...] = p.c_init
         self.psi = float(p.psi_init)
         self.integral[...] = 0.0
+        self.xi[...] = 0.0
         self._rates: (
-            tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None
+            tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]
+            | None
         ) = None
         self._ip[tick.RATES] = 0
 
     def _integrate(self, dt: float) -> None:
         if self._rates is None:
             return
-        dI, dW, dV, dm, dc, dpsi = self._rates
+        dI, dW, dV, dm, dc, dpsi, dxi = self._rates
+        self.xi += dt * dxi
         self.integral += dt * dI
         self.W += dt * dW
         self.V += dt * dV
         self.m += dt * dm
         self.c[...] = np.maximum(self.c + dt * dc, self.params.c_min)
         self.psi = self.psi + dt * dpsi
+        if self.params.anti_windup:  # projection (inactive inside the balls)
+            project_ball(self.W, self.weight_bound)
+            self.psi = min(self.psi, self.psi_max)
 
     def _run_tick(self, dt: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:
         # the base class's tick with its _tick_inputs written out (this runs once per control
@@ -307,15 +348,23 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
         if p.model_feedforward:
             generalized = generalized + self.nominal.bias(state.q, state.eta)
         tau = self.Bbar_inv @ generalized
+        xi = self.xi.copy()
+        z, dxi = S, np.zeros(self.n)
+        if p.anti_windup:  # the command saturated; z = S - xi drives the adaptation
+            tau, dtau, clipped = saturate(tau, self.effort)
+            du = saturation_deficit(Mbar, self.Bbar, dtau, clipped)
+            z = S - xi
+            dxi = -p.K_xi * xi - du
 
-        back = self.W.T @ S  # (S^T W)^T, k entries
+        back = self.W.T @ z  # (z^T W)^T, k entries
         self._rates = (
             e_s,
-            p.eta1 * np.outer(S, sigma),
+            p.eta1 * np.outer(z, sigma),
             p.eta2 * np.outer(sigma_v * back, e_s),
             p.eta3 * sigma_m * back,
             p.eta4 * sigma_c * back,
-            p.eta5 * float(S @ sw),
+            p.eta5 * float(z @ switch(z, p.switching, layer)),
+            dxi,
         )
         lyap = kin.lyapunov + velocity_error_energy(e_s, Mbar, self.block_mask) + 0.5 * float(S @ S)
         signals: dict[str, np.ndarray | float] = {
@@ -328,5 +377,6 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
             "m_norm": frobenius(self.m),
             "c_min": float(np.min(self.c)),
             "layer": layer,
+            "xi": xi,
         }
         return tau, signals, lyap

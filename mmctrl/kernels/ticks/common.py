@@ -65,7 +65,7 @@ from typing import Any
 import numpy as np
 
 from ..layout import BASE_WIDTH, Layout, Segments
-from ..sparse import OK, SPARSE, N
+from ..sparse import OK, SPARSE, N, cholesky_solve, matvec
 
 #: a float64 (or int64) vector: the kernels' flat arguments
 Vec = np.ndarray
@@ -126,10 +126,14 @@ __all__ = [
     "W_PAR",
     "W_TMP",
     "W_X",
+    "ANTI_WINDUP",
     "block_energy",
     "coupling",
     "kanayama_turn",
     "kinematics",
+    "project_ball",
+    "saturate_command",
+    "saturation_deficit",
     "sinc_and_derivative",
     "solve_block",
     "speed_command",
@@ -241,6 +245,7 @@ class Spec:
 KANAYAMA, TSAI = 0, 1  # LAW
 SGN, TANH, SAT = 0, 1, 2  # SWITCH
 SAMPLED_LAYER, KINEMATIC_FF, MODEL_FF = 1, 2, 4  # FLAGS bits of SMNN
+ANTI_WINDUP = 8  # FLAGS bit of NN and SMNN: saturation-aware adaptation (controllers.saturation)
 CROSS_TERM, INTERACTION = 1, 2  # FLAGS bits of BSC
 
 TWO_PI = 2.0 * math.pi
@@ -333,6 +338,49 @@ def sinc_and_derivative(x: float) -> tuple[float, float]:
     if math.fabs(x) < SERIES_LIMIT:
         return 1.0 - x2 / 6.0 + x2 * x2 / 120.0, x * (-1.0 / 3.0 + x2 * (1.0 / 30.0 - x2 / 840.0))
     return math.sin(x) / x, (x * math.cos(x) - math.sin(x)) / x2
+
+
+def saturate_command(out: Vec, n: int, w: Vec, lim: int, dtau: int) -> bool:
+    """``out[:n] <- sat_E(out[:n])`` with the limits ``E = w[lim:lim+n]``, the deficit
+    ``sat_E(tau) - tau`` into ``w[dtau:dtau+n]``; whether any entry was clipped (a NaN
+    passes, unclipped). :func:`mmctrl.controllers.saturation.saturate` in loops."""
+    clipped = False
+    for i in range(n):
+        t = out[i]
+        E = w[lim + i]
+        s = t
+        if t > E:
+            s = E
+            clipped = True
+        elif t < -E:
+            s = -E
+            clipped = True
+        w[dtau + i] = s - t
+        out[i] = s
+    return clipped
+
+
+def saturation_deficit(w: Vec, mb: int, bb: int, dtau: int, n: int, work: int, du: int) -> int:
+    """``w[du:du+n] = Mbar^-1 Bbar Delta tau`` (``Mbar`` at ``w[mb]``, ``Bbar`` at ``w[bb]``,
+    row-major, ``Delta tau`` at ``w[dtau]``) by a Cholesky solve on a copy in
+    ``w[work:work+n*n+n]``; :data:`SINGULAR` if ``Mbar`` is not positive definite."""
+    rhs = work + n * n
+    matvec(w, bb, n, w, dtau, w, rhs)
+    for i in range(n * n):
+        w[work + i] = w[mb + i]
+    if cholesky_solve(w, work, rhs, n, w, du) != OK:
+        return SINGULAR
+    return OK
+
+
+def project_ball(w: Vec, start: int, size: int, bound: float) -> None:
+    """``w[start:start+size] *= min(1, bound / |.|)``: onto the Euclidean ball of radius
+    ``bound`` (only the norm is read inside it)."""
+    norm = math.sqrt(sum_squares(w, start, size))
+    if norm > bound:
+        f = bound / norm
+        for i in range(start, start + size):
+            w[i] = w[i] * f
 
 
 def block_energy(ip: Vec, w: Vec, m0: int, x: Vec, x0: int) -> float:

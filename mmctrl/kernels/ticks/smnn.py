@@ -7,9 +7,17 @@ import math
 from ..layout import Segments
 from ..sparse import matvec, reduce
 from . import common as tick
-from .common import Vec, block_energy, kinematics, sum_squares
+from .common import (
+    Vec,
+    block_energy,
+    kinematics,
+    project_ball,
+    saturate_command,
+    saturation_deficit,
+    sum_squares,
+)
 
-__all__ = ["SPEC", "smnn_tick"]
+__all__ = ["SPEC", "smnn_tick", "switch_value"]
 
 #: the SMNN tick's declaration: W_PAR holds these SMNNParams fields in this order; the
 #: states (their rates at W_DX, the same layout) with ``c`` and ``psi`` last (the tick
@@ -17,9 +25,10 @@ __all__ = ["SPEC", "smnn_tick"]
 SPEC = tick.Spec(
     "smnn_tick",
     parameters=("eta1", "eta2", "eta3", "eta4", "eta5", "boundary_layer", "c_min"),
-    extras=Segments(("S", "n"), ("U_nn", "n"), ("U_s", "n")),
+    extras=Segments(("S", "n"), ("U_nn", "n"), ("U_s", "n"), ("xi", "n")),
     scalars=(*tick.SCALARS, "psi", "W_norm", "V_norm", "m_norm", "c_min", "layer"),
     states=Segments(
+        ("xi", "n"),
         ("integral", "n"),
         ("W", "n * hidden"),
         ("V", "hidden * n"),
@@ -35,15 +44,42 @@ SPEC = tick.Spec(
         ("sw", "n"),
         ("U", "n"),
         ("generalized", "n"),
+        ("z", "n"),
+        ("dtau", "n"),
+        ("du", "n"),
+        ("work", "n * n + n"),
     ),
 )
 P_ETA1, P_ETA2, P_ETA3, P_ETA4, P_ETA5, P_LAYER, P_CMIN = range(len(SPEC.parameters))
 F_PSI, F_WNORM, F_VNORM, F_MNORM, F_CMIN, F_LAYER = range(len(tick.SCALARS), len(SPEC.scalars))
-#: the own header slots (Spec): the offsets of S, U_nn, U_s in ``out``, of the
+#: the own header slots (Spec): the offsets of S, U_nn, U_s, xi in ``out``, of the
 #: states within W_X (and W_DX), of the scratch within W_TMP
-O_S, O_UNN, O_US = SPEC.out_slots.values()
-X_INTEGRAL, X_W, X_V, X_M, X_C, X_PSI = SPEC.state_slots.values()
-T_SIG, T_SIGV, T_SIGC, T_BACK, T_SW, T_U, T_GEN = SPEC.scratch_slots.values()
+O_S, O_UNN, O_US, O_XI = SPEC.out_slots.values()
+X_XI, X_INTEGRAL, X_W, X_V, X_M, X_C, X_PSI = SPEC.state_slots.values()
+T_SIG, T_SIGV, T_SIGC, T_BACK, T_SW, T_U, T_GEN, T_Z, T_DTAU, T_DU, T_WORK = (
+    SPEC.scratch_slots.values()
+)
+
+
+def switch_value(kind: int, S: float, layer: float) -> float:
+    """``sw(S)`` of the switching term (``kind``: :data:`~.common.SAT`, ``TANH`` or ``SGN``;
+    ``layer``: the boundary layer phi); :func:`mmctrl.controllers.smnn.switch` per entry."""
+    if kind == tick.SAT:
+        y = S / layer
+        if y < -1.0:
+            y = -1.0
+        elif y > 1.0:
+            y = 1.0
+        return y
+    if kind == tick.TANH:
+        return math.tanh(S / layer)
+    if S > 0.0:
+        return 1.0
+    if S < 0.0:
+        return -1.0
+    if S == 0.0:
+        return 0.0
+    return S  # NaN, as np.sign
 
 
 def smnn_tick(
@@ -52,9 +88,9 @@ def smnn_tick(
     """The SMNN / HSMNN tick (see :mod:`.smnn`): Euler step of the states, then eq. (21)/(22).
 
     ``dt < 0`` on the first tick after a reset. States in ``w`` at ``W_X`` (rates at
-    ``W_DX``, same layout): the surface integral (n), ``W`` (n x k), ``V`` (k x n), ``m``,
+    ``W_DX``, same layout): the auxiliary state xi (n), the surface integral (n), ``W`` (n x k), ``V`` (k x n), ``m``,
     ``c`` (k each), ``psi``. ``M``: crba at q; ``bias``: the reduced ``Cbar eta + Gbar``
-    (read only with ``model_feedforward``). ``out`` extras: S, U_nn, U_s (n each); scalars:
+    (read only with ``model_feedforward``). ``out`` extras: S, U_nn, U_s, xi (n each); scalars:
     V_kin, lyapunov, psi, W_norm, V_norm, m_norm, c_min, layer. ``ip``: the tick's
     :data:`~.common.TICK` header and index maps; ``coords`` (nv): the measured coordinates;
     ``ref``: the reference row.
@@ -67,9 +103,15 @@ def smnn_tick(
     om, dm = x0 + ip[X_M], d0 + ip[X_M]
     oc, dc = x0 + ip[X_C], d0 + ip[X_C]
     ops, dps = x0 + ip[X_PSI], d0 + ip[X_PSI]
+    oxi, dxi = x0 + ip[X_XI], d0 + ip[X_XI]
     par = ip[tick.W_PAR]
+    flags = ip[tick.FLAGS]
+    aw = (flags & tick.ANTI_WINDUP) != 0
+    gv = ip[tick.W_GV]  # lambda, k_v, E (n each), Bbar (n x n), K_xi, W_max, psi_max
+    lim, bb = gv + 2 * n, gv + 3 * n
+    K_xi, W_max, psi_max = w[bb + n * n], w[bb + n * n + 1], w[bb + n * n + 2]
     if dt >= 0.0 and ip[tick.RATES] == 1:
-        for i in range(ip[X_C]):  # the segments before c: integral, W, V, m
+        for i in range(ip[X_C]):  # the segments before c: xi, integral, W, V, m
             w[x0 + i] = w[x0 + i] + dt * w[d0 + i]
         c_min = w[par + P_CMIN]
         for j in range(k):
@@ -78,16 +120,20 @@ def smnn_tick(
                 cj = c_min
             w[oc + j] = cj
         w[ops] = w[ops] + dt * w[dps]
+        if aw:  # projection: W onto its ball, psi below psi_max (inactive inside)
+            project_ball(w, oW, n * k, W_max)
+            if w[ops] > psi_max:
+                w[ops] = psi_max
     status = kinematics(ip, w, coords, eta, ref, out)
     if status != tick.OK:
         return status
     oes, ovd = ip[tick.O_ES], ip[tick.O_VD]
     oS, of = ip[O_S], ip[tick.O_F]
     oU, oUs = ip[O_UNN], ip[O_US]
-    gv = ip[tick.W_GV]  # lambda (n) then k_v (n)
     t0 = ip[tick.W_TMP]  # sigma, sigma_v, sigma_c, back (k each), sw, U, generalized (n each)
     sg, sv, sc, bk = t0 + ip[T_SIG], t0 + ip[T_SIGV], t0 + ip[T_SIGC], t0 + ip[T_BACK]
     sw, uu, gen = t0 + ip[T_SW], t0 + ip[T_U], t0 + ip[T_GEN]
+    tz, tdt, tdu, work = t0 + ip[T_Z], t0 + ip[T_DTAU], t0 + ip[T_DU], t0 + ip[T_WORK]
     ss = 0.0
     for i in range(n):  # sliding surface, eq. (14)
         S = out[oes + i] + w[gv + i] * w[oI + i]
@@ -109,7 +155,6 @@ def smnn_tick(
         for j in range(k):
             acc += w[oW + i * k + j] * w[sg + j]
         out[oU + i] = acc
-    flags = ip[tick.FLAGS]
     psi = w[ops]
     layer = w[par + P_LAYER]
     if dt >= 0.0 and (flags & tick.SAMPLED_LAYER) != 0:
@@ -117,27 +162,9 @@ def smnn_tick(
         if wide > layer:
             layer = wide
     kind = ip[tick.SWITCH]
-    s_sw = 0.0
     for i in range(n):
-        S = out[oS + i]
-        if kind == tick.SAT:
-            y = S / layer
-            if y < -1.0:
-                y = -1.0
-            elif y > 1.0:
-                y = 1.0
-        elif kind == tick.TANH:
-            y = math.tanh(S / layer)
-        elif S > 0.0:
-            y = 1.0
-        elif S < 0.0:
-            y = -1.0
-        elif S == 0.0:
-            y = 0.0
-        else:
-            y = S  # NaN, as np.sign
+        y = switch_value(kind, out[oS + i], layer)
         w[sw + i] = y
-        s_sw += S * y
         out[oUs + i] = psi * y
     for i in range(n):
         es = out[oes + i]
@@ -152,19 +179,37 @@ def smnn_tick(
         for i in range(n):
             w[gen + i] = w[gen + i] + bias[i]
     matvec(w, ip[tick.W_BINV], n, w, gen, out, 0)
-    # rates of eqs. (29)-(31) for the next tick
+    oxo = ip[O_XI]
+    for i in range(n):
+        out[oxo + i] = w[oxi + i]
+    if aw:  # the command saturated, the deficit through the model (controllers.saturation)
+        if saturate_command(out, n, w, lim, tdt):
+            if saturation_deficit(w, mb, bb, tdt, n, work, tdu) != tick.OK:
+                return tick.SINGULAR
+        else:
+            for i in range(n):
+                w[tdu + i] = 0.0
+        for i in range(n):  # z = S - xi drives the adaptation; xi' = -K_xi xi - du
+            w[tz + i] = out[oS + i] - w[oxi + i]
+            w[dxi + i] = -K_xi * w[oxi + i] - w[tdu + i]
+    else:
+        for i in range(n):
+            w[tz + i] = out[oS + i]
+    # rates of eqs. (29)-(31) for the next tick, driven by z (S when nothing saturated)
     eta1, eta2, eta3 = w[par + P_ETA1], w[par + P_ETA2], w[par + P_ETA3]
     eta4, eta5 = w[par + P_ETA4], w[par + P_ETA5]
-    for j in range(k):  # back = W^T S
+    for j in range(k):  # back = W^T z
         acc = 0.0
         for i in range(n):
-            acc += w[oW + i * k + j] * out[oS + i]
+            acc += w[oW + i * k + j] * w[tz + i]
         w[bk + j] = acc
+    s_sw = 0.0
     for i in range(n):
         w[dI + i] = out[oes + i]
-        S = out[oS + i]
+        z = w[tz + i]
+        s_sw += z * switch_value(kind, z, layer)
         for j in range(k):
-            w[dW + i * k + j] = eta1 * (S * w[sg + j])
+            w[dW + i * k + j] = eta1 * (z * w[sg + j])
     for j in range(k):
         row = w[sv + j] * w[bk + j]
         for i in range(n):
