@@ -1035,9 +1035,13 @@ class Scenario:
 
         params = self.controller_params(name)
         entry = CONTROLLERS.get(name)
-        takes_seed = entry is not None and "seed" in {f.name for f in dataclasses.fields(entry[1])}
-        if takes_seed and "seed" in self.table and "seed" not in params:
+        fields = {f.name for f in dataclasses.fields(entry[1])} if entry is not None else set()
+        if "seed" in fields and "seed" in self.table and "seed" not in params:
             params["seed"] = self.table["seed"]
+        if "effort_limit" in fields and "effort_limit" not in params:
+            # the controller knows its actuators' nominal effort limits (controllers.saturation)
+            effort = self.actuators(nominal.robot).effort.tolist()
+            params["effort_limit"] = [None if math.isinf(e) else e for e in effort]
         try:
             return make_controller(name, nominal, **params)
         except MmctrlError as exc:

@@ -211,8 +211,9 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         if p.anti_windup:  # the command saturated; e_s - xi drives the adaptation
             tau, dtau, clipped = saturate(tau, self.effort)
             xi_dot = -p.K_xi * xi - saturation_deficit(Mbar, self.Bbar, dtau, clipped)
+        e_norm = frobenius(e)  # e-modification with the measured error (not e_s - xi)
+        if p.anti_windup:
             e = e - xi
-        e_norm = frobenius(e)
         W_dot = p.F * (np.outer(sig - dsig * h, e) - p.kappa * e_norm * self.W)
         V_dot = p.G * (np.outer(x, dsig * (self.W @ e)) - p.kappa * e_norm * self.V)
         self._rates = (W_dot, V_dot, xi_dot)

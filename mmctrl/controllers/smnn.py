@@ -160,8 +160,9 @@ class SMNNParams(SaturationParams, TrackingParams):
     """Parameters of SMNN (and, with ``k_v``, of HSMNN); see the module docstring.
 
     The saturation-aware fields (:class:`~.saturation.SaturationParams`: ``anti_windup``,
-    ``effort_limit``, ``K_xi``, ``weight_bound``) and ``psi_max``, the switching gain's
-    bound (None: ``2 max |Mbar_0^-1 Bbar| E``, infinite without effort limits).
+    ``effort_limit``, ``K_xi``, ``weight_bound``: the radius of each row of ``W``, None:
+    ``2 a_i`` with ``a = |Mbar_0^-1 Bbar| E``) and ``psi_max``, the switching gain's bound
+    (None: ``2 min(a)``); both infinite without effort limits.
 
     ``hidden = None`` gives 10 neurons with arms (Case A, net 6-10-6), 6 base-only
     (Case B, net 2-6-2). ``n_inputs`` / ``n_outputs`` may be given to assert the network
@@ -238,10 +239,8 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
         robot = self.robot
         Mbar0 = self.nominal.mass(robot.configuration(robot.neutral_coordinates()))
         a = reachable(np.linalg.solve(Mbar0, self.Bbar), self.effort)
-        self.weight_bound = (
-            p.weight_bound if p.weight_bound is not None else MARGIN * float(np.sqrt(a @ a))
-        )
-        self.psi_max = p.psi_max if p.psi_max is not None else MARGIN * float(np.max(a))
+        self.weight_bound = np.full(self.n, p.weight_bound) if p.weight_bound else MARGIN * a
+        self.psi_max = p.psi_max if p.psi_max is not None else MARGIN * float(np.min(a))
 
     def _dims(self) -> dict[str, int]:
         return {"hidden": self.hidden}
@@ -257,7 +256,7 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
             + tick.MODEL_FF * p.model_feedforward
             + tick.ANTI_WINDUP * p.anti_windup,
         )
-        bounds = [p.K_xi, self.weight_bound, self.psi_max]
+        bounds = [p.K_xi, self.psi_max, *self.weight_bound]
         lay.floats(
             tick.W_GV, np.concatenate([self.lam, self.k_v, self.effort, self.Bbar.ravel(), bounds])
         )
@@ -316,7 +315,8 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
         self.c[...] = np.maximum(self.c + dt * dc, self.params.c_min)
         self.psi = self.psi + dt * dpsi
         if self.params.anti_windup:  # projection (inactive inside the balls)
-            project_ball(self.W, self.weight_bound)
+            for row, bound in zip(self.W, self.weight_bound.tolist()):
+                project_ball(row, bound)
             self.psi = min(self.psi, self.psi_max)
 
     def _run_tick(self, dt: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:
@@ -349,7 +349,7 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
             generalized = generalized + self.nominal.bias(state.q, state.eta)
         tau = self.Bbar_inv @ generalized
         xi = self.xi.copy()
-        z, dxi = S, np.zeros(self.n)
+        z, dxi, clipped = S, np.zeros(self.n), False
         if p.anti_windup:  # the command saturated; z = S - xi drives the adaptation
             tau, dtau, clipped = saturate(tau, self.effort)
             du = saturation_deficit(Mbar, self.Bbar, dtau, clipped)
@@ -358,7 +358,7 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
 
         back = self.W.T @ z  # (z^T W)^T, k entries
         self._rates = (
-            e_s,
+            np.zeros(self.n) if clipped else e_s,  # the surface's integral, clamped
             p.eta1 * np.outer(z, sigma),
             p.eta2 * np.outer(sigma_v * back, e_s),
             p.eta3 * sigma_m * back,

@@ -130,9 +130,9 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
     else:
         for i in range(n):
             w[ea + i] = out[oes + i]
-    ee = 0.0
+    ee = 0.0  # e-modification with the measured error |e_s| (not e_s - xi)
     for i in range(n):
-        e = w[ea + i]
+        e = out[oes + i]
         ee += e * e
     ke = kappa * math.sqrt(ee)
     for j in range(hid):

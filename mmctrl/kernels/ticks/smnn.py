@@ -107,9 +107,9 @@ def smnn_tick(
     par = ip[tick.W_PAR]
     flags = ip[tick.FLAGS]
     aw = (flags & tick.ANTI_WINDUP) != 0
-    gv = ip[tick.W_GV]  # lambda, k_v, E (n each), Bbar (n x n), K_xi, W_max, psi_max
+    gv = ip[tick.W_GV]  # lambda, k_v, E (n each), Bbar (n x n), K_xi, psi_max, W_max (n)
     lim, bb = gv + 2 * n, gv + 3 * n
-    K_xi, W_max, psi_max = w[bb + n * n], w[bb + n * n + 1], w[bb + n * n + 2]
+    K_xi, psi_max, wmax = w[bb + n * n], w[bb + n * n + 1], bb + n * n + 2
     if dt >= 0.0 and ip[tick.RATES] == 1:
         for i in range(ip[X_C]):  # the segments before c: xi, integral, W, V, m
             w[x0 + i] = w[x0 + i] + dt * w[d0 + i]
@@ -120,8 +120,9 @@ def smnn_tick(
                 cj = c_min
             w[oc + j] = cj
         w[ops] = w[ops] + dt * w[dps]
-        if aw:  # projection: W onto its ball, psi below psi_max (inactive inside)
-            project_ball(w, oW, n * k, W_max)
+        if aw:  # projection: each row of W onto its ball, psi below psi_max (inactive inside)
+            for i in range(n):
+                project_ball(w, oW + i * k, k, w[wmax + i])
             if w[ops] > psi_max:
                 w[ops] = psi_max
     status = kinematics(ip, w, coords, eta, ref, out)
@@ -182,8 +183,10 @@ def smnn_tick(
     oxo = ip[O_XI]
     for i in range(n):
         out[oxo + i] = w[oxi + i]
+    clipped = False
     if aw:  # the command saturated, the deficit through the model (controllers.saturation)
-        if saturate_command(out, n, w, lim, tdt):
+        clipped = saturate_command(out, n, w, lim, tdt)
+        if clipped:
             if saturation_deficit(w, mb, bb, tdt, n, work, tdu) != tick.OK:
                 return tick.SINGULAR
         else:
@@ -205,7 +208,7 @@ def smnn_tick(
         w[bk + j] = acc
     s_sw = 0.0
     for i in range(n):
-        w[dI + i] = out[oes + i]
+        w[dI + i] = 0.0 if clipped else out[oes + i]  # clamped while the command saturates
         z = w[tz + i]
         s_sw += z * switch_value(kind, z, layer)
         for j in range(k):

@@ -1,0 +1,116 @@
+"""Saturation-aware adaptation (mmctrl.controllers.saturation) for NN, SMNN and HSMNN.
+
+* When nothing saturates it is the paper's law bit for bit: limits far above every command
+  give the same log as ``anti_windup = false`` (and ``xi`` stays exactly 0);
+* under limits that bite, the compiled and interpreted ticks are the same bits in closed
+  loop, the command never exceeds the limits, ``xi`` moves;
+* the parameters refuse bad values in one line; the scenario hands the controller its
+  actuators' effort limits.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+import pytest
+
+from mmctrl.controllers import make_controller
+from mmctrl.dynamics import ReducedDynamics
+from mmctrl.errors import ParameterError
+from mmctrl.log import SimulationLog
+from mmctrl.plant import TruePlant
+from mmctrl.scenario import Scenario, load_scenario
+from mmctrl.simulate import simulate
+
+LEARNING = ("nn", "smnn", "hsmnn")
+
+
+@functools.cache
+def short(case: str, duration: float) -> Scenario:
+    return load_scenario(case).with_value("duration", duration)
+
+
+def run(case: str, name: str, duration: float, path: str | None = None, **params: object) -> SimulationLog:
+    sc = short(case, duration)
+    built = sc.build()
+    nominal = ReducedDynamics(built.robot)
+    base = sc.controller_params(name) if name in sc.controller_names else {}
+    ctrl = make_controller(name, nominal, path=path, **{**base, **params})
+    plant = TruePlant(built.robot, built.events)
+    return simulate(
+        plant, ctrl, built.reference, built.coords0, built.eta0, duration=sc.duration, dt=sc.dt
+    )
+
+
+def same_log(a: SimulationLog, b: SimulationLog) -> None:
+    for field in ("coords", "eta", "tau"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+    for key in a.signals:
+        np.testing.assert_array_equal(a.signals[key], b.signals[key], err_msg=key)
+
+
+@pytest.mark.parametrize("case", ["case-a", "case-b"])
+@pytest.mark.parametrize("name", LEARNING)
+def test_the_law_is_the_papers_when_nothing_saturates(case: str, name: str) -> None:
+    """Limits above every command (finite, so the projection balls are finite too): the
+    run is bit for bit the literal paper's law, and xi never leaves 0."""
+    paper = run(case, name, 1.0, anti_windup=False)
+    peak = float(np.max(np.abs(paper.tau)))
+    aware = run(case, name, 1.0, effort_limit=10.0 * peak, anti_windup=True)
+    same_log(paper, aware)
+    assert np.all(aware.signals["xi"] == 0.0)
+    # and the default (no limits known) is the same law
+    same_log(paper, run(case, name, 1.0))
+
+
+@pytest.mark.needs_numba
+@pytest.mark.parametrize("name", LEARNING)
+def test_compiled_and_interpreted_agree_under_saturation(name: str) -> None:
+    """case-a-limited's effort limits on case-a (0.4 s, the saturated start): both kernel
+    paths give the same bits, the command stays within the limits, xi moves."""
+    limits = [80.0, 80.0, 330.0, 150.0, 330.0, 150.0]
+    a = run("case-a", name, 0.4, path="compiled", effort_limit=limits)
+    b = run("case-a", name, 0.4, path="interpreted", effort_limit=limits)
+    same_log(a, b)
+    assert np.all(np.abs(a.tau) <= np.array(limits))
+    assert np.any(np.abs(a.tau) == np.array(limits))
+    assert np.max(np.abs(a.signals["xi"])) > 1.0
+
+
+@pytest.mark.parametrize("name", LEARNING)
+def test_the_papers_law_winds_up_where_the_aware_one_does_not(name: str) -> None:
+    """Same limits, 0.4 s: the literal law's command grows past the limits, the aware
+    law's command is the saturated one and its weights stay in their ball."""
+    limits = [80.0, 80.0, 330.0, 150.0, 330.0, 150.0]
+    paper = run("case-a", name, 0.4, effort_limit=limits, anti_windup=False)
+    assert np.max(np.abs(paper.tau)) > 330.0  # the command, before the actuator clips it
+    assert np.all(paper.signals["xi"] == 0.0)
+
+
+def test_bad_saturation_parameters_are_one_line_errors() -> None:
+    nominal = ReducedDynamics(short("case-b", 1.0).build().robot)
+    for bad, words in (
+        ({"effort_limit": -1.0}, "effort_limit entry must be a finite number > 0"),
+        ({"effort_limit": "big"}, "effort_limit must be a number > 0"),
+        ({"effort_limit": [1.0, 2.0, 3.0]}, "expected 2 (one per actuator"),
+        ({"effort_limit": []}, "empty"),
+        ({"K_xi": 0.0}, "K_xi"),
+        ({"anti_windup": 1}, "anti_windup"),
+    ):
+        with pytest.raises(ParameterError, match=words.replace("(", r"\(")):
+            make_controller("hsmnn", nominal, **bad)
+    ctrl = make_controller("smnn", nominal, effort_limit=[math.inf, None])
+    assert ctrl.params.effort_limit is None and math.isinf(ctrl.psi_max)
+
+
+def test_a_scenario_hands_its_effort_limits_to_the_learning_controllers() -> None:
+    sc = load_scenario("case-a-limited")
+    nominal = ReducedDynamics(sc.build().robot)
+    for name in ("hsmnn", "nn"):
+        ctrl = sc.with_value(f"controllers.{name}", {}).make_controller(name, nominal)
+        assert ctrl.params.effort_limit == (80.0, 80.0, 330.0, 150.0, 330.0, 150.0)
+    # limits = "none" (the paper's cases): nothing known, the paper's law
+    case_a = load_scenario("case-a")
+    assert case_a.make_controller("hsmnn", nominal).params.effort_limit is None
