@@ -317,7 +317,6 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
         if self.params.anti_windup:  # projection (inactive inside the balls)
             for row, bound in zip(self.W, self.weight_bound.tolist()):
                 project_ball(row, bound)
-            self.psi = min(self.psi, self.psi_max)
 
     def _run_tick(self, dt: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:
         # the base class's tick with its _tick_inputs written out (this runs once per control
@@ -339,7 +338,8 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
         if dt is not None and p.sampled_layer:
             layer = max(layer, self.psi * dt)
         sw = switch(S, p.switching, layer)
-        U_s = self.psi * sw
+        U_s_gain = self.psi
+        U_s = U_s_gain * sw
         U = self.k_v * e_s + U_nn + U_s
         if p.kinematic_feedforward:
             U = U + kin.V_cd_dot + self.lam * e_s
@@ -366,10 +366,12 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
             p.eta5 * float(z @ switch(z, p.switching, layer)),
             dxi,
         )
+        if clipped and self.psi > self.psi_max:  # while the command saturates
+            self.psi = self.psi_max
         lyap = kin.lyapunov + velocity_error_energy(e_s, Mbar, self.block_mask) + 0.5 * float(S @ S)
         signals: dict[str, np.ndarray | float] = {
             "S": S,
-            "psi": self.psi,
+            "psi": U_s_gain,
             "U_nn": U_nn,
             "U_s": U_s,
             "W_norm": frobenius(self.W),

@@ -120,11 +120,9 @@ def smnn_tick(
                 cj = c_min
             w[oc + j] = cj
         w[ops] = w[ops] + dt * w[dps]
-        if aw:  # projection: each row of W onto its ball, psi below psi_max (inactive inside)
+        if aw:  # projection: each row of W onto its ball (inactive inside)
             for i in range(n):
                 project_ball(w, oW + i * k, k, w[wmax + i])
-            if w[ops] > psi_max:
-                w[ops] = psi_max
     status = kinematics(ip, w, coords, eta, ref, out)
     if status != tick.OK:
         return status
@@ -220,6 +218,8 @@ def smnn_tick(
         w[dm + j] = eta3 * -w[sv + j] * w[bk + j]
         w[dc + j] = eta4 * w[sc + j] * w[bk + j]
     w[dps] = eta5 * s_sw
+    if clipped and w[ops] > psi_max:  # while the command saturates, psi <= psi_max
+        w[ops] = psi_max
     ip[tick.RATES] = 1
     c_low = w[oc]  # np.min: NaN propagates
     for j in range(1, k):
