@@ -63,11 +63,14 @@ PINNED = {
             0.3431726410443394,
             "ok",
         ),
+        # re-pinned with the saturation-aware law (issue 24; the paper's law,
+        # anti_windup = false, gives the values pinned before: 873.1878089830483, ...,
+        # 12.80886193038389)
         "hsmnn": (
-            873.1878089830483,
-            27309.68137823833,
-            5234.878819469059,
-            12.80886193038389,
+            4.4244538808646094,
+            153.6239090125819,
+            4439.818022855301,
+            0.0008340633307250397,
             "ok",
         ),
     },
@@ -93,7 +96,7 @@ PINNED_READINGS = {
     "tiago-dual-circle": {
         # under its URDF limits (the default since the actuator issue), re-pinned with them
         "ctc": (23.983606181774064, 0.18235045513528444, 96.23989591365229),
-        "hsmnn": (1038.8778441980498, 114.83193226244418, 28182.86918722138),
+        "hsmnn": (48.20749979217275, 0.2925260972869429, 158.0483628934465),
     },
 }
 

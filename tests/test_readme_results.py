@@ -60,6 +60,26 @@ def printed(value: float, like: str) -> str:
     return f"{value:.{len(like.partition('.')[2])}f}"
 
 
+def PAPER(name: str) -> str:
+    """A README row of ``name`` run with ``anti_windup = false`` (the literal paper's law)."""
+    return f"{name} (paper's law)"
+
+
+def fresh_runs(scenario: str, rows: list[str]) -> dict[str, mmctrl.RunResult]:
+    """Fresh runs for README's rows: ``name`` as the scenario has it, ``PAPER(name)`` with
+    ``anti_windup = false``."""
+    sc = mmctrl.load_scenario(scenario)
+    plain = [r for r in rows if "(" not in r]
+    results = dict(mmctrl.run_scenario(sc, plain))
+    paper = [r.partition(" ")[0] for r in rows if "(" in r]
+    if paper:
+        for name in paper:
+            sc = sc.with_value(f"controllers.{name}.anti_windup", False)
+        for name, result in mmctrl.run_scenario(sc, paper).items():
+            results[PAPER(name)] = result
+    return results
+
+
 def test_printed_follows_the_readme_style():
     assert printed(3.504e-7, "3.4e-7") == "3.5e-7"
     assert printed(20.9756, "20.98") == "20.98" and printed(5700.2, "5700") == "5700"
@@ -71,8 +91,11 @@ def test_readme_has_both_tables():
     assert set(tables) == set(CASES.values())
     assert set(tables["case-a"]) == {"hsmnn", "bsc"}
     assert set(tables["case-b"]) == {"ctc", "nn", "smnn", "hsmnn"}
-    assert set(tables["case-a-limited"]) == {"hsmnn", "bsc"}
-    assert set(tables["tiago-dual-realistic"]) == {"ctc", "nn", "smnn", "hsmnn"}
+    assert set(tables["case-a-limited"]) == {"hsmnn", PAPER("hsmnn"), "bsc"}
+    assert set(tables["tiago-dual-realistic"]) == {
+        "ctc",
+        *(x for name in ("nn", "smnn", "hsmnn") for x in (name, PAPER(name))),
+    }
     for rows in tables.values():
         for row in rows.values():
             assert set(row) == set(COLUMNS.values())
@@ -82,7 +105,7 @@ def test_readme_has_both_tables():
 @pytest.mark.parametrize("scenario", sorted(CASES.values()))
 def test_readme_numbers_match_fresh_runs(scenario):
     table = readme_tables(README.read_text())[scenario]
-    results = mmctrl.run_scenario(mmctrl.load_scenario(scenario), list(table))
+    results = fresh_runs(scenario, list(table))
     wrong = []
     for name, row in table.items():
         assert results[name].status == "ok"

@@ -19,14 +19,17 @@ Two standard remedies, together (docs/controllers.md, "Saturation-aware adaptati
   error dynamics plus ``K_xi xi``. The adaptation laws are driven by ``e_s - xi`` (NN) or
   ``S - xi`` (SMNN, HSMNN) in place of ``e_s`` / ``S``; the command itself is the paper's.
 * **Parameter projection** onto balls (Ioannou & Sun, *Robust Adaptive Control*, 1996,
-  section 8.5.2; discrete form: after each Euler step ``W <- W min(1, W_max / |W|_F)``,
-  ``psi <- min(psi, psi_max)``): the output weights and the switching gain stay bounded
-  whatever the error does. Projection onto a convex set that holds the ideal weights does
-  not increase the distance to them, so it keeps the proof's weight-error terms.
+  section 8.5.2; discrete form: after each Euler step ``W <- W min(1, W_max / |W|_F)``;
+  SMNN's ``psi <- min(psi, psi_max)`` on the ticks where the command saturates): the output
+  weights and (under saturation) the switching gain stay bounded whatever the error does.
+  Projection onto a convex set that holds the ideal weights does not increase the
+  distance to them, so it keeps the proof's weight-error terms.
+* SMNN's surface integral is held while the command saturates (conditional integration,
+  Astrom & Hagglund, *Advanced PID Control*, 2006, section 3.5).
 
 Nothing of this acts when nothing saturates: with ``sat(tau) == tau`` every tick,
-``Delta tau = 0`` exactly, ``xi`` stays exactly 0, ``S - xi == S`` bit for bit, and inside
-the balls the projection only reads the norms: the paper's law, bit for bit. Without
+``Delta tau = 0`` exactly, ``xi`` stays exactly 0, ``S - xi == S`` bit for bit, nothing is held, and
+inside the balls the projection only reads the norms: the paper's law, bit for bit. Without
 effort limits (``effort_limit = None``, the default outside a scenario, and the paper's
 cases with ``limits = "none"``) the derived bounds are infinite. ``anti_windup = false``
 gives the literal paper's law everywhere (no saturation in the controller, no ``xi``, no

@@ -1,0 +1,50 @@
+"""The saturation-aware laws on robots and paths nobody tuned for (issue 24's must-shows).
+
+The robots and scenarios are written by the test (:mod:`untuned_robots`): a dual
+3-link-arm platform with 200 N m / 10 rad/s arm joints and 15 N m wheels in its URDF on a
+figure-eight with two payload steps, and a Fetch-like robot with Fetch's masses and URDF
+limits (8.85 N m wheels, 0.32 / 0.68 N m head) from rest onto a 0.4 m/s circle with a
+1.5 kg payload at 3 s, on both plants. Every run uses its URDF's limits (the scenario
+default ``limits = "urdf"``). Marked slow: each is a full run of several controllers.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from untuned_robots import fetch_like_scenario, fetch_like_urdf, tri_arm_scenario, tri_arm_urdf
+
+from mmctrl import load_scenario, run_scenario
+
+
+@pytest.mark.slow
+def test_hsmnn_on_the_dual_three_link_platform(tmp_path: Path) -> None:
+    """HSMNN within 0.05 m at the end and below BSC's position SSE; the literal paper's law
+    asks the 15 N m wheels for many times their limit (the aware law saturates itself)."""
+    sc = load_scenario(tri_arm_scenario(tmp_path, tri_arm_urdf(tmp_path)))
+    res = run_scenario(sc, ["hsmnn", "bsc"])
+    hsmnn, bsc = res["hsmnn"].metrics, res["bsc"].metrics
+    assert hsmnn["status"] == bsc["status"] == "ok"
+    assert hsmnn["final_position_error"] < 0.05
+    assert hsmnn["sse_position"] < bsc["sse_position"]
+    assert hsmnn["peak_tau_cmd"] <= 200.0  # what it commands is what its joints can give
+    paper = run_scenario(sc.with_value("controllers.hsmnn.anti_windup", False), ["hsmnn"])
+    assert paper["hsmnn"].metrics["peak_tau_cmd"] > 200.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("engine", ["reduced", "mujoco"])
+def test_every_controller_on_a_fetch_like_robot(tmp_path: Path, engine: str) -> None:
+    """Every built-in controller finishes; HSMNN within 0.1 m and below CTC's final error;
+    every learning controller ends within 0.5 m. (BSC ends 0.66 m off on MuJoCo: its arm
+    gain is one number for every joint; reported, not asserted.)"""
+    pytest.importorskip("mujoco") if engine == "mujoco" else None
+    sc = load_scenario(fetch_like_scenario(tmp_path, fetch_like_urdf(tmp_path), engine))
+    res = run_scenario(sc)
+    assert set(res) == {"ctc", "bsc", "nn", "smnn", "hsmnn"}
+    final = {name: r.metrics["final_position_error"] for name, r in res.items()}
+    assert all(r.status == "ok" for r in res.values()), {n: r.status for n, r in res.items()}
+    assert final["hsmnn"] < 0.1 and final["hsmnn"] < final["ctc"], final
+    for name in ("ctc", "nn", "smnn", "hsmnn"):
+        assert final[name] < 0.5, final
