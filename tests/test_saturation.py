@@ -32,7 +32,9 @@ def short(case: str, duration: float) -> Scenario:
     return load_scenario(case).with_value("duration", duration)
 
 
-def run(case: str, name: str, duration: float, path: str | None = None, **params: object) -> SimulationLog:
+def run(
+    case: str, name: str, duration: float, path: str | None = None, **params: object
+) -> SimulationLog:
     sc = short(case, duration)
     built = sc.build()
     nominal = ReducedDynamics(built.robot)

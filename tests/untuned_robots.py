@@ -69,7 +69,11 @@ def _joint(
 
 def _base(name: str, mass: float, box: tuple[float, float, float], cz: float) -> str:
     a, b, c = box
-    ixx, iyy, izz = mass * (b * b + c * c) / 12, mass * (a * a + c * c) / 12, mass * (a * a + b * b) / 12
+    ixx, iyy, izz = (
+        mass * (b * b + c * c) / 12,
+        mass * (a * a + c * c) / 12,
+        mass * (a * a + b * b) / 12,
+    )
     geo = f'<geometry><box size="{a} {b} {c}"/></geometry>'
     org = f'<origin xyz="0 0 {cz}" rpy="0 0 0"/>'
     return (
@@ -83,7 +87,10 @@ def tri_arm_urdf(folder: Path) -> Path:
     """The dual 3-link-arm platform (45 kg, r = 0.1 m, half-track 0.3 m; arms of 0.4,
     0.35, 0.25 m and 3, 2, 1 kg, pitch-pitch-pitch, 200 N m / 10 rad/s, +-2.8 rad)."""
     parts = [_base("tri_arm_platform", 45.0, (0.8, 0.5, 0.25), 0.12)]
-    parts += [_wheel("right", -0.3, 0.1, 1.5, 15.0, 30.0), _wheel("left", 0.3, 0.1, 1.5, 15.0, 30.0)]
+    parts += [
+        _wheel("right", -0.3, 0.1, 1.5, 15.0, 30.0),
+        _wheel("left", 0.3, 0.1, 1.5, 15.0, 30.0),
+    ]
     lim = (-2.8, 2.8, 200.0, 10.0)
     for arm, y in (("right", -0.2), ("left", 0.2)):
         parent = "base_link"
@@ -104,7 +111,7 @@ def tri_arm_scenario(folder: Path, urdf: Path, duration: float = 12.0) -> Path:
     (0.5 rad, 0.8 rad/s), payload steps of 2 kg on each hand at 3 s and 2 kg more at 7 s."""
     text = f"""
 name = "tri-arm-eight"
-description = "A dual 3-link-arm platform nobody tuned for, its URDF limits, a figure-eight with payload steps."
+description = "A dual 3-link-arm platform nobody tuned for, on a figure-eight with payload steps."
 duration = {duration}
 dt = 0.001
 seed = 0
@@ -186,12 +193,28 @@ def fetch_like_urdf(folder: Path) -> Path:
         + f'<visual><origin xyz="0 0 0.25" rpy="0 0 0"/>{geo}</visual></link>'
     )
     parts.append(
-        _joint("head_pan_joint", "torso_lift_link", "head_pan_link", "0.053125 0 0.603", "0 0 1",
-               (-1.57, 1.57, 0.32, 1.57))
-        + '<link name="head_pan_link">' + _inertial(2.2556, "0.0321 0.0161 0.039", 0.013, 0.013, 0.012) + "</link>"
-        + _joint("head_tilt_joint", "head_pan_link", "head_tilt_link", "0.14253 0 0.058", "0 1 0",
-                 (-0.76, 1.45, 0.68, 1.57))
-        + '<link name="head_tilt_link">' + _inertial(0.9087, "0.0081 0.0025 0.0113", 0.0016, 0.0016, 0.002) + "</link>"
+        _joint(
+            "head_pan_joint",
+            "torso_lift_link",
+            "head_pan_link",
+            "0.053125 0 0.603",
+            "0 0 1",
+            (-1.57, 1.57, 0.32, 1.57),
+        )
+        + '<link name="head_pan_link">'
+        + _inertial(2.2556, "0.0321 0.0161 0.039", 0.013, 0.013, 0.012)
+        + "</link>"
+        + _joint(
+            "head_tilt_joint",
+            "head_pan_link",
+            "head_tilt_link",
+            "0.14253 0 0.058",
+            "0 1 0",
+            (-0.76, 1.45, 0.68, 1.57),
+        )
+        + '<link name="head_tilt_link">'
+        + _inertial(0.9087, "0.0081 0.0025 0.0113", 0.0016, 0.0016, 0.002)
+        + "</link>"
     )
     parent = "torso_lift_link"
     for (name, axis, xyz, lower, upper, effort, speed, mass), length in zip(FETCH_ARM, _FETCH_NEXT):
@@ -204,7 +227,9 @@ def fetch_like_urdf(folder: Path) -> Path:
     parts.append(
         '<joint name="gripper_axis" type="fixed"><parent link="wrist_roll_link"/>'
         '<child link="gripper_link"/><origin xyz="0.16645 0 0" rpy="0 0 0"/></joint>'
-        '<link name="gripper_link">' + _inertial(1.5175, "-0.09 0 0", 0.0013, 0.0019, 0.0024) + "</link>"
+        '<link name="gripper_link">'
+        + _inertial(1.5175, "-0.09 0 0", 0.0013, 0.0019, 0.0024)
+        + "</link>"
     )
     parts.append("</robot>\n")
     path = folder / "fetch_like.urdf"
@@ -212,13 +237,15 @@ def fetch_like_urdf(folder: Path) -> Path:
     return path
 
 
-def fetch_like_scenario(folder: Path, urdf: Path, engine: str = "reduced", duration: float = 10.0) -> Path:
+def fetch_like_scenario(
+    folder: Path, urdf: Path, engine: str = "reduced", duration: float = 10.0
+) -> Path:
     """From rest on a 0.4 m/s circle of 2 m radius (its start point and heading), the arm
     held in a tucked pose, the torso at 0.1 m; a 1.5 kg payload in the gripper at 3 s."""
     pose = "[0.0, 0.3, 0.0, 1.0, 0.0, 0.5, 0.0]"
     text = f"""
 name = "fetch-like-circle"
-description = "A Fetch-like robot (Fetch's numbers), its URDF limits, from rest onto a 0.4 m/s circle, 1.5 kg payload at 3 s."
+description = "A Fetch-like robot from rest onto a 0.4 m/s circle, 1.5 kg payload at 3 s."
 duration = {duration}
 dt = 0.001
 seed = 0

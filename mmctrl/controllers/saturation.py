@@ -104,7 +104,9 @@ class SaturationParams(Params):
                 continue
             problem = _LIMIT.problem(item)
             if problem is not None:
-                raise ParameterError(f"{owner}.effort_limit entry {problem} (inf or None: unlimited)")
+                raise ParameterError(
+                    f"{owner}.effort_limit entry {problem} (inf or None: unlimited)"
+                )
             out.append(float(item))
         if not out:
             raise ParameterError(f"{owner}.effort_limit is an empty list")
@@ -139,8 +141,9 @@ def effort_vector(limit: tuple[float | None, ...] | None, size: int, what: str) 
 
 
 def reachable(matrix: np.ndarray, effort: np.ndarray) -> np.ndarray:
-    """``|matrix| E`` row by row, entries of ``matrix`` that are 0 skipped (``0 inf`` is not
-    NaN here): the largest ``|(matrix tau)_i|`` for ``|tau_j| <= E_j``."""
+    """``|matrix| E`` row by row (``effort`` is ``E``), entries of ``matrix`` that are 0
+    skipped (``0 inf`` is not NaN here): the largest ``|(matrix tau)_i|`` for
+    ``|tau_j| <= E_j``."""
     absm = np.abs(np.asarray(matrix, dtype=float))
     return np.array(
         [sum(a * e for a, e in zip(row, effort.tolist()) if a != 0.0) for row in absm.tolist()]
@@ -148,8 +151,8 @@ def reachable(matrix: np.ndarray, effort: np.ndarray) -> np.ndarray:
 
 
 def saturate(tau: np.ndarray, effort: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-    """``(sat_E(tau), sat_E(tau) - tau, clipped)`` element-wise, ``clipped`` whether any
-    entry was beyond its limit (a NaN passes through, unclipped)."""
+    """``(sat_E(tau), sat_E(tau) - tau, clipped)`` element-wise with ``E = effort``,
+    ``clipped`` whether any entry was beyond its limit (a NaN passes through, unclipped)."""
     above, below = tau > effort, tau < -effort
     tau_s = np.where(above, effort, np.where(below, -effort, tau))
     return tau_s, tau_s - tau, bool(np.any(above | below))
@@ -158,8 +161,8 @@ def saturate(tau: np.ndarray, effort: np.ndarray) -> tuple[np.ndarray, np.ndarra
 def saturation_deficit(
     Mbar: np.ndarray, Bbar: np.ndarray, dtau: np.ndarray, clipped: bool
 ) -> np.ndarray:
-    """``Mbar^-1 Bbar Delta tau``: the acceleration the clipped torque does not give (0,
-    without a solve, when nothing was ``clipped``)."""
+    """``Mbar^-1 Bbar Delta tau`` (``dtau`` is ``Delta tau``): the acceleration the clipped
+    torque does not give (0, without a solve, when nothing was ``clipped``)."""
     if not clipped:
         return np.zeros_like(dtau)
     return np.asarray(np.linalg.solve(Mbar, Bbar @ dtau))

@@ -88,10 +88,13 @@ def smnn_tick(
     """The SMNN / HSMNN tick (see :mod:`.smnn`): Euler step of the states, then eq. (21)/(22).
 
     ``dt < 0`` on the first tick after a reset. States in ``w`` at ``W_X`` (rates at
-    ``W_DX``, same layout): the auxiliary state xi (n), the surface integral (n), ``W`` (n x k), ``V`` (k x n), ``m``,
-    ``c`` (k each), ``psi``. ``M``: crba at q; ``bias``: the reduced ``Cbar eta + Gbar``
-    (read only with ``model_feedforward``). ``out`` extras: S, U_nn, U_s, xi (n each); scalars:
-    V_kin, lyapunov, psi, W_norm, V_norm, m_norm, c_min, layer. ``ip``: the tick's
+    ``W_DX``, same layout): the auxiliary state xi (n), the surface integral (n), ``W``
+    (n x k), ``V`` (k x n), ``m``, ``c`` (k each), ``psi``. With ``ANTI_WINDUP`` in
+    ``FLAGS`` the torque is saturated, xi filters the deficit, ``S - xi`` drives (29)-(31),
+    the integral and (above ``psi_max``) psi are held while saturated
+    (:mod:`mmctrl.controllers.saturation`). ``M``: crba at q; ``bias``: the reduced
+    ``Cbar eta + Gbar`` (read only with ``model_feedforward``). ``out`` extras: S, U_nn,
+    U_s, xi (n each); scalars: V_kin, lyapunov, psi, W_norm, V_norm, m_norm, c_min, layer. ``ip``: the tick's
     :data:`~.common.TICK` header and index maps; ``coords`` (nv): the measured coordinates;
     ``ref``: the reference row.
     """
