@@ -95,8 +95,8 @@ def smnn_tick(
     (:mod:`mmctrl.controllers.saturation`). ``M``: crba at q; ``bias``: the reduced
     ``Cbar eta + Gbar`` (read only with ``model_feedforward``). ``out`` extras: S, U_nn,
     U_s, xi (n each); scalars: V_kin, lyapunov, psi, W_norm, V_norm, m_norm, c_min, layer.
-    ``ip``: the tick's :data:`~.common.TICK` header and index maps; ``coords`` (nv): the measured coordinates;
-    ``ref``: the reference row.
+    ``ip``: the tick's :data:`~.common.TICK` header and index maps; ``coords`` (nv): the
+    measured coordinates; ``ref``: the reference row.
     """
     n, k = ip[tick.N], ip[tick.NHID]
     x0, d0 = ip[tick.W_X], ip[tick.W_DX]
