@@ -126,6 +126,8 @@ def run_controller(
         "controller": name,
         "robot_spec": scenario.robot_spec(),
         "plant": scenario.plant_engine,
+        # the arm joints' URDF ranges, for the range metrics (mmctrl.metrics.range_metrics)
+        "joint_ranges": {k: list(v) for k, v in robot.joint_ranges().items()},
         "controller_params": _plain(dataclasses.asdict(params))
         if dataclasses.is_dataclass(params) and not isinstance(params, type)
         else {},
@@ -214,6 +216,9 @@ SUMMARY_KEYS = (
     "peak_tau_cmd",
     "peak_tau",
     "saturation",
+    "range_violation",
+    "range_joint",
+    "at_stop",
 )
 
 

@@ -27,6 +27,13 @@ limit (``meta["effort_limits"]``; ``None`` for an actuator without one, every ac
 a run without actuators in the loop). Like the scored metrics they are ``None`` unless the
 run finished.
 
+Range metrics, of a log whose ``meta["joint_ranges"]`` gives the arm joints' URDF ranges
+(``{joint: (coords index, lower, upper)}``; :data:`RANGE_METRICS`, ``None`` without it):
+``range_violation`` [rad or m], the worst excursion of a joint beyond its range over the
+run (0 inside), ``range_joint`` the joint where it happened (``""`` when none left its
+range), and ``at_stop``, the fraction of the logged ticks with some joint at or beyond a
+bound (within :data:`AT_STOP` of it). They are computed on a partial log too.
+
 Validity metrics (docs/plants.md), of a log that holds the validity signals of a contact
 plant (the MuJoCo plant; :data:`VALIDITY_METRICS`, absent for the reduced plant, whatever
 the run's status): ``max_slip`` [m/s], the largest slip speed of a driving wheel;
@@ -52,6 +59,9 @@ from .log import SimulationLog
 
 __all__ = [
     "ACTUATOR_METRICS",
+    "AT_STOP",
+    "RANGE_METRICS",
+    "range_metrics",
     "PRIMARY",
     "READINGS",
     "SCORED",
@@ -201,6 +211,29 @@ def _peak(values: np.ndarray) -> float:
     return float(np.max(np.abs(rows), initial=0.0))
 
 
+#: the range metrics (module docstring)
+RANGE_METRICS = ("range_violation", "range_joint", "at_stop")
+#: how close to a bound a joint counts as at its stop [rad or m]
+AT_STOP = 1e-3
+
+
+def range_metrics(log: SimulationLog) -> dict[str, Any]:
+    """``range_violation``, ``range_joint`` and ``at_stop`` of the run's ``log`` (module
+    docstring); ``None`` each when its meta holds no joint ranges."""
+    ranges = log.meta.get("joint_ranges")
+    if not ranges or not len(log.t):
+        return dict.fromkeys(RANGE_METRICS)
+    worst, joint = 0.0, ""
+    stop = np.zeros(len(log.t), dtype=bool)
+    for name, (index, lower, upper) in ranges.items():
+        q = log.coords[:, int(index)]
+        excursion = float(np.max(np.maximum(lower - q, q - upper), initial=0.0))
+        if excursion > worst:
+            worst, joint = excursion, str(name)
+        stop |= (q <= lower + AT_STOP) | (q >= upper - AT_STOP)
+    return {"range_violation": worst, "range_joint": joint, "at_stop": float(np.mean(stop))}
+
+
 def metrics(log: SimulationLog) -> dict[str, Any]:
     """The metrics of a run from its ``log`` (see the module docstring)."""
     t = log.t
@@ -233,6 +266,7 @@ def metrics(log: SimulationLog) -> dict[str, Any]:
         t_end=t_end,
         cause="" if status == "ok" else _cause(log.meta.get("message", "")),
     )
+    out.update(range_metrics(log))
     out.update(validity_metrics(log))
     return out
 
@@ -242,6 +276,6 @@ def not_run(status: str = "interrupted", cause: str = "") -> dict[str, Any]:
 
     ``status``: the run's status; ``cause``: why it did not run (default: the status).
     """
-    out: dict[str, Any] = dict.fromkeys((*SCORED, *ACTUATOR_METRICS))
+    out: dict[str, Any] = dict.fromkeys((*SCORED, *ACTUATOR_METRICS, *RANGE_METRICS))
     out.update(duration=None, status=status, t_end=None, cause=cause or status)
     return out

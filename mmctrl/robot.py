@@ -226,6 +226,21 @@ class Robot:
             coords[self.joint_coordinate_index(name)] = float(value)
         return coords
 
+    def joint_ranges(self) -> dict[str, tuple[int, float, float]]:
+        """``{joint: (coords index, lower, upper)}`` of every arm joint with a finite URDF
+        range (one-coordinate joints; continuous joints have none) [rad or m]."""
+        model = self.model
+        out: dict[str, tuple[int, float, float]] = {}
+        for name in self.arm_joints:
+            j = model.joints[model.getJointId(name)]
+            if j.nq != 1:
+                continue
+            lower = float(model.lowerPositionLimit[j.idx_q])
+            upper = float(model.upperPositionLimit[j.idx_q])
+            if np.isfinite(lower) and np.isfinite(upper) and lower <= upper:
+                out[name] = (int(j.idx_v), lower, upper)
+        return out
+
     def joint_coordinate_index(self, name: str) -> int:
         if not self.model.existJointName(name) or name == "root_joint":
             names = [self.model.names[j] for j in range(2, self.model.njoints)]

@@ -116,3 +116,24 @@ def test_a_scenario_hands_its_effort_limits_to_the_learning_controllers() -> Non
     # limits = "none" (the paper's cases): nothing known, the paper's law
     case_a = load_scenario("case-a")
     assert case_a.make_controller("hsmnn", nominal).params.effort_limit is None
+
+
+def test_range_metrics_report_the_worst_excursion_and_the_time_at_a_stop() -> None:
+    """Every run's metrics carry the arm joints' URDF ranges' worst excursion, its joint and
+    the fraction of time at a stop; here a range narrowed around the start (-1 rad)."""
+    import dataclasses
+
+    from mmctrl.experiment import run_controller
+    from mmctrl.metrics import AT_STOP, metrics
+
+    result = run_controller(short("case-a", 0.05), "hsmnn")
+    m = result.metrics
+    assert m["range_violation"] == 0.0 and m["range_joint"] == "" and m["at_stop"] == 0.0
+    log = result.log
+    index, _, _ = log.meta["joint_ranges"]["right_arm_joint1"]
+    q = log.coords[:, index]
+    narrow = {"right_arm_joint1": [index, -0.995, 3.0]}
+    moved = metrics(dataclasses.replace(log, meta={**log.meta, "joint_ranges": narrow}))
+    assert moved["range_joint"] == "right_arm_joint1"
+    assert moved["range_violation"] == pytest.approx(float(np.max(-0.995 - q)))
+    assert moved["at_stop"] == pytest.approx(float(np.mean(q <= -0.995 + AT_STOP)))
