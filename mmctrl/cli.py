@@ -317,9 +317,11 @@ def _metric(value: Any, width: int, spec: str) -> str:
 
 
 def _status(m: dict[str, Any]) -> str:
+    from .metrics import status_text
+
     if m["status"] in ("diverged", "tipped") and m.get("t_end") is not None:
         return f"{m['status']} at t = {m['t_end']:.6g} s: {m.get('cause') or ''}".rstrip(": ")
-    return str(m["status"])
+    return status_text(m)
 
 
 def _print_summary(data: dict[str, Any]) -> None:

@@ -61,6 +61,8 @@ __all__ = [
     "ACTUATOR_METRICS",
     "AT_STOP",
     "RANGE_METRICS",
+    "RANGE_TOLERANCE",
+    "SATURATED",
     "range_metrics",
     "PRIMARY",
     "READINGS",
@@ -73,6 +75,7 @@ __all__ = [
     "reference_velocity_error",
     "saturation",
     "saturation_peak",
+    "status_text",
     "velocity_error",
     "wrap_angle",
 ]
@@ -232,6 +235,35 @@ def range_metrics(log: SimulationLog) -> dict[str, Any]:
             worst, joint = excursion, str(name)
         stop |= (q <= lower + AT_STOP) | (q >= upper - AT_STOP)
     return {"range_violation": worst, "range_joint": joint, "at_stop": float(np.mean(stop))}
+
+
+#: a finished run that spent more than this fraction of its time with an actuator at its
+#: effort limit, or with a joint at a stop, says so in its status (:func:`status_text`)
+SATURATED = 0.5
+#: a finished run whose joint left its URDF range by more than this [rad or m] says so
+RANGE_TOLERANCE = 0.05
+
+
+def status_text(m: Any) -> str:
+    """A run's status as its status line, report and claims word it: ``"ok"`` only for a
+    run that finished within its joints' ranges and off its limits most of the time, else
+    with what it sat at: ``"ok, saturated 83 %"`` (its most saturated actuator's fraction
+    of the time, above :data:`SATURATED`), ``"ok, at a stop 60 %"``, ``"ok, out of range
+    0.2 (head_pan_joint)"`` (beyond :data:`RANGE_TOLERANCE`). ``m``: the run's metrics."""
+    status = str(m.get("status", "ok"))
+    if status != "ok":
+        return status
+    notes = []
+    sat = m.get("saturation")  # per actuator (a run) or the largest fraction (a sweep row)
+    values = sat.values() if isinstance(sat, dict) else [sat]
+    fractions = [float(v) for v in values if v is not None and v == v]
+    if fractions and max(fractions) > SATURATED:
+        notes.append(f"saturated {100 * max(fractions):.0f} %")
+    if (m.get("at_stop") or 0.0) > SATURATED:
+        notes.append(f"at a stop {100 * float(m['at_stop']):.0f} %")
+    if (m.get("range_violation") or 0.0) > RANGE_TOLERANCE:
+        notes.append(f"out of range {float(m['range_violation']):.3g} ({m.get('range_joint')})")
+    return ", ".join([status, *notes])
 
 
 def metrics(log: SimulationLog) -> dict[str, Any]:

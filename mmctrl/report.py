@@ -31,7 +31,7 @@ from .document import (
     render_markdown,
 )
 from .errors import ScenarioError
-from .metrics import SCORED
+from .metrics import SCORED, status_text
 from .outputs import atomic_write_text
 
 __all__ = [
@@ -94,7 +94,16 @@ def check_claims(claims: Sequence[str], results: Mapping[str, Any]) -> list[dict
         va = float(results[a].metrics[m["ma"]])
         vb = float(results[b].metrics[m["mb"]]) * float(m["factor"] or 1.0)
         holds = {"<": va < vb, "<=": va <= vb, ">": va > vb, ">=": va >= vb}[m["op"]]
-        out.append({"claim": claim, "holds": bool(holds), "left": va, "right": vb})
+        item = {"claim": claim, "holds": bool(holds), "left": va, "right": vb}
+        # a run that sat at its limits or stops says so beside the verdict
+        caveats = [
+            f"{n} {text}"
+            for n in dict.fromkeys((a, b))
+            if (text := status_text(results[n].metrics)) != "ok"
+        ]
+        if caveats:
+            item["caveat"] = "; ".join(caveats)
+        out.append(item)
     return out
 
 
@@ -117,7 +126,8 @@ def claim_verdict(claim: Mapping[str, Any]) -> str:
     """
     if claim["holds"] is None:
         return str(claim.get("why") or "not checked")
-    return "holds" if claim["holds"] else "does not hold"
+    verdict = "holds" if claim["holds"] else "does not hold"
+    return f"{verdict} ({claim['caveat']})" if claim.get("caveat") else verdict
 
 
 def _cell(value: Any, spec: str) -> str:
@@ -176,7 +186,7 @@ def _table(results: Mapping[str, Any]) -> list[list[str]]:
                 _cell(mt["effort"], ".4g"),
                 _cell(mt["final_position_error"], ".3g"),
                 *actuator_cells(mt),
-                str(mt["status"]),
+                status_text(mt),
             ]
         )
     return rows

@@ -137,3 +137,16 @@ def test_range_metrics_report_the_worst_excursion_and_the_time_at_a_stop() -> No
     assert moved["range_joint"] == "right_arm_joint1"
     assert moved["range_violation"] == pytest.approx(float(np.max(-0.995 - q)))
     assert moved["at_stop"] == pytest.approx(float(np.mean(q <= -0.995 + AT_STOP)))
+
+
+def test_a_run_at_its_limits_says_so_in_its_status() -> None:
+    from mmctrl.metrics import status_text
+
+    ok = {"status": "ok", "saturation": {"a": 0.1, "b": None}, "at_stop": 0.0}
+    assert status_text(ok) == "ok"
+    assert status_text({**ok, "saturation": {"a": 0.83}}) == "ok, saturated 83 %"
+    assert status_text({**ok, "saturation": 0.9}) == "ok, saturated 90 %"  # a sweep row
+    assert status_text({**ok, "at_stop": 0.6}) == "ok, at a stop 60 %"
+    text = status_text({**ok, "range_violation": 0.2, "range_joint": "head_pan_joint"})
+    assert text == "ok, out of range 0.2 (head_pan_joint)"
+    assert status_text({"status": "diverged", "saturation": {"a": 1.0}}) == "diverged"

@@ -37,8 +37,9 @@ def test_hsmnn_on_the_dual_three_link_platform(tmp_path: Path) -> None:
 @pytest.mark.parametrize("engine", ["reduced", "mujoco"])
 def test_every_controller_on_a_fetch_like_robot(tmp_path: Path, engine: str) -> None:
     """Every built-in controller finishes; HSMNN within 0.1 m and below CTC's final error;
-    every learning controller ends within 0.5 m. (BSC ends 0.66 m off on MuJoCo: its arm
-    gain is one number for every joint; reported, not asserted.)"""
+    every controller but BSC ends within 0.5 m and within its joints' ranges (by 0.05).
+    (BSC ends 0.66 m off on MuJoCo and leaves the torso's range: its arm gain is one number
+    for every joint; reported, not asserted.)"""
     pytest.importorskip("mujoco") if engine == "mujoco" else None
     sc = load_scenario(fetch_like_scenario(tmp_path, fetch_like_urdf(tmp_path), engine))
     res = run_scenario(sc)
@@ -48,3 +49,5 @@ def test_every_controller_on_a_fetch_like_robot(tmp_path: Path, engine: str) -> 
     assert final["hsmnn"] < 0.1 and final["hsmnn"] < final["ctc"], final
     for name in ("ctc", "nn", "smnn", "hsmnn"):
         assert final[name] < 0.5, final
+        assert res[name].metrics["range_violation"] <= 0.05, (name, res[name].metrics)
+    # BSC leaves the torso's range (about 0.1 m below 0: the plants have no joint stops)
