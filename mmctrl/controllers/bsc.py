@@ -79,18 +79,25 @@ class BSCParams(TrackingParams):
     783) for the dual-arm robot, (100, 50) for Case B. (A K4 of 20 I, read as a
     force gain on the 52 kg platform, is a 0.4 rad/s velocity loop, slower than the
     kinematic loop: the nominal Case A error is still 3e-2 at 12 s.) ``K_b``: the arms'
-    K_bi of eq. (12) [N m s/rad], scalar or one per arm joint (docs/model.md section 7.2).
+    K_bi of eq. (12) [N m s/rad], scalar or one per arm joint (docs/model.md section 7.2);
+    ``None`` gives 20 s^-1 times each arm joint's diagonal entry of the nominal ``Mbar`` at
+    the neutral configuration, like ``K4`` (one number for every joint, 20 N m s/rad,
+    saturated Fetch's 0.68 N m head tilt 90 % of the time; the shipped Case A scenarios
+    keep ``K_b = 20`` explicitly).
     """
 
     K4: float | tuple[float, ...] | None = gain(None, optional=True, tunable=(10.0, 1e5, "log"))
-    K_b: float | tuple[float, ...] = gain(20.0, tunable=(2.0, 200.0, "log"))
+    K_b: float | tuple[float, ...] | None = gain(None, optional=True, tunable=(2.0, 200.0, "log"))
     cross_term: bool = flag(True)
     interaction: bool = flag(True)
 
     def robot_defaults(self, nominal: ReducedDynamics) -> dict[str, Any]:
         rate = 20.0 if is_case_a(nominal) else 10.0  # [1/s]
-        K4 = tuple(float(x) for x in rate * neutral_inertia(nominal)[nominal.subsystems["base"]])
-        return {**super().robot_defaults(nominal), "K4": K4}
+        inertia = neutral_inertia(nominal)
+        K4 = tuple(float(x) for x in rate * inertia[nominal.subsystems["base"]])
+        arms = inertia[2:]  # the arm joints, eta order (unused without arms)
+        K_b = tuple(float(x) for x in 20.0 * arms) if len(arms) else 20.0
+        return {**super().robot_defaults(nominal), "K4": K4, "K_b": K_b}
 
 
 class BSC(TrackingController, name="bsc", params=BSCParams, tick=bsc_tick.SPEC):
