@@ -363,7 +363,7 @@ def test_bsc_is_eqs_11_and_12_term_by_term() -> None:
         i = sub[arm]
         Mii, Cii = T.block("Mbar", arm, arm), T.block("Cbar", arm, arm)
         z1, z2 = kin.z1[i - 2], -kin.e_s[i]
-        a[i] = kin.V_cd_dot[i] - np.linalg.solve(Mii, z1 + 20.0 * z2 + Cii @ z2)
+        a[i] = kin.V_cd_dot[i] - np.linalg.solve(Mii, z1 + ctrl.K_b[i - 2] * z2 + Cii @ z2)
     expected = np.zeros(robot.n)
     base_force = ctrl.K4 * e_v + Mvv @ kin.V_cd_dot[b] + Cvv @ kin.V_cd[b] + c + T.Gbar[b]
     for arm in arms:
@@ -380,7 +380,7 @@ def test_bsc_is_eqs_11_and_12_term_by_term() -> None:
             + T.Gbar[i]
             + Mii @ kin.V_cd_dot[i]
             - z1
-            - 20.0 * z2
+            - ctrl.K_b[i - 2] * z2
         )
     np.testing.assert_allclose(tau, expected, rtol=1e-10, atol=1e-9)
     # the options: no cross term gives the printed eq. (11); no interaction drops f_iv, fbar_vj
@@ -390,3 +390,18 @@ def test_bsc_is_eqs_11_and_12_term_by_term() -> None:
     )
     decentral = case.controller("bsc", interaction=False).compute(0.3, state, ref).tau
     assert np.max(np.abs(decentral - tau)) > 1e-3
+
+
+def test_bsc_arm_gain_is_resolved_per_joint_from_the_nominal_inertia() -> None:
+    """``K_b = None`` (the default) gives 20/s times each arm joint's diagonal of the
+    nominal Mbar at the neutral configuration, as K4 for the base; the shipped Case A
+    scenarios keep the paper-era 20 N m s/rad explicitly."""
+    from mmctrl.controllers.tracking import neutral_inertia
+    from mmctrl.scenario import load_scenario
+
+    case = case_a()
+    ctrl = case.controller("bsc")
+    np.testing.assert_allclose(ctrl.K_b, 20.0 * neutral_inertia(case.nominal)[2:], rtol=0)
+    assert len(set(ctrl.K_b.tolist())) > 1  # not one number for every joint
+    shipped = load_scenario("case-a").make_controller("bsc", case.nominal)
+    assert shipped.K_b.tolist() == [20.0] * len(case.robot.arm_joints)
