@@ -37,9 +37,9 @@ def test_hsmnn_on_the_dual_three_link_platform(tmp_path: Path) -> None:
 @pytest.mark.parametrize("engine", ["reduced", "mujoco"])
 def test_every_controller_on_a_fetch_like_robot(tmp_path: Path, engine: str) -> None:
     """Every built-in controller finishes; HSMNN within 0.1 m and below CTC's final error;
-    every controller but BSC ends within 0.5 m and within its joints' ranges (by 0.05).
-    (BSC ends 0.66 m off on MuJoCo and leaves the torso's range: its arm gain is one number
-    for every joint; reported, not asserted.)"""
+    every controller ends within 0.5 m and within its joints' ranges (by 0.05). (BSC did
+    not with one arm gain for every joint, K_b = 20: 0.66 m off on MuJoCo, the torso 0.1 m
+    below its range, the wrist roll saturated 99.8 % of the time.)"""
     pytest.importorskip("mujoco") if engine == "mujoco" else None
     sc = load_scenario(fetch_like_scenario(tmp_path, fetch_like_urdf(tmp_path), engine))
     res = run_scenario(sc)
@@ -47,7 +47,6 @@ def test_every_controller_on_a_fetch_like_robot(tmp_path: Path, engine: str) -> 
     final = {name: r.metrics["final_position_error"] for name, r in res.items()}
     assert all(r.status == "ok" for r in res.values()), {n: r.status for n, r in res.items()}
     assert final["hsmnn"] < 0.1 and final["hsmnn"] < final["ctc"], final
-    for name in ("ctc", "nn", "smnn", "hsmnn"):
+    for name, r in res.items():
         assert final[name] < 0.5, final
-        assert res[name].metrics["range_violation"] <= 0.05, (name, res[name].metrics)
-    # BSC leaves the torso's range (about 0.1 m below 0: the plants have no joint stops)
+        assert r.metrics["range_violation"] <= 0.05, (name, r.metrics)
