@@ -38,6 +38,8 @@ __all__ = [
     "Reference",
     "ReferenceSample",
     "sample_row",
+    "Ramped",
+    "ramp_warp",
 ]
 
 
@@ -448,3 +450,48 @@ class Reference(_Sampled):
             return Reference(base, ArmSinusoids.zeros(n))
         table = np.array(arm_params, dtype=float).reshape(-1, 4)
         return Reference(base, ArmSinusoids(*table.T))
+
+
+def ramp_warp(t: float, ramp: float) -> tuple[float, float, float]:
+    """The time warp of :class:`Ramped`: ``(phi(t), phi'(t), phi''(t))`` with ``phi'`` the
+    smoothstep ``3 u^2 - 2 u^3`` of ``u = t / ramp`` (0 at rest, 1 from ``ramp`` on, its
+    slope continuous), ``phi = ramp (u^3 - u^4 / 2)`` and, after the ramp, ``t - ramp / 2``.
+
+    ``t`` [s] the time; ``ramp`` [s] > 0 the ramp's length.
+    """
+    if t >= ramp:
+        return t - 0.5 * ramp, 1.0, 0.0
+    u = max(t, 0.0) / ramp
+    return ramp * (u**3 - 0.5 * u**4), u * u * (3.0 - 2.0 * u), 6.0 * u * (1.0 - u) / ramp
+
+
+@dataclasses.dataclass(frozen=True)
+class Ramped(Reference):
+    """A reference brought up from rest (``[reference] ramp``): the path of ``base`` and
+    ``arms`` followed at the warped time ``phi(t)`` of :func:`ramp_warp`, so its velocities
+    start at 0 and its accelerations stay finite: ``v(t) = phi' v(phi)``, ``v_dot(t) =
+    phi'' v(phi) + phi'^2 v_dot(phi)`` (likewise omega and the arms' rates). After
+    ``ramp`` seconds it is the reference ``ramp / 2`` seconds late.
+    """
+
+    ramp: float = 1.0
+
+    def __post_init__(self) -> None:
+        _positive("reference ramp", self.ramp)
+
+    def sample(self, t: float) -> ReferenceSample:
+        s, r, rd = ramp_warp(float(t), self.ramp)
+        q_d, dq_d, ddq_d = self.arms.sample(s)
+        b = self.base.sample(s)
+        base = BaseSample(
+            b.pose,
+            r * b.v,
+            r * b.omega,
+            rd * b.v + r * r * b.v_dot,
+            rd * b.omega + r * r * b.omega_dot,
+        )
+        return ReferenceSample(t, base, q_d, r * dq_d, rd * dq_d + r * r * ddq_d)
+
+    def table(self, t: np.ndarray) -> np.ndarray:
+        """:meth:`sample` at each time of ``t`` (one row each)."""
+        return self.sampled_table(t)

@@ -160,6 +160,7 @@ NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
     "robot.max_depth": (Range(1, None, integer=True), "scalar"),  # at most HARD_MAX_DEPTH
     "limits.memory": (Range(0.0, None, open_low=True), "scalar"),  # bytes
     "limits.substeps": (Range(1, None, integer=True), "scalar"),
+    "reference.ramp": (NON_NEGATIVE, "scalar"),
     "reference.base.center": (ANY, "vector"),
     "reference.base.start": (ANY, "vector"),
     "reference.base.radius": (POSITIVE, "scalar"),
@@ -372,6 +373,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     # (further [robot] keys go here, each with its row in docs/scenarios.md)
     # [reference]
     "reference",
+    "reference.ramp",
     "reference.base",
     "reference.base.type",
     "reference.base.center",
@@ -874,7 +876,7 @@ class Scenario:
         """Robot, reference, initial state and events, checked against the robot (its visual
         meshes loaded only if ``visuals``)."""
         from .plant import UncertaintyEvent
-        from .reference import ArmSinusoids, Circle, Lemniscate, Line, Reference
+        from .reference import ArmSinusoids, Circle, Lemniscate, Line, Ramped, Reference
 
         c = self._checker()
         robot = self.load_robot(visuals=visuals) if robot is None else robot
@@ -915,6 +917,9 @@ class Scenario:
                         spec[key], f"reference.arms.{arm}.{key}", len(idx), broadcast=True
                     )
         reference = Reference(base_ref, ArmSinusoids(**params))
+        ramp = float(t["reference"].get("ramp", 0.0))
+        if ramp > 0.0:  # brought up from rest (reference.Ramped)
+            reference = Ramped(base_ref, reference.arms, ramp)
 
         initial = t["initial"]
         pose = c.vector(initial["pose"], "initial.pose", 3)

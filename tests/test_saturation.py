@@ -150,3 +150,30 @@ def test_a_run_at_its_limits_says_so_in_its_status() -> None:
     text = status_text({**ok, "range_violation": 0.2, "range_joint": "head_pan_joint"})
     assert text == "ok, out of range 0.2 (head_pan_joint)"
     assert status_text({"status": "diverged", "saturation": {"a": 1.0}}) == "diverged"
+
+
+def test_a_ramped_reference_starts_from_rest_and_is_its_path_at_a_warped_time() -> None:
+    """``[reference] ramp``: velocities 0 at t = 0, the rates the numerical derivatives of
+    the poses and angles, the plain reference ``ramp / 2`` late after the ramp."""
+    from mmctrl.reference import Ramped, ramp_warp
+
+    sc = load_scenario("case-a").with_value("reference.ramp", 2.0)
+    ref = sc.build().reference
+    plain = load_scenario("case-a").build().reference
+    assert isinstance(ref, Ramped) and not isinstance(plain, Ramped)
+    s0 = ref.sample(0.0)
+    assert s0.base.v == s0.base.omega == 0.0 and np.all(s0.dq_d == 0.0)
+    h = 1e-6
+    for t in (0.3, 1.0, 1.9, 2.5):
+        a, b = ref.sample(t - h), ref.sample(t + h)
+        x = ref.sample(t)
+        speed = np.hypot(*(b.base.pose[:2] - a.base.pose[:2])) / (2 * h)
+        assert speed == pytest.approx(x.base.v, rel=1e-6)
+        np.testing.assert_allclose((b.dq_d - a.dq_d) / (2 * h), x.ddq_d, rtol=1e-5, atol=1e-6)
+        assert (b.base.v - a.base.v) / (2 * h) == pytest.approx(x.base.v_dot, abs=1e-5)
+    late = plain.sample(3.0 - 1.0)
+    np.testing.assert_allclose(ref.sample(3.0).base.pose, late.base.pose, rtol=1e-12)
+    np.testing.assert_array_equal(ref.table(np.array([0.5])), [ref.sample_row(ref.sample(0.5))])
+    assert ramp_warp(5.0, 2.0) == (4.0, 1.0, 0.0)
+    with pytest.raises(Exception, match="reference.ramp"):
+        load_scenario("case-a").with_value("reference.ramp", -1.0).build()
