@@ -146,7 +146,11 @@ def test_run_json_and_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
         "peak_tau_cmd",  # the actuator metrics (no actuators: tau_cmd is tau, no limits)
         "peak_tau",
         "saturation",
+        "range_violation",  # the range metrics (a base alone: no arm joint, no range)
+        "range_joint",
+        "at_stop",
     }
+    assert m["range_violation"] is None
     assert m["peak_tau_cmd"] == m["peak_tau"] > 0
     assert set(m["saturation"].values()) == {None}
     assert m["status"] == "ok"
