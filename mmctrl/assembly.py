@@ -30,7 +30,7 @@ from .actuators import Actuators
 from .dynamics import ReducedDynamics
 from .errors import MmctrlError, ScenarioError
 from .plant import Plant, TruePlant, UncertaintyEvent
-from .reference import ArmSinusoids, Circle, Lemniscate, Line, Reference
+from .reference import ArmSinusoids, Circle, Lemniscate, Line, Ramped, Reference
 from .robot import Robot, load_robot_spec
 from .scenario import Checker, Scenario, keys_under
 from .sensors import BLOCK, Sensors
@@ -191,6 +191,9 @@ def build(scenario: Scenario, robot: Robot | None = None, *, visuals: bool = Fal
                     spec[key], f"reference.arms.{arm}.{key}", len(idx), broadcast=True
                 )
     reference = Reference(base_ref, ArmSinusoids(**params))
+    ramp = float(t["reference"].get("ramp", 0.0))
+    if ramp > 0.0:  # brought up from rest (reference.Ramped)
+        reference = Ramped(base_ref, reference.arms, ramp)
 
     initial = t["initial"]
     pose = c.vector(initial["pose"], "initial.pose", 3)
@@ -250,9 +253,13 @@ def make_controller(scenario: Scenario, name: str, nominal: ReducedDynamics) -> 
 
     params = scenario.controller_params(name)
     entry = CONTROLLERS.get(name)
-    takes_seed = entry is not None and "seed" in {f.name for f in dataclasses.fields(entry[1])}
-    if takes_seed and "seed" in scenario.table and "seed" not in params:
+    fields = {f.name for f in dataclasses.fields(entry[1])} if entry is not None else set()
+    if "seed" in fields and "seed" in scenario.table and "seed" not in params:
         params["seed"] = scenario.table["seed"]
+    if "effort_limit" in fields and "effort_limit" not in params:
+        # the controller knows its actuators' nominal effort limits (controllers.saturation)
+        effort = make_actuators(scenario, nominal.robot).effort.tolist()
+        params["effort_limit"] = [None if math.isinf(e) else e for e in effort]
     try:
         return make(name, nominal, **params)
     except MmctrlError as exc:

@@ -27,6 +27,13 @@ limit (``meta["effort_limits"]``; ``None`` for an actuator without one, every ac
 a run without actuators in the loop). Like the scored metrics they are ``None`` unless the
 run finished.
 
+Range metrics, of a log whose ``meta["joint_ranges"]`` gives the arm joints' URDF ranges
+(``{joint: (coords index, lower, upper)}``; :data:`RANGE_METRICS`, ``None`` without it):
+``range_violation`` [rad or m], the worst excursion of a joint beyond its range over the
+run (0 inside), ``range_joint`` the joint where it happened (``""`` when none left its
+range), and ``at_stop``, the fraction of the logged ticks with some joint at or beyond a
+bound (within :data:`AT_STOP` of it). They are computed on a partial log too.
+
 Validity metrics (docs/plants.md), of a log that holds the validity signals of a contact
 plant (the MuJoCo plant; :data:`VALIDITY_METRICS`, absent for the reduced plant, whatever
 the run's status): ``max_slip`` [m/s], the largest slip speed of a driving wheel;
@@ -52,6 +59,11 @@ from .log import SimulationLog
 
 __all__ = [
     "ACTUATOR_METRICS",
+    "AT_STOP",
+    "RANGE_METRICS",
+    "RANGE_TOLERANCE",
+    "SATURATED",
+    "range_metrics",
     "PRIMARY",
     "READINGS",
     "SCORED",
@@ -63,6 +75,7 @@ __all__ = [
     "reference_velocity_error",
     "saturation",
     "saturation_peak",
+    "status_text",
     "velocity_error",
     "wrap_angle",
 ]
@@ -201,6 +214,58 @@ def _peak(values: np.ndarray) -> float:
     return float(np.max(np.abs(rows), initial=0.0))
 
 
+#: the range metrics (module docstring)
+RANGE_METRICS = ("range_violation", "range_joint", "at_stop")
+#: how close to a bound a joint counts as at its stop [rad or m]
+AT_STOP = 1e-3
+
+
+def range_metrics(log: SimulationLog) -> dict[str, Any]:
+    """``range_violation``, ``range_joint`` and ``at_stop`` of the run's ``log`` (module
+    docstring); ``None`` each when its meta holds no joint ranges."""
+    ranges = log.meta.get("joint_ranges")
+    if not ranges or not len(log.t):
+        return dict.fromkeys(RANGE_METRICS)
+    worst, joint = 0.0, ""
+    stop = np.zeros(len(log.t), dtype=bool)
+    for name, (index, lower, upper) in ranges.items():
+        q = log.coords[:, int(index)]
+        excursion = float(np.max(np.maximum(lower - q, q - upper), initial=0.0))
+        if excursion > worst:
+            worst, joint = excursion, str(name)
+        stop |= (q <= lower + AT_STOP) | (q >= upper - AT_STOP)
+    return {"range_violation": worst, "range_joint": joint, "at_stop": float(np.mean(stop))}
+
+
+#: a finished run that spent more than this fraction of its time with an actuator at its
+#: effort limit, or with a joint at a stop, says so in its status (:func:`status_text`)
+SATURATED = 0.5
+#: a finished run whose joint left its URDF range by more than this [rad or m] says so
+RANGE_TOLERANCE = 0.05
+
+
+def status_text(m: Any) -> str:
+    """A run's status as its status line, report and claims word it: ``"ok"`` only for a
+    run that finished within its joints' ranges and off its limits most of the time, else
+    with what it sat at: ``"ok, saturated 83 %"`` (its most saturated actuator's fraction
+    of the time, above :data:`SATURATED`), ``"ok, at a stop 60 %"``, ``"ok, out of range
+    0.2 (head_pan_joint)"`` (beyond :data:`RANGE_TOLERANCE`). ``m``: the run's metrics."""
+    status = str(m.get("status", "ok"))
+    if status != "ok":
+        return status
+    notes = []
+    sat = m.get("saturation")  # per actuator (a run) or the largest fraction (a sweep row)
+    values = sat.values() if isinstance(sat, dict) else [sat]
+    fractions = [float(v) for v in values if v is not None and v == v]
+    if fractions and max(fractions) > SATURATED:
+        notes.append(f"saturated {100 * max(fractions):.0f} %")
+    if (m.get("at_stop") or 0.0) > SATURATED:
+        notes.append(f"at a stop {100 * float(m['at_stop']):.0f} %")
+    if (m.get("range_violation") or 0.0) > RANGE_TOLERANCE:
+        notes.append(f"out of range {float(m['range_violation']):.3g} ({m.get('range_joint')})")
+    return ", ".join([status, *notes])
+
+
 def metrics(log: SimulationLog) -> dict[str, Any]:
     """The metrics of a run from its ``log`` (see the module docstring)."""
     t = log.t
@@ -233,6 +298,7 @@ def metrics(log: SimulationLog) -> dict[str, Any]:
         t_end=t_end,
         cause="" if status == "ok" else _cause(log.meta.get("message", "")),
     )
+    out.update(range_metrics(log))
     out.update(validity_metrics(log))
     return out
 
@@ -242,6 +308,6 @@ def not_run(status: str = "interrupted", cause: str = "") -> dict[str, Any]:
 
     ``status``: the run's status; ``cause``: why it did not run (default: the status).
     """
-    out: dict[str, Any] = dict.fromkeys((*SCORED, *ACTUATOR_METRICS))
+    out: dict[str, Any] = dict.fromkeys((*SCORED, *ACTUATOR_METRICS, *RANGE_METRICS))
     out.update(duration=None, status=status, t_end=None, cause=cause or status)
     return out

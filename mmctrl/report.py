@@ -31,6 +31,7 @@ from .document import (
     render_html,
     render_markdown,
 )
+from .metrics import status_text
 from .outputs import atomic_write_text
 
 __all__ = [
@@ -102,7 +103,7 @@ def _table(results: Mapping[str, Any]) -> list[list[str]]:
                 _cell(mt["effort"], ".4g"),
                 _cell(mt["final_position_error"], ".3g"),
                 *actuator_cells(mt),
-                str(mt["status"]),
+                status_text(mt),
             ]
         )
     return rows

@@ -168,6 +168,7 @@ NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
     "limits.memory": (Range(0.0, None, open_low=True), "scalar"),  # bytes
     "limits.substeps": (Range(1, None, integer=True), "scalar"),
     "limits.mujoco_steps": (Range(1, None, integer=True), "scalar"),
+    "reference.ramp": (NON_NEGATIVE, "scalar"),
     "reference.base.center": (ANY, "vector"),
     "reference.base.start": (ANY, "vector"),
     "reference.base.radius": (POSITIVE, "scalar"),
@@ -383,6 +384,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     # (further [robot] keys go here, each with its row in docs/scenarios.md)
     # [reference]
     "reference",
+    "reference.ramp",
     "reference.base",
     "reference.base.type",
     "reference.base.center",
