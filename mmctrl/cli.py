@@ -477,6 +477,10 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
             readings = claims_matrix(
                 stated, {"default": results, **({"tuned": tuned} if tuned is not None else {})}
             )
+            if tuned is not None:
+                from .report import tuned_runs
+
+                data["tuned"] = summary(tuned_scenario, tuned_runs(results, tuned))["controllers"]
         folder.finish()
     if claims is not None:
         data["claims"] = claims
@@ -485,6 +489,9 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
         print(json.dumps(data))
     else:
         _print_summary(data)
+        if data.get("tuned"):
+            print(f"with the gains of {args.gains}:")
+            _print_summary({"controllers": data["tuned"]})
         print(f"wrote {len(written)} files to {out}")
         if report:
             print(f"report: {written['report.html']}")

@@ -43,6 +43,7 @@ __all__ = [
     "report_document",
     "saturation_cell",
     "split_claim",
+    "tuned_runs",
     "write_report",
 ]
 
@@ -203,6 +204,13 @@ def _study_table(
     return title, table
 
 
+def tuned_runs(results: Mapping[str, Any], tuned: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The runs of ``tuned`` (``compare --gains``: name -> run result, the default runs of
+    the controllers the gains file leaves alone included) that ran with tuned gains: those
+    that are not the default run ``results[name]``."""
+    return {n: r for n, r in (tuned or {}).items() if r is not results.get(n)}
+
+
 def _parameters(results: Mapping[str, Any]) -> dict[str, str]:
     out = {}
     for name, r in results.items():
@@ -310,6 +318,23 @@ def report_document(
         doc += [
             Heading(2, "Controller parameters (as resolved on the robot)"),
             Bullets([[("strong", name), ("", f": {text}")] for name, text in params.items()]),
+        ]
+    changed = tuned_runs(results, tuned)
+    if changed:
+        doc += [
+            Heading(2, "With the tuned gains (compare --gains)"),
+            Paragraph(
+                "The same scenario run again with the gains file's values for "
+                f"{', '.join(changed)}; the table above is the scenario's own gains."
+            ),
+            Table(_table(changed)),
+            Heading(3, "Tuned controller parameters (as resolved on the robot)"),
+            Bullets(
+                [
+                    [("strong", name), ("", f": {text}")]
+                    for name, text in _parameters(changed).items()
+                ]
+            ),
         ]
     if replay is not None:
         doc.append(Link("3-D replay (meshcat, opens offline): ", replay.name, replay.as_posix()))
