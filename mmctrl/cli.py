@@ -148,6 +148,12 @@ def _add_robot_options(p: argparse.ArgumentParser) -> None:
         metavar="NAME=J1,J2,...",
         help="an arm and its joints in chain order (repeatable; default: detected)",
     )
+    p.add_argument(
+        "--repair-inertia",
+        action="store_true",
+        help="replace physically invalid link inertias by the nearest valid ones (each "
+        "repair printed) instead of refusing the URDF ([robot] repair_inertia in a scenario)",
+    )
     p.add_argument("--radius", type=LENGTH.argtype(), help="override the wheel radius [m]")
     p.add_argument("--half-track", type=LENGTH.argtype(), help="override the half axle width [m]")
 
@@ -155,7 +161,7 @@ def _add_robot_options(p: argparse.ArgumentParser) -> None:
 def _inspect(args: argparse.Namespace) -> int:
     from .actuators import unlimited_joints
     from .dynamics import ReducedDynamics, invariant_checks
-    from .robot import load_robot
+    from .robot import inertia_repair_lines, inertia_repair_records, load_robot
 
     robot = load_robot(
         args.robot,
@@ -167,6 +173,7 @@ def _inspect(args: argparse.Namespace) -> int:
         package_dirs=args.package_dir,
         visuals=False,
         auto_lock_casters=not args.no_auto_lock_casters,
+        repair_inertia=True if args.repair_inertia else None,
         max_joints=args.max_joints,
         max_depth=args.max_depth,
     )
@@ -197,6 +204,7 @@ def _inspect(args: argparse.Namespace) -> int:
         "locked": robot.locked,
         "casters": [list(c) for c in robot.casters],
         "extra_arm_joints": list(robot.extra_joints),
+        "inertia_repairs": inertia_repair_records(robot),
         "joint_values": joints,
         "Mbar": terms.Mbar.tolist(),
         "Bbar": terms.Bbar.tolist(),
@@ -214,6 +222,8 @@ def _inspect(args: argparse.Namespace) -> int:
         "  unlimited (no URDF <limit>): "
         + "; ".join(f"{k} {', '.join(v) or 'none'}" for k, v in info["unlimited"].items())
     )
+    for line in inertia_repair_lines(robot):
+        print(f"  {line}")
     if robot.casters:
         from .robot import name_list
 

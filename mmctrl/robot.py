@@ -70,6 +70,8 @@ __all__ = [
     "extra_arm_joints",
     "find_casters",
     "load_robot",
+    "inertia_repair_lines",
+    "inertia_repair_records",
     "load_robot_spec",
 ]
 
@@ -816,6 +818,37 @@ def _apply_inertia_repairs(
         model.inertias[j] = pin.Inertia.FromDynamicParameters(params)
 
 
+def inertia_repair_records(robot: Robot) -> list[dict[str, Any]]:
+    """The link inertias ``robot`` was loaded with repaired (``repair_inertia``), one dict
+    each: ``link``, ``reason`` and the ``original`` and ``repaired`` inertia
+    ``(ixx, ixy, ixz, iyy, iyz, izz)`` [kg m^2] in the link's inertial frame."""
+    return [
+        {
+            "link": r.link,
+            "reason": r.reason,
+            "original": [float(v) for v in r.original],
+            "repaired": [float(v) for v in r.repaired],
+        }
+        for r in robot.inertia_repairs
+    ]
+
+
+def inertia_repair_lines(robot: Robot) -> list[str]:
+    """:func:`inertia_repair_records` as lines for ``mmctrl inspect``."""
+
+    def six(values: Sequence[float]) -> str:
+        return ", ".join(f"{k} {v:.4g}" for k, v in zip(_INERTIA_KEYS, values))
+
+    return [
+        f"inertia of link {r['link']!r} repaired ({r['reason']}): {six(r['original'])} -> "
+        f"{six(r['repaired'])} [kg m^2]"
+        for r in inertia_repair_records(robot)
+    ]
+
+
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
 def name_list(names: Sequence[str], limit: int = 12) -> str:
     """``a, b, c`` for messages; long lists are cut with a count of the rest."""
     names = list(names)
@@ -839,6 +872,7 @@ def load_robot_spec(spec: Mapping[str, Any], *, visuals: bool = False) -> Robot:
         radius=spec.get("radius"),
         half_track=spec.get("half_track"),
         auto_lock_casters=spec.get("auto_lock_casters", True),
+        repair_inertia=spec.get("repair_inertia"),
         max_joints=spec.get("max_joints"),
         max_depth=spec.get("max_depth"),
         package_dirs=spec.get("package_dirs", ()),

@@ -20,6 +20,7 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     [robot.arms]               # optional where detectable: arm -> joints in chain order
     right = ["right_arm_joint1", "right_arm_joint2"]
     auto_lock_casters = true   # optional: lock the detected passive casters at 0
+    repair_inertia = false     # optional: replace invalid link inertias by the nearest valid
     max_joints = 256           # optional: raise the URDF size limits (see mmctrl.limits)
     max_depth = 256
     [robot.lock]               # optional: joint name or glob pattern -> value [rad or m]
@@ -366,6 +367,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "robot.lock",
     "robot.lock.*",
     "robot.auto_lock_casters",
+    "robot.repair_inertia",
     "robot.max_joints",
     "robot.max_depth",
     "robot.package_dirs",
@@ -624,8 +626,9 @@ class Scenario:
             arms = c.table(robot["arms"], "robot.arms", None)
             for arm, joints in arms.items():
                 c.names(joints, f"robot.arms.{arm}")
-        if "auto_lock_casters" in robot and not isinstance(robot["auto_lock_casters"], bool):
-            raise c.fail("robot.auto_lock_casters", "must be true or false")
+        for flag in ("auto_lock_casters", "repair_inertia"):
+            if flag in robot and not isinstance(robot[flag], bool):
+                raise c.fail(f"robot.{flag}", "must be true or false")
         if "lock" in robot:
             c.table(robot["lock"], "robot.lock", None)
         ref = c.table(t["reference"], "reference", keys_under("reference"), ("base",))

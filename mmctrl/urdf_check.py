@@ -625,6 +625,14 @@ def _inertia_problem(values: tuple[float, ...]) -> tuple[str, np.ndarray, np.nda
     return None
 
 
+#: how to load a file with invalid inertias anyway (every inertia refusal ends with it)
+_REPAIR_HINT = (
+    "; to load it with the nearest valid inertia instead: --repair-inertia "
+    "(mmctrl inspect), [robot] repair_inertia = true in a scenario (or --set "
+    "robot.repair_inertia=true)"
+)
+
+
 def nearest_valid_inertia(matrix: np.ndarray) -> np.ndarray:
     """The closest physically valid inertia: eigenvalues clamped to >= 0, then the largest
     principal moment lowered to the sum of the other two, with the same principal axes."""
@@ -662,7 +670,7 @@ def _link_mass(
             if not repair:
                 raise _CheckError(
                     f"{where} mass value is 0 but its inertia is not zero (a massless link has "
-                    "no inertia; omit <inertial>)"
+                    f"no inertia; omit <inertial>){_REPAIR_HINT}"
                 )
             repairs.append(
                 InertiaRepair(name, "mass 0 with a non-zero inertia", values, (0.0,) * 6)
@@ -672,7 +680,7 @@ def _link_mass(
     if problem is not None:
         why, matrix, _ = problem
         if not repair:
-            raise _CheckError(f"{where} {why}")
+            raise _CheckError(f"{where} {why}{_REPAIR_HINT}")
         fixed = nearest_valid_inertia(matrix)
         repairs.append(
             InertiaRepair(

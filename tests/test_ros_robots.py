@@ -53,3 +53,47 @@ def test_compare_gains_acts_without_claims(
     assert main([*argv, "--out", str(out), "--force", "--gains", str(gains)]) == 0
     text = capsys.readouterr().out
     assert f"with the gains of {gains}:" in text
+
+
+@pytest.fixture()
+def package(tmp_path: Path) -> Path:
+    """The Fetch-like package's URDF (tests/ros_package.py), made in ``tmp_path``."""
+    from ros_package import make_package
+
+    return make_package(tmp_path / "ws")
+
+
+def test_repair_inertia_from_the_command_line(
+    package: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Point 2: the refusal names the way past it; ``inspect --repair-inertia`` loads the
+    robot and prints the repair (link, old and new inertia); a scenario's ``[robot]
+    repair_inertia = true`` loads it too."""
+    argv = ["inspect", str(package), "--package-dir", str(package.parents[1])]
+    argv += ["--wheels", "r_wheel_joint,l_wheel_joint"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "'gripper_finger_link'" in err
+    assert "--repair-inertia" in err and "repair_inertia = true" in err
+    assert main([*argv, "--repair-inertia"]) == 0
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if "repaired" in x)
+    assert "'gripper_finger_link'" in line and "ixx 0.002" in line and "->" in line
+    assert main([*argv, "--repair-inertia", "--json"]) == 0
+    (repair,) = json.loads(capsys.readouterr().out)["inertia_repairs"]
+    assert repair["link"] == "gripper_finger_link" and repair["original"][0] == 0.002
+
+    from mmctrl.scenario import load_scenario
+
+    scenario = tmp_path / "s.toml"
+    robot = (
+        f'[robot]\nurdf = "{package}"\npackage_dirs = ["{package.parents[1]}"]\n'
+        'wheels = ["r_wheel_joint", "l_wheel_joint"]\n'
+    )
+    body = PLAIN.replace('[robot]\nurdf = "diff-drive-base"\n', robot)
+    scenario.write_text(body, encoding="utf-8")
+    with pytest.raises(Exception, match="repair_inertia = true"):
+        load_scenario(scenario).build()
+    scenario.write_text(body.replace("[robot]\n", "[robot]\nrepair_inertia = true\n"), "utf-8")
+    built = load_scenario(scenario).build()
+    assert [r.link for r in built.robot.inertia_repairs] == ["gripper_finger_link"]
