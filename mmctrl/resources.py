@@ -9,8 +9,10 @@ roots, so a symlink inside a package folder that points outside it is refused.
 
 Mesh names:
 
-* ``package://NAME/rest``: ``DIR/NAME/rest`` for the first package folder ``DIR`` that holds
-  it (or ``DIR/rest`` when ``DIR`` is itself the package ``NAME``);
+* ``package://NAME/rest``: ``PKG/rest`` when the URDF lies in the package ``NAME`` (a
+  ``package.xml`` naming ``NAME`` in its folder ``PKG``, the URDF's folder or up to two above:
+  ``NAME/robots/x.urdf``), else ``DIR/NAME/rest`` for the first package folder ``DIR`` that
+  holds it (or ``DIR/rest`` when ``DIR`` is itself the package ``NAME``);
 * ``file:///abs/path`` and ``/abs/path``: that file;
 * anything else (``mesh.obj``, ``meshes/base.stl``): relative to the URDF's folder.
 
@@ -42,6 +44,7 @@ __all__ = [
     "dae_with_textures",
     "inside",
     "loader_reason",
+    "own_package",
     "real_folders",
     "resolve_mesh",
     "ros_package_path",
@@ -107,10 +110,13 @@ class AssetRoots:
 
     urdf: Path
     packages: tuple[Path, ...] = ()
+    #: the package the URDF lies in (:func:`own_package`): ``(NAME, its real folder)``
+    own: tuple[str, Path] | None = None
 
     @property
     def folders(self) -> tuple[Path, ...]:
-        return (self.urdf.parent, *self.packages)
+        own = (self.own[1],) if self.own is not None else ()
+        return (self.urdf.parent, *own, *self.packages)
 
     def confine(self, path: str | os.PathLike[str], what: str) -> Path:
         """The real path of ``path`` if it is a regular file inside the roots; else raise."""
@@ -126,10 +132,42 @@ class AssetRoots:
         return real
 
 
+#: how many folders above a URDF's own folder :func:`own_package` looks for a package.xml
+_PACKAGE_LEVELS = 2
+_PACKAGE_XML_BYTES = 1 << 20  # [B] a larger package.xml is not read
+
+
+def own_package(urdf: str | os.PathLike[str]) -> tuple[str, Path] | None:
+    """The ROS package a URDF lies in: ``(NAME, folder)`` of the nearest ``package.xml`` in
+    the URDF's folder or the :data:`_PACKAGE_LEVELS` folders above it (``NAME/robots/x.urdf``
+    beside ``NAME/package.xml``), ``NAME`` its ``<name>``; ``None`` without one.
+
+    That folder is trusted like the URDF's own (``package://NAME/...`` resolves there): a
+    package's description names its own files. ``urdf``: the URDF file (real path taken).
+    """
+    from lxml import etree
+
+    folder = Path(os.path.realpath(os.fspath(urdf))).parent
+    for candidate in [folder, *folder.parents][: _PACKAGE_LEVELS + 1]:
+        manifest = candidate / "package.xml"
+        if not manifest.is_file():
+            continue
+        if manifest.stat().st_size > _PACKAGE_XML_BYTES:
+            return None
+        try:
+            root = etree.fromstring(manifest.read_bytes(), _xml_parser())
+        except etree.XMLSyntaxError:
+            return None
+        name = (root.findtext("name") or "").strip()
+        return (name, candidate) if re.fullmatch(r"[A-Za-z0-9_.-]+", name) else None
+    return None
+
+
 def asset_roots(
     urdf: str | os.PathLike[str], package_dirs: Sequence[str | os.PathLike[str]] = ()
 ) -> AssetRoots:
-    """The roots of a URDF: its real folder, ``package_dirs`` (must exist), ``ROS_PACKAGE_PATH``.
+    """The roots of a URDF: its real folder, the package it lies in (:func:`own_package`),
+    ``package_dirs`` (must exist), ``ROS_PACKAGE_PATH``.
 
     ``urdf``: the URDF file.
     """
@@ -137,7 +175,7 @@ def asset_roots(
     for extra in real_folders(ros_package_path(), strict=False):
         if extra not in packages:
             packages.append(extra)
-    return AssetRoots(Path(os.path.realpath(os.fspath(urdf))), tuple(packages))
+    return AssetRoots(Path(os.path.realpath(os.fspath(urdf))), tuple(packages), own_package(urdf))
 
 
 def resolve_mesh(filename: str, roots: AssetRoots) -> Path:
@@ -152,12 +190,15 @@ def resolve_mesh(filename: str, roots: AssetRoots) -> Path:
         package, _, inner = rest.partition("/")
         if not package or not inner:
             raise UntrustedFileError(f"{roots.urdf}: {what}: expected package://NAME/PATH")
-        candidates = [root / package / inner for root in roots.packages]
+        candidates = [roots.own[1] / inner] if roots.own and roots.own[0] == package else []
+        candidates += [root / package / inner for root in roots.packages]
         candidates += [root / inner for root in roots.packages if root.name == package]
         for candidate in candidates:
             if os.path.lexists(candidate):
                 return roots.confine(candidate, what)
         searched = ", ".join(map(str, roots.packages)) or "none"
+        if roots.own is not None:
+            searched += f"; the URDF's own package is {roots.own[0]!r} at {roots.own[1]}"
         raise UntrustedFileError(
             f"{roots.urdf}: {what}: package {package!r} not found in the package folders "
             f"({searched}); name the folder that holds {package}/ ({PACKAGE_HINT})"

@@ -418,9 +418,10 @@ def load_robot(
     full = _build_model(path)
     _apply_inertia_repairs(full, summary.inertia_repairs, inertials)
     roots = asset_roots(path, dirs)
-    # visual meshes are opened only when something draws (primitives always stay)
+    # meshes are opened only when something draws (primitives always stay: the model
+    # needs no mesh, but a mesh-only wheel's radius, read from its own mesh)
     geometries = [
-        _build_geometry(full, roots, pin.GeometryType.COLLISION, meshes=True),
+        _build_geometry(full, roots, pin.GeometryType.COLLISION, meshes=visuals),
         _build_geometry(full, roots, pin.GeometryType.VISUAL, meshes=visuals),
     ]
     movable = [full.names[j] for j in range(2, full.njoints)]

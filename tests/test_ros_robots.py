@@ -97,3 +97,27 @@ def test_repair_inertia_from_the_command_line(
     scenario.write_text(body.replace("[robot]\n", "[robot]\nrepair_inertia = true\n"), "utf-8")
     built = load_scenario(scenario).build()
     assert [r.link for r in built.robot.inertia_repairs] == ["gripper_finger_link"]
+
+
+def test_physics_needs_no_package_dir(package: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Point 4: a URDF in ``NAME/robots/`` beside ``NAME/package.xml`` resolves
+    ``package://NAME/...`` in its own package (the wheel mesh's radius read there); a mesh
+    that is only drawn (here one of an unknown package) is not opened by ``inspect``."""
+    from ros_package import NAME, WHEEL_RADIUS
+
+    from mmctrl.resources import asset_roots, resolve_mesh
+
+    roots = asset_roots(package)
+    assert roots.own == (NAME, package.parents[1].resolve())
+    assert resolve_mesh(f"package://{NAME}/meshes/wheel.stl", roots).is_file()
+    with pytest.raises(Exception, match=f"the URDF's own package is '{NAME}'"):
+        resolve_mesh("package://other/meshes/wheel.stl", roots)
+    text = package.read_text(encoding="utf-8")
+    drawn_only = text.replace(
+        f"package://{NAME}/meshes/box.stl", "package://elsewhere_description/meshes/box.stl"
+    )
+    package.write_text(drawn_only, encoding="utf-8")
+    argv = ["inspect", str(package), "--repair-inertia", "--json"]
+    assert main([*argv, "--wheels", "r_wheel_joint,l_wheel_joint"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["wheels"]["radius"] == pytest.approx(WHEEL_RADIUS, rel=1e-6)
