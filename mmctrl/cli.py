@@ -161,7 +161,7 @@ def _add_robot_options(p: argparse.ArgumentParser) -> None:
 def _inspect(args: argparse.Namespace) -> int:
     from .actuators import unlimited_joints
     from .dynamics import ReducedDynamics, invariant_checks
-    from .robot import inertia_repair_lines, inertia_repair_records, load_robot
+    from .robot import inertia_repair_lines, inertia_repair_records, limit_lines, load_robot
 
     robot = load_robot(
         args.robot,
@@ -195,7 +195,9 @@ def _inspect(args: argparse.Namespace) -> int:
             "left": robot.left_wheel.joint,
             "radius": robot.radius,
             "half_track": robot.half_track,
+            "radius_from": robot.radius_from,
         },
+        "mimics": robot.mimics,
         "arms": {k: list(v) for k, v in robot.arms.items()},
         "arm_joints": list(robot.arm_joints),
         "eta": list(robot.eta_names),
@@ -218,10 +220,20 @@ def _inspect(args: argparse.Namespace) -> int:
     print(f"  source: {robot.source}")
     print(f"  eta = ({', '.join(robot.eta_names)})")
     print(f"  tau = ({', '.join(robot.tau_names)})")
-    print(
-        "  unlimited (no URDF <limit>): "
-        + "; ".join(f"{k} {', '.join(v) or 'none'}" for k, v in info["unlimited"].items())
-    )
+    print(f"  wheel radius r = {robot.radius:g} m from {robot.radius_from}")
+    missing = {k: v for k, v in info["unlimited"].items() if v}
+    if missing:
+        print(
+            "  no URDF <limit> (unlimited actuator): "
+            + "; ".join(f"{k} of {', '.join(v)}" for k, v in missing.items())
+        )
+    else:
+        print("  every actuated joint has a URDF effort and velocity limit")
+    print("  limits (URDF):")
+    for line in limit_lines(robot):
+        print(f"    {line}")
+    for joint, leader in robot.mimics.items():
+        print(f"  {joint}: a <mimic> joint following {leader}, locked")
     for line in inertia_repair_lines(robot):
         print(f"  {line}")
     if robot.casters:

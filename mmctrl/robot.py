@@ -40,6 +40,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import fnmatch
+import functools
 import os
 import re
 import sys
@@ -71,6 +72,8 @@ __all__ = [
     "find_casters",
     "load_robot",
     "inertia_repair_lines",
+    "joint_units",
+    "limit_lines",
     "inertia_repair_records",
     "load_robot_spec",
 ]
@@ -170,6 +173,10 @@ class Robot:
     urdf_limits: dict[str, tuple[float | None, float | None]] = dataclasses.field(
         default_factory=dict
     )
+    #: where the wheel radius came from (the wheels' primitives, their meshes, given)
+    radius_from: str = ""
+    #: ``<mimic>`` joint -> the joint it follows: locked (the model has no coupled joints)
+    mimics: dict[str, str] = dataclasses.field(default_factory=dict)
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -424,6 +431,7 @@ def load_robot(
         _build_geometry(full, roots, pin.GeometryType.COLLISION, meshes=visuals),
         _build_geometry(full, roots, pin.GeometryType.VISUAL, meshes=visuals),
     ]
+    full_geometries = list(geometries)  # every reduce() starts from the full model's
     movable = [full.names[j] for j in range(2, full.njoints)]
     lock_values = _expand_locks(path, movable, dict(defaults.get("lock", {})))
     user_lock = _expand_locks(path, movable, dict(lock or {}))
@@ -439,6 +447,26 @@ def load_robot(
         for chain in casters:
             for joint in chain:
                 lock_values.setdefault(joint, 0.0)
+    notes: list[str] = []
+    # a <mimic> joint follows its leader: no input of its own, and the model has no coupled
+    # joints, so it is locked (a named arm joint is refused; --lock sets its value)
+    locked_mimics = {j: leader for j, leader in mimics.items() if j not in user_lock}
+    in_arms = sorted({j for js in (arms or {}).values() for j in js} & set(locked_mimics))
+    if in_arms:
+        raise RobotDescriptionError(
+            f"{path}: joint {in_arms[0]!r} is a <mimic> joint (it follows "
+            f"{locked_mimics[in_arms[0]]!r}): it cannot be an arm joint; leave it out (it is "
+            "locked) or lock it at a value of your own (--lock or [robot.lock])"
+        )
+    mimic_lock = {j: _zero_in_limits(full, j) for j in locked_mimics if j not in lock_values}
+    if locked_mimics:
+        pairs = ", ".join(f"{j} (follows {leader})" for j, leader in locked_mimics.items())
+        notes.append(
+            f"{name}: locked {_count(list(locked_mimics), '<mimic> joint', '<mimic> joints')} at "
+            f"0 (clipped into its limits): {pairs}; the model has no coupled joints, so a "
+            "joint that follows another is held rather than driven (--lock NAME=VALUE "
+            "sets the value)"
+        )
     explicit_arms = arms is not None
     if arms is None and defaults.get("arms"):
         # default arm groups, minus the joints locked
@@ -450,10 +478,8 @@ def load_robot(
     if wheels is None:
         wheels = defaults.get("wheels")
 
-    notes: list[str] = []
-
     def reduce(values: Mapping[str, float]) -> tuple[Any, ...]:
-        model, geoms = _lock_joints(path, full, geometries, values)
+        model, geoms = _lock_joints(path, full, full_geometries, values)
         _check_joint_types(path, model)
         found = _find_wheels(
             path,
@@ -461,22 +487,26 @@ def load_robot(
             geoms,
             wheels,
             radius,
-            lambda joint: _mesh_wheel_radius(path, summary, joint, roots),
+            functools.cache(lambda joint: _mesh_wheel(path, summary, joint, roots)),
         )
         return model, geoms, found
 
     if radius is not None:
         radius = _positive(path, "radius", radius)
-    model, geometries, (right, left, r, b, p0) = reduce(lock_values)
+    model, geometries, (right, left, r, b, p0, radius_from) = reduce(lock_values)
     driving = {right.joint, left.joint}
-    extras = extra_arm_joints(model, geometries, driving, mimics)
+    extras = extra_arm_joints(model, geometries, driving, set(mimics))
+    if locked_mimics:  # locked after the search: a finger whose twin mimics it is a hand's
+        lock_values.update(mimic_lock)
+        model, geometries, (right, left, r, b, p0, radius_from) = reduce(lock_values)
+        extras = [j for j in extras if j not in mimic_lock]
     if arms is not None:
         listed = {j for joints in arms.values() for j in joints}
         left_out = [j for j in extras if j not in listed]
         if left_out:
             for joint in left_out:
                 lock_values[joint] = _zero_in_limits(full, joint)
-            model, geometries, (right, left, r, b, p0) = reduce(lock_values)
+            model, geometries, (right, left, r, b, p0, radius_from) = reduce(lock_values)
             which = "named" if explicit_arms else "default"
             notes.append(
                 f"{name}: locked {_count(left_out, 'joint', 'joints')} outside the {which} arms "
@@ -484,12 +514,24 @@ def load_robot(
             )
         extras = []
     elif extras:
-        notes.append(
-            f"{name}: {_count(extras, 'joint becomes an arm joint', 'joints become arm joints')}"
-            f" although no detected arm chain holds them: {name_list(extras)}; lock them "
-            "(--lock 'PATTERN=0' or [robot.lock]) or name the arms "
-            "(--arm NAME=J1,J2,... or [robot.arms]), which locks the rest"
-        )
+        covers = {j: leader for j, leader in _covers(model).items() if j in extras}
+        others = [j for j in extras if j not in covers]
+        for joint, leader in covers.items():
+            notes.append(
+                f"{name}: {joint} looks like a cover that follows {leader} (a prismatic joint "
+                "moving nothing, on or beside it and along the same axis, with no "
+                f"<mimic>) but becomes an actuated arm joint; lock it (--lock {joint}=0 or "
+                "[robot.lock]) or name the arms (--arm NAME=J1,J2,... or [robot.arms]), which "
+                "locks it"
+            )
+        if others:
+            notes.append(
+                f"{name}: "
+                f"{_count(others, 'joint becomes an arm joint', 'joints become arm joints')}"
+                f" although no detected arm chain holds them: {name_list(others)}; lock them "
+                "(--lock 'PATTERN=0' or [robot.lock]) or name the arms "
+                "(--arm NAME=J1,J2,... or [robot.arms]), which locks the rest"
+            )
     if half_track is not None:
         b = _positive(path, "half_track", half_track)
         right = dataclasses.replace(right, y_offset=-b)
@@ -498,7 +540,7 @@ def load_robot(
     _move_root(model, geometries, ground)
     visual = geometries[1] if visuals else None
 
-    arm_groups = _group_arms(path, model, {right.joint, left.joint}, arms)
+    arm_groups = _group_arms(path, model, {right.joint, left.joint}, arms, set(extras))
     arm_ids = sorted(
         (model.getJointId(j) for joints in arm_groups.values() for j in joints),
         key=lambda jid: model.joints[jid].idx_v,
@@ -525,6 +567,8 @@ def load_robot(
         extra_joints=tuple(extras),
         notes=tuple(notes),
         urdf_limits={j.name: (j.limit_effort, j.limit_velocity) for j in summary.joints},
+        radius_from=radius_from,
+        mimics=locked_mimics,
     )
 
 
@@ -581,15 +625,18 @@ def _zero_in_limits(model: pin.Model, joint: str) -> float:
     return float(min(max(0.0, lower), upper)) if lower <= upper else 0.0
 
 
-def _urdf_actuation(path: Path) -> tuple[frozenset[str], frozenset[str]]:
-    """The ``<mimic>`` joints and the joints named in a ``<transmission>`` of a URDF."""
+def _urdf_actuation(path: Path) -> tuple[dict[str, str], frozenset[str]]:
+    """The ``<mimic>`` joints (-> the joint each follows) and the joints named in a
+    ``<transmission>`` of a URDF."""
     from lxml import etree
 
     parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
     root = etree.parse(str(path), parser).getroot()
-    mimics = frozenset(
-        j.get("name", "") for j in root.findall("joint") if j.find("mimic") is not None
-    )
+    mimics = {
+        j.get("name", ""): j.find("mimic").get("joint", "")
+        for j in root.findall("joint")
+        if j.find("mimic") is not None
+    }
     transmitted = frozenset(
         j.get("name", "") for t in root.findall("transmission") for j in t.findall("joint")
     )
@@ -681,6 +728,8 @@ def extra_arm_joints(
     * it is a passive caster left unlocked (:func:`find_casters`);
     * one of its joints is a ``<mimic>`` joint (it follows another joint: no input of its
       own);
+    * it is a *cover* (a bellows): a single prismatic joint that moves no other joint, on
+      or beside another prismatic joint along the same axis (:func:`_covers`);
     * it starts on a link that carries two or more chains and is moved by a chain longer
       than itself: a hand's fingers at the tip of an arm (a one-joint torso lift carrying
       two arms and a head is no hand).
@@ -697,6 +746,7 @@ def extra_arm_joints(
     for chain in chains:
         starts[model.parents[chain[0]]] = starts.get(model.parents[chain[0]], 0) + 1
     casters = {j for pair in find_casters(model, geometries) for j in pair}
+    casters |= set(_covers(model))
     extra: list[int] = []
     for chain in chains:
         first = chain[0]
@@ -718,18 +768,54 @@ def extra_arm_joints(
     return [str(model.names[j]) for j in sorted(extra, key=lambda j: model.joints[j].idx_v)]
 
 
-def _auto_chains(model: pin.Model, ids: Sequence[int]) -> list[list[int]]:
-    """Split joints into chains at branch points (a chain ends where its link branches)."""
+def _covers(model: pin.Model) -> dict[str, str]:
+    """Prismatic joints that look like a cover following another (Fetch's bellows over its
+    torso lift): joint -> the joint it seems to follow.
+
+    A cover moves no other joint, and hangs from a prismatic joint that does, or shares its
+    parent link with one, along the same axis (either sign: Fetch's bellows moves down as
+    the torso goes up) in the base frame at the neutral configuration.
+    """
+    data = model.createData()
+    pin.computeJointJacobians(model, data, pin.neutral(model))
+    axes, has_child = {}, set()
+    for j in range(2, model.njoints):
+        has_child.add(model.parents[j])
+        if _joint_kind(model.joints[j]) == "prismatic":
+            J = pin.getJointJacobian(model, data, j, pin.ReferenceFrame.WORLD)
+            axes[j] = np.asarray(J[:3, model.joints[j].idx_v], dtype=float)
+    out = {}
+    for j, axis in axes.items():
+        if j in has_child:
+            continue
+        for k, other in axes.items():
+            if (
+                k != j
+                and k in has_child
+                and model.parents[j] in (k, model.parents[k])
+                and abs(float(axis @ other))
+                >= _VERTICAL * np.linalg.norm(axis) * np.linalg.norm(other)
+            ):
+                out[str(model.names[j])] = str(model.names[k])
+                break
+    return out
+
+
+def _auto_chains(
+    model: pin.Model, ids: Sequence[int], separate: set[int] | frozenset[int] = frozenset()
+) -> list[list[int]]:
+    """Split joints into chains at branch points (a chain ends where its link branches, and
+    before a joint of ``separate``, which starts a chain of its own)."""
     children: dict[int, list[int]] = {j: [] for j in range(model.njoints)}
     for j in ids:
         children[model.parents[j]].append(j)
     chains: list[list[int]] = []
     for j in ids:
         parent = model.parents[j]
-        if parent in ids and len(children[parent]) == 1:
+        if parent in ids and len(children[parent]) == 1 and j not in separate:
             continue
         chain = [j]
-        while len(children[chain[-1]]) == 1:
+        while len(children[chain[-1]]) == 1 and children[chain[-1]][0] not in separate:
             chain.append(children[chain[-1]][0])
         chains.append(chain)
     return chains
@@ -835,7 +921,7 @@ def inertia_repair_records(robot: Robot) -> list[dict[str, Any]]:
 
 
 def inertia_repair_lines(robot: Robot) -> list[str]:
-    """:func:`inertia_repair_records` as lines for ``mmctrl inspect``."""
+    """:func:`inertia_repair_records` of ``robot`` as lines for ``mmctrl inspect``."""
 
     def six(values: Sequence[float]) -> str:
         return ", ".join(f"{k} {v:.4g}" for k, v in zip(_INERTIA_KEYS, values))
@@ -848,6 +934,38 @@ def inertia_repair_lines(robot: Robot) -> list[str]:
 
 
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def joint_units(robot: Robot) -> dict[str, tuple[str, str, str]]:
+    """Each actuated joint's units of ``robot`` (``tau_names`` order): ``(effort, velocity,
+    position)``, ``("N", "m/s", "m")`` for a prismatic joint, ``("N m", "rad/s", "rad")``
+    otherwise."""
+    out = {}
+    for name in robot.tau_names:
+        kind = _joint_kind(robot.model.joints[robot.model.getJointId(name)])
+        out[name] = ("N", "m/s", "m") if kind == "prismatic" else ("N m", "rad/s", "rad")
+    return out
+
+
+def limit_lines(robot: Robot) -> list[str]:
+    """One line per actuated joint of ``robot`` for ``mmctrl inspect``: its type and URDF
+    limits (effort, velocity, position) in its own units, ``none`` where its URDF gives no
+    ``<limit>`` value (such a joint's actuator is unlimited)."""
+    model = robot.model
+    lines = []
+    for name, (fu, vu, pu) in joint_units(robot).items():
+        joint = model.joints[model.getJointId(name)]
+        effort, velocity = robot.urdf_limits.get(name, (None, None))
+        parts = [
+            f"effort {effort:g} {fu}" if effort is not None else "effort none",
+            f"velocity {velocity:g} {vu}" if velocity is not None else "velocity none",
+        ]
+        lower = float(model.lowerPositionLimit[joint.idx_q])
+        upper = float(model.upperPositionLimit[joint.idx_q])
+        if joint.nq == 1 and np.isfinite(lower) and np.isfinite(upper) and lower < upper:
+            parts.append(f"position [{lower:g}, {upper:g}] {pu}")
+        lines.append(f"{name} ({_joint_kind(joint)}): {', '.join(parts)}")
+    return lines
 
 
 def name_list(names: Sequence[str], limit: int = 12) -> str:
@@ -992,8 +1110,8 @@ def _find_wheels(
     geometries: Sequence[pin.GeometryModel],
     names: Sequence[str] | None,
     radius_override: float | None,
-    mesh_radius: Any = None,
-) -> tuple[Wheel, Wheel, float, float, np.ndarray]:
+    mesh_wheel: Any = None,
+) -> tuple[Wheel, Wheel, float, float, np.ndarray, str]:
     on_base = [
         j
         for j in range(2, model.njoints)
@@ -1041,6 +1159,14 @@ def _find_wheels(
                 "pair with --wheels RIGHT,LEFT (or [robot] wheels in a scenario) and lock "
                 f"the other ({other}, or [robot.lock])"
             )
+        if not pairs and mesh_wheel is not None:
+            # mesh-only wheels: a mesh round about the joint's axis, or a name saying wheel
+            meshy = [j for j in on_base if _looks_like_wheel(model, j, mesh_wheel)]
+            pairs = [
+                (a, b) for i, a in enumerate(meshy) for b in meshy[i + 1 :] if _coaxial(model, a, b)
+            ]
+            if len(pairs) > 1:
+                pairs = []  # ambiguous: the user names them (the message below)
         if not pairs:
             cands = name_list([model.names[j] for j in on_base])
             raise RobotDescriptionError(
@@ -1085,10 +1211,13 @@ def _find_wheels(
     p0 = 0.5 * (positions[0] + positions[1])
     b = 0.5 * (positions[1][1] - positions[0][1])
     radii = {model.names[j]: _wheel_radius(geometries, j) for j in (right_id, left_id)}
-    if radius_override is None and mesh_radius is not None:
+    source = "the wheels' cylinder or sphere geometry"
+    if radius_override is None and mesh_wheel is not None:
         for name, value in radii.items():
             if value is None:
-                radii[name] = mesh_radius(name)
+                found = mesh_wheel(name)
+                radii[name] = None if found is None else found[0]
+                source = "the wheels' meshes (the largest distance of a vertex from the axis)"
     missing = [name for name, radius in radii.items() if radius is None]
     if missing and radius_override is None:
         raise RobotDescriptionError(
@@ -1097,6 +1226,7 @@ def _find_wheels(
         )
     if radius_override is not None:
         r = radius_override
+        source = "given (--radius or [robot] radius)"
     else:
         # every radius is known here (a missing one was refused above)
         known = [value for value in radii.values() if value is not None]
@@ -1111,11 +1241,53 @@ def _find_wheels(
         )
         for k, jid in enumerate((right_id, left_id))
     ]
-    return wheels[0], wheels[1], r, float(b), p0
+    return wheels[0], wheels[1], r, float(b), p0, source
 
 
-def _mesh_wheel_radius(path: Path, summary: Any, joint: str, roots: AssetRoots) -> float | None:
-    """Wheel radius from the wheel link's mesh (largest distance of a vertex from the axis).
+_WHEEL_WORD = re.compile(r"(^|[^a-z])wheel", re.IGNORECASE)
+
+
+def _looks_like_wheel(model: pin.Model, joint_id: int, mesh_wheel: Any) -> bool:
+    """A continuous joint on the base whose link has no primitive: a wheel if its mesh is
+    round about the joint's axis, or if its joint or link name says wheel (and a mesh
+    gives its radius)."""
+    name = str(model.names[joint_id])
+    found = mesh_wheel(name)
+    if found is None:
+        return False
+    child = [
+        f.name for f in model.frames if f.parentJoint == joint_id and f.type == pin.FrameType.BODY
+    ]
+    named = any(_WHEEL_WORD.search(n) for n in (name, *child))
+    return bool(found[1] or named)
+
+
+_SECTORS = 36  # angular sectors about a wheel's axis in the roundness test
+_ROUND = 0.95  # [-] a mesh is round about its axis when every sector reaches this share of r
+
+
+def _round_about(radial: np.ndarray, axis: np.ndarray) -> bool:
+    """True if points (``radial``: their offsets from ``axis``, a unit vector) reach nearly
+    the same distance from the axis in every one of :data:`_SECTORS` angular sectors: the
+    outline of a wheel (a box reaches 1/sqrt(2) of its corners' distance mid-side)."""
+    e1 = np.cross(axis, [1.0, 0.0, 0.0])
+    if np.linalg.norm(e1) < 0.1:
+        e1 = np.cross(axis, [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    distance = np.linalg.norm(radial, axis=1)
+    sector = ((np.arctan2(radial @ e2, radial @ e1) + np.pi) / (2 * np.pi) * _SECTORS).astype(int)
+    reach = np.zeros(_SECTORS)
+    np.maximum.at(reach, sector % _SECTORS, distance)
+    return bool(reach.max() > 0 and reach.min() >= _ROUND * reach.max())
+
+
+def _mesh_wheel(
+    path: Path, summary: Any, joint: str, roots: AssetRoots
+) -> tuple[float, bool] | None:
+    """``(radius, round)`` of a joint's link meshes about its axis: the largest distance of a
+    vertex from the axis and whether the meshes are round about it (:func:`_round_about`);
+    None without a readable mesh.
 
     yourdfpy reads the link's visual and collision geometry (the file was already checked
     strictly, so its lenient parser sees only valid XML) and trimesh loads the meshes.
@@ -1138,6 +1310,7 @@ def _mesh_wheel_radius(path: Path, summary: Any, joint: str, roots: AssetRoots) 
         )
         link = urdf.link_map[info.child]
         radii = []
+        rounds = []
         for item in (*link.collisions, *link.visuals):
             mesh = item.geometry.mesh if item.geometry is not None else None
             if mesh is None:
@@ -1151,9 +1324,10 @@ def _mesh_wheel_radius(path: Path, summary: Any, joint: str, roots: AssetRoots) 
                 vertices = vertices @ origin[:3, :3].T + origin[:3, 3]
             radial = vertices - np.outer(vertices @ axis, axis)
             radii.append(float(np.max(np.linalg.norm(radial, axis=1))))
+            rounds.append(_round_about(radial, axis))
     except Exception:  # an unreadable mesh: the caller asks for an explicit radius
         return None
-    return max(radii) if radii else None
+    return (max(radii), all(rounds)) if radii else None
 
 
 def _coaxial(model: pin.Model, a: int, b: int) -> bool:
@@ -1190,10 +1364,34 @@ def _move_root(model: pin.Model, geometries: list[pin.GeometryModel], origin: np
                 obj.placement = inv * obj.placement
 
 
-def _chain_name(joints: list[str]) -> str:
-    first = joints[0]
-    name = re.sub(r"(_?joint)?_?\d*(_joint)?$", "", first)
-    return name or first
+#: words in a chain's joint names -> the name a user would give it (first match wins)
+_CHAIN_WORDS = (
+    ("head", ("head", "neck")),
+    ("gripper", ("gripper", "finger", "hand", "thumb")),
+    ("arm", ("arm", "shoulder", "elbow", "wrist", "forearm", "upperarm")),
+    ("torso", ("torso", "spine")),
+)
+_SIDES = (("left", ("l", "left")), ("right", ("r", "right")))
+
+
+def _chain_name(joints: list[str], kinds: Sequence[str] = (), carries: bool = False) -> str:
+    """The name of an automatically grouped chain: ``head``, ``gripper``, ``arm`` or
+    ``torso`` as its joint names say (``left_``/``right_`` before it when they say a side),
+    ``torso`` for a lone prismatic joint that ``carries`` other joints, ``arm`` for any other
+    chain of three or more joints; else its first joint's name without ``_joint`` and a
+    number (``kinds``: the joints' URDF types)."""
+    words = {w for j in joints for w in re.split(r"[^a-z]+", j.lower()) if w}
+    name = next((n for n, keys in _CHAIN_WORDS if words & set(keys)), "")
+    if not name and list(kinds) == ["prismatic"] and carries:
+        name = "torso"
+    if not name and len(joints) >= 3:
+        name = "arm"
+    if not name:
+        first = joints[0]
+        return re.sub(r"(_?joint)?_?\d*(_joint)?$", "", first) or first
+    first_words = [w for w in re.split(r"[^a-z]+", joints[0].lower()) if w]
+    side = next((n for n, keys in _SIDES if set(first_words) & set(keys)), "")
+    return f"{side}_{name}" if side else name
 
 
 def _group_arms(
@@ -1201,6 +1399,7 @@ def _group_arms(
     model: pin.Model,
     wheels: set[str],
     arms: Mapping[str, Sequence[str]] | None,
+    separate: set[str] | frozenset[str] = frozenset(),
 ) -> dict[str, tuple[str, ...]]:
     actuated = [model.names[j] for j in range(2, model.njoints) if model.names[j] not in wheels]
     if arms is not None:
@@ -1229,12 +1428,20 @@ def _group_arms(
     # automatic: split the joint tree into chains at branch points
     chains = [
         [model.names[k] for k in chain]
-        for chain in _auto_chains(model, [model.getJointId(n) for n in actuated])
+        for chain in _auto_chains(
+            model,
+            [model.getJointId(n) for n in actuated],
+            {model.getJointId(n) for n in separate},
+        )
     ]
     groups = {}
     for chain in chains:
-        key = _chain_name(chain)
+        ids = [model.getJointId(j) for j in chain]
+        carries = any(model.parents[k] == ids[-1] for k in range(2, model.njoints))
+        base = _chain_name(chain, [_joint_kind(model.joints[j]) for j in ids], carries)
+        key, count = base, 1
         while key in groups:
-            key += "_"
+            count += 1
+            key = f"{base}_{count}"
         groups[key] = tuple(chain)
     return groups

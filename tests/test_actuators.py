@@ -218,7 +218,9 @@ def test_inspect_names_the_joints_without_limits(capsys: pytest.CaptureFixture[s
     assert info["unlimited"] == {"effort": wheels, "velocity": wheels}
     assert main(["inspect", "dual-arm"]) == 0
     out = capsys.readouterr().out
-    assert f"unlimited (no URDF <limit>): effort {', '.join(wheels)}; velocity" in out
+    assert f"no URDF <limit> (unlimited actuator): effort of {', '.join(wheels)}; velocity" in out
+    assert "    wheel_right_joint (continuous): effort none, velocity none" in out
+    assert "    right_arm_joint1 (revolute): effort " in out
 
 
 # ------------------------------------------------------------------ scenario tables

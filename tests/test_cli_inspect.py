@@ -31,6 +31,7 @@ def test_inspect_json_keys_and_checks(capsys: pytest.CaptureFixture[str]) -> Non
         "left": "wheel_left_joint",
         "radius": 0.15,
         "half_track": 0.75,
+        "radius_from": "the wheels' cylinder or sphere geometry",
     }
     assert len(info["arm_joints"]) == 4
     Mbar = np.array(info["Mbar"])

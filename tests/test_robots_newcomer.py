@@ -202,16 +202,20 @@ def test_joints_beyond_the_arm_chains_are_listed_and_can_be_excluded(tmp_path: P
     path = edit_urdf(bundled_urdf("dual-arm"), tmp_path / "fingers.urdf", _add_fingers)
     with pytest.warns(RobotWarning) as record:
         robot = load_robot(path, visuals=False)
-    assert len(record) == 1
-    message = str(record[0].message)
-    assert "\n" not in message and "finger_a_joint, finger_b_joint" in message
+    assert len(record) == 2
+    mimic, message = (str(r.message) for r in record)
+    # the <mimic> joint follows finger_a: locked, never an actuator of its own (issue 26)
+    assert "locked 1 <mimic> joint" in mimic and "finger_b_joint (follows finger_a_joint)" in mimic
+    assert robot.mimics == {"finger_b_joint": "finger_a_joint"}
+    assert "\n" not in message and "1 joint becomes an arm joint" in message
+    assert "finger_a_joint" in message and "finger_b_joint" not in message
     assert "--arm" in message and "--lock" in message
-    assert robot.extra_joints == ("finger_a_joint", "finger_b_joint") and robot.n == 8
+    assert robot.extra_joints == ("finger_a_joint",) and robot.n == 7
     arms = {
         "right": ["right_arm_joint1", "right_arm_joint2"],
         "left": ["left_arm_joint1", "left_arm_joint2"],
     }
-    with pytest.warns(RobotWarning, match="locked 2 joints outside the named arms"):
+    with pytest.warns(RobotWarning, match="locked 1 joint outside the named arms"):
         robot = load_robot(path, visuals=False, arms=arms)
     assert robot.n == 6 and robot.locked == {"finger_a_joint": 0.0, "finger_b_joint": 0.0}
     # an arm-like chain left out is still an error, not locked behind the caller's back
@@ -245,13 +249,16 @@ def test_tiago_pro_with_one_pair_chosen_warns_about_its_fingers() -> None:
     extra = set(robot.extra_joints)
     assert {"wheel_rear_left_joint", "wheel_rear_right_joint"} <= extra
     assert "gripper_left_finger_joint" in extra and "arm_left_7_joint" not in extra
-    assert "14 joints become arm joints" in str(record[0].message)
+    # its grippers' 10 <mimic> joints are locked (issue 26), the rest listed
+    assert "locked 10 <mimic> joints" in str(record[0].message)
+    assert robot.mimics["gripper_left_inner_finger_left_joint"] == "gripper_left_finger_joint"
+    assert "4 joints become arm joints" in str(record[1].message)
     arms = {
         "torso": ["torso_lift_joint"],
         "left": [f"arm_left_{i}_joint" for i in range(1, 8)],
         "right": [f"arm_right_{i}_joint" for i in range(1, 8)],
     }
-    with pytest.warns(RobotWarning, match="locked 14 joints outside the named arms"):
+    with pytest.warns(RobotWarning, match="locked 4 joints outside the named arms"):
         robot = load_robot("tiago_pro", arms=arms, lock={"head_*": 0.0}, **kwargs)  # type: ignore[arg-type]
     assert robot.n == 2 + 15
 

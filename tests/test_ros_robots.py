@@ -121,3 +121,47 @@ def test_physics_needs_no_package_dir(package: Path, capsys: pytest.CaptureFixtu
     assert main([*argv, "--wheels", "r_wheel_joint,l_wheel_joint"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert info["wheels"]["radius"] == pytest.approx(WHEEL_RADIUS, rel=1e-6)
+
+
+def test_joints_sorted_as_a_user_would(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Point 3: mesh-only wheels detected (radius from their mesh, said so); the ``<mimic>``
+    cover is locked with a warning, never an actuator; chains named ``torso``, ``head``,
+    ``arm``; every joint's limits printed in its units; without ``<mimic>`` (Fetch's own
+    URDF) the cover is named in a warning as following the torso."""
+    from ros_package import WHEEL_RADIUS, make_package
+
+    from mmctrl.errors import RobotWarning
+    from mmctrl.robot import load_robot
+
+    urdf = make_package(tmp_path / "mimic")
+    with pytest.warns(RobotWarning, match=r"locked 1 <mimic> joint.*bellows_joint \(follows "):
+        robot = load_robot(urdf, repair_inertia=True, visuals=False)
+    assert (robot.right_wheel.joint, robot.left_wheel.joint) == ("r_wheel_joint", "l_wheel_joint")
+    assert robot.radius == pytest.approx(WHEEL_RADIUS, rel=1e-6) and "meshes" in robot.radius_from
+    assert "bellows_joint" not in robot.tau_names and robot.mimics == {
+        "bellows_joint": "torso_lift_joint"
+    }
+    assert robot.arms == {
+        "torso": ("torso_lift_joint",),
+        "head": ("head_pan_joint", "head_tilt_joint"),
+        "arm": ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_flex_joint"),
+    }
+    assert main(["inspect", str(urdf), "--repair-inertia"]) == 0
+    out = capsys.readouterr().out
+    assert "wheel radius r = 0.06 m from the wheels' meshes" in out
+    assert "every actuated joint has a URDF effort and velocity limit" in out
+    assert "unlimited (no URDF <limit>)" not in out
+    assert (
+        "torso_lift_joint (prismatic): effort 450 N, velocity 0.1 m/s, position [0, 0.386] m" in out
+    )
+    assert "head_pan_joint (revolute): effort 0.32 N m, velocity 1.57 rad/s" in out
+    assert "bellows_joint: a <mimic> joint following torso_lift_joint, locked" in out
+
+    plain = make_package(tmp_path / "plain", mimic=False)
+    with pytest.warns(
+        RobotWarning, match="bellows_joint looks like a cover that follows torso_lift_joint"
+    ) as record:
+        robot = load_robot(plain, repair_inertia=True, visuals=False)
+    assert len(record) == 1 and robot.extra_joints == ("bellows_joint",)
+    with pytest.raises(Exception, match="is a <mimic> joint"):
+        load_robot(urdf, repair_inertia=True, visuals=False, arms={"torso": ["bellows_joint"]})
