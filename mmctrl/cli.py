@@ -1066,7 +1066,8 @@ def _add_tune_parser(sub: Any) -> argparse.ArgumentParser:
         metavar="EXPR",
         help="to minimise: metrics (sse_position, sse_velocity, effort, final_position_error, "
         "sse_velocity_ref, sse_position_base, sse_total), numbers, + - * / and parentheses, "
-        "e.g. 'sse_position + 0.001 * effort'; a run that diverged or failed counts 1e9",
+        "e.g. 'sse_position + 0.001 * effort'; a run that diverged or failed counts 1e9 "
+        "(default: sse_position + sse_velocity, the paper-fair study's)",
     )
     _add_vary_option(
         p, "randomise the training samples as mmctrl sweep --vary does (repeatable)", default=[]
@@ -1156,7 +1157,11 @@ def _tune(args: argparse.Namespace) -> int:
         raise MmctrlError(f"--scheduler {args.scheduler!r}: expected tcp://HOST:PORT")
     if args.study is not None:
         return _fair(args)
-    for flag in ("scenario", "controllers", "trials", "objective"):
+    if args.objective is None:  # the fair study's objective (the metric sse_total)
+        from .fair import OBJECTIVE
+
+        args.objective = OBJECTIVE
+    for flag in ("scenario", "controllers", "trials"):
         if getattr(args, flag) is None:
             what = "SCENARIO" if flag == "scenario" else f"--{flag}"
             raise TuneError(f"tune: {what} is required (or --study paper-fair)")

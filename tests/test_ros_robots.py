@@ -165,3 +165,83 @@ def test_joints_sorted_as_a_user_would(tmp_path: Path, capsys: pytest.CaptureFix
     assert len(record) == 1 and robot.extra_joints == ("bellows_joint",)
     with pytest.raises(Exception, match="is a <mimic> joint"):
         load_robot(urdf, repair_inertia=True, visuals=False, arms={"torso": ["bellows_joint"]})
+
+
+WALK_SCENARIO = """\
+name = "fetchlike-line"
+duration = 0.2
+dt = 0.002
+
+[robot]
+urdf = "fetchlike_description/robots/fetchlike.urdf"
+repair_inertia = true
+
+[reference.base]
+type = "line"
+start = [0.0, 0.0]
+heading_deg = 0.0
+speed = 0.3
+
+[reference.arms.arm]
+amplitude = 0.2
+frequency = 1.0
+
+[initial]
+pose = [0.0, 0.05, 0.0]
+
+[controllers.ctc]
+[controllers.bsc]
+"""
+
+
+@pytest.mark.slow
+def test_walk_through_a_ros_package(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Must show (issue 26): a ROS-style package made here (package.xml, robots/NAME.urdf,
+    package:// STL collision meshes and COLLADA visuals, mesh-only wheels, a mimic cover, a
+    degenerate inertia, a head and an arm) through inspect (no --package-dir), run with a
+    replay, tune (default objective) then compare --gains, and replay, with documented
+    flags only."""
+    from ros_package import make_package
+
+    urdf = make_package(tmp_path)
+    package = urdf.parents[1]
+    (tmp_path / "fetchlike.toml").write_text(WALK_SCENARIO, encoding="utf-8")
+    scenario, out = str(tmp_path / "fetchlike.toml"), tmp_path / "out"
+
+    assert main(["inspect", str(urdf), "--repair-inertia"]) == 0
+    text = capsys.readouterr().out
+    assert "arms torso: torso_lift_joint; head: head_pan_joint, head_tilt_joint; arm:" in text
+    assert "from the wheels' meshes" in text and "'gripper_finger_link' repaired" in text
+
+    run = ["run", scenario, "--out", str(out / "run"), "--no-figures", "--quiet"]
+    assert main([*run, "--replay", str(out / "run.html")]) == 0
+    capsys.readouterr()
+    metrics = json.loads((out / "run" / "metrics.json").read_text(encoding="utf-8"))
+    assert set(metrics["controllers"]) == {"ctc", "bsc"}
+    assert (out / "run.html").stat().st_size > 10_000
+    # what the replay draws: the package's COLLADA visuals, found without --package-dir
+    from mmctrl.robot import load_robot
+
+    with pytest.warns(UserWarning, match="mimic"):
+        robot = load_robot(urdf, repair_inertia=True)
+    assert robot.visual_model is not None
+    paths = {Path(o.meshPath) for o in robot.visual_model.geometryObjects if o.meshPath}
+    assert {p.suffix for p in paths} == {".dae"} and all(
+        package.resolve() in p.parents for p in paths
+    )
+
+    tune = ["tune", scenario, "--controllers", "ctc", "--trials", "2", "--quiet", "--json"]
+    assert main([*tune, "--out", str(out / "tune"), "--no-figures"]) == 0
+    tuned = json.loads(capsys.readouterr().out)
+    assert tuned["objective"] == "sse_position + sse_velocity"  # the documented default
+    best = out / "tune" / "best.toml"
+    assert best.is_file()
+
+    compare = ["compare", scenario, "--controllers", "ctc", "--gains", str(best)]
+    assert main([*compare, "--out", str(out / "cmp"), "--no-figures", "--quiet"]) == 0
+    assert "with the gains of" in capsys.readouterr().out
+    assert "With the tuned gains" in (out / "cmp" / "report.md").read_text(encoding="utf-8")
+
+    replay = ["replay", str(out / "run" / "ctc.npz"), "-o", str(out / "replay.html")]
+    assert main([*replay, "--package-dir", str(package)]) == 0
+    assert (out / "replay.html").stat().st_size > 10_000

@@ -36,6 +36,7 @@ _SPEC_KEYS = (
     "half_track",
     "package_dirs",
     "auto_lock_casters",
+    "repair_inertia",
 )
 
 
@@ -92,8 +93,9 @@ def _trusted_spec(spec: Any, trusted: Sequence[str | os.PathLike[str]]) -> dict[
         raise bad("arms must map names to lists of joint names")
     if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in lock.values()):
         raise bad("lock must map joint names to numbers")
-    if not isinstance(spec.get("auto_lock_casters", True), bool):
-        raise bad("auto_lock_casters must be true or false")
+    for flag in ("auto_lock_casters", "repair_inertia"):
+        if not isinstance(spec.get(flag, True), bool | None):
+            raise bad(f"{flag} must be true or false")
     for key in ("radius", "half_track"):
         value = spec.get(key)
         if value is not None and (
