@@ -42,6 +42,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from ._ranges import ANY, COUNT, DURATION, FPS, LENGTH, PORT, POSITIVE, SECONDS, SEED, one_line
+from .controllers import controller_name
 from .errors import MmctrlError
 from .log import MAX_LOG_BYTES
 from .scenario import PLANT_ENGINES
@@ -53,9 +54,11 @@ EXIT_DIVERGED = 3
 EXIT_REFUSED = 4
 EXIT_INTERRUPTED = 130
 EXIT_CODES = (
-    "exit codes: 0 done; 2 bad input or an output mmctrl will not overwrite (one line on "
-    "stderr); 3 (run, compare) results written but a run diverged (or tipped over on the "
-    "MuJoCo plant); 130 interrupted "
+    "exit codes: 0 done; 1 a bug in mmctrl ('internal error', please report; "
+    "MMCTRL_DEBUG=1 shows the traceback); 2 bad input or an output mmctrl will not "
+    "overwrite (one line on stderr); 3 (run, compare) results written but a run diverged "
+    "(or tipped over on the MuJoCo plant); 4 (sweep) results written but some runs were "
+    "refused or failed; 130 interrupted "
     "(run, compare: the finished controllers' results are written)."
 )
 
@@ -318,7 +321,7 @@ def _progress_factory(enabled: bool) -> Any:
 def _split_names(text: str | None) -> list[str] | None:
     if text is None:
         return None
-    names = [n.strip() for n in text.split(",") if n.strip()]
+    names = [controller_name(n.strip()) for n in text.split(",") if n.strip()]
     if not names:
         raise MmctrlError("--controllers: expected a comma-separated list of names")
     return names
@@ -604,7 +607,8 @@ def _run_live(
 
 
 def _run(args: argparse.Namespace) -> int:
-    return _run_and_write(args, [args.controller] if args.controller else None, report=False)
+    names = [controller_name(args.controller)] if args.controller else None
+    return _run_and_write(args, names, report=False)
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -816,7 +820,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"mmctrl {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("inspect", help="load a robot and print its reduced model")
+    p = sub.add_parser(
+        "inspect", help="load a robot and print its reduced model", epilog=EXIT_CODES
+    )
     p.add_argument(
         "robot",
         help="URDF path, bundled name (dual-arm, diff-drive-base) or example-robot-data name",
@@ -896,7 +902,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("list", help="list built-in scenarios, controllers and robots")
     p.set_defaults(func=_list)
 
-    p = sub.add_parser("replay", help="write a meshcat HTML replay of saved logs")
+    p = sub.add_parser(
+        "replay", help="write a meshcat HTML replay of saved logs", epilog=EXIT_CODES
+    )
     p.add_argument(
         "logs", nargs="+", help="simulation logs (.npz) written by mmctrl run, of one scenario"
     )

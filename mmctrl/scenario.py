@@ -1021,15 +1021,20 @@ class Scenario:
         return np.asarray(subsystems[arm])
 
     def controller_params(self, name: str) -> dict[str, Any]:
+        """The scenario's ``[controllers.NAME]`` table of ``name``: ``{}`` (its defaults)
+        for a built-in controller the scenario does not list (any built-in runs on any
+        scenario; the list is what ``run`` and ``compare`` run without ``--controllers``)."""
+        from .controllers import CONTROLLERS
+
         controllers = self.table.get("controllers", {})
         if name not in controllers:
-            from .controllers import CONTROLLERS
-
-            known = "" if name in CONTROLLERS else " and no controller of mmctrl"
+            if name in CONTROLLERS:
+                return {}
             raise ScenarioError(
-                f"controller {name!r} is not in this scenario{known} (its controllers: "
+                f"controller {name!r} is no controller of mmctrl (built in: "
+                f"{', '.join(CONTROLLERS)}; this scenario's: "
                 f"{', '.join(controllers) or 'none'}; {self.source})"
-                f"{did_you_mean(name, controllers)}"
+                f"{did_you_mean(name.lower(), list(dict.fromkeys([*CONTROLLERS, *controllers])))}"
             )
         return dict(controllers[name])
 

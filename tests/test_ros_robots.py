@@ -245,3 +245,26 @@ def test_walk_through_a_ros_package(tmp_path: Path, capsys: pytest.CaptureFixtur
     replay = ["replay", str(out / "run" / "ctc.npz"), "-o", str(out / "replay.html")]
     assert main([*replay, "--package-dir", str(package)]) == 0
     assert (out / "replay.html").stat().st_size > 10_000
+
+
+def test_any_builtin_controller_on_any_scenario_in_any_case(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Points 6 and 8: ``run case-b --controller BSC`` runs BSC with its defaults (case-b
+    has no BSC table), names in capitals are accepted, an unknown name is refused with a
+    suggestion, and every ``--help`` footer lists exit codes 1 and 4."""
+    argv = ["run", "case-b", "--duration", "0.05", "--no-figures", "--quiet", "--json"]
+    assert main([*argv, "--controller", "BSC", "--out", str(tmp_path / "a")]) == 0
+    assert list(json.loads(capsys.readouterr().out)["controllers"]) == ["bsc"]
+    assert main([*argv, "--controller", "HSMN", "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err
+    assert "did you mean 'hsmnn'" in err and err.count("\n") == 1
+    compare = ["compare", "case-b", "--controllers", "CTC,Bsc", "--duration", "0.05"]
+    compare += ["--no-figures", "--no-studies", "--quiet", "--json", "--out", str(tmp_path / "c")]
+    assert main(compare) == 0
+    assert list(json.loads(capsys.readouterr().out)["controllers"]) == ["ctc", "bsc"]
+    for command in ("run", "compare", "sweep", "tune", "inspect", "replay"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        assert "1 a bug in mmctrl" in text and "4 (sweep)" in text, command

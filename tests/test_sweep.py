@@ -148,7 +148,7 @@ def test_keys_are_validated_against_the_scenario() -> None:
         "uncertainty.0.link_mass.arm": "no such key",
         "uncertainty.3.friction": "out of range",
         "controllers.hsmnn.kv": "no parameter 'kv'",
-        "controllers.bsc.k_v": "not in this scenario",
+        "controllers.bcs.k_v": "no controller of mmctrl",
         "uncertainty.0.link_mass": "holds a table",
         "initial.pose": "holds a list",
     }
@@ -496,8 +496,8 @@ def test_engine_options_are_checked() -> None:
         run_sweep(sc, VARY, 2, workers=2, scheduler="tcp://127.0.0.1:1", out="unused")
     with pytest.raises(ParameterError, match="workers"):
         run_sweep(sc, VARY, 2, workers=0, out="unused")
-    with pytest.raises(ScenarioError, match="'bsc' is not in this scenario"):
-        run_sweep(sc, VARY, 2, ["bsc"], out="unused")
+    with pytest.raises(ScenarioError, match="'bcs' is no controller of mmctrl"):
+        run_sweep(sc, VARY, 2, ["bcs"], out="unused")
     assert issubclass(SweepError, MmctrlError)
 
 

@@ -58,6 +58,7 @@ __all__ = [
     "TrackingController",
     "TrackingParams",
     "TsaiGains",
+    "controller_name",
     "make_controller",
 ]
 
@@ -91,3 +92,13 @@ def make_controller(
         )
     cls, params_cls = CONTROLLERS[name]
     return cls(nominal, params_cls.from_mapping(params), path=path)
+
+
+def controller_name(text: str) -> str:
+    """The registered name of ``text`` in any case (``HSMNN`` -> ``hsmnn``, as README
+    writes them); ``text`` unchanged when no registered name matches it, so the caller's
+    error names what was written."""
+    if text in CONTROLLERS:
+        return text
+    lower = {name.lower(): name for name in CONTROLLERS}
+    return lower.get(text.lower(), text)
