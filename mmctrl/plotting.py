@@ -176,16 +176,32 @@ def figure_velocities(results: Mapping[str, Any], path: Path) -> Path:
 
 
 def figure_torques(results: Mapping[str, Any], path: Path) -> Path:
+    """The wheel torques against ``t``, with the wheels' effort limits (dashed) when the
+    actuators have them; a symmetric log scale only when a spike would flatten the rest."""
     fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
     _plot_two(axes, results, lambda log: (log.tau[:, 0], log.tau[:, 1]), lw=0.9)
+    for k, ax in enumerate(axes):
+        _effort_limit_lines(ax, results, k)
+        _symlog_if_spiky(ax, [r.log.tau[:, k] for r in results.values()])
     return _finish_two(
         fig,
         axes,
         path,
         ("tau right wheel [N m]", "tau left wheel [N m]"),
         "Wheel torques",
-        symlog=True,
     )
+
+
+def _effort_limit_lines(ax: Any, results: Mapping[str, Any], index: int) -> None:
+    """Dashed lines at +- the effort limit of actuator ``index`` (tau order), from the first
+    log that records the actuators' limits (``meta["effort_limits"]``); none without."""
+    for r in results.values():
+        limits = r.log.meta.get("effort_limits")
+        if limits and index < len(limits) and limits[index] is not None:
+            limit = float(limits[index])
+            ax.axhline(limit, color="0.4", ls="--", lw=0.8, label="effort limit")
+            ax.axhline(-limit, color="0.4", ls="--", lw=0.8)
+            return
 
 
 def figure_sliding(results: Mapping[str, Any], path: Path) -> Path:
@@ -226,7 +242,13 @@ def _symlog_if_spiky(ax: Any, series: list[np.ndarray]) -> None:
         return
     typical = float(np.percentile(values, 95.0))
     if typical > 0 and float(values.max()) > 10.0 * typical:
-        ax.set_yscale("symlog", linthresh=float(10.0 ** np.ceil(np.log10(typical))))
+        from matplotlib.ticker import FuncFormatter, SymmetricalLogLocator
+
+        linthresh = float(10.0 ** np.ceil(np.log10(typical)))
+        ax.set_yscale("symlog", linthresh=linthresh)
+        # ticks at 0, +-linthresh and the decades beyond, written as plain numbers
+        ax.yaxis.set_major_locator(SymmetricalLogLocator(base=10.0, linthresh=linthresh))
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
 
 
 def _figure_arms(results: Mapping[str, Any], path: Path, what: str) -> Path | None:
@@ -266,6 +288,7 @@ def _figure_arms(results: Mapping[str, Any], path: Path, what: str) -> Path | No
             else:
                 ax.set_ylabel(f"tau {joint} [{'N' if unit == 'm' else 'N m'}]", fontsize=8)
             if what == "torques":
+                _effort_limit_lines(ax, results, list(first.meta["eta_names"]).index(joint))
                 _symlog_if_spiky(
                     ax,
                     [

@@ -39,6 +39,7 @@ __all__ = [
     "actuator_cells",
     "check_claims",
     "claim_verdict",
+    "parameter_text",
     "readings_section",
     "report_document",
     "saturation_cell",
@@ -216,8 +217,16 @@ def _parameters(results: Mapping[str, Any]) -> dict[str, str]:
     for name, r in results.items():
         params = r.log.meta.get("controller_params")
         if params:
-            out[name] = ", ".join(f"{k} = {v}" for k, v in params.items())
+            out[name] = ", ".join(parameter_text(k, v) for k, v in params.items())
     return out
+
+
+def parameter_text(key: str, value: Any) -> str:
+    """``key = value`` of a controller parameter as a scenario table writes it: the TOML key
+    (``lambda``, not the field ``lambda_``), and ``from the robot`` for a size left to the
+    robot (``None``: ``n_inputs``, ``n_outputs``, checked against the robot when given)."""
+    shown = "from the robot" if value is None else value
+    return f"{key.rstrip('_')} = {shown}"
 
 
 def report_document(

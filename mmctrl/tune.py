@@ -811,6 +811,9 @@ def _curve_figure(curves: Mapping[str, list[float]], objective: Objective, folde
         ax.step(range(1, len(running) + 1), running, where="post", label=name)
     if positive:
         ax.set_yscale("log")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # trials are whole numbers
     ax.set_xlabel("trial")
     ax.set_ylabel(f"best objective ({objective.text})")
     ax.set_title("Tuning curves")

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mmctrl.cli import main
@@ -268,3 +269,43 @@ def test_any_builtin_controller_on_any_scenario_in_any_case(
             main([command, "--help"])
         text = " ".join(capsys.readouterr().out.split())
         assert "1 a bug in mmctrl" in text and "4 (sweep)" in text, command
+
+
+def test_figures_read_right(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """Point 5: the wheel torques carry their effort limits and plain tick labels (no symlog
+    when nothing spikes), the tuning curve counts whole trials, and parameters are printed
+    by their scenario key with sizes left to the robot said so."""
+    import matplotlib.pyplot as plt
+
+    from mmctrl import plotting
+    from mmctrl.experiment import run_scenario
+    from mmctrl.report import parameter_text
+    from mmctrl.scenario import apply_overrides, load_scenario
+    from mmctrl.tune import _curve_figure, parse_objective
+
+    scenario = apply_overrides(load_scenario("case-a-limited"), [], 0.05)
+    results = run_scenario(scenario, ["ctc"])
+    figures: list[object] = []
+    monkeypatch.setattr(plotting, "_save", lambda fig, path: figures.append(fig) or path)
+    plotting.figure_torques(results, tmp_path / "torques.png")
+    limits = results["ctc"].log.meta["effort_limits"]
+    for k, ax in enumerate(figures[-1].axes):  # type: ignore[attr-defined]
+        flat = {
+            float(line.get_ydata()[0]) for line in ax.get_lines() if len(set(line.get_ydata())) == 1
+        }
+        assert {limits[k], -limits[k]} <= flat
+        assert ax.get_yscale() == "linear"
+    spiky = plt.figure().add_subplot()
+    plotting._symlog_if_spiky(spiky, [np.r_[np.full(99, 1.0), 500.0]])
+    spiky.figure.canvas.draw()
+    labels = [t.get_text() for t in spiky.get_yticklabels() if t.get_text()]
+    assert spiky.get_yscale() == "symlog" and "e" not in "".join(labels), labels
+
+    kept: list[object] = []
+    monkeypatch.setattr(plt, "close", lambda fig=None: kept.append(fig))
+    _curve_figure({"ctc": [3.0, 2.0, 2.5]}, parse_objective("sse_total"), tmp_path)
+    ticks = kept[-1].axes[0].get_xticks()  # type: ignore[attr-defined]
+    assert all(float(t).is_integer() for t in ticks), ticks
+
+    assert parameter_text("lambda_", 2.0) == "lambda = 2.0"
+    assert parameter_text("n_inputs", None) == "n_inputs = from the robot"
