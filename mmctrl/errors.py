@@ -55,6 +55,14 @@ class OutputError(MmctrlError, RuntimeError):
     """An output file or folder cannot be written safely (in use, or not mmctrl's to replace)."""
 
 
+class ScenarioWarning(UserWarning):
+    """A scenario loaded, but with a value the user should know about (one line), e.g. an
+    event's friction or disturbance beyond a joint's effort limit.
+
+    The command line prints it as ``mmctrl: warning: ...`` on stderr.
+    """
+
+
 class RobotWarning(UserWarning):
     """A robot loaded, but with a choice the user should know about (one line).
 

@@ -89,6 +89,7 @@ import json
 import math
 import os
 import sys
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -97,7 +98,7 @@ import numpy as np
 
 from ._ranges import ANY, LENGTH, MAX_STEPS, NON_NEGATIVE, POSITIVE, Range
 from .actuators import LATENCY_RANGE, LIMIT_SOURCES
-from .errors import MmctrlError, ScenarioError, did_you_mean
+from .errors import MmctrlError, ScenarioError, ScenarioWarning, did_you_mean
 from .sensors import COUNTS_RANGE
 
 if sys.version_info >= (3, 11):
@@ -113,6 +114,7 @@ __all__ = [
     "Scenario",
     "apply_overrides",
     "builtin_scenario_path",
+    "event_limit_notes",
     "keys_under",
     "load_scenario",
     "toml_literal",
@@ -491,6 +493,44 @@ STUDY_KEYS = keys_under("report.study[]")
 assert {k for r, o in _BASE_TYPES.values() for k in (*r, *o)} == set(
     keys_under("reference.base")
 ) - {"type"}
+
+
+def event_limit_notes(
+    robot: Any, events: Sequence[Any], effort: Sequence[float], velocity: Sequence[float]
+) -> list[str]:
+    """One line per arm joint that an uncertainty event loads beyond its effort limit: a
+    disturbance larger than the limit, or a viscous friction that at the joint's velocity
+    limit (1 rad/s or 1 m/s when it has none) would take more than the limit. A scalar
+    ``friction`` or ``disturbance`` applies to every coordinate, so a value sized for the
+    base can swamp a small joint (Fetch's 0.32 N m head).
+
+    ``robot``; ``events``: the scenario's :class:`~mmctrl.plant.UncertaintyEvent`;
+    ``effort``, ``velocity``: the actuators' limits in ``tau_names`` order (``inf``: none).
+    The base coordinates (v, omega) are not compared: their forces reach the wheels through
+    B̄.
+    """
+    lines = []
+    for i, event in enumerate(events):
+        for key in ("friction", "disturbance"):
+            values = getattr(event, key, None)
+            if values is None:
+                continue
+            values = np.broadcast_to(np.asarray(values, dtype=float), (robot.n,))
+            over = []
+            for k, joint in enumerate(robot.arm_joints, start=2):
+                limit = float(effort[k])
+                speed = float(velocity[k]) if math.isfinite(float(velocity[k])) else 1.0
+                load = abs(float(values[k])) * (speed if key == "friction" else 1.0)
+                if math.isfinite(limit) and load > limit:
+                    over.append(f"{joint} ({load:.3g} > {limit:.3g})")
+            if over:
+                what = "friction at the velocity limit" if key == "friction" else key
+                lines.append(
+                    f"uncertainty.{i}.{key}: the {what} exceeds the effort limit of "
+                    f"{', '.join(over[:6])}{' and more' if len(over) > 6 else ''}; a scalar "
+                    "applies to every coordinate: give one value per coordinate"
+                )
+    return lines
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -917,7 +957,6 @@ class Scenario:
                     params[key][idx - 2] = c.vector(
                         spec[key], f"reference.arms.{arm}.{key}", len(idx), broadcast=True
                     )
-        reference = Reference(base_ref, ArmSinusoids(**params))
 
         initial = t["initial"]
         pose = c.vector(initial["pose"], "initial.pose", 3)
@@ -928,6 +967,11 @@ class Scenario:
             coords[arm_cols[idx - 2]] = c.vector(
                 values, f"initial.arms.{arm}", len(idx), broadcast=True
             )
+        # an arm without a reference table holds its initial pose (not 0)
+        for arm, idx in subsystems.items():
+            if arm != "base" and arm not in arm_refs:
+                params["offset"][idx - 2] = coords[arm_cols[idx - 2]]
+        reference = Reference(base_ref, ArmSinusoids(**params))
         eta0 = np.zeros(robot.n)
         if "velocity" in initial:
             eta0 = c.vector(initial["velocity"], "initial.velocity", robot.n)
@@ -951,7 +995,9 @@ class Scenario:
             TruePlant(robot, events)  # checks link names and sizes against the robot
         except MmctrlError as exc:
             raise ScenarioError(f"{c.where('uncertainty')}: uncertainty: {exc}") from None
-        self.actuators(robot)  # joint names and sizes against the robot (always: urdf default)
+        actuators = self.actuators(robot)  # joint names and sizes against the robot
+        for line in event_limit_notes(robot, events, actuators.effort, actuators.velocity):
+            warnings.warn(f"{self.source}: {line}", ScenarioWarning, stacklevel=2)
         if "sensors" in t.get("plant", {}):
             self.sensors(robot)
         if self.plant_engine == "mujoco":  # [plant.mujoco] against the robot

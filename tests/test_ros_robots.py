@@ -309,3 +309,33 @@ def test_figures_read_right(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> 
 
     assert parameter_text("lambda_", 2.0) == "lambda = 2.0"
     assert parameter_text("n_inputs", None) == "n_inputs = from the robot"
+
+
+def test_scenario_traps(tmp_path: Path) -> None:
+    """Point 7: a scalar friction or disturbance beyond a joint's effort limit is warned
+    about (naming the joint), and an arm without a reference holds its initial pose."""
+    from ros_package import make_package
+
+    from mmctrl.errors import ScenarioWarning
+    from mmctrl.scenario import load_scenario
+
+    make_package(tmp_path)
+    body = WALK_SCENARIO.replace(
+        "pose = [0.0, 0.05, 0.0]",
+        "pose = [0.0, 0.05, 0.0]\narms = { head = [0.3, -0.2], arm = 0.1 }",
+    )
+    path = tmp_path / "s.toml"
+    path.write_text(body + "\n[[uncertainty]]\ntime = 0.1\nfriction = 2.0\n", encoding="utf-8")
+    with pytest.warns(
+        ScenarioWarning, match=r"uncertainty.0.friction: .*head_pan_joint \(3.14 > 0.32\)"
+    ):
+        built = load_scenario(path).build()
+    q_d = np.asarray(built.reference.arms.sample(0.0)[0])  # arm joints, eta order
+    joints = built.robot.arm_joints
+    head = [joints.index(j) for j in ("head_pan_joint", "head_tilt_joint")]
+    assert q_d[head].tolist() == [0.3, -0.2]  # no [reference.arms.head]: its initial pose
+    assert q_d[joints.index("torso_lift_joint")] == 0.0  # nor torso's: initial 0
+    assert q_d[joints.index("shoulder_pan_joint")] == 0.0  # a table given: offset 0 as before
+    path.write_text(body + "\n[[uncertainty]]\ntime = 0.1\ndisturbance = 1.0\n", "utf-8")
+    with pytest.warns(ScenarioWarning, match=r"disturbance: .*head_pan_joint \(1 > 0.32\)"):
+        load_scenario(path).build()
