@@ -23,6 +23,8 @@ hidden neurons of a network    10,000       :data:`MAX_HIDDEN` (Python only)
 actuator and sensor latency    10,000       :data:`MAX_LATENCY` (Python only)
 (control periods)
 sweep samples                  1,000,000    :data:`MAX_SAMPLES` (Python only)
+trajectory file (waypoints)    100,000 rows :data:`MAX_TRAJECTORY_ROWS`,
+                               and 16 MB    :data:`MAX_TRAJECTORY_BYTES` (Python only)
 =============================  ===========  ==============================================
 
 Why these numbers: Pinocchio's memory grows with the cube of the number of joints (an
@@ -47,6 +49,8 @@ __all__ = [
     "MAX_JOINTS",
     "MAX_LATENCY",
     "MAX_SAMPLES",
+    "MAX_TRAJECTORY_BYTES",
+    "MAX_TRAJECTORY_ROWS",
     "MAX_SUBSTEPS",
     "MEMORY_BUDGET",
     "check_fps",
@@ -78,6 +82,11 @@ MAX_SAMPLES = 1_000_000
 """Largest number of samples of one sweep."""
 
 MAX_LATENCY = 10_000
+
+#: rows of a trajectory file (``[reference.base] file``), checked before it is parsed
+MAX_TRAJECTORY_ROWS = 100_000
+#: bytes of a trajectory file, checked before it is read
+MAX_TRAJECTORY_BYTES = 16 * 2**20
 """Largest actuator or sensor latency [control periods]: each sizes a FIFO of that many
 torques or readings (``[plant.actuators] latency``, ``[plant.sensors] latency``)."""
 

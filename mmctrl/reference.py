@@ -37,6 +37,7 @@ __all__ = [
     "Line",
     "Reference",
     "ReferenceSample",
+    "Waypoints",
     "sample_row",
 ]
 
@@ -307,6 +308,114 @@ class Lemniscate(BaseReference):
         # numpy's arctan2 is not the C library's atan2 (it differs in the last bit)
         th = np.array([math.atan2(b, a) for a, b in zip(dx.tolist(), dy.tolist())])
         return _columns(x, y, th, v, omega, v_dot, omega_dot, size=t.size)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Waypoints(BaseReference):
+    """A unicycle cart through planar waypoints ``(t_i, x_i, y_i)``, interpolated C2.
+
+    ``x(t)`` and ``y(t)`` are cubic splines (:class:`scipy.interpolate.CubicSpline`,
+    not-a-knot ends: continuous up to the second derivative); the cart follows them
+    exactly: ``v_r = |(x', y')|``, ``th_r = atan2(y', x')`` (unwrapped),
+    ``omega_r = (x' y'' - y' x'') / v_r^2``, ``v_dot = (x' x'' + y' y'') / v_r`` and
+    ``omega_dot`` from the third derivative (piecewise constant). The speed must stay
+    above zero (a path that stops or turns on the spot has no unicycle heading): checked
+    on a fine grid when built. Between ``t_0`` and the last waypoint only.
+
+    Build it with :meth:`from_points` (times given) or :meth:`from_path` (points and a
+    speed: times from the chord lengths).
+    """
+
+    t: tuple[float, ...]
+    x: tuple[float, ...]
+    y: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=float)
+        if t.size < 2 or not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0):
+            raise ParameterError("waypoints: at least 2 times, finite and strictly increasing")
+        for name in ("x", "y"):
+            values = np.asarray(getattr(self, name), dtype=float)
+            if values.shape != t.shape or not np.all(np.isfinite(values)):
+                raise ParameterError(f"waypoints: {name} must be {t.size} finite numbers")
+        from scipy.interpolate import CubicSpline
+
+        kind = "not-a-knot" if t.size > 3 else "natural"
+        object.__setattr__(
+            self,
+            "_splines",
+            (
+                CubicSpline(t, np.asarray(self.x, dtype=float), bc_type=kind),
+                CubicSpline(t, np.asarray(self.y, dtype=float), bc_type=kind),
+            ),
+        )
+        sx, sy = self._splines  # type: ignore[attr-defined]
+        grid = np.linspace(t[0], t[-1], max(1000, 20 * t.size))
+        speed = np.hypot(sx(grid, 1), sy(grid, 1))
+        # the heading unwrapped on the grid, read back by interpolation of its branch
+        theta = np.unwrap(np.arctan2(sy(grid, 1), sx(grid, 1)))
+        # a stop: the speed (nearly) 0, or the heading flipping between two grid points
+        # (the path reverses: its speed passed through 0 between them)
+        jumps = np.abs(np.diff(theta))
+        slowest = int(np.argmin(speed))
+        if jumps.size and float(jumps.max()) > 0.5 * np.pi:
+            slowest = int(np.argmax(jumps))
+        if not speed[slowest] > 1e-3 * float(np.median(speed)) or jumps.max() > 0.5 * np.pi:
+            raise ParameterError(
+                f"waypoints: the path's speed falls to {speed[slowest]:.3g} m/s at t = "
+                f"{grid[slowest]:.4g} s: a unicycle reference needs a speed > 0 all along "
+                "(no stops, no reversing or turning on the spot)"
+            )
+        object.__setattr__(self, "_heading", (grid, theta))
+
+    @classmethod
+    def from_points(cls, t: Sequence[float], x: Sequence[float], y: Sequence[float]) -> Waypoints:
+        """Waypoints at the times ``t`` [s], positions ``x``, ``y`` [m]."""
+        return cls(tuple(map(float, t)), tuple(map(float, x)), tuple(map(float, y)))
+
+    @classmethod
+    def from_path(
+        cls, x: Sequence[float], y: Sequence[float], speed: float, start: float = 0.0
+    ) -> Waypoints:
+        """Waypoints ``x``, ``y`` [m] reached at ``speed`` [m/s] along their chords, from
+        ``start`` [s]."""
+        _positive("waypoints speed", speed)
+        chords = np.hypot(np.diff(np.asarray(x, dtype=float)), np.diff(np.asarray(y, dtype=float)))
+        if np.any(chords <= 0):
+            raise ParameterError("waypoints: two consecutive points coincide")
+        t = start + np.concatenate([[0.0], np.cumsum(chords)]) / float(speed)
+        return cls.from_points(t, x, y)
+
+    @property
+    def end(self) -> float:
+        """The last waypoint's time [s]."""
+        return float(self.t[-1])
+
+    def _terms(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
+        sx, sy = self._splines  # type: ignore[attr-defined]
+        t = np.clip(t, self.t[0], self.t[-1])
+        x, y = sx(t), sy(t)
+        dx, dy, ddx, ddy = sx(t, 1), sy(t, 1), sx(t, 2), sy(t, 2)
+        dddx, dddy = sx(t, 3), sy(t, 3)
+        v2 = dx * dx + dy * dy
+        v = np.sqrt(v2)
+        cross = dx * ddy - dy * ddx
+        omega = cross / v2
+        v_dot = (dx * ddx + dy * ddy) / v
+        omega_dot = (dx * dddy - dy * dddx) / v2 - 2.0 * cross * (dx * ddx + dy * ddy) / (v2 * v2)
+        grid, theta = self._heading  # type: ignore[attr-defined]
+        raw = np.arctan2(dy, dx)
+        near = np.interp(t, grid, theta)
+        th = raw + 2.0 * np.pi * np.round((near - raw) / (2.0 * np.pi))
+        return x, y, th, v, omega, v_dot, omega_dot
+
+    def sample(self, t: float) -> BaseSample:
+        x, y, th, v, w, v_dot, w_dot = (float(a[0]) for a in self._terms(np.array([float(t)])))
+        return BaseSample(np.array([x, y, th]), v, w, v_dot, w_dot)
+
+    def table(self, t: np.ndarray) -> np.ndarray:
+        t = _grid(t)
+        return _columns(*self._terms(t), size=t.size)
 
 
 @dataclasses.dataclass(frozen=True)

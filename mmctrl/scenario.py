@@ -386,6 +386,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "reference.base.heading_deg",
     "reference.base.size",
     "reference.base.period",
+    "reference.base.file",
     "reference.arms",
     "reference.arms.*",
     "reference.arms.*.offset",
@@ -483,6 +484,7 @@ _BASE_TYPES = {
     "circle": (("center", "radius", "speed"), ("phase",)),
     "line": (("start", "heading_deg", "speed"), ()),
     "lemniscate": (("center", "size", "period"), ()),
+    "waypoints": (("file",), ("speed",)),
 }
 _ARM_REF = keys_under("reference.arms.*")
 _INITIAL = keys_under("initial")
@@ -917,7 +919,7 @@ class Scenario:
         """Robot, reference, initial state and events, checked against the robot (its visual
         meshes loaded only if ``visuals``)."""
         from .plant import UncertaintyEvent
-        from .reference import ArmSinusoids, Circle, Lemniscate, Line, Reference
+        from .reference import ArmSinusoids, Circle, Lemniscate, Line, Reference, Waypoints
 
         c = self._checker()
         robot = self.load_robot(visuals=visuals) if robot is None else robot
@@ -941,6 +943,25 @@ class Scenario:
                 math.radians(c.number(base["heading_deg"], "reference.base.heading_deg")),
                 c.number(base["speed"], "reference.base.speed"),
             )
+        elif kind == "waypoints":
+            speed = base.get("speed")
+            columns = self._waypoints(c, base["file"], "t" if speed is None else "")
+            try:
+                if speed is None:
+                    t_col, x_col, y_col = (col.tolist() for col in columns)
+                    base_ref = Waypoints.from_points(t_col, x_col, y_col)
+                else:
+                    x_col, y_col = (col.tolist() for col in columns)
+                    speed = c.number(speed, "reference.base.speed")
+                    base_ref = Waypoints.from_path(x_col, y_col, speed=speed)
+            except MmctrlError as exc:
+                raise c.fail("reference.base.file", f"{base['file']}: {exc}") from None
+            if base_ref.end < self.duration:
+                raise c.fail(
+                    "reference.base.file",
+                    f"{base['file']}: the path ends at t = {base_ref.end:g} s, before the "
+                    f"scenario's duration {self.duration:g} s (add waypoints or shorten it)",
+                )
         else:
             base_ref = Lemniscate(
                 tuple(c.vector(base["center"], "reference.base.center", 2)),  # type: ignore[arg-type]
@@ -1057,6 +1078,55 @@ class Scenario:
         except MmctrlError as exc:
             where = self._checker().where("plant.sensors")
             raise ScenarioError(f"{where}: plant.sensors: {exc}") from None
+
+    def _waypoints(self, c: _Checker, name: Any, time: str) -> list[np.ndarray]:
+        """The columns of a waypoint CSV (``[reference.base] file``, relative to the
+        scenario file and inside its folder tree): ``t, x, y`` (``time == "t"``) or
+        ``x, y``; a first line of names (``t,x,y``) and ``#`` comment lines are skipped.
+        Its size is checked before it is read (:data:`mmctrl.limits.MAX_TRAJECTORY_BYTES`,
+        :data:`~mmctrl.limits.MAX_TRAJECTORY_ROWS`)."""
+        import csv
+
+        from .limits import MAX_TRAJECTORY_BYTES, MAX_TRAJECTORY_ROWS
+
+        key = "reference.base.file"
+        text = c.text(name, key)
+        root = Path(os.path.realpath(self.base_dir))
+        real = Path(os.path.realpath(root / text))
+        if real != root and root not in real.parents:
+            raise c.fail(key, f"{text}: lies outside the scenario's folder {root}")
+        if not real.is_file():
+            raise c.fail(key, f"{text}: no such file ({real})")
+        if real.stat().st_size > MAX_TRAJECTORY_BYTES:
+            raise c.fail(key, f"{text}: larger than {MAX_TRAJECTORY_BYTES >> 20} MB")
+        wanted = ["t", "x", "y"] if time else ["x", "y"]
+        rows: list[list[float]] = []
+        with real.open(newline="", encoding="utf-8", errors="replace") as fh:
+            for number, row in enumerate(csv.reader(fh), start=1):
+                cells = [cell.strip() for cell in row]
+                if not cells or not cells[0] or cells[0].startswith("#"):
+                    continue
+                if not rows and [x.lower() for x in cells] == wanted:
+                    continue  # the header line
+                if len(rows) >= MAX_TRAJECTORY_ROWS:
+                    raise c.fail(key, f"{text}: more than {MAX_TRAJECTORY_ROWS} rows")
+                if len(cells) != len(wanted):
+                    raise c.fail(
+                        key,
+                        f"{text} line {number}: expected {len(wanted)} columns "
+                        f"({', '.join(wanted)}{'; or give speed' if time else ''}), got "
+                        f"{len(cells)}",
+                    )
+                try:
+                    values = [float(x) for x in cells]
+                except ValueError:
+                    raise c.fail(key, f"{text} line {number}: not numbers: {row!r:.60}") from None
+                if not all(math.isfinite(v) for v in values):
+                    raise c.fail(key, f"{text} line {number}: not finite")
+                rows.append(values)
+        if len(rows) < 2:
+            raise c.fail(key, f"{text}: fewer than 2 waypoints")
+        return list(np.array(rows).T)
 
     def _arm_indices(
         self, c: _Checker, subsystems: Mapping[str, np.ndarray], arm: str, key: str

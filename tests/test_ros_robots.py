@@ -339,3 +339,55 @@ def test_scenario_traps(tmp_path: Path) -> None:
     path.write_text(body + "\n[[uncertainty]]\ntime = 0.1\ndisturbance = 1.0\n", "utf-8")
     with pytest.warns(ScenarioWarning, match=r"disturbance: .*head_pan_joint \(1 > 0.32\)"):
         load_scenario(path).build()
+
+
+def test_base_path_from_a_waypoint_csv(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Point 9 (base): ``type = "waypoints"`` reads ``t, x, y`` (or ``x, y`` with a speed)
+    from a CSV beside the scenario, a C2 spline the cart follows exactly; a file outside
+    the scenario's folder, too short a path or a stop is refused in one line."""
+    from mmctrl.reference import Waypoints
+    from mmctrl.scenario import load_scenario
+
+    (tmp_path / "path.csv").write_text("t,x,y\n0,0,0\n1,1,0.2\n2,2,0\n3,3,-0.2\n", "utf-8")
+    body = PLAIN.replace(
+        'type = "line"\nstart = [0.0, 0.0]\nheading_deg = 0.0\nspeed = 0.5\n',
+        'type = "waypoints"\nfile = "path.csv"\n',
+    )
+    path = tmp_path / "w.toml"
+    path.write_text(body, encoding="utf-8")
+    built = load_scenario(path).build()
+    base = built.reference.base
+    assert isinstance(base, Waypoints)
+    t = np.linspace(0.0, 3.0, 30001)
+    table = base.table(t)
+    x, y, th, v, w = (table[:, k] for k in range(5))
+    # the unicycle kinematics hold (derivatives by central differences)
+    assert np.max(np.abs(np.gradient(x, t) - v * np.cos(th))[10:-10]) < 1e-6
+    assert np.max(np.abs(np.gradient(y, t) - v * np.sin(th))[10:-10]) < 1e-6
+    assert np.max(np.abs(np.gradient(th, t) - w)[10:-10]) < 1e-5
+    assert table[10000, 0] == pytest.approx(1.0) and table[10000, 1] == pytest.approx(0.2)
+    argv = ["run", str(path), "--out", str(tmp_path / "o"), "--no-figures", "--quiet"]
+    assert main(argv) == 0
+    (tmp_path / "xy.csv").write_text("x,y\n0,0\n1,0.2\n2,0\n", "utf-8")
+    path.write_text(body.replace('"path.csv"', '"xy.csv"\nspeed = 1.0'), "utf-8")
+    assert load_scenario(path).build().reference.base.end == pytest.approx(2 * np.hypot(1, 0.2))
+    outside = tmp_path.parent / f"{tmp_path.name}-outside.csv"
+    outside.write_text("0,0,0\n1,1,0\n", "utf-8")
+    for file, word in [
+        (f"../{outside.name}", "outside the scenario's folder"),
+        ("missing.csv", "no such file"),
+        ("xy.csv", "expected 3 columns"),
+    ]:
+        path.write_text(body.replace('"path.csv"', f'"{file}"'), "utf-8")
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and word in err, err
+    # out and back along a line: the speed passes through 0 where it turns
+    (tmp_path / "stop.csv").write_text("0,0,0\n1,1,0\n2,0,0\n3,-1,0\n", "utf-8")
+    path.write_text(body.replace('"path.csv"', '"stop.csv"'), "utf-8")
+    assert main(argv) == 2 and "speed falls to" in capsys.readouterr().err
+    path.write_text(
+        body.replace('"path.csv"', '"path.csv"').replace("duration = 0.3", "duration = 5.0"),
+        "utf-8",
+    )
+    assert main(argv) == 2 and "the path ends at t = 3 s" in capsys.readouterr().err
