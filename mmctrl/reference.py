@@ -30,6 +30,7 @@ from .kernels.layout import BASE_COLUMNS, BASE_WIDTH, arm_columns, reference_wid
 __all__ = [
     "BASE_COLUMNS",
     "ArmSinusoids",
+    "ArmSplines",
     "BaseReference",
     "BaseSample",
     "Circle",
@@ -511,12 +512,73 @@ class ArmSinusoids:
         return out
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class ArmSplines:
+    """Arm references from samples: the joints ``columns`` (indices into the arm joints,
+    eta order) follow cubic splines through ``(t_i, values_i)`` (C2, scipy's
+    :class:`~scipy.interpolate.CubicSpline`, not-a-knot ends), the others ``rest``.
+
+    ``values``: one row per time, one column per entry of ``columns``; between ``t_0`` and
+    the last time only (clamped outside).
+    """
+
+    rest: ArmSinusoids
+    columns: tuple[int, ...]
+    t: tuple[float, ...]
+    values: tuple[tuple[float, ...], ...]
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=float)
+        values = np.asarray(self.values, dtype=float)
+        if t.size < 2 or not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0):
+            raise ParameterError("arm samples: at least 2 times, finite and strictly increasing")
+        if values.shape != (t.size, len(self.columns)) or not np.all(np.isfinite(values)):
+            raise ParameterError(
+                f"arm samples: expected {t.size} rows of {len(self.columns)} finite numbers"
+            )
+        if any(not 0 <= k < self.rest.size for k in self.columns):
+            raise DimensionError(f"arm samples: a column outside the {self.rest.size} joints")
+        from scipy.interpolate import CubicSpline
+
+        kind = "not-a-knot" if t.size > 3 else "natural"
+        object.__setattr__(self, "_spline", CubicSpline(t, values, axis=0, bc_type=kind))
+
+    @property
+    def size(self) -> int:
+        return self.rest.size
+
+    @property
+    def end(self) -> float:
+        """The last sample's time [s]."""
+        return float(self.t[-1])
+
+    def _override(self, t: np.ndarray, out: np.ndarray) -> np.ndarray:
+        spline = self._spline  # type: ignore[attr-defined]
+        t = np.clip(t, self.t[0], self.t[-1])
+        n, cols = self.size, list(self.columns)
+        for order in range(3):
+            out[:, [order * n + k for k in cols]] = spline(t, order)
+        return out
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(q_d, dq_d, ddq_d)`` at ``t`` (views of one array, as :class:`ArmSinusoids`)."""
+        q, dq, ddq = self.rest.sample(t)
+        row = self._override(np.array([float(t)]), np.concatenate([q, dq, ddq])[None, :])[0]
+        n = self.size
+        return row[:n], row[n : 2 * n], row[2 * n :]
+
+    def table(self, t: np.ndarray) -> np.ndarray:
+        """``(len(t), 3 n)``: per row ``q_d``, ``dq_d``, ``ddq_d``."""
+        t = _grid(t)
+        return self._override(t, self.rest.table(t))
+
+
 @dataclasses.dataclass(frozen=True)
 class Reference(_Sampled):
     """Platform cart plus arm joint references (eta order)."""
 
     base: BaseReference
-    arms: ArmSinusoids
+    arms: ArmSinusoids | ArmSplines
 
     def sample(self, t: float) -> ReferenceSample:
         q_d, dq_d, ddq_d = self.arms.sample(t)

@@ -393,6 +393,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "reference.arms.*.amplitude",
     "reference.arms.*.frequency",
     "reference.arms.*.phase",
+    "reference.arms_file",
     # [initial]
     "initial",
     "initial.pose",
@@ -919,7 +920,15 @@ class Scenario:
         """Robot, reference, initial state and events, checked against the robot (its visual
         meshes loaded only if ``visuals``)."""
         from .plant import UncertaintyEvent
-        from .reference import ArmSinusoids, Circle, Lemniscate, Line, Reference, Waypoints
+        from .reference import (
+            ArmSinusoids,
+            ArmSplines,
+            Circle,
+            Lemniscate,
+            Line,
+            Reference,
+            Waypoints,
+        )
 
         c = self._checker()
         robot = self.load_robot(visuals=visuals) if robot is None else robot
@@ -992,7 +1001,36 @@ class Scenario:
         for arm, idx in subsystems.items():
             if arm != "base" and arm not in arm_refs:
                 params["offset"][idx - 2] = coords[arm_cols[idx - 2]]
-        reference = Reference(base_ref, ArmSinusoids(**params))
+        arms: Any = ArmSinusoids(**params)
+        if "arms_file" in t["reference"]:
+            names, samples = self._samples_csv(
+                c, t["reference"]["arms_file"], "reference.arms_file"
+            )
+            joints = list(robot.arm_joints)
+            unknown = [j for j in names[1:] if j not in joints]
+            if names[0] != "t" or unknown or len(set(names)) != len(names) or len(names) < 2:
+                raise c.fail(
+                    "reference.arms_file",
+                    f"{t['reference']['arms_file']}: the first line must be t and arm joint "
+                    f"names (arm joints: {', '.join(joints)})"
+                    + (f"; unknown: {unknown[0]}" if unknown else ""),
+                )
+            try:
+                arms = ArmSplines(
+                    arms,
+                    tuple(joints.index(j) for j in names[1:]),
+                    tuple(samples[:, 0].tolist()),
+                    tuple(tuple(row) for row in samples[:, 1:].tolist()),
+                )
+            except MmctrlError as exc:
+                raise c.fail("reference.arms_file", str(exc)) from None
+            if arms.end < self.duration:
+                raise c.fail(
+                    "reference.arms_file",
+                    f"the samples end at t = {arms.end:g} s, before the scenario's duration "
+                    f"{self.duration:g} s",
+                )
+        reference = Reference(base_ref, arms)
         eta0 = np.zeros(robot.n)
         if "velocity" in initial:
             eta0 = c.vector(initial["velocity"], "initial.velocity", robot.n)
@@ -1079,17 +1117,45 @@ class Scenario:
             where = self._checker().where("plant.sensors")
             raise ScenarioError(f"{where}: plant.sensors: {exc}") from None
 
-    def _waypoints(self, c: _Checker, name: Any, time: str) -> list[np.ndarray]:
-        """The columns of a waypoint CSV (``[reference.base] file``, relative to the
-        scenario file and inside its folder tree): ``t, x, y`` (``time == "t"``) or
-        ``x, y``; a first line of names (``t,x,y``) and ``#`` comment lines are skipped.
-        Its size is checked before it is read (:data:`mmctrl.limits.MAX_TRAJECTORY_BYTES`,
-        :data:`~mmctrl.limits.MAX_TRAJECTORY_ROWS`)."""
+    def _samples_csv(self, c: _Checker, name: Any, key: str) -> tuple[list[str], np.ndarray]:
+        """A CSV of samples with a first line of column names (``t,J1,J2``): the names and
+        the rows as an array; relative to the scenario file, confined and size-limited as
+        :meth:`_waypoints`."""
         import csv
 
-        from .limits import MAX_TRAJECTORY_BYTES, MAX_TRAJECTORY_ROWS
+        from .limits import MAX_TRAJECTORY_ROWS
 
-        key = "reference.base.file"
+        text, real = self._confined_input(c, name, key)
+        header: list[str] = []
+        rows: list[list[float]] = []
+        with real.open(newline="", encoding="utf-8", errors="replace") as fh:
+            for number, row in enumerate(csv.reader(fh), start=1):
+                cells = [cell.strip() for cell in row]
+                if not cells or not cells[0] or cells[0].startswith("#"):
+                    continue
+                if not header:
+                    header = cells
+                    continue
+                if len(rows) >= MAX_TRAJECTORY_ROWS:
+                    raise c.fail(key, f"{text}: more than {MAX_TRAJECTORY_ROWS} rows")
+                if len(cells) != len(header):
+                    raise c.fail(
+                        key, f"{text} line {number}: {len(cells)} columns, {len(header)} named"
+                    )
+                try:
+                    values = [float(x) for x in cells]
+                except ValueError:
+                    raise c.fail(key, f"{text} line {number}: not numbers: {row!r:.60}") from None
+                rows.append(values)
+        if len(rows) < 2:
+            raise c.fail(key, f"{text}: fewer than 2 samples")
+        return header, np.array(rows)
+
+    def _confined_input(self, c: _Checker, name: Any, key: str) -> tuple[str, Path]:
+        """``name`` (the scenario key ``key``'s text) as a real path inside the scenario's
+        folder tree, a regular file within :data:`mmctrl.limits.MAX_TRAJECTORY_BYTES`."""
+        from .limits import MAX_TRAJECTORY_BYTES
+
         text = c.text(name, key)
         root = Path(os.path.realpath(self.base_dir))
         real = Path(os.path.realpath(root / text))
@@ -1099,6 +1165,20 @@ class Scenario:
             raise c.fail(key, f"{text}: no such file ({real})")
         if real.stat().st_size > MAX_TRAJECTORY_BYTES:
             raise c.fail(key, f"{text}: larger than {MAX_TRAJECTORY_BYTES >> 20} MB")
+        return text, real
+
+    def _waypoints(self, c: _Checker, name: Any, time: str) -> list[np.ndarray]:
+        """The columns of a waypoint CSV (``[reference.base] file``, relative to the
+        scenario file and inside its folder tree): ``t, x, y`` (``time == "t"``) or
+        ``x, y``; a first line of names (``t,x,y``) and ``#`` comment lines are skipped.
+        Its size is checked before it is read (:data:`mmctrl.limits.MAX_TRAJECTORY_BYTES`,
+        :data:`~mmctrl.limits.MAX_TRAJECTORY_ROWS`)."""
+        import csv
+
+        from .limits import MAX_TRAJECTORY_ROWS
+
+        key = "reference.base.file"
+        text, real = self._confined_input(c, name, key)
         wanted = ["t", "x", "y"] if time else ["x", "y"]
         rows: list[list[float]] = []
         with real.open(newline="", encoding="utf-8", errors="replace") as fh:

@@ -391,3 +391,40 @@ def test_base_path_from_a_waypoint_csv(tmp_path: Path, capsys: pytest.CaptureFix
         "utf-8",
     )
     assert main(argv) == 2 and "the path ends at t = 3 s" in capsys.readouterr().err
+
+
+def test_arm_references_from_a_csv(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Point 9 (arms): ``[reference] arms_file`` names arm joints in its first line; each
+    follows a C2 spline through its samples, the others keep their reference."""
+    from ros_package import make_package
+
+    from mmctrl.scenario import load_scenario
+
+    make_package(tmp_path)
+    t = np.linspace(0.0, 0.4, 9)
+    rows = "\n".join(f"{a:g},{0.3 * np.sin(5 * a):.12g},{0.1 * a:.12g}" for a in t)
+    (tmp_path / "arms.csv").write_text(f"t,head_pan_joint,elbow_flex_joint\n{rows}\n", "utf-8")
+    body = WALK_SCENARIO.replace(
+        "[reference.base]", '[reference]\narms_file = "arms.csv"\n\n[reference.base]'
+    )
+    path = tmp_path / "s.toml"
+    path.write_text(body, encoding="utf-8")
+    with pytest.warns(UserWarning):
+        built = load_scenario(path).build()
+    joints = built.robot.arm_joints
+    pan, elbow, lift = (
+        joints.index(j) for j in ("head_pan_joint", "elbow_flex_joint", "shoulder_lift_joint")
+    )
+    q, dq, ddq = built.reference.arms.sample(0.125)
+    assert q[pan] == pytest.approx(0.3 * np.sin(0.625), abs=1e-4)
+    assert dq[pan] == pytest.approx(1.5 * np.cos(0.625), abs=5e-3)
+    assert q[elbow] == pytest.approx(0.0125) and dq[elbow] == pytest.approx(0.1)
+    assert ddq[elbow] == pytest.approx(0.0, abs=1e-9)
+    assert q[lift] == pytest.approx(0.2 * np.sin(0.125))  # [reference.arms.arm] unchanged
+    table = built.reference.table(np.array([0.125]))
+    assert np.allclose(table[0, 7:], np.concatenate([q, dq, ddq]))
+    (tmp_path / "arms.csv").write_text("t,nose_joint\n0,0\n1,1\n", "utf-8")
+    argv = ["run", str(path), "--out", str(tmp_path / "o"), "--no-figures", "--quiet"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.splitlines()[-1]  # after the robot's mimic warning
+    assert err.startswith("mmctrl: error:") and "unknown: nose_joint" in err
