@@ -20,8 +20,9 @@ uses, and verdicts can flip between them):
 * ``sse_total = sse_position + sse_velocity`` (the float sum of the two).
 
 Actuator metrics (docs/model.md section 8.1), of the applied rows (all but the last):
-``peak_tau_cmd`` and ``peak_tau`` [N m], the largest ``|tau_cmd_i|`` (the controller's
-command) and ``|tau_i|`` (applied) over every actuator, and ``saturation``, per actuator
+``peak_tau_cmd`` and ``peak_tau`` [N m, or N for a prismatic joint], the largest
+``|tau_cmd_i|`` (the controller's command) and ``|tau_i|`` (applied) over every actuator,
+and ``saturation``, per actuator
 (``meta["tau_names"]``) the fraction of the time its applied torque was at its effort
 limit (``meta["effort_limits"]``; ``None`` for an actuator without one, every actuator of
 a run without actuators in the loop). Like the scored metrics they are ``None`` unless the

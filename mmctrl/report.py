@@ -128,7 +128,11 @@ def _cell(value: Any, spec: str) -> str:
 
 
 #: the headers of :func:`actuator_cells` (the comparison tables' actuator columns)
-ACTUATOR_HEADERS = ("peak tau_cmd [N m]", "peak tau [N m]", "saturation (most)")
+ACTUATOR_HEADERS = (
+    "peak tau_cmd [N m; N if prismatic]",
+    "peak tau [N m; N if prismatic]",
+    "saturation (most)",
+)
 
 
 def saturation_cell(metrics: Mapping[str, Any]) -> str:
@@ -269,7 +273,8 @@ def report_document(
             "SSEs are time integrals of the squared overall position error (e1, e2, e3 and "
             "every arm joint error) and of the squared velocity error e_s; effort is the time "
             "integral of sum |tau| (the applied torque). Peak tau_cmd is the largest torque a "
-            "controller commanded, peak tau the largest the actuators applied; saturation is "
+            "controller commanded, peak tau the largest the actuators applied (N m for the "
+            "wheels and revolute joints, N for a prismatic joint's force); saturation is "
             "the largest fraction of the time one actuator spent at its effort limit, and "
             "which (every actuator's in metrics.json)."
         )

@@ -87,8 +87,8 @@ def test_sweep_rows_summary_and_report_carry_them(limited, tmp_path: Path) -> No
     summary.update(scenario_source="s.toml", vary={})
     table = next(b for b in sweep_document(summary, tmp_path) if isinstance(b, Table))
     assert table.rows[0][-3:] == [
-        "peak tau_cmd [N m]",
-        "peak tau [N m]",
+        "peak tau_cmd [N m; N if prismatic]",
+        "peak tau [N m; N if prismatic]",
         "saturation (most, fraction)",
     ]
     assert all(

@@ -241,7 +241,9 @@ def test_walk_through_a_ros_package(tmp_path: Path, capsys: pytest.CaptureFixtur
     compare = ["compare", scenario, "--controllers", "ctc", "--gains", str(best)]
     assert main([*compare, "--out", str(out / "cmp"), "--no-figures", "--quiet"]) == 0
     assert "with the gains of" in capsys.readouterr().out
-    assert "With the tuned gains" in (out / "cmp" / "report.md").read_text(encoding="utf-8")
+    report = (out / "cmp" / "report.md").read_text(encoding="utf-8")
+    assert "With the tuned gains" in report
+    assert "peak tau [N m; N if prismatic]" in report  # the torso's force is in N (point 5)
 
     replay = ["replay", str(out / "run" / "ctc.npz"), "-o", str(out / "replay.html")]
     assert main([*replay, "--package-dir", str(package)]) == 0

@@ -68,8 +68,8 @@ _LABELS = {
     "sse_velocity_ref": "SSE velocity vs reference [(m/s)² s, (rad/s)² s]",
     "sse_position_base": "SSE position, platform only [m² s, rad² s]",
     "sse_total": "SSE position + velocity [SI]",
-    "peak_tau_cmd": "peak tau_cmd [N m]",
-    "peak_tau": "peak tau [N m]",
+    "peak_tau_cmd": "peak tau_cmd [N m; N if prismatic]",
+    "peak_tau": "peak tau [N m; N if prismatic]",
     "saturation": "saturation (most, fraction)",
 }
 
