@@ -21,18 +21,30 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import warnings
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .actuators import Actuators
 from .dynamics import ReducedDynamics
-from .errors import MmctrlError, ScenarioError
+from .errors import MmctrlError, ScenarioError, ScenarioWarning
 from .plant import Plant, TruePlant, UncertaintyEvent
-from .reference import ArmSinusoids, Circle, Lemniscate, Line, Ramped, Reference
+from .reference import (
+    ArmSinusoids,
+    ArmSplines,
+    Circle,
+    Lemniscate,
+    Line,
+    Ramped,
+    Reference,
+    Waypoints,
+)
 from .robot import Robot, load_robot_spec
-from .scenario import Checker, Scenario, keys_under
+from .scenario import Checker, Scenario, event_limit_notes, keys_under
 from .sensors import BLOCK, Sensors
 
 __all__ = [
@@ -174,6 +186,25 @@ def build(scenario: Scenario, robot: Robot | None = None, *, visuals: bool = Fal
             math.radians(c.number(base["heading_deg"], "reference.base.heading_deg")),
             c.number(base["speed"], "reference.base.speed"),
         )
+    elif kind == "waypoints":
+        speed = base.get("speed")
+        columns = _waypoints(scenario, c, base["file"], "t" if speed is None else "")
+        try:
+            if speed is None:
+                t_col, x_col, y_col = (col.tolist() for col in columns)
+                base_ref = Waypoints.from_points(t_col, x_col, y_col)
+            else:
+                x_col, y_col = (col.tolist() for col in columns)
+                speed = c.number(speed, "reference.base.speed")
+                base_ref = Waypoints.from_path(x_col, y_col, speed=speed)
+        except MmctrlError as exc:
+            raise c.fail("reference.base.file", f"{base['file']}: {exc}") from None
+        if base_ref.end < scenario.duration:
+            raise c.fail(
+                "reference.base.file",
+                f"{base['file']}: the path ends at t = {base_ref.end:g} s, before the "
+                f"scenario's duration {scenario.duration:g} s (add waypoints or shorten it)",
+            )
     else:
         base_ref = Lemniscate(
             tuple(c.vector(base["center"], "reference.base.center", 2)),  # type: ignore[arg-type]
@@ -190,10 +221,6 @@ def build(scenario: Scenario, robot: Robot | None = None, *, visuals: bool = Fal
                 params[key][idx - 2] = c.vector(
                     spec[key], f"reference.arms.{arm}.{key}", len(idx), broadcast=True
                 )
-    reference = Reference(base_ref, ArmSinusoids(**params))
-    ramp = float(t["reference"].get("ramp", 0.0))
-    if ramp > 0.0:  # brought up from rest (reference.Ramped)
-        reference = Ramped(base_ref, reference.arms, ramp)
 
     initial = t["initial"]
     pose = c.vector(initial["pose"], "initial.pose", 3)
@@ -204,6 +231,43 @@ def build(scenario: Scenario, robot: Robot | None = None, *, visuals: bool = Fal
         coords[arm_cols[idx - 2]] = c.vector(
             values, f"initial.arms.{arm}", len(idx), broadcast=True
         )
+    # an arm without a reference table holds its initial pose (not 0)
+    for arm, idx in subsystems.items():
+        if arm != "base" and arm not in arm_refs:
+            params["offset"][idx - 2] = coords[arm_cols[idx - 2]]
+    arms: Any = ArmSinusoids(**params)
+    if "arms_file" in t["reference"]:
+        names, samples = _samples_csv(
+            scenario, c, t["reference"]["arms_file"], "reference.arms_file"
+        )
+        joints = list(robot.arm_joints)
+        unknown = [j for j in names[1:] if j not in joints]
+        if names[0] != "t" or unknown or len(set(names)) != len(names) or len(names) < 2:
+            raise c.fail(
+                "reference.arms_file",
+                f"{t['reference']['arms_file']}: the first line must be t and arm joint "
+                f"names (arm joints: {', '.join(joints)})"
+                + (f"; unknown: {unknown[0]}" if unknown else ""),
+            )
+        try:
+            arms = ArmSplines(
+                arms,
+                tuple(joints.index(j) for j in names[1:]),
+                tuple(samples[:, 0].tolist()),
+                tuple(tuple(row) for row in samples[:, 1:].tolist()),
+            )
+        except MmctrlError as exc:
+            raise c.fail("reference.arms_file", str(exc)) from None
+        if arms.end < scenario.duration:
+            raise c.fail(
+                "reference.arms_file",
+                f"the samples end at t = {arms.end:g} s, before the scenario's duration "
+                f"{scenario.duration:g} s",
+            )
+    reference = Reference(base_ref, arms)
+    ramp = float(t["reference"].get("ramp", 0.0))
+    if ramp > 0.0:  # brought up from rest (reference.Ramped)
+        reference = Ramped(base_ref, reference.arms, ramp)
     eta0 = np.zeros(robot.n)
     if "velocity" in initial:
         eta0 = c.vector(initial["velocity"], "initial.velocity", robot.n)
@@ -223,7 +287,10 @@ def build(scenario: Scenario, robot: Robot | None = None, *, visuals: bool = Fal
         TruePlant(robot, events)  # checks link names and sizes against the robot
     except MmctrlError as exc:
         raise ScenarioError(f"{c.where('uncertainty')}: uncertainty: {exc}") from None
-    make_actuators(scenario, robot)  # joint names and sizes (always: urdf default)
+    actuators = make_actuators(scenario, robot)  # joint names and sizes (always: urdf default)
+    limits = (actuators.effort.tolist(), actuators.velocity.tolist())
+    for line in event_limit_notes(robot, events, *limits):
+        warnings.warn(f"{scenario.source}: {line}", ScenarioWarning, stacklevel=2)
     run_sensors(scenario, robot)
     if scenario.plant_engine == "mujoco":  # [plant.mujoco] against the robot
         from .mujoco_plant import check_wheel_mass
@@ -233,6 +300,102 @@ def build(scenario: Scenario, robot: Robot | None = None, *, visuals: bool = Fal
         except MmctrlError as exc:
             raise c.fail("plant.mujoco.wheel_mass", str(exc).split("wheel_mass: ", 1)[-1]) from None
     return Built(robot, reference, coords, eta0, tuple(events))
+
+
+def _samples_csv(
+    scenario: Scenario, c: Checker, name: Any, key: str
+) -> tuple[list[str], np.ndarray]:
+    """A CSV of samples with a first line of column names (``t,J1,J2``): the names and
+    the rows as an array; relative to the scenario file, confined and size-limited as
+    :func:`_waypoints`."""
+    import csv
+
+    from .limits import MAX_TRAJECTORY_ROWS
+
+    text, real = _confined_input(scenario, c, name, key)
+    header: list[str] = []
+    rows: list[list[float]] = []
+    with real.open(newline="", encoding="utf-8", errors="replace") as fh:
+        for number, row in enumerate(csv.reader(fh), start=1):
+            cells = [cell.strip() for cell in row]
+            if not cells or not cells[0] or cells[0].startswith("#"):
+                continue
+            if not header:
+                header = cells
+                continue
+            if len(rows) >= MAX_TRAJECTORY_ROWS:
+                raise c.fail(key, f"{text}: more than {MAX_TRAJECTORY_ROWS} rows")
+            if len(cells) != len(header):
+                raise c.fail(
+                    key, f"{text} line {number}: {len(cells)} columns, {len(header)} named"
+                )
+            try:
+                values = [float(x) for x in cells]
+            except ValueError:
+                raise c.fail(key, f"{text} line {number}: not numbers: {row!r:.60}") from None
+            rows.append(values)
+    if len(rows) < 2:
+        raise c.fail(key, f"{text}: fewer than 2 samples")
+    return header, np.array(rows)
+
+
+def _confined_input(scenario: Scenario, c: Checker, name: Any, key: str) -> tuple[str, Path]:
+    """``name`` (the scenario key ``key``'s text) as a real path inside the scenario's
+    folder tree, a regular file within :data:`mmctrl.limits.MAX_TRAJECTORY_BYTES`."""
+    from .limits import MAX_TRAJECTORY_BYTES
+
+    text = c.text(name, key)
+    root = Path(os.path.realpath(scenario.base_dir))
+    real = Path(os.path.realpath(root / text))
+    if real != root and root not in real.parents:
+        raise c.fail(key, f"{text}: lies outside the scenario's folder {root}")
+    if not real.is_file():
+        raise c.fail(key, f"{text}: no such file ({real})")
+    if real.stat().st_size > MAX_TRAJECTORY_BYTES:
+        raise c.fail(key, f"{text}: larger than {MAX_TRAJECTORY_BYTES >> 20} MB")
+    return text, real
+
+
+def _waypoints(scenario: Scenario, c: Checker, name: Any, time: str) -> list[np.ndarray]:
+    """The columns of a waypoint CSV (``[reference.base] file``, relative to the
+    scenario file and inside its folder tree): ``t, x, y`` (``time == "t"``) or
+    ``x, y``; a first line of names (``t,x,y``) and ``#`` comment lines are skipped.
+    Its size is checked before it is read (:data:`mmctrl.limits.MAX_TRAJECTORY_BYTES`,
+    :data:`~mmctrl.limits.MAX_TRAJECTORY_ROWS`)."""
+    import csv
+
+    from .limits import MAX_TRAJECTORY_ROWS
+
+    key = "reference.base.file"
+    text, real = _confined_input(scenario, c, name, key)
+    wanted = ["t", "x", "y"] if time else ["x", "y"]
+    rows: list[list[float]] = []
+    with real.open(newline="", encoding="utf-8", errors="replace") as fh:
+        for number, row in enumerate(csv.reader(fh), start=1):
+            cells = [cell.strip() for cell in row]
+            if not cells or not cells[0] or cells[0].startswith("#"):
+                continue
+            if not rows and [x.lower() for x in cells] == wanted:
+                continue  # the header line
+            if len(rows) >= MAX_TRAJECTORY_ROWS:
+                raise c.fail(key, f"{text}: more than {MAX_TRAJECTORY_ROWS} rows")
+            if len(cells) != len(wanted):
+                raise c.fail(
+                    key,
+                    f"{text} line {number}: expected {len(wanted)} columns "
+                    f"({', '.join(wanted)}{'; or give speed' if time else ''}), got "
+                    f"{len(cells)}",
+                )
+            try:
+                values = [float(x) for x in cells]
+            except ValueError:
+                raise c.fail(key, f"{text} line {number}: not numbers: {row!r:.60}") from None
+            if not all(math.isfinite(v) for v in values):
+                raise c.fail(key, f"{text} line {number}: not finite")
+            rows.append(values)
+    if len(rows) < 2:
+        raise c.fail(key, f"{text}: fewer than 2 waypoints")
+    return list(np.array(rows).T)
 
 
 def _arm_indices(

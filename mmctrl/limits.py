@@ -43,6 +43,8 @@ tuning trials (``--trials``,   10,000       :data:`MAX_TRIALS` (Python only)
 the rows of a ``study.db``)
 training samples of a tuning   10,000       :data:`MAX_TRAIN` (Python only)
 (``--train``)
+trajectory file (waypoints)    100,000 rows :data:`MAX_TRAJECTORY_ROWS`,
+                               and 16 MB    :data:`MAX_TRAJECTORY_BYTES` (Python only)
 =============================  ===========  ==============================================
 
 Why these numbers: Pinocchio's model data takes about 64 nv^3 bytes (nv: the coordinates
@@ -83,6 +85,8 @@ __all__ = [
     "MAX_TRIALS",
     "MAX_MUJOCO_STEPS",
     "MAX_SETTLE_STEPS",
+    "MAX_TRAJECTORY_BYTES",
+    "MAX_TRAJECTORY_ROWS",
     "MAX_SUBSTEPS",
     "MAX_TOML_BYTES",
     "MAX_TOML_DEPTH",
@@ -150,6 +154,11 @@ MAX_TRAIN = 10_000
 """Largest number of training samples of a tuning (``--train``): every trial runs each."""
 
 MAX_LATENCY = 10_000
+
+#: rows of a trajectory file (``[reference.base] file``), checked before it is parsed
+MAX_TRAJECTORY_ROWS = 100_000
+#: bytes of a trajectory file, checked before it is read
+MAX_TRAJECTORY_BYTES = 16 * 2**20
 """Largest actuator or sensor latency [control periods]: each sizes a FIFO of that many
 torques or readings (``[plant.actuators] latency``, ``[plant.sensors] latency``)."""
 

@@ -37,9 +37,11 @@ from .outputs import atomic_write_text
 __all__ = [
     "ACTUATOR_HEADERS",
     "actuator_cells",
+    "parameter_text",
     "readings_section",
     "report_document",
     "saturation_cell",
+    "tuned_runs",
     "write_report",
 ]
 
@@ -53,7 +55,11 @@ def _cell(value: Any, spec: str) -> str:
 
 
 #: the headers of :func:`actuator_cells` (the comparison tables' actuator columns)
-ACTUATOR_HEADERS = ("peak tau_cmd [N m]", "peak tau [N m]", "saturation (most)")
+ACTUATOR_HEADERS = (
+    "peak tau_cmd [N m; N if prismatic]",
+    "peak tau [N m; N if prismatic]",
+    "saturation (most)",
+)
 
 
 def saturation_cell(metrics: Mapping[str, Any]) -> str:
@@ -130,13 +136,28 @@ def _study_table(
     return title, table
 
 
+def tuned_runs(results: Mapping[str, Any], tuned: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The runs of ``tuned`` (``compare --gains``: name -> run result, the default runs of
+    the controllers the gains file leaves alone included) that ran with tuned gains: those
+    that are not the default run ``results[name]``."""
+    return {n: r for n, r in (tuned or {}).items() if r is not results.get(n)}
+
+
 def _parameters(results: Mapping[str, Any]) -> dict[str, str]:
     out = {}
     for name, r in results.items():
         params = r.log.meta.get("controller_params")
         if params:
-            out[name] = ", ".join(f"{k} = {v}" for k, v in params.items())
+            out[name] = ", ".join(parameter_text(k, v) for k, v in params.items())
     return out
+
+
+def parameter_text(key: str, value: Any) -> str:
+    """``key = value`` of a controller parameter as a scenario table writes it: the TOML key
+    (``lambda``, not the field ``lambda_``), and ``from the robot`` for a size left to the
+    robot (``None``: ``n_inputs``, ``n_outputs``, checked against the robot when given)."""
+    shown = "from the robot" if value is None else value
+    return f"{key.rstrip('_')} = {shown}"
 
 
 def report_document(
@@ -179,7 +200,8 @@ def report_document(
             "SSEs are time integrals of the squared overall position error (e1, e2, e3 and "
             "every arm joint error) and of the squared velocity error e_s; effort is the time "
             "integral of sum |tau| (the applied torque). Peak tau_cmd is the largest torque a "
-            "controller commanded, peak tau the largest the actuators applied; saturation is "
+            "controller commanded, peak tau the largest the actuators applied (N m for the "
+            "wheels and revolute joints, N for a prismatic joint's force); saturation is "
             "the largest fraction of the time one actuator spent at its effort limit, and "
             "which (every actuator's in metrics.json)."
         )
@@ -237,6 +259,23 @@ def report_document(
         doc += [
             Heading(2, "Controller parameters (as resolved on the robot)"),
             Bullets([[("strong", name), ("", f": {text}")] for name, text in params.items()]),
+        ]
+    changed = tuned_runs(results, tuned)
+    if changed:
+        doc += [
+            Heading(2, "With the tuned gains (compare --gains)"),
+            Paragraph(
+                "The same scenario run again with the gains file's values for "
+                f"{', '.join(changed)}; the table above is the scenario's own gains."
+            ),
+            Table(_table(changed)),
+            Heading(3, "Tuned controller parameters (as resolved on the robot)"),
+            Bullets(
+                [
+                    [("strong", name), ("", f": {text}")]
+                    for name, text in _parameters(changed).items()
+                ]
+            ),
         ]
     if replay is not None:
         doc.append(Link("3-D replay (meshcat, opens offline): ", replay.name, replay.as_posix()))

@@ -20,6 +20,7 @@ A scenario is a TOML file (the built-in ones, ``case-a`` and ``case-b``, ship in
     [robot.arms]               # optional where detectable: arm -> joints in chain order
     right = ["right_arm_joint1", "right_arm_joint2"]
     auto_lock_casters = true   # optional: lock the detected passive casters at 0
+    repair_inertia = false     # optional: replace invalid link inertias by the nearest valid
     max_joints = 200           # optional: raise the URDF size limits (see mmctrl.limits)
     max_depth = 256
     max_geometries = 1000
@@ -116,6 +117,7 @@ __all__ = [
     "Scenario",
     "apply_overrides",
     "builtin_scenario_path",
+    "event_limit_notes",
     "keys_under",
     "load_scenario",
     "toml_literal",
@@ -375,6 +377,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "robot.lock",
     "robot.lock.*",
     "robot.auto_lock_casters",
+    "robot.repair_inertia",
     "robot.max_joints",
     "robot.max_depth",
     "robot.max_geometries",
@@ -395,12 +398,14 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "reference.base.heading_deg",
     "reference.base.size",
     "reference.base.period",
+    "reference.base.file",
     "reference.arms",
     "reference.arms.*",
     "reference.arms.*.offset",
     "reference.arms.*.amplitude",
     "reference.arms.*.frequency",
     "reference.arms.*.phase",
+    "reference.arms_file",
     # [initial]
     "initial",
     "initial.pose",
@@ -494,6 +499,7 @@ _BASE_TYPES = {
     "circle": (("center", "radius", "speed"), ("phase",)),
     "line": (("start", "heading_deg", "speed"), ()),
     "lemniscate": (("center", "size", "period"), ()),
+    "waypoints": (("file",), ("speed",)),
 }
 _ARM_REF = keys_under("reference.arms.*")
 _INITIAL = keys_under("initial")
@@ -504,6 +510,44 @@ STUDY_KEYS = keys_under("report.study[]")
 assert {k for r, o in _BASE_TYPES.values() for k in (*r, *o)} == set(
     keys_under("reference.base")
 ) - {"type"}
+
+
+def event_limit_notes(
+    robot: Any, events: Sequence[Any], effort: Sequence[float], velocity: Sequence[float]
+) -> list[str]:
+    """One line per arm joint that an uncertainty event loads beyond its effort limit: a
+    disturbance larger than the limit, or a viscous friction that at the joint's velocity
+    limit (1 rad/s or 1 m/s when it has none) would take more than the limit. A scalar
+    ``friction`` or ``disturbance`` applies to every coordinate, so a value sized for the
+    base can swamp a small joint (Fetch's 0.32 N m head).
+
+    ``robot``; ``events``: the scenario's :class:`~mmctrl.plant.UncertaintyEvent`;
+    ``effort``, ``velocity``: the actuators' limits in ``tau_names`` order (``inf``: none).
+    The base coordinates (v, omega) are not compared: their forces reach the wheels through
+    B̄.
+    """
+    lines = []
+    for i, event in enumerate(events):
+        for key in ("friction", "disturbance"):
+            values = getattr(event, key, None)
+            if values is None:
+                continue
+            values = np.broadcast_to(np.asarray(values, dtype=float), (robot.n,))
+            over = []
+            for k, joint in enumerate(robot.arm_joints, start=2):
+                limit = float(effort[k])
+                speed = float(velocity[k]) if math.isfinite(float(velocity[k])) else 1.0
+                load = abs(float(values[k])) * (speed if key == "friction" else 1.0)
+                if math.isfinite(limit) and load > limit:
+                    over.append(f"{joint} ({load:.3g} > {limit:.3g})")
+            if over:
+                what = "friction at the velocity limit" if key == "friction" else key
+                lines.append(
+                    f"uncertainty.{i}.{key}: the {what} exceeds the effort limit of "
+                    f"{', '.join(over[:6])}{' and more' if len(over) > 6 else ''}; a scalar "
+                    "applies to every coordinate: give one value per coordinate"
+                )
+    return lines
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -642,8 +686,9 @@ class Scenario:
             arms = c.table(robot["arms"], "robot.arms", None)
             for arm, joints in arms.items():
                 c.names(joints, f"robot.arms.{arm}")
-        if "auto_lock_casters" in robot and not isinstance(robot["auto_lock_casters"], bool):
-            raise c.fail("robot.auto_lock_casters", "must be true or false")
+        for flag in ("auto_lock_casters", "repair_inertia"):
+            if flag in robot and not isinstance(robot[flag], bool):
+                raise c.fail(f"robot.{flag}", "must be true or false")
         if "lock" in robot:
             c.table(robot["lock"], "robot.lock", None)
         if "supports" in robot:
@@ -853,15 +898,20 @@ class Scenario:
         return dataclasses.replace(self, table=table)
 
     def controller_params(self, name: str) -> dict[str, Any]:
+        """The scenario's ``[controllers.NAME]`` table of ``name``: ``{}`` (its defaults)
+        for a built-in controller the scenario does not list (any built-in runs on any
+        scenario; the list is what ``run`` and ``compare`` run without ``--controllers``)."""
+        from .controllers import CONTROLLERS
+
         controllers = self.table.get("controllers", {})
         if name not in controllers:
-            from .controllers import CONTROLLERS
-
-            known = "" if name in CONTROLLERS else " and no controller of mmctrl"
+            if name in CONTROLLERS:
+                return {}
             raise ScenarioError(
-                f"controller {name!r} is not in this scenario{known} (its controllers: "
+                f"controller {name!r} is no controller of mmctrl (built in: "
+                f"{', '.join(CONTROLLERS)}; this scenario's: "
                 f"{', '.join(controllers) or 'none'}; {self.source})"
-                f"{did_you_mean(name, controllers)}"
+                f"{did_you_mean(name.lower(), list(dict.fromkeys([*CONTROLLERS, *controllers])))}"
             )
         return dict(controllers[name])
 

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .._ranges import ANY, COUNT, DURATION, LENGTH
+from ..controllers import controller_name
 from ..errors import MmctrlError, shown
 from ..scenario import PLANT_ENGINES
 
@@ -54,9 +55,11 @@ EXIT_INTERRUPTED = 130
 
 
 EXIT_CODES = (
-    "exit codes: 0 done; 2 bad input or an output mmctrl will not overwrite (one line on "
-    "stderr); 3 (run, compare) results written but a run diverged (or tipped over on the "
-    "MuJoCo plant); 130 interrupted "
+    "exit codes: 0 done; 1 a bug in mmctrl ('internal error', please report; "
+    "MMCTRL_DEBUG=1 shows the traceback); 2 bad input or an output mmctrl will not "
+    "overwrite (one line on stderr); 3 (run, compare) results written but a run diverged "
+    "(or tipped over on the MuJoCo plant); 4 (sweep) results written but some runs were "
+    "refused or failed; 130 interrupted "
     "(run, compare: the finished controllers' results are written)."
 )
 
@@ -169,6 +172,12 @@ def add_robot_options(p: argparse.ArgumentParser) -> None:
         metavar="NAME=J1,J2,...",
         help="an arm and its joints in chain order (repeatable; default: detected)",
     )
+    p.add_argument(
+        "--repair-inertia",
+        action="store_true",
+        help="replace physically invalid link inertias by the nearest valid ones (each "
+        "repair printed) instead of refusing the URDF ([robot] repair_inertia in a scenario)",
+    )
     p.add_argument("--radius", type=LENGTH.argtype(), help="override the wheel radius [m]")
     p.add_argument("--half-track", type=LENGTH.argtype(), help="override the half axle width [m]")
 
@@ -239,7 +248,7 @@ def split_names(text: str | None, what: str = "--controllers") -> list[str] | No
     argument (``None`` without the option)."""
     if text is None:
         return None
-    names = [n.strip() for n in text.split(",") if n.strip()]
+    names = [controller_name(n.strip()) for n in text.split(",") if n.strip()]
     if not names:
         raise MmctrlError(f"{what}: expected a comma-separated list of names")
     return names

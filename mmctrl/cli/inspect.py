@@ -8,6 +8,7 @@ import numpy as np
 from ..errors import MmctrlError
 from ..outputs import json_text
 from .common import (
+    EXIT_CODES,
     add_robot_options,
     add_support_option,
     parse_arms,
@@ -20,7 +21,9 @@ __all__ = ["add_inspect_parser", "add_list_parser", "inspect_command", "list_com
 
 def add_inspect_parser(sub: Any) -> None:
     """Add ``mmctrl inspect`` to the subparsers ``sub``."""
-    p = sub.add_parser("inspect", help="load a robot and print its reduced model")
+    p = sub.add_parser(
+        "inspect", help="load a robot and print its reduced model", epilog=EXIT_CODES
+    )
     p.add_argument(
         "robot",
         help="URDF path, bundled name (dual-arm, diff-drive-base) or example-robot-data name",
@@ -69,7 +72,7 @@ def inspect_command(args: argparse.Namespace) -> int:
     """
     from ..actuators import unlimited_joints
     from ..dynamics import ReducedDynamics, invariant_checks
-    from ..robot import load_robot
+    from ..robot import inertia_repair_lines, inertia_repair_records, limit_lines, load_robot
 
     robot = load_robot(
         args.robot,
@@ -81,6 +84,7 @@ def inspect_command(args: argparse.Namespace) -> int:
         package_dirs=args.package_dir,
         visuals=False,
         auto_lock_casters=not args.no_auto_lock_casters,
+        repair_inertia=True if args.repair_inertia else None,
         max_joints=args.max_joints,
         max_depth=args.max_depth,
         max_geometries=args.max_geometries,
@@ -103,7 +107,9 @@ def inspect_command(args: argparse.Namespace) -> int:
             "left": robot.left_wheel.joint,
             "radius": robot.radius,
             "half_track": robot.half_track,
+            "radius_from": robot.radius_from,
         },
+        "mimics": robot.mimics,
         "arms": {k: list(v) for k, v in robot.arms.items()},
         "arm_joints": list(robot.arm_joints),
         "eta": list(robot.eta_names),
@@ -112,6 +118,7 @@ def inspect_command(args: argparse.Namespace) -> int:
         "locked": robot.locked,
         "casters": [list(c) for c in robot.casters],
         "extra_arm_joints": list(robot.extra_joints),
+        "inertia_repairs": inertia_repair_records(robot),
         "joint_values": joints,
         "Mbar": terms.Mbar.tolist(),
         "Bbar": terms.Bbar.tolist(),
@@ -128,10 +135,22 @@ def inspect_command(args: argparse.Namespace) -> int:
     print(f"  source: {robot.source}")
     print(f"  eta = ({', '.join(robot.eta_names)})")
     print(f"  tau = ({', '.join(robot.tau_names)})")
-    print(
-        "  unlimited (no URDF <limit>): "
-        + "; ".join(f"{k} {', '.join(v) or 'none'}" for k, v in info["unlimited"].items())
-    )
+    print(f"  wheel radius r = {robot.radius:g} m from {robot.radius_from}")
+    missing = {k: v for k, v in info["unlimited"].items() if v}
+    if missing:
+        print(
+            "  no URDF <limit> (unlimited actuator): "
+            + "; ".join(f"{k} of {', '.join(v)}" for k, v in missing.items())
+        )
+    else:
+        print("  every actuated joint has a URDF effort and velocity limit")
+    print("  limits (URDF):")
+    for line in limit_lines(robot):
+        print(f"    {line}")
+    for joint, leader in robot.mimics.items():
+        print(f"  {joint}: a <mimic> joint following {leader}, locked")
+    for line in inertia_repair_lines(robot):
+        print(f"  {line}")
     if robot.casters:
         from ..robot import name_list
 

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from .._ranges import FPS, PORT, POSITIVE, SECONDS, one_line
+from ..controllers import controller_name
 from ..errors import MmctrlError
 from ..log import MAX_LOG_BYTES
 from ..outputs import json_text
@@ -89,7 +90,9 @@ def add_run_parsers(sub: Any) -> None:
 
 def add_replay_parser(sub: Any) -> None:
     """Add ``mmctrl replay`` to the subparsers ``sub``."""
-    p = sub.add_parser("replay", help="write a meshcat HTML replay of saved logs")
+    p = sub.add_parser(
+        "replay", help="write a meshcat HTML replay of saved logs", epilog=EXIT_CODES
+    )
     p.add_argument(
         "logs", nargs="+", help="simulation logs (.npz) written by mmctrl run, of one scenario"
     )
@@ -317,6 +320,10 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
             readings = claims_matrix(
                 stated, {"default": results, **({"tuned": tuned} if tuned is not None else {})}
             )
+            if tuned is not None:
+                from ..report import tuned_runs
+
+                data["tuned"] = summary(tuned_scenario, tuned_runs(results, tuned))["controllers"]
         folder.finish()
     if claims is not None:
         data["claims"] = claims
@@ -325,6 +332,9 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
         print(json_text(data, indent=None), end="")
     else:
         _print_summary(data)
+        if data.get("tuned"):
+            print(f"with the gains of {args.gains}:")
+            _print_summary({"controllers": data["tuned"]})
         print(f"wrote {len(written)} files to {out}")
         if report:
             print(f"report: {written['report.html']}")
@@ -420,7 +430,8 @@ def run_command(args: argparse.Namespace) -> int:
 
     ``args``: the parsed command line.
     """
-    return _run_and_write(args, [args.controller] if args.controller else None, report=False)
+    names = [controller_name(args.controller)] if args.controller else None
+    return _run_and_write(args, names, report=False)
 
 
 def compare_command(args: argparse.Namespace) -> int:

@@ -53,7 +53,8 @@ def add_tune_parser(sub: Any) -> argparse.ArgumentParser:
         help="to minimise: metrics (sse_position, sse_velocity, effort, final_position_error, "
         "sse_velocity_ref, sse_position_base, sse_total), numbers, + - * / and parentheses, "
         "e.g. 'sse_position + 0.001 * effort'; a trial with a run that diverged, tipped or "
-        "failed ranks after every trial whose runs all finished",
+        "failed ranks after every trial whose runs all finished (default: sse_position + "
+        "sse_velocity, the paper-fair study's)",
     )
     opts.add_vary_option(
         p, "randomise the training samples as mmctrl sweep --vary does (repeatable)", default=[]
@@ -149,7 +150,11 @@ def tune_command(args: argparse.Namespace) -> int:
         raise MmctrlError(f"--scheduler {shown(args.scheduler)}: expected tcp://HOST:PORT")
     if args.study is not None:
         return _fair(args)
-    for flag in ("scenario", "controllers", "trials", "objective"):
+    if args.objective is None:  # the fair study's objective (the metric sse_total)
+        from ..fair import OBJECTIVE
+
+        args.objective = OBJECTIVE
+    for flag in ("scenario", "controllers", "trials"):
         if getattr(args, flag) is None:
             what = "SCENARIO" if flag == "scenario" else f"--{flag}"
             raise TuneError(f"tune: {what} is required (or --study paper-fair)")
