@@ -243,6 +243,10 @@ def range_metrics(log: SimulationLog) -> dict[str, Any]:
 SATURATED = 0.5
 #: a finished run whose joint left its URDF range by more than this [rad or m] says so
 RANGE_TOLERANCE = 0.05
+#: a finished run on a contact plant whose driving wheel slipped faster than this [m/s],
+#: or was off the ground in more than :data:`LIFTED` of the ticks, says so
+SLIPPED = 0.1
+LIFTED = 0.05
 
 
 def status_text(m: Any) -> str:
@@ -250,7 +254,9 @@ def status_text(m: Any) -> str:
     run that finished within its joints' ranges and off its limits most of the time, else
     with what it sat at: ``"ok, saturated 83 %"`` (its most saturated actuator's fraction
     of the time, above :data:`SATURATED`), ``"ok, at a stop 60 %"``, ``"ok, out of range
-    0.2 (head_pan_joint)"`` (beyond :data:`RANGE_TOLERANCE`). ``m``: the run's metrics."""
+    0.2 (head_pan_joint)"`` (beyond :data:`RANGE_TOLERANCE`); on a contact plant ``"ok,
+    slipped up to 6.3 m/s, a wheel off the ground 72 %"`` (beyond :data:`SLIPPED`,
+    :data:`LIFTED`). ``m``: the run's metrics."""
     status = str(m.get("status", "ok"))
     if status != "ok":
         return status
@@ -264,6 +270,10 @@ def status_text(m: Any) -> str:
         notes.append(f"at a stop {100 * float(m['at_stop']):.0f} %")
     if (m.get("range_violation") or 0.0) > RANGE_TOLERANCE:
         notes.append(f"out of range {float(m['range_violation']):.3g} ({m.get('range_joint')})")
+    if (m.get("max_slip") or 0.0) > SLIPPED:
+        notes.append(f"slipped up to {float(m['max_slip']):.2g} m/s")
+    if (m.get("liftoff_time") or 0.0) > LIFTED:
+        notes.append(f"a wheel off the ground {100 * float(m['liftoff_time']):.0f} %")
     return ", ".join([status, *notes])
 
 

@@ -46,7 +46,8 @@ def test_report_table_has_the_actuator_columns(limited) -> None:  # type: ignore
         fraction, name = saturation_peak(m["saturation"])
         assert row[5] == f"{m['peak_tau_cmd']:.4g}" and row[6] == f"{m['peak_tau']:.4g}"
         assert row[7] == f"{100 * fraction:.3g} % {name}"
-        assert m["peak_tau"] <= 330.0 < m["peak_tau_cmd"]  # the arms' 330 N m limit acted
+        # the arms' 330 N m limit acted (the saturation-aware laws command at most the limit)
+        assert m["peak_tau"] <= 330.0 <= m["peak_tau_cmd"]
 
 
 def test_run_summary_prints_the_actuator_columns(

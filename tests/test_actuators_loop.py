@@ -14,7 +14,7 @@ from lxml import etree
 from mmctrl import assembly
 from mmctrl.controllers import CONTROLLERS
 from mmctrl.experiment import run_controller, summary
-from mmctrl.metrics import metrics
+from mmctrl.metrics import RANGE_METRICS, metrics
 from mmctrl.robot import BUNDLED_ROBOTS, bundled_urdf
 from mmctrl.scenario import Scenario, load_scenario
 from mmctrl.simulate import OpenLoop, simulate
@@ -57,10 +57,14 @@ def test_applied_torque_within_the_effort_limits(name: str, low_wheels: Path) ->
     for i, limit in enumerate(limits):
         if limit is not None:
             assert np.all(np.abs(log.tau[:, i]) <= limit), (name, i)
-    assert np.abs(log.tau_cmd[:-1, :2]).max() > WHEEL_LIMIT  # the limit acted
     m = result.metrics
     assert m["peak_tau"] <= max(x for x in limits if x is not None)
-    assert m["peak_tau_cmd"] > WHEEL_LIMIT
+    if name in ("nn", "smnn", "hsmnn"):  # saturation-aware: the controller saturates itself
+        assert np.abs(log.tau_cmd[:-1, :2]).max() == WHEEL_LIMIT  # the limit acted
+        assert m["peak_tau_cmd"] <= max(x for x in limits if x is not None)
+    else:
+        assert np.abs(log.tau_cmd[:-1, :2]).max() > WHEEL_LIMIT  # the limit acted
+        assert m["peak_tau_cmd"] > WHEEL_LIMIT
     wheel = log.meta["tau_names"][0]
     assert 0.0 < m["saturation"][wheel] <= 1.0
     assert m["saturation"][log.meta["tau_names"][2]] is not None
@@ -91,7 +95,10 @@ def test_limits_none_is_bit_identical_to_no_plant_table(name: str) -> None:
             assert getattr(plain.log, field).tobytes() == getattr(other.log, field).tobytes()
         for key, value in plain.log.signals.items():
             assert value.tobytes() == other.log.signals[key].tobytes()
-        assert other.metrics == plain.metrics
+        # the bare loop's log carries no joint ranges, so its range metrics are None
+        ranged = {k: v for k, v in other.metrics.items() if k not in RANGE_METRICS}
+        assert ranged == {k: v for k, v in plain.metrics.items() if k not in RANGE_METRICS}
+        assert other.metrics["range_violation"] == 0.0 and plain.metrics["range_joint"] is None
     assert plain.metrics["saturation"] == dict.fromkeys(plain.log.meta["tau_names"])
     assert plain.metrics["peak_tau_cmd"] == plain.metrics["peak_tau"]
 

@@ -150,6 +150,10 @@ def test_a_run_at_its_limits_says_so_in_its_status() -> None:
     text = status_text({**ok, "range_violation": 0.2, "range_joint": "head_pan_joint"})
     assert text == "ok, out of range 0.2 (head_pan_joint)"
     assert status_text({"status": "diverged", "saturation": {"a": 1.0}}) == "diverged"
+    # on a contact plant: a wheel that slipped or left the ground (tiago-dual-realistic NN)
+    assert status_text({**ok, "max_slip": 0.0004, "liftoff_time": 0.0}) == "ok"
+    slipping = {**ok, "max_slip": 6.29, "liftoff_time": 0.72}
+    assert status_text(slipping) == "ok, slipped up to 6.3 m/s, a wheel off the ground 72 %"
 
 
 def test_a_ramped_reference_starts_from_rest_and_is_its_path_at_a_warped_time() -> None:
