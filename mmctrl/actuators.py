@@ -248,7 +248,10 @@ def actuator_tick_at(
 ) -> None:
     """:func:`actuator_tick` at the joints' own velocities ``speeds`` (n, tau order), as a
     contact plant measures them (a slipping wheel spins faster than ``eta`` says), rather
-    than the rolling constraint's rates of ``eta``."""
+    than the rolling constraint's rates of ``eta``.
+
+    ``cmd``, ``log``, ``k``, ``w``, ``ip``: as :func:`actuator_tick` (the command, the row
+    the applied torque is logged to and its index, the float and int buffers)."""
     n = speeds.shape[0]
     r0 = ip[H_RATES]
     for i in range(n):

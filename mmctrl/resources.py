@@ -493,7 +493,9 @@ def confined_geometry(
 
 
 def confined_geometry_xml(roots: AssetRoots, kind: str, *, meshes: bool = True) -> str:
-    """The text of :func:`confined_geometry`."""
+    """The text of :func:`confined_geometry`.
+
+    ``roots``, ``kind``, ``meshes``: as :func:`confined_geometry`."""
     return confined_geometry(roots, kind, meshes=meshes)[0]
 
 

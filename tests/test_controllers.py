@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from cases import Case, case_a, case_b
 
+from mmctrl import assembly
 from mmctrl.controllers import (
     CONTROLLERS,
     HSMNNParams,
@@ -403,5 +404,5 @@ def test_bsc_arm_gain_is_resolved_per_joint_from_the_nominal_inertia() -> None:
     ctrl = case.controller("bsc")
     np.testing.assert_allclose(ctrl.K_b, 20.0 * neutral_inertia(case.nominal)[2:], rtol=0)
     assert len(set(ctrl.K_b.tolist())) > 1  # not one number for every joint
-    shipped = load_scenario("case-a").make_controller("bsc", case.nominal)
+    shipped = assembly.make_controller(load_scenario("case-a"), "bsc", case.nominal)
     assert shipped.K_b.tolist() == [20.0] * len(case.robot.arm_joints)

@@ -199,15 +199,18 @@ def test_tiago_dual_circle_scenario_runs_with_hsmnn_and_ctc() -> None:
     # unlimited, HSMNN has pulled the large initial error in and keeps it after the payload
     assert results["hsmnn"].metrics["final_position_error"] < 0.2
     assert results["hsmnn"].metrics["sse_position"] < results["ctc"].metrics["sse_position"]
-    # under the URDF's limits (the default) the 6 N m wheels saturate and HSMNN's
-    # adaptation winds up: it falls behind CTC, and no applied torque passes a limit
+    # under the URDF's limits (the default) the 6 N m wheels saturate: the saturation-aware
+    # HSMNN commands within them (no wind-up: the paper's law ends metres off) but its SSE
+    # stays above CTC's; no applied torque passes a limit
     urdf = run_scenario(limited, ["hsmnn", "ctc"])
     assert urdf["hsmnn"].metrics["sse_position"] > urdf["ctc"].metrics["sse_position"]
-    for result in urdf.values():
+    assert urdf["hsmnn"].metrics["final_position_error"] < 1.0  # the paper's law: metres off
+    for name, result in urdf.items():
         limits = np.array(result.log.meta["effort_limits"], dtype=float)
         assert limits[:2].tolist() == [6.0, 6.0]
         assert np.all(np.abs(result.log.tau) <= limits)
-        assert np.max(np.abs(result.log.tau_cmd[:, :2])) > 6.0  # the limit acted
+        peak = np.max(np.abs(result.log.tau_cmd[:, :2]))
+        assert peak == 6.0 if name == "hsmnn" else peak > 6.0  # the limit acted
 
 
 def test_wheel_radius_from_the_mesh_when_no_cylinder(tmp_path: Path) -> None:

@@ -366,6 +366,9 @@ def add_force_option(p: argparse.ArgumentParser) -> None:
 
 
 def add_support_option(p: argparse.ArgumentParser) -> None:
+    """``--support X,Y`` (repeatable), the base's support points on the MuJoCo plant.
+
+    ``p``: the parser."""
     p.add_argument(
         "--support",
         action="append",
@@ -378,7 +381,9 @@ def add_support_option(p: argparse.ArgumentParser) -> None:
 
 
 def support_point(text: str) -> tuple[float, float]:
-    """``--support X,Y``: two numbers within the range of ``[robot] supports``."""
+    """``--support X,Y``: two numbers within the range of ``[robot] supports``.
+
+    ``text``: the argument."""
     from ..scenario import NUMERIC_KEYS
 
     rng = NUMERIC_KEYS["robot.supports.*"][0]
