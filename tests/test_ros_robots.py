@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mmctrl import assembly
 from mmctrl.cli import main
 
 PLAIN = """\
@@ -94,9 +95,9 @@ def test_repair_inertia_from_the_command_line(
     body = PLAIN.replace('[robot]\nurdf = "diff-drive-base"\n', robot)
     scenario.write_text(body, encoding="utf-8")
     with pytest.raises(Exception, match="repair_inertia = true"):
-        load_scenario(scenario).build()
+        assembly.build(load_scenario(scenario))
     scenario.write_text(body.replace("[robot]\n", "[robot]\nrepair_inertia = true\n"), "utf-8")
-    built = load_scenario(scenario).build()
+    built = assembly.build(load_scenario(scenario))
     assert [r.link for r in built.robot.inertia_repairs] == ["gripper_finger_link"]
 
 
@@ -331,7 +332,7 @@ def test_scenario_traps(tmp_path: Path) -> None:
     with pytest.warns(
         ScenarioWarning, match=r"uncertainty.0.friction: .*head_pan_joint \(3.14 > 0.32\)"
     ):
-        built = load_scenario(path).build()
+        built = assembly.build(load_scenario(path))
     q_d = np.asarray(built.reference.arms.sample(0.0)[0])  # arm joints, eta order
     joints = built.robot.arm_joints
     head = [joints.index(j) for j in ("head_pan_joint", "head_tilt_joint")]
@@ -340,7 +341,7 @@ def test_scenario_traps(tmp_path: Path) -> None:
     assert q_d[joints.index("shoulder_pan_joint")] == 0.0  # a table given: offset 0 as before
     path.write_text(body + "\n[[uncertainty]]\ntime = 0.1\ndisturbance = 1.0\n", "utf-8")
     with pytest.warns(ScenarioWarning, match=r"disturbance: .*head_pan_joint \(1 > 0.32\)"):
-        load_scenario(path).build()
+        assembly.build(load_scenario(path))
 
 
 def test_base_path_from_a_waypoint_csv(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -357,7 +358,7 @@ def test_base_path_from_a_waypoint_csv(tmp_path: Path, capsys: pytest.CaptureFix
     )
     path = tmp_path / "w.toml"
     path.write_text(body, encoding="utf-8")
-    built = load_scenario(path).build()
+    built = assembly.build(load_scenario(path))
     base = built.reference.base
     assert isinstance(base, Waypoints)
     t = np.linspace(0.0, 3.0, 30001)
@@ -372,7 +373,8 @@ def test_base_path_from_a_waypoint_csv(tmp_path: Path, capsys: pytest.CaptureFix
     assert main(argv) == 0
     (tmp_path / "xy.csv").write_text("x,y\n0,0\n1,0.2\n2,0\n", "utf-8")
     path.write_text(body.replace('"path.csv"', '"xy.csv"\nspeed = 1.0'), "utf-8")
-    assert load_scenario(path).build().reference.base.end == pytest.approx(2 * np.hypot(1, 0.2))
+    end = assembly.build(load_scenario(path)).reference.base.end
+    assert end == pytest.approx(2 * np.hypot(1, 0.2))
     outside = tmp_path.parent / f"{tmp_path.name}-outside.csv"
     outside.write_text("0,0,0\n1,1,0\n", "utf-8")
     for file, word in [
@@ -412,7 +414,7 @@ def test_arm_references_from_a_csv(tmp_path: Path, capsys: pytest.CaptureFixture
     path = tmp_path / "s.toml"
     path.write_text(body, encoding="utf-8")
     with pytest.warns(UserWarning):
-        built = load_scenario(path).build()
+        built = assembly.build(load_scenario(path))
     joints = built.robot.arm_joints
     pan, elbow, lift = (
         joints.index(j) for j in ("head_pan_joint", "elbow_flex_joint", "shoulder_lift_joint")

@@ -16,6 +16,7 @@ import math
 import numpy as np
 import pytest
 
+from mmctrl import assembly
 from mmctrl.controllers import make_controller
 from mmctrl.dynamics import ReducedDynamics
 from mmctrl.errors import ParameterError
@@ -36,7 +37,7 @@ def run(
     case: str, name: str, duration: float, path: str | None = None, **params: object
 ) -> SimulationLog:
     sc = short(case, duration)
-    built = sc.build()
+    built = assembly.build(sc)
     nominal = ReducedDynamics(built.robot)
     base = sc.controller_params(name) if name in sc.controller_names else {}
     ctrl = make_controller(name, nominal, path=path, **{**base, **params})
@@ -92,7 +93,7 @@ def test_the_papers_law_winds_up_where_the_aware_one_does_not(name: str) -> None
 
 
 def test_bad_saturation_parameters_are_one_line_errors() -> None:
-    nominal = ReducedDynamics(short("case-b", 1.0).build().robot)
+    nominal = ReducedDynamics(assembly.build(short("case-b", 1.0)).robot)
     for bad, words in (
         ({"effort_limit": -1.0}, "effort_limit entry must be a finite number > 0"),
         ({"effort_limit": "big"}, "effort_limit must be a number > 0"),
@@ -109,13 +110,13 @@ def test_bad_saturation_parameters_are_one_line_errors() -> None:
 
 def test_a_scenario_hands_its_effort_limits_to_the_learning_controllers() -> None:
     sc = load_scenario("case-a-limited")
-    nominal = ReducedDynamics(sc.build().robot)
+    nominal = ReducedDynamics(assembly.build(sc).robot)
     for name in ("hsmnn", "nn"):
-        ctrl = sc.with_value(f"controllers.{name}", {}).make_controller(name, nominal)
+        ctrl = assembly.make_controller(sc.with_value(f"controllers.{name}", {}), name, nominal)
         assert ctrl.params.effort_limit == (80.0, 80.0, 330.0, 150.0, 330.0, 150.0)
     # limits = "none" (the paper's cases): nothing known, the paper's law
     case_a = load_scenario("case-a")
-    assert case_a.make_controller("hsmnn", nominal).params.effort_limit is None
+    assert assembly.make_controller(case_a, "hsmnn", nominal).params.effort_limit is None
 
 
 def test_range_metrics_report_the_worst_excursion_and_the_time_at_a_stop() -> None:
@@ -162,8 +163,8 @@ def test_a_ramped_reference_starts_from_rest_and_is_its_path_at_a_warped_time() 
     from mmctrl.reference import Ramped, ramp_warp
 
     sc = load_scenario("case-a").with_value("reference.ramp", 2.0)
-    ref = sc.build().reference
-    plain = load_scenario("case-a").build().reference
+    ref = assembly.build(sc).reference
+    plain = assembly.build(load_scenario("case-a")).reference
     assert isinstance(ref, Ramped) and not isinstance(plain, Ramped)
     s0 = ref.sample(0.0)
     assert s0.base.v == s0.base.omega == 0.0 and np.all(s0.dq_d == 0.0)
@@ -180,4 +181,4 @@ def test_a_ramped_reference_starts_from_rest_and_is_its_path_at_a_warped_time() 
     np.testing.assert_array_equal(ref.table(np.array([0.5])), [ref.sample_row(ref.sample(0.5))])
     assert ramp_warp(5.0, 2.0) == (4.0, 1.0, 0.0)
     with pytest.raises(Exception, match="reference.ramp"):
-        load_scenario("case-a").with_value("reference.ramp", -1.0).build()
+        assembly.build(load_scenario("case-a").with_value("reference.ramp", -1.0))

@@ -213,11 +213,13 @@ def test_make_demo_installs_the_runtime_only_and_says_how_to_run_mmctrl(tmp_path
         return result.stdout
 
     demo = plan("demo")
-    assert "-m venv" in demo and "pip install --quiet -e .\n" in demo
-    assert "[dev]" not in demo  # no pytest, ruff, mypy for a demo
+    # the exact versions of the lock, with their hashes, then mmctrl itself without deps
+    assert "-m venv" in demo and "--require-hashes --no-deps -r requirements/runtime.lock" in demo
+    assert "--no-deps --no-build-isolation -e ." in demo
+    assert "dev.lock" not in demo  # no pytest, ruff, mypy for a demo
     assert "case-a/replay.html" in demo and "case-b/replay.html" in demo
     assert f"{tmp_path / 'venv'}/bin/mmctrl --help" in demo  # how to run it afterwards
-    assert "-e '.[dev]'" in plan("test")
+    assert "--require-hashes --no-deps -r requirements/dev.lock" in plan("test")
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     assert ".venv/bin/mmctrl" in readme and "source .venv/bin/activate" in readme
 
