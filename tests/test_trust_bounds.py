@@ -21,6 +21,7 @@ from pathlib import Path
 import psutil
 import pytest
 
+from mmctrl import assembly
 from mmctrl.cli import main
 
 HANG_S = 20.0  # a bounded wait, from the command's start to its exit
@@ -216,7 +217,7 @@ def test_the_mujoco_plant_checks_its_steps_before_stepping() -> None:
     from mmctrl.mujoco_plant import MujocoPlant, MujocoSettings
     from mmctrl.scenario import load_scenario
 
-    robot = load_scenario("case-b").load_robot()
+    robot = assembly.load_robot(load_scenario("case-b"))
     with pytest.raises(ParameterError, match="MAX_SETTLE_STEPS"):
         MujocoPlant(robot, settings=MujocoSettings(timestep=1e-300)).reset([0.0] * robot.nv)
     plant = MujocoPlant(robot, settings=MujocoSettings(timestep=1e-5, settle_time=0.0))
