@@ -5,7 +5,7 @@ registered controller (Case A's file lists only HSMNN and BSC; the others run th
 their robot defaults) is simulated for the scenario's horizon (20 s and 10 s at 1 kHz,
 classical RK4 plant; ``--duration`` shortens it) through the public API: the scenario's
 plant, nominal model and controller, and :func:`mmctrl.run_simulation` (what
-:func:`mmctrl.experiment.run_controller` does, minus the metrics). Reported per case and
+:func:`mmctrl.studies.experiment.run_controller` does, minus the metrics). Reported per case and
 controller:
 
 * ``wall_s``: wall seconds of the simulation (median of ``--repeat`` runs);
@@ -60,14 +60,14 @@ sys.path.insert(1, str(Path(__file__).resolve().parents[1]))
 
 from _timing import bare_pinocchio_cost, machine_info, overhead_ratio  # noqa: E402
 
-from mmctrl import assembly  # noqa: E402
 from mmctrl.controllers import CONTROLLERS  # noqa: E402
 from mmctrl.controllers.base import Controller, ControlOutput, PackedTick  # noqa: E402
-from mmctrl.dynamics import ReducedDynamics  # noqa: E402
-from mmctrl.plant import TruePlant  # noqa: E402
-from mmctrl.reference import Reference  # noqa: E402
-from mmctrl.scenario import Scenario, load_scenario  # noqa: E402
-from mmctrl.simulate import simulate  # noqa: E402
+from mmctrl.model.dynamics import ReducedDynamics  # noqa: E402
+from mmctrl.plants.reduced import TruePlant  # noqa: E402
+from mmctrl.signals.reference import Reference  # noqa: E402
+from mmctrl.sim.simulate import simulate  # noqa: E402
+from mmctrl.studies import assembly  # noqa: E402
+from mmctrl.studies.scenario import Scenario, load_scenario  # noqa: E402
 
 CASES = ("case-a", "case-b")
 PATHS = ("compiled", "interpreted", "pure")

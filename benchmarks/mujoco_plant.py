@@ -4,9 +4,9 @@ For each robot (dual-arm, tiago_dual), from a moving start (v = 0.3 m/s, omega =
 gravity held at the joints, the wheels driven), the median over timeit loops of one control
 step of ``--dt`` with the torque held:
 
-* **reduced**: :class:`mmctrl.plant.TruePlant`'s in-place RK4 step (the simulator's inner
+* **reduced**: :class:`mmctrl.plants.reduced.TruePlant`'s in-place RK4 step (the simulator's inner
   step: ``crba`` + ``nonLinearEffects`` + the kernels, four stages), on its fast path;
-* **mujoco**: :meth:`mmctrl.mujoco_plant.MujocoPlant.advance` then ``state()`` (what the
+* **mujoco**: :meth:`mmctrl.plants.mujoco.MujocoPlant.advance` then ``state()`` (what the
   simulator will call per tick), RK4 at h = 1 ms by default;
 * **mj_step**: MuJoCo's bare ``mj_step`` (no mmctrl code), for the binding's share;
 * **validity**: what ``advance`` does after MuJoCo's step: the state read into mmctrl's
@@ -17,7 +17,7 @@ step of ``--dt`` with the torque held:
 The ratio ``mujoco / reduced`` is measured in the same process, both loops interleaved.
 
 ``--closed-loop`` measures instead the whole closed loop through the simulator
-(:func:`mmctrl.simulate.simulate`: controller, plant, logging, and on MuJoCo the validity
+(:func:`mmctrl.sim.simulate.simulate`: controller, plant, logging, and on MuJoCo the validity
 signals of every tick) for Case A (dual arm, HSMNN) and tiago-dual-circle (CTC), started on
 the reference with no uncertainty (from the scenarios' own starts both tip over on MuJoCo
 within 0.1 s), ``--duration`` seconds on each plant, alternating: wall microseconds per
@@ -46,12 +46,12 @@ sys.path.insert(1, str(Path(__file__).resolve().parents[1]))
 
 from _timing import machine_info, median_time  # noqa: E402
 
-from mmctrl import assembly  # noqa: E402
-from mmctrl.dynamics import ReducedDynamics  # noqa: E402
 from mmctrl.errors import RobotWarning  # noqa: E402
-from mmctrl.mujoco_plant import MujocoPlant, MujocoSettings  # noqa: E402
-from mmctrl.plant import TruePlant  # noqa: E402
-from mmctrl.robot import load_robot  # noqa: E402
+from mmctrl.model.dynamics import ReducedDynamics  # noqa: E402
+from mmctrl.model.robot import load_robot  # noqa: E402
+from mmctrl.plants.mujoco import MujocoPlant, MujocoSettings  # noqa: E402
+from mmctrl.plants.reduced import TruePlant  # noqa: E402
+from mmctrl.studies import assembly  # noqa: E402
 
 
 def measure(name: str, dt: float, number: int, repeat: int) -> dict[str, float]:
@@ -115,7 +115,7 @@ def closed_loop(
     import time
 
     from mmctrl import load_scenario
-    from mmctrl.simulate import simulate
+    from mmctrl.sim.simulate import simulate
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RobotWarning)

@@ -41,11 +41,11 @@ from _timing import (  # noqa: E402
     stopwatch,
 )
 
-from mmctrl.dynamics import ReducedDynamics  # noqa: E402
-from mmctrl.plant import TruePlant  # noqa: E402
-from mmctrl.reference import ArmSinusoids, Circle, Reference  # noqa: E402
-from mmctrl.robot import Robot, load_robot  # noqa: E402
-from mmctrl.simulate import OpenLoop, rk4_step, simulate  # noqa: E402
+from mmctrl.model.dynamics import ReducedDynamics  # noqa: E402
+from mmctrl.model.robot import Robot, load_robot  # noqa: E402
+from mmctrl.plants.reduced import TruePlant  # noqa: E402
+from mmctrl.signals.reference import ArmSinusoids, Circle, Reference  # noqa: E402
+from mmctrl.sim.simulate import OpenLoop, rk4_step, simulate  # noqa: E402
 
 ROBOTS = ("dual-arm", "diff-drive-base")
 PATHS = ("compiled", "interpreted", "numpy")
@@ -100,7 +100,7 @@ def run_case(
     stats = overhead_ratio(run, bare, repeat=repeat)
     log = logs[-1]
     steps = len(log) - 1
-    # what the reference costs per control tick (mmctrl.reference, not the plant): the
+    # what the reference costs per control tick (mmctrl.signals.reference, not the plant): the
     # table the simulator builds once per run, per row
     grid = log.t
     ref_cost = median_time(lambda: reference.table(grid), number=3, repeat=5) / grid.size

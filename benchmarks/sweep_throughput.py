@@ -3,7 +3,7 @@
 A sweep of ``--samples`` (32) random variants of ``--scenario`` (default ``case-a`` at its
 own 20 s: the masses added to the platform and to the right arm's second link, and HSMNN's
 ``k_v``, varied; ``case-b`` varies the base mass and ``k_v``) with ``--controllers`` (case-a:
-bsc, hsmnn; case-b: ctc, hsmnn), run by :func:`mmctrl.sweep.run_sweep` once per worker
+bsc, hsmnn; case-b: ctc, hsmnn), run by :func:`mmctrl.studies.sweep.run_sweep` once per worker
 count into a temporary folder (figures off). Reported per worker count: wall seconds of the
 whole sweep (worker start-up included), the start-up (time to the first row), runs per
 second and their ratio to the first count's, the same in steady state (the rows after the
@@ -39,8 +39,8 @@ sys.path.insert(1, str(Path(__file__).resolve().parents[1]))
 
 from _timing import machine_info  # noqa: E402
 
-from mmctrl.scenario import load_scenario  # noqa: E402
-from mmctrl.sweep import run_sweep  # noqa: E402
+from mmctrl.studies.scenario import load_scenario  # noqa: E402
+from mmctrl.studies.sweep import run_sweep  # noqa: E402
 
 #: per scenario: what varies, the default controllers
 SWEEPS: dict[str, tuple[dict[str, str], str]] = {

@@ -2,7 +2,7 @@
 
 ``--trials`` (8) trials of ``--controller`` (ctc) on ``--scenario`` (case-b) at
 ``--duration`` (2 s), each the mean of ``--train`` (2) training samples (the base mass
-varied), run by :func:`mmctrl.tune.run_tune` once per worker count into a temporary folder
+varied), run by :func:`mmctrl.studies.tune.run_tune` once per worker count into a temporary folder
 (figures off). One worker evaluates in this process; more start that many worker
 processes (a fresh Python each, importing mmctrl and loading the cached kernels), so the
 start-up is included in the wall time. Reported per worker count: wall seconds, trials per
@@ -29,8 +29,8 @@ sys.path.insert(1, str(Path(__file__).resolve().parents[1]))
 
 from _timing import machine_info  # noqa: E402
 
-from mmctrl.scenario import load_scenario  # noqa: E402
-from mmctrl.tune import run_tune  # noqa: E402
+from mmctrl.studies.scenario import load_scenario  # noqa: E402
+from mmctrl.studies.tune import run_tune  # noqa: E402
 
 VARY = {"uncertainty.0.link_mass.base_link": "uniform(0, 40)"}
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 
 import mmctrl
-from mmctrl.report import write_report
+from mmctrl.reports.report import write_report
 
 
 def main() -> None:

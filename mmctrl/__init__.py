@@ -18,8 +18,7 @@ import types
 import warnings
 from typing import Any
 
-from . import metrics, simulate
-from .dynamics import ReducedDynamics, ReducedTerms, interaction, invariant_checks
+from . import old_paths
 from .errors import (
     DimensionError,
     MmctrlError,
@@ -29,14 +28,16 @@ from .errors import (
     SimulationDiverged,
     SimulationTipped,
 )
-from .experiment import RunResult, run_controller, run_scenario, write_results
-from .log import SimulationLog
-from .metrics import metrics as compute_metrics
-from .plant import TruePlant, UncertaintyEvent
-from .reference import ArmSinusoids, Circle, Lemniscate, Line, Reference
-from .robot import Robot, load_robot
-from .scenario import Scenario, load_scenario
-from .simulate import simulate as run_simulation
+from .model.dynamics import ReducedDynamics, ReducedTerms, interaction, invariant_checks
+from .model.robot import Robot, load_robot
+from .plants.reduced import TruePlant, UncertaintyEvent
+from .signals.log import SimulationLog
+from .signals.reference import ArmSinusoids, Circle, Lemniscate, Line, Reference
+from .sim import metrics, simulate
+from .sim.metrics import metrics as compute_metrics
+from .sim.simulate import simulate as run_simulation
+from .studies.experiment import RunResult, run_controller, run_scenario, write_results
+from .studies.scenario import Scenario, load_scenario
 
 __version__ = "0.1.0"
 
@@ -57,7 +58,7 @@ class _CallableModule(types.ModuleType):
         return function(*args, **kwargs)
 
 
-_NEW_NAMES = {"mmctrl.metrics": "compute_metrics", "mmctrl.simulate": "run_simulation"}
+_NEW_NAMES = {"mmctrl.sim.metrics": "compute_metrics", "mmctrl.sim.simulate": "run_simulation"}
 for _module, _function in ((metrics, "metrics"), (simulate, "simulate")):
     _module.__class__ = _CallableModule
     _module._function = _function  # type: ignore[attr-defined]
@@ -94,3 +95,5 @@ __all__ = [
     "run_simulation",
     "write_results",
 ]
+
+old_paths.install()  # the old module paths (mmctrl/old_paths.py)

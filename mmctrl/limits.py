@@ -55,7 +55,7 @@ stack). Its geometry build grows faster than the square of the shapes (1,000 box
 1.7 s, 5,000 boxes 120 s). A mesh costs about 20 bytes of memory per byte of binary STL
 once Pinocchio has built its collision structure (a 50 MB STL took 1.25 GB); only the
 visual meshes of a drawing robot and a wheel's meshes when its radius comes from them
-are opened (:mod:`mmctrl.robot`). A run
+are opened (:mod:`mmctrl.model.robot`). A run
 keeps every logged row in memory (:func:`estimate_log_bytes`). The replay and live frame
 rate (``--fps``) must be a finite number > 0 and at most the control rate ``1/dt``
 (:func:`check_fps`: the command line refuses a faster rate, a replay of saved logs
@@ -253,7 +253,7 @@ def check_run_size(
     raise it) when ``substeps`` exceeds ``max_substeps`` or the logs of ``controllers``
     runs (:func:`estimate_log_bytes`) exceed ``memory_budget``. ``how`` is the text that
     says how to raise a limit: ``"scenario"`` names the scenario keys, otherwise the
-    keyword arguments of :func:`~mmctrl.simulate.simulate`.
+    keyword arguments of :func:`~mmctrl.sim.simulate.simulate`.
 
     The run: ``duration`` and ``dt`` [s], ``substeps`` per period, ``nv`` velocity
     coordinates, ``n`` reduced coordinates, ``n_arm`` arm joints, ``signals`` logged signal
@@ -313,7 +313,7 @@ def check_mujoco_steps(
 
     ``dt`` [s]: the control period; ``timestep`` and ``settle_time`` [s]: ``[plant.mujoco]``;
     ``where`` begins the messages; ``how``: ``"scenario"`` names the scenario key that
-    raises the limit, otherwise the keyword of :class:`~mmctrl.mujoco_plant.MujocoPlant`.
+    raises the limit, otherwise the keyword of :class:`~mmctrl.plants.mujoco.MujocoPlant`.
     """
     cap = MAX_MUJOCO_STEPS if max_steps is None else int(max_steps)
     prefix = f"{where}: " if where else ""

@@ -15,16 +15,16 @@ from typing import Any
 
 import numpy as np
 
-from mmctrl import assembly
-from mmctrl.assembly import Built
 from mmctrl.controllers import CONTROLLERS, TrackingController, make_controller
-from mmctrl.dynamics import ReducedDynamics
-from mmctrl.log import SimulationLog
-from mmctrl.plant import TruePlant
-from mmctrl.reference import Reference
-from mmctrl.robot import Robot
-from mmctrl.scenario import Scenario, load_scenario
-from mmctrl.simulate import simulate
+from mmctrl.model.dynamics import ReducedDynamics
+from mmctrl.model.robot import Robot
+from mmctrl.plants.reduced import TruePlant
+from mmctrl.signals.log import SimulationLog
+from mmctrl.signals.reference import Reference
+from mmctrl.sim.simulate import simulate
+from mmctrl.studies import assembly
+from mmctrl.studies.assembly import Built
+from mmctrl.studies.scenario import Scenario, load_scenario
 
 
 @functools.cache

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from lxml import etree
 
-from mmctrl.robot import Robot, bundled_urdf, load_robot
+from mmctrl.model.robot import Robot, bundled_urdf, load_robot
 
 HAS_NUMBA = importlib.util.find_spec("numba") is not None
 #: the compiled fast path is needed: skipped when numba is not installed

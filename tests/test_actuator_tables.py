@@ -9,15 +9,15 @@ from pathlib import Path
 import pytest
 
 from mmctrl.cli import main
-from mmctrl.document import Table
-from mmctrl.experiment import run_scenario
-from mmctrl.metrics import saturation_peak
-from mmctrl.report import ACTUATOR_HEADERS, MISSING, report_document, saturation_cell
-from mmctrl.scenario import load_scenario
-from mmctrl.sweep.engines import actuator_columns
-from mmctrl.sweep.report import report_document as sweep_document
-from mmctrl.sweep.report import summarize, summary_lines
-from mmctrl.sweep.table import METRICS
+from mmctrl.reports.document import Table
+from mmctrl.reports.report import ACTUATOR_HEADERS, MISSING, report_document, saturation_cell
+from mmctrl.sim.metrics import saturation_peak
+from mmctrl.studies.experiment import run_scenario
+from mmctrl.studies.scenario import load_scenario
+from mmctrl.studies.sweep.engines import actuator_columns
+from mmctrl.studies.sweep.report import report_document as sweep_document
+from mmctrl.studies.sweep.report import summarize, summary_lines
+from mmctrl.studies.sweep.table import METRICS
 
 
 def test_saturation_peak_names_the_most_saturated_actuator() -> None:

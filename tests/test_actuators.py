@@ -1,4 +1,4 @@
-"""The actuator model (mmctrl.actuators): each limit against its closed form, the URDF
+"""The actuator model (mmctrl.plants.actuators): each limit against its closed form, the URDF
 limits and their overrides, and the kernel compiled against interpreted bit for bit."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import re
 import numpy as np
 import pytest
 
-from mmctrl import assembly
-from mmctrl.actuators import (
+from mmctrl.errors import ParameterError
+from mmctrl.plants.actuators import (
     EFFORT,
     RATE,
     VELOCITY,
@@ -22,7 +22,7 @@ from mmctrl.actuators import (
     unlimited_joints,
     wheel_rows,
 )
-from mmctrl.errors import ParameterError
+from mmctrl.studies import assembly
 
 NAMES = ("wheel_r", "wheel_l", "arm_1", "arm_2")
 
@@ -164,7 +164,7 @@ def test_urdf_limits_and_overrides(dual_arm) -> None:
 
 
 def test_joint_rates_are_the_wheel_spin_rates(dual_arm) -> None:
-    from mmctrl.dynamics import selection_matrix
+    from mmctrl.model.dynamics import selection_matrix
 
     S = selection_matrix(dual_arm)
     eta = np.random.default_rng(4).normal(size=dual_arm.n)
@@ -245,7 +245,7 @@ PLANT = {
 
 
 def _case_a(plant=None):  # type: ignore[no-untyped-def]
-    from mmctrl.scenario import Scenario, load_scenario
+    from mmctrl.studies.scenario import Scenario, load_scenario
 
     table = load_scenario("case-a").table
     if plant is not None:
@@ -343,7 +343,7 @@ def test_a_urdf_with_low_wheel_limits(tmp_path) -> None:  # type: ignore[no-unty
     from conftest import edit_urdf
     from lxml import etree
 
-    from mmctrl.robot import bundled_urdf, load_robot
+    from mmctrl.model.robot import bundled_urdf, load_robot
 
     def edit(root) -> None:  # type: ignore[no-untyped-def]
         for joint in root.iter("joint"):

@@ -11,13 +11,13 @@ import pytest
 from conftest import edit_urdf
 from lxml import etree
 
-from mmctrl import assembly
 from mmctrl.controllers import CONTROLLERS
-from mmctrl.experiment import run_controller, summary
-from mmctrl.metrics import RANGE_METRICS, metrics
-from mmctrl.robot import BUNDLED_ROBOTS, bundled_urdf
-from mmctrl.scenario import Scenario, load_scenario
-from mmctrl.simulate import OpenLoop, simulate
+from mmctrl.model.robot import BUNDLED_ROBOTS, bundled_urdf
+from mmctrl.sim.metrics import RANGE_METRICS, metrics
+from mmctrl.sim.simulate import OpenLoop, simulate
+from mmctrl.studies import assembly
+from mmctrl.studies.experiment import run_controller, summary
+from mmctrl.studies.scenario import Scenario, load_scenario
 
 DURATION = 0.2
 WHEEL_LIMIT = 20.0  # [N m] far below what the controllers command at the start of case-a
@@ -76,7 +76,7 @@ def _bare_run(scenario: Scenario, name: str):  # type: ignore[no-untyped-def]
     """``run_controller`` without actuators or sensors in the loop (the loop before them)."""
     from cases import case_a
 
-    from mmctrl.experiment import RunResult
+    from mmctrl.studies.experiment import RunResult
 
     bare = case_a(scenario.duration)
     log = bare.run(assembly.make_controller(scenario, name, bare.nominal))
@@ -106,9 +106,9 @@ def test_limits_none_is_bit_identical_to_no_plant_table(name: str) -> None:
 @pytest.mark.parametrize("path", ["compiled", "interpreted", "numpy"])
 @pytest.mark.parametrize("k", [1, 3])
 def test_latency_shifts_the_command(k: int, path: str, dual_arm) -> None:  # type: ignore[no-untyped-def]
-    from mmctrl.actuators import Actuators
-    from mmctrl.dynamics import ReducedDynamics
-    from mmctrl.plant import TruePlant
+    from mmctrl.model.dynamics import ReducedDynamics
+    from mmctrl.plants.actuators import Actuators
+    from mmctrl.plants.reduced import TruePlant
 
     if path == "compiled":
         pytest.importorskip("numba")
@@ -166,7 +166,7 @@ def test_metrics_stay_on_the_true_state() -> None:
 
 
 def test_tau_cmd_is_saved_and_loaded(tmp_path: Path) -> None:
-    from mmctrl.log import SimulationLog
+    from mmctrl.signals.log import SimulationLog
 
     result = run_controller(_case_a(plant__actuators__latency=2), "bsc")
     assert result.log.tau_cmd is not None
@@ -178,11 +178,11 @@ def test_tau_cmd_is_saved_and_loaded(tmp_path: Path) -> None:
 
 
 def test_the_models_give_the_same_numbers_on_every_path(dual_arm) -> None:  # type: ignore[no-untyped-def]
-    from mmctrl.actuators import Actuators
-    from mmctrl.dynamics import ReducedDynamics
     from mmctrl.kernels.family import numba_available
-    from mmctrl.plant import TruePlant
-    from mmctrl.sensors import Sensors
+    from mmctrl.model.dynamics import ReducedDynamics
+    from mmctrl.plants.actuators import Actuators
+    from mmctrl.plants.reduced import TruePlant
+    from mmctrl.plants.sensors import Sensors
 
     built = assembly.build(load_scenario("case-a"))
     seen: dict[str, list[np.ndarray]] = {}

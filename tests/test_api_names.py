@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 import mmctrl
-from mmctrl.log import SimulationLog, thinning_note
+from mmctrl.signals.log import SimulationLog, thinning_note
 
 
 def test_metrics_and_simulate_are_the_modules():
-    import mmctrl.metrics as metrics_module
-    import mmctrl.simulate as simulate_module
+    import mmctrl.sim.metrics as metrics_module
+    import mmctrl.sim.simulate as simulate_module
 
     assert isinstance(mmctrl.metrics, types.ModuleType) and mmctrl.metrics is metrics_module
     assert isinstance(mmctrl.simulate, types.ModuleType) and mmctrl.simulate is simulate_module

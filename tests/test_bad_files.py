@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from mmctrl.robot import bundled_urdf
+from mmctrl.model.robot import bundled_urdf
 
 GOOD = bundled_urdf("dual-arm").read_text()
 
@@ -108,7 +108,7 @@ FUZZ_CHILD = textwrap.dedent(
     """
     import json, random, sys, tempfile, time, pathlib
     from mmctrl.errors import RobotDescriptionError
-    from mmctrl.robot import bundled_urdf, load_robot
+    from mmctrl.model.robot import bundled_urdf, load_robot
 
     good = bundled_urdf("dual-arm").read_text()
     rng = random.Random(int(sys.argv[1]))

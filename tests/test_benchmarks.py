@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from mmctrl import assembly
+from mmctrl.studies import assembly
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 

@@ -13,7 +13,7 @@ from conftest import edit_urdf
 
 from mmctrl.cli import main
 from mmctrl.errors import RobotDescriptionError
-from mmctrl.robot import bundled_urdf, load_robot
+from mmctrl.model.robot import bundled_urdf, load_robot
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess[str]:

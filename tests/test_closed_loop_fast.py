@@ -37,20 +37,17 @@ import numpy as np
 import pytest
 from cases import every_controller, run_built
 
-from mmctrl import assembly
-from mmctrl.assembly import Built
 from mmctrl.controllers import CONTROLLERS, HSMNN, TrackingController, make_controller
 from mmctrl.controllers.base import Measurement
-from mmctrl.dynamics import ReducedDynamics
 from mmctrl.errors import DimensionError, ParameterError, SimulationDiverged
-from mmctrl.experiment import run_controller
 from mmctrl.kernels import family
 from mmctrl.kernels.family import PURE_PYTHON_ENV, PathUnavailable, numba_available
 from mmctrl.kernels.ticks import common as tick
-from mmctrl.log import SimulationLog
-from mmctrl.metrics import metrics
-from mmctrl.plant import TruePlant
-from mmctrl.reference import (
+from mmctrl.model.dynamics import ReducedDynamics
+from mmctrl.model.robot import Robot
+from mmctrl.plants.reduced import TruePlant
+from mmctrl.signals.log import SimulationLog
+from mmctrl.signals.reference import (
     ArmSinusoids,
     BaseReference,
     BaseSample,
@@ -61,9 +58,12 @@ from mmctrl.reference import (
     ReferenceSample,
     sample_row,
 )
-from mmctrl.robot import Robot
-from mmctrl.scenario import Scenario, load_scenario
-from mmctrl.simulate import Bounds, simulate
+from mmctrl.sim.metrics import metrics
+from mmctrl.sim.simulate import Bounds, simulate
+from mmctrl.studies import assembly
+from mmctrl.studies.assembly import Built
+from mmctrl.studies.experiment import run_controller
+from mmctrl.studies.scenario import Scenario, load_scenario
 
 NAMES = tuple(CONTROLLERS)
 CASES = ("case-a", "case-b")

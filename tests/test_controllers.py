@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 from cases import Case, case_a, case_b
 
-from mmctrl import assembly
 from mmctrl.controllers import (
     CONTROLLERS,
     HSMNNParams,
@@ -23,9 +22,10 @@ from mmctrl.controllers import (
     make_controller,
 )
 from mmctrl.controllers.base import Measurement
-from mmctrl.dynamics import ReducedDynamics, interaction
 from mmctrl.errors import DimensionError, ParameterError
-from mmctrl.log import SimulationLog
+from mmctrl.model.dynamics import ReducedDynamics, interaction
+from mmctrl.signals.log import SimulationLog
+from mmctrl.studies import assembly
 
 NAMES = tuple(CONTROLLERS)
 CASE_B_NOMINAL = 8.0  # [s]
@@ -398,7 +398,7 @@ def test_bsc_arm_gain_is_resolved_per_joint_from_the_nominal_inertia() -> None:
     nominal Mbar at the neutral configuration, as K4 for the base; the shipped Case A
     scenarios keep the paper-era 20 N m s/rad explicitly."""
     from mmctrl.controllers.tracking import neutral_inertia
-    from mmctrl.scenario import load_scenario
+    from mmctrl.studies.scenario import load_scenario
 
     case = case_a()
     ctrl = case.controller("bsc")

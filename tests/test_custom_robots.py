@@ -13,10 +13,10 @@ import pytest
 from conftest import edit_urdf
 from lxml import etree
 
-from mmctrl.dynamics import ReducedDynamics, invariant_checks
 from mmctrl.errors import RobotDescriptionError
-from mmctrl.robot import Robot, bundled_urdf, load_robot
-from mmctrl.robots_erd import example_robot, example_robot_names
+from mmctrl.model.dynamics import ReducedDynamics, invariant_checks
+from mmctrl.model.robot import Robot, bundled_urdf, load_robot
+from mmctrl.model.robots_erd import example_robot, example_robot_names
 
 pytest.importorskip("example_robot_data")
 
@@ -187,8 +187,8 @@ def test_arm_and_wheel_names_that_do_not_exist_list_the_ones_that_do() -> None:
 
 def test_tiago_dual_circle_scenario_runs_with_hsmnn_and_ctc() -> None:
     """The built-in TIAGo scenario, shortened to 3 s (the payload step is at 2 s)."""
-    from mmctrl.experiment import run_scenario
-    from mmctrl.scenario import load_scenario
+    from mmctrl.studies.experiment import run_scenario
+    from mmctrl.studies.scenario import load_scenario
 
     limited = load_scenario("tiago-dual-circle").with_value("duration", 3.0)
     scenario = limited.with_value("plant.actuators.limits", "none")

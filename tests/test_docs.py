@@ -1,7 +1,7 @@
 """The documentation stands alone and matches the code.
 
 * ``docs/scenarios.md`` documents exactly the keys of the validator's table
-  (``mmctrl.scenario.SCENARIO_KEYS``) and every parameter of every registered controller;
+  (``mmctrl.studies.scenario.SCENARIO_KEYS``) and every parameter of every registered controller;
 * every relative link (and anchor) in the Markdown files resolves;
 * no tracked file outside ``tests/`` points outside the repository.
 """
@@ -17,7 +17,7 @@ import pytest
 
 from mmctrl.controllers import CONTROLLERS
 from mmctrl.controllers.kinematic import KanayamaGains, TsaiGains
-from mmctrl.scenario import SCENARIO_KEYS
+from mmctrl.studies.scenario import SCENARIO_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS_MD = ROOT / "docs" / "scenarios.md"
@@ -127,7 +127,7 @@ def _declared_paths(table: dict, prefix: list[str], patterns: list[list[str]]) -
 def test_every_example_key_of_the_builtin_scenarios_is_declared():
     """The shipped scenarios use only keys of SCENARIO_KEYS (the table docs/scenarios.md is
     checked against), key by key, and each loads under its own name."""
-    from mmctrl.scenario import BUILTIN_SCENARIOS, builtin_scenario_path, load_scenario
+    from mmctrl.studies.scenario import BUILTIN_SCENARIOS, builtin_scenario_path, load_scenario
 
     patterns = [k.split(".") for k in SCENARIO_KEYS]
     assert _declared_paths({"controllers": {"x": {"y": 1}}, "bogus": 1}, [], patterns) == ["bogus"]

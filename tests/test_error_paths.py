@@ -26,7 +26,7 @@ from hypothesis import strategies as st
 from mmctrl._ranges import ANY, COUNT, DURATION, FPS, LENGTH, PORT, SECONDS, SEED
 from mmctrl.cli import main
 from mmctrl.controllers import CONTROLLERS
-from mmctrl.scenario import BUILTIN_SCENARIOS, NUMERIC_KEYS, load_scenario, numeric_values
+from mmctrl.studies.scenario import BUILTIN_SCENARIOS, NUMERIC_KEYS, load_scenario, numeric_values
 
 # TOML text of a --set value -> the value the key's range judges
 BAD_VALUES: dict[str, Any] = {
@@ -344,7 +344,7 @@ def test_a_scenario_file_with_a_bom_loads(tmp_path: Path) -> None:
 def test_mesh_errors_are_one_line_naming_the_mesh(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from mmctrl.robot import bundled_urdf
+    from mmctrl.model.robot import bundled_urdf
 
     (tmp_path / "bad.stl").write_text("not a mesh\n")
     mesh = str(tmp_path / "bad.stl")
@@ -399,7 +399,7 @@ def test_warnings_wait_for_the_outcome_and_bugs_are_one_line(
 
 def test_sweep_refuses_distributions_no_run_could_use() -> None:
     from mmctrl.errors import ScenarioError
-    from mmctrl.sweep import parse_distribution, validate_key
+    from mmctrl.studies.sweep import parse_distribution, validate_key
 
     sc = load_scenario("case-b")
     validate_key(sc, "controllers.hsmnn.k_v", parse_distribution("uniform(0, 20)"))
@@ -446,7 +446,7 @@ def test_every_key_with_a_value_of_the_wrong_kind(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Tables, texts and lists given a number, a text, a list or a boolean: no bug."""
-    from mmctrl import scenario as sc
+    from mmctrl.studies import scenario as sc
 
     monkeypatch.setenv("MMCTRL_PURE_PYTHON", "1")
     keys = [

@@ -12,13 +12,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-from mmctrl.claims import claims_matrix, matrix_table, readings, row_results
 from mmctrl.cli import main
 from mmctrl.errors import ScenarioError
-from mmctrl.log import SimulationLog
-from mmctrl.metrics import metrics
-from mmctrl.scenario import load_scenario
-from mmctrl.tune import TuneError, load_gains, run_tune
+from mmctrl.reports.claims import claims_matrix, matrix_table, readings, row_results
+from mmctrl.signals.log import SimulationLog
+from mmctrl.sim.metrics import metrics
+from mmctrl.studies.scenario import load_scenario
+from mmctrl.studies.tune import TuneError, load_gains, run_tune
 
 # ------------------------------------------------------------------ metric readings
 
@@ -278,13 +278,13 @@ def test_paper_fair_study_at_a_tiny_scale(
 
 
 def test_plants_other_than_reduced_set_plant_engine() -> None:
-    from mmctrl.fair import _scenario  # noqa: PLC2701 - the study's own helper
+    from mmctrl.studies.fair import _scenario  # noqa: PLC2701 - the study's own helper
 
     shipped = load_scenario("case-b")
     assert _scenario("case-b", "reduced", None).table == shipped.table
     other = _scenario("case-b", "mujoco", 1.0)
     assert other.table["plant"]["engine"] == "mujoco" and other.duration == 1.0
-    from mmctrl.fair import PLANTS
+    from mmctrl.studies.fair import PLANTS
 
     assert PLANTS == ("reduced", "mujoco")  # both plants unless --plant names one
 
@@ -312,7 +312,7 @@ def test_a_second_plant_joins_the_combined_report(tmp_path: Path) -> None:
 def test_the_fair_report_counts_failed_runs_rather_than_printing_a_score(
     tmp_path: Path,
 ) -> None:
-    from mmctrl import fair
+    from mmctrl.studies import fair
 
     verdict = "objective: ctc tuned lower on 2 of 2 samples; failed runs (not compared): ..."
     case = {

@@ -18,14 +18,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mmctrl.dynamics import ReducedDynamics, make_pack, plant_kernel_set
 from mmctrl.kernels import family
 from mmctrl.kernels.family import PURE_PYTHON_ENV, PathUnavailable, default_path, numba_available
-from mmctrl.log import SimulationLog
-from mmctrl.plant import TruePlant, UncertaintyEvent, rk4_step
-from mmctrl.reference import ArmSinusoids, Circle, Reference
-from mmctrl.robot import Robot, load_robot
-from mmctrl.simulate import OpenLoop, simulate
+from mmctrl.model.dynamics import ReducedDynamics, make_pack, plant_kernel_set
+from mmctrl.model.robot import Robot, load_robot
+from mmctrl.plants.reduced import TruePlant, UncertaintyEvent, rk4_step
+from mmctrl.signals.log import SimulationLog
+from mmctrl.signals.reference import ArmSinusoids, Circle, Reference
+from mmctrl.sim.simulate import OpenLoop, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -271,8 +271,8 @@ def test_numba_missing_in_a_fresh_interpreter() -> None:
         sys.modules["numba"] = None  # any `import numba` now raises ImportError
         import numpy as np
         from mmctrl.kernels.family import PathUnavailable
-        from mmctrl.plant import TruePlant, rk4_step
-        from mmctrl.robot import load_robot
+        from mmctrl.plants.reduced import TruePlant, rk4_step
+        from mmctrl.model.robot import load_robot
         robot = load_robot("diff-drive-base", visuals=False)
         plant = TruePlant(robot)
         assert plant.path == plant.dynamics.path == "interpreted"

@@ -12,7 +12,6 @@ import pytest
 from example_pd import PD
 
 from mmctrl.controllers import make_controller
-from mmctrl.dynamics import ReducedDynamics
 from mmctrl.kernels import plant, sparse, ticks
 from mmctrl.kernels.family import PathUnavailable, direct, numba_available
 from mmctrl.kernels.ticks import bsc as ticks_bsc
@@ -20,10 +19,11 @@ from mmctrl.kernels.ticks import common
 from mmctrl.kernels.ticks import ctc as ticks_ctc
 from mmctrl.kernels.ticks import nn as ticks_nn
 from mmctrl.kernels.ticks import smnn as ticks_smnn
-from mmctrl.plant import TruePlant
-from mmctrl.reference import ArmSinusoids, Line, Reference
-from mmctrl.robot import Robot
-from mmctrl.simulate import simulate
+from mmctrl.model.dynamics import ReducedDynamics
+from mmctrl.model.robot import Robot
+from mmctrl.plants.reduced import TruePlant
+from mmctrl.signals.reference import ArmSinusoids, Line, Reference
+from mmctrl.sim.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -31,7 +31,7 @@ from mmctrl.controllers.kinematic import (
     wrap_angle,
 )
 from mmctrl.errors import DimensionError, ParameterError
-from mmctrl.reference import BaseSample
+from mmctrl.signals.reference import BaseSample
 
 N_SAMPLES = 50
 H = 5e-3  # [s] RK4 step of the kinematic closed loops

@@ -24,18 +24,15 @@ STAGES: tuple[tuple[str, tuple[str, ...]], ...] = (
     # LAYOUT-STAGES-BEGIN (rewritten by the folder move)
     ("leaves", ("mmctrl.errors", "mmctrl._ranges", "mmctrl.limits", "mmctrl.outputs")),
     ("kernels", ("mmctrl.kernels",)),
-    ("model", ("mmctrl.resources", "mmctrl.urdf_check", "mmctrl.robots_erd", "mmctrl.robot")),
-    ("model", ("mmctrl.dynamics",)),
-    ("signals", ("mmctrl.reference", "mmctrl.log")),
+    ("model", ("mmctrl.model",)),
+    ("signals", ("mmctrl.signals",)),
     ("controllers", ("mmctrl.controllers",)),
-    ("plants", ("mmctrl.actuators", "mmctrl.sensors", "mmctrl.plant", "mmctrl.mujoco_plant")),
-    ("sim", ("mmctrl.simulate", "mmctrl.metrics")),
-    ("report", ("mmctrl.palette", "mmctrl.document", "mmctrl.plotting", "mmctrl.claims")),
-    ("report", ("mmctrl.report", "mmctrl.plants_report")),
+    ("plants", ("mmctrl.plants",)),
+    ("sim", ("mmctrl.sim",)),
+    ("reports", ("mmctrl.reports",)),
     ("viz", ("mmctrl.viz",)),
-    ("studies", ("mmctrl.scenario", "mmctrl.assembly", "mmctrl.experiment", "mmctrl.studies")),
-    ("studies", ("mmctrl.sweep", "mmctrl.tune", "mmctrl.fair")),
-    ("cli", ("mmctrl.cli", "mmctrl.progress", "mmctrl.__main__", "mmctrl")),
+    ("studies", ("mmctrl.studies",)),
+    ("cli", ("mmctrl.cli", "mmctrl.__main__", "mmctrl.old_paths", "mmctrl")),
     # LAYOUT-STAGES-END
 )
 
@@ -171,7 +168,7 @@ GRAPH = import_graph()
 
 def test_mmctrl_has_no_import_cycle() -> None:
     graph = GRAPH
-    assert len(graph) > 60 and "mmctrl.assembly" in graph
+    assert len(graph) > 60 and "mmctrl.studies.assembly" in graph
     assert find_cycle(graph) == [], " -> ".join(find_cycle(graph))
 
 

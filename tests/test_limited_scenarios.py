@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 from cases import every_controller, run_built
 
-from mmctrl import assembly
-from mmctrl.actuators import joint_rates, wheel_rows
-from mmctrl.assembly import Built
 from mmctrl.controllers import CONTROLLERS
-from mmctrl.dynamics import ReducedDynamics
-from mmctrl.experiment import run_controller
 from mmctrl.kernels.family import numba_available
-from mmctrl.plant import TruePlant
-from mmctrl.scenario import Scenario, load_scenario
+from mmctrl.model.dynamics import ReducedDynamics
+from mmctrl.plants.actuators import joint_rates, wheel_rows
+from mmctrl.plants.reduced import TruePlant
+from mmctrl.studies import assembly
+from mmctrl.studies.assembly import Built
+from mmctrl.studies.experiment import run_controller
+from mmctrl.studies.scenario import Scenario, load_scenario
 
 #: short horizons [s]: the first instants, where the commands are largest
 HORIZON = {"case-a-limited": 1.0, "tiago-dual-realistic": 0.5}
@@ -120,7 +120,7 @@ def test_fused_tick_equals_the_composed_one(models: str) -> None:
     actuators' kernel in one closure) gives the run of the composed ticks (the controller's
     ``compute``, wrapped by the sensors' and the actuators' steps) bit for bit, with the
     sensors' normals drawn across more than one block."""
-    from mmctrl.sensors import BLOCK
+    from mmctrl.plants.sensors import BLOCK
 
     sc = _scenario("case-a-limited").with_value("duration", (BLOCK + 44) * 1e-3)
     sc = sc.with_value(

@@ -72,7 +72,7 @@ def test_the_rule_sees_a_missing_parameter() -> None:
 
 def test_every_public_function_documents_its_parameters() -> None:
     functions = _public_functions()
-    assert "mmctrl.sweep.run.run_sweep" in functions and len(functions) > 50
+    assert "mmctrl.studies.sweep.run.run_sweep" in functions and len(functions) > 50
     missing = {name: gaps for name, f in functions.items() if (gaps := undocumented_parameters(f))}
     assert not missing, "parameters missing from docstrings: " + "; ".join(
         f"{name}({', '.join(gaps)})" for name, gaps in sorted(missing.items())
@@ -105,7 +105,7 @@ def _refused(call: Callable[[], Any], error: type[Exception], *words: str) -> st
     ],
 )
 def test_unknown_scenario_keys_are_refused(key: str) -> None:
-    from mmctrl.scenario import Scenario, apply_overrides, load_scenario
+    from mmctrl.studies.scenario import Scenario, apply_overrides, load_scenario
 
     scenario = load_scenario("case-b")
     _refused(lambda: apply_overrides(scenario, [f"{key}=1"]), ScenarioError, f"--set {key}=1")
@@ -122,8 +122,8 @@ def test_unknown_scenario_keys_are_refused(key: str) -> None:
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_unknown_controller_parameters_are_refused(name: str, base_only: Any) -> None:
     from mmctrl.controllers import make_controller
-    from mmctrl.dynamics import ReducedDynamics
-    from mmctrl.scenario import Scenario, apply_overrides, load_scenario
+    from mmctrl.model.dynamics import ReducedDynamics
+    from mmctrl.studies.scenario import Scenario, apply_overrides, load_scenario
 
     nominal = ReducedDynamics(base_only)
     _refused(lambda: make_controller(name, nominal, bogus=1), ParameterError, "bogus")
@@ -152,9 +152,9 @@ def test_unknown_controller_parameters_are_refused(name: str, base_only: Any) ->
 
 
 def test_unknown_study_and_sweep_keys_are_refused() -> None:
-    from mmctrl.scenario import load_scenario
-    from mmctrl.studies import parse_studies
-    from mmctrl.sweep import plan_samples, run_sweep
+    from mmctrl.studies.parameter import parse_studies
+    from mmctrl.studies.scenario import load_scenario
+    from mmctrl.studies.sweep import plan_samples, run_sweep
 
     scenario = load_scenario("case-b")
     study = {"controller": "ctc", "parameter": "K4", "values": [1.0], "bogus": 1}

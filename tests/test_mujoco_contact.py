@@ -10,12 +10,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from mmctrl.plant import OK, STATE_TIPPED
-from mmctrl.robot import Robot, load_robot
+from mmctrl.model.robot import Robot, load_robot
+from mmctrl.plants.reduced import OK, STATE_TIPPED
 
 mujoco = pytest.importorskip("mujoco")
 
-from mmctrl.mujoco_plant import MujocoPlant, MujocoSettings  # noqa: E402
+from mmctrl.plants.mujoco import MujocoPlant, MujocoSettings  # noqa: E402
 
 G = 9.81
 

@@ -14,21 +14,21 @@ import numpy as np
 import pytest
 
 from mmctrl import load_scenario, run_controller
-from mmctrl.actuators import Actuators
 from mmctrl.cli import main
 from mmctrl.controllers.base import ControlOutput
-from mmctrl.dynamics import ReducedDynamics
 from mmctrl.errors import SimulationTipped
-from mmctrl.plant import TruePlant
-from mmctrl.reference import ArmSinusoids, Circle, Reference
-from mmctrl.robot import Robot
-from mmctrl.sensors import Sensors
-from mmctrl.simulate import OpenLoop, simulate
+from mmctrl.model.dynamics import ReducedDynamics
+from mmctrl.model.robot import Robot
+from mmctrl.plants.actuators import Actuators
+from mmctrl.plants.reduced import TruePlant
+from mmctrl.plants.sensors import Sensors
+from mmctrl.signals.reference import ArmSinusoids, Circle, Reference
+from mmctrl.sim.simulate import OpenLoop, simulate
 
 pytest.importorskip("mujoco")
 
-from mmctrl import assembly  # noqa: E402
-from mmctrl.mujoco_plant import VALIDITY_SIGNALS, MujocoPlant, MujocoSettings  # noqa: E402
+from mmctrl.plants.mujoco import VALIDITY_SIGNALS, MujocoPlant, MujocoSettings  # noqa: E402
+from mmctrl.studies import assembly  # noqa: E402
 
 
 def _on_reference(robot: Robot, reference: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -61,7 +61,7 @@ def test_a_closed_loop_from_its_reference_through_simulate_stays_within_5_mm(
     assert np.all(mj.signals["lift_off"] == 0.0) and np.all(mj.signals["tipped"] == 0.0)
     # the residual sideways slip of a turning base, |v omega| h / 2 = 1 mm/s here
     assert 1e-4 < np.max(mj.signals["slip_right"]) < 1e-2
-    from mmctrl.metrics import metrics
+    from mmctrl.sim.metrics import metrics
 
     m = metrics(mj)
     assert m["status"] == "ok" and m["liftoff_time"] == 0.0
@@ -89,7 +89,7 @@ def test_case_a_start_lifts_a_wheel_then_tips_the_base_and_the_run_ends_tipped()
     assert all(m[k] is None for k in ("sse_position", "sse_velocity", "effort"))
     assert m["max_tilt"] == pytest.approx(np.max(tilt)) and m["liftoff_time"] > 0.1
     assert "outside the support polygon, over the edge wheel_left-wheel_right" in m["cause"]
-    from mmctrl.claims import check_claims
+    from mmctrl.reports.claims import check_claims
 
     claims = check_claims(
         ["hsmnn.sse_position < bsc.sse_position"], {"hsmnn": result, "bsc": result}
@@ -119,7 +119,7 @@ def test_a_tip_over_raises_simulation_tipped_with_its_log(base_only: Robot) -> N
 
 
 def _still_reference(robot: Robot) -> Any:
-    from mmctrl.reference import ArmSinusoids, Line, Reference
+    from mmctrl.signals.reference import ArmSinusoids, Line, Reference
 
     return Reference(Line((0.0, 0.0), 0.0, 0.1), ArmSinusoids.zeros(len(robot.arm_joints)))
 
@@ -308,7 +308,7 @@ def test_declared_supports_by_key_and_option_and_inspect_prints_the_shares(
     place of Case B's two default ones); ``inspect`` prints the supports and each contact's
     share of the weight at rest: Case A's three points (its URDF's front caster at x = 1.1 m)
     by statics, its centre of mass 0.284 m ahead of the axle."""
-    from mmctrl.assembly import build, make_plant
+    from mmctrl.studies.assembly import build, make_plant
 
     scenario = load_scenario("case-b").with_value("plant.engine", "mujoco")
     declared = scenario.with_value("robot.supports", [[0.3, 0.1], [-0.3, -0.1]])
@@ -397,7 +397,7 @@ def test_replay_of_mujoco_logs_a_tipped_one_included(
     pytest.importorskip("meshcat")
     import re
 
-    from mmctrl.log import SimulationLog
+    from mmctrl.signals.log import SimulationLog
 
     out = tmp_path / "run"
     argv = ["run", "case-a", "--plant", "mujoco", "--duration", "0.3", "--out", str(out)]

@@ -9,21 +9,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mmctrl.dynamics import ReducedDynamics
 from mmctrl.errors import DimensionError, ParameterError
-from mmctrl.plant import TruePlant, UncertaintyEvent
-from mmctrl.reference import ArmSinusoids, Circle, Reference
-from mmctrl.robot import Robot, load_robot
-from mmctrl.simulate import OpenLoop, simulate
+from mmctrl.model.dynamics import ReducedDynamics
+from mmctrl.model.robot import Robot, load_robot
+from mmctrl.plants.reduced import TruePlant, UncertaintyEvent
+from mmctrl.signals.reference import ArmSinusoids, Circle, Reference
+from mmctrl.sim.simulate import OpenLoop, simulate
 
 mujoco = pytest.importorskip("mujoco")
 
-from mmctrl.mujoco_plant import (  # noqa: E402
-    MASSLESS_LINK_FLOOR,
-    MujocoPlant,
-    MujocoSettings,
-    support_points,
-)
+from mmctrl.plants.mujoco import MASSLESS_LINK_FLOOR, MujocoPlant, MujocoSettings, support_points  # noqa: E402
 
 #: TIAGo's arms at a minimum of the potential energy (found with BFGS on Pinocchio's
 #: potential energy; the Hessian's nonzero eigenvalues are positive): at the neutral
@@ -69,7 +64,7 @@ def offset_root(tmp_path_factory: pytest.TempPathFactory) -> MujocoPlant:
     """A user's URDF whose root link origin is not above P0 (offset in x and z)."""
     from conftest import edit_urdf
 
-    from mmctrl.robot import bundled_urdf
+    from mmctrl.model.robot import bundled_urdf
 
     path = tmp_path_factory.mktemp("offset") / "offset_root.urdf"
     return MujocoPlant(load_robot(edit_urdf(bundled_urdf("dual-arm"), path, _shift_axle)))
@@ -336,7 +331,7 @@ def test_a_free_spinning_massless_wheel_is_an_error_not_a_silent_reset(
     monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning to MUJOCO_LOG.TXT here
     plant = plants["diff-drive-base"]
     plant.reset(plant.robot.neutral_coordinates(), np.zeros(2))
-    from mmctrl.plant import OK, STATE_NONFINITE
+    from mmctrl.plants.reduced import OK, STATE_NONFINITE
 
     # 5e9 rad/s^2 (Coulomb friction on the sliding wheel is about 1 N m of the 50): its
     # angle passes MuJoCo's 1e10 bound after about 2 s
@@ -401,7 +396,7 @@ def test_the_reduced_plant_never_imports_mujoco() -> None:
     import sys
 
     code = (
-        "import sys, mmctrl, mmctrl.simulate, mmctrl.plant, mmctrl.mujoco_plant; "
+        "import sys, mmctrl, mmctrl.simulate, mmctrl.plants.reduced, mmctrl.plants.mujoco; "
         "assert 'mujoco' not in sys.modules, 'mujoco imported'"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -447,7 +442,7 @@ def test_a_wheel_with_mass_spins_up_beyond_traction_without_blowing_up(
     """20 N m per wheel, about ten times the traction: the wheels slip and spin up, bounded
     by the torque's impulse ``tau t / I`` (the ground only brakes them), and MuJoCo stays
     stable where the floored wheel blows up within milliseconds."""
-    from mmctrl.plant import OK
+    from mmctrl.plants.reduced import OK
 
     plant = massive_wheels
     robot = plant.robot
@@ -475,7 +470,7 @@ def test_bounds_a_non_finite_state_and_the_attitude_of_a_tilted_base(
 ) -> None:
     """The status of ``advance``: beyond the configured bounds, not finite; ``roll`` and
     ``pitch`` of a tilted base against Pinocchio's ZYX angles of its rotation."""
-    from mmctrl.plant import OK, STATE_BEYOND_BOUNDS, STATE_NONFINITE, STATE_TIPPED
+    from mmctrl.plants.reduced import OK, STATE_BEYOND_BOUNDS, STATE_NONFINITE, STATE_TIPPED
 
     plant = plants["dual-arm"]
     robot = plant.robot

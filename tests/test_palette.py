@@ -6,7 +6,7 @@ import itertools
 
 import pytest
 
-from mmctrl.palette import (
+from mmctrl.reports.palette import (
     CART_HEX,
     CONTROLLER_COLOURS,
     CYCLE,

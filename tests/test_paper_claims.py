@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mmctrl.experiment import run_controller, run_scenario
-from mmctrl.scenario import load_scenario
+from mmctrl.studies.experiment import run_controller, run_scenario
+from mmctrl.studies.scenario import load_scenario
 
 pytestmark = pytest.mark.slow  # full horizons of Case A and Case B
 

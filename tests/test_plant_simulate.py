@@ -9,12 +9,12 @@ import pinocchio as pin
 import pytest
 
 from mmctrl.controllers.base import Controller, ControlOutput, Measurement, PackedTick
-from mmctrl.dynamics import ReducedDynamics
 from mmctrl.errors import DimensionError, ParameterError, SimulationDiverged
-from mmctrl.plant import TruePlant, UncertaintyEvent
-from mmctrl.reference import ArmSinusoids, Circle, Reference, ReferenceSample
-from mmctrl.robot import Robot
-from mmctrl.simulate import OpenLoop, simulate
+from mmctrl.model.dynamics import ReducedDynamics
+from mmctrl.model.robot import Robot
+from mmctrl.plants.reduced import TruePlant, UncertaintyEvent
+from mmctrl.signals.reference import ArmSinusoids, Circle, Reference, ReferenceSample
+from mmctrl.sim.simulate import OpenLoop, simulate
 
 
 def _still(robot: Robot) -> Reference:
@@ -140,7 +140,7 @@ def test_simulation_input_errors(base_only: Robot) -> None:
 
 
 def test_log_round_trip(base_only: Robot, tmp_path) -> None:  # type: ignore[no-untyped-def]
-    from mmctrl.log import SimulationLog
+    from mmctrl.signals.log import SimulationLog
 
     plant = TruePlant(base_only)
     log = simulate(
@@ -231,7 +231,7 @@ def test_the_python_recorder_logs_the_row_and_refuses_a_bad_torque(
     a torque that is not finite or beyond the bound refused (with an infinite bound too)."""
     from types import SimpleNamespace
 
-    from mmctrl.plant import python_recorder
+    from mmctrl.plants.reduced import python_recorder
 
     log = SimpleNamespace(coords=np.zeros((3, 2)), eta=np.zeros((3, 2)), tau=np.zeros((3, 2)))
     coords, eta = np.array([1.0, 2.0]), np.array([3.0, 4.0])

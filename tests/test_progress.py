@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from mmctrl import progress
+from mmctrl.cli import progress
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -11,14 +11,14 @@ from conftest import edit_urdf
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mmctrl.dynamics import (
+from mmctrl.model.dynamics import (
     ReducedDynamics,
     constraint_matrix,
     interaction,
     invariant_checks,
     mass_derivative,
 )
-from mmctrl.robot import Robot, bundled_urdf, load_robot
+from mmctrl.model.robot import Robot, bundled_urdf, load_robot
 
 
 def rel_close(a: np.ndarray, b: np.ndarray, rtol: float = 1e-9) -> bool:

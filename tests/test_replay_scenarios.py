@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from mmctrl.cli import main
-from mmctrl.log import SimulationLog
+from mmctrl.signals.log import SimulationLog
 
 pytest.importorskip("meshcat")
 

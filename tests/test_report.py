@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from mmctrl.cli import main
-from mmctrl.scenario import load_scenario
+from mmctrl.studies.scenario import load_scenario
 
 
 class _Collect(HTMLParser):
@@ -132,9 +132,9 @@ def test_overrides_are_recorded_everywhere(case_b_report: Path) -> None:
 
 
 def test_no_banner_without_overrides(tmp_path: Path) -> None:
-    from mmctrl.experiment import run_scenario
-    from mmctrl.report import write_report
-    from mmctrl.scenario import Scenario
+    from mmctrl.reports.report import write_report
+    from mmctrl.studies.experiment import run_scenario
+    from mmctrl.studies.scenario import Scenario
 
     base = load_scenario("case-b").with_value("duration", 0.05)
     scenario = Scenario(base.table, base.source, base.base_dir)  # as if read from the file
@@ -148,7 +148,7 @@ def test_no_banner_without_overrides(tmp_path: Path) -> None:
 def test_arm_figures_per_arm_with_units(
     tmp_path: Path, case_b_report: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import mmctrl.plotting as plotting
+    import mmctrl.reports.plotting as plotting
 
     labels: dict[str, list[str]] = {}
     save = plotting._save
@@ -181,10 +181,10 @@ def test_arm_figures_per_arm_with_units(
 def test_arm_figures_prismatic_units(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import numpy as np
 
-    import mmctrl.plotting as plotting
-    from mmctrl.experiment import RunResult
-    from mmctrl.log import SimulationLog
-    from mmctrl.plotting import figure_arm_errors, figure_arm_torques
+    import mmctrl.reports.plotting as plotting
+    from mmctrl.reports.plotting import figure_arm_errors, figure_arm_torques
+    from mmctrl.signals.log import SimulationLog
+    from mmctrl.studies.experiment import RunResult
 
     n = 5
     meta = {
@@ -226,7 +226,7 @@ def test_arm_figures_prismatic_units(tmp_path: Path, monkeypatch: pytest.MonkeyP
 def test_sweep_report_html_units_and_setup(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import mmctrl.sweep.report as sweep_report
+    import mmctrl.studies.sweep.report as sweep_report
 
     labels: list[str] = []
     save = sweep_report._save
@@ -265,7 +265,7 @@ def test_sweep_report_html_units_and_setup(
 
 
 def test_varied_key_labels_have_units() -> None:
-    from mmctrl.sweep.report import key_label
+    from mmctrl.studies.sweep.report import key_label
 
     assert key_label("initial.pose.2") == "initial.pose.2 [deg]"
     assert key_label("reference.base.center.0") == "reference.base.center.0 [m]"
@@ -275,8 +275,8 @@ def test_varied_key_labels_have_units() -> None:
 
 
 def test_skipped_studies_are_said(tmp_path: Path) -> None:
-    from mmctrl.experiment import run_scenario
-    from mmctrl.report import write_report
+    from mmctrl.reports.report import write_report
+    from mmctrl.studies.experiment import run_scenario
 
     scenario = load_scenario("case-b").with_value("duration", 0.05)
     md, _ = write_report(scenario, run_scenario(scenario, ["ctc"]), tmp_path, {})

@@ -12,10 +12,10 @@ import pytest
 from conftest import edit_urdf
 from lxml import etree
 
-from mmctrl import assembly
 from mmctrl.cli import main
 from mmctrl.errors import MmctrlError, ParameterError, RobotDescriptionError, RobotWarning
-from mmctrl.robot import bundled_urdf, load_robot
+from mmctrl.model.robot import bundled_urdf, load_robot
+from mmctrl.studies import assembly
 
 E = etree.SubElement
 
@@ -95,8 +95,8 @@ def test_inspect_says_so_in_one_line(caster_urdf: Path, capsys: pytest.CaptureFi
 
 
 def test_casters_run_a_short_closed_loop_without_diverging(caster_urdf: Path) -> None:
-    from mmctrl.experiment import run_scenario
-    from mmctrl.scenario import load_scenario
+    from mmctrl.studies.experiment import run_scenario
+    from mmctrl.studies.scenario import load_scenario
 
     scenario = load_scenario("case-b").with_value("duration", 0.5)
     results = {}
@@ -163,7 +163,7 @@ def test_a_pattern_that_matches_nothing_is_an_error_naming_close_joints(
 
 
 def test_scenario_lock_table_takes_patterns(caster_urdf: Path, tmp_path: Path) -> None:
-    from mmctrl.scenario import load_scenario
+    from mmctrl.studies.scenario import load_scenario
 
     text = (Path(__file__).parents[1] / "mmctrl" / "scenarios" / "case-b.toml").read_text()
     text = text.replace(
@@ -271,7 +271,7 @@ def test_did_you_mean_for_robots_controllers_scenarios_and_joints(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     from mmctrl.controllers import make_controller
-    from mmctrl.dynamics import ReducedDynamics
+    from mmctrl.model.dynamics import ReducedDynamics
 
     assert main(["inspect", "dual_arm"]) == 2
     assert "did you mean 'dual-arm'" in capsys.readouterr().err
@@ -324,7 +324,7 @@ def test_version(capsys: pytest.CaptureFixture[str]) -> None:
 def test_list_shows_only_wheeled_example_robots_without_building_models(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    erd = pytest.importorskip("mmctrl.robots_erd")
+    erd = pytest.importorskip("mmctrl.model.robots_erd")
     if not erd.example_robot_names():
         pytest.skip("example-robot-data is not installed")
     import pinocchio as pin

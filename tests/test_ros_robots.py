@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mmctrl import assembly
 from mmctrl.cli import main
+from mmctrl.studies import assembly
 
 PLAIN = """\
 name = "plain"
@@ -85,7 +85,7 @@ def test_repair_inertia_from_the_command_line(
     (repair,) = json.loads(capsys.readouterr().out)["inertia_repairs"]
     assert repair["link"] == "gripper_finger_link" and repair["original"][0] == 0.002
 
-    from mmctrl.scenario import load_scenario
+    from mmctrl.studies.scenario import load_scenario
 
     scenario = tmp_path / "s.toml"
     robot = (
@@ -107,7 +107,7 @@ def test_physics_needs_no_package_dir(package: Path, capsys: pytest.CaptureFixtu
     that is only drawn (here one of an unknown package) is not opened by ``inspect``."""
     from ros_package import NAME, WHEEL_RADIUS
 
-    from mmctrl.resources import asset_roots, resolve_mesh
+    from mmctrl.model.resources import asset_roots, resolve_mesh
 
     roots = asset_roots(package)
     assert roots.own == (NAME, package.parents[1].resolve())
@@ -133,7 +133,7 @@ def test_joints_sorted_as_a_user_would(tmp_path: Path, capsys: pytest.CaptureFix
     from ros_package import WHEEL_RADIUS, make_package
 
     from mmctrl.errors import RobotWarning
-    from mmctrl.robot import load_robot
+    from mmctrl.model.robot import load_robot
 
     urdf = make_package(tmp_path / "mimic")
     with pytest.warns(RobotWarning, match=r"locked 1 <mimic> joint.*bellows_joint \(follows "):
@@ -222,7 +222,7 @@ def test_walk_through_a_ros_package(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert set(metrics["controllers"]) == {"ctc", "bsc"}
     assert (out / "run.html").stat().st_size > 10_000
     # what the replay draws: the package's COLLADA visuals, found without --package-dir
-    from mmctrl.robot import load_robot
+    from mmctrl.model.robot import load_robot
 
     with pytest.warns(UserWarning, match="mimic"):
         robot = load_robot(urdf, repair_inertia=True)
@@ -280,11 +280,11 @@ def test_figures_read_right(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> 
     by their scenario key with sizes left to the robot said so."""
     import matplotlib.pyplot as plt
 
-    from mmctrl import plotting
-    from mmctrl.experiment import run_scenario
-    from mmctrl.report import parameter_text
-    from mmctrl.scenario import apply_overrides, load_scenario
-    from mmctrl.tune import _curve_figure, parse_objective
+    from mmctrl.reports import plotting
+    from mmctrl.reports.report import parameter_text
+    from mmctrl.studies.experiment import run_scenario
+    from mmctrl.studies.scenario import apply_overrides, load_scenario
+    from mmctrl.studies.tune import _curve_figure, parse_objective
 
     scenario = apply_overrides(load_scenario("case-a-limited"), [], 0.05)
     results = run_scenario(scenario, ["ctc"])
@@ -320,7 +320,7 @@ def test_scenario_traps(tmp_path: Path) -> None:
     from ros_package import make_package
 
     from mmctrl.errors import ScenarioWarning
-    from mmctrl.scenario import load_scenario
+    from mmctrl.studies.scenario import load_scenario
 
     make_package(tmp_path)
     body = WALK_SCENARIO.replace(
@@ -348,8 +348,8 @@ def test_base_path_from_a_waypoint_csv(tmp_path: Path, capsys: pytest.CaptureFix
     """Point 9 (base): ``type = "waypoints"`` reads ``t, x, y`` (or ``x, y`` with a speed)
     from a CSV beside the scenario, a C2 spline the cart follows exactly; a file outside
     the scenario's folder, too short a path or a stop is refused in one line."""
-    from mmctrl.reference import Waypoints
-    from mmctrl.scenario import load_scenario
+    from mmctrl.signals.reference import Waypoints
+    from mmctrl.studies.scenario import load_scenario
 
     (tmp_path / "path.csv").write_text("t,x,y\n0,0,0\n1,1,0.2\n2,2,0\n3,3,-0.2\n", "utf-8")
     body = PLAIN.replace(
@@ -402,7 +402,7 @@ def test_arm_references_from_a_csv(tmp_path: Path, capsys: pytest.CaptureFixture
     follows a C2 spline through its samples, the others keep their reference."""
     from ros_package import make_package
 
-    from mmctrl.scenario import load_scenario
+    from mmctrl.studies.scenario import load_scenario
 
     make_package(tmp_path)
     t = np.linspace(0.0, 0.4, 9)

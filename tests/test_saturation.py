@@ -16,14 +16,14 @@ import math
 import numpy as np
 import pytest
 
-from mmctrl import assembly
 from mmctrl.controllers import make_controller
-from mmctrl.dynamics import ReducedDynamics
 from mmctrl.errors import ParameterError
-from mmctrl.log import SimulationLog
-from mmctrl.plant import TruePlant
-from mmctrl.scenario import Scenario, load_scenario
-from mmctrl.simulate import simulate
+from mmctrl.model.dynamics import ReducedDynamics
+from mmctrl.plants.reduced import TruePlant
+from mmctrl.signals.log import SimulationLog
+from mmctrl.sim.simulate import simulate
+from mmctrl.studies import assembly
+from mmctrl.studies.scenario import Scenario, load_scenario
 
 LEARNING = ("nn", "smnn", "hsmnn")
 
@@ -124,8 +124,8 @@ def test_range_metrics_report_the_worst_excursion_and_the_time_at_a_stop() -> No
     the fraction of time at a stop; here a range narrowed around the start (-1 rad)."""
     import dataclasses
 
-    from mmctrl.experiment import run_controller
-    from mmctrl.metrics import AT_STOP, metrics
+    from mmctrl.sim.metrics import AT_STOP, metrics
+    from mmctrl.studies.experiment import run_controller
 
     result = run_controller(short("case-a", 0.05), "hsmnn")
     m = result.metrics
@@ -141,7 +141,7 @@ def test_range_metrics_report_the_worst_excursion_and_the_time_at_a_stop() -> No
 
 
 def test_a_run_at_its_limits_says_so_in_its_status() -> None:
-    from mmctrl.metrics import status_text
+    from mmctrl.sim.metrics import status_text
 
     ok = {"status": "ok", "saturation": {"a": 0.1, "b": None}, "at_stop": 0.0}
     assert status_text(ok) == "ok"
@@ -160,7 +160,7 @@ def test_a_run_at_its_limits_says_so_in_its_status() -> None:
 def test_a_ramped_reference_starts_from_rest_and_is_its_path_at_a_warped_time() -> None:
     """``[reference] ramp``: velocities 0 at t = 0, the rates the numerical derivatives of
     the poses and angles, the plain reference ``ramp / 2`` late after the ramp."""
-    from mmctrl.reference import Ramped, ramp_warp
+    from mmctrl.signals.reference import Ramped, ramp_warp
 
     sc = load_scenario("case-a").with_value("reference.ramp", 2.0)
     ref = assembly.build(sc).reference

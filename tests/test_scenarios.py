@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from mmctrl import assembly
 from mmctrl.cli import main
 from mmctrl.errors import ScenarioError
-from mmctrl.experiment import run_scenario
-from mmctrl.scenario import BUILTIN_SCENARIOS, Scenario, load_scenario
+from mmctrl.studies import assembly
+from mmctrl.studies.experiment import run_scenario
+from mmctrl.studies.scenario import BUILTIN_SCENARIOS, Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -91,7 +91,7 @@ def test_bad_scenarios_name_key_and_file(tmp_path: Path, edit, message: str) -> 
         scenario = load_scenario(path)
         assembly.build(scenario)
         for name in scenario.controller_names:
-            from mmctrl.dynamics import ReducedDynamics
+            from mmctrl.model.dynamics import ReducedDynamics
 
             built = assembly.build(scenario)
             assembly.make_controller(scenario, name, ReducedDynamics(built.robot))
@@ -227,11 +227,11 @@ def test_replay_command_on_saved_logs(tmp_path: Path) -> None:
 
 
 def test_the_scenario_is_data_and_assembly_builds_the_parts() -> None:
-    """``Scenario`` holds and validates the table only; :mod:`mmctrl.assembly` builds."""
+    """``Scenario`` holds and validates the table only; :mod:`mmctrl.studies.assembly` builds."""
     import ast
     from pathlib import Path
 
-    from mmctrl.plant import TruePlant
+    from mmctrl.plants.reduced import TruePlant
 
     for method in ("build", "actuators", "sensors", "mujoco_settings", "make_controller"):
         assert not hasattr(Scenario, method), method

@@ -1,4 +1,4 @@
-"""The measurement model (mmctrl.sensors): seeded noise, encoder quantisation and the
+"""The measurement model (mmctrl.plants.sensors): seeded noise, encoder quantisation and the
 velocities differenced from it, latency, and the kernel compiled against interpreted bit
 for bit."""
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mmctrl.errors import ParameterError
-from mmctrl.sensors import BLOCK, Sensors, quantise
+from mmctrl.plants.sensors import BLOCK, Sensors, quantise
 
 DT = 0.001
 
@@ -21,7 +21,7 @@ def _sensors(robot, **kwargs) -> Sensors:
 
 def _trajectory(robot, ticks: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Constant rates: coords_j = c0 + qdot (j dt), eta constant (the rates' eta)."""
-    from mmctrl.dynamics import selection_matrix
+    from mmctrl.model.dynamics import selection_matrix
 
     rng = np.random.default_rng(seed)
     eta = rng.normal(0.0, 1.0, robot.n)
@@ -141,8 +141,8 @@ def test_bad_parameters_are_refused(dual_arm) -> None:
 
 def test_compiled_kernel_is_bit_identical_to_interpreted(dual_arm) -> None:
     pytest.importorskip("numba")
-    from mmctrl import sensors
     from mmctrl.kernels.family import Family
+    from mmctrl.plants import sensors
 
     fast = Family((sensors,), sensors.KERNELS, ()).compiled()
     kwargs = dict(NOISE, counts_wheels=1000, counts_arms=4096, latency=3, seed=5)

@@ -21,8 +21,8 @@ import pytest
 
 from mmctrl.cli import EXIT_REFUSED
 from mmctrl.errors import MmctrlError, ParameterError, ScenarioError
-from mmctrl.scenario import load_scenario
-from mmctrl.sweep import (
+from mmctrl.studies.scenario import load_scenario
+from mmctrl.studies.sweep import (
     Distribution,
     SweepError,
     parse_distribution,
@@ -479,7 +479,7 @@ def test_quiet_prints_nothing_when_every_run_is_fine(
 
 
 def test_vary_key_errors_name_the_argument_not_the_file() -> None:
-    from mmctrl.scenario import builtin_scenario_path
+    from mmctrl.studies.scenario import builtin_scenario_path
 
     sc = load_scenario("case-b")
     path = str(builtin_scenario_path("case-b"))
@@ -511,7 +511,7 @@ def test_one_sweep_at_a_time_per_folder(tmp_path: Path) -> None:
 
 
 def test_paired_comparison_edge_cases() -> None:
-    from mmctrl.sweep.report import compare_paired
+    from mmctrl.studies.sweep.report import compare_paired
 
     none = compare_paired("a", "b", "effort", [])
     assert none["n"] == 0 and none["better"] is None and "no sample" in none["verdict"]
@@ -567,7 +567,7 @@ def test_parquet_table_is_the_typed_table(tmp_path: Path, monkeypatch: pytest.Mo
 def test_one_set_parser_for_every_command(
     command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """``--set`` is parsed by mmctrl.scenario.apply_overrides on every path: a blank key is
+    """``--set`` is parsed by mmctrl.studies.scenario.apply_overrides on every path: a blank key is
     refused, and an unknown key names the ``--set`` (not the built-in file)."""
     from mmctrl.cli import main
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 import hashlib
 import json
 
-from mmctrl.scenario import load_scenario
-from mmctrl.sweep import iter_samples, plan_samples
+from mmctrl.studies.scenario import load_scenario
+from mmctrl.studies.sweep import iter_samples, plan_samples
 
 VARY = {
     "uncertainty.0.link_mass.base_link": "uniform(0,40)",

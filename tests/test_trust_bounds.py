@@ -21,8 +21,8 @@ from pathlib import Path
 import psutil
 import pytest
 
-from mmctrl import assembly
 from mmctrl.cli import main
+from mmctrl.studies import assembly
 
 HANG_S = 20.0  # a bounded wait, from the command's start to its exit
 SIZE_S = 5.0  # an oversized input, refused before the work
@@ -163,7 +163,7 @@ def test_tune_on_a_silent_scheduler_is_one_bounded_line(tmp_path: Path) -> None:
 def test_the_handshake_check_passes_a_real_scheduler() -> None:
     distributed = pytest.importorskip("distributed")
     from mmctrl import limits
-    from mmctrl.sweep.engines import check_scheduler, dask_client
+    from mmctrl.studies.sweep.engines import check_scheduler, dask_client
 
     with distributed.LocalCluster(
         n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None
@@ -214,8 +214,8 @@ def test_mujoco_steps_limit_counts_and_raises(
 def test_the_mujoco_plant_checks_its_steps_before_stepping() -> None:
     pytest.importorskip("mujoco")
     from mmctrl.errors import ParameterError
-    from mmctrl.mujoco_plant import MujocoPlant, MujocoSettings
-    from mmctrl.scenario import load_scenario
+    from mmctrl.plants.mujoco import MujocoPlant, MujocoSettings
+    from mmctrl.studies.scenario import load_scenario
 
     robot = assembly.load_robot(load_scenario("case-b"))
     with pytest.raises(ParameterError, match="MAX_SETTLE_STEPS"):

@@ -24,13 +24,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mmctrl import assembly
 from mmctrl.cli import build_parser, main
 from mmctrl.errors import MmctrlError, ScenarioError
-from mmctrl.log import SimulationLog
-from mmctrl.resources import AssetWarning, UntrustedFileError, dae_with_textures
-from mmctrl.robot import load_robot
-from mmctrl.scenario import Scenario
+from mmctrl.model.resources import AssetWarning, UntrustedFileError, dae_with_textures
+from mmctrl.model.robot import load_robot
+from mmctrl.signals.log import SimulationLog
+from mmctrl.studies import assembly
+from mmctrl.studies.scenario import Scenario
 
 pytest.importorskip("meshcat")
 
@@ -334,7 +334,7 @@ def test_scenario_package_dirs_are_relative_to_the_scenario_file(
     (world / "robot" / "sc.toml").write_text(
         _scenario_text("mm.urdf", 'package_dirs = ["../pkgs"]'), encoding="utf-8"
     )
-    from mmctrl.scenario import load_scenario
+    from mmctrl.studies.scenario import load_scenario
 
     scenario = load_scenario(world / "robot" / "sc.toml")
     assert scenario.robot_spec()["package_dirs"] == [str((world / "pkgs").resolve())]

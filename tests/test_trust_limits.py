@@ -17,10 +17,11 @@ from typing import Any
 import psutil
 import pytest
 
-from mmctrl import assembly, limits
+from mmctrl import limits
 from mmctrl.errors import ParameterError, RobotDescriptionError
-from mmctrl.scenario import Scenario, load_scenario
-from mmctrl.sweep import iter_samples, plan_samples, read_table, run_sweep
+from mmctrl.studies import assembly
+from mmctrl.studies.scenario import Scenario, load_scenario
+from mmctrl.studies.sweep import iter_samples, plan_samples, read_table, run_sweep
 
 WALL_S = 5.0
 RSS_BYTES = 1_000_000_000
@@ -115,7 +116,7 @@ def test_400_link_chain_refused_by_default(tmp_path: Path) -> None:
 
 
 def test_oversized_urdf_never_reaches_pinocchio(tmp_path: Path, monkeypatch: Any) -> None:
-    import mmctrl.robot as robot_module
+    import mmctrl.model.robot as robot_module
 
     def boom(*args: Any, **kwargs: Any) -> Any:
         raise AssertionError("Pinocchio was called")
@@ -132,7 +133,7 @@ def test_oversized_urdf_never_reaches_pinocchio(tmp_path: Path, monkeypatch: Any
 
 
 def test_depth_limit_and_raising_it(tmp_path: Path) -> None:
-    from mmctrl.robot import load_robot
+    from mmctrl.model.robot import load_robot
 
     urdf = chain_urdf(tmp_path / "chain.urdf", 12)
     with pytest.raises(RobotDescriptionError, match="more than 8 joints deep.*max_depth"):
@@ -166,7 +167,7 @@ def test_oversized_run_refused(tmp_path: Path, extra: list[str], needle: str) ->
 
 
 def test_compare_budget_counts_every_controller() -> None:
-    from mmctrl.experiment import run_scenario
+    from mmctrl.studies.experiment import run_scenario
 
     # one log of 2000 s at 1 kHz fits 2 GB, four of them do not
     sc = load_scenario("case-b").with_value("duration", 2000.0)
@@ -183,7 +184,7 @@ def test_run_size_counts_the_actuator_and_sensor_buffers() -> None:
     sensors' block of normals once per run: a budget of exactly the estimate passes, one
     float less is refused."""
     from mmctrl.limits import estimate_log_bytes
-    from mmctrl.sensors import BLOCK
+    from mmctrl.plants.sensors import BLOCK
 
     sc = load_scenario("case-a").with_value("duration", 10.0)
     robot = assembly.load_robot(sc)
@@ -215,9 +216,9 @@ def test_run_size_counts_the_actuator_and_sensor_buffers() -> None:
 
 
 def test_simulate_checks_before_allocating() -> None:
-    from mmctrl.dynamics import ReducedDynamics
-    from mmctrl.plant import TruePlant
-    from mmctrl.simulate import OpenLoop, simulate
+    from mmctrl.model.dynamics import ReducedDynamics
+    from mmctrl.plants.reduced import TruePlant
+    from mmctrl.sim.simulate import OpenLoop, simulate
 
     sc = load_scenario("case-b")
     built = assembly.build(sc)
@@ -405,7 +406,7 @@ def test_thousands_of_collision_boxes_refused_before_pinocchio(tmp_path: Path, b
 
 
 def test_geometry_limit_raised(tmp_path: Path) -> None:
-    from mmctrl.robot import load_robot
+    from mmctrl.model.robot import load_robot
 
     urdf = shapes_urdf(tmp_path / "boxes.urdf", 20)
     with pytest.raises(RobotDescriptionError, match="24 <visual> and <collision> elements"):
@@ -420,7 +421,7 @@ def test_a_254_joint_chain_refused_before_pinocchio(tmp_path: Path) -> None:
 
 
 def test_fixed_joints_are_not_counted(tmp_path: Path) -> None:
-    from mmctrl.urdf_check import check_urdf
+    from mmctrl.model.urdf_check import check_urdf
 
     chain = chain_urdf(tmp_path / "chain.urdf", 250)
     with pytest.raises(RobotDescriptionError, match="252 joints, over the limit of 200"):
@@ -460,7 +461,7 @@ def test_a_50mb_visual_stl_refused_before_reading(tmp_path: Path) -> None:
 
 
 def test_the_mesh_files_together_are_limited(tmp_path: Path) -> None:
-    from mmctrl.robot import load_robot
+    from mmctrl.model.robot import load_robot
 
     (tmp_path / "robot").mkdir()
     meshes = ""

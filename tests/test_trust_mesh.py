@@ -26,9 +26,9 @@ from test_trust_files import _payloads, _scenario_text, fake_log, leaked, one_li
 
 from mmctrl.cli import main
 from mmctrl.errors import RobotDescriptionError
-from mmctrl.resources import MESH_FORMATS
-from mmctrl.robot import load_robot
-from mmctrl.urdf_check import check_urdf
+from mmctrl.model.resources import MESH_FORMATS
+from mmctrl.model.robot import load_robot
+from mmctrl.model.urdf_check import check_urdf
 
 pytest.importorskip("meshcat")
 

@@ -25,7 +25,7 @@ import pytest
 
 from mmctrl.cli import main
 from mmctrl.outputs import MANIFEST, atomic_path
-from mmctrl.report import MISSING
+from mmctrl.reports.report import MISSING
 
 DIVERGE = ["--set", "uncertainty.0.time=0", "--set", "uncertainty.0.disturbance=[-1e9, 1e9]"]
 FAST = ["--no-figures", "--quiet"]
@@ -169,7 +169,7 @@ def test_second_concurrent_compare_on_one_out_is_refused(
 def test_run_refuses_a_folder_a_sweep_holds(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from mmctrl.sweep.spec import locked as _locked  # the lock a sweep holds on its --out
+    from mmctrl.studies.sweep.spec import locked as _locked  # the lock a sweep holds on its --out
 
     with _locked(tmp_path):
         code = main(["run", "case-b", "--controller", "ctc", "--out", str(tmp_path), *FAST])
@@ -325,8 +325,8 @@ def test_diverged_runs_are_not_scored_and_claims_on_them_not_judged(
 
 
 def test_sweep_summary_says_how_many_rows_it_skipped(tmp_path: Path) -> None:
-    from mmctrl.sweep.report import summarize, summary_lines, write_report
-    from mmctrl.sweep.table import METRICS
+    from mmctrl.studies.sweep.report import summarize, summary_lines, write_report
+    from mmctrl.studies.sweep.table import METRICS
 
     def row(sample: int, status: str) -> dict[str, object]:
         value = 1.0 + sample if status == "ok" else None
@@ -350,9 +350,9 @@ def test_sweep_summary_says_how_many_rows_it_skipped(tmp_path: Path) -> None:
 def test_claims_and_study_tables_with_unfinished_runs() -> None:
     from types import SimpleNamespace
 
-    from mmctrl.claims import check_claims, claim_verdict
-    from mmctrl.metrics import not_run
-    from mmctrl.report import _study_table
+    from mmctrl.reports.claims import check_claims, claim_verdict
+    from mmctrl.reports.report import _study_table
+    from mmctrl.sim.metrics import not_run
 
     ok = {"sse_position": 1.0, "status": "ok", "t_end": 1.0, "cause": ""}
     diverged = {
@@ -651,9 +651,9 @@ def test_json_text_is_strict_json() -> None:
 def test_a_non_finite_trial_value_is_null_in_summary_json(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import mmctrl.tune
+    import mmctrl.studies.tune
 
-    monkeypatch.setattr(mmctrl.tune, "_score", lambda objective, row: float("-inf"))
+    monkeypatch.setattr(mmctrl.studies.tune, "_score", lambda objective, row: float("-inf"))
     out = tmp_path / "out"
     assert main(_command("tune", out, "--no-figures")) == 0
     capsys.readouterr()

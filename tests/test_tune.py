@@ -17,8 +17,8 @@ from mmctrl.cli import main
 from mmctrl.controllers import CONTROLLERS
 from mmctrl.controllers._params import tunable_gains
 from mmctrl.errors import ParameterError
-from mmctrl.scenario import Scenario, load_scenario
-from mmctrl.tune import TuneError, parse_objective, run_tune, tunable_table
+from mmctrl.studies.scenario import Scenario, load_scenario
+from mmctrl.studies.tune import TuneError, parse_objective, run_tune, tunable_table
 
 ROOT = Path(__file__).resolve().parents[1]
 TRIALS = 10
@@ -218,7 +218,7 @@ def test_killed_tuning_resumes_with_no_trial_lost_or_repeated(
 def test_best_toml_round_trips_through_run_set(
     tuned: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from mmctrl.experiment import run_controller
+    from mmctrl.studies.experiment import run_controller
 
     fragment = tomllib.loads((tuned.out / "best.toml").read_text(encoding="utf-8"))
     sets: list[str] = []
@@ -242,7 +242,7 @@ def test_best_toml_round_trips_through_run_set(
 
 
 def test_lambda_is_written_as_the_scenario_spells_it() -> None:
-    from mmctrl.tune import best_toml
+    from mmctrl.studies.tune import best_toml
 
     text = best_toml({"hsmnn": {"lambda": 12.5, "k_v": 3.0}})
     table = tomllib.loads(text)["controllers"]["hsmnn"]
@@ -278,7 +278,7 @@ def test_the_shipped_gains_are_kept_when_no_trial_beats_them_on_the_training_sam
     import optuna
     from optuna.distributions import FloatDistribution
 
-    from mmctrl import tune
+    from mmctrl.studies import tune
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(direction="minimize")
@@ -294,7 +294,7 @@ def test_the_shipped_gains_are_kept_when_no_trial_beats_them_on_the_training_sam
 
 
 def test_an_empty_gains_table_round_trips(tmp_path: Path) -> None:
-    from mmctrl import tune
+    from mmctrl.studies import tune
 
     path = tmp_path / "best.toml"
     path.write_text(tune.best_toml({"ctc": {}, "nn": {"F": 50.0}}), encoding="utf-8")
@@ -312,7 +312,7 @@ def fake_runs(
     K4 finishes with ``sse_position = scale * (30 - K4)`` (the higher K4, the lower, up to
     the edge where it tips); the shipped gains (no K4 given) score ``scale * 29`` or tip
     (``default_fails``); with ``none`` any run raises. Returns the K4 values run, in order."""
-    from mmctrl import tune
+    from mmctrl.studies import tune
 
     seen: list = []
 
@@ -437,7 +437,7 @@ def test_a_crafted_study_db_is_one_line_exit_2_and_nothing_written(
 
 @pytest.mark.parametrize("name", [INJECTED, 'K"4', "K\\4", "K4\x00\x1f\x7f", "[robot]", "ключ", ""])
 def test_best_toml_quotes_every_key(name: str) -> None:
-    from mmctrl import tune
+    from mmctrl.studies import tune
 
     text = tune.best_toml({"ctc": {name: 2.5}, 'b"a]d': {"K4": 1.5}})
     assert tomllib.loads(text) == {"controllers": {"ctc": {name: 2.5}, 'b"a]d': {"K4": 1.5}}}

@@ -1,4 +1,4 @@
-"""Tests of mmctrl.urdf_check: strict URDF reading and validation."""
+"""Tests of mmctrl.model.urdf_check: strict URDF reading and validation."""
 
 from __future__ import annotations
 
@@ -19,9 +19,9 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from mmctrl import urdf_check
 from mmctrl.errors import RobotDescriptionError
-from mmctrl.urdf_check import JointInfo, UrdfSummary, check_urdf, read_urdf_text
+from mmctrl.model import urdf_check
+from mmctrl.model.urdf_check import JointInfo, UrdfSummary, check_urdf, read_urdf_text
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 FAKE_PATH = "/robots/mini.urdf"
@@ -907,7 +907,7 @@ CHILD_SCRIPT = textwrap.dedent(
     import json, sys, time
     import pinocchio as pin
     from mmctrl.errors import RobotDescriptionError
-    from mmctrl.urdf_check import check_urdf
+    from mmctrl.model.urdf_check import check_urdf
 
     paths = json.loads(open(sys.argv[1]).read())
     stats = {"accepted": 0, "refused": 0, "pin_refused": 0, "slowest": 0.0}

@@ -371,8 +371,8 @@ def test_live_view_confines_dae_textures_to_the_robots_folders(tmp_path, monkeyp
 
     import mmctrl.viz.live as live_module
     from mmctrl.cli import main
-    from mmctrl.resources import AssetWarning
-    from mmctrl.robot import load_robot
+    from mmctrl.model.resources import AssetWarning
+    from mmctrl.model.robot import load_robot
 
     try:
         from test_trust_files import DAE, PNG, URDF, _scenario_text

@@ -92,7 +92,7 @@ def _show_warning(
     compiler warns through Python, naming a source line of ours: the line is left out);
     others as Python prints them."""
     from ..errors import RobotWarning
-    from ..resources import AssetWarning
+    from ..model.resources import AssetWarning
 
     if issubclass(category, (RobotWarning, AssetWarning)):
         print(f"mmctrl: warning: {message}", file=sys.stderr)

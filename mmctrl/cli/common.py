@@ -12,7 +12,7 @@ from typing import Any, NoReturn
 from .._ranges import ANY, COUNT, DURATION, LENGTH
 from ..controllers import controller_name
 from ..errors import MmctrlError, shown
-from ..scenario import PLANT_ENGINES
+from ..studies.scenario import PLANT_ENGINES
 
 __all__ = [
     "EXIT_CODES",
@@ -187,7 +187,7 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
     ``--plant`` applied.
 
     ``args``: the parsed command line."""
-    from ..scenario import apply_overrides, load_scenario
+    from ..studies.scenario import apply_overrides, load_scenario
 
     scenario = load_scenario(args.scenario).with_package_dirs(args.package_dir)
     scenario = apply_overrides(scenario, args.set, args.duration)
@@ -238,7 +238,7 @@ def preflight_sweep(args: argparse.Namespace) -> None:
     if scheduler is not None:
         if not SCHEDULER.match(scheduler):
             raise MmctrlError(f"--scheduler {shown(scheduler)}: expected tcp://HOST:PORT")
-        from ..sweep.engines import check_scheduler
+        from ..studies.sweep.engines import check_scheduler
 
         check_scheduler(scheduler)  # bounded: before the study or the sweep's folder
 
@@ -267,8 +267,8 @@ def run_inputs(scenario: Any, *more: Any) -> list[Path]:
 
 def add_override_options(p: argparse.ArgumentParser, what: str) -> None:
     """``--duration`` and ``--set`` (both read by :func:`scenario_from_args`, the one place they
-    are parsed: :func:`mmctrl.scenario.apply_overrides`). ``p``: the parser; ``what``: the help
-    of ``--set``."""
+    are parsed: :func:`mmctrl.studies.scenario.apply_overrides`). ``p``: the parser; ``what``: the
+    help of ``--set``."""
     p.add_argument(
         "--duration", type=DURATION.argtype(), help="override the scenario's duration [s]"
     )
@@ -344,7 +344,7 @@ def add_summary_options(p: argparse.ArgumentParser, quiet_help: str) -> None:
 def vary_args(items: Sequence[str]) -> dict[str, Any]:
     """The ``--vary KEY=DIST`` arguments of sweep and tune, each key once. ``items``: the
     arguments."""
-    from ..sweep import parse_vary
+    from ..studies.sweep import parse_vary
 
     vary: dict[str, Any] = {}
     for item in items:
@@ -384,7 +384,7 @@ def support_point(text: str) -> tuple[float, float]:
     """``--support X,Y``: two numbers within the range of ``[robot] supports``.
 
     ``text``: the argument."""
-    from ..scenario import NUMERIC_KEYS
+    from ..studies.scenario import NUMERIC_KEYS
 
     rng = NUMERIC_KEYS["robot.supports.*"][0]
     parts = text.split(",")

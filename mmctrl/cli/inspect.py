@@ -70,9 +70,9 @@ def inspect_command(args: argparse.Namespace) -> int:
 
     ``args``: the parsed command line.
     """
-    from ..actuators import unlimited_joints
-    from ..dynamics import ReducedDynamics, invariant_checks
-    from ..robot import inertia_repair_lines, inertia_repair_records, limit_lines, load_robot
+    from ..model.dynamics import ReducedDynamics, invariant_checks
+    from ..model.robot import inertia_repair_lines, inertia_repair_records, limit_lines, load_robot
+    from ..plants.actuators import unlimited_joints
 
     robot = load_robot(
         args.robot,
@@ -152,7 +152,7 @@ def inspect_command(args: argparse.Namespace) -> int:
     for line in inertia_repair_lines(robot):
         print(f"  {line}")
     if robot.casters:
-        from ..robot import name_list
+        from ..model.robot import name_list
 
         casters = [j for chain in robot.casters for j in chain]
         print(f"  casters: {len(robot.casters)} detected and locked ({name_list(casters)})")
@@ -187,7 +187,7 @@ def _rest_on_mujoco(
     """The MuJoCo plant's supports and normal loads [N] at rest (settled; the arms held),
     None without the mujoco package or when MuJoCo cannot build the robot (the reduced
     model's figures do not need it; a run on MuJoCo says why)."""
-    from ..mujoco_plant import MujocoPlant, mujoco_available
+    from ..plants.mujoco import MujocoPlant, mujoco_available
 
     if not mujoco_available():
         return None
@@ -209,9 +209,9 @@ def list_command(args: argparse.Namespace) -> int:
     ``args``: the parsed command line.
     """
     from ..controllers import CONTROLLERS
-    from ..robot import BUNDLED_ROBOTS
-    from ..robots_erd import wheeled_example_robot_names
-    from ..scenario import BUILTIN_SCENARIOS, load_scenario
+    from ..model.robot import BUNDLED_ROBOTS
+    from ..model.robots_erd import wheeled_example_robot_names
+    from ..studies.scenario import BUILTIN_SCENARIOS, load_scenario
 
     print("scenarios:")
     for name in BUILTIN_SCENARIOS:

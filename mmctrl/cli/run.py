@@ -11,9 +11,9 @@ from typing import Any
 from .._ranges import FPS, PORT, POSITIVE, SECONDS, one_line
 from ..controllers import controller_name
 from ..errors import MmctrlError
-from ..log import MAX_LOG_BYTES
 from ..outputs import json_text
-from ..scenario import PLANT_ENGINES
+from ..signals.log import MAX_LOG_BYTES
+from ..studies.scenario import PLANT_ENGINES
 from .common import (
     EXIT_CODES,
     EXIT_DIVERGED,
@@ -143,19 +143,19 @@ def _preflight_outputs(args: argparse.Namespace, out: Path) -> None:
 
 
 def _progress_factory(enabled: bool) -> Any:
-    from ..progress import progress_factory
+    from .progress import progress_factory
 
     return progress_factory(enabled)
 
 
 def _metric(value: Any, width: int, spec: str) -> str:
-    from ..report import MISSING
+    from ..reports.report import MISSING
 
     return f"{MISSING:>{width}}" if value is None else f"{value:{width}{spec}}"
 
 
 def _status(m: dict[str, Any]) -> str:
-    from ..metrics import status_text
+    from ..sim.metrics import status_text
 
     if m["status"] in ("diverged", "tipped") and m.get("t_end") is not None:
         return f"{m['status']} at t = {m['t_end']:.6g} s: {m.get('cause') or ''}".rstrip(": ")
@@ -163,7 +163,7 @@ def _status(m: dict[str, Any]) -> str:
 
 
 def _print_summary(data: dict[str, Any]) -> None:
-    from ..report import saturation_cell
+    from ..reports.report import saturation_cell
 
     for name, m in data["controllers"].items():
         print(
@@ -177,11 +177,11 @@ def _print_summary(data: dict[str, Any]) -> None:
 
 
 def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bool) -> int:
-    from ..assembly import build
-    from ..experiment import RunInterrupted, run_scenario, summary, write_results
     from ..limits import check_fps
     from ..outputs import OutputFolder, record_written
-    from ..progress import compile_notice
+    from ..studies.assembly import build
+    from ..studies.experiment import RunInterrupted, run_scenario, summary, write_results
+    from .progress import compile_notice
 
     scenario = scenario_from_args(args)
     # the frame rate is checked before anything runs: a given --fps beyond the control
@@ -192,7 +192,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
     out = Path(args.out) if args.out else Path("results") / scenario.name
     _preflight_outputs(args, out)
     if report and not getattr(args, "no_studies", True):
-        from ..studies import parse_studies
+        from ..studies.parameter import parse_studies
 
         parse_studies(scenario)  # a study value the scenario refuses: before any run
     replay_path = Path(args.replay) if args.replay else None
@@ -206,7 +206,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
         planned = [f"{n}.{ext}" for n in planned_names for ext in ("npz", "csv")]
         planned.append("metrics.json")
         if not args.no_figures:
-            from ..plotting import FIGURES
+            from ..reports.plotting import FIGURES
 
             planned += [f"{key}.png" for key in FIGURES]
         if report:
@@ -266,8 +266,8 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
                 record_written([replay])
         claims = None
         if report:
-            from ..claims import check_claims, claim_verdict
-            from ..report import write_report
+            from ..reports.claims import check_claims, claim_verdict
+            from ..reports.report import write_report
 
             figures = {k: v for k, v in written.items() if k.endswith(".png")}
             rel_replay = None
@@ -276,7 +276,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
             notes = scenario.table.get("report", {}).get("notes", [])
             studies: list[Any] = []
             if not getattr(args, "no_studies", True):
-                from ..studies import parse_studies, run_studies
+                from ..studies.parameter import parse_studies, run_studies
 
                 planned_studies = parse_studies(scenario)
                 if planned_studies and not args.quiet and not args.json:
@@ -313,7 +313,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
             folder.wrote(md)
             folder.wrote(html_path)
             written["report.html"] = html_path
-            from ..claims import claims_matrix
+            from ..reports.claims import claims_matrix
 
             stated = scenario.table.get("report", {}).get("claims", [])
             claims = [{**c, "verdict": claim_verdict(c)} for c in check_claims(stated, results)]
@@ -321,7 +321,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
                 stated, {"default": results, **({"tuned": tuned} if tuned is not None else {})}
             )
             if tuned is not None:
-                from ..report import tuned_runs
+                from ..reports.report import tuned_runs
 
                 data["tuned"] = summary(tuned_scenario, tuned_runs(results, tuned))["controllers"]
         folder.finish()
@@ -360,7 +360,7 @@ def _tuned_variant(
     path = getattr(args, "gains", None)
     if path is None:
         return None, []
-    from ..tune import apply_gains, load_gains
+    from ..studies.tune import apply_gains, load_gains
 
     gains = load_gains(path)
     unknown = sorted(set(gains) - set(names))
@@ -390,8 +390,8 @@ def _run_live(
     if not 0 <= args.port <= 65535:
         raise MmctrlError(f"--port {args.port}: expected 0 to 65535")
 
-    from ..assembly import build
-    from ..experiment import run_scenario
+    from ..studies.assembly import build
+    from ..studies.experiment import run_scenario
     from ..viz.live import LiveViewer, LiveViewerError
 
     built = build(scenario, visuals=True)
@@ -449,7 +449,7 @@ def _compare_plants(args: argparse.Namespace) -> int:
     own report, logs and figures), then ``plants.md`` and ``plants.html`` in ``<out>``: the
     controllers on every plant side by side and the claims per plant."""
     from ..outputs import OutputFolder, read_regular
-    from ..plants_report import write_plants_report
+    from ..reports.plants_report import write_plants_report
 
     plants = split_names(args.plants, "--plants") or []
     for plant in plants:

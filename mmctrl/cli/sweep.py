@@ -24,7 +24,7 @@ __all__ = ["add_sweep_parser", "sweep_command"]
 
 
 def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
-    """Add ``mmctrl sweep`` to the subparsers (:mod:`mmctrl.sweep` runs it). ``sub``: the
+    """Add ``mmctrl sweep`` to the subparsers (:mod:`mmctrl.studies.sweep` runs it). ``sub``: the
     subparsers."""
     p = add_study_parser(
         sub,
@@ -78,12 +78,12 @@ def add_sweep_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def sweep_command(args: argparse.Namespace) -> int:
-    """``mmctrl sweep``: a Monte Carlo sweep (:func:`mmctrl.sweep.run_sweep`).
+    """``mmctrl sweep``: a Monte Carlo sweep (:func:`mmctrl.studies.sweep.run_sweep`).
 
     ``args``: the parsed command line.
     """
-    from ..sweep import run_sweep
-    from ..sweep.report import problem_line, summary_lines
+    from ..studies.sweep import run_sweep
+    from ..studies.sweep.report import problem_line, summary_lines
 
     scenario = scenario_from_args(args)
     vary = vary_args(args.vary)

@@ -15,7 +15,7 @@ __all__ = ["add_tune_parser", "tune_command"]
 
 
 def add_tune_parser(sub: Any) -> argparse.ArgumentParser:
-    """Add ``mmctrl tune`` to the subparsers (:mod:`mmctrl.tune` runs it).
+    """Add ``mmctrl tune`` to the subparsers (:mod:`mmctrl.studies.tune` runs it).
 
     ``sub``: the subparsers."""
     p = opts.add_study_parser(
@@ -100,8 +100,8 @@ def add_tune_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def _fair(args: argparse.Namespace) -> int:
-    """``mmctrl tune --study paper-fair``: the built-in fair study (:mod:`mmctrl.fair`)."""
-    from ..fair import PLANTS, run_fair_study
+    """``mmctrl tune --study paper-fair``: the built-in fair study (:mod:`mmctrl.studies.fair`)."""
+    from ..studies.fair import PLANTS, run_fair_study
 
     given = [f for f in ("scenario", "controllers", "objective", "vary", "set") if getattr(args, f)]
     if given:
@@ -140,18 +140,18 @@ def _fair(args: argparse.Namespace) -> int:
 
 
 def tune_command(args: argparse.Namespace) -> int:
-    """``mmctrl tune``: tune controllers' gains (:func:`mmctrl.tune.run_tune`), or ``--study
+    """``mmctrl tune``: tune controllers' gains (:func:`mmctrl.studies.tune.run_tune`), or ``--study
     paper-fair``.
 
     ``args``: the parsed command line."""
-    from ..tune import TuneError, objective_text, parse_objective, run_tune
+    from ..studies.tune import TuneError, objective_text, parse_objective, run_tune
 
     if args.scheduler is not None and not SCHEDULER.match(args.scheduler):
         raise MmctrlError(f"--scheduler {shown(args.scheduler)}: expected tcp://HOST:PORT")
     if args.study is not None:
         return _fair(args)
     if args.objective is None:  # the fair study's objective (the metric sse_total)
-        from ..fair import OBJECTIVE
+        from ..studies.fair import OBJECTIVE
 
         args.objective = OBJECTIVE
     for flag in ("scenario", "controllers", "trials"):

@@ -27,8 +27,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..dynamics import ReducedDynamics
 from ..errors import ParameterError, did_you_mean
+from ..model.dynamics import ReducedDynamics
 from .base import Controller, ControlOutput, Measurement
 from .bsc import BSC, BSCParams
 from .ctc import CTC, CTCParams

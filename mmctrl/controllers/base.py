@@ -1,6 +1,6 @@
 """The interface every torque-level controller implements.
 
-A controller sees the *nominal* model only (a :class:`~mmctrl.dynamics.ReducedDynamics`
+A controller sees the *nominal* model only (a :class:`~mmctrl.model.dynamics.ReducedDynamics`
 on ``robot.model``), the measured state and the reference; it never touches the plant.
 """
 
@@ -12,8 +12,8 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from ..dynamics import ReducedDynamics
-from ..reference import ReferenceSample
+from ..model.dynamics import ReducedDynamics
+from ..signals.reference import ReferenceSample
 
 __all__ = ["ControlOutput", "Controller", "Measurement", "PackedTick"]
 
@@ -58,7 +58,7 @@ class PackedTick:
     same numbers bit for bit, same exceptions) but writes the torque into ``out[:n]`` and
     every signal into ``out`` (``size`` entries) instead of returning them. ``t`` is a
     float, ``coords`` (nv), ``eta`` (n), ``q`` (nq), ``ref`` (a
-    :meth:`~mmctrl.reference.Reference.table` row) and ``out`` float64 C-contiguous
+    :meth:`~mmctrl.signals.reference.Reference.table` row) and ``out`` float64 C-contiguous
     vectors, valid only during the call (the tick keeps no reference to the inputs).
     ``signals``: ``(name, start, stop, scalar)`` per signal, in ``compute``'s order;
     ``scalar`` ones are logged as a single value ``out[start]``.

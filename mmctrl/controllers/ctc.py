@@ -27,11 +27,11 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..dynamics import ReducedDynamics
 from ..kernels.layout import Layout
 from ..kernels.ticks import common as tick
 from ..kernels.ticks import ctc as ctc_tick
-from ..reference import ReferenceSample
+from ..model.dynamics import ReducedDynamics
+from ..signals.reference import ReferenceSample
 from ._params import gain
 from .base import Measurement
 from .kinematic import KinematicOutput

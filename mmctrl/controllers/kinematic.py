@@ -50,8 +50,8 @@ from ..kernels.ticks.common import (
     speed_command,
     tsai_numerator,
 )
-from ..reference import BaseSample, ReferenceSample
-from ..robot import Robot
+from ..model.robot import Robot
+from ..signals.reference import BaseSample, ReferenceSample
 from ._params import Params, gain_vector, number
 
 __all__ = [

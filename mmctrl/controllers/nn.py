@@ -53,12 +53,12 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..dynamics import ReducedDynamics
 from ..errors import DimensionError
 from ..kernels.layout import Layout
 from ..kernels.ticks import common as tick
 from ..kernels.ticks import nn as nn_tick
-from ..reference import ReferenceSample
+from ..model.dynamics import ReducedDynamics
+from ..signals.reference import ReferenceSample
 from ._params import gain, integer, number
 from .base import Measurement
 from .kinematic import KinematicOutput

@@ -87,12 +87,12 @@ from typing import Any, ClassVar
 import numpy as np
 import pinocchio as pin
 
-from ..dynamics import ReducedDynamics
 from ..errors import DimensionError, ParameterError, shown
 from ..kernels.layout import Layout
 from ..kernels.ticks import common as tick
 from ..kernels.ticks import smnn as smnn_tick
-from ..reference import ReferenceSample
+from ..model.dynamics import ReducedDynamics
+from ..signals.reference import ReferenceSample
 from ._params import choice, flag, gain, integer, number
 from .base import Measurement
 from .kinematic import KinematicOutput

@@ -37,7 +37,7 @@ Three implementations of a tick, one formula (``path``, :mod:`mmctrl.kernels.fam
 
 Asking for a path that cannot run raises :class:`~mmctrl.kernels.family.PathUnavailable`:
 ``"compiled"`` without numba, a kernel path for a controller without a tick or for a
-nominal model that is not a :class:`~mmctrl.dynamics.ReducedDynamics` of the robot.
+nominal model that is not a :class:`~mmctrl.model.dynamics.ReducedDynamics` of the robot.
 """
 
 from __future__ import annotations
@@ -50,7 +50,6 @@ from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
-from ..dynamics import ReducedDynamics
 from ..errors import DimensionError, ParameterError, shown
 from ..kernels import ticks
 from ..kernels.family import Family, PathUnavailable, default_path, resolve_path
@@ -66,7 +65,8 @@ from ..kernels.layout import (
 from ..kernels.sparse import CP, NNZ, NV, RW, SV, N, csc_columns
 from ..kernels.ticks import common as tick
 from ..kernels.ticks.common import Spec
-from ..reference import ReferenceSample
+from ..model.dynamics import ReducedDynamics
+from ..signals.reference import ReferenceSample
 from ._params import Params, choice, gain, gain_vector, nested
 from .base import Controller, ControlOutput, Measurement, PackedTick
 from .kinematic import (

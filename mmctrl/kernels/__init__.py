@@ -6,8 +6,8 @@
   paths (``"compiled"``, ``"interpreted"``, ``"numpy"``) and which are available;
 * :mod:`.sparse`: ``S x``, ``S^T x``, ``S^T M S`` and a small Cholesky solve, shared by
   the plant and the controllers;
-* :mod:`.plant`: the true plant's RK4 stages (only :mod:`mmctrl.dynamics` and
-  :mod:`mmctrl.plant` use it; controllers never do);
+* :mod:`.plant`: the true plant's RK4 stages (only :mod:`mmctrl.model.dynamics` and
+  :mod:`mmctrl.plants.reduced` use it; controllers never do);
 * :mod:`.ticks`: the controllers' ticks, one module per law family.
 
 Importing this package imports neither numba nor Pinocchio.

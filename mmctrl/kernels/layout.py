@@ -13,7 +13,7 @@ sizes are expressions in the dimensions (``n``, ``n_arm``, ``hidden``...): it yi
 offset (set into header slots with :meth:`Layout.offsets`), the slices of the Python
 views and the slots of the logged signals.
 
-The reference row (:meth:`mmctrl.reference.Reference.table`) is declared here too:
+The reference row (:meth:`mmctrl.signals.reference.Reference.table`) is declared here too:
 :data:`BASE_COLUMNS` base columns, then ``q_d``, ``dq_d``, ``ddq_d`` of the arm joints.
 """
 

@@ -1,4 +1,4 @@
-"""The MuJoCo plant's per-tick state read (:class:`mmctrl.mujoco_plant.MujocoPlant`).
+"""The MuJoCo plant's per-tick state read (:class:`mmctrl.plants.mujoco.MujocoPlant`).
 
 One kernel, :func:`read_state`, turns MuJoCo's ``qpos`` and ``qvel`` into mmctrl's
 coordinates and velocities, the base's attitude and the wheels' slip speeds, on the kernel paths of

@@ -5,10 +5,11 @@ Cholesky solve and the classical RK4 stages, written as explicit loops. :data:`F
 runs them compiled (numba) or interpreted (CPython), bit for bit the same states (see
 :mod:`mmctrl.kernels.family`); HSMNN's adaptation, amplifying a last-bit difference about
 twofold per tick in Case A's transient, demands that. The numpy formulas
-(:meth:`mmctrl.plant.TruePlant.acceleration` and :meth:`~mmctrl.plant.TruePlant.derivatives`
-on the ``"numpy"`` path, SciPy's Cholesky, the generic RK4 of :func:`mmctrl.simulate.rk4_step`)
-stay the specification; the tests check these functions against them (to 1e-12 per
-evaluation and per step). This module imports neither numba nor Pinocchio.
+(:meth:`mmctrl.plants.reduced.TruePlant.acceleration` and
+:meth:`~mmctrl.plants.reduced.TruePlant.derivatives` on the ``"numpy"`` path, SciPy's Cholesky, the
+generic RK4 of :func:`mmctrl.sim.simulate.rk4_step`) stay the specification; the tests check these
+functions against them (to 1e-12 per evaluation and per step). This module imports neither numba nor
+Pinocchio.
 
 Data layout (:data:`PLANT`, built by :class:`Pack`). Numba's dispatcher costs about 0.15 us
 per argument, so every function works on two flat arrays instead of a dozen small ones:
@@ -85,7 +86,7 @@ __all__ = [
 # ------------------------------------------------------------------------ status codes
 STATE_NONFINITE = -3  # after an RK4 step: the state is not finite
 STATE_BEYOND_BOUNDS = -4  # after an RK4 step: |x|, |y| or |eta| beyond the bounds
-STATE_TIPPED = -5  # a contact plant (mmctrl.mujoco_plant): the base tipped over
+STATE_TIPPED = -5  # a contact plant (mmctrl.plants.mujoco): the base tipped over
 
 # ------------------------------------------------------- the declared layout of a pack
 #: header slots: the sparse ones, sizes, then offsets into ip (O_CONT, O_LIN, O_MPTR,
@@ -257,7 +258,7 @@ def _set_inputs(
 
 
 def configure(coords: np.ndarray, q: np.ndarray, ip: np.ndarray) -> None:
-    """``q`` (nq) of ``coords`` (nv), as :meth:`mmctrl.robot.Robot.configuration`.
+    """``q`` (nq) of ``coords`` (nv), as :meth:`mmctrl.model.robot.Robot.configuration`.
 
     ``ip``: the pack's :data:`PLANT` header and index maps (the joints' index pairs).
     """

@@ -193,7 +193,7 @@ class RobotScene:
     URDF colours.
 
     ``asset_roots``: the real folders the robot's files may come from (its URDF's folder and
-    package folders); a mesh outside them raises :class:`~mmctrl.resources.UntrustedFileError`
+    package folders); a mesh outside them raises :class:`~mmctrl.model.resources.UntrustedFileError`
     and a COLLADA texture outside them is dropped with a warning. ``None``: textures only from
     each mesh's own folder tree.
     """
@@ -284,7 +284,7 @@ def confined_visualizer(model: Any, visual_model: Any, asset_roots: Sequence[Any
     """Pinocchio's meshcat visualizer, reading only trusted files.
 
     Every mesh file must lie inside ``asset_roots`` (real folders; not checked when ``None``);
-    COLLADA textures are read by :func:`mmctrl.resources.dae_with_textures`, which drops any
+    COLLADA textures are read by :func:`mmctrl.model.resources.dae_with_textures`, which drops any
     outside the roots (Pinocchio's own loader embeds whatever file a texture names).
     """
     import os
@@ -294,7 +294,7 @@ def confined_visualizer(model: Any, visual_model: Any, asset_roots: Sequence[Any
     from pinocchio.visualize import MeshcatVisualizer
     from pinocchio.visualize.meshcat_visualizer import DaeMeshGeometry
 
-    from ..resources import (
+    from ..model.resources import (
         MESH_FORMATS,
         PACKAGE_HINT,
         UntrustedFileError,

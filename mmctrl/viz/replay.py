@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ..palette import CYCLE, controller_colour
+from ..reports.palette import CYCLE, controller_colour
 from ._scene import (
     CART_COLOUR,
     REFERENCE_COLOUR,

@@ -3,7 +3,7 @@
 A saved log may come from anyone. :func:`replay_logs` opens the robot it names only if that is
 a bundled or example-robot-data robot, or a URDF inside the log's own folder tree or a trusted
 folder (``package_dirs``, ``ROS_PACKAGE_PATH``); package folders the log lists must lie in the
-same places. The robot's meshes are then confined as for any URDF (:mod:`mmctrl.resources`).
+same places. The robot's meshes are then confined as for any URDF (:mod:`mmctrl.model.resources`).
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ import numpy as np
 
 from ..errors import MmctrlError
 from ..limits import check_fps
-from ..log import MAX_LOG_BYTES, SimulationLog
 from ..outputs import atomic_path
-from ..palette import controller_colour
+from ..reports.palette import controller_colour
+from ..signals.log import MAX_LOG_BYTES, SimulationLog
 
 __all__ = ["check_one_scenario", "replay_logs", "replay_results", "robot_for_log"]
 
@@ -53,7 +53,7 @@ def robot_for_log(
     folders, ``package_dirs`` or ``ROS_PACKAGE_PATH``, unless it is a bundled or
     example-robot-data robot.
     """
-    from ..robot import load_robot_spec
+    from ..model.robot import load_robot_spec
 
     spec = log.meta.get("robot_spec")
     if not spec:
@@ -73,8 +73,8 @@ def robot_for_log(
 
 def _trusted_spec(spec: Any, trusted: Sequence[str | os.PathLike[str]]) -> dict[str, Any]:
     """``spec`` checked for shape, its robot and package folders confined to ``trusted``."""
-    from ..resources import inside, real_folders, ros_package_path
-    from ..robot import BUNDLED_ROBOTS
+    from ..model.resources import inside, real_folders, ros_package_path
+    from ..model.robot import BUNDLED_ROBOTS
 
     def bad(problem: str) -> MmctrlError:
         return MmctrlError(f"the log's robot_spec: {problem}")

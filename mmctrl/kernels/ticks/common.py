@@ -414,7 +414,7 @@ def sum_squares(w: Vec, start: int, size: int) -> float:
 def kinematics(ip: Vec, w: Vec, coords: Vec, eta: Vec, ref: Vec, out: Vec) -> int:
     """The kinematic step (eqs. 8-10, 13): e, z1, e_s, V_cd, V_cd_dot and V_kin into ``out``.
 
-    ``ref``: the reference row (:meth:`mmctrl.reference.Reference.table`: x, y, th, v,
+    ``ref``: the reference row (:meth:`mmctrl.signals.reference.Reference.table`: x, y, th, v,
     omega, v_dot, omega_dot, then q_d, dq_d, ddq_d).
 
     :class:`~mmctrl.controllers.kinematic.KinematicLaw` term by term (``kanayama_law``,

@@ -1,0 +1,351 @@
+"""Figures of runs (matplotlib, PNG). Imported only when plotting.
+
+The paper's Fig. 3 (Case A) is ``xy``, ``sse`` and ``effort``; its Fig. 4 (Case B) is
+``xy``, ``performance``, ``errors``, ``velocities``, ``torques`` and ``sliding``.
+``arm_errors`` and ``arm_torques`` show every arm joint (one column per arm); a robot
+without arms has neither (the function returns ``None`` and writes nothing).
+Every function reads logs only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ..outputs import atomic_path  # noqa: E402
+from ..sim.metrics import (  # noqa: E402
+    arm_error,
+    cumulative,
+    effort_rate,
+    platform_error,
+    position_error,
+    velocity_error,
+)
+from .palette import controller_colour  # noqa: E402
+
+__all__ = ["FIGURES", "all_figures"]
+
+colour = controller_colour
+
+
+def _save(fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+    finally:
+        plt.close(fig)
+    return path
+
+
+def _plot_two(axes: Any, results: Mapping[str, Any], pick: Any, **style: Any) -> None:
+    """Per controller, the two series ``pick(log)`` against ``t`` on ``axes[0]`` and
+    ``axes[1]``, in the controller's colour (``style``: more ``plot`` keywords)."""
+    for i, (name, r) in enumerate(results.items()):
+        top, bottom = pick(r.log)
+        axes[0].plot(r.log.t, top, color=colour(name, i), **style, label=name)
+        axes[1].plot(r.log.t, bottom, color=colour(name, i), **style, label=name)
+
+
+def _finish_two(
+    fig: Any,
+    axes: Any,
+    path: Path,
+    ylabels: tuple[str, str],
+    title: str,
+    *,
+    symlog: bool = False,
+    legend: bool = True,
+) -> Path:
+    """Labels, title (top panel), grid and legends of a two-panel figure over ``t``; saved."""
+    axes[0].set_ylabel(ylabels[0])
+    axes[1].set_ylabel(ylabels[1])
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title(title)
+    for ax in axes:
+        if symlog:
+            ax.set_yscale("symlog", linthresh=10.0)
+        ax.grid(alpha=0.3)
+        if legend:
+            ax.legend()
+    return _save(fig, path)
+
+
+def figure_xy(results: Mapping[str, Any], path: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(6.0, 5.5))
+    first = next(iter(results.values())).log
+    ax.plot(first.ref_pose[:, 0], first.ref_pose[:, 1], "k--", lw=1.2, label="reference")
+    for i, (name, r) in enumerate(results.items()):
+        ax.plot(r.log.coords[:, 0], r.log.coords[:, 1], color=colour(name, i), lw=1.4, label=name)
+        ax.plot(r.log.coords[0, 0], r.log.coords[0, 1], "o", color=colour(name, i), ms=4)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("Platform paths (P0) against the reference cart")
+    ax.axis("equal")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return _save(fig, path)
+
+
+def figure_sse(results: Mapping[str, Any], path: Path) -> Path:
+    fig, axes = plt.subplots(2, 1, figsize=(7.0, 6.0), sharex=True)
+    _plot_two(
+        axes,
+        results,
+        lambda log: (
+            cumulative(log, np.sum(position_error(log) ** 2, axis=1)),
+            cumulative(log, np.sum(velocity_error(log) ** 2, axis=1)),
+        ),
+    )
+    axes[1].set_title("Running SSE of the velocity error e_s")
+    return _finish_two(
+        fig,
+        axes,
+        path,
+        ("SSE position [m² s, rad² s]", "SSE velocity [(m/s)² s, (rad/s)² s]"),
+        "Running SSE of the overall position error (e1, e2, e3, arm joints)",
+    )
+
+
+def figure_effort(results: Mapping[str, Any], path: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(7.0, 3.5))
+    for i, (name, r) in enumerate(results.items()):
+        ax.plot(r.log.t, effort_rate(r.log), color=colour(name, i), lw=0.9, label=name)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("sum |tau| [N m]")
+    ax.set_title("Absolute magnitude sum of the applied torques")
+    ax.set_yscale("symlog", linthresh=10.0)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return _save(fig, path)
+
+
+def _value(x: Any) -> float:
+    return float("nan") if x is None else float(x)
+
+
+def figure_performance(results: Mapping[str, Any], path: Path) -> Path:
+    names = list(results)
+    keys = [
+        ("sse_position", "SSE position"),
+        ("sse_velocity", "SSE velocity"),
+        ("effort", "effort [N m s]"),
+    ]
+    fig, axes = plt.subplots(1, 3, figsize=(9.0, 3.5))
+    for ax, (key, label) in zip(axes, keys):
+        # a diverged run has no comparable value (None): no bar
+        values = [_value(results[n].metrics[key]) for n in names]
+        ax.bar(names, values, color=[colour(n, i) for i, n in enumerate(names)])
+        ax.set_title(label)
+        ax.set_ylabel(label)
+        ax.set_xlabel("controller")
+        ax.grid(alpha=0.3, axis="y")
+    return _save(fig, path)
+
+
+def figure_errors(results: Mapping[str, Any], path: Path) -> Path:
+    fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.0), sharex=True)
+    labels = ["e1 (tangential) [m]", "e2 (normal) [m]", "e3 (heading) [rad]"]
+    for i, (name, r) in enumerate(results.items()):
+        e = platform_error(r.log)
+        for k in range(3):
+            axes[k].plot(r.log.t, e[:, k], color=colour(name, i), label=name)
+    for ax, label in zip(axes, labels):
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    axes[0].set_title("Platform tracking errors in the robot frame")
+    axes[-1].set_xlabel("t [s]")
+    return _save(fig, path)
+
+
+def figure_velocities(results: Mapping[str, Any], path: Path) -> Path:
+    fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
+    first = next(iter(results.values())).log
+    axes[0].plot(first.t, first.ref_velocity[:, 0], "k--", lw=1, label="v_r")
+    axes[1].plot(first.t, first.ref_velocity[:, 1], "k--", lw=1, label="omega_r")
+    _plot_two(axes, results, lambda log: (log.eta[:, 0], log.eta[:, 1]))
+    return _finish_two(fig, axes, path, ("v [m/s]", "omega [rad/s]"), "Platform velocities")
+
+
+def figure_torques(results: Mapping[str, Any], path: Path) -> Path:
+    """The wheel torques against ``t``, with the wheels' effort limits (dashed) when the
+    actuators have them; a symmetric log scale only when a spike would flatten the rest."""
+    fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
+    _plot_two(axes, results, lambda log: (log.tau[:, 0], log.tau[:, 1]), lw=0.9)
+    for k, ax in enumerate(axes):
+        _effort_limit_lines(ax, results, k)
+        _symlog_if_spiky(ax, [r.log.tau[:, k] for r in results.values()])
+    return _finish_two(
+        fig,
+        axes,
+        path,
+        ("tau right wheel [N m]", "tau left wheel [N m]"),
+        "Wheel torques",
+    )
+
+
+def _effort_limit_lines(ax: Any, results: Mapping[str, Any], index: int) -> None:
+    """Dashed lines at +- the effort limit of actuator ``index`` (tau order), from the first
+    log that records the actuators' limits (``meta["effort_limits"]``); none without."""
+    for r in results.values():
+        limits = r.log.meta.get("effort_limits")
+        if limits and index < len(limits) and limits[index] is not None:
+            limit = float(limits[index])
+            ax.axhline(limit, color="0.4", ls="--", lw=0.8, label="effort limit")
+            ax.axhline(-limit, color="0.4", ls="--", lw=0.8)
+            return
+
+
+def figure_sliding(results: Mapping[str, Any], path: Path) -> Path:
+    with_s = {n: r for n, r in results.items() if "S" in r.log.signals}
+    fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
+    if not with_s:
+        axes[0].text(0.5, 0.5, "no controller reports a sliding surface", ha="center")
+
+    def surfaces(log: Any) -> tuple[np.ndarray, np.ndarray]:
+        S = log.signals["S"].reshape(len(log), -1)
+        return S[:, 0], S[:, 1]
+
+    _plot_two(axes, with_s, surfaces)
+    return _finish_two(
+        fig,
+        axes,
+        path,
+        ("S_v [m/s]", "S_omega [rad/s]"),
+        "Sliding surfaces S = e_s + lambda int e_s (base components)",
+        legend=bool(with_s),
+    )
+
+
+def _arm_groups(log: Any) -> dict[str, list[str]]:
+    """Arm -> its joints (eta order) from a log; older logs without ``arms``: one group."""
+    joints = list(log.meta.get("eta_names", []))[2:]
+    arms = log.meta.get("arms")
+    if not arms:
+        return {"arm": joints} if joints else {}
+    return {str(arm): [j for j in names if j in joints] for arm, names in arms.items()}
+
+
+def _symlog_if_spiky(ax: Any, series: list[np.ndarray]) -> None:
+    """A symmetric log scale when a start-up spike would flatten the rest of the curve."""
+    values = np.abs(np.concatenate(series))
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return
+    typical = float(np.percentile(values, 95.0))
+    if typical > 0 and float(values.max()) > 10.0 * typical:
+        from matplotlib.ticker import FuncFormatter, SymmetricalLogLocator
+
+        linthresh = float(10.0 ** np.ceil(np.log10(typical)))
+        ax.set_yscale("symlog", linthresh=linthresh)
+        # ticks at 0, +-linthresh and the decades beyond, written as plain numbers
+        ax.yaxis.set_major_locator(SymmetricalLogLocator(base=10.0, linthresh=linthresh))
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+
+
+def _figure_arms(results: Mapping[str, Any], path: Path, what: str) -> Path | None:
+    first = next(iter(results.values())).log
+    groups = {arm: joints for arm, joints in _arm_groups(first).items() if joints}
+    if not groups:
+        return None
+    units = first.meta.get("joint_units", {})
+    # per controller, one column per eta entry (the base's two unused)
+    series = {
+        name: np.column_stack([np.zeros((len(r.log), 2)), arm_error(r.log)])
+        if what == "errors"
+        else r.log.tau
+        for name, r in results.items()
+    }
+    rows = max(len(j) for j in groups.values())
+    fig, axes = plt.subplots(
+        rows,
+        len(groups),
+        figsize=(3.6 * len(groups) + 1.0, 1.7 * rows + 1.0),
+        sharex=True,
+        squeeze=False,
+    )
+    for col, (arm, joints) in enumerate(groups.items()):
+        for row in range(rows):
+            ax = axes[row, col]
+            if row >= len(joints):
+                ax.set_visible(False)
+                continue
+            joint = joints[row]
+            unit = units.get(joint, "rad")
+            for i, (name, r) in enumerate(results.items()):
+                y = series[name][:, list(r.log.meta["eta_names"]).index(joint)]
+                ax.plot(r.log.t, y, color=colour(name, i), lw=0.9, label=name)
+            if what == "errors":
+                ax.set_ylabel(f"z {joint} [{unit}]", fontsize=8)
+            else:
+                ax.set_ylabel(f"tau {joint} [{'N' if unit == 'm' else 'N m'}]", fontsize=8)
+            if what == "torques":
+                _effort_limit_lines(ax, results, list(first.meta["eta_names"]).index(joint))
+                _symlog_if_spiky(
+                    ax,
+                    [
+                        series[n][:, list(r.log.meta["eta_names"]).index(joint)]
+                        for n, r in results.items()
+                    ],
+                )
+            ax.grid(alpha=0.3)
+            ax.tick_params(labelsize=8)
+            if row == 0:
+                ax.set_title(f"arm {arm}", fontsize=10)
+            if row == len(joints) - 1:
+                ax.set_xlabel("t [s]")
+                ax.xaxis.set_tick_params(labelbottom=True)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(
+        "Arm joint tracking errors z = q - q_d"
+        if what == "errors"
+        else "Arm joint torques (inputs applied)"
+    )
+    return _save(fig, path)
+
+
+def figure_arm_errors(results: Mapping[str, Any], path: Path) -> Path | None:
+    """Per arm and joint, ``z = q - q_d`` for every controller; ``None`` without arms."""
+    return _figure_arms(results, path, "errors")
+
+
+def figure_arm_torques(results: Mapping[str, Any], path: Path) -> Path | None:
+    """Per arm and joint, the applied torque for every controller; ``None`` without arms."""
+    return _figure_arms(results, path, "torques")
+
+
+#: name -> (function, caption); a function returns None where the figure does not apply
+FIGURES = {
+    "xy": (figure_xy, "x-y paths of the platform against the reference"),
+    "sse": (figure_sse, "running SSE of the overall position and velocity errors"),
+    "effort": (figure_effort, "absolute magnitude sum of the applied torques"),
+    "performance": (figure_performance, "performance comparison (SSE and effort)"),
+    "errors": (figure_errors, "position errors e1, e2, e3"),
+    "velocities": (figure_velocities, "platform velocities"),
+    "torques": (figure_torques, "wheel torques"),
+    "sliding": (figure_sliding, "sliding surfaces"),
+    "arm_errors": (figure_arm_errors, "arm joint tracking errors z = q - q_d, per arm"),
+    "arm_torques": (figure_arm_torques, "arm joint torques, per arm"),
+}
+
+
+def all_figures(results: Mapping[str, Any], out: Path) -> dict[str, Path]:
+    """Write every figure that applies as ``out/<name>.png`` (no arm figures without arms).
+
+    ``results``: name -> :class:`~mmctrl.studies.experiment.RunResult`.
+    """
+    out = Path(out)
+    written: dict[str, Path] = {}
+    for key, (fn, _) in FIGURES.items():
+        path = fn(results, out / f"{key}.png")
+        if path is not None:
+            written[f"{key}.png"] = path
+    return written
