@@ -259,15 +259,15 @@ center = [0.0, 2.0]
 radius = 2.0
 speed = 0.4
 
-[reference.arms.torso_lift]
+[reference.arms.torso]
 offset = 0.1
 
-[reference.arms.shoulder_pan]
+[reference.arms.arm]
 offset = {pose}
 
 [initial]
 pose = [0.0, 0.0, 0.0]
-arms = {{ torso_lift = 0.1, shoulder_pan = {pose} }}
+arms = {{ torso = 0.1, arm = {pose} }}
 
 [[uncertainty]]
 time = 3.0
