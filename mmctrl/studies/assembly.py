@@ -23,7 +23,7 @@ import dataclasses
 import math
 import os
 import warnings
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -308,35 +308,51 @@ def _samples_csv(
     """A CSV of samples with a first line of column names (``t,J1,J2``): the names and
     the rows as an array; relative to the scenario file, confined and size-limited as
     :func:`_waypoints`."""
-    import csv
-
-    from ..limits import MAX_TRAJECTORY_ROWS
-
     text, real = _confined_input(scenario, c, name, key)
     header: list[str] = []
     rows: list[list[float]] = []
-    with real.open(newline="", encoding="utf-8", errors="replace") as fh:
-        for number, row in enumerate(csv.reader(fh), start=1):
-            cells = [cell.strip() for cell in row]
-            if not cells or not cells[0] or cells[0].startswith("#"):
-                continue
-            if not header:
-                header = cells
-                continue
-            if len(rows) >= MAX_TRAJECTORY_ROWS:
-                raise c.fail(key, f"{text}: more than {MAX_TRAJECTORY_ROWS} rows")
-            if len(cells) != len(header):
-                raise c.fail(
-                    key, f"{text} line {number}: {len(cells)} columns, {len(header)} named"
-                )
-            try:
-                values = [float(x) for x in cells]
-            except ValueError:
-                raise c.fail(key, f"{text} line {number}: not numbers: {row!r:.60}") from None
-            rows.append(values)
+    for number, cells, row in _csv_lines(real):
+        if not header:
+            header = cells
+            continue
+        _check_row_count(c, key, text, rows)
+        if len(cells) != len(header):
+            raise c.fail(key, f"{text} line {number}: {len(cells)} columns, {len(header)} named")
+        rows.append(_csv_numbers(c, key, text, number, cells, row))
     if len(rows) < 2:
         raise c.fail(key, f"{text}: fewer than 2 samples")
     return header, np.array(rows)
+
+
+def _csv_lines(real: Path) -> Iterator[tuple[int, list[str], list[str]]]:
+    """``(line number, stripped cells, raw row)`` of every line of the CSV file ``real``
+    that is neither blank nor a ``#`` comment."""
+    import csv
+
+    with real.open(newline="", encoding="utf-8", errors="replace") as fh:
+        for number, row in enumerate(csv.reader(fh), start=1):
+            cells = [cell.strip() for cell in row]
+            if cells and cells[0] and not cells[0].startswith("#"):
+                yield number, cells, row
+
+
+def _check_row_count(c: Checker, key: str, text: str, rows: list[list[float]]) -> None:
+    """Refuse one more row when ``rows`` holds :data:`mmctrl.limits.MAX_TRAJECTORY_ROWS`."""
+    from ..limits import MAX_TRAJECTORY_ROWS
+
+    if len(rows) >= MAX_TRAJECTORY_ROWS:
+        raise c.fail(key, f"{text}: more than {MAX_TRAJECTORY_ROWS} rows")
+
+
+def _csv_numbers(
+    c: Checker, key: str, text: str, number: int, cells: list[str], row: list[str]
+) -> list[float]:
+    """The ``cells`` of line ``number`` of the file ``text`` (scenario key ``key``) as
+    numbers, or one line naming the line (``row``: as read)."""
+    try:
+        return [float(x) for x in cells]
+    except ValueError:
+        raise c.fail(key, f"{text} line {number}: not numbers: {row!r:.60}") from None
 
 
 def _confined_input(scenario: Scenario, c: Checker, name: Any, key: str) -> tuple[str, Path]:
@@ -362,37 +378,25 @@ def _waypoints(scenario: Scenario, c: Checker, name: Any, time: str) -> list[np.
     ``x, y``; a first line of names (``t,x,y``) and ``#`` comment lines are skipped.
     Its size is checked before it is read (:data:`mmctrl.limits.MAX_TRAJECTORY_BYTES`,
     :data:`~mmctrl.limits.MAX_TRAJECTORY_ROWS`)."""
-    import csv
-
-    from ..limits import MAX_TRAJECTORY_ROWS
-
     key = "reference.base.file"
     text, real = _confined_input(scenario, c, name, key)
     wanted = ["t", "x", "y"] if time else ["x", "y"]
     rows: list[list[float]] = []
-    with real.open(newline="", encoding="utf-8", errors="replace") as fh:
-        for number, row in enumerate(csv.reader(fh), start=1):
-            cells = [cell.strip() for cell in row]
-            if not cells or not cells[0] or cells[0].startswith("#"):
-                continue
-            if not rows and [x.lower() for x in cells] == wanted:
-                continue  # the header line
-            if len(rows) >= MAX_TRAJECTORY_ROWS:
-                raise c.fail(key, f"{text}: more than {MAX_TRAJECTORY_ROWS} rows")
-            if len(cells) != len(wanted):
-                raise c.fail(
-                    key,
-                    f"{text} line {number}: expected {len(wanted)} columns "
-                    f"({', '.join(wanted)}{'; or give speed' if time else ''}), got "
-                    f"{len(cells)}",
-                )
-            try:
-                values = [float(x) for x in cells]
-            except ValueError:
-                raise c.fail(key, f"{text} line {number}: not numbers: {row!r:.60}") from None
-            if not all(math.isfinite(v) for v in values):
-                raise c.fail(key, f"{text} line {number}: not finite")
-            rows.append(values)
+    for number, cells, row in _csv_lines(real):
+        if not rows and [x.lower() for x in cells] == wanted:
+            continue  # the header line
+        _check_row_count(c, key, text, rows)
+        if len(cells) != len(wanted):
+            raise c.fail(
+                key,
+                f"{text} line {number}: expected {len(wanted)} columns "
+                f"({', '.join(wanted)}{'; or give speed' if time else ''}), got "
+                f"{len(cells)}",
+            )
+        values = _csv_numbers(c, key, text, number, cells, row)
+        if not all(math.isfinite(v) for v in values):
+            raise c.fail(key, f"{text} line {number}: not finite")
+        rows.append(values)
     if len(rows) < 2:
         raise c.fail(key, f"{text}: fewer than 2 waypoints")
     return list(np.array(rows).T)
