@@ -11,15 +11,12 @@ import os
 import re
 import socket
 import struct
-import subprocess
-import sys
 import threading
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-import psutil
 import pytest
+import test_trust_limits as trust_limits
 
 from mmctrl.cli import main
 from mmctrl.studies import assembly
@@ -31,26 +28,10 @@ SWEEP = ["sweep", "case-b", "--samples", "1", "--vary", "dt=uniform(0.001, 0.002
 
 
 def run_cli(args: list[str], cwd: Path, wall: float) -> tuple[int, str, float, int]:
-    """``mmctrl ARGS`` in a subprocess: exit code, stderr, wall time [s] and peak RSS
-    [bytes] (polled every 10 ms); a child still running at twice ``wall`` is killed."""
-    err = cwd / "stderr.txt"
-    start = time.perf_counter()
-    with err.open("w") as fh:
-        proc = psutil.Popen(
-            [sys.executable, "-m", "mmctrl.cli", *args],
-            stdout=subprocess.DEVNULL,
-            stderr=fh,
-            stdin=subprocess.DEVNULL,
-            cwd=cwd,
-        )
-        peak = 0
-        while proc.poll() is None:
-            with contextlib.suppress(psutil.Error):
-                peak = max(peak, proc.memory_info().rss)
-            if time.perf_counter() - start > 2 * wall:
-                proc.kill()
-            time.sleep(0.01)
-    return proc.returncode, err.read_text(), time.perf_counter() - start, peak
+    """``mmctrl ARGS`` in a subprocess (tests/test_trust_limits.py's runner): exit code,
+    stderr, wall time [s] and peak RSS [bytes]; a child still running at twice ``wall`` is
+    killed."""
+    return trust_limits.run_cli(args, cwd, kill_after=2 * wall)
 
 
 def assert_one_line(args: list[str], cwd: Path, wall: float, *needles: str) -> str:

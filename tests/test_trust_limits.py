@@ -64,9 +64,12 @@ def chain_urdf(path: Path, links: int) -> Path:
     return path
 
 
-def run_cli(args: list[str], cwd: Path) -> tuple[int, str, float, int]:
+def run_cli(
+    args: list[str], cwd: Path, kill_after: float = 3 * WALL_S
+) -> tuple[int, str, float, int]:
     """Run ``mmctrl`` in a subprocess: exit code, stderr, wall time [s], peak RSS [bytes]
-    (polled every 10 ms; a child killed at 3x the time budget fails the test)."""
+    (polled every 10 ms; a child still running after ``kill_after`` seconds, 3x the time
+    budget by default, is killed and fails the test)."""
     err = cwd / "stderr.txt"
     start = time.perf_counter()
     with err.open("w") as fh:
@@ -81,7 +84,7 @@ def run_cli(args: list[str], cwd: Path) -> tuple[int, str, float, int]:
         while proc.poll() is None:
             with contextlib.suppress(psutil.Error):
                 peak = max(peak, proc.memory_info().rss)
-            if time.perf_counter() - start > 3 * WALL_S:
+            if time.perf_counter() - start > kill_after:
                 proc.kill()
             time.sleep(0.01)
     wall = time.perf_counter() - start
