@@ -59,18 +59,10 @@ from ..kernels.ticks import common as tick
 from ..kernels.ticks import nn as nn_tick
 from ..model.dynamics import ReducedDynamics
 from ..signals.reference import ReferenceSample
+from . import saturation as sat
 from ._params import gain, integer, number
 from .base import Measurement
 from .kinematic import KinematicOutput
-from .saturation import (
-    MARGIN,
-    SaturationParams,
-    effort_vector,
-    project_ball,
-    reachable,
-    saturate,
-    saturation_deficit,
-)
 from .tracking import TrackingController, TrackingParams, Vec, frobenius, is_case_a, neutral_inertia
 
 _crba = pin.crba
@@ -84,7 +76,7 @@ def logistic(h: np.ndarray) -> np.ndarray:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class NNParams(SaturationParams, TrackingParams):
+class NNParams(sat.SaturationParams, TrackingParams):
     """Parameters of the Fierro-Lewis NN controller (see the module docstring).
 
     The saturation-aware fields (:class:`~.saturation.SaturationParams`): ``anti_windup``,
@@ -144,11 +136,11 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         assert p.hidden is not None
         self.hidden = p.hidden
         self.K4 = self._vector("K4", self.n, self.eta_description)
-        self.effort = effort_vector(p.effort_limit, self.n, f"actuator of {self.robot.name}")
+        self.effort = sat.effort_vector(p.effort_limit, self.n, f"actuator of {self.robot.name}")
         self.Bbar = np.array(self.nominal.Bbar, dtype=float)
-        g = reachable(self.Bbar, self.effort)
+        g = sat.reachable(self.Bbar, self.effort)
         self.weight_bound = (
-            p.weight_bound if p.weight_bound is not None else MARGIN * float(np.sqrt(g @ g))
+            p.weight_bound if p.weight_bound is not None else sat.MARGIN * float(np.sqrt(g @ g))
         )
 
     def _dims(self) -> dict[str, int]:
@@ -185,7 +177,7 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
             self.W += dt * W_dot
             self.V += dt * V_dot
             if self.params.anti_windup:  # projection (inactive inside the ball)
-                project_ball(self.W, self.weight_bound)
+                sat.project_ball(self.W, self.weight_bound)
 
     def _tick_inputs(self, eta: Vec, q: Vec) -> tuple[Vec, ...]:
         return (_crba(self._model, self._data, q),)
@@ -209,8 +201,8 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         xi = self.xi.copy()
         xi_dot = np.zeros(self.n)
         if p.anti_windup:  # the command saturated; e_s - xi drives the adaptation
-            tau, dtau, clipped = saturate(tau, self.effort)
-            xi_dot = -p.K_xi * xi - saturation_deficit(Mbar, self.Bbar, dtau, clipped)
+            tau, dtau, clipped = sat.saturate(tau, self.effort)
+            xi_dot = -p.K_xi * xi - sat.saturation_deficit(Mbar, self.Bbar, dtau, clipped)
         e_norm = frobenius(e)  # e-modification with the measured error (not e_s - xi)
         if p.anti_windup:
             e = e - xi

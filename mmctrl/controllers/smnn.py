@@ -93,18 +93,10 @@ from ..kernels.ticks import common as tick
 from ..kernels.ticks import smnn as smnn_tick
 from ..model.dynamics import ReducedDynamics
 from ..signals.reference import ReferenceSample
+from . import saturation as sat
 from ._params import choice, flag, gain, integer, number
 from .base import Measurement
 from .kinematic import KinematicOutput
-from .saturation import (
-    MARGIN,
-    SaturationParams,
-    effort_vector,
-    project_ball,
-    reachable,
-    saturate,
-    saturation_deficit,
-)
 from .tracking import (
     TrackingController,
     TrackingParams,
@@ -156,7 +148,7 @@ def rbf_layer(
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class SMNNParams(SaturationParams, TrackingParams):
+class SMNNParams(sat.SaturationParams, TrackingParams):
     """Parameters of SMNN (and, with ``k_v``, of HSMNN); see the module docstring.
 
     The saturation-aware fields (:class:`~.saturation.SaturationParams`: ``anti_windup``,
@@ -234,13 +226,13 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
     def _saturation_setup(self) -> None:
         """The effort limits, ``Bbar`` and the projection bounds (:mod:`.saturation`)."""
         p = self.params
-        self.effort = effort_vector(p.effort_limit, self.n, f"actuator of {self.robot.name}")
+        self.effort = sat.effort_vector(p.effort_limit, self.n, f"actuator of {self.robot.name}")
         self.Bbar = np.array(self.nominal.Bbar, dtype=float)
         robot = self.robot
         Mbar0 = self.nominal.mass(robot.configuration(robot.neutral_coordinates()))
-        a = reachable(np.linalg.solve(Mbar0, self.Bbar), self.effort)
-        self.weight_bound = np.full(self.n, p.weight_bound) if p.weight_bound else MARGIN * a
-        self.psi_max = p.psi_max if p.psi_max is not None else MARGIN * float(np.min(a))
+        a = sat.reachable(np.linalg.solve(Mbar0, self.Bbar), self.effort)
+        self.weight_bound = np.full(self.n, p.weight_bound) if p.weight_bound else sat.MARGIN * a
+        self.psi_max = p.psi_max if p.psi_max is not None else sat.MARGIN * float(np.min(a))
 
     def _dims(self) -> dict[str, int]:
         return {"hidden": self.hidden}
@@ -316,7 +308,7 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
         self.psi = self.psi + dt * dpsi
         if self.params.anti_windup:  # projection (inactive inside the balls)
             for row, bound in zip(self.W, self.weight_bound.tolist()):
-                project_ball(row, bound)
+                sat.project_ball(row, bound)
 
     def _run_tick(self, dt: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:
         # the base class's tick with its _tick_inputs written out (this runs once per control
@@ -351,8 +343,8 @@ class SMNN(TrackingController, name="smnn", params=SMNNParams, tick=smnn_tick.SP
         xi = self.xi.copy()
         z, dxi, clipped = S, np.zeros(self.n), False
         if p.anti_windup:  # the command saturated; z = S - xi drives the adaptation
-            tau, dtau, clipped = saturate(tau, self.effort)
-            du = saturation_deficit(Mbar, self.Bbar, dtau, clipped)
+            tau, dtau, clipped = sat.saturate(tau, self.effort)
+            du = sat.saturation_deficit(Mbar, self.Bbar, dtau, clipped)
             z = S - xi
             dxi = -p.K_xi * xi - du
 

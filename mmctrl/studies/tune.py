@@ -1235,19 +1235,11 @@ def _write_report(
     figure: Path | None,
 ) -> dict[str, Path]:
     from ..outputs import atomic_write_text
-    from ..reports.document import (
-        Block,
-        Figure,
-        Heading,
-        Paragraph,
-        Table,
-        render_html,
-        render_markdown,
-    )
+    from ..reports import document
     from .sweep.report import report_opening
 
     runs = int(summary["train"])
-    doc: list[Block] = report_opening(
+    doc: list[document.Block] = report_opening(
         f"Tuning: {summary['scenario']}",
         "Objective ",
         str(summary["objective"]),
@@ -1256,8 +1248,8 @@ def _write_report(
         "whose runs all finished (then by its failed runs and the mean over its finished ones).",
     )
     doc += [
-        Heading(2, "Best against default gains"),
-        Table(
+        document.Heading(2, "Best against default gains"),
+        document.Table(
             [["controller", "trials", "default objective", "best objective", "selected"]]
             + [
                 [
@@ -1270,8 +1262,8 @@ def _write_report(
                 for name, c in summary["controllers"].items()
             ]
         ),
-        Heading(2, "Tuned gains"),
-        Table(
+        document.Heading(2, "Tuned gains"),
+        document.Table(
             [["controller", "gain", "tuned", "searched"]]
             + [
                 [
@@ -1289,12 +1281,12 @@ def _write_report(
     heldout = summary.get("heldout")
     if heldout is not None:
         doc += [
-            Heading(2, "Held out"),
-            Paragraph(
+            document.Heading(2, "Held out"),
+            document.Paragraph(
                 f"{heldout['samples']} fresh samples (seed {heldout['seed']}), the tuned and "
                 "the shipped gains on each (folders heldout-tuned and heldout-default)."
             ),
-            Table(
+            document.Table(
                 [["controller", "default objective", "tuned objective", "paired comparison"]]
                 + [
                     [
@@ -1312,7 +1304,9 @@ def _write_report(
             ),
         ]
     if figure is not None:
-        doc.append(Figure("best objective against trials", figure, "figures/tuning_curve.png"))
-    files = {"report.html": atomic_write_text(out / "report.html", render_html(doc))}
-    files["report.md"] = atomic_write_text(out / "report.md", render_markdown(doc))
+        doc.append(
+            document.Figure("best objective against trials", figure, "figures/tuning_curve.png")
+        )
+    files = {"report.html": atomic_write_text(out / "report.html", document.render_html(doc))}
+    files["report.md"] = atomic_write_text(out / "report.md", document.render_markdown(doc))
     return files
