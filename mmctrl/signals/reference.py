@@ -518,13 +518,14 @@ class ArmSinusoids:
 class ArmSplines:
     """Arm references from samples: the joints ``columns`` (indices into the arm joints,
     eta order) follow cubic splines through ``(t_i, values_i)`` (C2, scipy's
-    :class:`~scipy.interpolate.CubicSpline`, not-a-knot ends), the others ``rest``.
+    :class:`~scipy.interpolate.CubicSpline`, not-a-knot ends), the others ``rest`` (a
+    sinusoid or, for the IK layer's joints over ``reference.arms_file``, other splines).
 
     ``values``: one row per time, one column per entry of ``columns``; between ``t_0`` and
     the last time only (clamped outside).
     """
 
-    rest: ArmSinusoids
+    rest: ArmSinusoids | ArmSplines
     columns: tuple[int, ...]
     t: tuple[float, ...]
     values: tuple[tuple[float, ...], ...]

@@ -35,6 +35,7 @@ from ..model.robot import Robot, load_robot_spec
 from ..plants.actuators import Actuators
 from ..plants.reduced import Plant, TruePlant, UncertaintyEvent
 from ..plants.sensors import BLOCK, Sensors
+from ..signals.ee import CirclePath, EEPath, LinePath, PathTask, WaypointPath
 from ..signals.reference import (
     ArmSinusoids,
     ArmSplines,
@@ -45,7 +46,7 @@ from ..signals.reference import (
     Reference,
     Waypoints,
 )
-from .scenario import Checker, Scenario, event_limit_notes, keys_under
+from .scenario import EE_SETTLE, Checker, Scenario, event_limit_notes, keys_under
 
 __all__ = [
     "Built",
@@ -75,6 +76,9 @@ class Built:
     coords0: np.ndarray
     eta0: np.ndarray
     events: tuple[UncertaintyEvent, ...]
+    #: the end-effector tasks (``[reference.ee.NAME]``); their joints' references in
+    #: ``reference`` are the IK layer's (:mod:`mmctrl.signals.ik`)
+    ee_tasks: tuple[PathTask, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -264,8 +268,18 @@ def build(scenario: Scenario, robot: Robot | None = None, *, visuals: bool = Fal
                 f"the samples end at t = {arms.end:g} s, before the scenario's duration "
                 f"{scenario.duration:g} s",
             )
-    reference = Reference(base_ref, arms)
     ramp = float(t["reference"].get("ramp", 0.0))
+    ee_tasks = _ee_tasks(scenario, c, robot, base_ref, coords, ramp)
+    if ee_tasks:
+        from ..signals.ik import UnreachableTarget, ee_arm_references
+
+        try:
+            arms = ee_arm_references(robot, base_ref, arms, ee_tasks, coords, scenario.duration)
+        except UnreachableTarget as exc:
+            raise c.fail(f"reference.ee.{exc.task}", str(exc)) from None
+        except MmctrlError as exc:
+            raise c.fail("reference.ee", str(exc)) from None
+    reference = Reference(base_ref, arms)
     if ramp > 0.0:  # brought up from rest (reference.Ramped)
         reference = Ramped(base_ref, reference.arms, ramp)
     eta0 = np.zeros(robot.n)
@@ -299,7 +313,118 @@ def build(scenario: Scenario, robot: Robot | None = None, *, visuals: bool = Fal
             check_wheel_mass(robot, mujoco_settings(scenario).wheel_mass)
         except MmctrlError as exc:
             raise c.fail("plant.mujoco.wheel_mass", str(exc).split("wheel_mass: ", 1)[-1]) from None
-    return Built(robot, reference, coords, eta0, tuple(events))
+    return Built(robot, reference, coords, eta0, tuple(events), ee_tasks)
+
+
+def _ee_tasks(
+    scenario: Scenario,
+    c: Checker,
+    robot: Robot,
+    base: Any,
+    coords0: np.ndarray,
+    ramp: float,
+) -> tuple[PathTask, ...]:
+    """The ``[reference.ee.NAME]`` tasks of ``scenario`` on ``robot``: the frame checked,
+    its joints (its chain's arm joints without a reference of their own), the path, the
+    held orientation (the frame's at ``coords0``, in the world or in the base frame)."""
+    import pinocchio as pin
+
+    from ..errors import did_you_mean
+
+    tables = scenario.table["reference"].get("ee", {})
+    if not tables:
+        return ()
+    model = robot.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, robot.configuration(coords0))
+    own = {j for arm in scenario.table["reference"].get("arms", {}) for j in robot.arms[arm]}
+    own |= _arms_file_joints(scenario, c, robot)
+    frames = [f.name for f in model.frames]
+    root = model.jointPlacements[1]
+    tasks = []
+    for name, spec in tables.items():
+        key = f"reference.ee.{name}"
+        frame = spec["frame"]
+        if not model.existFrame(frame):
+            raise c.fail(
+                f"{key}.frame",
+                f"no frame {frame!r} on {robot.name}{did_you_mean(frame, frames)}",
+            )
+        fid = model.getFrameId(frame)
+        chain, joint = [], model.frames[fid].parentJoint
+        while joint > 1:
+            chain.append(model.names[joint])
+            joint = model.parents[joint]
+        arm_chain = [j for j in robot.arm_joints if j in chain]
+        joints = tuple(j for j in arm_chain if j not in own)
+        if not joints:
+            why = (
+                f"its chain's arm joints ({', '.join(arm_chain)}) all have a reference of "
+                "their own ([reference.arms] or reference.arms_file)"
+                if arm_chain
+                else "its chain holds no arm joint"
+            )
+            raise c.fail(f"{key}.frame", f"frame {frame!r} has no joint to move: {why}")
+        relative_to = spec.get("relative_to", "world")
+        rotation = None
+        if spec.get("orientation", "hold") == "hold":
+            rotation = np.array(data.oMf[fid].rotation)
+            if relative_to == "base":
+                rotation = np.array(data.oMi[1].rotation).T @ rotation
+        path = _ee_path(scenario, c, key, spec)
+        try:
+            tasks.append(
+                PathTask(
+                    name,
+                    frame,
+                    joints,
+                    float(spec.get("settle", EE_SETTLE)),
+                    path,
+                    relative_to,
+                    base,
+                    (np.array(root.rotation), np.array(root.translation)),
+                    rotation,
+                    ramp,
+                )
+            )
+        except MmctrlError as exc:
+            raise c.fail(key, str(exc)) from None
+    return tuple(tasks)
+
+
+def _ee_path(scenario: Scenario, c: Checker, key: str, spec: Mapping[str, Any]) -> EEPath:
+    """The path of one ``[reference.ee.NAME]`` table (validated by the scenario)."""
+    kind = spec["type"]
+    if kind == "circle":
+        return CirclePath(
+            tuple(c.vector(spec["center"], f"{key}.center", 3)),  # type: ignore[arg-type]
+            float(spec["radius"]),
+            float(spec["speed"]),
+            tuple(c.vector(spec["normal"], f"{key}.normal", 3)),  # type: ignore[arg-type]
+        )
+    if kind == "line":
+        return LinePath(
+            tuple(c.vector(spec["start"], f"{key}.start", 3)),  # type: ignore[arg-type]
+            tuple(c.vector(spec["end"], f"{key}.end", 3)),  # type: ignore[arg-type]
+            float(spec["speed"]),
+        )
+    if "file" in spec:
+        rows = _point_rows(scenario, c, spec["file"], f"{key}.file", ["t", "x", "y", "z"], "")
+        points = np.array(rows).T
+        if not np.all(np.diff(points[:, 0]) > 0):
+            raise c.fail(f"{key}.file", f"{spec['file']}: the times must strictly increase")
+    else:
+        points = np.array(spec["points"], dtype=float)
+    return WaypointPath(tuple(tuple(row) for row in points.tolist()))  # type: ignore[misc]
+
+
+def _arms_file_joints(scenario: Scenario, c: Checker, robot: Robot) -> set[str]:
+    """The joints ``reference.arms_file`` names (they have a reference of their own)."""
+    name = scenario.table["reference"].get("arms_file")
+    if name is None:
+        return set()
+    names, _ = _samples_csv(scenario, c, name, "reference.arms_file")
+    return set(names[1:])
 
 
 def _samples_csv(
@@ -378,9 +503,18 @@ def _waypoints(scenario: Scenario, c: Checker, name: Any, time: str) -> list[np.
     ``x, y``; a first line of names (``t,x,y``) and ``#`` comment lines are skipped.
     Its size is checked before it is read (:data:`mmctrl.limits.MAX_TRAJECTORY_BYTES`,
     :data:`~mmctrl.limits.MAX_TRAJECTORY_ROWS`)."""
-    key = "reference.base.file"
-    text, real = _confined_input(scenario, c, name, key)
     wanted = ["t", "x", "y"] if time else ["x", "y"]
+    return _point_rows(
+        scenario, c, name, "reference.base.file", wanted, "; or give speed" * bool(time)
+    )
+
+
+def _point_rows(
+    scenario: Scenario, c: Checker, name: Any, key: str, wanted: list[str], hint: str
+) -> list[np.ndarray]:
+    """The columns ``wanted`` of the CSV file ``name`` (scenario key ``key``), confined
+    and size-limited as :func:`_waypoints`; ``hint`` ends the wrong-column-count error."""
+    text, real = _confined_input(scenario, c, name, key)
     rows: list[list[float]] = []
     for number, cells, row in _csv_lines(real):
         if not rows and [x.lower() for x in cells] == wanted:
@@ -390,7 +524,7 @@ def _waypoints(scenario: Scenario, c: Checker, name: Any, time: str) -> list[np.
             raise c.fail(
                 key,
                 f"{text} line {number}: expected {len(wanted)} columns "
-                f"({', '.join(wanted)}{'; or give speed' if time else ''}), got "
+                f"({', '.join(wanted)}{hint}), got "
                 f"{len(cells)}",
             )
         values = _csv_numbers(c, key, text, number, cells, row)
@@ -412,9 +546,17 @@ def _arm_indices(
 
 
 # ------------------------------------------------------------- 3. the controller
-def make_controller(scenario: Scenario, name: str, nominal: ReducedDynamics) -> Any:
+def make_controller(
+    scenario: Scenario,
+    name: str,
+    nominal: ReducedDynamics,
+    ee_tasks: tuple[PathTask, ...] = (),
+) -> Any:
     """The controller ``name`` of ``scenario``'s ``[controllers]``, on the ``nominal`` model
-    (the scenario's ``seed`` is its seed unless its table gives one)."""
+    (the scenario's ``seed`` is its seed unless its table gives one); a controller class
+    with ``takes_ee_tasks = True`` (``qp``) gets the scenario's end-effector tasks
+    ``ee_tasks`` (:attr:`Built.ee_tasks`) as its ``ee_tasks`` keyword, every controller
+    the IK layer's joint references (in the reference it tracks)."""
     from ..controllers import CONTROLLERS
     from ..controllers import make_controller as make
 
@@ -428,6 +570,8 @@ def make_controller(scenario: Scenario, name: str, nominal: ReducedDynamics) -> 
         effort = make_actuators(scenario, nominal.robot).effort.tolist()
         params["effort_limit"] = [None if math.isinf(e) else e for e in effort]
     try:
+        if entry is not None and getattr(entry[0], "takes_ee_tasks", False):
+            return entry[0](nominal, entry[1].from_mapping(params), ee_tasks=tuple(ee_tasks))
         return make(name, nominal, **params)
     except MmctrlError as exc:
         raise scenario.controller_error(name, exc) from None
@@ -522,7 +666,7 @@ def assemble(scenario: Scenario, name: str, *, built: Built | None = None) -> Pa
     bit."""
     built = build(scenario) if built is None else built
     nominal = ReducedDynamics(built.robot)  # the controller's model: never the plant's
-    controller = make_controller(scenario, name, nominal)
+    controller = make_controller(scenario, name, nominal, built.ee_tasks)
     plant = make_plant(scenario, built)
     return Parts(
         built,

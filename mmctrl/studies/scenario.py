@@ -110,6 +110,7 @@ else:  # pragma: no cover
 
 __all__ = [
     "BUILTIN_SCENARIOS",
+    "EE_SETTLE",
     "Checker",
     "NUMERIC_KEYS",
     "PLANT_ENGINES",
@@ -183,6 +184,14 @@ NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
     "reference.arms.*.amplitude": (ANY, "either"),
     "reference.arms.*.frequency": (ANY, "either"),
     "reference.arms.*.phase": (ANY, "either"),
+    "reference.ee.*.center": (ANY, "vector"),  # [x, y, z] [m]
+    "reference.ee.*.radius": (LENGTH, "scalar"),
+    "reference.ee.*.speed": (POSITIVE, "scalar"),
+    "reference.ee.*.normal": (ANY, "vector"),  # and not zero
+    "reference.ee.*.start": (ANY, "vector"),
+    "reference.ee.*.end": (ANY, "vector"),  # and not the start
+    "reference.ee.*.points.*": (ANY, "vector"),  # [t, x, y, z] rows, t increasing
+    "reference.ee.*.settle": (NON_NEGATIVE, "scalar"),
     "initial.pose": (ANY, "vector"),
     "initial.arms.*": (ANY, "either"),
     "initial.velocity": (ANY, "vector"),
@@ -406,6 +415,21 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "reference.arms.*.frequency",
     "reference.arms.*.phase",
     "reference.arms_file",
+    "reference.ee",
+    "reference.ee.*",
+    "reference.ee.*.frame",
+    "reference.ee.*.type",
+    "reference.ee.*.center",
+    "reference.ee.*.radius",
+    "reference.ee.*.speed",
+    "reference.ee.*.normal",
+    "reference.ee.*.start",
+    "reference.ee.*.end",
+    "reference.ee.*.points",
+    "reference.ee.*.file",
+    "reference.ee.*.relative_to",
+    "reference.ee.*.orientation",
+    "reference.ee.*.settle",
     # [initial]
     "initial",
     "initial.pose",
@@ -502,12 +526,24 @@ _BASE_TYPES = {
     "waypoints": (("file",), ("speed",)),
 }
 _ARM_REF = keys_under("reference.arms.*")
+#: reference.ee.NAME types: (required keys, optional keys) besides the common ones
+_EE_TYPES = {
+    "circle": (("center", "radius", "speed", "normal"), ()),
+    "line": (("start", "end", "speed"), ()),
+    "waypoints": ((), ("points", "file")),
+}
+_EE_COMMON = ("frame", "type", "relative_to", "orientation", "settle")
+#: ``[reference.ee.NAME] settle`` [s]: the time before an end-effector task's errors count
+EE_SETTLE = 2.0
 _INITIAL = keys_under("initial")
 _EVENT = keys_under("uncertainty[]")
 _REPORT = keys_under("report")
 # : the keys of one [[report.study]] table (checked by
 # :func:`mmctrl.studies.parameter.parse_studies`)
 STUDY_KEYS = keys_under("report.study[]")
+assert {k for r, o in _EE_TYPES.values() for k in (*r, *o)} | set(_EE_COMMON) == set(
+    keys_under("reference.ee.*")
+)
 assert {k for r, o in _BASE_TYPES.values() for k in (*r, *o)} == set(
     keys_under("reference.base")
 ) - {"type"}
@@ -713,6 +749,9 @@ class Scenario:
         if "arms" in ref:
             for arm, spec in c.table(ref["arms"], "reference.arms", None).items():
                 c.table(spec, f"reference.arms.{arm}", _ARM_REF)
+        if "ee" in ref:
+            for task, spec in c.table(ref["ee"], "reference.ee", None).items():
+                self._check_ee(c, f"reference.ee.{task}", spec)
         initial = c.table(t["initial"], "initial", _INITIAL, ("pose",))
         c.vector(initial["pose"], "initial.pose", 3)
         if "arms" in initial:
@@ -751,6 +790,51 @@ class Scenario:
                 f"more than 2^53 (= {MAX_STEPS:.3g}) can be counted",
             )
         self._check_controllers(c, controllers)
+
+    def _check_ee(self, c: Checker, key: str, value: Any) -> None:
+        """One ``[reference.ee.NAME]`` table: keys by type, texts, vector sizes and the
+        waypoint rows (the frame and the joints: :func:`mmctrl.studies.assembly.build`,
+        against the robot; the other numbers: the :data:`NUMERIC_KEYS` loop)."""
+        spec = c.table(value, key, keys_under("reference.ee.*"), ("frame", "type"))
+        c.text(spec["frame"], f"{key}.frame")
+        kind = c.text(spec["type"], f"{key}.type", list(_EE_TYPES))
+        required, optional = _EE_TYPES[kind]
+        c.table(spec, key, (*_EE_COMMON, *required, *optional), required)
+        if "relative_to" in spec:
+            c.text(spec["relative_to"], f"{key}.relative_to", ("world", "base"))
+        if "orientation" in spec:
+            c.text(spec["orientation"], f"{key}.orientation", ("hold", "free"))
+        for name in ("center", "normal", "start", "end"):
+            if name in spec:
+                vector = c.vector(spec[name], f"{key}.{name}", 3)
+                if name == "normal" and not np.any(vector != 0.0):
+                    raise c.fail(f"{key}.normal", "must not be zero")
+        if kind == "line" and list(spec["start"]) == list(spec["end"]):
+            raise c.fail(f"{key}.end", "must differ from start")
+        if kind == "waypoints":
+            if ("points" in spec) == ("file" in spec):
+                raise c.fail(key, "give points = [[t, x, y, z], ...] or file (one of the two)")
+            if "file" in spec:
+                c.text(spec["file"], f"{key}.file")
+            else:
+                self._check_ee_points(c, f"{key}.points", spec["points"])
+
+    def _check_ee_points(self, c: Checker, key: str, points: Any) -> None:
+        """``points = [[t, x, y, z], ...]``: 2 rows or more (at most
+        :data:`mmctrl.limits.MAX_TRAJECTORY_ROWS`), of 4 numbers, times strictly increasing."""
+        from ..limits import MAX_TRAJECTORY_ROWS
+
+        if not isinstance(points, list) or len(points) < 2:
+            raise c.fail(key, "must be a list of 2 or more [t, x, y, z] rows")
+        if len(points) > MAX_TRAJECTORY_ROWS:
+            raise c.fail(key, f"more than {MAX_TRAJECTORY_ROWS} rows")
+        times = [float(c.vector(row, f"{key}[{i}]", 4)[0]) for i, row in enumerate(points)]
+        for i in range(1, len(times)):
+            if not times[i] > times[i - 1]:
+                raise c.fail(
+                    f"{key}[{i}]",
+                    f"t = {times[i]:g} s must be after the previous row's {times[i - 1]:g} s",
+                )
 
     def _check_plant(self, c: Checker, value: Any) -> None:
         """``[plant.actuators]`` and ``[plant.sensors]``: keys and types (numbers: the
