@@ -124,13 +124,15 @@ CIRCLE = {
 
 
 def _table(**ee: Any) -> dict[str, Any]:
-    """case-a shortened to 1.5 s, the left arm on its sinusoid, ``ee`` its EE tasks."""
+    """case-a shortened to 1.5 s, from the reference's start without uncertainty, the left
+    arm on its sinusoid, ``ee`` its EE tasks."""
     table = copy.deepcopy(load_scenario("case-a").table)
     table["duration"] = 1.5
     table["uncertainty"] = []
     table["reference"]["ramp"] = 0.5
     del table["reference"]["arms"]["right"]
     table["initial"]["arms"] = {"right": [-0.6, -1.0], "left": -1.0}
+    table["initial"]["pose"] = [2.0, 0.0, 0.0]  # the reference's start
     table["reference"]["ee"] = ee
     return table
 
@@ -325,3 +327,92 @@ def test_make_controller_passes_ee_tasks_to_classes_that_take_them(built, monkey
     assert made.ee_tasks == built.ee_tasks and made.ee_tasks[0].name == "pen"
     ctc = assembly.make_controller(scenario, "ctc", nominal, built.ee_tasks)
     assert not hasattr(ctc, "ee_tasks")
+
+
+# ------------------------------------------------- metrics, figures, replays
+
+
+@pytest.fixture(scope="module")
+def ctc_run(built):
+    from mmctrl.studies.experiment import run_controller
+
+    scenario = _scenario(pen=CIRCLE)
+    return run_controller(scenario, "ctc", built=built)
+
+
+def test_ee_metrics_are_the_frames_error_after_the_settle_time(built, ctc_run):
+    """The EE metrics: forward kinematics of the logged coordinates against the task's
+    reference at the logged times, from the settle time on; the worst task at the top
+    level; the summary (``--json``) carries both."""
+    from mmctrl.sim.metrics import EE_METRICS, ee_metrics
+    from mmctrl.studies.experiment import summary
+
+    (task,) = built.ee_tasks
+    log, m = ctc_run.log, ctc_run.metrics
+    assert log.status == "ok"
+    robot, model = built.robot, built.robot.model
+    data = model.createData()
+    frame = model.getFrameId(task.frame)
+    error = []
+    for coords in log.coords:
+        pin.framesForwardKinematics(model, data, robot.configuration(coords))
+        error.append(data.oMf[frame].translation.copy())
+    error = np.linalg.norm(np.array(error) - task.positions(log.t), axis=1)
+    after = log.t >= task.settle
+    assert m["ee"]["pen"]["ee_max_position_error"] == pytest.approx(error[after].max())
+    assert m["ee"]["pen"]["ee_final_position_error"] == pytest.approx(error[-1])
+    assert m["ee"]["pen"]["ee_sse_position"] == pytest.approx(
+        np.trapezoid(error[after] ** 2, log.t[after])
+    )
+    assert error[after].max() < error.max()  # the start is off the path: settle matters
+    for key in EE_METRICS:
+        assert m[key] == m["ee"]["pen"][key]
+    assert m["ee_max_position_error"] < 0.05  # CTC with the IK layer on the nominal plant
+    out = summary(_scenario(pen=CIRCLE), {"ctc": ctc_run})["controllers"]["ctc"]
+    assert out["ee"] == m["ee"] and out["ee_max_position_error"] == m["ee_max_position_error"]
+    two = copy.deepcopy(log)
+    two.meta["ee_tasks"]["tray"] = dict(two.meta["ee_tasks"]["pen"])
+    for what in ("position", "reference"):
+        two.signals[f"ee.tray.{what}"] = log.signals[f"ee.pen.{what}"] + 0.5 * (what == "position")
+    worst = ee_metrics(two)
+    assert worst["ee_final_position_error"] == worst["ee"]["tray"]["ee_final_position_error"]
+    assert worst["ee_final_position_error"] > 0.4
+    plain = assembly.build(
+        Scenario.from_dict({**_table(), "reference": {**_table()["reference"], "ee": {}}})
+    )
+    assert not plain.ee_tasks
+    assert "ee" not in ee_metrics(copy.deepcopy(log).__class__(**{**vars(log), "meta": {}}))
+
+
+def test_ee_figure_and_replay_line(tmp_path, built, ctc_run, monkeypatch):
+    """A figure per end effector (``ee_<name>.png``, beside the others: they are skipped
+    here) and the reference path drawn in the replay as a line."""
+    from mmctrl.reports import plotting
+    from mmctrl.viz.replay import ReplayRobot, build_replay
+
+    monkeypatch.setattr(plotting, "FIGURES", {})
+    written = plotting.all_figures({"ctc": ctc_run}, tmp_path)
+    assert "ee_pen.png" in written and (tmp_path / "ee_pen.png").stat().st_size > 1000
+    log = ctc_run.log
+    idx = np.arange(0, len(log.t), 100)
+    robot = assembly.load_robot(_scenario(pen=CIRCLE), visuals=True)
+    scene = ReplayRobot(
+        label="ctc",
+        model=robot.model,
+        visual_model=robot.visual_model,
+        t=log.t[idx],
+        q=np.array([robot.configuration(c) for c in log.coords[idx]]),
+        ee_references={"pen": log.signals["ee.pen.reference"][idx]},
+    )
+    commands = build_replay(scene, fps=10.0).recorder.window.commands
+    lines = [c for c in commands if c["type"] == "set_object" and "overlays/ee" in c["path"]]
+    assert len(lines) == 1 and lines[0]["object"]["object"]["type"] == "Line"
+    with pytest.raises(ValueError, match="ee_references"):
+        ReplayRobot(
+            label="x",
+            model=robot.model,
+            visual_model=robot.visual_model,
+            t=log.t[idx],
+            q=scene.q,
+            ee_references={"pen": np.zeros((2, 3))},
+        )

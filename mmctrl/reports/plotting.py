@@ -4,7 +4,8 @@ The paper's Fig. 3 (Case A) is ``xy``, ``sse`` and ``effort``; its Fig. 4 (Case 
 ``xy``, ``performance``, ``errors``, ``velocities``, ``torques`` and ``sliding``.
 ``arm_errors`` and ``arm_torques`` show every arm joint (one column per arm); a robot
 without arms has neither (the function returns ``None`` and writes nothing).
-Every function reads logs only.
+``ee_<name>`` (:func:`figure_ee`) shows each end-effector task. Every function reads
+logs only.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from ..outputs import atomic_path  # noqa: E402
 from ..sim.metrics import (  # noqa: E402
     arm_error,
     cumulative,
+    ee_signal,
     effort_rate,
     platform_error,
     position_error,
@@ -30,7 +32,7 @@ from ..sim.metrics import (  # noqa: E402
 )
 from .palette import controller_colour  # noqa: E402
 
-__all__ = ["FIGURES", "all_figures"]
+__all__ = ["FIGURES", "all_figures", "ee_figure_name", "figure_ee"]
 
 colour = controller_colour
 
@@ -337,6 +339,57 @@ FIGURES = {
 }
 
 
+def ee_figure_name(name: str) -> str:
+    """The file of end-effector task ``name``'s figure: ``ee_<name>.png``, every character
+    but letters, digits, ``-`` and ``_`` replaced by ``_``."""
+    return (
+        "ee_"
+        + "".join(ch if ch.isascii() and (ch.isalnum() or ch in "-_") else "_" for ch in name)
+        + ".png"
+    )
+
+
+def figure_ee(results: Mapping[str, Any], name: str, path: Path) -> Path | None:
+    """End-effector task ``name``: its frame's world position (x, y, z, by forward
+    kinematics of the logged coordinates) for every controller against its reference
+    (black, dashed), and the distance between the two, from the settle time on (a dotted
+    line), written to ``path``; ``None`` when no log of ``results`` (name -> run) holds
+    the task."""
+    runs = {k: r for k, r in results.items() if ee_signal(name, "position") in r.log.signals}
+    if not runs:
+        return None
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    first = next(iter(runs.values())).log
+    reference = first.signals[ee_signal(name, "reference")]
+    spec = first.meta["ee_tasks"][name]
+    for j, axis in enumerate("xyz"):
+        axes[0].plot(first.t, reference[:, j], "k--", lw=1.0, label="reference" if j == 0 else None)
+        axes[0].annotate(axis, (first.t[-1], reference[-1, j]), fontsize=8)
+    for i, (controller, r) in enumerate(runs.items()):
+        position = r.log.signals[ee_signal(name, "position")]
+        ref = r.log.signals[ee_signal(name, "reference")]
+        for j in range(3):
+            axes[0].plot(
+                r.log.t,
+                position[:, j],
+                color=colour(controller, i),
+                lw=1.0,
+                label=controller if j == 0 else None,
+            )
+        error = np.linalg.norm(position - ref, axis=1)
+        axes[1].plot(r.log.t, error, color=colour(controller, i), lw=1.0, label=controller)
+    axes[1].axvline(float(spec["settle"]), color="0.5", ls=":", lw=1.0, label="settle")
+    axes[1].set_yscale("log")
+    axes[0].set_ylabel("position x, y, z [m]")
+    axes[1].set_ylabel("|p - p_ref| [m]")
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title(f"end effector {name} ({spec['frame']}) against its reference")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="best")
+    return _save(fig, path)
+
+
 def all_figures(results: Mapping[str, Any], out: Path) -> dict[str, Path]:
     """Write every figure that applies as ``out/<name>.png`` (no arm figures without arms).
 
@@ -348,4 +401,12 @@ def all_figures(results: Mapping[str, Any], out: Path) -> dict[str, Path]:
         path = fn(results, out / f"{key}.png")
         if path is not None:
             written[f"{key}.png"] = path
+    tasks: dict[str, Any] = {}
+    for r in results.values():
+        tasks.update(r.log.meta.get("ee_tasks") or {})
+    for name in tasks:  # one figure per end-effector task
+        file = ee_figure_name(name)
+        path = figure_ee(results, name, out / file)
+        if path is not None:
+            written[file] = path
     return written

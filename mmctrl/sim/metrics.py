@@ -41,6 +41,16 @@ the run's status): ``max_slip`` [m/s], the largest slip speed of a driving wheel
 ``liftoff_time``, the fraction of the logged ticks with a driving wheel off the ground;
 ``max_tilt`` [rad], the largest ``|roll|`` or ``|pitch|`` of the base.
 
+End-effector metrics, of a run of a scenario with end-effector tasks (``[reference.ee]``;
+:func:`ee_metrics`, :data:`EE_METRICS`, of the signals :func:`record_ee` adds to the log):
+the frame's position by forward kinematics of the logged coordinates on the robot's
+model, its error ``e_ee = |p(t) - p_ref(t)|`` [m] against the task's reference, from the
+task's settle time on:
+``ee_sse_position = int e_ee^2 dt`` (trapezoidal, over the logged ticks from the settle
+time), ``ee_final_position_error = e_ee(t_end)``, ``ee_max_position_error = max e_ee``;
+per task under ``ee`` (task name -> those three), and the worst over the tasks under the
+same names at the top level. Scored metrics: ``None`` unless the run finished.
+
 Every run also carries ``status`` (``"ok"``, ``"diverged"``, ``"tipped"`` (the base of a
 contact plant tipped over); ``"interrupted"`` for a run a
 Ctrl-C stopped, see :func:`not_run`), ``t_end`` (the last logged time [s]) and ``cause`` (why
@@ -60,6 +70,10 @@ from ..signals.log import SimulationLog
 
 __all__ = [
     "ACTUATOR_METRICS",
+    "EE_METRICS",
+    "ee_metrics",
+    "ee_signal",
+    "record_ee",
     "AT_STOP",
     "RANGE_METRICS",
     "RANGE_TOLERANCE",
@@ -311,6 +325,72 @@ def metrics(log: SimulationLog) -> dict[str, Any]:
     )
     out.update(range_metrics(log))
     out.update(validity_metrics(log))
+    out.update(ee_metrics(log))  # {} without end-effector tasks
+    return out
+
+
+#: the end-effector metrics (module docstring), per task and the worst over the tasks
+EE_METRICS = ("ee_sse_position", "ee_final_position_error", "ee_max_position_error")
+
+
+def ee_signal(name: str, what: str) -> str:
+    """The log signal of end-effector task ``name``: ``what`` = ``"position"`` (the
+    frame's, by forward kinematics) or ``"reference"`` (its target), (N+1, 3) [m]."""
+    return f"ee.{name}.{what}"
+
+
+def record_ee(log: SimulationLog, robot: Any, tasks: Any) -> None:
+    """Add to ``log`` its end-effector tasks ``tasks`` (:class:`mmctrl.signals.ee.EETask`)
+    on ``robot``: per task the frame's position at every logged tick (forward kinematics of
+    the logged coordinates on the robot's model) and the reference's (signals
+    :func:`ee_signal`), and ``meta["ee_tasks"]`` (name -> frame, settle [s]); what
+    :func:`ee_metrics`, the figures and the replays read. Nothing without tasks."""
+    if not tasks:
+        return
+    import pinocchio as pin
+
+    model = robot.model
+    data = model.createData()
+    frames = [model.getFrameId(task.frame) for task in tasks]
+    positions = np.empty((len(tasks), len(log.t), 3))
+    q = np.empty(model.nq)
+    for k, coords in enumerate(log.coords):
+        pin.framesForwardKinematics(model, data, robot.configuration(coords, out=q))
+        for i, frame in enumerate(frames):
+            positions[i, k] = data.oMf[frame].translation
+    for task, position in zip(tasks, positions):
+        log.signals[ee_signal(task.name, "position")] = position
+        log.signals[ee_signal(task.name, "reference")] = task.positions(log.t)
+    log.meta["ee_tasks"] = {
+        task.name: {"frame": task.frame, "settle": float(task.settle)} for task in tasks
+    }
+
+
+def ee_metrics(log: SimulationLog) -> dict[str, Any]:
+    """The end-effector metrics of ``log`` (module docstring; the signals of
+    :func:`record_ee`): ``{}`` for a log without end-effector tasks."""
+    tasks = log.meta.get("ee_tasks")
+    if not tasks:
+        return {}
+    per: dict[str, dict[str, float | None]] = {}
+    for name, spec in tasks.items():
+        if log.status != "ok":
+            per[name] = dict.fromkeys(EE_METRICS)
+            continue
+        p, ref = (log.signals[ee_signal(name, w)] for w in ("position", "reference"))
+        error = np.linalg.norm(p - ref, axis=1)
+        after = log.t >= float(spec["settle"])
+        if not after.any():
+            after[-1] = True  # a run shorter than the settle time: its last tick
+        per[name] = {
+            "ee_sse_position": _trapezoid(error[after] ** 2, log.t[after]),
+            "ee_final_position_error": float(error[-1]),
+            "ee_max_position_error": float(np.max(error[after])),
+        }
+    out: dict[str, Any] = {"ee": per}
+    for key in EE_METRICS:
+        values = [m[key] for m in per.values()]
+        out[key] = None if any(v is None for v in values) else max(values)  # type: ignore[type-var]
     return out
 
 

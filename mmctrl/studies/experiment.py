@@ -17,7 +17,7 @@ from typing import Any
 from ..errors import ScenarioError, SimulationDiverged
 from ..outputs import atomic_write_text, json_text
 from ..signals.log import SimulationLog
-from ..sim.metrics import VALIDITY_METRICS, metrics, not_run
+from ..sim.metrics import EE_METRICS, VALIDITY_METRICS, metrics, not_run, record_ee
 from ..sim.simulate import simulate
 from .assembly import Built, assemble, build, check_run_size
 from .scenario import Scenario
@@ -129,6 +129,7 @@ def run_controller(
         )
     except SimulationDiverged as exc:  # and SimulationTipped
         log = exc.log
+    record_ee(log, built.robot, built.ee_tasks)  # nothing without end-effector tasks
     return RunResult(name, log, metrics(log))
 
 
@@ -211,7 +212,9 @@ def summary(
     """
     controllers = {
         name: {
-            k: result.metrics[k] for k in (*SUMMARY_KEYS, *VALIDITY_METRICS) if k in result.metrics
+            k: result.metrics[k]
+            for k in (*SUMMARY_KEYS, *VALIDITY_METRICS, "ee", *EE_METRICS)
+            if k in result.metrics
         }
         for name, result in results.items()
     }

@@ -32,6 +32,7 @@ from ._scene import (
     camera_for_bounds,
     cart_marker_objects,
     colour_hex,
+    colour_int,
     flat_material,
     has_planar_root,
     reference_ribbon,
@@ -85,6 +86,8 @@ class ReplayRobot:
             side); the legend lists it.
         asset_roots: folders the meshes' textures may be read from (real paths); ``None``:
             each mesh's own folder tree. Anything else is dropped with a warning.
+        ee_references: end-effector task name -> ``(N, 3)`` its reference path in the world
+            [m], drawn as a line in the reference path's colour.
     """
 
     label: str
@@ -101,6 +104,7 @@ class ReplayRobot:
     cart_heading: np.ndarray | None = None
     offset_xy: tuple[float, float] = (0.0, 0.0)
     asset_roots: Sequence[Any] | None = None
+    ee_references: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.label, str) or not self.label.strip():
@@ -136,6 +140,11 @@ class ReplayRobot:
         if off.size != 2 or not np.all(np.isfinite(off)):
             raise ValueError(f"{self.label}: offset_xy must be two finite floats")
         self.offset_xy = (float(off[0]), float(off[1]))
+        for name, path in self.ee_references.items():
+            points = np.asarray(path, dtype=float)
+            if points.shape != (n, 3) or not np.all(np.isfinite(points)):
+                raise ValueError(f"{self.label}: ee_references[{name!r}] must be ({n}, 3) finite")
+            self.ee_references[name] = points
 
     def platform_xy(self) -> np.ndarray | None:
         """The actual platform path: ``path_xy`` if given, else ``q[:, :2]`` for a planar root."""
@@ -286,6 +295,9 @@ def build_replay(
             if ribbon is not None:
                 rec[f"{root}/overlays/reference"].set_object(*ribbon)
             lo, hi = _grow(lo, hi, ref + offset[:2])
+        for k, points in enumerate(robot.ee_references.values()):
+            _ee_line(rec, f"{root}/overlays/ee/{k}", points[idx])
+            lo, hi = _grow(lo, hi, points[idx, :2] + offset[:2])
         path_xy = robot.platform_xy()
         if path_xy is not None:
             pts = path_xy[idx]
@@ -572,6 +584,15 @@ def _quat_to_matrix(xyzw: np.ndarray) -> np.ndarray:
             [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
         ]
     )
+
+
+def _ee_line(rec: CommandRecorder, path: str, points: np.ndarray) -> None:
+    """An end-effector reference path ``points`` (k, 3) [m], drawn as a line at ``path``."""
+    import meshcat.geometry as g
+
+    geometry = g.PointsGeometry(np.ascontiguousarray(points.T, dtype=np.float32))
+    material = g.LineBasicMaterial(color=colour_int(REFERENCE_COLOUR), linewidth=2)
+    rec[path].set_object(g.Line(geometry, material))
 
 
 def _trail(

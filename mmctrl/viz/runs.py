@@ -21,6 +21,7 @@ from ..limits import check_fps
 from ..outputs import atomic_path
 from ..reports.palette import controller_colour
 from ..signals.log import MAX_LOG_BYTES, SimulationLog
+from ..sim.metrics import ee_signal
 
 __all__ = ["check_one_scenario", "replay_logs", "replay_results", "robot_for_log"]
 
@@ -162,6 +163,11 @@ def _replay_robot(robot: Any, log: SimulationLog, label: str, colour: Any, fps: 
         path_xy=log.coords[idx, :2],
         cart_xy=log.ref_pose[idx, :2],
         cart_heading=log.ref_pose[idx, 2],
+        ee_references={
+            name: log.signals[ee_signal(name, "reference")][idx]
+            for name in log.meta.get("ee_tasks") or {}
+            if ee_signal(name, "reference") in log.signals
+        },
     )
 
 
