@@ -416,3 +416,38 @@ def test_ee_figure_and_replay_line(tmp_path, built, ctc_run, monkeypatch):
             q=scene.q,
             ee_references={"pen": np.zeros((2, 3))},
         )
+
+
+def test_tiago_ee_references_reach_both_tasks():
+    """The built-in tiago-ee (shortened): the pen moves the right arm, the tray the left
+    (the torso keeps its own reference); the IK's references put both hands within the IK's
+    tolerance after the settle time, hold the tray's orientation in the base's frame, and
+    start at the initial arm pose."""
+    scenario = load_scenario("tiago-ee").with_value("duration", 3.0)
+    built = assembly.build(scenario)
+    pen, tray = built.ee_tasks
+    assert pen.joints == tuple(f"arm_right_{i}_joint" for i in range(1, 8))
+    assert tray.joints == tuple(f"arm_left_{i}_joint" for i in range(1, 8))
+    assert pen.rotation is None and tray.rotation is not None
+    robot = built.robot
+    model, data = robot.model, robot.model.createData()
+    t = np.arange(0.0, 3.0, 0.05)
+    rows = built.reference.table(t)
+    q_d = arm_columns(len(robot.arm_joints))[0]
+    assert np.allclose(rows[0, q_d], built.coords0[robot.arm_coordinate_indices()])
+    torso = robot.arm_joints.index("torso_lift_joint")
+    assert np.all(rows[:, q_d][:, torso] == 0.15)
+    rotations = tray.rotations(t)
+    for k, row in enumerate(rows):
+        coords = robot.coordinates(row[:3])
+        coords[robot.arm_coordinate_indices()] = row[q_d]
+        pin.framesForwardKinematics(model, data, robot.configuration(coords))
+        if t[k] < 2.0:
+            continue
+        for task in (pen, tray):
+            frame = data.oMf[model.getFrameId(task.frame)]
+            assert (
+                np.linalg.norm(frame.translation - task.positions(t[k : k + 1])[0]) < ik.TOLERANCE
+            )
+        tilt = pin.log3(data.oMf[model.getFrameId(tray.frame)].rotation.T @ rotations[k])
+        assert np.linalg.norm(tilt) < 1e-3
