@@ -451,3 +451,14 @@ def test_tiago_ee_references_reach_both_tasks():
             )
         tilt = pin.log3(data.oMf[model.getFrameId(tray.frame)].rotation.T @ rotations[k])
         assert np.linalg.norm(tilt) < 1e-3
+
+
+def test_unreachable_names_a_time_after_the_settle_time():
+    """The refusal of an unreachable target names the scenario time (not the ramp's warped
+    time): at or after the settle time, where the error starts to count."""
+    import re
+
+    with pytest.raises(ScenarioError, match="cannot reach") as info:
+        assembly.build(_scenario(pen=_with(radius=2.0, settle=0.3)))
+    when = float(re.search(r"at t = ([0-9.e+-]+) s", str(info.value)).group(1))
+    assert 0.3 <= when < 0.3 + 2 * ik.STEP

@@ -49,6 +49,7 @@ from .reference import ArmSinusoids, ArmSplines, BaseReference, ramp_warp
 __all__ = [
     "DAMPING",
     "ITERATIONS",
+    "LM_DAMPING",
     "ORIENTATION_COST",
     "QUANTUM",
     "SOLVER",
@@ -69,6 +70,10 @@ SPEED_FRACTION = 0.8
 TOLERANCE = 0.01
 #: the weight of a held orientation's error [1/rad] against the position's [1/m]
 ORIENTATION_COST = 0.5
+#: the frame tasks' Levenberg-Marquardt damping (pink's ``lm_damping``: a damping that
+#: grows with the square of the task's error, keeping the QP well posed on a target out
+#: of reach)
+LM_DAMPING = 1.0
 #: Tikhonov damping of the IK's QP
 DAMPING = 1e-6
 #: the decimals each IK step's joint values are rounded to (1e-9 rad or m): the solver's
@@ -77,6 +82,19 @@ DAMPING = 1e-6
 QUANTUM = 9
 #: the QP solver (qpsolvers' name)
 SOLVER = "proxqp"
+
+
+def _real_time(s: float, ramp: float) -> float:
+    """The time ``t`` [s] whose warped time ``phi(t)`` (:func:`ramp_warp`) is ``s``."""
+    if ramp <= 0.0:
+        return s
+    if s >= 0.5 * ramp:
+        return s + 0.5 * ramp
+    low, high = 0.0, ramp
+    for _ in range(60):  # phi increases: bisection
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if ramp_warp(mid, ramp)[0] < s else (low, mid)
+    return 0.5 * (low + high)
 
 
 class UnreachableTarget(ParameterError):
@@ -173,6 +191,7 @@ def ee_arm_references(
             task.frame,
             position_cost=1.0,
             orientation_cost=ORIENTATION_COST if task.rotation is not None else 0.0,
+            lm_damping=LM_DAMPING,
         )
         for task in tasks
     ]
@@ -213,7 +232,8 @@ def ee_arm_references(
             if not result.found or result.x is None:
                 raise UnreachableTarget(
                     tasks[0].name,
-                    f"the IK's QP found no solution at t = {t[k]:.4g} s ({SOLVER})",
+                    f"the IK's QP found no solution at t = "
+                    f"{_real_time(float(t[k]), tasks[0].ramp):.4g} s ({SOLVER})",
                 )
             # the solver's tolerance aside: the step within the speed limits exactly
             delta = np.clip(result.x[moved], -dt * speed, dt * speed)
@@ -225,7 +245,8 @@ def ee_arm_references(
             if t[k] >= since and miss > TOLERANCE:
                 raise UnreachableTarget(
                     task.name,
-                    f"frame {task.frame} cannot reach its target at t = {t[k]:.4g} s: the "
+                    f"frame {task.frame} cannot reach its target at t = "
+                    f"{_real_time(float(t[k]), task.ramp):.4g} s: the "
                     f"closest the IK gets is {miss:.3g} m (tolerance {TOLERANCE:g} m after "
                     f"the settle time {task.settle:g} s; joints {', '.join(task.joints)} "
                     "within their URDF ranges and speeds)",
