@@ -11,6 +11,7 @@ name      class, parameters            law
 ``nn``    :class:`NN`, NNParams         Fierro & Lewis (1998) two-layer NN
 ``smnn``  :class:`SMNN`, SMNNParams     sliding-mode RBF network, eq. (21)
 ``hsmnn`` :class:`HSMNN`, HSMNNParams   hybrid SMNN, eq. (22), laws (29)-(31)
+``qp``    :class:`QP`, QPParams         whole-body QP with every limit inside the law
 ========  ===========================  =====================================
 
 :func:`make_controller` builds one by name from plain parameter values (a scenario
@@ -25,16 +26,19 @@ or without numba) runs the same code uncompiled, with bit-identical results, and
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 from ..errors import ParameterError, did_you_mean
 from ..model.dynamics import ReducedDynamics
+from ..signals.ee import EETask
 from .base import Controller, ControlOutput, Measurement
 from .bsc import BSC, BSCParams
 from .ctc import CTC, CTCParams
 from .hsmnn import HSMNN, HSMNNParams
 from .kinematic import KanayamaGains, KinematicLaw, TsaiGains
 from .nn import NN, NNParams
+from .qp import QP, QPParams
 from .smnn import SMNN, SMNNParams
 from .tracking import TrackingController, TrackingParams
 
@@ -44,6 +48,7 @@ __all__ = [
     "CTC",
     "HSMNN",
     "NN",
+    "QP",
     "SMNN",
     "BSCParams",
     "CTCParams",
@@ -54,6 +59,7 @@ __all__ = [
     "KinematicLaw",
     "Measurement",
     "NNParams",
+    "QPParams",
     "SMNNParams",
     "TrackingController",
     "TrackingParams",
@@ -69,11 +75,17 @@ CONTROLLERS: dict[str, tuple[type[TrackingController], type[TrackingParams]]] = 
     "nn": (NN, NNParams),
     "smnn": (SMNN, SMNNParams),
     "hsmnn": (HSMNN, HSMNNParams),
+    "qp": (QP, QPParams),
 }
 
 
 def make_controller(
-    name: str, nominal: ReducedDynamics, *, path: str | None = None, **params: Any
+    name: str,
+    nominal: ReducedDynamics,
+    *,
+    path: str | None = None,
+    ee_tasks: Sequence[EETask] = (),
+    **params: Any,
 ) -> TrackingController:
     """The controller ``name`` on the nominal model, with parameters from plain values.
 
@@ -81,6 +93,9 @@ def make_controller(
     values out of range raise ParameterError, sizes that do not fit the robot
     DimensionError. ``path``: ``"compiled"``, ``"interpreted"`` or ``"numpy"`` (see
     :class:`TrackingController`; ``None``: the default).
+
+    ``ee_tasks``: end-effector tasks (:class:`~mmctrl.signals.ee.EETask`) for a controller
+    that takes them (``takes_ee_tasks``: ``qp``); ParameterError for one that does not.
 
     ``params``: the parameters' fields as keywords (plain values or nested tables), e.g.
     ``k_v=5`` or ``kinematic_gains={"k_x": 2}``.
@@ -91,6 +106,10 @@ def make_controller(
             f"{did_you_mean(name, CONTROLLERS)}"
         )
     cls, params_cls = CONTROLLERS[name]
+    if getattr(cls, "takes_ee_tasks", False):
+        return cls(nominal, params_cls.from_mapping(params), path=path, ee_tasks=ee_tasks)
+    if ee_tasks:
+        raise ParameterError(f"controller {name!r} takes no end-effector tasks")
     return cls(nominal, params_cls.from_mapping(params), path=path)
 
 

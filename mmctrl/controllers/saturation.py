@@ -58,6 +58,7 @@ from ._params import Params, flag, nested, number
 
 __all__ = [
     "SaturationParams",
+    "coerce_limits",
     "effort_vector",
     "project_ball",
     "reachable",
@@ -85,32 +86,37 @@ class SaturationParams(Params):
     weight_bound: float | None = number(None, optional=True)
 
     def _coerce_effort_limit(self, value: Any) -> tuple[float | None, ...] | None:
-        owner = type(self).__name__
-        if value is None:
-            return None
-        items: Sequence[Any] = [value] if _real(value) else value
-        if isinstance(value, (str, bytes, dict)) or not isinstance(items, Sequence | np.ndarray):
-            raise ParameterError(
-                f"{owner}.effort_limit must be a number > 0 (inf: unlimited) or a list of such "
-                f"numbers (one per actuator), got {value!r}"
-            )
-        out: list[float | None] = []
-        for item in items:
-            if item is None:
-                out.append(None)
-                continue
-            if _real(item) and float(item) == math.inf:
-                out.append(None)
-                continue
-            problem = _LIMIT.problem(item)
-            if problem is not None:
-                raise ParameterError(
-                    f"{owner}.effort_limit entry {problem} (inf or None: unlimited)"
-                )
-            out.append(float(item))
-        if not out:
-            raise ParameterError(f"{owner}.effort_limit is an empty list")
-        return None if all(x is None for x in out) else tuple(out)
+        return coerce_limits(type(self).__name__, "effort_limit", value)
+
+
+def coerce_limits(owner: str, name: str, value: Any) -> tuple[float | None, ...] | None:
+    """A per-actuator limit parameter (``effort_limit``, ``velocity_limit``) from a plain
+    value: ``None`` (unlimited), one number > 0 for every actuator or one per actuator
+    (``inf`` or ``None``: that one unlimited); ParameterError naming ``owner.name``
+    otherwise. ``owner``: the parameter class's name; ``value``: the value given."""
+    if value is None:
+        return None
+    items: Sequence[Any] = [value] if _real(value) else value
+    if isinstance(value, (str, bytes, dict)) or not isinstance(items, Sequence | np.ndarray):
+        raise ParameterError(
+            f"{owner}.{name} must be a number > 0 (inf: unlimited) or a list of such "
+            f"numbers (one per actuator), got {value!r}"
+        )
+    out: list[float | None] = []
+    for item in items:
+        if item is None:
+            out.append(None)
+            continue
+        if _real(item) and float(item) == math.inf:
+            out.append(None)
+            continue
+        problem = _LIMIT.problem(item)
+        if problem is not None:
+            raise ParameterError(f"{owner}.{name} entry {problem} (inf or None: unlimited)")
+        out.append(float(item))
+    if not out:
+        raise ParameterError(f"{owner}.{name} is an empty list")
+    return None if all(x is None for x in out) else tuple(out)
 
 
 def _real(value: Any) -> bool:

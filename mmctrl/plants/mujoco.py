@@ -63,6 +63,14 @@ from ..kernels.mujoco import OUT_SIZE as MUJOCO_OUT
 from ..limits import MAX_MUJOCO_STEPS, check_mujoco_steps
 from ..model.dynamics import input_matrix, selection_matrix
 from ..model.robot import Robot
+from ..model.supports import (
+    SUPPORT_TOUCH,
+    link_offset,
+    root_link,
+    root_primitives,
+    support_points,
+    urdf_root,
+)
 from .reduced import (
     OK,
     STATE_BEYOND_BOUNDS,
@@ -276,21 +284,11 @@ class MujocoSettings:
 # --------------------------------------------------------------------------- the model
 
 
-def _urdf_root(path: Path | None) -> Any:
-    """The URDF's ``<robot>`` element (parsed safely: no entities, no network, no DTD)."""
-    from lxml import etree
-
-    if path is None:
-        raise RobotDescriptionError("the MuJoCo plant needs the robot's URDF file")
-    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
-    return etree.parse(str(path), parser).getroot()
-
-
 def _urdf_for_mujoco(path: Path) -> str:
     """The URDF without visuals and mesh collision geoms (no file is opened by MuJoCo)."""
     from lxml import etree
 
-    root = _urdf_root(path)
+    root = urdf_root(path)
     for element in list(root):
         if element.tag not in ("link", "joint", "material"):
             root.remove(element)  # transmissions, gazebo and mujoco extensions
@@ -301,146 +299,6 @@ def _urdf_for_mujoco(path: Path) -> str:
             ):
                 link.remove(item)
     return str(etree.tostring(root, encoding="unicode"))
-
-
-def _root_link(robot: Robot) -> str:
-    """The URDF's root link: the one link that no joint has as its child."""
-    root = _urdf_root(robot.source)
-    children = {c.get("link") for joint in root.iter("joint") for c in joint.findall("child")}
-    roots = [link.get("name", "") for link in root.iter("link") if link.get("name") not in children]
-    if len(roots) != 1 or not robot.model.existFrame(roots[0]):  # pragma: no cover - checked
-        raise RobotDescriptionError(f"{robot.source}: no single root link ({roots})")
-    return roots[0]
-
-
-def _link_offset(robot: Robot) -> np.ndarray:
-    """Position of P0 in the root link frame: minus the root link's origin seen from P0."""
-    model = robot.model
-    frame = model.frames[model.getFrameId(_root_link(robot))]
-    return -np.asarray(frame.placement.translation, dtype=float)
-
-
-#: [m] a sphere of the URDF's root link whose lowest point is this close to the ground at
-#: rest is a support (:func:`support_points`)
-SUPPORT_TOUCH = 1e-3
-
-
-def support_points(
-    robot: Robot, declared: Sequence[Sequence[float]] | None = None
-) -> list[tuple[np.ndarray, float]]:
-    """Support spheres of the base: ``(centre relative to P0 [m], radius [m])`` each.
-
-    * One per passive caster of :attr:`Robot.casters`: centred on the caster wheel's axle
-      (its link frame at the locked configuration), with the axle's height above the ground
-      as radius, so the sphere touches the ground exactly where the caster does.
-    * One per sphere of the URDF's root link (a ``<visual>`` or a ``<collision>``) whose
-      lowest point touches the ground at rest (within :data:`SUPPORT_TOUCH`): a caster or
-      a skid drawn as a ball (the dual-arm robot's front caster at x = 1.1 m), the sphere
-      itself.
-    * ``declared`` (``[robot] supports = [[x, y], ...]``, ``--support X,Y``): for a URDF
-      that models none, a sphere of radius ``r / 2`` touching the ground at each ``(x,
-      y)`` [m] of P0's frame; given, it replaces the two below.
-    * A robot with none of these needs them too, or the base pitches about the axle: two
-      spheres of radius ``r / 2`` on the base's centre line (y = 0), at the front and rear
-      ends of the root link's primitive collision geometry (its footprint along x, less
-      the radius), or at ``x = ±b`` when the root link has none (the base robot of Case B).
-
-    Frictionless and massless, they leave the planar motion to the wheels; their placement
-    sets the support polygon (which way and how easily the robot tips) and, with the
-    contacts' equal compliance, how the weight is shared with the wheels.
-    """
-    model = robot.model
-    out: list[tuple[np.ndarray, float]] = []
-    for _swivel, wheel in robot.casters:
-        # a locked joint stays in the model as a fixed frame of its own name, placed at
-        # its lock value relative to the root (P0)
-        fid = model.getFrameId(wheel) if model.existFrame(wheel) else None
-        if fid is None:  # pragma: no cover - every locked joint keeps a frame
-            continue
-        centre = np.array(model.frames[fid].placement.translation, dtype=float)
-        if centre[2] > 1e-4:
-            out.append((centre, float(centre[2])))
-    for centre, radius in _root_spheres(robot):
-        if abs(centre[2] - radius) <= SUPPORT_TOUCH:
-            out.append((centre, radius))
-    radius = 0.5 * robot.radius
-    if declared:
-        out += [(np.array([float(x), float(y), radius]), radius) for x, y in declared]
-    if out:
-        return out
-    footprint = _root_footprint(robot)
-    if footprint is None:
-        front, rear = robot.half_track, -robot.half_track
-    else:
-        rear, front = footprint[0] + radius, footprint[1] - radius
-    return [(np.array([x, 0.0, radius]), radius) for x in (front, rear)]
-
-
-def _root_spheres(robot: Robot) -> list[tuple[np.ndarray, float]]:
-    """The spheres of the URDF's root link, visuals and collisions: ``(centre relative to
-    P0, radius)``."""
-    root = _urdf_root(robot.source)
-    name = _root_link(robot)
-    offset = _link_offset(robot)
-    out: list[tuple[np.ndarray, float]] = []
-    for link in root.iter("link"):
-        if link.get("name") != name:
-            continue
-        for item in [*link.findall("visual"), *link.findall("collision")]:
-            sphere = item.find("geometry/sphere")
-            if sphere is None:
-                continue
-            origin = item.find("origin")
-            xyz = np.zeros(3)
-            if origin is not None:
-                xyz = np.array([float(v) for v in origin.get("xyz", "0 0 0").split()])
-            found = (xyz - offset, float(sphere.get("radius", "0")))
-            if not any(np.array_equal(found[0], c) and found[1] == r for c, r in out):
-                out.append(found)  # a ball drawn and collided once
-    return out
-
-
-def _root_primitives(robot: Robot) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """The root link's unrotated primitive collision geoms: ``(kind, centre rel. P0, half
-    sizes)``; rotated ones are left out (no bundled robot has one)."""
-    root = _urdf_root(robot.source)
-    name = _root_link(robot)
-    offset = _link_offset(robot)
-    out = []
-    for link in root.iter("link"):
-        if link.get("name") != name:
-            continue
-        for item in link.findall("collision"):
-            origin = item.find("origin")
-            xyz = np.zeros(3)
-            rotated = False
-            if origin is not None:
-                xyz = np.array([float(v) for v in origin.get("xyz", "0 0 0").split()])
-                rotated = any(float(v) != 0 for v in origin.get("rpy", "0 0 0").split())
-            box = item.find("geometry/box")
-            sphere = item.find("geometry/sphere")
-            cyl = item.find("geometry/cylinder")
-            if rotated:
-                continue
-            if box is not None:
-                half = 0.5 * np.array([float(v) for v in box.get("size", "0 0 0").split()])
-                out.append(("box", xyz - offset, half))
-            elif sphere is not None:
-                rad = float(sphere.get("radius", "0"))
-                out.append(("sphere", xyz - offset, np.full(3, rad)))
-            elif cyl is not None:
-                rad, length = float(cyl.get("radius", "0")), float(cyl.get("length", "0"))
-                out.append(("cylinder", xyz - offset, np.array([rad, rad, 0.5 * length])))
-    return out
-
-
-def _root_footprint(robot: Robot) -> tuple[float, float] | None:
-    prims = _root_primitives(robot)
-    if not prims:
-        return None
-    lo = min(float(c[0] - h[0]) for _, c, h in prims)
-    hi = max(float(c[0] + h[0]) for _, c, h in prims)
-    return (lo, hi) if hi - lo > 2.0 * robot.radius else None
 
 
 def _quat_axis(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -557,11 +415,11 @@ def build_spec(
     if len(roots) != 1:  # pragma: no cover - a URDF has one root link
         raise RobotDescriptionError(f"{robot.name}: the URDF has {len(roots)} root links")
     base = roots[0]
-    if base.name != _root_link(robot):  # pragma: no cover - both read the same file
+    if base.name != root_link(robot):  # pragma: no cover - both read the same file
         raise RobotDescriptionError(
             f"{robot.name}: MuJoCo's root body {base.name!r} is not the URDF's root link"
         )
-    offset = _link_offset(robot)  # P0 in the root link frame
+    offset = link_offset(robot)  # P0 in the root link frame
     base.pos = -offset
     base.quat = [1.0, 0.0, 0.0, 0.0]
     base.add_freejoint(name=_PREFIX + "root")
@@ -617,7 +475,7 @@ def build_spec(
         "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
         "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
     }
-    for k, (kind, centre, half) in enumerate(_root_primitives(robot)):
+    for k, (kind, centre, half) in enumerate(root_primitives(robot)):
         if centre[2] - half[2] <= 1e-3:  # touches the ground at rest: not a chassis contact
             continue
         size = [half[0], half[1], half[2]] if kind == "box" else [half[0], half[2], 0.0]
@@ -783,7 +641,7 @@ class MujocoPlant(EventSchedule):
             for name in ("body_mass", "body_ipos", "body_iquat", "body_inertia")
         }
         m = self.model
-        self._offset = _link_offset(robot)
+        self._offset = link_offset(robot)
         free = m.joint(_PREFIX + "root")
         self._base = int(free.bodyid[0])
         self._free_q = int(m.jnt_qposadr[free.id])

@@ -41,6 +41,11 @@ the run's status): ``max_slip`` [m/s], the largest slip speed of a driving wheel
 ``liftoff_time``, the fraction of the logged ticks with a driving wheel off the ground;
 ``max_tilt`` [rad], the largest ``|roll|`` or ``|pitch|`` of the base.
 
+QP metrics, of a log of the ``qp`` controller (its signal ``qp_relaxed``, the number of
+constraint groups a tick relaxed; :data:`QP_METRICS`, absent for the other controllers):
+``qp_relaxed_ticks``, how many logged ticks relaxed some constraint (0 when the QP was
+feasible throughout). Computed on a partial log too.
+
 Every run also carries ``status`` (``"ok"``, ``"diverged"``, ``"tipped"`` (the base of a
 contact plant tipped over); ``"interrupted"`` for a run a
 Ctrl-C stopped, see :func:`not_run`), ``t_end`` (the last logged time [s]) and ``cause`` (why
@@ -64,7 +69,9 @@ __all__ = [
     "RANGE_METRICS",
     "RANGE_TOLERANCE",
     "SATURATED",
+    "QP_METRICS",
     "range_metrics",
+    "qp_metrics",
     "PRIMARY",
     "READINGS",
     "SCORED",
@@ -178,6 +185,20 @@ def validity_metrics(log: SimulationLog) -> dict[str, float]:
         "liftoff_time": float(np.mean(lifted > 0.5)) if lifted.size else 0.0,
         "max_tilt": peak("roll", "pitch"),
     }
+
+
+#: the QP metrics (module docstring): in the metrics of a ``qp`` run's log
+QP_METRICS = ("qp_relaxed_ticks",)
+
+
+def qp_metrics(log: SimulationLog) -> dict[str, int]:
+    """:data:`QP_METRICS` of ``log`` from the ``qp`` controller's ``qp_relaxed`` signal
+    (``{}`` without it: another controller)."""
+    relaxed = log.signals.get("qp_relaxed")
+    if relaxed is None:
+        return {}
+    values = np.asarray(relaxed, dtype=float)
+    return {"qp_relaxed_ticks": int(np.count_nonzero(values[np.isfinite(values)] > 0))}
 
 
 def saturation(log: SimulationLog) -> dict[str, float | None]:
@@ -311,6 +332,7 @@ def metrics(log: SimulationLog) -> dict[str, Any]:
     )
     out.update(range_metrics(log))
     out.update(validity_metrics(log))
+    out.update(qp_metrics(log))
     return out
 
 

@@ -423,10 +423,15 @@ def make_controller(scenario: Scenario, name: str, nominal: ReducedDynamics) -> 
     fields = {f.name for f in dataclasses.fields(entry[1])} if entry is not None else set()
     if "seed" in fields and "seed" in scenario.table and "seed" not in params:
         params["seed"] = scenario.table["seed"]
-    if "effort_limit" in fields and "effort_limit" not in params:
-        # the controller knows its actuators' nominal effort limits (controllers.saturation)
-        effort = make_actuators(scenario, nominal.robot).effort.tolist()
-        params["effort_limit"] = [None if math.isinf(e) else e for e in effort]
+    for key, attr in (("effort_limit", "effort"), ("velocity_limit", "velocity")):
+        if key in fields and key not in params:
+            # the controller knows its actuators' nominal limits (controllers.saturation)
+            values = getattr(make_actuators(scenario, nominal.robot), attr).tolist()
+            params[key] = [None if math.isinf(e) else e for e in values]
+    if "supports" in fields and "supports" not in params and scenario.supports():
+        params["supports"] = scenario.supports()  # the declared [robot] supports (qp)
+    if "period" in fields and "period" not in params:
+        params["period"] = scenario.dt
     try:
         return make(name, nominal, **params)
     except MmctrlError as exc:

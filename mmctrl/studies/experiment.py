@@ -17,7 +17,7 @@ from typing import Any
 from ..errors import ScenarioError, SimulationDiverged
 from ..outputs import atomic_write_text, json_text
 from ..signals.log import SimulationLog
-from ..sim.metrics import VALIDITY_METRICS, metrics, not_run
+from ..sim.metrics import QP_METRICS, VALIDITY_METRICS, metrics, not_run
 from ..sim.simulate import simulate
 from .assembly import Built, assemble, build, check_run_size
 from .scenario import Scenario
@@ -207,11 +207,13 @@ def summary(
     A run that did not finish (status ``diverged`` or ``tipped``, or ``interrupted`` for the
     names in ``interrupted``) has ``null`` scored metrics, its ``t_end`` and its ``cause``. A
     run on the MuJoCo plant adds its validity metrics (``max_slip``, ``liftoff_time``,
-    ``max_tilt``).
+    ``max_tilt``), a ``qp`` run its ``qp_relaxed_ticks``.
     """
     controllers = {
         name: {
-            k: result.metrics[k] for k in (*SUMMARY_KEYS, *VALIDITY_METRICS) if k in result.metrics
+            k: result.metrics[k]
+            for k in (*SUMMARY_KEYS, *VALIDITY_METRICS, *QP_METRICS)
+            if k in result.metrics
         }
         for name, result in results.items()
     }

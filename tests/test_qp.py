@@ -1,0 +1,428 @@
+"""The whole-body QP controller (mmctrl/controllers/qp.py, docs/controllers.md "QP").
+
+Its pure pieces against closed forms; then, per inequality group, a situation built to
+violate the group: without it (``constraints`` lacking it) the QP's solution violates it,
+with it never; the equality at the solution; the relaxation counter; warm start against
+cold start; the CLI on both cases and plants; TIAGo from rest within its URDF limits.
+Short horizons: every closed loop here is a few hundred ticks at most.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from mmctrl.controllers import CONTROLLERS, make_controller
+from mmctrl.controllers.base import Measurement
+from mmctrl.controllers.qp import (
+    CONSTRAINTS,
+    QP,
+    dynamics_equality,
+    least_squares,
+    range_bounds,
+    speed_bounds,
+    traction_bounds,
+    zmp_rows,
+)
+from mmctrl.errors import ParameterError
+from mmctrl.model.dynamics import ReducedDynamics
+from mmctrl.model.robot import Robot
+from mmctrl.model.supports import ground_points, static_loads, support_polygon
+from mmctrl.signals.ee import EETarget
+from mmctrl.signals.reference import BaseSample, ReferenceSample
+from mmctrl.sim.metrics import metrics
+from mmctrl.studies import assembly
+from mmctrl.studies.experiment import run_controller
+from mmctrl.studies.scenario import load_scenario
+
+DT = 1e-3
+
+
+# ----------------------------------------------------------------- helpers
+@pytest.fixture(scope="module")
+def tiago() -> Robot:
+    return assembly.build(load_scenario("tiago-dual-realistic")).robot
+
+
+def _rest(robot: Robot, joints: dict[str, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    return robot.coordinates((0.0, 0.0, 0.0), joints), np.zeros(robot.n)
+
+
+def _ref(
+    robot: Robot,
+    q_d: np.ndarray | None = None,
+    v: float = 0.0,
+    pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> ReferenceSample:
+    k = len(robot.arm_joints)
+    q_d = np.zeros(k) if q_d is None else q_d
+    base = BaseSample(np.array(pose, dtype=float), v, 0.0, 0.0, 0.0)
+    return ReferenceSample(0.0, base, q_d, np.zeros(k), np.zeros(k))
+
+
+def _measure(robot: Robot, t: float, coords: np.ndarray, eta: np.ndarray) -> Measurement:
+    return Measurement(t, coords, robot.configuration(coords), eta)
+
+
+def _qp(robot: Robot, **params: Any) -> QP:
+    ctrl = make_controller("qp", ReducedDynamics(robot), **params)
+    assert isinstance(ctrl, QP)
+    return ctrl
+
+
+def _loop(
+    ctrl: QP, coords: np.ndarray, eta: np.ndarray, ref: ReferenceSample, steps: int
+) -> dict[str, np.ndarray]:
+    """``steps`` ticks on the nominal model itself (the QP's own prediction: ``eta1 = eta +
+    a dt``, positions by the trapezoid): the positions, rates, torques, solutions."""
+    robot, nominal = ctrl.robot, ctrl.nominal
+    coords, eta = coords.copy(), eta.copy()
+    out: dict[str, list[Any]] = {"coords": [], "eta": [], "tau": [], "etadot": [], "relaxed": []}
+    for k in range(steps):
+        m = _measure(robot, k * DT, coords, eta)
+        o = ctrl.compute(k * DT, m, ref)
+        Mbar, bias = nominal.mass_and_bias(m.q, eta)
+        a = np.linalg.solve(Mbar, nominal.Bbar @ o.tau - bias)
+        eta1 = eta + a * DT
+        mid = 0.5 * (eta + eta1)
+        rate = nominal.S @ mid  # (v_x, v_y, omega, joint rates) in P0's frame
+        rate[0], rate[1] = mid[0] * math.cos(coords[2]), mid[0] * math.sin(coords[2])
+        coords = coords + rate * DT
+        eta = eta1
+        for key, val in (
+            ("coords", coords.copy()),
+            ("eta", eta.copy()),
+            ("tau", o.tau.copy()),
+            ("etadot", a),
+            ("relaxed", o.signals["qp_relaxed"]),
+        ):
+            out[key].append(val)
+    return {k: np.array(v) for k, v in out.items()}
+
+
+# ----------------------------------------------------------------- the pieces
+def test_dynamics_equality_is_the_reduced_model(dual_arm: Robot) -> None:
+    nominal = ReducedDynamics(dual_arm)
+    rng = np.random.default_rng(1)
+    coords = dual_arm.neutral_coordinates() + rng.normal(0, 0.3, dual_arm.nv)
+    q, eta, tau = dual_arm.configuration(coords), rng.normal(size=6), rng.normal(size=6)
+    Mbar, bias = nominal.mass_and_bias(q, eta)
+    A, b = dynamics_equality(Mbar, nominal.Bbar, bias)
+    etadot = np.linalg.solve(Mbar, nominal.Bbar @ tau - bias)
+    assert A @ np.concatenate([etadot, tau]) == pytest.approx(b, abs=1e-9)
+
+
+def test_least_squares_matches_the_normal_equations() -> None:
+    rng = np.random.default_rng(2)
+    J1, r1, J2, r2 = (
+        rng.normal(size=(3, 4)),
+        rng.normal(size=3),
+        rng.normal(size=(5, 4)),
+        rng.normal(size=5),
+    )
+    w2 = rng.uniform(0.1, 2.0, 5)
+    H, g = least_squares([(J1, r1, 3.0), (J2, r2, w2)], 4)
+    J = np.vstack([math.sqrt(3.0) * J1, np.sqrt(w2)[:, None] * J2])
+    r = np.concatenate([math.sqrt(3.0) * r1, np.sqrt(w2) * r2])
+    assert np.linalg.solve(H, -g) == pytest.approx(np.linalg.lstsq(J, r, rcond=None)[0], abs=1e-10)
+
+
+def test_speed_bounds_one_period_ahead() -> None:
+    lo, hi = speed_bounds(np.array([1.0, -2.0]), np.array([2.0, np.inf]), 0.01)
+    assert lo == pytest.approx([-300.0, -np.inf]) and hi == pytest.approx([100.0, np.inf])
+
+
+@pytest.mark.parametrize("speed", [0.0, 0.5, 2.0, 4.0])
+def test_range_bound_always_lets_the_joint_stop_inside(speed: float) -> None:
+    """Accelerate at the bound's ``hi`` every tick (the most the QP allows), and brake at
+    ``brake`` whenever ``hi`` says so: the joint never passes its upper bound."""
+    lower, upper, brake = np.array([-1.0]), np.array([1.0]), np.array([20.0])
+    q, dq = np.array([0.0]), np.array([speed])
+    peak = -np.inf
+    for _ in range(1000):
+        _, hi = range_bounds(q, dq, lower, upper, DT, brake)
+        a = np.maximum(np.minimum(hi, 50.0), -brake)  # a strong push, a finite brake
+        dq1 = dq + a * DT
+        q = q + 0.5 * (dq + dq1) * DT
+        dq = dq1
+        peak = max(peak, float(q[0]))
+    assert peak <= 1.0 + 1e-9 and peak > 0.9  # it does get close
+
+
+def test_range_bound_one_step_only_passes_without_braking_room() -> None:
+    """The counter-example to a one-period-ahead bound: with the braking counted on, the
+    bound is lower than the one-step bound when the joint moves fast towards its stop."""
+    args = (np.array([0.9]), np.array([3.0]), np.array([-1.0]), np.array([1.0]), DT)
+    _, viable = range_bounds(*args, np.array([20.0]))
+    _, one_step = range_bounds(*args, np.array([np.inf]))
+    assert viable[0] < 0.0 < one_step[0]
+
+
+def test_traction_and_static_loads() -> None:
+    pts = np.array([[0.0, -0.2], [0.0, 0.2], [0.5, 0.0]])
+    loads = static_loads(pts, np.array([0.1, 0.0]), 100.0)
+    assert loads.sum() == pytest.approx(100.0) and loads @ pts[:, 0] == pytest.approx(10.0)
+    assert traction_bounds(np.array([50.0, -3.0]), 0.8, 0.1) == pytest.approx([4.0, 0.0])
+
+
+def test_zmp_rows_are_the_zmp_inside_the_polygon() -> None:
+    """``G a <= h`` exactly when the ZMP formula puts the point inside by the margin."""
+    rng = np.random.default_rng(3)
+    normals, offsets = support_polygon(np.array([[0.0, -0.3], [0.0, 0.3], [0.6, 0.0], [-0.4, 0]]))
+    com, weight, margin = np.array([0.05, 0.02, 0.8]), 500.0, 0.02
+    for _ in range(200):
+        Ag, drift, a = rng.normal(size=(6, 4)), rng.normal(size=6), rng.normal(size=4) * 30
+        G, h = zmp_rows(Ag, drift, com, weight, normals, offsets, margin)
+        hd = Ag @ a + drift
+        Fz = hd[2] + weight
+        p = com[:2] - (com[2] * hd[:2] + np.array([hd[4], -hd[3]])) / Fz
+        inside = bool(np.all(normals @ p <= offsets - margin)) and Fz >= 0.1 * weight
+        assert bool(np.all(G @ a <= h + 1e-9)) == inside
+
+
+def test_bad_parameters_and_tasks_raise(dual_arm: Robot) -> None:
+    with pytest.raises(ParameterError, match="unknown constraint 'friction'"):
+        _qp(dual_arm, constraints=["friction"])
+    with pytest.raises(ParameterError, match="QPParams.mu must be"):
+        _qp(dual_arm, mu=-1)
+    with pytest.raises(ParameterError, match="QPParams.supports"):
+        _qp(dual_arm, supports=[[1.0]])
+    with pytest.raises(ParameterError, match="no frame 'nope'"):
+        make_controller("qp", ReducedDynamics(dual_arm), ee_tasks=[_Point("nope", ())])
+    with pytest.raises(ParameterError, match="takes no end-effector tasks"):
+        make_controller("ctc", ReducedDynamics(dual_arm), ee_tasks=[_Point("nope", ())])
+    assert "qp" in CONTROLLERS and CONTROLLERS["qp"][0].takes_ee_tasks
+
+
+# ----------------------------------------------------------------- one tick
+def test_the_equality_holds_at_the_solution_and_unconstrained_is_ctc(tiago: Robot) -> None:
+    coords, eta = _rest(tiago, {"arm_left_2_joint": 0.4})
+    ref = _ref(tiago, np.full(len(tiago.arm_joints), 0.3), pose=(0.1, 0.05, 0.1))
+    m = _measure(tiago, 0.0, coords, eta)
+    qp = _qp(tiago)
+    tau = qp.compute(0.0, m, ref).tau
+    Mbar, bias = qp.nominal.mass_and_bias(m.q, eta)
+    etadot = qp.last_solution[: tiago.n]
+    assert Mbar @ etadot + bias == pytest.approx(qp.nominal.Bbar @ tau, abs=1e-6)
+    free = _qp(tiago, constraints=[], w_tau=1e-12, w_acc=1e-12)
+    ctc = make_controller("ctc", ReducedDynamics(tiago), path="numpy")
+    assert free.compute(0.0, m, ref).tau == pytest.approx(ctc.compute(0.0, m, ref).tau, abs=1e-4)
+
+
+def _groups(name: str, with_it: bool, off: tuple[str, ...] = ()) -> list[str]:
+    """Every constraint group but ``off``, and ``name`` only ``with_it``."""
+    return [c for c in CONSTRAINTS if (c != name or with_it) and c not in off]
+
+
+@pytest.mark.parametrize("with_it", [False, True])
+def test_effort_limit(dual_arm: Robot, with_it: bool) -> None:
+    """Case A's arms far from their reference at 30 N m limits: the unconstrained QP asks
+    for more; with the limit every command is within it, over a closed loop."""
+    coords, eta = _rest(dual_arm)
+    ref = _ref(dual_arm, np.full(4, 1.0))
+    qp = _qp(dual_arm, effort_limit=30.0, constraints=_groups("effort", with_it))
+    run = _loop(qp, coords, eta, ref, 50)
+    peak = float(np.max(np.abs(run["tau"])))
+    assert (peak <= 30.0) if with_it else (peak > 35.0), peak
+
+
+@pytest.mark.parametrize("with_it", [False, True])
+def test_traction(base_only: Robot, with_it: bool) -> None:
+    """The base asked to catch a reference 0.5 m ahead: the wheels' torques beyond ``mu N r``
+    without the bound; within it with the bound."""
+    coords, eta = _rest(base_only)
+    ref = _ref(base_only, v=0.5, pose=(0.5, 0.0, 0.0))
+    qp = _qp(base_only, mu=0.5, constraints=_groups("traction", with_it))
+    run = _loop(qp, coords, eta, ref, 30)
+    pts, _ = ground_points(base_only)
+    weight = float(pin.computeTotalMass(base_only.model)) * 9.81
+    q = base_only.configuration(coords)
+    com = pin.centerOfMass(base_only.model, base_only.model.createData(), q)
+    loads = static_loads(pts, com[:2], weight)[:2]
+    excess = float(np.max(np.abs(run["tau"][:, :2]) - 0.5 * loads * base_only.radius))
+    assert (excess <= 1e-6) if with_it else (excess > 0.1), excess
+
+
+@pytest.mark.parametrize("with_it", [False, True])
+def test_speed_limit(dual_arm: Robot, with_it: bool) -> None:
+    """Arms driven 1 rad away under 0.4 rad/s limits: faster without, never with."""
+    coords, eta = _rest(dual_arm)
+    qp = _qp(
+        dual_arm, velocity_limit=0.4, constraints=_groups("speed", with_it), speed_fraction=1.0
+    )
+    run = _loop(qp, coords, eta, _ref(dual_arm, np.full(4, 1.0)), 300)
+    speeds = np.abs(run["eta"] @ qp.nominal.Bbar)  # the actuated joints' speeds
+    peak = float(np.max(speeds[:, 2:]))
+    assert (peak <= 0.4 + 1e-6) if with_it else (peak > 0.6), peak
+
+
+@pytest.mark.parametrize("with_it", [False, True])
+def test_joint_range(tiago: Robot, with_it: bool) -> None:
+    """An arm joint driven towards a reference beyond its upper bound: past it without the
+    bound; with it the joint stops inside (the braking distance counted)."""
+    joint = "arm_left_4_joint"
+    index, lower, upper = tiago.joint_ranges()[joint]
+    coords, eta = _rest(tiago, {joint: upper - 0.3})
+    k = tiago.arm_joints.index(joint)
+    q_d = coords[tiago.arm_coordinate_indices()].copy()
+    q_d[k] = upper + 1.0
+    qp = _qp(tiago, constraints=_groups("range", with_it), K4=40.0, K_arm=10.0)
+    run = _loop(qp, coords, eta, _ref(tiago, q_d), 400)
+    excess = float(np.max(run["coords"][:, index]) - upper)
+    assert (excess <= 1e-9) if with_it else (excess > 0.05), excess
+
+
+def _zmp_of(robot: Robot, q: np.ndarray, eta: np.ndarray, etadot: np.ndarray) -> np.ndarray:
+    """The ZMP from Pinocchio's centroidal momentum rate, independently of the QP."""
+    model, data = robot.model, robot.model.createData()
+    nominal = ReducedDynamics(robot)
+    v, a = nominal.S @ eta, nominal.S @ etadot
+    hdot = pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
+    com = data.com[0]
+    f = hdot.linear + np.array([0.0, 0.0, float(pin.computeTotalMass(model)) * 9.81])
+    tau_x, tau_y = hdot.angular[0], hdot.angular[1]
+    return np.array(
+        [com[0] - (com[2] * f[0] + tau_y) / f[2], com[1] - (com[2] * f[1] - tau_x) / f[2]]
+    )
+
+
+@pytest.mark.parametrize("with_it", [False, True])
+def test_zmp(tiago: Robot, with_it: bool) -> None:
+    """TIAGo at rest asked to be 1 m ahead at once: the platform's acceleration would tip
+    it (the ZMP leaves the polygon); with the constraint the ZMP stays inside. (Traction
+    off: at mu = 1 it alone keeps this acceleration low.)"""
+    coords, eta = _rest(tiago)
+    groups = _groups("zmp", with_it, off=("traction",))
+    qp = _qp(tiago, constraints=groups, zmp_margin=0.02)
+    m = _measure(tiago, 0.0, coords, eta)
+    qp.compute(0.0, m, _ref(tiago, coords[tiago.arm_coordinate_indices()], v=1.0, pose=(1.0, 0, 0)))
+    etadot = qp.last_solution[: tiago.n]
+    p = _zmp_of(tiago, m.q, eta, etadot)
+    normals, offsets = support_polygon(ground_points(tiago)[0])
+    margin = float(np.min(offsets - normals @ p))
+    assert (margin >= 0.02 - 1e-6) if with_it else (margin < 0.0), margin
+
+
+# ----------------------------------------------------------------- relaxation, warm start
+def test_relaxation_counts_and_never_touches_the_effort_limits(tiago: Robot) -> None:
+    """A joint moving at 2 rad/s under a 0.1 rad/s speed limit: the speed group cannot hold
+    in one period at the joint's effort limit; the tick relaxes traction, then speed (two
+    groups, counted), and the torques stay within their limits."""
+    joint = "arm_left_4_joint"
+    coords, eta = _rest(tiago, {joint: 0.5})
+    eta[2 + tiago.arm_joints.index(joint)] = 2.0
+    limits = [tiago.urdf_limits[j][0] for j in tiago.tau_names]
+    speeds = [0.1 if j == joint else None for j in tiago.tau_names]
+    qp = _qp(tiago, effort_limit=limits, velocity_limit=speeds, speed_fraction=1.0)
+    ref = _ref(tiago, coords[tiago.arm_coordinate_indices()])
+    run = _loop(qp, coords, eta, ref, 5)
+    assert run["relaxed"][0] == 2 and qp.relaxed_ticks == np.count_nonzero(run["relaxed"])
+    assert np.all(np.abs(run["tau"]) <= np.array(limits))
+
+
+def test_qp_relaxed_ticks_metric(tiago: Robot) -> None:
+    scenario = (
+        load_scenario("tiago-dual-realistic")
+        .with_value("duration", 0.01)
+        .with_value("controllers.qp", {"velocity_limit": 1e-3})
+    )
+    result = run_controller(scenario, "qp")
+    relaxed = result.log.signals["qp_relaxed"]
+    assert result.metrics["qp_relaxed_ticks"] == int(np.count_nonzero(relaxed > 0))
+    assert "qp_relaxed_ticks" not in metrics(
+        run_controller(scenario.with_value("controllers.ctc", {}), "ctc").log
+    )
+
+
+def test_warm_start_gives_the_cold_start_solution(tiago: Robot) -> None:
+    coords, eta = _rest(tiago, {"arm_left_2_joint": 0.4})
+    ref = _ref(tiago, np.full(len(tiago.arm_joints), 0.3), v=0.2, pose=(0.2, 0.0, 0.0))
+    warm = _loop(_qp(tiago), coords, eta, ref, 20)
+    cold = _loop(_qp(tiago, warm_start=False), coords, eta, ref, 20)
+    assert warm["tau"] == pytest.approx(cold["tau"], abs=1e-4, rel=1e-4)
+
+
+# ----------------------------------------------------------------- end-effector tasks
+@dataclasses.dataclass
+class _Point:
+    """An EE task holding ``frame`` at a fixed world point (or on a circle)."""
+
+    frame: str
+    joints: tuple[str, ...]
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    radius: float = 0.0
+    rate: float = 1.0
+    name: str = "hand"
+    settle: float = 0.0
+
+    def target(self, t: float) -> EETarget:
+        c, r, w = np.array(self.center), self.radius, self.rate
+        p = c + r * np.array([0.0, math.cos(w * t), math.sin(w * t)])
+        v = r * w * np.array([0.0, -math.sin(w * t), math.cos(w * t)])
+        a = -r * w * w * np.array([0.0, math.cos(w * t), math.sin(w * t)])
+        z = np.zeros(3)
+        return EETarget(p, v, a, None, z, z)
+
+    def positions(self, t: np.ndarray) -> np.ndarray:
+        return np.array([self.target(float(s)).position for s in t])
+
+
+def test_an_end_effector_task_reaches_its_point_with_its_joints_only(tiago: Robot) -> None:
+    robot = tiago
+    arm = robot.arms["left"] if "left" in robot.arms else next(iter(robot.arms.values()))
+    frame = "arm_left_7_link"
+    coords, eta = _rest(robot, {"arm_left_4_joint": 1.0})
+    data = robot.model.createData()
+    q = robot.configuration(coords)
+    pin.framesForwardKinematics(robot.model, data, q)
+    start = data.oMf[robot.model.getFrameId(frame)].translation.copy()
+    goal = start + np.array([0.05, 0.0, 0.05])
+    task = _Point(frame, tuple(arm), center=tuple(goal))
+    qp = make_controller("qp", ReducedDynamics(robot), ee_tasks=[task])
+    assert isinstance(qp, QP)
+    # Kp_ee = 100, Kd_ee = 20: critically damped at 10 rad/s, 1.7 % of the 7 cm at 0.6 s
+    run = _loop(qp, coords, eta, _ref(robot, coords[robot.arm_coordinate_indices()]), 600)
+    pin.framesForwardKinematics(robot.model, data, robot.configuration(run["coords"][-1]))
+    assert np.linalg.norm(data.oMf[robot.model.getFrameId(frame)].translation - goal) < 3e-3
+    others = [i for i, j in enumerate(robot.arm_joints) if j not in arm]
+    moved = np.abs(
+        run["coords"][-1][robot.arm_coordinate_indices()[others]]
+        - coords[robot.arm_coordinate_indices()[others]]
+    )
+    assert np.max(moved) < 2e-3  # the other arm and the torso hold their references
+
+
+# ----------------------------------------------------------------- runs
+def test_tiago_from_rest_within_its_urdf_limits(tiago: Robot) -> None:
+    """TIAGo's own effort and speed limits (6 N m wheels): the QP's command is what the
+    actuators apply (no clamp) and no joint leaves its range."""
+    scenario = load_scenario("tiago-dual-realistic").with_value("duration", 0.3)
+    scenario = scenario.with_value("controllers.qp", {})
+    result = run_controller(scenario, "qp")
+    log, m = result.log, result.metrics
+    assert m["status"] == "ok" and m["range_violation"] == 0.0
+    assert np.array_equal(log.tau_cmd, log.tau)
+
+
+@pytest.mark.parametrize("case", ["case-a", "case-b"])
+@pytest.mark.parametrize("plant", ["reduced", "mujoco"])
+def test_cli_runs_qp(case: str, plant: str, tmp_path: Any) -> None:
+    cmd = [
+        sys.executable, "-m", "mmctrl", "run", case, "--controller", "qp", "--plant", plant,
+        "--duration", "0.03", "--out", str(tmp_path), "--no-figures", "--quiet",
+    ]  # fmt: skip
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    line = next(x for x in done.stdout.splitlines() if x.strip().startswith("qp:"))
+    # the status after the numbers: "ok", with a contact plant's notes (Case A's start slips)
+    assert line.split("  ")[-1].strip().startswith("ok"), line
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert "qp_relaxed_ticks" in json.dumps(saved)
