@@ -59,7 +59,7 @@ def test_applied_torque_within_the_effort_limits(name: str, low_wheels: Path) ->
             assert np.all(np.abs(log.tau[:, i]) <= limit), (name, i)
     m = result.metrics
     assert m["peak_tau"] <= max(x for x in limits if x is not None)
-    if name in ("nn", "smnn", "hsmnn"):  # saturation-aware: the controller saturates itself
+    if name in ("nn", "smnn", "hsmnn", "qp"):  # saturation-aware, or the limits in the law (qp)
         assert np.abs(log.tau_cmd[:-1, :2]).max() == WHEEL_LIMIT  # the limit acted
         assert m["peak_tau_cmd"] <= max(x for x in limits if x is not None)
     else:

@@ -65,7 +65,8 @@ from mmctrl.studies.assembly import Built
 from mmctrl.studies.experiment import run_controller
 from mmctrl.studies.scenario import Scenario, load_scenario
 
-NAMES = tuple(CONTROLLERS)
+#: the controllers with a tick (compiled and interpreted paths); qp has only the numpy one
+NAMES = tuple(name for name, (cls, _) in CONTROLLERS.items() if cls.has_tick)
 CASES = ("case-a", "case-b")
 HORIZON = 2.0  # [s]
 METRICS = ("sse_position", "sse_velocity", "effort", "final_position_error")

@@ -34,7 +34,8 @@ __all__ = [
 
 
 def urdf_root(path: Path | None) -> Any:
-    """The URDF's ``<robot>`` element (parsed safely: no entities, no network, no DTD)."""
+    """The ``<robot>`` element of the URDF at ``path`` (parsed safely: no entities, no
+    network, no DTD)."""
     from lxml import etree
 
     if path is None:
@@ -44,7 +45,7 @@ def urdf_root(path: Path | None) -> Any:
 
 
 def root_link(robot: Robot) -> str:
-    """The URDF's root link: the one link that no joint has as its child."""
+    """The root link of ``robot``'s URDF: the one link that no joint has as its child."""
     root = urdf_root(robot.source)
     children = {c.get("link") for joint in root.iter("joint") for c in joint.findall("child")}
     roots = [link.get("name", "") for link in root.iter("link") if link.get("name") not in children]
@@ -54,7 +55,8 @@ def root_link(robot: Robot) -> str:
 
 
 def link_offset(robot: Robot) -> np.ndarray:
-    """Position of P0 in the root link frame: minus the root link's origin seen from P0."""
+    """Position of P0 in the root link frame of ``robot``: minus the root link's origin seen
+    from P0."""
     model = robot.model
     frame = model.frames[model.getFrameId(root_link(robot))]
     return -np.asarray(frame.placement.translation, dtype=float)
