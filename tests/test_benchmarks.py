@@ -149,3 +149,12 @@ def test_tune_throughput_runs() -> None:
     )
     (row,) = data["results"]
     assert row["trials"] == 2 and row["ratio"] == 1.0 and row["trials_per_minute"] > 0
+
+
+@pytest.mark.slow  # four TIAGo closed loops (warm-up and timed, CTC and QP): ~30 s on 2 cores
+def test_qp_tick_prints_the_tick_times() -> None:
+    data = run_json("qp_tick.py", "--duration", "0.02")
+    assert set(data["results"]) == {"ctc", "qp"}
+    qp = data["results"]["qp"]
+    assert qp["tick_us"] > 0 and qp["problem_us"] > 0 and qp["solve_us"] > 0
+    assert data["tick_ratio"] > 0 and data["target_us"] == 60.0

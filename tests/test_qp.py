@@ -401,15 +401,32 @@ def test_an_end_effector_task_reaches_its_point_with_its_joints_only(tiago: Robo
 
 
 # ----------------------------------------------------------------- runs
-def test_tiago_from_rest_within_its_urdf_limits(tiago: Robot) -> None:
+@pytest.mark.parametrize("plant", ["reduced", "mujoco"])
+def test_tiago_from_rest_within_its_urdf_limits(plant: str) -> None:
     """TIAGo's own effort and speed limits (6 N m wheels): the QP's command is what the
-    actuators apply (no clamp) and no joint leaves its range."""
+    actuators apply (no clamp), no joint leaves its range; on MuJoCo the wheels do not
+    slip (< 1 cm/s) and the base does not tip."""
     scenario = load_scenario("tiago-dual-realistic").with_value("duration", 0.3)
-    scenario = scenario.with_value("controllers.qp", {})
+    scenario = scenario.with_value("controllers.qp", {}).with_value("plant.engine", plant)
     result = run_controller(scenario, "qp")
     log, m = result.log, result.metrics
     assert m["status"] == "ok" and m["range_violation"] == 0.0
     assert np.array_equal(log.tau_cmd, log.tau)
+    if plant == "mujoco":
+        assert m["max_slip"] < 0.01 and m["max_tilt"] < 0.01
+
+
+def test_the_support_points_are_the_mujoco_plants(tiago: Robot) -> None:
+    """The QP's ground points (wheels, then supports) are where the MuJoCo plant's wheel and
+    support spheres touch the ground."""
+    from mmctrl.plants.mujoco import MujocoPlant
+
+    points, names = ground_points(tiago)
+    spheres = MujocoPlant(tiago).supports()
+    assert list(names[2:]) == list(spheres)
+    for (x, y), (sx, sy, _r) in zip(points[2:], spheres.values()):
+        assert (x, y) == pytest.approx((sx, sy), abs=1e-9)
+    assert points[:2, 1] == pytest.approx([tiago.right_wheel.y_offset, tiago.left_wheel.y_offset])
 
 
 @pytest.mark.parametrize("case", ["case-a", "case-b"])
