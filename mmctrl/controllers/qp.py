@@ -339,7 +339,9 @@ class _Frame:
 
 
 class QP(TrackingController, name="qp", params=QPParams):
-    """The whole-body QP (module docstring). ``ee_tasks``: the end-effector tasks
+    """Whole-body QP: accelerations and torques under the dynamics and every limit.
+
+    The module docstring gives the program. ``ee_tasks``: the end-effector tasks
     (:class:`~mmctrl.signals.ee.EETask`) it tracks besides the joint-space reference."""
 
     params: QPParams
