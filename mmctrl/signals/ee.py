@@ -61,10 +61,15 @@ class EETask(Protocol):
     the time before the task's errors count in the metrics.
     """
 
-    name: str
-    frame: str
-    joints: tuple[str, ...]
-    settle: float
+    # read-only members, so that frozen dataclasses implement the protocol
+    @property
+    def name(self) -> str: ...
+    @property
+    def frame(self) -> str: ...
+    @property
+    def joints(self) -> tuple[str, ...]: ...
+    @property
+    def settle(self) -> float: ...
 
     def target(self, t: float) -> EETarget:
         """The reference at time ``t`` [s]."""
