@@ -132,6 +132,11 @@ POSITIVE = Range(0.0, open_low=True)
 NON_NEGATIVE = Range(0.0)
 #: a length of the robot (wheel radius, half track) [m]: its inverse enters Bbar
 LENGTH = Range(1e-6, MAX_MAGNITUDE)
+#: a ground contact's stiffness on the MuJoCo plant relative to the default contact's (1)
+CONTACT_STIFFNESS = Range(0.01, 100.0)
+#: the most a contact's stiffness may be of another's (the default 1 counted): the softest
+#: contact sinks this many times deeper than the stiffest at the same load
+CONTACT_RATIO = 100.0
 #: the most control steps a run can count (integers exact in double precision); how many
 #: fit in memory is the run's budget
 MAX_STEPS = 2**53

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from mmctrl.errors import ParameterError
 from mmctrl.model.robot import Robot, load_robot
 from mmctrl.plants.reduced import OK, STATE_TIPPED
 
@@ -64,13 +65,21 @@ def _points(plant: MujocoPlant) -> tuple[dict[str, np.ndarray], np.ndarray, floa
     return points, np.array(d.subtree_com[base]), float(np.sum(m.body_mass)) * G
 
 
-def equal_springs(points: dict[str, np.ndarray], com: np.ndarray, weight: float) -> dict:
-    """The normal loads of a rigid base on equal springs at ``points``: ``f_i = a + b x_i +
-    c y_i`` with the force and both moments balanced (on three points: statics alone)."""
+def equal_springs(
+    points: dict[str, np.ndarray],
+    com: np.ndarray,
+    weight: float,
+    stiffness: dict[str, float] | None = None,
+) -> dict:
+    """The normal loads of a rigid base on springs at ``points`` (equal ones, or of the
+    relative ``stiffness`` ``k_i``): the base's deflection is a plane, ``p_i = a + b x_i +
+    c y_i``, the loads ``f_i = k_i p_i`` balance the weight's force and both its moments (on
+    three points: statics alone, whatever the springs)."""
     xy = np.array(list(points.values()))
+    k = np.array([(stiffness or {}).get(n, 1.0) for n in points])
     rows = np.column_stack([np.ones(len(xy)), xy])
-    f = rows @ np.linalg.solve(rows.T @ rows, weight * np.array([1.0, com[0], com[1]]))
-    return dict(zip(points, f.tolist()))
+    plane = np.linalg.solve(rows.T @ (k[:, None] * rows), weight * np.array([1.0, *com[:2]]))
+    return dict(zip(points, (k * (rows @ plane)).tolist()))
 
 
 @pytest.mark.parametrize("name", ["case-b base", "case-a robot", "tiago_dual"])
@@ -86,6 +95,58 @@ def test_the_weight_is_shared_as_statics_and_equal_springs_say(
     assert loads.pop("chassis") == 0.0 and set(loads) == set(expected)
     for key, want in expected.items():
         assert loads[key] == pytest.approx(want, rel=0.05), (key, loads, expected)
+
+
+UNEQUAL = [
+    ("case-b base", {"stiffness": {"wheel_right": 0.3, "wheel_left": 0.3}}),
+    ("case-b base", {"stiffness": {"support_0": 0.3}}),
+    ("tiago_dual", {"stiffness": {"wheel_right": 0.3, "wheel_left": 0.3}}),
+    ("tiago_dual", {"stiffness": {"support_0": 0.2, "support_3": 3.0}}),
+    ("case-a robot", {"stiffness": {"support_0": 0.2}}),
+    ("case-a robot", {"supports": [[-0.5, 0.0, 0.5]]}),
+]
+
+
+@pytest.mark.parametrize(("name", "declared"), UNEQUAL)
+def test_unequal_contact_stiffness_shares_the_weight_as_unequal_springs(
+    name: str, declared: dict[str, Any], robots: dict[str, Robot]
+) -> None:
+    """(a) with declared stiffness (``[robot] contact_stiffness``, a third entry of
+    ``[robot] supports``): softer tyres on Case B's base and TIAGo, a soft caster, a stiff
+    one; the Case A robot's three points keep the loads of statics whatever their
+    stiffness, and a soft fourth support behind its axle takes its share. Each load within
+    5 % of the springs' (measured: within 0.01 %)."""
+    plant = _plant(robots[name], **declared)
+    _settle(plant)
+    loads = plant.contact_loads()
+    points, com, weight = _points(plant)
+    assert plant.stiffness == {n: plant.stiffness[n] for n in points}
+    expected = equal_springs(points, com, weight, plant.stiffness)
+    if "support_0" in declared.get("stiffness", {}) and name == "case-a robot":
+        assert expected == pytest.approx(equal_springs(points, com, weight), rel=1e-12)
+    assert loads.pop("chassis") == 0.0
+    for key, want in expected.items():
+        assert loads[key] == pytest.approx(want, rel=0.05), (key, loads, expected)
+    equal = equal_springs(points, com, weight)
+    if name != "case-a robot" or "supports" in declared:  # the springs decide: equal
+        # ones would fail the check above
+        assert any(abs(expected[k] - equal[k]) > 0.05 * expected[k] for k in equal)
+
+
+def test_a_stiffness_given_twice_unknown_or_with_solref_is_refused(base_only: Robot) -> None:
+    """One-line errors naming the key (the CLI's exit 2: tests/test_mujoco_loop.py)."""
+    with pytest.raises(ParameterError, match=r"support_0 is given twice, here and as "):
+        _plant(base_only, supports=[[0.3, 0.0, 0.5]], stiffness={"support_0": 2.0})
+    with pytest.raises(ParameterError, match=r"chassis_0: not a ground contact of"):
+        _plant(base_only, stiffness={"chassis_0": 2.0})
+    with pytest.raises(ParameterError, match=r"needs \[plant.mujoco\] solref unset"):
+        MujocoPlant(
+            base_only, settings=MujocoSettings(solref=(0.02, 1.0)), stiffness={"wheel_left": 2}
+        )
+    with pytest.raises(
+        ParameterError, match=r"wheel_left: must be a finite number >= 0.01 and <= 100"
+    ):
+        _plant(base_only, stiffness={"wheel_left": float("nan")})
 
 
 def _yaw_inertia_about_com(plant: MujocoPlant) -> float:
@@ -139,27 +200,73 @@ def test_a_pure_turn_beyond_traction_yaws_at_the_coulomb_rate_on_the_ground(
     assert np.min(np.mean(on_ground, axis=0)) >= 0.99
 
 
+def wheelie(plant: MujocoPlant) -> tuple[float, list[str], Any]:
+    """The wheelie threshold of equal forward torques ``T`` on both wheels (per wheel [N
+    m]), the contacts that lift beyond it, and their total load [N] below it as a function
+    of ``T``, by the moment balance about the pivot line (the weight ``W`` at ``x_c``,
+    height ``h``; the wheels on the line ``x = 0``, radius ``r``, sliding: their friction
+    ``mu N_w`` accelerates the robot, whose rate of angular momentum about the pivot,
+    ``2 (T - r F) + h F`` with ``F = mu N_w``, the weight's and the loads' moments balance):
+
+    * supports behind the axle (Case B's base, TIAGo): the robot pivots about the rearmost,
+      at ``x_p``, and the wheels (the supports ahead unloaded) carry ``N_w = (W (x_c - x_p)
+      - 2 T) / (-x_p + mu (h - r))``: the threshold ``2 T = W (x_c - x_p)``, no friction
+      left at it;
+    * none (the Case A robot): it pivots about the axle, the caster at ``x_s`` carrying
+      ``N_s = (W (x_c - mu (h - r)) - 2 T) / (x_s - mu (h - r))``: the threshold ``2 T = W
+      (x_c - mu (h - r))``, the friction's share of the load transfer included."""
+    points, com, weight = _points(plant)
+    mu, r, h = plant.settings.wheel_friction, plant.robot.radius, float(com[2])
+    supports = list(plant.supports())
+    x_p = min(points[n][0] for n in supports)
+    if x_p < 0.0:
+        rear = [n for n in supports if points[n][0] < x_p + 1e-9]
+        lifting = [n for n in points if n not in rear]
+        return (
+            weight * (com[0] - x_p) / 2,
+            lifting,
+            lambda t: (weight * (com[0] - x_p) - 2 * t) / (-x_p + mu * (h - r)),
+        )
+    (x_s,) = {float(points[n][0]) for n in supports}  # one line of supports ahead
+    lever = mu * (h - r)
+    return (
+        weight * (com[0] - lever) / 2,
+        supports,
+        lambda t: (weight * (com[0] - lever) - 2 * t) / (x_s - lever),
+    )
+
+
 @pytest.mark.parametrize("factor", [0.9, 1.1])
+@pytest.mark.parametrize("name", ["case-b base", "case-a robot", "tiago_dual"])
 def test_equal_wheel_torques_lift_the_base_only_beyond_the_wheelie_threshold(
-    factor: float, base_only: Robot
+    name: str, factor: float, robots: dict[str, Robot]
 ) -> None:
-    """(c) Case B's base: the motors' reaction ``2 T`` pitches it about its rear support,
-    against the weight's moment ``m g x_s`` (x_s = 0.375 m). At 0.9 of it the pitch stays
-    below 0.01 rad for 0.3 s; at 1.1 the front support and the wheels leave the ground."""
-    plant = _plant(base_only)
+    """(c) Equal torques ``T`` on both wheels, forward: the motors' reaction pitches the
+    robot nose-up (:func:`wheelie`; Case B's base 19.3 N m per wheel, the Case A robot
+    66.2, TIAGo 83.6). At 0.9 of the threshold the pitch stays below 0.01 rad for 0.3 s,
+    both wheels sliding, and the contacts that would lift carry the load of the moment
+    balance (within 1 % of the weight); at 1.1 they leave the ground and the pitch passes
+    0.01 rad. (Before the Coulomb force's normal force took its own load transfer into
+    account, Case A's caster kept 114 instead of 15 N at 0.9: its threshold was 14 % too
+    high.)"""
+    plant = _plant(robots[name])
     _settle(plant, 0.1)
-    x_s = plant.supports()["support_0"][0]
-    threshold = float(np.sum(plant.model.body_mass)) * G * x_s
-    tau = np.full(2, factor * threshold / 2)
+    threshold, lifting, load = wheelie(plant)
+    _, _, weight = _points(plant)
+    tau = np.zeros(plant.robot.n)
+    tau[:2] = factor * threshold
     pitch = []
     for _ in range(300):
-        plant.advance(tau, 1e-3)
+        assert plant.advance(_held(plant, tau), 1e-3) == OK
         pitch.append(abs(plant.validity()["pitch"]))
+    loads = plant.contact_loads()
+    lifted = sum(loads[n] for n in lifting)
     if factor < 1:
         assert max(pitch) < 0.01
+        assert min(plant.validity()[f"slip_{side}"] for side in ("right", "left")) > 0.02
+        assert lifted == pytest.approx(load(tau[0]), abs=0.01 * weight), (lifted, loads)
     else:
-        assert pitch[-1] > 0.01 and plant.contact_loads()["support_0"] == 0.0
-        assert plant.validity()["lift_off"] == 1.0
+        assert pitch[-1] > 0.01 and lifted == 0.0, loads
 
 
 def _tilt(plant: MujocoPlant, edge: str, angle: float) -> None:

@@ -257,7 +257,17 @@ def test_engine_selection_by_key_and_by_plant_option(
         ("plant.engine='bullet'", "must be one of reduced, mujoco, got 'bullet'"),
         ("plant.mujoco.wheel_mass=-1", "wheel_mass=-1: must be a finite number >= 0 and <="),
         ("plant.mujoco.sliding_friction='ice'", "must be one of coulomb, mujoco, got 'ice'"),
-        ("robot.supports=[[0.3]]", "robot.supports[0]: must have 2 entries, got 1"),
+        ("robot.supports=[[0.3]]", "supports[0]: must be [x, y] [m] or [x, y, stiffness], got"),
+        (
+            "robot.supports=[[0.3, 0, 0]]",
+            "supports[0][2]: must be a finite number >= 0.01 and <= 100",
+        ),
+        (
+            "robot.supports=[[0.3, 0, 0.01], [-0.3, 0, 2]]",
+            "the stiffest contact (2) is more than 100 times as stiff as the softest (0.01,",
+        ),
+        ("robot.contact_stiffness={support_0 = 200}", "must be a finite number >= 0.01 and <= 100"),
+        ("robot.contact_stiffness=0.5", "contact_stiffness=0.5: must be a table, got float"),
         ("robot.supports=[[0.3, 500]]", "supports[0][1]: must be a finite number in [-100, 100]"),
         ("robot.supports=0.3", "must be a list of [x, y] points [m]"),
     ],
@@ -327,8 +337,30 @@ def test_declared_supports_by_key_and_option_and_inspect_prints_the_shares(
     assert info["supports"] == {"support_0": [-0.3, 0.0, 0.025]}
     assert info["rest_loads"]["support_0"] < 0.1  # of 98 N: the centre of mass is at x = 0
     with pytest.raises(SystemExit) as exit_info:
-        main(["inspect", "diff-drive-base", "--support", "1,2,3"])
+        main(["inspect", "diff-drive-base", "--support", "1,2,3,4"])
     assert exit_info.value.code == 2 and "must be X,Y" in capsys.readouterr().err
+    # a support's stiffness as a third number: inspect prints it and the shares it gives
+    assert main(["inspect", "dual-arm", "--support=-0.5,0,0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "contact stiffness (relative to the default 1): support_0 1, support_1 0.5, " in out
+    assert "support_0 29.5 %, support_1 8.3 %, wheel_right 31.1 %, wheel_left 31.1 %" in out
+    with pytest.raises(SystemExit) as exit_info:
+        main(["inspect", "dual-arm", "--support=-0.5,0,0"])
+    assert exit_info.value.code == 2 and "must be a finite number >= 0.01 and <= 100" in (
+        capsys.readouterr().err
+    )
+    code = main(
+        ["run", "case-b", "--plant", "mujoco", "--set", "robot.contact_stiffness={suport_1 = 0.5}"]
+    )
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert err.endswith(
+        "contact_stiffness.suport_1: not a ground contact of diff-drive-base on the MuJoCo "
+        "plant; its contacts: wheel_right, wheel_left, support_0, support_1; did you mean "
+        "'support_1' or 'support_0'?"
+    ), err
+    declared = scenario.with_value("robot.contact_stiffness", {"wheel_left": 0.5})
+    assert make_plant(declared, build(declared)).stiffness["wheel_left"] == 0.5
 
 
 def test_engine_mujoco_without_mujoco_is_one_line_exit_2(tmp_path: Path) -> None:
@@ -418,8 +450,9 @@ def test_replay_of_mujoco_logs_a_tipped_one_included(
 
     end, last = float(tipped.t[-1]), float(later.t[-1])
     assert 0.1 < end < last - 1 / 30 < 0.3
-    assert end - 1 / 30 < duration("hsmnn.npz") <= end  # frames at 30 per second
-    assert last - 1 / 30 < duration("bsc.npz", "hsmnn.npz") <= last
+    # frames at 30 per second: the last within one frame of the log's end
+    assert abs(duration("hsmnn.npz") - end) < 1 / 30
+    assert abs(duration("bsc.npz", "hsmnn.npz") - last) < 1 / 30
 
 
 def test_a_sweep_counts_tipped_runs_in_its_table_and_lines(

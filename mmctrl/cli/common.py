@@ -195,7 +195,7 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
         scenario = scenario.with_value("plant.engine", args.plant, origin=f"--plant {args.plant}")
     if getattr(args, "support", None):  # the override robot.supports=...
         points = [list(point) for point in args.support]
-        text = " ".join(f"--support {x:g},{y:g}" for x, y in args.support)
+        text = " ".join("--support " + ",".join(f"{v:g}" for v in p) for p in args.support)
         scenario = scenario.with_value("robot.supports", points, origin=text)
     return scenario
 
@@ -374,22 +374,25 @@ def add_support_option(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         type=support_point,
-        metavar="X,Y",
+        metavar="X,Y[,K]",
         help="a support point of the base on the MuJoCo plant [m, P0's frame], for a URDF "
-        "that models none (repeatable; the same as [robot] supports, which it replaces)",
+        "that models none, and its contact stiffness K relative to the default contact's 1 "
+        "(repeatable; the same as [robot] supports, which it replaces)",
     )
 
 
-def support_point(text: str) -> tuple[float, float]:
-    """``--support X,Y``: two numbers within the range of ``[robot] supports``.
+def support_point(text: str) -> tuple[float, ...]:
+    """``--support X,Y[,K]``: two numbers within the range of ``[robot] supports`` and
+    optionally the support's stiffness (:data:`mmctrl._ranges.CONTACT_STIFFNESS`).
 
     ``text``: the argument."""
     from ..studies.scenario import NUMERIC_KEYS
 
     rng = NUMERIC_KEYS["robot.supports.*"][0]
     parts = text.split(",")
-    if len(parts) != 2:
-        raise argparse.ArgumentTypeError(f"must be X,Y (two numbers in m), got {text!r}")
-    parse = rng.argtype()
-    x, y = (float(parse(part.strip())) for part in parts)
-    return x, y
+    if len(parts) not in (2, 3):
+        raise argparse.ArgumentTypeError(
+            f"must be X,Y (two numbers in m) or X,Y,K (K its stiffness), got {text!r}"
+        )
+    ranges = [rng, rng, NUMERIC_KEYS["robot.contact_stiffness.*"][0]]
+    return tuple(float(r.argtype()(part.strip())) for r, part in zip(ranges, parts))

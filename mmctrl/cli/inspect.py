@@ -5,7 +5,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import MmctrlError
+from ..errors import MmctrlError, ParameterError
 from ..outputs import json_text
 from .common import (
     EXIT_CODES,
@@ -127,7 +127,7 @@ def inspect_command(args: argparse.Namespace) -> int:
     }
     rest = _rest_on_mujoco(robot, args.support)
     if rest is not None:
-        info["supports"], info["rest_loads"] = rest
+        info["supports"], info["rest_loads"], info["contact_stiffness"] = rest
     if args.json:
         print(json_text(info), end="")
         return 0
@@ -170,9 +170,12 @@ def inspect_command(args: argparse.Namespace) -> int:
         f"max|N + N^T| = {checks['passivity_max_abs']:.2e}"
     )
     if rest is not None:
-        supports, loads = rest
+        supports, loads, stiffness = rest
         where = ", ".join(f"{k} ({x:g}, {y:g}; r {r:g})" for k, (x, y, r) in supports.items())
         print(f"  supports on the MuJoCo plant (x, y from P0 [m]): {where}")
+        if any(v != 1.0 for v in stiffness.values()):
+            shown = ", ".join(f"{k} {v:g}" for k, v in stiffness.items())
+            print(f"  contact stiffness (relative to the default 1): {shown}")
         total = sum(loads.values())
         shares = ", ".join(
             f"{k} {100 * v / total:.1f} %" for k, v in loads.items() if v or k[0] != "c"
@@ -182,20 +185,23 @@ def inspect_command(args: argparse.Namespace) -> int:
 
 
 def _rest_on_mujoco(
-    robot: Any, declared: list[tuple[float, float]]
-) -> tuple[dict[str, tuple[float, float, float]], dict[str, float]] | None:
-    """The MuJoCo plant's supports and normal loads [N] at rest (settled; the arms held),
-    None without the mujoco package or when MuJoCo cannot build the robot (the reduced
-    model's figures do not need it; a run on MuJoCo says why)."""
+    robot: Any, declared: list[tuple[float, ...]]
+) -> tuple[dict[str, tuple[float, float, float]], dict[str, float], dict[str, float]] | None:
+    """The MuJoCo plant's supports, normal loads [N] at rest (settled; the arms held) and
+    contacts' stiffness; None without the mujoco package or when MuJoCo cannot build the
+    robot (the reduced model's figures do not need it; a run on MuJoCo says why). A bad
+    declared stiffness is the user's error (ParameterError, exit 2)."""
     from ..plants.mujoco import MujocoPlant, mujoco_available
 
     if not mujoco_available():
         return None
     try:
         plant = MujocoPlant(robot, supports=declared or None)
+    except ParameterError:
+        raise  # a declared support's stiffness: the user's to fix
     except MmctrlError:
         return None
-    return plant.supports(), plant.contact_loads()
+    return plant.supports(), plant.contact_loads(), dict(plant.stiffness)
 
 
 def _first_line(text: Any) -> str:

@@ -50,6 +50,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .._ranges import CONTACT_RATIO, CONTACT_STIFFNESS
 from ..errors import (
     DimensionError,
     MmctrlError,
@@ -81,6 +82,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CONES",
+    "COULOMB_ITERATIONS",
+    "COULOMB_TOLERANCE",
     "INTEGRATORS",
     "SLIDE_SPEED",
     "SLIDING_FRICTION",
@@ -93,6 +96,8 @@ __all__ = [
     "build_model",
     "build_spec",
     "check_wheel_mass",
+    "contact_names",
+    "contact_stiffness",
     "mujoco_available",
     "support_points",
 ]
@@ -108,6 +113,11 @@ SLIDING_FRICTION = ("coulomb", "mujoco")
 SLIDE_SPEED = 0.02
 #: [m/s] a sliding wheel slower than this (or whose slip turned back) sticks again
 STICK_SPEED = 0.005
+#: a sliding wheel's normal force under its own Coulomb force: the solve of
+#: :meth:`MujocoPlant._step_sliding` stops when the normal forces change by at most this
+#: fraction of the robot's weight, or after this many Newton steps
+COULOMB_TOLERANCE = 1e-6
+COULOMB_ITERATIONS = 20
 _PREFIX = "mmctrl_"  # names of everything this module adds to the model
 _INERTIA_FLOOR = 1e-12  # [kg m^2] added to the diagonal of a repaired inertia
 #: [kg, kg m^2] mass and principal moments MuJoCo gets for a massless link that a joint
@@ -339,7 +349,8 @@ def support_points(
       itself.
     * ``declared`` (``[robot] supports = [[x, y], ...]``, ``--support X,Y``): for a URDF
       that models none, a sphere of radius ``r / 2`` touching the ground at each ``(x,
-      y)`` [m] of P0's frame; given, it replaces the two below.
+      y)`` [m] of P0's frame (a third entry, the support's stiffness, is
+      :func:`contact_stiffness`'s); given, it replaces the two below.
     * A robot with none of these needs them too, or the base pitches about the axle: two
       spheres of radius ``r / 2`` on the base's centre line (y = 0), at the front and rear
       ends of the root link's primitive collision geometry (its footprint along x, less
@@ -365,7 +376,7 @@ def support_points(
             out.append((centre, radius))
     radius = 0.5 * robot.radius
     if declared:
-        out += [(np.array([float(x), float(y), radius]), radius) for x, y in declared]
+        out += [(np.array([float(p[0]), float(p[1]), radius]), radius) for p in declared]
     if out:
         return out
     footprint = _root_footprint(robot)
@@ -471,6 +482,67 @@ def _quat_rot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
         ]
     )
     return np.asarray(R @ v)
+
+
+def contact_stiffness(
+    names: Sequence[str],
+    declared: Sequence[Sequence[float]] | None = None,
+    stiffness: Mapping[str, float] | None = None,
+    robot_name: str = "the robot",
+) -> dict[str, float]:
+    """Each ground contact's stiffness relative to the default contact's (1): name ->
+    stiffness for every name of ``names`` (the wheels and supports, in the plant's order,
+    the declared supports last).
+
+    ``declared``: ``[robot] supports``, a third entry of a point its support's stiffness;
+    ``stiffness``: ``[robot] contact_stiffness``, stiffness by contact name (``wheel_right``,
+    ``support_0``, ..., as ``mmctrl inspect`` prints them), for the URDF's supports and the
+    wheels. Each within :data:`mmctrl._ranges.CONTACT_STIFFNESS`, the stiffest at most
+    :data:`mmctrl._ranges.CONTACT_RATIO` times the softest (the default 1 counted: the
+    chassis's and any contact not named); a support given both ways, or a name that is not
+    a contact, is a one-line :class:`ParameterError`."""
+    out = {name: 1.0 for name in names}
+    supports = [n for n in names if n.startswith("support_")]
+    given: dict[str, tuple[str, Any]] = {}
+    points = list(declared or [])
+    for i, point in enumerate(points):
+        if len(point) > 2:
+            name = supports[len(supports) - len(points) + i]
+            given[name] = (f"[robot] supports[{i}][2] (the stiffness of {name})", point[2])
+    for name, value in (stiffness or {}).items():
+        if name not in out:
+            raise ParameterError(
+                f"[robot] contact_stiffness.{name}: not a ground contact of {robot_name} on "
+                f"the MuJoCo plant; its contacts: {', '.join(names)}{did_you_mean(name, names)}"
+            )
+        if name in given:
+            raise ParameterError(
+                f"[robot] contact_stiffness.{name}: the stiffness of {name} is given twice, "
+                f"here and as {given[name][0]}"
+            )
+        given[name] = (f"[robot] contact_stiffness.{name}", value)
+    for name, (where, value) in given.items():
+        problem = CONTACT_STIFFNESS.problem(value)
+        if problem is not None:
+            raise ParameterError(f"{where}: {problem}")
+        out[name] = float(value)
+    pool = {**out, "the default contact": 1.0}  # the chassis and any contact not named
+    hard, soft = max(pool, key=pool.__getitem__), min(pool, key=pool.__getitem__)
+    if pool[hard] > CONTACT_RATIO * pool[soft]:
+        raise ParameterError(
+            f"[robot] contact_stiffness: {hard} ({pool[hard]:g}) is more than "
+            f"{CONTACT_RATIO:g} times as stiff as {soft} ({pool[soft]:g}): the softer would "
+            "sink that many times deeper"
+        )
+    return out
+
+
+def contact_names(robot: Robot, declared: Sequence[Sequence[float]] | None = None) -> list[str]:
+    """The names of the plant's wheel and support contacts, in its order (``wheel_right``,
+    ``wheel_left``, ``support_0``, ...: :func:`support_points` with ``declared``), without
+    building the model."""
+    count = len(support_points(robot, declared))
+    return ["wheel_right", "wheel_left", *(f"support_{k}" for k in range(count))]
 
 
 def build_spec(
@@ -760,6 +832,7 @@ class MujocoPlant(EventSchedule):
         settings: MujocoSettings | None = None,
         path: str | None = None,
         supports: Sequence[Sequence[float]] | None = None,
+        stiffness: Mapping[str, float] | None = None,
         max_steps: int = MAX_MUJOCO_STEPS,
     ) -> None:
         #: the most MuJoCo steps per control period (mmctrl.limits.check_mujoco_steps)
@@ -859,9 +932,24 @@ class MujocoPlant(EventSchedule):
             int(m.pair_geom2[i] if m.pair_geom1[i] == ground else m.pair_geom1[i])
             for i in range(m.npair)
         ]
+        names = [m.geom(g).name.removeprefix(_PREFIX) for g in self._pair_geoms]
+        contacts = [n for n in names if not n.startswith("chassis_")]
+        #: each wheel's and support's stiffness relative to the default contact's
+        #: (:func:`contact_stiffness`; the chassis 1)
+        self.stiffness = contact_stiffness(contacts, supports, stiffness, robot.name)
+        if self.settings.solref is not None and any(v != 1.0 for v in self.stiffness.values()):
+            raise ParameterError(
+                "[robot] contact_stiffness needs [plant.mujoco] solref unset: one solref "
+                "for every pair gives MuJoCo's own stiffness to each"
+            )
+        self._pair_stiffness = [self.stiffness.get(n, 1.0) for n in names]
         self._sliding = [False, False]
         self._slip_dir = np.zeros((2, 2))  # the last slip direction of each sliding wheel
         self._vel6, self._force6 = np.zeros(6), np.zeros(6)
+        self._point3, self._force3, self._torque3 = np.zeros(3), np.zeros(3), np.zeros(3)
+        #: the sliding wheels' Coulomb forces of the last step (generalized, MuJoCo's nv)
+        self._friction_qfrc = np.zeros(m.nv)
+        self._weight = float(np.sum(m.body_mass)) * float(np.linalg.norm(m.opt.gravity))
         self._q = np.zeros(robot.nq)
         self._theta = 0.0
         self._bounds = (math.inf, math.inf)
@@ -1106,9 +1194,13 @@ class MujocoPlant(EventSchedule):
         """The ground's normal force [N] on each wheel and support (``wheel_right``,
         ``wheel_left``, ``support_0``, ...; 0 off the ground) in the current state, and on
         the chassis (``chassis``, all its geoms together), from MuJoCo's contact forces
-        (``mj_forward`` on the state: its accelerations and contacts are recomputed)."""
+        (``mj_forward`` on the state: its accelerations and contacts are recomputed), with
+        the sliding wheels' Coulomb forces of the last step applied."""
         m, d, mj = self.model, self.data, self._mj
+        held = d.qfrc_applied.copy()
+        d.qfrc_applied[:] += self._friction_qfrc
         mj.mj_forward(m, d)
+        d.qfrc_applied[:] = held
         names = {g: m.geom(g).name.removeprefix(_PREFIX) for g in self._pair_geoms}
         out = {n: 0.0 for n in names.values() if not n.startswith("chassis_")}
         out["chassis"] = 0.0
@@ -1163,22 +1255,27 @@ class MujocoPlant(EventSchedule):
         return out
 
     def _set_const(self) -> None:
-        """``mj_setConst`` (on the scratch data), then the contacts' equal compliance.
+        """``mj_setConst`` (on the scratch data), then the contacts' declared compliance.
 
         With ``settings.solref`` None (the default) every ground pair gets the time
-        constant ``2 h sqrt(w_max / w_i)``, damping ratio 1, with ``w_i`` MuJoCo's
+        constant ``2 h sqrt(max_j (k_j w_j) / (k_i w_i))``, damping ratio 1, with ``k_i``
+        its relative stiffness (:attr:`stiffness`, 1 by default) and ``w_i`` MuJoCo's
         translational inverse weight of its body at ``qpos0`` (``body_invweight0``, which
         sets the contact's regularisation ``R_i``): MuJoCo's static contact force is then
-        ``f_i = K_i imp^2 p_i / ((1 - imp) w_i)`` with ``K_i`` proportional to ``w_i``, the
-        same force-penetration law ``p -> f`` for every contact (wheels, supports and
-        chassis), the stiffest contact at MuJoCo's stiffest time constant ``2 h``. The
-        weight is then shared as by equal springs (docs/plants.md section 7), not by the
-        bodies' inverse weights. Redone after every change of the masses (events)."""
+        ``f_i = K_i imp^2 p_i / ((1 - imp) w_i)`` with ``K_i`` proportional to ``k_i w_i``,
+        the force-penetration law ``p -> k_i f(p)`` of one ``f`` for every contact (wheels,
+        supports and chassis), the stiffest contact at MuJoCo's stiffest time constant ``2
+        h``. The weight is then shared as by springs of stiffness ``k_i`` (docs/plants.md
+        section 7), not by the bodies' inverse weights. Redone after every change of the
+        masses (events)."""
         m = self.model
         self._mj.mj_setConst(m, self._scratch)
         if self.settings.solref is not None:
             return
-        weights = [float(m.body_invweight0[m.geom_bodyid[g], 0]) for g in self._pair_geoms]
+        weights = [
+            float(m.body_invweight0[m.geom_bodyid[g], 0]) * k
+            for g, k in zip(self._pair_geoms, self._pair_stiffness)
+        ]
         top = max(weights)
         h = float(m.opt.timestep)
         for i, w in enumerate(weights):
@@ -1187,6 +1284,7 @@ class MujocoPlant(EventSchedule):
 
     def _stick_all(self) -> None:
         """Both wheels back on MuJoCo's friction (``condim = 3``)."""
+        self._friction_qfrc[:] = 0.0
         for k in range(2):
             self._sliding[k] = False
             self.model.pair_dim[self._wheel_pairs[k]] = 3
@@ -1215,19 +1313,20 @@ class MujocoPlant(EventSchedule):
     def _step_sliding(self, steps: int) -> None:
         """``steps`` MuJoCo steps, one at a time, with Coulomb friction on sliding wheels.
 
-        At each step's start (``mj_forward``): a wheel whose contact point slips faster
-        than :data:`SLIDE_SPEED` slides, one that slips slower than :data:`STICK_SPEED` or
-        whose slip turned by more than 90 degrees since the last step sticks. A sliding
-        wheel's MuJoCo contact is frictionless (``condim = 1``: its normal force is MuJoCo's
-        without the convex cone's coupling to the slip) and the force ``-mu N s / |s|``
-        (``N`` that normal force, ``s`` the slip velocity) acts at its contact point, held
-        over the step with the events' forces."""
+        At each step's start (``mj_forward``, with the last step's Coulomb forces): a wheel
+        whose contact point slips faster than :data:`SLIDE_SPEED` slides, one that slips
+        slower than :data:`STICK_SPEED` or whose slip turned by more than 90 degrees since
+        the last step sticks. A sliding wheel's MuJoCo contact is frictionless (``condim =
+        1``: its normal force is MuJoCo's without the convex cone's coupling to the slip)
+        and the force ``-mu N s / |s|`` (``s`` the slip velocity) acts at its contact
+        point, held over the step with the events' forces. ``N`` is the normal force *with*
+        these friction forces applied (:meth:`_apply_coulomb`): a friction force below the
+        centre of mass moves load between the contacts (an accelerating base's front
+        unloads)."""
         m, d, mj = self.model, self.data, self._mj
         held = d.qfrc_applied.copy()  # the events' forces of this period
-        mu, r = self.settings.wheel_friction, self.robot.radius
-        point = np.zeros(3)
-        force = np.zeros(3)
         for _ in range(steps):
+            d.qfrc_applied[:] = held + self._friction_qfrc
             mj.mj_forward(m, d)
             changed = False
             slips = []
@@ -1245,23 +1344,80 @@ class MujocoPlant(EventSchedule):
                     self._sliding[k] = True
                     m.pair_dim[self._wheel_pairs[k]] = 1
                     changed = True
+                if self._sliding[k]:
+                    self._slip_dir[k] = (sx / speed, sy / speed)
             if changed:
                 mj.mj_forward(m, d)  # the normal forces with the contacts' new friction
-            d.qfrc_applied[:] = held
-            for k in range(2):
-                if not self._sliding[k]:
-                    continue
-                sx, sy, speed = slips[k]
-                self._slip_dir[k] = (sx / speed, sy / speed)
-                normal = self._normal_force(k)
-                force[0] = -mu * normal * self._slip_dir[k, 0]
-                force[1] = -mu * normal * self._slip_dir[k, 1]
-                point[:] = d.geom_xpos[self._wheel_geoms[k]]
-                point[2] -= r
-                body = self._wheel_bodies[k]
-                mj.mj_applyFT(m, d, force, np.zeros(3), point, body, d.qfrc_applied)
+            self._apply_coulomb(held)
             mj.mj_step(m, d)
         d.qfrc_applied[:] = held
+
+    def _apply_coulomb(self, held: np.ndarray) -> None:
+        """``qfrc_applied = held +`` the sliding wheels' Coulomb forces ``mu N`` against
+        their slip (:attr:`_slip_dir`), ``N`` their normal forces under these very forces.
+
+        For a fixed set of contacts the normal forces are affine in the friction forces'
+        magnitudes (``N = A + J N`` with the forces ``mu N``): from the normal forces of the
+        state's ``mj_forward`` (done, with the forces of the last step) the plant finds
+        ``J`` by one ``mj_forward`` per sliding wheel and solves for ``N`` (Newton's
+        method: the fixed point ``N -> A + J N`` alone diverges where ``|J| > 1``, as on
+        TIAGo, whose friction below the centre of mass unloads the wheels faster than it
+        loads them), until the normal forces change by at most :data:`COULOMB_TOLERANCE`
+        of the weight (:data:`COULOMB_ITERATIONS` at most; a wheel cannot pull: ``N >=
+        0``). The forces are kept in :attr:`_friction_qfrc`."""
+        mj, m, d = self._mj, self.model, self.data
+        sliding = [k for k in range(2) if self._sliding[k]]
+        if not sliding:
+            self._friction_qfrc[:] = 0.0
+            d.qfrc_applied[:] = held
+            return
+        tol = COULOMB_TOLERANCE * self._weight
+
+        def normals_under(guess: np.ndarray) -> np.ndarray:
+            self._coulomb_forces(guess)
+            d.qfrc_applied[:] = held + self._friction_qfrc
+            mj.mj_forward(m, d)
+            return np.array([self._normal_force(k) for k in sliding])
+
+        guess = np.array([self._normal_force(k) for k in sliding])
+        value = normals_under(guess)
+        jac = None
+        for _ in range(COULOMB_ITERATIONS):
+            if float(np.max(np.abs(value - guess))) <= tol:
+                break
+            if jac is None:
+                step = 1e-3 * self._weight
+                jac = np.zeros((len(sliding), len(sliding)))
+                for i in range(len(sliding)):
+                    probe = guess.copy()
+                    probe[i] += step
+                    jac[:, i] = (normals_under(probe) - value) / step
+            # N = value + J (N - guess): (I - J) N = value - J guess
+            eye = np.eye(len(sliding))
+            try:
+                guess = np.maximum(np.linalg.solve(eye - jac, value - jac @ guess), 0.0)
+            except np.linalg.LinAlgError:  # pragma: no cover - a singular load transfer
+                guess = value
+            value = normals_under(guess)
+        self._coulomb_forces(guess)
+        d.qfrc_applied[:] = held + self._friction_qfrc
+
+    def _coulomb_forces(self, normals: np.ndarray) -> None:
+        """:attr:`_friction_qfrc`: the generalized forces of ``-mu N s / |s|`` at the sliding
+        wheels' contact points, ``normals`` their ``N`` in wheel order (``mj_forward``
+        done: the contact points are the state's)."""
+        m, d = self.model, self.data
+        mu, r = self.settings.wheel_friction, self.robot.radius
+        point, force, torque = self._point3, self._force3, self._torque3
+        q = self._friction_qfrc
+        q[:] = 0.0
+        sliding = [k for k in range(2) if self._sliding[k]]
+        for k, normal in zip(sliding, normals):
+            force[0] = -mu * float(normal) * self._slip_dir[k, 0]
+            force[1] = -mu * float(normal) * self._slip_dir[k, 1]
+            point[:] = d.geom_xpos[self._wheel_geoms[k]]
+            point[2] -= r
+            self._mj.mj_applyFT(m, d, force, torque, point, self._wheel_bodies[k], q)
 
     def _count_unstable(self) -> None:
         """Remember MuJoCo's counts of the warnings that mean an unstable step."""

@@ -293,12 +293,18 @@ def build(scenario: Scenario, robot: Robot | None = None, *, visuals: bool = Fal
         warnings.warn(f"{scenario.source}: {line}", ScenarioWarning, stacklevel=2)
     run_sensors(scenario, robot)
     if scenario.plant_engine == "mujoco":  # [plant.mujoco] against the robot
-        from ..plants.mujoco import check_wheel_mass
+        from ..plants.mujoco import check_wheel_mass, contact_names, contact_stiffness
 
         try:
             check_wheel_mass(robot, mujoco_settings(scenario).wheel_mass)
         except MmctrlError as exc:
             raise c.fail("plant.mujoco.wheel_mass", str(exc).split("wheel_mass: ", 1)[-1]) from None
+        declared, stiffness = scenario.supports(), scenario.contact_stiffness()
+        try:  # the contacts' names and stiffness (no MuJoCo model built)
+            contact_stiffness(contact_names(robot, declared), declared, stiffness, robot.name)
+        except MmctrlError as exc:
+            key = "robot.contact_stiffness" if stiffness else "robot.supports"
+            raise ScenarioError(f"{c.where(key)}: {exc}") from None
     return Built(robot, reference, coords, eta0, tuple(events))
 
 
@@ -507,6 +513,7 @@ def make_plant(scenario: Scenario, built: Built) -> Plant:
             built.events,
             settings=mujoco_settings(scenario),
             supports=scenario.supports(),
+            stiffness=scenario.contact_stiffness(),
             max_steps=scenario.max_mujoco_steps,
         )
     return TruePlant(built.robot, built.events)

@@ -98,7 +98,16 @@ from typing import Any
 
 import numpy as np
 
-from .._ranges import ANY, LENGTH, MAX_STEPS, NON_NEGATIVE, POSITIVE, Range
+from .._ranges import (
+    ANY,
+    CONTACT_RATIO,
+    CONTACT_STIFFNESS,
+    LENGTH,
+    MAX_STEPS,
+    NON_NEGATIVE,
+    POSITIVE,
+    Range,
+)
 from ..errors import MmctrlError, ScenarioError, clip, did_you_mean, shown
 from ..plants.actuators import LATENCY_RANGE, LIMIT_SOURCES
 from ..plants.sensors import COUNTS_RANGE
@@ -167,6 +176,7 @@ NUMERIC_KEYS: dict[str, tuple[Range, str]] = {
     "robot.max_geometries": (Range(1, None, integer=True), "scalar"),
     "robot.max_mesh_bytes": (Range(1, None, integer=True), "scalar"),
     "robot.supports.*": (Range(-100.0, 100.0), "vector"),  # [[x, y], ...] [m] of P0's frame
+    "robot.contact_stiffness.*": (CONTACT_STIFFNESS, "scalar"),  # relative to the default 1
     "limits.memory": (Range(0.0, None, open_low=True), "scalar"),  # bytes
     "limits.substeps": (Range(1, None, integer=True), "scalar"),
     "limits.mujoco_steps": (Range(1, None, integer=True), "scalar"),
@@ -384,6 +394,8 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "robot.max_mesh_bytes",
     "robot.package_dirs",
     "robot.supports",
+    "robot.contact_stiffness",
+    "robot.contact_stiffness.*",
     # (further [robot] keys go here, each with its row in docs/scenarios.md)
     # [reference]
     "reference",
@@ -698,8 +710,29 @@ class Scenario:
                 raise c.fail("robot.supports", "must be a list of [x, y] points [m]")
             rng = NUMERIC_KEYS["robot.supports.*"][0]
             for i, point in enumerate(supports):
-                for j, value in enumerate(c.vector(point, f"robot.supports[{i}]", 2)):
-                    c.number(value, f"robot.supports[{i}][{j}]", rng)
+                if not isinstance(point, list) or len(point) not in (2, 3):
+                    raise c.fail(
+                        f"robot.supports[{i}]",
+                        f"must be [x, y] [m] or [x, y, stiffness], got {shown(point)}",
+                    )
+                for j, value in enumerate(point):
+                    c.number(
+                        value, f"robot.supports[{i}][{j}]", rng if j < 2 else CONTACT_STIFFNESS
+                    )
+        if "contact_stiffness" in robot:
+            table = c.table(robot["contact_stiffness"], "robot.contact_stiffness", None)
+            for name, value in table.items():
+                c.number(value, f"robot.contact_stiffness.{name}", CONTACT_STIFFNESS)
+        given = [float(p[2]) for p in robot.get("supports", []) if len(p) > 2]
+        given += [float(v) for v in robot.get("contact_stiffness", {}).values()]
+        if given and max(given + [1.0]) > CONTACT_RATIO * min(given + [1.0]):
+            key = "robot.contact_stiffness" if "contact_stiffness" in robot else "robot.supports"
+            raise c.fail(
+                key,
+                f"the stiffest contact ({max(given + [1.0]):g}) is more than {CONTACT_RATIO:g} "
+                f"times as stiff as the softest ({min(given + [1.0]):g}, the default 1 "
+                "counted): the softer would sink that many times deeper",
+            )
         ref = c.table(t["reference"], "reference", keys_under("reference"), ("base",))
         base = c.table(
             ref["base"],
@@ -822,11 +855,19 @@ class Scenario:
         """``[plant] engine``: ``"reduced"`` (the default) or ``"mujoco"``."""
         return str(self.table.get("plant", {}).get("engine", "reduced"))
 
-    def supports(self) -> list[tuple[float, float]] | None:
+    def supports(self) -> list[tuple[float, ...]] | None:
         """``[robot] supports``: the declared support points ``(x, y)`` [m] of P0's frame
-        for the MuJoCo plant (:func:`mmctrl.plants.mujoco.support_points`), None if not set."""
+        for the MuJoCo plant (:func:`mmctrl.plants.mujoco.support_points`), each with its
+        stiffness as a third entry where given (``(x, y, k)``), None if not set."""
         points = self.table["robot"].get("supports")
-        return None if points is None else [(float(x), float(y)) for x, y in points]
+        return None if points is None else [tuple(float(v) for v in p) for p in points]
+
+    def contact_stiffness(self) -> dict[str, float]:
+        """``[robot] contact_stiffness``: ground contacts' stiffness relative to the default
+        contact's, by name (:func:`mmctrl.plants.mujoco.contact_stiffness`; empty if not
+        set)."""
+        table = self.table["robot"].get("contact_stiffness", {})
+        return {str(k): float(v) for k, v in table.items()}
 
     def _check_controllers(self, c: Checker, controllers: Mapping[str, Any]) -> None:
         """Each known controller's table against its parameter dataclass (no robot needed)."""
