@@ -1,6 +1,7 @@
 """The MuJoCo plant's contacts against closed forms (docs/plants.md section 7): static load
-sharing, a pure turn beyond traction, the wheelie threshold, the static tip-over angle, on
-Case B's base, the Case A robot and TIAGo."""
+sharing (equal and declared stiffness), a pure turn beyond traction, the wheelie threshold,
+the static tip-over angle and the steepest slope (the tip-over's onset), on Case B's base,
+the Case A robot and TIAGo."""
 
 from __future__ import annotations
 
@@ -321,6 +322,86 @@ def test_the_static_tip_over_angle_is_the_geometrys(
     else:
         assert STATE_TIPPED in statuses and _tilt_now(plant) > start
         assert "outside the support polygon, over the edge" in plant.problem
+
+
+def steepest_slope(plant: MujocoPlant) -> tuple[float, str, np.ndarray, np.ndarray]:
+    """The steepest slope the resting robot stands on: ``(angle [rad], edge, the foot of the
+    perpendicular from the centre of mass to the edge's line on the ground, the unit
+    horizontal direction from the centre of mass to it)``, the edge the one of the support
+    polygon it tips over first.
+
+    On a slope the robot stays where it rests on it, and it tips over an edge when the
+    vertical through its centre of mass passes the line through the edge's two contact
+    points on the ground: ``tan(angle) = s / h``, ``s`` the centre of mass's horizontal
+    distance from that line at rest, ``h`` its height. The normal forces act at the contact
+    points and every tangential force (wheel friction, the holding force of the test) in the
+    ground plane: none has a moment about a line in it."""
+    points, com, _ = _points(plant)
+    best: tuple[float, str, np.ndarray, np.ndarray] | None = None
+    for edge in plant.static_tip_angles():
+        a, b = (points[n] for n in edge.split("-"))
+        u = (b - a) / np.linalg.norm(b - a)
+        along = float((com[:2] - a) @ u)
+        assert 0.0 < along < float(np.linalg.norm(b - a))  # the foot lies on the edge
+        foot = a + along * u
+        s = float(np.linalg.norm(foot - com[:2]))
+        angle = math.atan2(s, float(com[2]))
+        if best is None or angle < best[0]:
+            best = (angle, edge, foot, (foot - com[:2]) / s)
+    assert best is not None
+    return best
+
+
+@pytest.mark.parametrize("factor", [0.95, 1.05])
+@pytest.mark.parametrize("name", ["case-b base", "case-a robot", "tiago_dual"])
+def test_the_steepest_slope_the_robot_stands_on_is_the_geometrys(
+    name: str, factor: float, robots: dict[str, Robot]
+) -> None:
+    """(d) on a slope, the tip-over's onset: MuJoCo's gravity turned about the weakest
+    edge's direction (the same as tilting the ground) to ``factor`` times
+    :func:`steepest_slope`'s angle (Case B's base 1.120 rad, the Case A robot 0.754, TIAGo
+    0.461) over 0.3 s, held 0.1 s, the robot held against sliding at the foot of the edge
+    (a stiff horizontal spring on the ground: friction's job, which TIAGo's frictionless
+    casters cannot do at the edge; no moment about it). At 0.95 the contacts off the edge
+    still carry a load (Case B's far support unloads: its base rests on the other three)
+    and the base does not turn (< 1e-4 rad); at 1.05 they all leave the
+    ground and the base turns about the edge (> 2 mrad after 0.1 s). No chassis lands
+    first: on the slope the robot rests as on the level. (The Case A robot tilted about its
+    polygon's edge lands on its chassis box long before 0.95 of the tilt angle.)"""
+    robot = robots[name]
+    plant = _plant(robot)
+    _settle(plant, 0.1)
+    angle, edge, foot, downhill = steepest_slope(plant)
+    m, d = plant.model, plant.data
+    base = int(m.jnt_bodyid[m.joint("mmctrl_root").id])
+    R, origin = np.array(d.xmat[base]).reshape(3, 3), np.array(d.xpos[base])
+    anchor = np.array([foot[0], foot[1], 0.0])
+    held_point = R.T @ (anchor - origin)  # the foot, in the base's frame
+    mass = float(np.sum(m.body_mass))
+    stiffness = 2e5  # [N/m]: the anchor moves about 1 mm
+    damping = 2.0 * math.sqrt(stiffness * mass)
+    off = [n for n in _points(plant)[0] if n not in edge.split("-")]
+    before, tilt = anchor.copy(), []
+    for k in range(400):
+        slope = factor * angle * (0.5 - 0.5 * math.cos(math.pi * min(k / 300, 1.0)))
+        m.opt.gravity[:] = G * np.array(
+            [math.sin(slope) * downhill[0], math.sin(slope) * downhill[1], -math.cos(slope)]
+        )
+        R, origin = np.array(d.xmat[base]).reshape(3, 3), np.array(d.xpos[base])
+        point = R @ held_point + origin
+        force = -stiffness * (point - anchor) - damping * (point - before) / 1e-3
+        force[2], before = 0.0, point
+        d.xfrc_applied[base, :3] = force
+        d.xfrc_applied[base, 3:] = np.cross(point - np.array(d.xipos[base]), force)
+        assert plant.advance(_held(plant, np.zeros(robot.n)), 1e-3) == OK
+        tilt.append(math.acos(min(1.0, float(d.xmat[base][8]))))
+    loads = plant.contact_loads()
+    assert loads["chassis"] == 0.0
+    if factor < 1:
+        assert max(loads[n] for n in off) > 0.01 * mass * G and max(tilt) < 1e-4, (loads, tilt)
+    else:
+        assert max(loads[n] for n in off) == 0.0 and tilt[-1] > 2e-3, (loads, tilt[-1])
+        assert tilt[-1] > tilt[-50] > tilt[-100]
 
 
 def test_a_chassis_on_the_ground_is_a_signal_not_a_tip_over(base_only: Robot) -> None:
