@@ -1,6 +1,7 @@
 """The MuJoCo plant's contacts against closed forms (docs/plants.md section 7): static load
-sharing, a pure turn beyond traction, the wheelie threshold, the static tip-over angle, on
-Case B's base, the Case A robot and TIAGo."""
+sharing (equal and declared stiffness), a pure turn beyond traction, the wheelie threshold,
+the static tip-over angle and the steepest slope (the tip-over's onset), on Case B's base,
+the Case A robot and TIAGo."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from mmctrl.errors import ParameterError
 from mmctrl.model.robot import Robot, load_robot
 from mmctrl.plants.reduced import OK, STATE_TIPPED
 
@@ -64,13 +66,21 @@ def _points(plant: MujocoPlant) -> tuple[dict[str, np.ndarray], np.ndarray, floa
     return points, np.array(d.subtree_com[base]), float(np.sum(m.body_mass)) * G
 
 
-def equal_springs(points: dict[str, np.ndarray], com: np.ndarray, weight: float) -> dict:
-    """The normal loads of a rigid base on equal springs at ``points``: ``f_i = a + b x_i +
-    c y_i`` with the force and both moments balanced (on three points: statics alone)."""
+def equal_springs(
+    points: dict[str, np.ndarray],
+    com: np.ndarray,
+    weight: float,
+    stiffness: dict[str, float] | None = None,
+) -> dict:
+    """The normal loads of a rigid base on springs at ``points`` (equal ones, or of the
+    relative ``stiffness`` ``k_i``): the base's deflection is a plane, ``p_i = a + b x_i +
+    c y_i``, the loads ``f_i = k_i p_i`` balance the weight's force and both its moments (on
+    three points: statics alone, whatever the springs)."""
     xy = np.array(list(points.values()))
+    k = np.array([(stiffness or {}).get(n, 1.0) for n in points])
     rows = np.column_stack([np.ones(len(xy)), xy])
-    f = rows @ np.linalg.solve(rows.T @ rows, weight * np.array([1.0, com[0], com[1]]))
-    return dict(zip(points, f.tolist()))
+    plane = np.linalg.solve(rows.T @ (k[:, None] * rows), weight * np.array([1.0, *com[:2]]))
+    return dict(zip(points, (k * (rows @ plane)).tolist()))
 
 
 @pytest.mark.parametrize("name", ["case-b base", "case-a robot", "tiago_dual"])
@@ -86,6 +96,58 @@ def test_the_weight_is_shared_as_statics_and_equal_springs_say(
     assert loads.pop("chassis") == 0.0 and set(loads) == set(expected)
     for key, want in expected.items():
         assert loads[key] == pytest.approx(want, rel=0.05), (key, loads, expected)
+
+
+UNEQUAL = [
+    ("case-b base", {"stiffness": {"wheel_right": 0.3, "wheel_left": 0.3}}),
+    ("case-b base", {"stiffness": {"support_0": 0.3}}),
+    ("tiago_dual", {"stiffness": {"wheel_right": 0.3, "wheel_left": 0.3}}),
+    ("tiago_dual", {"stiffness": {"support_0": 0.2, "support_3": 3.0}}),
+    ("case-a robot", {"stiffness": {"support_0": 0.2}}),
+    ("case-a robot", {"supports": [[-0.5, 0.0, 0.5]]}),
+]
+
+
+@pytest.mark.parametrize(("name", "declared"), UNEQUAL)
+def test_unequal_contact_stiffness_shares_the_weight_as_unequal_springs(
+    name: str, declared: dict[str, Any], robots: dict[str, Robot]
+) -> None:
+    """(a) with declared stiffness (``[robot] contact_stiffness``, a third entry of
+    ``[robot] supports``): softer tyres on Case B's base and TIAGo, a soft caster, a stiff
+    one; the Case A robot's three points keep the loads of statics whatever their
+    stiffness, and a soft fourth support behind its axle takes its share. Each load within
+    5 % of the springs' (measured: within 0.01 %)."""
+    plant = _plant(robots[name], **declared)
+    _settle(plant)
+    loads = plant.contact_loads()
+    points, com, weight = _points(plant)
+    assert plant.stiffness == {n: plant.stiffness[n] for n in points}
+    expected = equal_springs(points, com, weight, plant.stiffness)
+    if "support_0" in declared.get("stiffness", {}) and name == "case-a robot":
+        assert expected == pytest.approx(equal_springs(points, com, weight), rel=1e-12)
+    assert loads.pop("chassis") == 0.0
+    for key, want in expected.items():
+        assert loads[key] == pytest.approx(want, rel=0.05), (key, loads, expected)
+    equal = equal_springs(points, com, weight)
+    if name != "case-a robot" or "supports" in declared:  # the springs decide: equal
+        # ones would fail the check above
+        assert any(abs(expected[k] - equal[k]) > 0.05 * expected[k] for k in equal)
+
+
+def test_a_stiffness_given_twice_unknown_or_with_solref_is_refused(base_only: Robot) -> None:
+    """One-line errors naming the key (the CLI's exit 2: tests/test_mujoco_loop.py)."""
+    with pytest.raises(ParameterError, match=r"support_0 is given twice, here and as "):
+        _plant(base_only, supports=[[0.3, 0.0, 0.5]], stiffness={"support_0": 2.0})
+    with pytest.raises(ParameterError, match=r"chassis_0: not a ground contact of"):
+        _plant(base_only, stiffness={"chassis_0": 2.0})
+    with pytest.raises(ParameterError, match=r"needs \[plant.mujoco\] solref unset"):
+        MujocoPlant(
+            base_only, settings=MujocoSettings(solref=(0.02, 1.0)), stiffness={"wheel_left": 2}
+        )
+    with pytest.raises(
+        ParameterError, match=r"wheel_left: must be a finite number >= 0.01 and <= 100"
+    ):
+        _plant(base_only, stiffness={"wheel_left": float("nan")})
 
 
 def _yaw_inertia_about_com(plant: MujocoPlant) -> float:
@@ -139,27 +201,73 @@ def test_a_pure_turn_beyond_traction_yaws_at_the_coulomb_rate_on_the_ground(
     assert np.min(np.mean(on_ground, axis=0)) >= 0.99
 
 
+def wheelie(plant: MujocoPlant) -> tuple[float, list[str], Any]:
+    """The wheelie threshold of equal forward torques ``T`` on both wheels (per wheel [N
+    m]), the contacts that lift beyond it, and their total load [N] below it as a function
+    of ``T``, by the moment balance about the pivot line (the weight ``W`` at ``x_c``,
+    height ``h``; the wheels on the line ``x = 0``, radius ``r``, sliding: their friction
+    ``mu N_w`` accelerates the robot, whose rate of angular momentum about the pivot,
+    ``2 (T - r F) + h F`` with ``F = mu N_w``, the weight's and the loads' moments balance):
+
+    * supports behind the axle (Case B's base, TIAGo): the robot pivots about the rearmost,
+      at ``x_p``, and the wheels (the supports ahead unloaded) carry ``N_w = (W (x_c - x_p)
+      - 2 T) / (-x_p + mu (h - r))``: the threshold ``2 T = W (x_c - x_p)``, no friction
+      left at it;
+    * none (the Case A robot): it pivots about the axle, the caster at ``x_s`` carrying
+      ``N_s = (W (x_c - mu (h - r)) - 2 T) / (x_s - mu (h - r))``: the threshold ``2 T = W
+      (x_c - mu (h - r))``, the friction's share of the load transfer included."""
+    points, com, weight = _points(plant)
+    mu, r, h = plant.settings.wheel_friction, plant.robot.radius, float(com[2])
+    supports = list(plant.supports())
+    x_p = min(points[n][0] for n in supports)
+    if x_p < 0.0:
+        rear = [n for n in supports if points[n][0] < x_p + 1e-9]
+        lifting = [n for n in points if n not in rear]
+        return (
+            weight * (com[0] - x_p) / 2,
+            lifting,
+            lambda t: (weight * (com[0] - x_p) - 2 * t) / (-x_p + mu * (h - r)),
+        )
+    (x_s,) = {float(points[n][0]) for n in supports}  # one line of supports ahead
+    lever = mu * (h - r)
+    return (
+        weight * (com[0] - lever) / 2,
+        supports,
+        lambda t: (weight * (com[0] - lever) - 2 * t) / (x_s - lever),
+    )
+
+
 @pytest.mark.parametrize("factor", [0.9, 1.1])
+@pytest.mark.parametrize("name", ["case-b base", "case-a robot", "tiago_dual"])
 def test_equal_wheel_torques_lift_the_base_only_beyond_the_wheelie_threshold(
-    factor: float, base_only: Robot
+    name: str, factor: float, robots: dict[str, Robot]
 ) -> None:
-    """(c) Case B's base: the motors' reaction ``2 T`` pitches it about its rear support,
-    against the weight's moment ``m g x_s`` (x_s = 0.375 m). At 0.9 of it the pitch stays
-    below 0.01 rad for 0.3 s; at 1.1 the front support and the wheels leave the ground."""
-    plant = _plant(base_only)
+    """(c) Equal torques ``T`` on both wheels, forward: the motors' reaction pitches the
+    robot nose-up (:func:`wheelie`; Case B's base 19.3 N m per wheel, the Case A robot
+    66.2, TIAGo 83.6). At 0.9 of the threshold the pitch stays below 0.01 rad for 0.3 s,
+    both wheels sliding, and the contacts that would lift carry the load of the moment
+    balance (within 1 % of the weight); at 1.1 they leave the ground and the pitch passes
+    0.01 rad. (Before the Coulomb force's normal force took its own load transfer into
+    account, Case A's caster kept 114 instead of 15 N at 0.9: its threshold was 14 % too
+    high.)"""
+    plant = _plant(robots[name])
     _settle(plant, 0.1)
-    x_s = plant.supports()["support_0"][0]
-    threshold = float(np.sum(plant.model.body_mass)) * G * x_s
-    tau = np.full(2, factor * threshold / 2)
+    threshold, lifting, load = wheelie(plant)
+    _, _, weight = _points(plant)
+    tau = np.zeros(plant.robot.n)
+    tau[:2] = factor * threshold
     pitch = []
     for _ in range(300):
-        plant.advance(tau, 1e-3)
+        assert plant.advance(_held(plant, tau), 1e-3) == OK
         pitch.append(abs(plant.validity()["pitch"]))
+    loads = plant.contact_loads()
+    lifted = sum(loads[n] for n in lifting)
     if factor < 1:
         assert max(pitch) < 0.01
+        assert min(plant.validity()[f"slip_{side}"] for side in ("right", "left")) > 0.02
+        assert lifted == pytest.approx(load(tau[0]), abs=0.01 * weight), (lifted, loads)
     else:
-        assert pitch[-1] > 0.01 and plant.contact_loads()["support_0"] == 0.0
-        assert plant.validity()["lift_off"] == 1.0
+        assert pitch[-1] > 0.01 and lifted == 0.0, loads
 
 
 def _tilt(plant: MujocoPlant, edge: str, angle: float) -> None:
@@ -214,6 +322,86 @@ def test_the_static_tip_over_angle_is_the_geometrys(
     else:
         assert STATE_TIPPED in statuses and _tilt_now(plant) > start
         assert "outside the support polygon, over the edge" in plant.problem
+
+
+def steepest_slope(plant: MujocoPlant) -> tuple[float, str, np.ndarray, np.ndarray]:
+    """The steepest slope the resting robot stands on: ``(angle [rad], edge, the foot of the
+    perpendicular from the centre of mass to the edge's line on the ground, the unit
+    horizontal direction from the centre of mass to it)``, the edge the one of the support
+    polygon it tips over first.
+
+    On a slope the robot stays where it rests on it, and it tips over an edge when the
+    vertical through its centre of mass passes the line through the edge's two contact
+    points on the ground: ``tan(angle) = s / h``, ``s`` the centre of mass's horizontal
+    distance from that line at rest, ``h`` its height. The normal forces act at the contact
+    points and every tangential force (wheel friction, the holding force of the test) in the
+    ground plane: none has a moment about a line in it."""
+    points, com, _ = _points(plant)
+    best: tuple[float, str, np.ndarray, np.ndarray] | None = None
+    for edge in plant.static_tip_angles():
+        a, b = (points[n] for n in edge.split("-"))
+        u = (b - a) / np.linalg.norm(b - a)
+        along = float((com[:2] - a) @ u)
+        assert 0.0 < along < float(np.linalg.norm(b - a))  # the foot lies on the edge
+        foot = a + along * u
+        s = float(np.linalg.norm(foot - com[:2]))
+        angle = math.atan2(s, float(com[2]))
+        if best is None or angle < best[0]:
+            best = (angle, edge, foot, (foot - com[:2]) / s)
+    assert best is not None
+    return best
+
+
+@pytest.mark.parametrize("factor", [0.95, 1.05])
+@pytest.mark.parametrize("name", ["case-b base", "case-a robot", "tiago_dual"])
+def test_the_steepest_slope_the_robot_stands_on_is_the_geometrys(
+    name: str, factor: float, robots: dict[str, Robot]
+) -> None:
+    """(d) on a slope, the tip-over's onset: MuJoCo's gravity turned about the weakest
+    edge's direction (the same as tilting the ground) to ``factor`` times
+    :func:`steepest_slope`'s angle (Case B's base 1.120 rad, the Case A robot 0.754, TIAGo
+    0.461) over 0.3 s, held 0.1 s, the robot held against sliding at the foot of the edge
+    (a stiff horizontal spring on the ground: friction's job, which TIAGo's frictionless
+    casters cannot do at the edge; no moment about it). At 0.95 the contacts off the edge
+    still carry a load (Case B's far support unloads: its base rests on the other three)
+    and the base does not turn (< 1e-4 rad); at 1.05 they all leave the
+    ground and the base turns about the edge (> 2 mrad after 0.1 s). No chassis lands
+    first: on the slope the robot rests as on the level. (The Case A robot tilted about its
+    polygon's edge lands on its chassis box long before 0.95 of the tilt angle.)"""
+    robot = robots[name]
+    plant = _plant(robot)
+    _settle(plant, 0.1)
+    angle, edge, foot, downhill = steepest_slope(plant)
+    m, d = plant.model, plant.data
+    base = int(m.jnt_bodyid[m.joint("mmctrl_root").id])
+    R, origin = np.array(d.xmat[base]).reshape(3, 3), np.array(d.xpos[base])
+    anchor = np.array([foot[0], foot[1], 0.0])
+    held_point = R.T @ (anchor - origin)  # the foot, in the base's frame
+    mass = float(np.sum(m.body_mass))
+    stiffness = 2e5  # [N/m]: the anchor moves about 1 mm
+    damping = 2.0 * math.sqrt(stiffness * mass)
+    off = [n for n in _points(plant)[0] if n not in edge.split("-")]
+    before, tilt = anchor.copy(), []
+    for k in range(400):
+        slope = factor * angle * (0.5 - 0.5 * math.cos(math.pi * min(k / 300, 1.0)))
+        m.opt.gravity[:] = G * np.array(
+            [math.sin(slope) * downhill[0], math.sin(slope) * downhill[1], -math.cos(slope)]
+        )
+        R, origin = np.array(d.xmat[base]).reshape(3, 3), np.array(d.xpos[base])
+        point = R @ held_point + origin
+        force = -stiffness * (point - anchor) - damping * (point - before) / 1e-3
+        force[2], before = 0.0, point
+        d.xfrc_applied[base, :3] = force
+        d.xfrc_applied[base, 3:] = np.cross(point - np.array(d.xipos[base]), force)
+        assert plant.advance(_held(plant, np.zeros(robot.n)), 1e-3) == OK
+        tilt.append(math.acos(min(1.0, float(d.xmat[base][8]))))
+    loads = plant.contact_loads()
+    assert loads["chassis"] == 0.0
+    if factor < 1:
+        assert max(loads[n] for n in off) > 0.01 * mass * G and max(tilt) < 1e-4, (loads, tilt)
+    else:
+        assert max(loads[n] for n in off) == 0.0 and tilt[-1] > 2e-3, (loads, tilt[-1])
+        assert tilt[-1] > tilt[-50] > tilt[-100]
 
 
 def test_a_chassis_on_the_ground_is_a_signal_not_a_tip_over(base_only: Robot) -> None:

@@ -81,7 +81,8 @@ def support_points(
       itself.
     * ``declared`` (``[robot] supports = [[x, y], ...]``, ``--support X,Y``): for a URDF
       that models none, a sphere of radius ``r / 2`` touching the ground at each ``(x,
-      y)`` [m] of P0's frame; given, it replaces the two below.
+      y)`` [m] of P0's frame (a third entry, the support's stiffness, is the MuJoCo
+      plant's ``contact_stiffness``'s); given, it replaces the two below.
     * A robot with none of these needs them too, or the base pitches about the axle: two
       spheres of radius ``r / 2`` on the base's centre line (y = 0), at the front and rear
       ends of the root link's primitive collision geometry (its footprint along x, less
@@ -107,7 +108,7 @@ def support_points(
             out.append((centre, radius))
     radius = 0.5 * robot.radius
     if declared:
-        out += [(np.array([float(x), float(y), radius]), radius) for x, y in declared]
+        out += [(np.array([float(p[0]), float(p[1]), radius]), radius) for p in declared]
     if out:
         return out
     footprint = _root_footprint(robot)
