@@ -312,7 +312,9 @@ class _Dummy:
 
     takes_ee_tasks = True
 
-    def __init__(self, nominal: Any, params: Any, *, ee_tasks: tuple[Any, ...]) -> None:
+    def __init__(
+        self, nominal: Any, params: Any, *, path: str | None, ee_tasks: tuple[Any, ...]
+    ) -> None:
         self.params, self.ee_tasks = params, ee_tasks
 
 
