@@ -17,7 +17,7 @@ LATEST_VENV ?= .venv-latest
 UV_COMPILE := compile --quiet --python-version 3.11 --python-platform x86_64-manylinux_2_28 \
 	--generate-hashes --no-header
 
-.PHONY: setup setup-dev demo test test-latest lock lint typecheck unit browser benchmark clean
+.PHONY: setup setup-dev warmup demo test test-latest lock lint typecheck unit browser benchmark clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -27,17 +27,22 @@ $(RUNTIME_STAMP): pyproject.toml $(RUNTIME_LOCK) | $(PY)
 	$(PY) $(PIP_SELF)
 	@touch $@
 
+# numba compiles every kernel the commands reach, once (quick when they are cached), so no
+# later command compiles (`mmctrl warmup`; redone by every `make setup` and `make demo`)
+warmup: $(RUNTIME_STAMP)
+	$(VENV)/bin/mmctrl warmup
+
 $(DEV_STAMP): pyproject.toml $(DEV_LOCK) | $(PY)
 	$(PY) $(PIP_LOCKED) -r $(DEV_LOCK)
 	$(PY) $(PIP_SELF)
 	@touch $(RUNTIME_STAMP) $@
 
-setup: $(RUNTIME_STAMP)
+setup: warmup
 
 setup-dev: $(DEV_STAMP)
 
 # The main job: the paper's Case A comparison and Case B, with figures, reports and replays.
-demo: setup
+demo: warmup
 	$(VENV)/bin/mmctrl compare case-a --out results/case-a --replay results/case-a/replay.html
 	$(VENV)/bin/mmctrl compare case-b --out results/case-b --replay results/case-b/replay.html
 	@echo "Reports: results/case-a/report.html and results/case-b/report.html"

@@ -198,3 +198,33 @@ def test_direct_hands_back_plain_functions_and_the_compiled_entry_for_the_types_
     w_entry, w_kern = pack.w.copy(), pack.w.copy()
     assert entry(1, M, b, pack.ip.copy(), w_entry) == kern(1, M, b, pack.ip.copy(), w_kern)
     assert np.array_equal(w_entry, w_kern, equal_nan=True)
+
+
+def test_the_cache_stamp_changes_with_any_source_it_covers(tmp_path: Path) -> None:
+    """numba checks a cached kernel against its own file only; the cache folder's stamp
+    covers every kernel source, so an edit to one (sparse.py, a tick's slot numbers in
+    common.py) gives every kernel that inlines or reads it a fresh cache."""
+    from mmctrl.kernels import family
+
+    files = [tmp_path / "sparse.py", tmp_path / "ctc.py"]
+    for f in files:
+        f.write_text("x = 1\n", encoding="utf-8")
+    before = family.source_stamp(files)
+    assert family.source_stamp(files[::-1]) == before  # the order of the list is not stamped
+    files[0].write_text("x = 2\n", encoding="utf-8")
+    assert family.source_stamp(files) != before
+    files[0].write_text("x = 1\n", encoding="utf-8")
+    assert family.source_stamp(files) == before  # contents, not modification times
+
+
+@pytest.mark.needs_numba
+def test_compiled_kernels_are_cached_under_the_stamped_folder() -> None:
+    from mmctrl.kernels import family
+
+    kernels = ticks.FAMILY.compiled()
+    folder = family.cache_folder(ticks_ctc)
+    stamp = family.source_stamp(sorted(Path(family.__file__).parent.rglob("*.py")))
+    assert folder.name == f"mmctrl-{stamp}"  # every file of mmctrl/kernels/, sparse.py too
+    assert family.cache_folder(sparse) == folder
+    for name in ("ctc_torque", "smnn_tick"):
+        assert Path(getattr(kernels, name).stats.cache_path).is_relative_to(folder)

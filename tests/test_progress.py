@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import io
 import os
 import subprocess
@@ -21,42 +22,67 @@ def _fresh_notice(monkeypatch):
     monkeypatch.setattr(progress, "_printed", progress.threading.Event())
 
 
-def _in_fake_numba_compiler(seconds: float, *, module_body: bool = False) -> None:
-    """Sleep in a function of a file named like numba's compiler (or in its module body,
-    as while the module is imported)."""
-    body = f"time.sleep({seconds})"
-    text = (
-        f"import time\n{body}\n"
-        if module_body
-        else f"import time\ndef compile_extra():\n    {body}\ncompile_extra()\n"
-    )
-    exec(compile(text, os.path.join("x", progress._COMPILER), "exec"), {})
+def _kernel_module(folder: Path, name: str):
+    """A fresh module with one plain function ``f`` (compiled by the tests)."""
+    path = folder / f"{name}.py"
+    path.write_text("def f(x):\n    return x + 1.0\n", encoding="utf-8")
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-def test_notice_printed_once_while_numba_compiles():
+@pytest.mark.needs_numba
+def test_notice_printed_once_while_numba_compiles(tmp_path):
+    from numba import njit
+
+    module = _kernel_module(tmp_path, "notice_once")
     out = io.StringIO()
-    with progress.compile_notice(stream=out, poll=0.02):
-        _in_fake_numba_compiler(0.3)
-    with progress.compile_notice(stream=out, poll=0.02):
-        _in_fake_numba_compiler(0.3)
+    with progress.compile_notice(stream=out):
+        njit(module.f)(1.0)
+    with progress.compile_notice(stream=out):
+        njit(module.f)(2.0)  # a second compilation: no second notice
     assert out.getvalue() == progress.COMPILE_NOTICE + "\n"
 
 
-def test_no_notice_when_nothing_compiles_or_when_disabled():
+@pytest.mark.needs_numba
+def test_no_notice_when_nothing_compiles_or_when_disabled(tmp_path):
+    from numba import njit
+
+    module = _kernel_module(tmp_path, "notice_disabled")
     out = io.StringIO()
-    with progress.compile_notice(stream=out, poll=0.02):
-        time.sleep(0.2)  # slow, but not in numba's compiler (e.g. a warm cache, pure Python)
-    with progress.compile_notice(False, stream=out, poll=0.02):
-        _in_fake_numba_compiler(0.2)
+    with progress.compile_notice(stream=out):
+        time.sleep(0.2)  # slow, but not compiling (e.g. a warm cache, pure Python)
+    with progress.compile_notice(False, stream=out):
+        njit(module.f)(1.0)
     assert out.getvalue() == ""
 
 
-def test_no_notice_while_numbas_compiler_module_is_only_imported():
-    """A warm run imports numba.core.compiler when it loads the first cached kernel; on a
-    loaded machine the import is slow enough to be seen, and is no compilation."""
+@pytest.mark.needs_numba
+def test_no_notice_while_a_kernel_loads_slowly_from_the_cache(tmp_path, monkeypatch):
+    """Loading a cached kernel runs numba's CompileResult._rebuild (in numba's compiler
+    module); on a loaded machine that takes long enough to be seen, and is no compilation
+    (the cause of the notice on warm runs under load)."""
+    from numba import njit
+    from numba.core import config
+    from numba.core.registry import cpu_target
+
+    monkeypatch.setattr(config, "CACHE_DIR", str(tmp_path / "cache"))
+    module = _kernel_module(tmp_path, "notice_cached")
+    njit(cache=True)(module.f)(1.0)  # compiled and cached
+    codegen = type(cpu_target.target_context.codegen())
+    unserialize = codegen.unserialize_library
+
+    def slow_unserialize(self, *args, **kwargs):  # called by CompileResult._rebuild
+        time.sleep(0.6)  # a loaded machine
+        return unserialize(self, *args, **kwargs)
+
+    monkeypatch.setattr(codegen, "unserialize_library", slow_unserialize)
     out = io.StringIO()
-    with progress.compile_notice(stream=out, poll=0.02):
-        _in_fake_numba_compiler(0.2, module_body=True)
+    loaded = njit(cache=True)(module.f)
+    with progress.compile_notice(stream=out):
+        assert loaded(1.0) == 2.0
+    assert sum(loaded.stats.cache_hits.values()) == 1 and not loaded.stats.cache_misses
     assert out.getvalue() == ""
 
 
@@ -90,12 +116,45 @@ def test_bar_opens_after_the_first_control_period():
     assert progress.progress_factory(False) is None
 
 
-def test_no_notice_on_a_warm_cache(tmp_path):
-    """Run a short CLI run twice: the second loads the kernels and must not say compiling."""
+#: run mmctrl's CLI and print, last, how many signatures numba compiled meanwhile
+_COUNTING = """
+import sys
+from numba.core import event
+compiled = []
+class Count(event.Listener):
+    def on_start(self, ev):
+        compiled.append(ev.data["dispatcher"].py_func.__qualname__)
+    def on_end(self, ev):
+        pass
+event.register("numba:compile", Count())
+from mmctrl.cli import main
+code = main(sys.argv[1:])
+print("compiled:", ",".join(compiled))
+sys.exit(code)
+"""
+
+
+@pytest.mark.needs_numba
+def test_no_compilation_after_warmup(tmp_path):
+    """``mmctrl warmup``, then in a second process a scenario it did not run (another robot,
+    controller, actuator and sensor features): no compile notice, and numba compiles
+    nothing."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "mmctrl.cli", "run", "case-b", "--controller", "ctc"]
+    env.pop("MMCTRL_PURE_PYTHON", None)
+    warm = [sys.executable, "-m", "mmctrl.cli", "warmup"]
+    done = subprocess.run(warm, env=env, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr
+    cmd = [sys.executable, "-c", _COUNTING, "run", "case-a", "--controller", "hsmnn"]
     cmd += ["--duration", "0.01", "--no-figures", "--out", str(tmp_path)]
-    for _ in range(2):
-        done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-        assert done.returncode == 0, done.stderr
+    for item in (
+        "plant.actuators.limits=urdf",
+        "plant.actuators.latency=2",
+        "plant.actuators.lag=0.005",
+        "plant.sensors.noise.eta=0.01",
+        "plant.sensors.encoder_counts.arms=65536",
+    ):
+        cmd += ["--set", item]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
     assert progress.COMPILE_NOTICE not in done.stderr
+    assert done.stdout.splitlines()[-1] == "compiled: "

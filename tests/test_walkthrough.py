@@ -219,6 +219,10 @@ def test_make_demo_installs_the_runtime_only_and_says_how_to_run_mmctrl(tmp_path
     assert "dev.lock" not in demo  # no pytest, ruff, mypy for a demo
     assert "case-a/replay.html" in demo and "case-b/replay.html" in demo
     assert f"{tmp_path / 'venv'}/bin/mmctrl --help" in demo  # how to run it afterwards
+    # every kernel compiled once, before the first comparison (and by `make setup`)
+    warm = f"{tmp_path / 'venv'}/bin/mmctrl warmup"
+    assert warm in demo and demo.index(warm) < demo.index("compare case-a")
+    assert warm in plan("setup")
     assert "--require-hashes --no-deps -r requirements/dev.lock" in plan("test")
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     assert ".venv/bin/mmctrl" in readme and "source .venv/bin/activate" in readme
@@ -245,7 +249,8 @@ def test_fresh_clone_make_demo(tmp_path: Path) -> None:
     elapsed = time.monotonic() - start
     print(f"\nmake demo in a fresh clone: {elapsed:.0f} s")
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    assert "compiling kernels (first run only" in result.stdout + result.stderr
+    assert "compiled " in result.stdout  # mmctrl warmup compiled the kernels
+    assert "compiling kernels (first run only" not in result.stdout + result.stderr
     for case in ("case-a", "case-b"):
         assert (clone / "results" / case / "report.html").is_file()
         assert (clone / "results" / case / "metrics.json").is_file()

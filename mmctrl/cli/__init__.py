@@ -2,10 +2,11 @@
 
 This package holds one module per family of subcommands, each with its parser and its
 command: :mod:`~mmctrl.cli.inspect` (``inspect``, ``list``), :mod:`~mmctrl.cli.run`
-(``run``, ``compare``, ``replay``), :mod:`~mmctrl.cli.sweep` and :mod:`~mmctrl.cli.tune`
-(``tune``, ``tune --study``); :mod:`~mmctrl.cli.common` holds the options and checks they
-share and the exit codes. Here: the parser (:func:`build_parser`) and :func:`main`, which
-turns every error into one line and an exit code. ``python -m mmctrl`` and ``python -m
+(``run``, ``compare``, ``replay``), :mod:`~mmctrl.cli.sweep`, :mod:`~mmctrl.cli.tune`
+(``tune``, ``tune --study``) and :mod:`~mmctrl.cli.warmup`; :mod:`~mmctrl.cli.common`
+holds the options and checks they share and the exit codes. Here: the parser
+(:func:`build_parser`) and :func:`main`, which turns every error into one line and an exit
+code. ``python -m mmctrl`` and ``python -m
 mmctrl.cli`` run :func:`main`.
 
 Every error mmctrl raises on bad input ends the program with a one-line message on
@@ -57,6 +58,7 @@ from .inspect import add_inspect_parser, add_list_parser
 from .run import add_replay_parser, add_run_parsers
 from .sweep import add_sweep_parser
 from .tune import add_tune_parser
+from .warmup import add_warmup_parser
 
 __all__ = ["EXIT_DIVERGED", "EXIT_INTERRUPTED", "EXIT_REFUSED", "build_parser", "main"]
 
@@ -77,6 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_replay_parser(sub)
     add_sweep_parser(sub)
     add_tune_parser(sub)
+    add_warmup_parser(sub)
     return parser
 
 

@@ -4,11 +4,13 @@ The compiled path's kernels are compiled by numba at their first call and cached
 (:mod:`mmctrl.kernels.family`), so the first run in a fresh checkout spends about 20 s compiling
 before its first control tick completes. Two things keep that honest:
 
-* :func:`compile_notice` watches the calling thread while a run starts and prints
-  :data:`COMPILE_NOTICE` (once per process, on stderr) if that thread is seen inside
-  numba's compiler. Loading the kernels from a warm cache does not go through the
-  compiler, so nothing is printed then; neither is anything printed on the interpreted path
-  (``MMCTRL_PURE_PYTHON=1``), which compiles nothing.
+* :func:`compile_notice` prints :data:`COMPILE_NOTICE` (once per process, on stderr) when
+  numba starts compiling a kernel meanwhile: it listens to numba's ``"numba:compile"``
+  event (``numba.core.event``), which numba fires only when a signature is missing from
+  the cache, never when a kernel is loaded from it (however slowly, on a loaded machine),
+  nor on the interpreted path (``MMCTRL_PURE_PYTHON=1``), which compiles nothing.
+  ``mmctrl warmup`` (:mod:`mmctrl.studies.warmup`) compiles every kernel the commands
+  reach, so that no later command compiles.
 * :func:`progress_factory` opens each run's bar only after its first control period has
   been simulated, i.e. after the controller's and the plant's kernels have been compiled
   or loaded, so the bar's rate and ETA never include compile time.
@@ -17,66 +19,45 @@ before its first control tick completes. Two things keep that honest:
 from __future__ import annotations
 
 import contextlib
-import os
 import sys
 import threading
 from collections.abc import Callable, Iterator
 from typing import Any, TextIO
 
-__all__ = ["COMPILE_NOTICE", "compile_notice", "progress_factory"]
+from ..kernels.family import numba_available, pure_python_forced
 
-COMPILE_NOTICE = "compiling kernels (first run only, about 20 s)"
+__all__ = ["COMPILE_EVENT", "COMPILE_NOTICE", "compile_notice", "progress_factory"]
 
-#: the module every numba compilation runs through (not entered when loading from cache)
-_COMPILER = os.path.join("numba", "core", "compiler.py")
+COMPILE_NOTICE = "compiling kernels (first run only, about 20 s; `mmctrl warmup` does all)"
+
+#: numba's event around each compilation (not fired when a kernel is loaded from its cache)
+COMPILE_EVENT = "numba:compile"
 _printed = threading.Event()
 
 
-def _compiling(thread_id: int) -> bool:
-    """True if the thread is inside a function of numba's compiler.
-
-    Not its module body: a warm run imports ``numba.core.compiler`` lazily, on the first
-    kernel it loads from the cache, and a slow import (a loaded machine) is no compilation.
-    """
-    frame = sys._current_frames().get(thread_id)
-    while frame is not None:
-        code = frame.f_code
-        if code.co_filename.endswith(_COMPILER) and code.co_name != "<module>":
-            return True
-        frame = frame.f_back
-    return False
-
-
 @contextlib.contextmanager
-def compile_notice(
-    enabled: bool = True, *, stream: TextIO | None = None, poll: float = 0.2
-) -> Iterator[None]:
-    """Print :data:`COMPILE_NOTICE` once if numba compiles in this thread meanwhile.
+def compile_notice(enabled: bool = True, *, stream: TextIO | None = None) -> Iterator[None]:
+    """Print :data:`COMPILE_NOTICE` once per process if numba compiles meanwhile.
 
-    ``enabled``: print at all; ``stream``: where (default stderr); ``poll``: how often [s]
-    the thread's stack is looked at.
+    ``enabled``: print at all; ``stream``: where (default stderr). Without numba, or with
+    ``MMCTRL_PURE_PYTHON=1`` (the interpreted path compiles nothing), nothing listens.
     """
-    if not enabled or _printed.is_set():
+    if not enabled or _printed.is_set() or pure_python_forced() or not numba_available():
         yield
         return
-    target = threading.get_ident()
-    stop = threading.Event()
+    from numba.core import event
 
-    def watch() -> None:
-        while not stop.wait(poll):
-            if _compiling(target):
-                if not _printed.is_set():
-                    _printed.set()
-                    print(COMPILE_NOTICE, file=stream or sys.stderr, flush=True)
-                return
+    class Notice(event.Listener):
+        def on_start(self, ev: Any) -> None:
+            if not _printed.is_set():
+                _printed.set()
+                print(COMPILE_NOTICE, file=stream or sys.stderr, flush=True)
 
-    watcher = threading.Thread(target=watch, name="mmctrl-compile-notice", daemon=True)
-    watcher.start()
-    try:
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    with event.install_listener(COMPILE_EVENT, Notice()):
         yield
-    finally:
-        stop.set()
-        watcher.join()
 
 
 def progress_factory(

@@ -23,14 +23,27 @@ shared :mod:`mmctrl.kernels.sparse` they call). The same functions run on three 
 numba only inside :meth:`Family.compiled` and :func:`numba_available`. :func:`direct`
 gives a compiled kernel's entry point for fixed argument types (no dispatcher per call),
 for the hot calls whose arguments are a run's own buffers.
+
+The on-disk cache: numba checks a cached kernel against its own source file only (a
+content hash; numba's documentation: "cache invalidation fails to recognize changes in
+functions defined in a different file"), while a tick inlines the sparse kernels and reads
+its slot numbers from :mod:`.ticks.common` and :mod:`.layout` as constants. So every kernel
+is cached in a folder named by a hash of all of ``mmctrl/kernels/`` (and of its own file
+when that lies outside, :func:`cache_folder`): an edit to any kernel source (a ``git
+pull``, a branch) gives every kernel a fresh cache, never a stale one. The folder lies
+under ``NUMBA_CACHE_DIR`` when it is set, else in ``mmctrl/kernels/__pycache__``.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import hashlib
 import inspect
 import os
 import types
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path as FilePath
 from typing import Any, Literal
 
 import numpy as np
@@ -43,12 +56,14 @@ __all__ = [
     "Family",
     "Path",
     "PathUnavailable",
+    "cache_folder",
     "default_path",
     "direct",
     "interpreted",
     "numba_available",
     "pure_python_forced",
     "resolve_path",
+    "source_stamp",
 ]
 
 #: the paths of a plant or a controller (see the module docstring)
@@ -225,6 +240,63 @@ def direct(kernel: Any, *args: Any) -> Any:
         return kernel
 
 
+#: the folder of the kernels' sources (all of it is hashed into the cache folder's name)
+KERNEL_FOLDER = FilePath(__file__).resolve().parent
+
+
+def source_stamp(files: Sequence[str | os.PathLike[str]]) -> str:
+    """A hash of the names (relative to :data:`KERNEL_FOLDER` when inside it) and contents
+    of ``files``, in sorted order: 16 hex digits.
+
+    ``files``: the source files."""
+    digest = hashlib.sha256()
+    for path in sorted(FilePath(f).resolve() for f in files):
+        name = path.relative_to(KERNEL_FOLDER) if path.is_relative_to(KERNEL_FOLDER) else path
+        digest.update(f"{name}\0".encode())
+        digest.update(path.read_bytes())
+        digest.update(b"\0")
+    return digest.hexdigest()[:16]
+
+
+@functools.cache
+def _kernel_sources() -> tuple[FilePath, ...]:
+    return tuple(sorted(KERNEL_FOLDER.rglob("*.py")))
+
+
+def cache_folder(module: types.ModuleType) -> FilePath:
+    """The folder numba caches ``module``'s compiled kernels in: ``mmctrl-<stamp>`` under
+    ``NUMBA_CACHE_DIR`` (numba's setting) if set, else under ``mmctrl/kernels/__pycache__``;
+    the stamp (:func:`source_stamp`) covers every source of ``mmctrl/kernels/`` and
+    ``module``'s own file.
+
+    ``module``: a module of kernels."""
+    config = _numba_config()
+    own = FilePath(inspect.getfile(module)).resolve()
+    stamp = source_stamp(sorted({*_kernel_sources(), own}))
+    base = FilePath(config.CACHE_DIR) if config.CACHE_DIR else KERNEL_FOLDER / "__pycache__"
+    return base / f"mmctrl-{stamp}"
+
+
+def _numba_config() -> Any:
+    """numba's settings (``numba.core.config``, attributes read from the environment)."""
+    from numba.core import config
+
+    return config
+
+
+@contextlib.contextmanager
+def _caching_in(folder: FilePath) -> Iterator[None]:
+    """numba's cache folder setting (``NUMBA_CACHE_DIR``) is ``folder`` meanwhile: the
+    dispatchers made meanwhile keep it (numba reads it when a dispatcher is made)."""
+    config = _numba_config()
+    saved = config.CACHE_DIR
+    config.CACHE_DIR = str(folder)
+    try:
+        yield
+    finally:
+        config.CACHE_DIR = saved
+
+
 _SPACES: dict[str, dict[str, Any]] = {}  # module name -> the compiled copies' globals
 _CLONES: dict[int, Any] = {}  # id of a plain function -> its compiled copy
 _BY_NAME: dict[str, Any] = {}  # "module.function" -> its compiled copy
@@ -234,28 +306,35 @@ _KEEP: list[Any] = []  # the plain functions whose ids key _CLONES (kept alive)
 def _compile_modules(modules: Sequence[types.ModuleType]) -> dict[str, Any]:
     """Compiled copies (numba dispatchers) of every function of ``modules``, by
     ``"module.function"``; modules compiled before are reused."""
-    from numba import njit
-
     for module in modules:
         if module.__name__ in _SPACES:
             continue
         space = _SPACES[module.__name__] = dict(vars(module))
-        for fn in list(vars(module).values()):
-            if not (isinstance(fn, types.FunctionType) and fn.__module__ == module.__name__):
-                continue
-            clone = types.FunctionType(fn.__code__, space, fn.__name__, fn.__defaults__)
-            clone.__qualname__ = fn.__qualname__
-            clone.__module__ = fn.__module__
-            clone.__doc__ = fn.__doc__
-            inline: Literal["always", "never"] = (
-                "always" if fn.__name__ in getattr(module, "INLINE", ()) else "never"
-            )
-            jitted = njit(cache=True, error_model="numpy", inline=inline)(clone)
-            _CLONES[id(fn)] = jitted
-            _KEEP.append(fn)
-            _BY_NAME[f"{module.__name__}.{fn.__name__}"] = jitted
+        with _caching_in(cache_folder(module)):
+            _compile_module(module, space)
     for space in _SPACES.values():  # every reference to a compiled function: its copy
         for key, value in list(space.items()):
             if isinstance(value, types.FunctionType) and id(value) in _CLONES:
                 space[key] = _CLONES[id(value)]
     return _BY_NAME
+
+
+def _compile_module(module: types.ModuleType, space: dict[str, Any]) -> None:
+    """numba dispatchers (compiling lazily) of the functions of ``module``, in
+    :data:`_CLONES` and :data:`_BY_NAME`, each with ``space`` for its globals."""
+    from numba import njit
+
+    for fn in list(vars(module).values()):
+        if not (isinstance(fn, types.FunctionType) and fn.__module__ == module.__name__):
+            continue
+        clone = types.FunctionType(fn.__code__, space, fn.__name__, fn.__defaults__)
+        clone.__qualname__ = fn.__qualname__
+        clone.__module__ = fn.__module__
+        clone.__doc__ = fn.__doc__
+        inline: Literal["always", "never"] = (
+            "always" if fn.__name__ in getattr(module, "INLINE", ()) else "never"
+        )
+        jitted = njit(cache=True, error_model="numpy", inline=inline)(clone)
+        _CLONES[id(fn)] = jitted
+        _KEEP.append(fn)
+        _BY_NAME[f"{module.__name__}.{fn.__name__}"] = jitted
