@@ -41,10 +41,11 @@ setup: warmup
 
 setup-dev: $(DEV_STAMP)
 
-# The main job: the paper's Case A comparison and Case B, with figures, reports and replays.
+# The main job: the paper's Case A comparison and Case B, with figures, reports (with the
+# scenarios' studies, which the reports' notes cite) and replays.
 demo: warmup
-	$(VENV)/bin/mmctrl compare case-a --out results/case-a --replay results/case-a/replay.html
-	$(VENV)/bin/mmctrl compare case-b --out results/case-b --replay results/case-b/replay.html
+	$(VENV)/bin/mmctrl compare case-a --studies --out results/case-a --replay results/case-a/replay.html
+	$(VENV)/bin/mmctrl compare case-b --studies --out results/case-b --replay results/case-b/replay.html
 	@echo "Reports: results/case-a/report.html and results/case-b/report.html"
 	@echo "Replays: results/case-a/replay.html and results/case-b/replay.html"
 	@echo "Run mmctrl yourself: $(VENV)/bin/mmctrl --help (or: source $(VENV)/bin/activate)"

@@ -481,7 +481,8 @@ def test_a_study_value_the_controller_refuses_stops_compare_before_any_run(
     text = Path(load_scenario("case-b").source).read_text(encoding="utf-8")
     path = tmp_path / "study.toml"
     path.write_text(text.replace("values = [2.0, 5.0, 10.0, 20.0, 40.0]", "values = [2, 1e308]", 1))
-    code, err = _call(["compare", str(path), "--out", str(tmp_path / "o"), *SHORT], capsys)
+    argv = ["compare", str(path), "--studies", "--out", str(tmp_path / "o"), *SHORT]
+    code, err = _call(argv, capsys)
     _assert_clean(code, err, True, "study 1e308")
     assert "report.study.0.values: controllers.hsmnn: HSMNNParams.k_v must be" in err
     assert not (tmp_path / "o").exists()

@@ -86,7 +86,7 @@ def _markdown(text: str) -> dict[str, list]:  # type: ignore[type-arg]
 def case_b_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("report") / "b"
     argv = ["compare", "case-b", "--controllers", "ctc,hsmnn", "--duration", "0.1"]
-    argv += ["--set", "controllers.hsmnn.k_v=5", "--out", str(out), "--quiet"]
+    argv += ["--set", "controllers.hsmnn.k_v=5", "--studies", "--out", str(out), "--quiet"]
     assert main(argv) == 0
     return out
 
@@ -280,4 +280,34 @@ def test_skipped_studies_are_said(tmp_path: Path) -> None:
 
     scenario = load_scenario("case-b").with_value("duration", 0.05)
     md, _ = write_report(scenario, run_scenario(scenario, ["ctc"]), tmp_path, {})
-    assert "## Studies" in md.read_text() and "studies were not run" in md.read_text()
+    text = md.read_text()
+    assert "## Studies" in text and "2 studies (10 runs) were not run" in text
+    assert "`mmctrl compare case-b --studies` runs them" in text
+
+
+def test_compare_runs_the_studies_only_when_asked(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``compare`` alone runs no study (their runs were most of its time) and its report
+    says so; ``--studies`` runs them and the report says where their numbers come from."""
+    from mmctrl.studies import parameter
+
+    ran: list[int] = []
+    real = parameter.run_studies
+
+    def counted(scenario, studies, **kw):
+        ran.append(len(studies))
+        return real(scenario, studies, **kw)
+
+    monkeypatch.setattr(parameter, "run_studies", counted)
+    argv = ["compare", "case-b", "--controllers", "ctc", "--duration", "0.02", "--quiet"]
+    argv += ["--no-figures"]
+    assert main([*argv, "--out", str(tmp_path / "plain")]) == 0
+    assert ran == []
+    text = (tmp_path / "plain" / "report.md").read_text()
+    assert "were not run for this report" in text and "Where these numbers come from" not in text
+    assert main([*argv, "--studies", "--out", str(tmp_path / "studies")]) == 0
+    assert ran == [2]
+    text = (tmp_path / "studies" / "report.md").read_text()
+    assert "Where these numbers come from: runs made for this report" in text
+    assert "were not run" not in text

@@ -76,8 +76,17 @@ def add_run_parsers(sub: Any) -> None:
         help="the comparison on each of these plants (reduced, mujoco) into <out>/<plant>/, "
         "and <out>/plants.md, plants.html: the plants side by side",
     )
-    p.add_argument(
-        "--no-studies", action="store_true", help="skip the scenario's [[report.study]] runs"
+    studies = p.add_mutually_exclusive_group()
+    studies.add_argument(
+        "--studies",
+        action="store_true",
+        help="also run the scenario's [[report.study]] studies (one parameter over a few "
+        "values, a full run each) and put them in the report",
+    )
+    studies.add_argument(
+        "--no-studies",
+        action="store_true",
+        help="do not run the studies (the default; the report says they were not run)",
     )
     p.add_argument(
         "--gains",
@@ -191,7 +200,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
     progress = _progress_factory(not args.json and not args.quiet)
     out = Path(args.out) if args.out else Path("results") / scenario.name
     _preflight_outputs(args, out)
-    if report and not getattr(args, "no_studies", True):
+    if report and getattr(args, "studies", False):
         from ..studies.parameter import parse_studies
 
         parse_studies(scenario)  # a study value the scenario refuses: before any run
@@ -275,7 +284,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
                 rel_replay = Path(os.path.relpath(replay, out))
             notes = scenario.table.get("report", {}).get("notes", [])
             studies: list[Any] = []
-            if not getattr(args, "no_studies", True):
+            if getattr(args, "studies", False):
                 from ..studies.parameter import parse_studies, run_studies
 
                 planned_studies = parse_studies(scenario)

@@ -234,16 +234,25 @@ def report_document(
         doc.append(Bullets(list(notes)))
     planned = scenario.table.get("report", {}).get("study", [])
     if planned and not studies:
+        runs = sum(len(study.get("values", ())) for study in planned if isinstance(study, dict))
         doc += [
             Heading(2, "Studies"),
             Paragraph(
-                f"The scenario's {len(planned)} studies were not run for this report "
-                "(mmctrl compare --no-studies, or write_report without studies); notes that "
-                "cite a study refer to a report with them."
+                f"The scenario's {len(planned)} studies ({runs} runs) were not run for this "
+                f"report: `mmctrl compare {scenario.name} --studies` runs them (or "
+                "write_report with studies); notes that cite a study refer to a report "
+                "with them."
             ),
         ]
     if studies:
-        doc.append(Heading(2, "Studies"))
+        doc += [
+            Heading(2, "Studies"),
+            Paragraph(
+                "Where these numbers come from: runs made for this report (`mmctrl compare "
+                "--studies`, mmctrl.studies.parameter.run_studies), each value one full run "
+                "of the scenario above with that one parameter changed."
+            ),
+        ]
         if overrides:
             doc.append(
                 Paragraph(
