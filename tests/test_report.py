@@ -311,3 +311,100 @@ def test_compare_runs_the_studies_only_when_asked(
     text = (tmp_path / "studies" / "report.md").read_text()
     assert "Where these numbers come from: runs made for this report" in text
     assert "were not run" not in text
+
+
+def test_thinned_series_keep_every_pixel_columns_extremes() -> None:
+    import numpy as np
+
+    from mmctrl.reports.plotting import thinned
+
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 10.0, 10001)
+    y = np.cumsum(rng.normal(size=t.size))
+    y[1234] = 1e3  # a spike
+    tx, ty = thinned(t, y, 700)
+    assert len(ty) <= 4 * 700 + 4 and np.all(np.diff(tx) >= 0)
+    assert (tx[0], ty[0], tx[-1], ty[-1]) == (t[0], y[0], t[-1], y[-1])
+    assert ty.max() == 1e3 and ty.min() == y.min()
+    size = -(-t.size // 700)
+    for start in range(0, t.size, size):  # every run of samples keeps its extremes
+        kept = ty[(tx >= t[start]) & (tx <= t[min(start + size, t.size) - 1])]
+        assert kept.max() == y[start : start + size].max()
+        assert kept.min() == y[start : start + size].min()
+    short = y[:2000]
+    assert thinned(t[:2000], short, 700)[1] is short  # few samples per column: as is
+    y[500] = np.nan  # a diverged run's tail: as is
+    assert thinned(t, y, 700)[1] is y
+
+
+def test_a_thinned_line_draws_the_same_pixels() -> None:
+    import numpy as np
+
+    import mmctrl.reports.plotting as plotting
+
+    t = np.linspace(0.0, 10.0, 20001)
+    y = np.sin(3.0 * t) * np.exp(-t / 4.0)
+    y[300] = 3.0  # a one-tick spike must survive
+
+    def raster(x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        fig, ax = plotting._subplots(figsize=(7.0, 3.5))
+        ax.plot(x, v, lw=0.9)
+        ax.set_xlim(0.0, 10.0)
+        ax.set_ylim(-1.5, 3.5)
+        fig.set_dpi(plotting.DPI)
+        fig.canvas.draw()
+        pixels = np.asarray(fig.canvas.buffer_rgba())[..., :3].astype(int)
+        plotting.plt.close(fig)
+        return pixels
+
+    full = raster(t, y)
+    tx, ty = plotting.thinned(t, y, int(7.0 * plotting.DPI))
+    assert len(tx) < len(t) / 4
+    difference = np.abs(raster(tx, ty) - full).max(axis=2)
+    assert (difference > 64).mean() < 1e-3  # antialiasing at a few joins at most
+
+
+def test_fixed_layouts_keep_every_label_inside_and_apart(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """No tight-layout pass: the fixed margins must still hold every tick label, axis label
+    and title inside the figure, and no two panels' labels may overlap (Case A: arms,
+    two columns; Case B: stacked panels, a row of three)."""
+    import mmctrl.reports.plotting as plotting
+    from mmctrl.studies.experiment import run_scenario
+
+    checked: list[str] = []
+    save = plotting._save
+
+    def check(fig, path):  # type: ignore[no-untyped-def]
+        plotting._fixed_layout(fig)  # as _save places the axes
+        renderer = fig.canvas.get_renderer()
+        frame = fig.bbox
+        boxes = [ax.get_tightbbox(renderer) for ax in fig.axes if ax.get_visible()]
+        for box in boxes:
+            assert box.x0 >= frame.x0 - 1 and box.y0 >= frame.y0 - 1, path
+            assert box.x1 <= frame.x1 + 1 and box.y1 <= frame.y1 + 1, path
+        for i, a in enumerate(boxes):
+            for b in boxes[i + 1 :]:
+                overlap_w = min(a.x1, b.x1) - max(a.x0, b.x0)
+                overlap_h = min(a.y1, b.y1) - max(a.y0, b.y0)
+                assert min(overlap_w, overlap_h) <= 1, path
+        checked.append(Path(path).stem)
+        return save(fig, path)
+
+    monkeypatch.setattr(plotting, "_save", check)
+    for case, names in (("case-a", ["hsmnn"]), ("case-b", ["ctc"])):
+        scenario = load_scenario(case).with_value("duration", 0.02)
+        (tmp_path / case).mkdir()
+        plotting.all_figures(run_scenario(scenario, names), tmp_path / case)
+    assert {"arm_errors", "arm_torques", "performance", "sliding", "sse", "xy"} <= set(checked)
+
+
+def test_a_run_without_sliding_surfaces_draws_no_sliding_figure(tmp_path: Path) -> None:
+    from mmctrl.reports.plotting import all_figures
+    from mmctrl.studies.experiment import run_scenario
+
+    scenario = load_scenario("case-b").with_value("duration", 0.05)
+    written = all_figures(run_scenario(scenario, ["ctc"]), tmp_path)
+    assert "sliding.png" not in written and not (tmp_path / "sliding.png").exists()
+    assert {"xy.png", "sse.png", "torques.png"} <= set(written)

@@ -1,7 +1,8 @@
 """Figures of runs (matplotlib, PNG). Imported only when plotting.
 
 The paper's Fig. 3 (Case A) is ``xy``, ``sse`` and ``effort``; its Fig. 4 (Case B) is
-``xy``, ``performance``, ``errors``, ``velocities``, ``torques`` and ``sliding``.
+``xy``, ``performance``, ``errors``, ``velocities``, ``torques`` and ``sliding`` (drawn only
+when a controller reports a sliding surface).
 ``arm_errors`` and ``arm_torques`` show every arm joint (one column per arm); a robot
 without arms has neither (the function returns ``None`` and writes nothing).
 Every function reads logs only.
@@ -35,14 +36,106 @@ __all__ = ["FIGURES", "all_figures"]
 colour = controller_colour
 
 
+#: fixed margins [in] around the axes grid and between its cells (no tight-layout pass:
+#: it draws every tick label once more only to measure it, half a figure's cost)
+MARGINS = {"left": 0.9, "right": 0.2, "bottom": 0.55, "top": 0.4, "title": 0.3, "wspace": 0.95}
+
+
+def _fixed_layout(fig: Any) -> None:
+    """Place the axes of ``fig`` (one grid) with the fixed :data:`MARGINS`: room for the
+    y tick labels and label at the left of each column, the x labels below the bottom
+    row, a title above each row that has one, the figure's title above all."""
+    axes = [ax for ax in fig.axes if ax.get_visible()]
+    if not axes:
+        return
+    spec = axes[0].get_subplotspec().get_gridspec()
+    rows, cols = spec.get_geometry()
+    width, height = fig.get_size_inches()
+    m = MARGINS
+    titled = any(ax.get_title() for ax in axes)
+    top = m["top"] + (m["title"] if fig.get_suptitle() and titled else 0.0)
+    if not titled and not fig.get_suptitle():
+        top = 0.2
+    # between rows: the titles of the lower rows, the tick labels of unshared x axes
+    gap = 0.25
+    lower = [ax for ax in axes if ax.get_subplotspec().rowspan.start > 0]
+    if any(ax.get_title() for ax in lower):
+        gap += m["title"]
+    shared = axes[0].get_shared_x_axes().get_siblings(axes[0])
+    if rows > 1 and any(ax not in shared for ax in axes):  # unshared: labels on every row
+        gap += m["bottom"]
+    cell_h = (height - top - m["bottom"] - gap * (rows - 1)) / rows
+    cell_w = (width - m["left"] - m["right"] - m["wspace"] * (cols - 1)) / cols
+    fig.subplots_adjust(
+        left=m["left"] / width,
+        right=1.0 - m["right"] / width,
+        bottom=m["bottom"] / height,
+        top=1.0 - top / height,
+        hspace=gap / cell_h if rows > 1 else 0.0,
+        wspace=m["wspace"] / cell_w if cols > 1 else 0.0,
+    )
+
+
+#: titles sit at the top of their axes (``axes.titley = 1``): matplotlib's automatic title
+#: height measures the x axis's tick labels at every draw, in case they are at the top
+RC: dict[Any, Any] = {"axes.titley": 1.0}
+
+
+def _subplots(*args: Any, **kwargs: Any) -> Any:
+    """``plt.subplots(*args, **kwargs)`` with the axes made under :data:`RC`."""
+    with plt.rc_context(RC):
+        return plt.subplots(*args, **kwargs)
+
+
 def _save(fig: Any, path: Path) -> Path:
-    fig.tight_layout()
+    _fixed_layout(fig)
     try:
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=110, format="png")
+            fig.savefig(tmp, dpi=DPI, format="png")
     finally:
         plt.close(fig)
     return path
+
+
+#: the figures' resolution [dots per inch]
+DPI = 110
+
+
+def thinned(x: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, y)`` with at most about four points per pixel column: in each of ``columns``
+    runs of consecutive samples, the first, the lowest, the highest and the last (in
+    their order). The polyline drawn through them covers the same pixels as the full one
+    (every column's extremes and the joins between columns are kept), so a figure looks
+    the same. Series with a non-finite value, or short ones, are returned unchanged.
+
+    ``x``: increasing (the time grid); ``y``: the values; ``columns``: the pixel width.
+    """
+    n = len(y)
+    size = -(-n // max(columns, 1))  # samples per column
+    if size < 5 or not np.all(np.isfinite(y)):
+        return x, y
+    count = -(-n // size)
+    padded = np.concatenate([y, np.full(count * size - n, y[-1])]).reshape(count, size)
+    starts = np.arange(count) * size
+    picks = np.stack(
+        [
+            starts,
+            starts + np.argmin(padded, axis=1),
+            starts + np.argmax(padded, axis=1),
+            np.minimum(starts + size - 1, n - 1),
+        ],
+        axis=1,
+    )
+    index = np.minimum(np.sort(picks, axis=1).ravel(), n - 1)
+    return x[index], y[index]
+
+
+def _line(ax: Any, x: np.ndarray, y: np.ndarray, *fmt: str, **style: Any) -> Any:
+    """``ax.plot(x, y, *fmt, **style)`` of a time series, :func:`thinned` to the figure's
+    pixel width."""
+    columns = int(ax.figure.get_figwidth() * DPI)
+    tx, ty = thinned(np.asarray(x), np.asarray(y), columns)
+    return ax.plot(tx, ty, *fmt, **style)
 
 
 def _plot_two(axes: Any, results: Mapping[str, Any], pick: Any, **style: Any) -> None:
@@ -50,8 +143,8 @@ def _plot_two(axes: Any, results: Mapping[str, Any], pick: Any, **style: Any) ->
     ``axes[1]``, in the controller's colour (``style``: more ``plot`` keywords)."""
     for i, (name, r) in enumerate(results.items()):
         top, bottom = pick(r.log)
-        axes[0].plot(r.log.t, top, color=colour(name, i), **style, label=name)
-        axes[1].plot(r.log.t, bottom, color=colour(name, i), **style, label=name)
+        _line(axes[0], r.log.t, top, color=colour(name, i), **style, label=name)
+        _line(axes[1], r.log.t, bottom, color=colour(name, i), **style, label=name)
 
 
 def _finish_two(
@@ -79,7 +172,7 @@ def _finish_two(
 
 
 def figure_xy(results: Mapping[str, Any], path: Path) -> Path:
-    fig, ax = plt.subplots(figsize=(6.0, 5.5))
+    fig, ax = _subplots(figsize=(6.0, 5.5))
     first = next(iter(results.values())).log
     ax.plot(first.ref_pose[:, 0], first.ref_pose[:, 1], "k--", lw=1.2, label="reference")
     for i, (name, r) in enumerate(results.items()):
@@ -95,7 +188,7 @@ def figure_xy(results: Mapping[str, Any], path: Path) -> Path:
 
 
 def figure_sse(results: Mapping[str, Any], path: Path) -> Path:
-    fig, axes = plt.subplots(2, 1, figsize=(7.0, 6.0), sharex=True)
+    fig, axes = _subplots(2, 1, figsize=(7.0, 6.0), sharex=True)
     _plot_two(
         axes,
         results,
@@ -115,9 +208,9 @@ def figure_sse(results: Mapping[str, Any], path: Path) -> Path:
 
 
 def figure_effort(results: Mapping[str, Any], path: Path) -> Path:
-    fig, ax = plt.subplots(figsize=(7.0, 3.5))
+    fig, ax = _subplots(figsize=(7.0, 3.5))
     for i, (name, r) in enumerate(results.items()):
-        ax.plot(r.log.t, effort_rate(r.log), color=colour(name, i), lw=0.9, label=name)
+        _line(ax, r.log.t, effort_rate(r.log), color=colour(name, i), lw=0.9, label=name)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("sum |tau| [N m]")
     ax.set_title("Absolute magnitude sum of the applied torques")
@@ -138,7 +231,7 @@ def figure_performance(results: Mapping[str, Any], path: Path) -> Path:
         ("sse_velocity", "SSE velocity"),
         ("effort", "effort [N m s]"),
     ]
-    fig, axes = plt.subplots(1, 3, figsize=(9.0, 3.5))
+    fig, axes = _subplots(1, 3, figsize=(9.0, 3.5))
     for ax, (key, label) in zip(axes, keys):
         # a diverged run has no comparable value (None): no bar
         values = [_value(results[n].metrics[key]) for n in names]
@@ -151,12 +244,12 @@ def figure_performance(results: Mapping[str, Any], path: Path) -> Path:
 
 
 def figure_errors(results: Mapping[str, Any], path: Path) -> Path:
-    fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.0), sharex=True)
+    fig, axes = _subplots(3, 1, figsize=(7.0, 7.0), sharex=True)
     labels = ["e1 (tangential) [m]", "e2 (normal) [m]", "e3 (heading) [rad]"]
     for i, (name, r) in enumerate(results.items()):
         e = platform_error(r.log)
         for k in range(3):
-            axes[k].plot(r.log.t, e[:, k], color=colour(name, i), label=name)
+            _line(axes[k], r.log.t, e[:, k], color=colour(name, i), label=name)
     for ax, label in zip(axes, labels):
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
@@ -167,10 +260,10 @@ def figure_errors(results: Mapping[str, Any], path: Path) -> Path:
 
 
 def figure_velocities(results: Mapping[str, Any], path: Path) -> Path:
-    fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
+    fig, axes = _subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
     first = next(iter(results.values())).log
-    axes[0].plot(first.t, first.ref_velocity[:, 0], "k--", lw=1, label="v_r")
-    axes[1].plot(first.t, first.ref_velocity[:, 1], "k--", lw=1, label="omega_r")
+    _line(axes[0], first.t, first.ref_velocity[:, 0], "k--", lw=1, label="v_r")
+    _line(axes[1], first.t, first.ref_velocity[:, 1], "k--", lw=1, label="omega_r")
     _plot_two(axes, results, lambda log: (log.eta[:, 0], log.eta[:, 1]))
     return _finish_two(fig, axes, path, ("v [m/s]", "omega [rad/s]"), "Platform velocities")
 
@@ -178,7 +271,7 @@ def figure_velocities(results: Mapping[str, Any], path: Path) -> Path:
 def figure_torques(results: Mapping[str, Any], path: Path) -> Path:
     """The wheel torques against ``t``, with the wheels' effort limits (dashed) when the
     actuators have them; a symmetric log scale only when a spike would flatten the rest."""
-    fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
+    fig, axes = _subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
     _plot_two(axes, results, lambda log: (log.tau[:, 0], log.tau[:, 1]), lw=0.9)
     for k, ax in enumerate(axes):
         _effort_limit_lines(ax, results, k)
@@ -204,11 +297,13 @@ def _effort_limit_lines(ax: Any, results: Mapping[str, Any], index: int) -> None
             return
 
 
-def figure_sliding(results: Mapping[str, Any], path: Path) -> Path:
+def figure_sliding(results: Mapping[str, Any], path: Path) -> Path | None:
+    """The base components of the sliding surfaces of the controllers that report one;
+    ``None`` (nothing written) when none does."""
     with_s = {n: r for n, r in results.items() if "S" in r.log.signals}
-    fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
     if not with_s:
-        axes[0].text(0.5, 0.5, "no controller reports a sliding surface", ha="center")
+        return None  # no controller reports a sliding surface: nothing to draw
+    fig, axes = _subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
 
     def surfaces(log: Any) -> tuple[np.ndarray, np.ndarray]:
         S = log.signals["S"].reshape(len(log), -1)
@@ -221,7 +316,6 @@ def figure_sliding(results: Mapping[str, Any], path: Path) -> Path:
         path,
         ("S_v [m/s]", "S_omega [rad/s]"),
         "Sliding surfaces S = e_s + lambda int e_s (base components)",
-        legend=bool(with_s),
     )
 
 
@@ -265,7 +359,7 @@ def _figure_arms(results: Mapping[str, Any], path: Path, what: str) -> Path | No
         for name, r in results.items()
     }
     rows = max(len(j) for j in groups.values())
-    fig, axes = plt.subplots(
+    fig, axes = _subplots(
         rows,
         len(groups),
         figsize=(3.6 * len(groups) + 1.0, 1.7 * rows + 1.0),
@@ -282,7 +376,7 @@ def _figure_arms(results: Mapping[str, Any], path: Path, what: str) -> Path | No
             unit = units.get(joint, "rad")
             for i, (name, r) in enumerate(results.items()):
                 y = series[name][:, list(r.log.meta["eta_names"]).index(joint)]
-                ax.plot(r.log.t, y, color=colour(name, i), lw=0.9, label=name)
+                _line(ax, r.log.t, y, color=colour(name, i), lw=0.9, label=name)
             if what == "errors":
                 ax.set_ylabel(f"z {joint} [{unit}]", fontsize=8)
             else:

@@ -122,9 +122,10 @@ def cumulative(log: SimulationLog, values: np.ndarray) -> np.ndarray:
 
     ``values`` (N+1, ...): the series on the time grid ``log.t`` of the run's ``log``.
     """
-    from scipy.integrate import cumulative_trapezoid  # 0.3 s to import: only when needed
-
-    return np.asarray(cumulative_trapezoid(values, log.t, initial=0.0))
+    values = np.asarray(values, dtype=float)
+    steps = np.diff(log.t).reshape((-1,) + (1,) * (values.ndim - 1))
+    areas = np.cumsum(steps * (values[1:] + values[:-1]) / 2.0, axis=0)
+    return np.concatenate([np.zeros((1,) + values.shape[1:]), areas], axis=0)
 
 
 def _trapezoid(values: np.ndarray, t: np.ndarray) -> float:
