@@ -149,3 +149,20 @@ def test_tune_throughput_runs() -> None:
     )
     (row,) = data["results"]
     assert row["trials"] == 2 and row["ratio"] == 1.0 and row["trials_per_minute"] > 0
+
+
+@pytest.mark.slow  # two fresh mmctrl processes (imports, numba's cache, matplotlib): 10-70 s
+def test_commands_splits_each_command_into_its_phases() -> None:
+    data = run_json(
+        "commands.py", "--cases", "case-b", "--commands", "run", "--duration", "0.02",
+        "--repeat", "1",
+    )  # fmt: skip
+    rows = data["results"]["case-b"]
+    assert set(rows) == {"run", "run --no-figures"}
+    phases = ("startup", "import", "build", "simulation", "studies", "figures", "writing", "other")
+    for row in rows.values():
+        assert all(row[p] >= 0 for p in phases)
+        assert abs(sum(row[p] for p in phases) - row["wall"]) < 0.05  # every second billed
+        assert row["simulation"] > 0 and row["import"] > 0 and row["studies"] == 0
+    assert rows["run"]["figures"] > 0 and rows["run --no-figures"]["figures"] == 0
+    assert rows["run"]["figures_ratio"] > 0

@@ -408,3 +408,23 @@ def test_a_run_without_sliding_surfaces_draws_no_sliding_figure(tmp_path: Path) 
     written = all_figures(run_scenario(scenario, ["ctc"]), tmp_path)
     assert "sliding.png" not in written and not (tmp_path / "sliding.png").exists()
     assert {"xy.png", "sse.png", "torques.png"} <= set(written)
+
+
+def test_a_report_without_figures_imports_no_matplotlib(tmp_path: Path) -> None:
+    """``compare --no-figures`` wrote its report after importing matplotlib (about 1 s
+    of CPU) for the figures' captions."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from mmctrl.cli import main\n"
+        f"argv = ['compare', 'case-b', '--controllers', 'ctc', '--duration', '0.01',"
+        f" '--no-figures', '--quiet', '--out', {str(tmp_path)!r}]\n"
+        "assert main(argv) == 0\n"
+        "print('matplotlib' in sys.modules)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "False"
+    assert (tmp_path / "report.md").is_file()

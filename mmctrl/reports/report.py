@@ -176,8 +176,6 @@ def report_document(
     :func:`write_report`, like ``replay`` (an HTML replay to link), ``notes`` (the scenario's
     report notes), ``studies`` and ``tuned`` (the runs with tuned gains).
     """
-    from .plotting import FIGURES
-
     claims = check_claims(scenario.table.get("report", {}).get("claims", []), results)
     overrides = scenario.override_lines()
     banner = (
@@ -289,6 +287,8 @@ def report_document(
     if replay is not None:
         doc.append(Link("3-D replay (meshcat, opens offline): ", replay.name, replay.as_posix()))
     if figures:
+        from .plotting import FIGURES  # matplotlib: only for a report with figures
+
         doc.append(Heading(2, "Figures"))
         for name, path in figures.items():
             key = Path(name).stem

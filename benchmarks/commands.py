@@ -1,0 +1,267 @@
+"""Commands benchmark: where a user's wait goes, for ``mmctrl run`` and ``mmctrl compare``.
+
+Each command runs in a fresh process, as a user runs it (``--repeat`` times, interleaved
+with its other variants so that the machine's load moves them alike), on the built-in
+scenarios (Case A and Case B; ``--cases``), with and without ``--no-figures``. The child
+process times, exclusively (an inner phase is not billed to the one that called it):
+
+* ``startup``: the Python interpreter, until the benchmark's child code runs (the
+  parent's wall time of the process minus the child's own);
+* ``import``: ``import mmctrl.cli`` (Pinocchio, numpy, the command line) and numba;
+* ``build``: the robot, reference and initial state (``assembly.build``) and each
+  controller's parts (``assembly.assemble``: nominal model, controller, plant);
+* ``simulation``: the closed loops (``mmctrl.sim.simulate.simulate``), the kernels'
+  loading from numba's cache included;
+* ``studies``: the report's ``[[report.study]]`` runs (``compare --studies`` only);
+* ``figures``: the PNG figures, the matplotlib import included;
+* ``writing``: the logs, CSVs, ``metrics.json`` and the report (``write_results`` and
+  ``write_report`` without their figures);
+* ``other``: the rest (argument parsing, checks, the output folder's lock and manifest).
+
+The ratios use baselines measured in the same parent process: ``figures_ratio``, a
+command's median wall time with figures over the same command's with ``--no-figures``
+(issue 27: ``run`` within 1.5); ``overhead_s``, the wall time beyond the simulation
+(``compare --no-figures``: within 2 s on a quiet machine).
+
+    python benchmarks/commands.py                      # table: both cases, run and compare
+    python benchmarks/commands.py --json               # one JSON object
+    python benchmarks/commands.py --cases case-b --commands run --repeat 5
+    python benchmarks/commands.py --duration 0.5 --repeat 1   # quick
+    python benchmarks/commands.py --studies            # compare with --studies as well
+
+Run ``mmctrl warmup`` first (otherwise the first process compiles the kernels).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib.abc
+import importlib.machinery
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+ROOT = Path(__file__).resolve().parents[1]
+
+PHASES = ("startup", "import", "build", "simulation", "studies", "figures", "writing", "other")
+#: the controller ``run`` runs per case (the issue's example for Case B)
+RUN_CONTROLLER = {"case-a": "hsmnn", "case-b": "ctc"}
+
+
+# ------------------------------------------------------------------ the child process
+class _Phases:
+    """Exclusive wall time per phase: time spent in a nested phase is billed to it only."""
+
+    def __init__(self) -> None:
+        self.seconds = dict.fromkeys(PHASES, 0.0)
+        self._stack: list[list[Any]] = []  # [phase, start, time of inner phases]
+
+    @contextlib.contextmanager
+    def phase(self, name: str) -> Iterator[None]:
+        start = time.perf_counter()
+        self._stack.append([name, start, 0.0])
+        try:
+            yield
+        finally:
+            _, _, inner = self._stack.pop()
+            total = time.perf_counter() - start
+            self.seconds[name] += total - inner
+            if self._stack:
+                self._stack[-1][2] += total
+
+    def wrap(self, owner: Any, attribute: str, name: str) -> None:
+        """``owner.attribute`` (a function) timed as phase ``name``."""
+        fn = getattr(owner, attribute)
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            with self.phase(name):
+                return fn(*args, **kwargs)
+
+        setattr(owner, attribute, timed)
+
+
+class _TimedImport(importlib.abc.MetaPathFinder):
+    """Times the execution of one module's import (and what it imports) as a phase, then
+    lets ``then(module)`` wrap its functions."""
+
+    def __init__(self, phases: _Phases, module: str, name: str, then: Callable[[Any], None]):
+        self.phases, self.module, self.name, self.then = phases, module, name, then
+
+    def find_spec(self, fullname: str, path: Any, target: Any = None) -> Any:
+        if fullname != self.module:
+            return None
+        spec = importlib.machinery.PathFinder.find_spec(fullname, path)
+        if spec is None or spec.loader is None:
+            return None
+        loader, phases, name, then = spec.loader, self.phases, self.name, self.then
+        execute = loader.exec_module
+
+        def exec_module(module: Any) -> None:
+            with phases.phase(name):
+                execute(module)
+            then(module)
+
+        loader.exec_module = exec_module  # type: ignore[method-assign]
+        return spec
+
+
+def child(argv: list[str]) -> dict[str, float]:
+    """Run ``mmctrl argv`` in this process; the seconds of each phase."""
+    start = time.perf_counter()
+    phases = _Phases()
+    with phases.phase("import"):
+        import mmctrl.cli as cli
+        from mmctrl.kernels.family import numba_available
+
+        numba_available()  # numba (imported by every command on the compiled path)
+        from mmctrl.reports import report
+        from mmctrl.studies import assembly, experiment, parameter
+    phases.wrap(assembly, "build", "build")
+    phases.wrap(experiment, "assemble", "build")
+    phases.wrap(experiment, "simulate", "simulation")
+    phases.wrap(parameter, "run_studies", "studies")
+    phases.wrap(experiment, "write_results", "writing")
+    phases.wrap(report, "write_report", "writing")
+    sys.meta_path.insert(
+        0,
+        _TimedImport(
+            phases,
+            "mmctrl.reports.plotting",
+            "figures",
+            lambda module: phases.wrap(module, "all_figures", "figures"),
+        ),
+    )
+    with phases.phase("other"):
+        code = cli.main(argv)
+    if code != 0:
+        raise SystemExit(f"mmctrl {' '.join(argv)}: exit code {code}")
+    seconds = dict(phases.seconds)
+    seconds["total"] = time.perf_counter() - start
+    return seconds
+
+
+# ------------------------------------------------------------------ the parent process
+def command_line(case: str, command: str, figures: bool, duration: float | None,
+                 studies: bool, out: Path) -> list[str]:  # fmt: skip
+    """The ``mmctrl`` arguments of one variant."""
+    argv = [command, case, "--quiet", "--force", "--out", str(out)]
+    if command == "run":
+        argv += ["--controller", RUN_CONTROLLER.get(case, "ctc")]
+    if studies:
+        argv.append("--studies")
+    if not figures:
+        argv.append("--no-figures")
+    if duration is not None:
+        argv += ["--duration", str(duration)]
+    return argv
+
+
+def measure(argv: list[str]) -> dict[str, float]:
+    """One fresh process running ``mmctrl argv``: its phases, startup included."""
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    env = {**os.environ, "PYTHONPATH": path}
+    start = time.perf_counter()
+    done = subprocess.run(
+        [sys.executable, __file__, "--child", json.dumps(argv)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=1800,
+    )
+    wall = time.perf_counter() - start
+    if done.returncode != 0:
+        raise SystemExit(done.stderr[-2000:])
+    seconds = json.loads(done.stdout.strip().splitlines()[-1])
+    seconds["startup"] = max(wall - seconds.pop("total"), 0.0)
+    seconds["wall"] = wall
+    return seconds
+
+
+def _summary(samples: list[dict[str, float]]) -> dict[str, Any]:
+    keys = ("wall", *PHASES)
+    row: dict[str, Any] = {k: statistics.median(s[k] for s in samples) for k in keys}
+    row["wall_range"] = [min(s["wall"] for s in samples), max(s["wall"] for s in samples)]
+    row["overhead_s"] = row["wall"] - row["simulation"]
+    return row
+
+
+def run_all(args: argparse.Namespace) -> dict[str, Any]:
+    variants = []
+    for case in args.cases:
+        for command in args.commands:
+            for figures in (True, False):
+                variants.append((case, command, figures, False))
+            if command == "compare" and args.studies:
+                variants.append((case, command, False, True))
+    samples: dict[tuple[Any, ...], list[dict[str, float]]] = {v: [] for v in variants}
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(args.repeat):  # interleaved: the load moves every variant alike
+            for i, variant in enumerate(variants):
+                case, command, figures, studies = variant
+                out = Path(tmp) / str(i)
+                samples[variant].append(
+                    measure(command_line(case, command, figures, args.duration, studies, out))
+                )
+    results: dict[str, Any] = {}
+    for (case, command, figures, studies), runs in samples.items():
+        label = command + ("" if figures else " --no-figures") + (" --studies" if studies else "")
+        results.setdefault(case, {})[label] = _summary(runs)
+    for rows in results.values():
+        for command in args.commands:
+            with_figures, without = rows.get(command), rows.get(f"{command} --no-figures")
+            if with_figures and without:
+                with_figures["figures_ratio"] = with_figures["wall"] / without["wall"]
+    from _timing import machine_info
+
+    return {"machine": machine_info(), "repeat": args.repeat, "results": results}
+
+
+def print_table(data: dict[str, Any]) -> None:
+    m = data["machine"]
+    print(f"{m['cpu']}, {m['cores']} cores, load {m['load_average_1min']}; "
+          f"median of {data['repeat']} processes per command [s]")  # fmt: skip
+    head = ["case", "command", "wall", "range", *PHASES, "overhead", "figs ratio"]
+    print(" | ".join(head))
+    for case, rows in data["results"].items():
+        for label, row in rows.items():
+            cells = [case, label, f"{row['wall']:.2f}"]
+            cells.append("{:.2f}-{:.2f}".format(*row["wall_range"]))
+            cells += [f"{row[p]:.2f}" for p in PHASES]
+            cells.append(f"{row['overhead_s']:.2f}")
+            ratio = row.get("figures_ratio")
+            cells.append("" if ratio is None else f"{ratio:.2f}")
+            print(" | ".join(cells))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--cases", nargs="+", default=["case-a", "case-b"])
+    parser.add_argument("--commands", nargs="+", default=["run", "compare"],
+                        choices=["run", "compare"])  # fmt: skip
+    parser.add_argument("--repeat", type=int, default=3, help="processes per command")
+    parser.add_argument("--duration", type=float, help="shorten the scenarios [s]")
+    parser.add_argument("--studies", action="store_true", help="also compare --studies")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child is not None:
+        print(json.dumps(child(json.loads(args.child))))
+        return
+    data = run_all(args)
+    if args.json:
+        print(json.dumps(data))
+    else:
+        print_table(data)
+
+
+if __name__ == "__main__":
+    main()
