@@ -18,10 +18,13 @@ process times, exclusively (an inner phase is not billed to the one that called 
   ``write_report`` without their figures);
 * ``other``: the rest (argument parsing, checks, the output folder's lock and manifest).
 
-The ratios use baselines measured in the same parent process: ``figures_ratio``, a
+Each phase's CPU seconds of the child process are reported too (``PHASE_cpu``, ``cpu``:
+their sum without the startup; less sensitive to other processes on the cores). The ratios
+use baselines measured in the same parent process: ``figures_ratio``, a
 command's median wall time with figures over the same command's with ``--no-figures``
 (issue 27: ``run`` within 1.5); ``overhead_s``, the wall time beyond the simulation
-(``compare --no-figures``: within 2 s on a quiet machine).
+(``compare --no-figures``: within 2 s on a quiet machine); ``figures_ratio_cpu``, the same
+ratio in the child's CPU seconds.
 
     python benchmarks/commands.py                      # table: both cases, run and compare
     python benchmarks/commands.py --json               # one JSON object
@@ -63,20 +66,24 @@ class _Phases:
 
     def __init__(self) -> None:
         self.seconds = dict.fromkeys(PHASES, 0.0)
-        self._stack: list[list[Any]] = []  # [phase, start, time of inner phases]
+        self.cpu = dict.fromkeys(PHASES, 0.0)  # this process's CPU seconds, the same way
+        self._stack: list[list[Any]] = []  # [phase, inner wall, inner CPU]
 
     @contextlib.contextmanager
     def phase(self, name: str) -> Iterator[None]:
-        start = time.perf_counter()
-        self._stack.append([name, start, 0.0])
+        start, start_cpu = time.perf_counter(), time.process_time()
+        self._stack.append([name, 0.0, 0.0])
         try:
             yield
         finally:
-            _, _, inner = self._stack.pop()
+            _, inner, inner_cpu = self._stack.pop()
             total = time.perf_counter() - start
+            total_cpu = time.process_time() - start_cpu
             self.seconds[name] += total - inner
+            self.cpu[name] += total_cpu - inner_cpu
             if self._stack:
-                self._stack[-1][2] += total
+                self._stack[-1][1] += total
+                self._stack[-1][2] += total_cpu
 
     def wrap(self, owner: Any, attribute: str, name: str) -> None:
         """``owner.attribute`` (a function) timed as phase ``name``."""
@@ -144,7 +151,8 @@ def child(argv: list[str]) -> dict[str, float]:
         code = cli.main(argv)
     if code != 0:
         raise SystemExit(f"mmctrl {' '.join(argv)}: exit code {code}")
-    seconds = dict(phases.seconds)
+    seconds: dict[str, float] = dict(phases.seconds)
+    seconds.update({f"{k}_cpu": v for k, v in phases.cpu.items()})
     seconds["total"] = time.perf_counter() - start
     return seconds
 
@@ -183,11 +191,12 @@ def measure(argv: list[str]) -> dict[str, float]:
     seconds = json.loads(done.stdout.strip().splitlines()[-1])
     seconds["startup"] = max(wall - seconds.pop("total"), 0.0)
     seconds["wall"] = wall
+    seconds["cpu"] = sum(seconds[f"{p}_cpu"] for p in PHASES if p != "startup")
     return seconds
 
 
 def _summary(samples: list[dict[str, float]]) -> dict[str, Any]:
-    keys = ("wall", *PHASES)
+    keys = ("wall", "cpu", *PHASES, *(f"{p}_cpu" for p in PHASES if p != "startup"))
     row: dict[str, Any] = {k: statistics.median(s[k] for s in samples) for k in keys}
     row["wall_range"] = [min(s["wall"] for s in samples), max(s["wall"] for s in samples)]
     row["overhead_s"] = row["wall"] - row["simulation"]
@@ -220,6 +229,7 @@ def run_all(args: argparse.Namespace) -> dict[str, Any]:
             with_figures, without = rows.get(command), rows.get(f"{command} --no-figures")
             if with_figures and without:
                 with_figures["figures_ratio"] = with_figures["wall"] / without["wall"]
+                with_figures["figures_ratio_cpu"] = with_figures["cpu"] / without["cpu"]
     from _timing import machine_info
 
     return {"machine": machine_info(), "repeat": args.repeat, "results": results}
@@ -230,6 +240,7 @@ def print_table(data: dict[str, Any]) -> None:
     print(f"{m['cpu']}, {m['cores']} cores, load {m['load_average_1min']}; "
           f"median of {data['repeat']} processes per command [s]")  # fmt: skip
     head = ["case", "command", "wall", "range", *PHASES, "overhead", "figs ratio"]
+    head += ["cpu", "sim cpu", "figs cpu", "figs ratio cpu"]
     print(" | ".join(head))
     for case, rows in data["results"].items():
         for label, row in rows.items():
@@ -238,6 +249,10 @@ def print_table(data: dict[str, Any]) -> None:
             cells += [f"{row[p]:.2f}" for p in PHASES]
             cells.append(f"{row['overhead_s']:.2f}")
             ratio = row.get("figures_ratio")
+            cells.append("" if ratio is None else f"{ratio:.2f}")
+            cells += [f"{row['cpu']:.2f}", f"{row['simulation_cpu']:.2f}"]
+            cells.append(f"{row['figures_cpu']:.2f}")
+            ratio = row.get("figures_ratio_cpu")
             cells.append("" if ratio is None else f"{ratio:.2f}")
             print(" | ".join(cells))
 
