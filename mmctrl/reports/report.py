@@ -176,8 +176,6 @@ def report_document(
     :func:`write_report`, like ``replay`` (an HTML replay to link), ``notes`` (the scenario's
     report notes), ``studies`` and ``tuned`` (the runs with tuned gains).
     """
-    from .plotting import FIGURES
-
     claims = check_claims(scenario.table.get("report", {}).get("claims", []), results)
     overrides = scenario.override_lines()
     banner = (
@@ -234,16 +232,25 @@ def report_document(
         doc.append(Bullets(list(notes)))
     planned = scenario.table.get("report", {}).get("study", [])
     if planned and not studies:
+        runs = sum(len(study.get("values", ())) for study in planned if isinstance(study, dict))
         doc += [
             Heading(2, "Studies"),
             Paragraph(
-                f"The scenario's {len(planned)} studies were not run for this report "
-                "(mmctrl compare --no-studies, or write_report without studies); notes that "
-                "cite a study refer to a report with them."
+                f"The scenario's {len(planned)} studies ({runs} runs) were not run for this "
+                f"report: `mmctrl compare {scenario.name} --studies` runs them (or "
+                "write_report with studies); notes that cite a study refer to a report "
+                "with them."
             ),
         ]
     if studies:
-        doc.append(Heading(2, "Studies"))
+        doc += [
+            Heading(2, "Studies"),
+            Paragraph(
+                "Where these numbers come from: runs made for this report (`mmctrl compare "
+                "--studies`, mmctrl.studies.parameter.run_studies), each value one full run "
+                "of the scenario above with that one parameter changed."
+            ),
+        ]
         if overrides:
             doc.append(
                 Paragraph(
@@ -280,6 +287,8 @@ def report_document(
     if replay is not None:
         doc.append(Link("3-D replay (meshcat, opens offline): ", replay.name, replay.as_posix()))
     if figures:
+        from .plotting import FIGURES  # matplotlib: only for a report with figures
+
         doc.append(Heading(2, "Figures"))
         for name, path in figures.items():
             key = Path(name).stem
