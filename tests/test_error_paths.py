@@ -11,6 +11,7 @@ value, exit 0 or 2 otherwise (a short run). Most of it runs in this process
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import subprocess
@@ -68,8 +69,9 @@ def _scenario_keys() -> list[tuple[str, str, Any, str]]:
 def _controller_keys() -> list[tuple[str, str, Any, str]]:
     """``(scenario, key, range, shape)`` for every numeric parameter of every controller."""
     out = []
+    case_b_controllers = load_scenario("case-b").controller_names
     for controller, (_, params) in CONTROLLERS.items():
-        scenario = "case-b" if controller in load_scenario("case-b").controller_names else "case-a"
+        scenario = "case-b" if controller in case_b_controllers else "case-a"
         for f in dataclasses.fields(params):
             spec = f.metadata.get("mmctrl_check", {})
             if spec.get("kind") in ("number", "gain", "integer"):
@@ -86,12 +88,19 @@ def _refused(rng: Any, shape: str, value: Any) -> bool:
     return shape == "vector" or rng.problem(value) is not None
 
 
+@functools.cache
+def _first_controller(scenario: str) -> str:
+    """The first controller of a built-in scenario (ctc in case-b), read once: ``_argv``
+    runs for every key and value, here and at collection (``_subprocess_cases``)."""
+    return load_scenario(scenario).controller_names[0]
+
+
 def _argv(scenario: str, key: str, text: str, out: Path) -> list[str]:
     parts = key.split(".")
     if parts[0] == "controllers" and len(parts) > 1:
         controller = parts[1]
     else:
-        controller = load_scenario(scenario).controller_names[0]  # ctc in case-b
+        controller = _first_controller(scenario)
     return ["run", scenario, "--controller", controller, *SHORT, "--out", str(out)] + [
         "--set",
         f"{key}={text}",
