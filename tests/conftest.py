@@ -3,10 +3,15 @@ behaviour (declared in pyproject.toml, ``--strict-markers``).
 
 ``@pytest.mark.needs_numba`` (or ``needs_numba`` below, the one definition) skips a test
 when numba is not installed: without it only the interpreted path exists.
+
+``mmctrl_cli`` runs the command line in this process (:func:`mmctrl.cli.main`) and reports
+what a subprocess test would see; tests that need the real process (the ``python -m`` entry
+point, signals, Ctrl-C, resource limits, another environment) keep ``subprocess``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 from collections.abc import Callable
 from pathlib import Path
@@ -34,6 +39,39 @@ def dual_arm() -> Robot:
 @pytest.fixture(scope="session")
 def base_only() -> Robot:
     return load_robot("diff-drive-base")
+
+
+@dataclasses.dataclass(frozen=True)
+class CliResult:
+    """What ``mmctrl ARGS`` did: the fields of :class:`subprocess.CompletedProcess`."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+#: the ``mmctrl_cli`` fixture's type: ``mmctrl_cli("inspect", "dual-arm")``
+MmctrlCli = Callable[..., CliResult]
+
+
+@pytest.fixture
+def mmctrl_cli(capfd: pytest.CaptureFixture[str]) -> MmctrlCli:
+    """``mmctrl ARGS`` in this process: the exit code (argparse's ``SystemExit`` too), and
+    stdout and stderr captured at the file descriptors, so a library writing to fd 2 shows
+    as it would in a subprocess. A subprocess pays the interpreter start and numba's cache
+    load (about 2 s of CPU each); this pays neither."""
+    from mmctrl.cli import main
+
+    def run(*argv: str) -> CliResult:
+        capfd.readouterr()  # what the test printed before is not the command's
+        try:
+            code = main(list(argv))
+        except SystemExit as exc:  # argparse: usage errors and --help
+            code = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+        out, err = capfd.readouterr()
+        return CliResult(code, out, err)
+
+    return run
 
 
 def edit_urdf(source: Path, target: Path, edit: Callable[[etree._Element], None]) -> Path:

@@ -1,4 +1,9 @@
-"""Malformed robot files: a one-line error and exit code 2, never a crash or a hang."""
+"""Malformed robot files: a one-line error and exit code 2, never a crash or a hang.
+
+``mmctrl inspect`` runs in this process (``mmctrl_cli``, tests/conftest.py) but for the
+cases in ``SUBPROCESS``, which go through ``python -m mmctrl.cli`` itself (the entry point,
+the exit status the shell sees, a timeout on a hang).
+"""
 
 from __future__ import annotations
 
@@ -10,8 +15,12 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import MmctrlCli
 
 from mmctrl.model.robot import bundled_urdf
+
+#: the cases run as a real command (the entity expansion is the one that could hang)
+SUBPROCESS = ("billion-laughs",)
 
 GOOD = bundled_urdf("dual-arm").read_text()
 
@@ -78,11 +87,17 @@ def _inspect(path: Path, *extra: str) -> tuple[subprocess.CompletedProcess[str],
 
 
 @pytest.mark.parametrize("case", list(BAD_FILES))
-def test_bad_file_gives_one_line_and_exit_2(case: str, tmp_path: Path) -> None:
+def test_bad_file_gives_one_line_and_exit_2(
+    case: str, tmp_path: Path, mmctrl_cli: MmctrlCli
+) -> None:
     text, fragment = BAD_FILES[case]
     path = tmp_path / f"{case}.urdf"
     path.write_text(text)
-    result, seconds = _inspect(path)
+    if case in SUBPROCESS:
+        result, seconds = _inspect(path)
+    else:
+        start = time.perf_counter()
+        result, seconds = mmctrl_cli("inspect", str(path)), time.perf_counter() - start
     assert result.returncode == 2, (result.returncode, result.stderr)
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
@@ -98,8 +113,10 @@ def test_bad_file_gives_one_line_and_exit_2(case: str, tmp_path: Path) -> None:
         (("--lock", "knee=0"), "right_arm_joint1"),
     ],
 )
-def test_bad_names_list_the_ones_that_exist(flags: tuple[str, ...], fragment: str) -> None:
-    result, _ = _inspect(bundled_urdf("dual-arm"), *flags)
+def test_bad_names_list_the_ones_that_exist(
+    flags: tuple[str, ...], fragment: str, mmctrl_cli: MmctrlCli
+) -> None:
+    result = mmctrl_cli("inspect", str(bundled_urdf("dual-arm")), *flags)
     assert result.returncode == 2 and fragment in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
 

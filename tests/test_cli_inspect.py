@@ -1,25 +1,18 @@
-"""``mmctrl inspect`` and the loader's clear errors on bad robot descriptions."""
+"""``mmctrl inspect`` and the loader's clear errors on bad robot descriptions (the command
+in this process, ``mmctrl_cli``; tests/test_bad_files.py runs it as a real command too)."""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import edit_urdf
+from conftest import MmctrlCli, edit_urdf
 
 from mmctrl.cli import main
 from mmctrl.errors import RobotDescriptionError
 from mmctrl.model.robot import bundled_urdf, load_robot
-
-
-def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "mmctrl.cli", *args], capture_output=True, text=True, timeout=120
-    )
 
 
 def test_inspect_json_keys_and_checks(capsys: pytest.CaptureFixture[str]) -> None:
@@ -71,23 +64,27 @@ def _not_coaxial(root) -> None:  # type: ignore[no-untyped-def]
         (_not_coaxial, "coaxial"),
     ],
 )
-def test_bad_robot_files_exit_2_with_one_line(tmp_path: Path, edit, message: str) -> None:  # type: ignore[no-untyped-def]
+def test_bad_robot_files_exit_2_with_one_line(  # type: ignore[no-untyped-def]
+    tmp_path: Path, edit, message: str, mmctrl_cli: MmctrlCli
+) -> None:
     path = edit_urdf(bundled_urdf("dual-arm"), tmp_path / "bad.urdf", edit)
-    result = run_cli("inspect", str(path))
+    result = mmctrl_cli("inspect", str(path))
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and "Traceback" not in result.stderr
 
 
-def test_missing_file_malformed_xml_and_unknown_wheel(tmp_path: Path) -> None:
-    result = run_cli("inspect", str(tmp_path / "nope.urdf"))
+def test_missing_file_malformed_xml_and_unknown_wheel(
+    tmp_path: Path, mmctrl_cli: MmctrlCli
+) -> None:
+    result = mmctrl_cli("inspect", str(tmp_path / "nope.urdf"))
     assert result.returncode == 2 and "nope.urdf" in result.stderr
     broken = tmp_path / "broken.urdf"
     broken.write_text("<robot name='x'><link name='a'></robot>")
-    result = run_cli("inspect", str(broken))
+    result = mmctrl_cli("inspect", str(broken))
     assert result.returncode == 2 and "broken.urdf" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
-    result = run_cli("inspect", "dual-arm", "--wheels", "wheel_right_joint,castor")
+    result = mmctrl_cli("inspect", "dual-arm", "--wheels", "wheel_right_joint,castor")
     assert result.returncode == 2
     assert "castor" in result.stderr and "wheel_left_joint" in result.stderr
 

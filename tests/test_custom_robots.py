@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import edit_urdf
+from conftest import MmctrlCli, edit_urdf
 from lxml import etree
 
 from mmctrl.errors import RobotDescriptionError
@@ -47,13 +45,8 @@ def tiago_dual() -> Robot:
     return load_robot("tiago_dual", visuals=False)
 
 
-def test_tiago_dual_inspect_json_with_no_flags() -> None:
-    result = subprocess.run(
-        [sys.executable, "-m", "mmctrl.cli", "inspect", "tiago_dual", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+def test_tiago_dual_inspect_json_with_no_flags(mmctrl_cli: MmctrlCli) -> None:
+    result = mmctrl_cli("inspect", "tiago_dual", "--json")
     assert result.returncode == 0, result.stderr
     info = json.loads(result.stdout)
     assert info["wheels"]["right"] == "wheel_right_joint"

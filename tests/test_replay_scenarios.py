@@ -1,12 +1,12 @@
-"""``mmctrl replay`` of logs from different scenarios: refused with one line, exit 2."""
+"""``mmctrl replay`` of logs from different scenarios: refused with one line, exit 2 (the
+command in this process, ``mmctrl_cli``: stderr as a subprocess sees it)."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from conftest import MmctrlCli
 
 from mmctrl.cli import main
 from mmctrl.signals.log import SimulationLog
@@ -28,15 +28,6 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def _replay(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "mmctrl.cli", "replay", *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-
-
 @pytest.mark.parametrize(
     ("second", "named"),
     [
@@ -45,9 +36,11 @@ def _replay(*args: str) -> subprocess.CompletedProcess[str]:
         ("bare.npz", "bare.npz: (no scenario recorded)"),
     ],
 )
-def test_logs_of_different_scenarios_are_refused(logs: Path, second: str, named: str) -> None:
+def test_logs_of_different_scenarios_are_refused(
+    logs: Path, second: str, named: str, mmctrl_cli: MmctrlCli
+) -> None:
     page = logs / "mixed.html"
-    run = _replay(str(logs / "ctc.npz"), str(logs / second), "-o", str(page))
+    run = mmctrl_cli("replay", str(logs / "ctc.npz"), str(logs / second), "-o", str(page))
     assert run.returncode == 2, run.stderr
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1, lines

@@ -1,10 +1,11 @@
 """A new user's walk-through, through the command line only, with documented flags.
 
-The custom-robot part runs in every suite: a URDF of one's own with two passive casters and a
-``package://`` visual mesh in a package folder named with ``--package-dir``, inspected, then
-compared with two controllers and replayed. The fresh-clone part (``git clone`` and
-``make demo``, which creates a virtual environment and installs into it) runs only with
-``MMCTRL_WALKTHROUGH_CLONE=1``: too slow for the suite CI runs.
+The custom-robot part runs in every suite (each command through ``mmctrl.cli.main`` in this
+process, from the user's folder: ``mmctrl_cli``): a URDF of one's own with two passive
+casters and a ``package://`` visual mesh in a package folder named with ``--package-dir``,
+inspected, then compared with two controllers and replayed. The fresh-clone part (``git
+clone`` and ``make demo``, which creates a virtual environment and installs into it) runs
+only with ``MMCTRL_WALKTHROUGH_CLONE=1``: too slow for the suite CI runs.
 """
 
 from __future__ import annotations
@@ -14,11 +15,11 @@ import os
 import re
 import shutil
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
+from conftest import CliResult, MmctrlCli
 
 try:
     from test_trust_files import leaked
@@ -130,21 +131,19 @@ def _documented_flags() -> set[str]:
     return set(re.findall(r"(?<![\w-])(--?[a-z][a-z-]*)", text))
 
 
-def _mmctrl(args: list[str], cwd: Path, used: set[str]) -> subprocess.CompletedProcess[str]:
-    used.update(a.split("=", 1)[0] for a in args if a.startswith("-"))
-    result = subprocess.run(
-        [sys.executable, "-m", "mmctrl.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={k: v for k, v in os.environ.items() if k != "ROS_PACKAGE_PATH"},
-    )
-    assert "Traceback" not in result.stderr, result.stderr
-    return result
+def test_a_custom_robot_with_casters_and_a_package_mesh(
+    tmp_path: Path, mmctrl_cli: MmctrlCli, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)  # the user's folder: the paths below are relative to it
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
 
+    def _mmctrl(args: list[str], cwd: Path, used: set[str]) -> CliResult:
+        assert cwd == tmp_path
+        used.update(a.split("=", 1)[0] for a in args if a.startswith("-"))
+        result = mmctrl_cli(*args)
+        assert "Traceback" not in result.stderr, result.stderr
+        return result
 
-def test_a_custom_robot_with_casters_and_a_package_mesh(tmp_path: Path) -> None:
     meshes = tmp_path / "ws" / "src" / "my_robot_description" / "meshes"
     meshes.mkdir(parents=True)
     (meshes / "shell.obj").write_bytes(SHELL_OBJ)
