@@ -1,8 +1,16 @@
 """The benchmark scripts still run and print what they promise (no timing is asserted:
-speed targets live in the benchmarks, not in tests; see benchmarks/README.md)."""
+speed targets live in the benchmarks, not in tests; see benchmarks/README.md).
+
+The ``--json`` runs call each script's ``main`` in this process (a subprocess would pay
+the interpreter start and numba's cache load, more than the 0.05 s runs themselves);
+``test_closed_loop_options_run`` runs ``closed_loop.py`` as the script it is.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import importlib
+import io
 import json
 import subprocess
 import sys
@@ -18,14 +26,15 @@ BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
 def run_json(script: str, *args: str) -> Any:
-    done = subprocess.run(
-        [sys.executable, str(BENCH / script), "--json", *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert done.returncode == 0, done.stderr[-2000:]
-    return json.loads(done.stdout)
+    """``python benchmarks/SCRIPT --json ARGS``: its ``main`` here, what it printed read."""
+    if str(BENCH) not in sys.path:
+        sys.path.insert(0, str(BENCH))
+    module = importlib.import_module(Path(script).stem)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = module.main(["--json", *args])
+    assert code == 0, out.getvalue()[-2000:]
+    return json.loads(out.getvalue())
 
 
 def test_closed_loop_prints_the_issue_shape() -> None:
