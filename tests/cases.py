@@ -5,17 +5,25 @@ cases, so the controller tests run exactly what the scenarios and reports run.
 Each function returns a :class:`Case` whose fields are (robot, plant, reference, coords0,
 eta0, duration); ``duration`` defaults to the scenario's, ``uncertain=False`` gives the
 nominal plant (no event).
+
+:func:`shipped_runs` is the shipped scenarios' full runs, each made once per test session:
+the pinned metrics, README's tables, the paper's claims and the full-horizon path checks
+read the same runs rather than each running them again.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
+import os
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from mmctrl.controllers import CONTROLLERS, TrackingController, make_controller
+from mmctrl.kernels.family import PURE_PYTHON_ENV
 from mmctrl.model.dynamics import ReducedDynamics
 from mmctrl.model.robot import Robot
 from mmctrl.plants.reduced import TruePlant
@@ -24,6 +32,7 @@ from mmctrl.signals.reference import Reference
 from mmctrl.sim.simulate import simulate
 from mmctrl.studies import assembly
 from mmctrl.studies.assembly import Built
+from mmctrl.studies.experiment import RunResult, run_controller
 from mmctrl.studies.scenario import Scenario, load_scenario
 
 
@@ -32,6 +41,39 @@ def built(scenario: str) -> Built:
     """A shipped scenario's robot, reference, initial state and events, built once per test
     session (never modified)."""
     return assembly.build(load_scenario(scenario))
+
+
+#: ``(dotted key, value)`` pairs applied to a shipped scenario in order (``with_value``)
+Overrides = tuple[tuple[str, Any], ...]
+
+
+@functools.cache
+def _shipped(scenario: str, overrides: Overrides) -> tuple[Scenario, Built]:
+    sc = load_scenario(scenario)
+    for key, value in overrides:
+        sc = sc.with_value(key, value)
+    return sc, assembly.build(sc)
+
+
+@functools.cache
+def _shipped_run(scenario: str, overrides: Overrides, name: str) -> RunResult:
+    if os.environ.get(PURE_PYTHON_ENV):  # the runs shared are those of the default path
+        raise RuntimeError(f"shipped_runs under {PURE_PYTHON_ENV}: run it without")
+    sc, built_ = _shipped(scenario, overrides)
+    return run_controller(sc, name, built=built_)
+
+
+def shipped_runs(
+    scenario: str, names: Sequence[str] | None = None, overrides: Overrides = ()
+) -> dict[str, RunResult]:
+    """``run_scenario(load_scenario(scenario), names)`` (every controller of the file by
+    default) with ``overrides`` applied first: each controller's run is made once per test
+    session (on the default path, compiled when numba imports: never under
+    ``MMCTRL_PURE_PYTHON``) and handed out as a deep copy, so a test that changes what it
+    got changes nobody else's. As in ``run_scenario`` the controllers share one build."""
+    sc, _ = _shipped(scenario, overrides)
+    chosen = list(names) if names else sc.controller_names
+    return {name: copy.deepcopy(_shipped_run(scenario, overrides, name)) for name in chosen}
 
 
 def every_controller(scenario: Scenario) -> Scenario:
@@ -104,4 +146,14 @@ def case_b(duration: float | None = None, uncertain: bool = True) -> Case:
     return case("case-b", duration, uncertain)
 
 
-__all__ = ["Case", "built", "case", "case_a", "case_b", "every_controller", "run_built"]
+__all__ = [
+    "Case",
+    "Overrides",
+    "built",
+    "case",
+    "case_a",
+    "case_b",
+    "every_controller",
+    "run_built",
+    "shipped_runs",
+]

@@ -27,6 +27,7 @@ CPython: ``path="interpreted"``, the default with ``MMCTRL_PURE_PYTHON=1``) and 
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import math
@@ -35,7 +36,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from cases import every_controller, run_built
+from cases import every_controller, run_built, shipped_runs
 
 from mmctrl.controllers import CONTROLLERS, HSMNN, TrackingController, make_controller
 from mmctrl.controllers.base import Measurement
@@ -118,7 +119,25 @@ def closed_loop(
     plant_path: str | None = None,
     coords0: np.ndarray | None = None,
 ) -> SimulationLog:
-    """The scenario's run of ``name`` on the given controller path (and plant path)."""
+    """The scenario's run of ``name`` on the given controller path (and plant path).
+
+    From the scenario's own start each run is made once in this module (several tests
+    compare the same compiled or interpreted run with another) and handed out as a copy."""
+    if coords0 is None:
+        return copy.deepcopy(_closed_loop_from_start(case, name, path, plant_path))
+    return _closed_loop(case, name, path, plant_path, coords0)
+
+
+@functools.cache
+def _closed_loop_from_start(
+    case: str, name: str, path: str, plant_path: str | None
+) -> SimulationLog:
+    return _closed_loop(case, name, path, plant_path, None)
+
+
+def _closed_loop(
+    case: str, name: str, path: str, plant_path: str | None, coords0: np.ndarray | None
+) -> SimulationLog:
     sc = scenario(case)
     built = objects(case)
     plant = TruePlant(built.robot, built.events, path=plant_path)
@@ -275,10 +294,11 @@ def test_whole_scenarios_fast_and_reference_give_the_same_metrics(
 ) -> None:
     """The bundled scenarios at their full horizons (Case A 20 s, Case B 10 s) with the
     controllers their files compare: everything compiled against everything run by
-    CPython, metrics to 1e-9 (bit for bit in fact)."""
+    CPython, metrics to 1e-9 (bit for bit in fact). The compiled run is the session's shared
+    one (``cases.shipped_runs``, whose metrics tests/test_pinned_metrics.py pins)."""
     sc = load_scenario(case)
     assert name in sc.controller_names
-    fast = run_controller(sc, name)
+    fast = shipped_runs(case, [name])[name]
     monkeypatch.setenv(PURE_PYTHON_ENV, "1")
     pure = run_controller(sc, name)
     assert fast.log.meta["status"] == pure.log.meta["status"] == "ok"
