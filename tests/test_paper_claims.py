@@ -2,15 +2,17 @@
 
 What holds is asserted; what does not hold is asserted too, as the finding the reports and
 docs state (docs/controllers.md, the scenarios' report notes): if one of those flips, the
-notes must change with it.
+notes must change with it. The full runs are the session's shared ones
+(``cases.shipped_runs``: the same runs the pinned metrics and README's tables check).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from cases import shipped_runs
 
-from mmctrl.studies.experiment import run_controller, run_scenario
+from mmctrl.studies.experiment import run_controller
 from mmctrl.studies.scenario import load_scenario
 
 pytestmark = pytest.mark.slow  # full horizons of Case A and Case B
@@ -18,12 +20,12 @@ pytestmark = pytest.mark.slow  # full horizons of Case A and Case B
 
 @pytest.fixture(scope="module")
 def case_a() -> dict:  # type: ignore[type-arg]
-    return run_scenario(load_scenario("case-a"), ["hsmnn", "bsc"])
+    return shipped_runs("case-a", ["hsmnn", "bsc"])
 
 
 @pytest.fixture(scope="module")
 def case_b() -> dict:  # type: ignore[type-arg]
-    return run_scenario(load_scenario("case-b"), ["ctc", "nn", "smnn", "hsmnn"])
+    return shipped_runs("case-b", ["ctc", "nn", "smnn", "hsmnn"])
 
 
 def m(results: dict, name: str, key: str) -> float:  # type: ignore[type-arg]

@@ -10,7 +10,9 @@ digit with the project's machines (an AVX-512 Xeon before, an AVX2 EPYC now; the
 versions the same), under every OpenBLAS kernel and numpy SIMD level this machine runs.
 
 The values were printed with ``repr`` from ``run_scenario`` (the default path: compiled
-when numba imports). HSMNN's adaptation amplifies a last-bit difference, so anything short
+when numba imports); the runs checked are the session's shared ones (``cases.shipped_runs``,
+the same ``run_scenario`` call, made once for this file, README's tables and the paper's
+claims). HSMNN's adaptation amplifies a last-bit difference, so anything short
 of equality means the arithmetic changed. Under ``make test-latest`` (``MMCTRL_DRIFT=1``:
 dependency versions other than the lock's) the pins become tolerances: ten times each run's
 measured one-ulp sensitivity (``tests/drift.py``), at least 1e-9 relative.
@@ -19,9 +21,8 @@ measured one-ulp sensitivity (``tests/drift.py``), at least 1e-9 relative.
 from __future__ import annotations
 
 import pytest
+from cases import shipped_runs
 from drift import ONE_ULP, same
-
-from mmctrl import load_scenario, run_scenario
 
 KEYS = ("sse_position", "sse_velocity", "effort", "final_position_error", "status")
 
@@ -114,7 +115,7 @@ PINNED_READINGS = {
 @pytest.mark.parametrize("scenario", sorted(PINNED))
 def test_every_metric_is_pinned(scenario: str) -> None:
     expected = PINNED[scenario]
-    results = run_scenario(load_scenario(scenario))
+    results = shipped_runs(scenario)
     assert sorted(results) == sorted(expected)
     for name, values in expected.items():
         got = tuple(results[name].metrics[k] for k in KEYS)

@@ -3,7 +3,9 @@
 Each number in README's Case A and Case B tables (and those of the two limited scenarios,
 case-a-limited and tiago-dual-realistic) is compared with the metric of a fresh
 run at the precision it is printed with (``20.98`` to 2 decimals, ``1.8e-4`` to 2
-significant digits). Marked slow: the two full cases take a few seconds once compiled.
+significant digits). The runs are the session's shared ones (``cases.shipped_runs``: each
+shipped run made once for this file, the pinned metrics and the paper's claims). Marked
+slow: the two full cases take a few seconds once compiled.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from cases import shipped_runs
 from drift import DRIFT, ONE_ULP, tolerance
 
 import mmctrl
@@ -80,14 +83,12 @@ def PAPER(name: str) -> str:
 def fresh_runs(scenario: str, rows: list[str]) -> dict[str, mmctrl.RunResult]:
     """Fresh runs for README's rows: ``name`` as the scenario has it, ``PAPER(name)`` with
     ``anti_windup = false``."""
-    sc = mmctrl.load_scenario(scenario)
     plain = [r for r in rows if "(" not in r]
-    results = dict(mmctrl.run_scenario(sc, plain))
+    results = shipped_runs(scenario, plain)
     paper = [r.partition(" ")[0] for r in rows if "(" in r]
     if paper:
-        for name in paper:
-            sc = sc.with_value(f"controllers.{name}.anti_windup", False)
-        for name, result in mmctrl.run_scenario(sc, paper).items():
+        literal = tuple((f"controllers.{name}.anti_windup", False) for name in paper)
+        for name, result in shipped_runs(scenario, paper, literal).items():
             results[PAPER(name)] = result
     return results
 
@@ -185,10 +186,9 @@ def cell(metrics: dict, column: str, like: str) -> str:
 def test_readme_plants_numbers_match_fresh_runs(scenario):
     pytest.importorskip("mujoco")
     table = plants_table(README.read_text())[scenario]
-    shipped = mmctrl.load_scenario(scenario)
     runs = {
-        "reduced": mmctrl.run_scenario(shipped, list(table)),
-        "mujoco": mmctrl.run_scenario(shipped.with_value("plant.engine", "mujoco"), list(table)),
+        "reduced": shipped_runs(scenario, list(table)),
+        "mujoco": shipped_runs(scenario, list(table), (("plant.engine", "mujoco"),)),
     }
     wrong = []
     for name, row in table.items():

@@ -5,7 +5,9 @@ it finds, and kernels sum in different orders: a metric computed that way moved 
 last digit between machines (Case B's CTC final position error, 0.12795289227319806 on one
 kernel, 0.1279528922731981 on another). The same scenario is run here under the kernel
 OpenBLAS chooses and under ``Prescott`` (its baseline SSE3 kernel, which every x86-64 CPU
-runs); every metric must be equal.
+runs); every metric must be equal. The chosen kernel's run is this process's shared one
+(``cases.shipped_runs``), unless ``OPENBLAS_CORETYPE`` already picks a kernel here; the
+``Prescott`` one needs a process of its own (OpenBLAS picks its kernel when it loads).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cases import shipped_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = """
@@ -43,5 +46,10 @@ def metrics_under(coretype: str | None) -> dict:
 @pytest.mark.slow
 @pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="x86-64 kernels")
 def test_case_b_metrics_are_the_same_under_every_openblas_kernel():
-    chosen, baseline = metrics_under(None), metrics_under("Prescott")
+    if "OPENBLAS_CORETYPE" in os.environ:
+        chosen = metrics_under(None)
+    else:  # as the child reports them: through JSON
+        here = shipped_runs("case-b", ["ctc", "smnn"])
+        chosen = json.loads(json.dumps({n: r.metrics for n, r in here.items()}))
+    baseline = metrics_under("Prescott")
     assert chosen == baseline
