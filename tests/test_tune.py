@@ -12,6 +12,7 @@ from typing import Any
 
 import pytest
 import tomllib
+from conftest import MmctrlCli
 
 from mmctrl.cli import main
 from mmctrl.controllers import CONTROLLERS
@@ -147,12 +148,13 @@ def test_another_spec_in_the_folder_is_refused(tuned: Any) -> None:
 
 @pytest.mark.parametrize("when", ["asked", "mid-ask", "mid-ask, params lost"])
 def test_killed_tuning_resumes_with_no_trial_lost_or_repeated(
-    when: str, tuned: Any, tmp_path: Path
+    when: str, tuned: Any, tmp_path: Path, mmctrl_cli: MmctrlCli
 ) -> None:
     """SIGKILL once trial 4 is asked (all its parameters stored), or while it is asked
     (none stored yet: the hook ``ctc:4:0``, or the parameters of a trial killed after its
     ask removed from study.db, the state a kill mid-ask leaves): the resumed tuning is the
-    uninterrupted one, the same parameters and objectives in the same order."""
+    uninterrupted one, the same parameters and objectives in the same order. (The killed
+    tuning is a process of its own; the resumed one runs in this process.)"""
     import sqlite3
 
     out = tmp_path / "killed"
@@ -197,7 +199,8 @@ def test_killed_tuning_resumes_with_no_trial_lost_or_repeated(
     assert [(n, s) for n, s, _, _ in before] == [(n, "COMPLETE") for n in range(4)] + [
         (4, "RUNNING")
     ]
-    done = subprocess.run([*argv, "--json"], capture_output=True, text=True, timeout=300)
+    assert "MMCTRL_TUNE_TEST_KILL" not in os.environ  # the resumed tuning runs to its end
+    done = mmctrl_cli(*argv[3:], "--json")
     assert done.returncode == 0, done.stderr[-2000:]
     after = study_trials(out)
     complete = [t for t in after if t[1] == "COMPLETE"]
