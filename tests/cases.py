@@ -91,7 +91,9 @@ def case(scenario: str, duration: float | None = None, uncertain: bool = True) -
     b = built(scenario)
     events = list(b.events) if uncertain else []
     horizon = load_scenario(scenario).duration if duration is None else duration
-    return Case(b.robot, TruePlant(b.robot, events), b.reference, b.coords0, b.eta0, horizon)
+    ranges = load_scenario(scenario).joint_ranges  # case-a and case-b: "none"
+    plant = TruePlant(b.robot, events, joint_ranges=ranges)
+    return Case(b.robot, plant, b.reference, b.coords0, b.eta0, horizon)
 
 
 def case_a(duration: float | None = None, uncertain: bool = True) -> Case:

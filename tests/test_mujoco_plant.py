@@ -40,8 +40,11 @@ def tiago() -> Robot:
 
 @pytest.fixture(scope="module")
 def plants(dual_arm: Robot, base_only: Robot, tiago: Robot) -> dict[str, MujocoPlant]:
-    """The pure model: massless wheels keep MuJoCo's floor (``wheel_mass = 0``, the default)."""
-    pure = MujocoSettings(wheel_mass=0.0)
+    """The pure model: massless wheels keep MuJoCo's floor (``wheel_mass = 0``, the default),
+    and no joint limits (the reduced plants compared with these have no stops either: the
+    open loops swing TIAGo's arms into their stops at 10 rad/s, where the two plants' stop
+    models give different impacts, docs/plants.md, Joint ranges)."""
+    pure = MujocoSettings(wheel_mass=0.0, joint_limits=False)
     robots = _robots(dual_arm, base_only, tiago)
     return {name: MujocoPlant(robot, settings=pure) for name, robot in robots.items()}
 
@@ -169,7 +172,7 @@ def test_open_loop_follows_the_reduced_plant(
     coords0, eta0, tau = _open_loop_case(robot)
     ref = Reference(Circle((0.0, 0.0), 1.0, 1.0), ArmSinusoids.zeros(len(robot.arm_joints)))
     log = simulate(
-        TruePlant(robot),
+        TruePlant(robot, joint_ranges="none"),
         OpenLoop(ReducedDynamics(robot), tau=tau),
         ref,
         coords0,
@@ -237,7 +240,7 @@ def test_events_edit_the_model_like_the_reduced_plant(plants: dict[str, MujocoPl
         friction=[4.0] * 6,
         disturbance=[-5, 10, 10, 10, 10, 10],
     )
-    true = TruePlant(robot, [event])
+    true = TruePlant(robot, [event], joint_ranges="none")
     true.advance_to(0.5)
     coords, _ = _random_state(robot, np.random.default_rng(7))
     q = robot.configuration(coords)

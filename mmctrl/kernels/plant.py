@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -52,6 +53,7 @@ from .sparse import (
     N,
     all_finite,
     cholesky_solve,
+    cholesky_substitute,
     csc_columns,
     lift,
     matvec,
@@ -69,6 +71,8 @@ __all__ = [
     "STATE_BEYOND_BOUNDS",
     "STATE_NONFINITE",
     "STATE_TIPPED",
+    "STOP_BANDWIDTH",
+    "STOP_DAMPING",
     "Pack",
     "configure",
     "forward",
@@ -80,6 +84,7 @@ __all__ = [
     "reduce_upper",
     "rk4_first",
     "rk4_stage",
+    "stop_gains",
     "tau_ok",
 ]
 
@@ -96,11 +101,18 @@ PLANT = (
     *("NQ", "NC", "NL", "O_CONT", "O_LIN", "O_BBAR", "O_COORDS", "O_ETA", "O_CS", "O_ES"),
     *("O_Q", "O_V", "O_KC", "O_KE", "O_BT", "O_FR", "O_DIST", "O_L", "O_RHS", "O_H"),
     *("O_BOUNDS", "O_MPTR", "O_MI", "O_MJ", "O_MCOEF"),
+    *("NS", "O_SI", "O_SF", "O_SY", "O_SX"),
 )
 # the slot numbers, in the order of PLANT (tests/test_kernels.py checks the two agree)
 NQ, NC, NL, O_CONT, O_LIN, O_BBAR, O_COORDS, O_ETA, O_CS, O_ES = range(6, 16)
 O_Q, O_V, O_KC, O_KE, O_BT, O_FR, O_DIST, O_L, O_RHS, O_H = range(16, 26)
 O_BOUNDS, O_MPTR, O_MI, O_MJ, O_MCOEF = range(26, 31)
+NS, O_SI, O_SF, O_SY, O_SX = range(31, 36)
+
+#: a joint stop's bandwidth times the plant step, ``beta = omega_n h`` (see :func:`stop_gains`)
+STOP_BANDWIDTH = 0.5
+#: a joint stop's damping ratio (critical: no bounce)
+STOP_DAMPING = 1.0
 
 
 class Pack:
@@ -109,7 +121,10 @@ class Pack:
     ``S`` (nv x n) and ``Bbar`` (n x n) are the constant matrices of the reduction;
     ``continuous`` and ``linear`` are the ``(idx_q, idx_v)`` pairs of the non-root joints
     with a (cos, sin) pair and with a plain coordinate. The planar root is ``q[0:4]`` from
-    ``coords[0:3]``.
+    ``coords[0:3]``. ``stops``: the joint stops of the RK4 stages (:func:`stop_gains`), one
+    ``(a, iq, lower, upper)`` per joint kept in its range: its reduced coordinate ``a`` (its
+    rate is ``eta[a]``, ``S[:, a]`` the unit vector of the joint), its position ``q[iq]``
+    and its range [rad or m]; none (the default) leaves the stages as they were.
     """
 
     def __init__(
@@ -119,6 +134,7 @@ class Pack:
         Bbar: np.ndarray,
         continuous: list[tuple[int, int]],
         linear: list[tuple[int, int]],
+        stops: Sequence[tuple[int, int, float, float]] = (),
     ) -> None:
         nv, n = S.shape
         colptr, rows, vals = csc_columns(S)
@@ -147,6 +163,9 @@ class Pack:
         lay.ints(O_MJ, mj)
         lay.floats(SV, vals)
         lay.floats(O_MCOEF, coef)
+        lay.set(NS, len(stops))
+        lay.ints(O_SI, [int(i) for a, iq, _, _ in stops for i in (a, iq)])
+        lay.floats(O_SF, [float(x) for _, _, lo, up in stops for x in (lo, up)])
         lay.floats(O_BBAR, np.asarray(Bbar, dtype=float))
         for slot, size in (
             (O_COORDS, nv),
@@ -164,6 +183,8 @@ class Pack:
             (O_RHS, n),
             (O_H, 1),
             (O_BOUNDS, 2),
+            (O_SY, n),
+            (O_SX, n),
         ):
             lay.floats(slot, size)
         self.ip, self.w = lay.build()
@@ -239,7 +260,68 @@ def _solve_stage(
     project(nle, ip, w, w, rhs)
     for a in range(n):
         w[rhs + a] = w[bt + a] - w[rhs + a] - w[fr + a] * w[e0 + a] - w[dist + a]
-    return cholesky_solve(w, L, rhs, n, dst, d0)
+    status = cholesky_solve(w, L, rhs, n, dst, d0)
+    if status != OK or ip[NS] == 0:
+        return status
+    return _add_stops(ip, w, e0, dst, d0)
+
+
+def stop_gains(inertia: float, h: float) -> tuple[float, float]:
+    """``(k, c)`` of a joint stop [N m/rad, N m s/rad; N/m, N s/m if prismatic] for the
+    joint's effective ``inertia`` ``m = 1 / (Mbar^-1)_aa`` [kg m^2 or kg] at the plant step
+    ``h`` [s]: ``k = m (beta / h)^2``, ``c = 2 zeta m beta / h`` (:data:`STOP_BANDWIDTH`
+    ``beta``, :data:`STOP_DAMPING` ``zeta``), so that the joint in contact is a critically
+    damped mode at ``lambda h = -beta`` (twice), well inside RK4's stability interval
+    (``|lambda h| < 2.78``) whatever the robot and the step (docs/plants.md, Joint ranges)."""
+    rate = STOP_BANDWIDTH / h
+    return inertia * rate * rate, 2.0 * STOP_DAMPING * inertia * rate
+
+
+def _add_stops(ip: np.ndarray, w: np.ndarray, e0: int, dst: np.ndarray, d0: int) -> int:
+    """Add ``Mbar^-1 f`` to the solved stage ``dst[d0:d0+n]``: ``f_a = -(k d + c eta_a)``
+    at a joint ``d`` beyond its upper bound (``+(k d - c eta_a)`` below its lower), only
+    while it pushes (a stop never pulls), with :func:`stop_gains` of the joint's effective
+    inertia ``1 / (Mbar^-1)_aa`` at this stage (from the factor ``L`` the solve left) and
+    the plant step ``h``. Nothing is computed while no joint is beyond a bound."""
+    n, L, h = ip[N], ip[O_L], w[ip[O_H]]
+    si, sf, sy, sx, q = ip[O_SI], ip[O_SF], ip[O_SY], ip[O_SX], ip[O_Q]
+    touching = False
+    for a in range(n):
+        w[sx + a] = 0.0
+    for s in range(ip[NS]):
+        a = ip[si + 2 * s]
+        x = w[q + ip[si + 2 * s + 1]]
+        lower, upper = w[sf + 2 * s], w[sf + 2 * s + 1]
+        if not (x > upper or x < lower):
+            continue
+        for i in range(n):  # y = L^-1 e_a, (Mbar^-1)_aa = |y|^2
+            w[sy + i] = 0.0
+        w[sy + a] = 1.0 / w[L + a * n + a]
+        inverse = w[sy + a] * w[sy + a]
+        for i in range(a + 1, n):
+            acc = 0.0
+            for j in range(a, i):
+                acc -= w[L + i * n + j] * w[sy + j]
+            w[sy + i] = acc / w[L + i * n + i]
+            inverse += w[sy + i] * w[sy + i]
+        k, c = stop_gains(1.0 / inverse, h)
+        rate = w[e0 + a]
+        if x > upper:
+            push = k * (x - upper) + c * rate
+            if push > 0.0:
+                w[sx + a] -= push
+                touching = True
+        else:
+            push = k * (lower - x) - c * rate
+            if push > 0.0:
+                w[sx + a] += push
+                touching = True
+    if not touching:
+        return OK
+    status = cholesky_substitute(w, L, sx, n, w, sy)
+    for a in range(n):
+        dst[d0 + a] = dst[d0 + a] + w[sy + a]
+    return status
 
 
 def _set_inputs(

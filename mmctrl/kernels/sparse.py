@@ -30,6 +30,7 @@ __all__ = [
     "SV",
     "all_finite",
     "cholesky_solve",
+    "cholesky_substitute",
     "csc_columns",
     "lift",
     "matvec",
@@ -159,6 +160,13 @@ def cholesky_solve(w: np.ndarray, a0: int, b0: int, n: int, dst: np.ndarray, d0:
             for k in range(j):
                 s -= w[a0 + i * n + k] * w[a0 + j * n + k]
             w[a0 + i * n + j] = s / d
+    return cholesky_substitute(w, a0, b0, n, dst, d0)
+
+
+def cholesky_substitute(w: np.ndarray, a0: int, b0: int, n: int, dst: np.ndarray, d0: int) -> int:
+    """Solve ``L L^T x = b`` for the factor ``L`` that :func:`cholesky_solve` left at
+    ``w[a0:a0+n*n]`` (lower triangle) and ``b = w[b0:b0+n]``, into ``dst[d0:d0+n]``.
+    Returns ``OK`` or ``NONFINITE_RHS``."""
     if not all_finite(w, b0, n):
         return NONFINITE_RHS
     for i in range(n):  # L y = b

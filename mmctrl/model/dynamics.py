@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import types
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -40,6 +41,7 @@ __all__ = [
     "interaction",
     "invariant_checks",
     "is_vector",
+    "joint_stops",
     "make_pack",
     "mass_derivative",
     "plant_kernel_set",
@@ -71,11 +73,17 @@ def solve_error(status: int) -> Exception:
     return ValueError("array must not contain infs or NaNs")
 
 
-def make_pack(robot: Robot, S: np.ndarray, Bbar: np.ndarray) -> plant_kernels.Pack:
+def make_pack(
+    robot: Robot,
+    S: np.ndarray,
+    Bbar: np.ndarray,
+    stops: Sequence[tuple[int, int, float, float]] = (),
+) -> plant_kernels.Pack:
     """The plant kernels' buffers (:class:`mmctrl.kernels.plant.Pack`) of ``robot``.
 
     ``S`` (nv x n): the selection matrix (:func:`selection_matrix`); ``Bbar`` (n x n): the
-    reduced input matrix ``S^T B``.
+    reduced input matrix ``S^T B``; ``stops``: the joint stops of the RK4 stages, ``(a,
+    iq, lower, upper)`` each (:func:`joint_stops`; none by default).
     """
     iq_c, iv_c, iq_l, iv_l = robot.joint_index_pairs
     return plant_kernels.Pack(
@@ -84,7 +92,22 @@ def make_pack(robot: Robot, S: np.ndarray, Bbar: np.ndarray) -> plant_kernels.Pa
         Bbar,
         [(int(a), int(b)) for a, b in zip(iq_c, iv_c)],
         [(int(a), int(b)) for a, b in zip(iq_l, iv_l)],
+        stops,
     )
+
+
+def joint_stops(robot: Robot) -> tuple[tuple[int, int, float, float], ...]:
+    """``(a, iq, lower, upper)`` of every arm joint of ``robot`` with a finite URDF range
+    (:meth:`~mmctrl.model.robot.Robot.joint_ranges`): its reduced coordinate ``a`` (``S[:,
+    a]`` is the joint's unit vector), its position's index ``iq`` in Pinocchio's ``q`` and
+    its range [rad or m]."""
+    model = robot.model
+    position = {name: 2 + k for k, name in enumerate(robot.arm_joints)}
+    out = []
+    for name, (_, lower, upper) in robot.joint_ranges().items():
+        iq = int(model.joints[model.getJointId(name)].idx_q)
+        out.append((position[name], iq, lower, upper))
+    return tuple(out)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:

@@ -29,8 +29,9 @@ The MuJoCo model (:func:`build_spec`) is imported from the URDF with ``mujoco.Mj
   :meth:`MujocoPlant.validity`;
 * one motor per entry of ``robot.tau_names`` (unit gear, no control or force limit);
 * joints locked in mmctrl's model fixed at their lock values (the joint removed, the body
-  turned by it), URDF damping, friction, stiffness and armature zeroed, joint limits off
-  (the reduced plant has none; ``joint_limits=True`` keeps the URDF's), equality constraints
+  turned by it), URDF damping, friction, stiffness and armature zeroed, the URDF's joint
+  limits kept as MuJoCo's own (``joint_limits``, on by default, as the reduced plant's stops;
+  their constraint as stiff as the contacts', ``solref``/``solimp``), equality constraints
   (``<mimic>``) removed, massless driving wheels given ``wheel_mass`` as thin discs when
   it is set, other massless moving links :data:`MASSLESS_LINK_FLOOR`, inertias
   repaired by mmctrl replaced by the repaired ones, and
@@ -183,7 +184,10 @@ class MujocoSettings:
     * ``tip_angle`` [rad]: roll or pitch beyond it counts as tipped over too (``None``, the
       default: only the geometric criterion, the projected centre of mass outside the
       support polygon, :meth:`MujocoPlant.support_margin`);
-    * ``joint_limits``: keep the URDF's joint limits (off: the reduced plant has none);
+    * ``joint_limits``: keep the URDF's joint limits as MuJoCo's (on by default; a
+      scenario sets it from ``[plant] joint_ranges``), their constraint with the contacts'
+      ``solref`` and ``solimp`` (MuJoCo's default limit, a 20 ms time constant, lets a
+      joint pushed at its effort limit sink far into its stop);
     * ``sliding_friction``: ``coulomb`` (a wheel that slides, :data:`SLIDE_SPEED`, gets
       Coulomb's ``mu N`` against its slip and a frictionless MuJoCo contact, until it
       sticks again, :data:`STICK_SPEED`) or ``mujoco`` (MuJoCo's own friction throughout:
@@ -204,7 +208,7 @@ class MujocoSettings:
     wheel_mass: float = 0.0
     settle_time: float = 0.1
     tip_angle: float | None = None
-    joint_limits: bool = False
+    joint_limits: bool = True
     sliding_friction: str = "coulomb"
 
     def __post_init__(self) -> None:
@@ -525,6 +529,9 @@ def build_spec(
         joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE
         if not settings.joint_limits:
             joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+        else:
+            joint.solref_limit = list(settings.contact_solref)
+            joint.solimp_limit = list(settings.solimp)
     for equality in list(spec.equalities):
         spec.delete(equality)
 

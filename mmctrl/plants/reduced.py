@@ -12,7 +12,15 @@ against them is a *separate* copy that changes at given times (docs/model.md sec
 Events accumulate: a second event adds to the first. The nominal model is never touched.
 Reduced forward dynamics:
 
-    Mbar(q) etadot = Bbar tau - (Cbar eta + Gbar) - Fbar(eta) - taubar_d
+    Mbar(q) etadot = Bbar tau - (Cbar eta + Gbar) - Fbar(eta) - taubar_d + taubar_stop
+
+``taubar_stop`` (``joint_ranges="urdf"``, the default) keeps every arm joint with a finite
+URDF range inside it: a stiff, damped, one-sided stop on the joint's own coordinate,
+``-(k d + c qdot)`` at a depth ``d`` beyond the bound while that pushes back, with ``k``
+and ``c`` chosen from the joint's effective inertia and the plant step
+(:func:`mmctrl.kernels.plant.stop_gains`, docs/plants.md, Joint ranges); zero inside the range,
+so a run that stays inside is bit for bit a run without stops. ``joint_ranges="none"`` is
+the paper's plant (no stops).
 """
 
 from __future__ import annotations
@@ -29,8 +37,15 @@ import pinocchio as pin
 from .._ranges import ANY, NON_NEGATIVE
 from ..errors import DimensionError, ParameterError
 from ..kernels.family import direct, resolve_path
-from ..kernels.plant import OK, STATE_BEYOND_BOUNDS, STATE_NONFINITE, STATE_TIPPED
-from ..model.dynamics import ReducedDynamics, is_vector, make_pack, plant_kernel_set, solve_error
+from ..kernels.plant import OK, STATE_BEYOND_BOUNDS, STATE_NONFINITE, STATE_TIPPED, stop_gains
+from ..model.dynamics import (
+    ReducedDynamics,
+    is_vector,
+    joint_stops,
+    make_pack,
+    plant_kernel_set,
+    solve_error,
+)
 from ..model.robot import Robot
 
 if TYPE_CHECKING:
@@ -41,6 +56,8 @@ __all__ = [
     "STATE_BEYOND_BOUNDS",
     "STATE_NONFINITE",
     "STATE_TIPPED",
+    "DEFAULT_STEP",
+    "JOINT_RANGES",
     "EventSchedule",
     "Plant",
     "RK4Stepper",
@@ -52,6 +69,12 @@ __all__ = [
     "python_recorder",
     "rk4_step",
 ]
+
+#: ``joint_ranges`` of a plant: ``"urdf"`` keeps the arm joints within their URDF ranges,
+#: ``"none"`` has no stops (the paper's plant)
+JOINT_RANGES = ("urdf", "none")
+#: the plant step [s] the stops are tuned to before the first step sets it (``TruePlant.step``)
+DEFAULT_STEP = 1e-3
 
 INF = float("inf")
 
@@ -253,6 +276,10 @@ class TruePlant(EventSchedule):
 
     ``"compiled"`` without numba raises :class:`~mmctrl.kernels.family.PathUnavailable`.
 
+    ``joint_ranges`` (:data:`JOINT_RANGES`): ``"urdf"`` (the default) keeps each arm joint
+    within its URDF range by a stiff, damped stop (the module docstring); ``"none"`` has
+    none (the paper's plant).
+
     A plant owns preallocated work buffers: it is not thread-safe, use one per thread.
     """
 
@@ -261,11 +288,23 @@ class TruePlant(EventSchedule):
         robot: Robot,
         events: Sequence[UncertaintyEvent] = (),
         *,
+        joint_ranges: str = "urdf",
         path: str | None = None,
     ) -> None:
         self.robot = robot
         #: ``"compiled"``, ``"interpreted"`` or ``"numpy"`` (see the class)
         self.path: str = resolve_path(path, "TruePlant")
+        if joint_ranges not in JOINT_RANGES:
+            raise ParameterError(
+                f"joint_ranges must be one of {', '.join(JOINT_RANGES)}, got {joint_ranges!r}"
+            )
+        #: ``"urdf"`` or ``"none"`` (see the class)
+        self.joint_ranges = joint_ranges
+        #: the stops, ``(a, iq, lower, upper)`` each (:func:`mmctrl.model.dynamics.joint_stops`)
+        self.stops = joint_stops(robot) if joint_ranges == "urdf" else ()
+        #: the plant step [s] the stops' stiffness and damping are chosen for: each step
+        #: sets it (:data:`DEFAULT_STEP` before the first), :meth:`acceleration` reads it
+        self.step = DEFAULT_STEP
         self.events = tuple(sorted(events, key=lambda e: e.time))
         for event in self.events:
             self._validate(event)
@@ -341,6 +380,7 @@ class TruePlant(EventSchedule):
         """:attr:`advance` on the numpy path: ``substeps`` steps of :func:`rk4_step`."""
         substeps = self._substeps
         h = dt / substeps
+        self.step = h
         coords, eta = self._coords, self._eta
         for _ in range(substeps):
             coords, eta = rk4_step(self, coords, eta, tau, h)
@@ -387,7 +427,8 @@ class TruePlant(EventSchedule):
 
     # -------------------------------------------------------------- dynamics
     def acceleration(self, q: np.ndarray, eta: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """``etadot`` of the true plant at ``(q, eta)`` under input ``tau``."""
+        """``etadot`` of the true plant at ``(q, eta)`` under input ``tau`` (with the stops of
+        the joints beyond a bound, tuned to :attr:`step`)."""
         dyn = self.dynamics
         if dyn.path != "numpy":
             n, friction, disturbance = dyn.n, self.friction, self.disturbance
@@ -397,12 +438,44 @@ class TruePlant(EventSchedule):
                 and is_vector(friction, n)
                 and is_vector(disturbance, n)
             ):
-                return dyn.forward(q, eta, tau, friction, disturbance)
+                etadot = dyn.forward(q, eta, tau, friction, disturbance)
+                if self._touching(q):
+                    etadot = etadot + self._stop_acceleration(dyn.mass(q), q, eta)
+                return etadot
         from scipy.linalg import cho_factor, cho_solve  # the numpy path only (0.15 s to import)
 
         Mbar, h = dyn.mass_and_bias(q, eta)
         rhs = dyn.Bbar @ tau - h - self.friction * eta - self.disturbance
-        return np.asarray(cho_solve(cho_factor(Mbar), rhs))
+        etadot = np.asarray(cho_solve(cho_factor(Mbar), rhs))
+        if self._touching(q):
+            etadot = etadot + self._stop_acceleration(Mbar, q, eta)
+        return etadot
+
+    def _touching(self, q: np.ndarray) -> bool:
+        """Some joint of :attr:`stops` beyond a bound at ``q``."""
+        return any(not lower <= q[iq] <= upper for _, iq, lower, upper in self.stops)
+
+    def _stop_acceleration(self, Mbar: np.ndarray, q: np.ndarray, eta: np.ndarray) -> np.ndarray:
+        """``Mbar^-1 taubar_stop`` at ``(q, eta)`` (the numpy formulas of
+        :func:`mmctrl.kernels.plant.stop_gains` and its stage): each joint beyond a bound gets
+        ``-(k d + c eta_a)`` (upper) or ``k d - c eta_a`` (lower) while that pushes back, with
+        ``k, c`` of its effective inertia ``1 / (Mbar^-1)_aa`` and :attr:`step`."""
+        from scipy.linalg import cho_factor, cho_solve
+
+        factor = cho_factor(Mbar)
+        force = np.zeros(self.robot.n)
+        for a, iq, lower, upper in self.stops:
+            x = float(q[iq])
+            if lower <= x <= upper:
+                continue
+            unit = np.zeros(self.robot.n)
+            unit[a] = 1.0
+            k, c = stop_gains(1.0 / float(cho_solve(factor, unit)[a]), self.step)
+            if x > upper:
+                force[a] -= max(0.0, k * (x - upper) + c * float(eta[a]))
+            else:
+                force[a] += max(0.0, k * (lower - x) - c * float(eta[a]))
+        return np.asarray(cho_solve(factor, force))
 
     def derivatives(
         self, coords: np.ndarray, eta: np.ndarray, tau: np.ndarray
@@ -455,7 +528,7 @@ class RK4Stepper:
         dyn = plant.dynamics
         self.plant = plant
         self.kern: Any = plant_kernel_set(plant.path)
-        self.pack = make_pack(plant.robot, dyn.S, dyn.Bbar)
+        self.pack = make_pack(plant.robot, dyn.S, dyn.Bbar, plant.stops)
         self.coords: np.ndarray = self.pack.coords
         self.eta: np.ndarray = self.pack.eta
         #: Pinocchio configuration of the current state (read-only view)
@@ -500,6 +573,7 @@ class RK4Stepper:
         """
         plant, substeps = self.plant, self.substeps
         h = dt / substeps
+        plant.step = h
         dyn = plant.dynamics
         model, data = dyn.model, dyn.data
         n, friction, disturbance = self._n, plant.friction, plant.disturbance
@@ -552,7 +626,10 @@ def rk4_step(
     any other plant (or input that is not a float64 vector) goes through
     ``plant.derivatives`` (the numpy formulas).
     """
-    stepper = plant.shared_stepper() if isinstance(plant, TruePlant) else None
+    stepper = None
+    if isinstance(plant, TruePlant):
+        plant.step = float(h)  # what the stops are tuned to
+        stepper = plant.shared_stepper()
     if stepper is not None:
         robot = plant.robot
         if is_vector(coords, robot.nv) and is_vector(eta, robot.n) and is_vector(tau, robot.n):

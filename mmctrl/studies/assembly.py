@@ -491,7 +491,9 @@ def mujoco_settings(scenario: Scenario) -> Any:
     (the defaults without the table); imports no MuJoCo."""
     from ..plants.mujoco import MujocoSettings
 
-    return MujocoSettings.from_table(scenario.table.get("plant", {}).get("mujoco", {}))
+    table = dict(scenario.table.get("plant", {}).get("mujoco", {}))
+    table.setdefault("joint_limits", scenario.joint_ranges == "urdf")  # [plant] joint_ranges
+    return MujocoSettings.from_table(table)
 
 
 def make_plant(scenario: Scenario, built: Built) -> Plant:
@@ -509,7 +511,7 @@ def make_plant(scenario: Scenario, built: Built) -> Plant:
             supports=scenario.supports(),
             max_steps=scenario.max_mujoco_steps,
         )
-    return TruePlant(built.robot, built.events)
+    return TruePlant(built.robot, built.events, joint_ranges=scenario.joint_ranges)
 
 
 # ------------------------------------------------------------------- all of it

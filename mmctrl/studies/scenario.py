@@ -101,6 +101,7 @@ import numpy as np
 from .._ranges import ANY, LENGTH, MAX_STEPS, NON_NEGATIVE, POSITIVE, Range
 from ..errors import MmctrlError, ScenarioError, clip, did_you_mean, shown
 from ..plants.actuators import LATENCY_RANGE, LIMIT_SOURCES
+from ..plants.reduced import JOINT_RANGES
 from ..plants.sensors import COUNTS_RANGE
 
 if sys.version_info >= (3, 11):
@@ -464,6 +465,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "plant.sensors.latency",
     # [plant] engine and [plant.mujoco] (mmctrl.plants.mujoco.MujocoSettings)
     "plant.engine",
+    "plant.joint_ranges",
     "plant.mujoco",
     "plant.mujoco.timestep",
     "plant.mujoco.integrator",
@@ -605,7 +607,7 @@ class Scenario:
         parts = key.split(".")
         if parts[0] == "limits" and len(parts) == 2:
             table.setdefault("limits", {})  # --set limits.memory=... needs no [limits] table
-        if parts[0] == "plant" and len(parts) == 2 and parts[1] == "engine":
+        if parts[0] == "plant" and len(parts) == 2 and parts[1] in ("engine", "joint_ranges"):
             table.setdefault("plant", {})  # --plant mujoco needs no [plant] table
         tables = ("actuators", "sensors", "mujoco")
         if parts[0] == "plant" and len(parts) >= 3 and parts[1] in tables:
@@ -782,6 +784,8 @@ class Scenario:
                         '"mujoco" needs the mujoco package, which does not import here '
                         "(pip install 'mujoco>=4.1')",
                     )
+        if "joint_ranges" in plant:
+            c.text(plant["joint_ranges"], "plant.joint_ranges", JOINT_RANGES)
         if "mujoco" in plant:
             self._check_mujoco(c, plant)
 
@@ -797,6 +801,14 @@ class Scenario:
                 c.text(table[key], f"plant.mujoco.{key}", choices)
         if "joint_limits" in table and not isinstance(table["joint_limits"], bool):
             raise c.fail("plant.mujoco.joint_limits", "must be true or false")
+        if "joint_limits" in table and table["joint_limits"] != (self.joint_ranges == "urdf"):
+            ranges = plant.get("joint_ranges")
+            said = f'"{ranges}"' if ranges is not None else '"urdf" (the default)'
+            raise c.fail(
+                "plant.mujoco.joint_limits",
+                f"{str(table['joint_limits']).lower()} contradicts plant.joint_ranges = {said}; "
+                "set plant.joint_ranges alone (it sets both plants)",
+            )
         for key, value in table.items():  # the ranges first, before the settings' checks
             size = {"solref": 2, "solimp": 5}.get(key)
             if size is not None:
@@ -816,6 +828,13 @@ class Scenario:
                 "plant.mujoco.timestep",
                 f"dt = {dt:g} s must be a whole number of MuJoCo timesteps ({h:g} s)",
             )
+
+    @property
+    def joint_ranges(self) -> str:
+        """``[plant] joint_ranges``: ``"urdf"`` (the default: both plants keep the arm joints
+        within their URDF ranges) or ``"none"``."""
+        plant = self.table.get("plant", {})
+        return str(plant.get("joint_ranges", "urdf")) if isinstance(plant, Mapping) else "urdf"
 
     @property
     def plant_engine(self) -> str:
