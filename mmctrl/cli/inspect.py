@@ -55,6 +55,12 @@ def add_inspect_parser(sub: Any) -> None:
         metavar="N",
         help="accept a kinematic tree up to N joints deep (default 256, at most 1000)",
     )
+    p.add_argument(
+        "--gains",
+        action="store_true",
+        help="also print each built-in controller's default gains in torque units, resolved "
+        "per coordinate from the nominal inertia and the URDF's effort limits",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=inspect_command)
 
@@ -128,6 +134,9 @@ def inspect_command(args: argparse.Namespace) -> int:
     rest = _rest_on_mujoco(robot, args.support)
     if rest is not None:
         info["supports"], info["rest_loads"] = rest
+    gains = _gains(robot, dyn) if args.gains else None
+    if gains is not None:
+        info["gains"] = {c: {g: dict(v) for g, v in t.items()} for c, t in gains.items()}
     if args.json:
         print(json_text(info), end="")
         return 0
@@ -178,7 +187,25 @@ def inspect_command(args: argparse.Namespace) -> int:
             f"{k} {100 * v / total:.1f} %" for k, v in loads.items() if v or k[0] != "c"
         )
         print(f"  weight at rest on MuJoCo ({total:.4g} N): {shares}")
+    if gains is not None:
+        print(
+            "  default gains in torque units [N s/m, N m s/rad; psi_max N, N m] under the "
+            "URDF's effort limits (mmctrl.controllers.torque_unit_gains):"
+        )
+        for controller, table in gains.items():
+            for gain, values in table.items():
+                text = ", ".join(f"{k} {v:.4g}" for k, v in values)
+                print(f"    {controller} {gain}: {text}")
     return 0
+
+
+def _gains(robot: Any, dyn: Any) -> dict[str, dict[str, tuple[tuple[str, float], ...]]]:
+    """The controllers' resolved torque-unit gains on ``robot`` (its reduced model
+    ``dyn``) under its URDF's effort limits."""
+    from ..controllers import torque_unit_gains
+    from ..plants.actuators import actuator_limits
+
+    return torque_unit_gains(dyn, list(actuator_limits(robot, "urdf").effort))
 
 
 def _rest_on_mujoco(

@@ -25,7 +25,11 @@ or without numba) runs the same code uncompiled, with bit-identical results, and
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
 from typing import Any
+
+import numpy as np
 
 from ..errors import ParameterError, did_you_mean
 from ..model.dynamics import ReducedDynamics
@@ -36,7 +40,7 @@ from .hsmnn import HSMNN, HSMNNParams
 from .kinematic import KanayamaGains, KinematicLaw, TsaiGains
 from .nn import NN, NNParams
 from .smnn import SMNN, SMNNParams
-from .tracking import TrackingController, TrackingParams
+from .tracking import TrackingController, TrackingParams, neutral_inertia
 
 __all__ = [
     "BSC",
@@ -60,6 +64,7 @@ __all__ = [
     "TsaiGains",
     "controller_name",
     "make_controller",
+    "torque_unit_gains",
 ]
 
 #: name -> (controller class, parameter class)
@@ -92,6 +97,54 @@ def make_controller(
         )
     cls, params_cls = CONTROLLERS[name]
     return cls(nominal, params_cls.from_mapping(params), path=path)
+
+
+def torque_unit_gains(
+    nominal: ReducedDynamics, effort_limit: Sequence[float | None] | None = None
+) -> dict[str, dict[str, tuple[tuple[str, float], ...]]]:
+    """Every built-in controller's default gains that turn a velocity error into a
+    generalized force, resolved on ``nominal``'s robot with the actuators' effort limits
+    ``effort_limit`` (one per actuator, ``robot.tau_names``; None: unlimited), as
+    ``{controller: {gain: ((coordinate, value), ...)}}`` [N s/m, N m s/rad; K_Z per unit of
+    ``|Z| + Z_M``].
+
+    BSC's ``K4`` (v, omega) and ``K_b`` (arm joints) and NN's ``K4`` and ``K_Z`` are
+    resolved per coordinate from the nominal inertia and capped by the effort limits
+    (:func:`~.tracking.torque_gains`). CTC, SMNN and HSMNN write their laws in acceleration
+    units times the nominal ``Mbar0(q)``: their gains (CTC's ``K4``, HSMNN's ``k_v``, SMNN's
+    and HSMNN's switching bound ``psi_max``) are listed as ``Mbar_ii`` times the gain, the
+    torque gain (or bound, N m) at the neutral configuration.
+    """
+    robot = nominal.robot
+    eta, arms = robot.eta_names, robot.arm_joints
+    inertia = neutral_inertia(nominal)
+    out: dict[str, dict[str, tuple[tuple[str, float], ...]]] = {}
+
+    def pairs(names: Sequence[str], values: Any) -> tuple[tuple[str, float], ...]:
+        vals = np.broadcast_to(np.asarray(values, dtype=float), (len(names),))
+        return tuple((str(k), float(v)) for k, v in zip(names, vals.tolist()))
+
+    for name, (cls, params_cls) in CONTROLLERS.items():
+        fields = {f.name for f in dataclasses.fields(params_cls)}
+        given = {"effort_limit": effort_limit} if "effort_limit" in fields else {}
+        params: Any = params_cls.from_mapping(given).resolved(nominal)
+        table: dict[str, tuple[tuple[str, float], ...]] = {}
+        if name == "bsc":
+            table["K4"] = pairs(eta[:2], params.K4)
+            if arms:
+                table["K_b"] = pairs(arms, params.K_b)
+        elif name == "nn":
+            table["K4"] = pairs(eta, params.K4)
+            table["K_Z"] = pairs(eta, params.K_Z)
+        elif name == "ctc":
+            table["Mbar_ii K4"] = pairs(eta, inertia * np.asarray(params.K4))
+        else:
+            controller: Any = cls(nominal, params, path="numpy")
+            if name == "hsmnn":
+                table["Mbar_ii k_v"] = pairs(eta, inertia * np.asarray(params.k_v))
+            table["Mbar_ii psi_max"] = pairs(eta, inertia * controller.psi_max)
+        out[name] = table
+    return out
 
 
 def controller_name(text: str) -> str:

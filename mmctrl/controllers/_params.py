@@ -96,14 +96,16 @@ def gain(
     default: float | tuple[float, ...] | None,
     *,
     high: float = MAX_MAGNITUDE,
+    strict: bool = True,
     optional: bool = False,
     tunable: tuple[float, float, str] | None = None,
 ) -> Any:
-    """A positive gain: a scalar, or one value in (0, high] per coordinate (a list or tuple).
+    """A positive gain: a scalar, or one value in (0, high] per coordinate (a list or tuple);
+    ``[0, high]`` when ``strict`` is False.
 
     ``tunable``: as for :func:`number`.
     """
-    spec = Range(0.0, high, open_low=True)
+    spec = Range(0.0, high, open_low=strict)
     return dataclasses.field(
         default=default,
         metadata=_meta("gain", range=spec, optional=optional, **_tunable(tunable)),

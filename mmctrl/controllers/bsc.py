@@ -57,12 +57,13 @@ from ..signals.reference import ReferenceSample
 from ._params import flag, gain
 from .base import Measurement
 from .kinematic import KinematicOutput
+from .saturation import EffortParams
 from .tracking import (
     TrackingController,
     TrackingParams,
     Vec,
     is_case_a,
-    neutral_inertia,
+    torque_gains,
     velocity_error_energy,
 )
 
@@ -70,7 +71,7 @@ __all__ = ["BSC", "BSCParams"]
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class BSCParams(TrackingParams):
+class BSCParams(EffortParams, TrackingParams):
     """BSC gains; see :class:`TrackingParams` for the kinematic ones.
 
     ``K4`` [N s/m, N m s/rad]: base velocity gain of eq. (11), scalar or 2 values (v,
@@ -83,7 +84,11 @@ class BSCParams(TrackingParams):
     ``None`` gives 20 s^-1 times each arm joint's diagonal entry of the nominal ``Mbar`` at
     the neutral configuration, like ``K4`` (one number for every joint, 20 N m s/rad,
     saturated Fetch's 0.68 N m head tilt 90 % of the time; the shipped Case A scenarios
-    keep ``K_b = 20`` explicitly).
+    keep ``K_b = 20`` explicitly). Both defaults are capped per coordinate by the
+    actuators' ``effort_limit`` (:class:`~.saturation.EffortParams`, a scenario's actuator
+    table): a 1 m/s or 1 rad/s velocity error asks at most the coordinate's whole effort
+    (:func:`~.tracking.torque_gains`); without limits the cap is infinite. BSC does not
+    saturate its command itself.
     """
 
     K4: float | tuple[float, ...] | None = gain(None, optional=True, tunable=(10.0, 1e5, "log"))
@@ -93,10 +98,10 @@ class BSCParams(TrackingParams):
 
     def robot_defaults(self, nominal: ReducedDynamics) -> dict[str, Any]:
         rate = 20.0 if is_case_a(nominal) else 10.0  # [1/s]
-        inertia = neutral_inertia(nominal)
-        K4 = tuple(float(x) for x in rate * inertia[nominal.subsystems["base"]])
-        arms = inertia[2:]  # the arm joints, eta order (unused without arms)
-        K_b = tuple(float(x) for x in 20.0 * arms) if len(arms) else 20.0
+        base = torque_gains(nominal, rate, self.effort_limit)
+        K4 = tuple(float(x) for x in base[nominal.subsystems["base"]])
+        arms = torque_gains(nominal, 20.0, self.effort_limit)[2:]  # the arm joints, eta order
+        K_b = tuple(float(x) for x in arms) if len(arms) else 20.0
         return {**super().robot_defaults(nominal), "K4": K4, "K_b": K_b}
 
 

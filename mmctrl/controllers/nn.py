@@ -21,9 +21,14 @@ angles; adding them to ``x`` changed nothing measurable in Case A (along the ref
 they are functions of ``V_c`` already), so the input stays Fierro-Lewis's.
 
 Defaults (ours; docs/model.md section 7.2 says why 10 hidden, F = G = 10 and K4 = 10 in
-force units were too slow): kappa = 0.1, K_Z = 0.1, Z_M = 10, F = 300, G = 100; ``K4`` =
+force units were too slow): kappa = 0.1, Z_M = 10, F = 300, G = 100; ``K4`` =
 10 s^-1 (base-only) or 20 s^-1 (with arms) times the diagonal of the nominal ``Mbar`` at
-the neutral pose; 10 hidden neurons base-only, 80 with arms. Why: ``K4 e_c`` is a
+the neutral pose, ``K_Z`` per coordinate 0.01 s^-1 times the same diagonal (0.1 on Case
+B's v, where it was one number, 0.1, for every coordinate: 2 N m s/rad of robust gain on
+a 0.01 kg m^2 head joint is a 200 1/s loop, nothing on a 100 kg base; case-b keeps
+``K_Z = 0.1`` explicitly), both capped by the effort limits (a 1 m/s or 1 rad/s error,
+times ``Z_M`` for ``K_Z``, asks at most a coordinate's effort:
+:func:`~.tracking.torque_gains`); 10 hidden neurons base-only, 80 with arms. Why: ``K4 e_c`` is a
 generalized force, so K4 = 10 on the 52 kg dual-arm platform is a 0.2 rad/s velocity loop,
 far slower than the kinematic loop, and the run oscillates (Case B) or never settles (Case
 A). Near the equilibrium the weight update acts as an integrator of gain ``~F |sigma|^2``,
@@ -71,11 +76,15 @@ from .saturation import (
     saturate,
     saturation_deficit,
 )
-from .tracking import TrackingController, TrackingParams, Vec, frobenius, is_case_a, neutral_inertia
+from .tracking import TrackingController, TrackingParams, Vec, frobenius, is_case_a, torque_gains
 
 _crba = pin.crba
 
-__all__ = ["NN", "NNParams", "logistic"]
+__all__ = ["NN", "NNParams", "ROBUST_RATE", "logistic"]
+
+#: [1/s] NN's default robust-term gain ``K_Z`` per unit of the nominal inertia (ours: 0.1
+#: on Case B's 10 kg v coordinate, the value it had as one number)
+ROBUST_RATE = 0.01
 
 
 def logistic(h: np.ndarray) -> np.ndarray:
@@ -94,15 +103,18 @@ class NNParams(SaturationParams, TrackingParams):
     ``None`` fields take robot-dependent defaults (ours): ``hidden`` 80 neurons with
     arms (Case A), 10 base-only (Case B); ``K4`` = 20 s^-1 (Case A) or 10 s^-1 (Case B)
     times the diagonal of the nominal ``Mbar`` at the neutral configuration (Case B:
-    (100, 50)). ``n_inputs`` / ``n_outputs`` may be given to assert the network size;
-    they must be ``3 n + 1`` and ``n`` for the robot.
+    (100, 50)), capped by the effort limits; ``K_Z`` 0.01 s^-1 times that diagonal, capped
+    likewise (module docstring). ``n_inputs`` / ``n_outputs`` may be given to assert the
+    network size; they must be ``3 n + 1`` and ``n`` for the robot.
     """
 
     hidden: int | None = integer(None, high="MAX_HIDDEN", optional=True)
     F: float = number(300.0, tunable=(30.0, 3000.0, "log"))  # output-layer learning rate
     G: float = number(100.0, tunable=(10.0, 1000.0, "log"))  # input-layer learning rate
     kappa: float = number(0.1, strict=False, tunable=(0.01, 1.0, "log"))  # e-modification
-    K_Z: float = number(0.1, strict=False, tunable=(0.01, 1.0, "log"))  # robust-term gain
+    K_Z: float | tuple[float, ...] | None = gain(  # robust-term gain, per coordinate
+        None, strict=False, optional=True, tunable=(0.01, 1.0, "log")
+    )
     Z_M: float = number(10.0, strict=False)  # bound on the ideal weights' norm
     K4: float | tuple[float, ...] | None = gain(  # [N s/m, N m s/rad]
         None, optional=True, tunable=(10.0, 1e5, "log")
@@ -118,7 +130,11 @@ class NNParams(SaturationParams, TrackingParams):
         return {
             **super().robot_defaults(nominal),
             "hidden": 80 if case_a else 10,
-            "K4": tuple(float(x) for x in rate * neutral_inertia(nominal)),
+            "K4": tuple(float(x) for x in torque_gains(nominal, rate, self.effort_limit)),
+            "K_Z": tuple(
+                float(x)
+                for x in torque_gains(nominal, ROBUST_RATE, self.effort_limit, scale=self.Z_M)
+            ),
         }
 
 
@@ -144,6 +160,7 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         assert p.hidden is not None
         self.hidden = p.hidden
         self.K4 = self._vector("K4", self.n, self.eta_description)
+        self.K_Z = self._vector("K_Z", self.n, self.eta_description)
         self.effort = effort_vector(p.effort_limit, self.n, f"actuator of {self.robot.name}")
         self.Bbar = np.array(self.nominal.Bbar, dtype=float)
         g = reachable(self.Bbar, self.effort)
@@ -160,7 +177,10 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         p = self.params
         lay.set(tick.FLAGS, tick.ANTI_WINDUP * p.anti_windup)
         bounds = [p.K_xi, self.weight_bound]
-        lay.floats(tick.W_GV, np.concatenate([self.K4, self.effort, self.Bbar.ravel(), bounds]))
+        lay.floats(
+            tick.W_GV,
+            np.concatenate([self.K4, self.effort, self.Bbar.ravel(), bounds, self.K_Z]),
+        )
 
     def _reset_states(self) -> None:
         # W and V are views of the tick buffer (on the numpy path too), updated in place
@@ -203,7 +223,7 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         W_norm = frobenius(self.W)
         V_norm = frobenius(self.V)
         Z_norm = float(np.hypot(W_norm, V_norm))
-        tau_bar = f_hat + self.K4 * e + p.K_Z * (Z_norm + p.Z_M) * e
+        tau_bar = f_hat + self.K4 * e + self.K_Z * (Z_norm + p.Z_M) * e
         tau = self.Bbar_inv @ tau_bar
         Mbar = self.nominal.mass(state.q)
         xi = self.xi.copy()

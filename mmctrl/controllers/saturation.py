@@ -57,6 +57,7 @@ from ..errors import ParameterError
 from ._params import Params, flag, nested, number
 
 __all__ = [
+    "EffortParams",
     "SaturationParams",
     "effort_vector",
     "project_ball",
@@ -73,16 +74,13 @@ MARGIN = 2.0
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class SaturationParams(Params):
-    """The saturation-aware fields (module docstring): ``anti_windup`` (default true),
-    ``effort_limit`` [N m or N] per actuator (None: unlimited), ``K_xi`` [1/s] the
-    auxiliary filter's rate, ``weight_bound`` and ``psi_max`` the projection balls' radii
-    (None: derived from the limits; infinite without them)."""
+class EffortParams(Params):
+    """``effort_limit`` [N m or N] per actuator (``robot.tau_names``; None or ``inf``:
+    unlimited): the nominal limits a controller's defaults are resolved with
+    (:func:`mmctrl.controllers.tracking.torque_gains`); a scenario fills it from its
+    actuator table."""
 
-    anti_windup: bool = flag(True)
     effort_limit: tuple[float | None, ...] | None = nested(None)
-    K_xi: float = number(10.0)
-    weight_bound: float | None = number(None, optional=True)
 
     def _coerce_effort_limit(self, value: Any) -> tuple[float | None, ...] | None:
         owner = type(self).__name__
@@ -111,6 +109,18 @@ class SaturationParams(Params):
         if not out:
             raise ParameterError(f"{owner}.effort_limit is an empty list")
         return None if all(x is None for x in out) else tuple(out)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SaturationParams(EffortParams):
+    """The saturation-aware fields (module docstring): ``anti_windup`` (default true),
+    ``effort_limit`` [N m or N] per actuator (None: unlimited, :class:`EffortParams`),
+    ``K_xi`` [1/s] the auxiliary filter's rate, ``weight_bound`` and ``psi_max`` the
+    projection balls' radii (None: derived from the limits; infinite without them)."""
+
+    anti_windup: bool = flag(True)
+    K_xi: float = number(10.0)
+    weight_bound: float | None = number(None, optional=True)
 
 
 def _real(value: Any) -> bool:

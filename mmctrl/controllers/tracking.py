@@ -77,14 +77,17 @@ from .kinematic import (
     TsaiGains,
     alpha_bound_error,
 )
+from .saturation import effort_vector, reachable
 
 __all__ = [
+    "FULL_EFFORT_ERROR",
     "TrackingController",
     "TrackingParams",
     "block_mask",
     "frobenius",
     "is_case_a",
     "neutral_inertia",
+    "torque_gains",
     "velocity_error_energy",
 ]
 
@@ -170,6 +173,38 @@ def is_case_a(nominal: ReducedDynamics) -> bool:
     """Whether the robot of ``nominal`` (its reduced model) carries arms: the defaults then
     follow Case A, else Case B."""
     return bool(nominal.robot.arm_joints)
+
+
+#: [m/s, rad/s] the velocity error at which a default gain in torque units alone asks for
+#: the whole of a coordinate's effort (ours; :func:`torque_gains`)
+FULL_EFFORT_ERROR = 1.0
+
+
+def torque_gains(
+    nominal: ReducedDynamics,
+    rate: float,
+    effort_limit: Sequence[float | None] | None,
+    scale: float = 1.0,
+) -> np.ndarray:
+    """A default gain in torque units resolved per reduced coordinate [N s/m, N m s/rad]:
+    ``K_i = min(rate Mbar_ii, g_i / (scale e_full))``.
+
+    ``rate`` [1/s] times the diagonal of the nominal ``Mbar`` at the neutral configuration
+    (:func:`neutral_inertia`: the same bandwidth on robots of any mass), capped so that a
+    velocity error ``e_full`` (:data:`FULL_EFFORT_ERROR`, 1 m/s or rad/s) times ``scale``
+    (what else multiplies the gain, e.g. NN's ``Z_M``) asks no more of coordinate i than
+    ``g_i = (|Bbar| E)_i``, the generalized force its actuators' effort limits
+    ``effort_limit`` (``E``, per actuator of ``nominal.robot``; None: unlimited) can give.
+    Without limits ``g`` is infinite and ``K_i = rate Mbar_ii`` exactly.
+    """
+    inertia = rate * neutral_inertia(nominal)
+    effort = effort_vector(
+        None if effort_limit is None else tuple(effort_limit),
+        nominal.n,
+        f"actuator of {nominal.robot.name}",
+    )
+    cap = reachable(nominal.Bbar, effort) / (scale * FULL_EFFORT_ERROR)
+    return np.asarray(np.minimum(inertia, cap))
 
 
 def neutral_inertia(nominal: ReducedDynamics) -> np.ndarray:

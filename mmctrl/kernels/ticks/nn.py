@@ -23,7 +23,7 @@ __all__ = ["SPEC", "nn_tick"]
 #: hidden), their rates at W_DX in the same layout
 SPEC = tick.Spec(
     "nn_tick",
-    parameters=("F", "G", "kappa", "K_Z", "Z_M"),
+    parameters=("F", "G", "kappa", "Z_M"),
     extras=Segments(("f_hat", "n"), ("xi", "n")),
     scalars=(*tick.SCALARS, "W_norm", "V_norm"),
     states=Segments(("xi", "n"), ("W", "hidden * n"), ("V", "n_x * hidden")),
@@ -40,7 +40,7 @@ SPEC = tick.Spec(
         ("work", "n * n + n"),
     ),
 )
-P_F, P_G, P_KAPPA, P_KZ, P_ZM = range(len(SPEC.parameters))
+P_F, P_G, P_KAPPA, P_ZM = range(len(SPEC.parameters))
 F_WNORM, F_VNORM = range(len(tick.SCALARS), len(SPEC.scalars))
 #: the own header slots (Spec): the offset of f_hat in ``out``, of the states
 #: within W_X (and W_DX), of the scratch within W_TMP
@@ -65,9 +65,10 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
     oV, dV = ip[tick.W_X] + ip[X_V], ip[tick.W_DX] + ip[X_V]
     oxi, dxi = ip[tick.W_X] + ip[X_XI], ip[tick.W_DX] + ip[X_XI]
     aw = (ip[tick.FLAGS] & tick.ANTI_WINDUP) != 0
-    gv = ip[tick.W_GV]  # K4, E (n each), Bbar (n x n), K_xi, W_max
+    gv = ip[tick.W_GV]  # K4, E (n each), Bbar (n x n), K_xi, W_max, K_Z (n)
     lim, bb = gv + n, gv + 2 * n
     K_xi, W_max = w[bb + n * n], w[bb + n * n + 1]
+    kz = bb + n * n + 2
     if dt >= 0.0 and ip[tick.RATES] == 1:
         x0, d0 = ip[tick.W_X], ip[tick.W_DX]  # xi, W and V, one loop over the state segment
         for i in range(n + hid * n + nx * hid):
@@ -81,7 +82,7 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
     ox, of = ip[O_FHAT], ip[tick.O_F]
     par = ip[tick.W_PAR]
     F, G, kappa = w[par + P_F], w[par + P_G], w[par + P_KAPPA]
-    K_Z, Z_M = w[par + P_KZ], w[par + P_ZM]
+    Z_M = w[par + P_ZM]
     t0 = ip[tick.W_TMP]  # x (n_x), h, sig, dsig, W e (hidden each), tau_bar (n)
     x, h, sg, ds = t0 + ip[T_X], t0 + ip[T_H], t0 + ip[T_SIG], t0 + ip[T_DSIG]
     we, tb = t0 + ip[T_WE], t0 + ip[T_TAU]
@@ -107,10 +108,10 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
     W_norm = math.sqrt(sum_squares(w, oW, hid * n))
     V_norm = math.sqrt(sum_squares(w, oV, nx * hid))
     Z_norm = math.sqrt(W_norm * W_norm + V_norm * V_norm)
-    robust = K_Z * (Z_norm + Z_M)
+    Z_sum = Z_norm + Z_M
     for i in range(n):
         e = out[oes + i]
-        w[tb + i] = out[ox + i] + w[gv + i] * e + robust * e
+        w[tb + i] = out[ox + i] + w[gv + i] * e + w[kz + i] * Z_sum * e
     matvec(w, ip[tick.W_BINV], n, w, tb, out, 0)
     mb = ip[tick.W_MBAR]
     reduce(M, True, ip, w, w, mb)
