@@ -41,7 +41,13 @@ table (built once per run, shown per step); the rest is the plant and the loop (
 the state, checking the torque). ``--floor`` adds, per case, what a step costs without any
 controller maths: a controller whose packed tick writes a zero torque into an output
 vector the size of HSMNN's, with HSMNN's signals (``floor/signals``) or none
-(``floor/none``).
+(``floor/none``). ``--paper`` adds, for NN, SMNN and HSMNN, a row of the paper's law
+(``anti_windup = false``, ``NAME/paper``) beside the saturation-aware one (the default)
+and prints what the saturation-aware law costs per step over it (issue 24 asks at most
+10 %; measured from interleaved runs, the least CPU time of each, :func:`aware_over_paper`);
+with ``--features all`` the limits make the aware laws saturate.
+
+    python benchmarks/closed_loop.py --paper --controllers nn smnn hsmnn --features bare all
 """
 
 from __future__ import annotations
@@ -90,13 +96,20 @@ ALL_FEATURES: dict[str, Any] = {
     },
 }
 FIELDS = ("wall_s", "realtime_factor", "us_per_step", "pinocchio_ratio")
+#: the controllers with a saturation-aware law (``anti_windup``) and a paper's one
+AWARE = ("nn", "smnn", "hsmnn")
 
 
 def scenario_for(
-    case: str, controllers: list[str], duration: float | None, features: str = "bare"
+    case: str,
+    controllers: list[str],
+    duration: float | None,
+    features: str = "bare",
+    paper: bool = False,
 ) -> Scenario:
     """The bundled scenario with every controller in ``controllers`` (defaults if absent),
-    and with :data:`ALL_FEATURES` if ``features`` is ``"all"``."""
+    with :data:`ALL_FEATURES` if ``features`` is ``"all"``, and with the paper's laws
+    (``anti_windup = false`` on :data:`AWARE`) if ``paper``."""
     scenario = load_scenario(case)
     if features == "all":
         scenario = scenario.with_value("plant", ALL_FEATURES)
@@ -105,6 +118,8 @@ def scenario_for(
     for name in controllers:
         if name not in scenario.controller_names:
             scenario = scenario.with_value(f"controllers.{name}", {})
+        if paper and name in AWARE:
+            scenario = scenario.with_value(f"controllers.{name}.anti_windup", False)
     return scenario
 
 
@@ -274,6 +289,56 @@ def run_case(
     return result
 
 
+def aware_over_paper(
+    case: str, name: str, features: str, duration: float | None, repeat: int
+) -> tuple[float, float]:
+    """CPU seconds per step of ``name``'s saturation-aware law and of its paper's law
+    (``anti_windup = false``) on ``case`` with ``features``, ``repeat`` runs of each
+    interleaved (aware, paper, aware, ...), the least of each: the ratio of two rows timed
+    apart moves with the machine's load, this one much less."""
+    runs = []
+    for paper in (False, True):
+        scenario = scenario_for(case, [name], duration, features, paper)
+        built = assembly.build(scenario)
+        controller = make(scenario, name, "compiled")
+        plant = TruePlant(built.robot, built.events, joint_ranges=scenario.joint_ranges)
+        actuators = assembly.make_actuators(scenario, built.robot)
+        sensors = assembly.run_sensors(scenario, built.robot)
+
+        def run(
+            s: Scenario = scenario,
+            b: Any = built,
+            c: Any = controller,
+            p: Any = plant,
+            a: Any = actuators,
+            r: Any = sensors,
+        ) -> float:
+            start = time.process_time()
+            log = simulate(
+                p,
+                c,
+                b.reference,
+                b.coords0,
+                b.eta0,
+                duration=s.duration,
+                dt=s.dt,
+                substeps=int(s.table.get("substeps", 1)),
+                actuators=a,
+                sensors=r,
+            )
+            if log.status != "ok":
+                raise RuntimeError(f"{s.name}/{name}: {log.meta['message']}")
+            return (time.process_time() - start) / (len(log) - 1)
+
+        run()  # warm-up
+        runs.append(run)
+    times: list[list[float]] = [[], []]
+    for _ in range(repeat):
+        for k, run in enumerate(runs):
+            times[k].append(run())
+    return min(times[0]), min(times[1])
+
+
 Key = tuple[str, str, str, str]  # case, controller, path, features
 
 
@@ -317,6 +382,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--breakdown", action="store_true", help="time the ticks and the table too")
     parser.add_argument("--floor", action="store_true", help="add the no-controller floor rows")
     parser.add_argument(
+        "--paper",
+        action="store_true",
+        help="add the paper's laws (anti_windup = false) of nn, smnn, hsmnn and their cost ratio",
+    )
+    parser.add_argument(
         "--features",
         nargs="+",
         default=["bare"],
@@ -326,15 +396,18 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     rows = [(name, path) for name in args.controllers for path in args.paths]
+    if args.paper:
+        rows += [(f"{n}/paper", p) for n in args.controllers if n in AWARE for p in args.paths]
     if args.floor:
         rows += [("floor", "signals"), ("floor", "none")]
     results: dict[Key, dict[str, Any]] = {}
     for case in args.cases:
         for name, path in rows:
             for features in args.features:
-                scenario = scenario_for(case, args.controllers, args.duration, features)
+                law, paper = name.split("/")[0], name.endswith("/paper")
+                scenario = scenario_for(case, args.controllers, args.duration, features, paper)
                 results[(case, name, path, features)] = run_case(
-                    scenario, name, path=path, repeat=args.repeat, breakdown=args.breakdown
+                    scenario, law, path=path, repeat=args.repeat, breakdown=args.breakdown
                 )
     if args.json:
         report: dict[str, Any] = {}
@@ -357,6 +430,21 @@ def main(argv: list[str] | None = None) -> int:
         "x steps)\n"
     )
     print(_table(results, args.breakdown))
+    if args.paper:
+        print(
+            "\nsaturation-aware law per step over the paper's (interleaved runs, the least "
+            f"CPU time per step of {max(args.repeat, 5)} each; issue 24 asks at most 1.10):"
+        )
+        for case in args.cases:
+            for features in args.features:
+                for name in (n for n in args.controllers if n in AWARE):
+                    aware, paper = aware_over_paper(
+                        case, name, features, args.duration, max(args.repeat, 5)
+                    )
+                    print(
+                        f"  {case} {features} {name}: {1e6 * aware:.1f} us against "
+                        f"{1e6 * paper:.1f}, ratio {aware / paper:.3f}"
+                    )
     return 0
 
 

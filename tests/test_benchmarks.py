@@ -64,7 +64,9 @@ def test_closed_loop_features_all_turns_every_model_on() -> None:
     assert assembly.make_actuators(scenario_for("case-a", ["hsmnn"], 0.05), robot).is_identity
 
 
-@pytest.mark.parametrize("extra", [["--breakdown", "--floor"], ["--paths", "interpreted", "pure"]])
+@pytest.mark.parametrize(
+    "extra", [["--breakdown", "--floor"], ["--paths", "interpreted", "pure"], ["--paper"]]
+)
 def test_closed_loop_options_run(extra: list[str]) -> None:
     done = subprocess.run(
         [
@@ -86,6 +88,9 @@ def test_closed_loop_options_run(extra: list[str]) -> None:
     )
     assert done.returncode == 0, done.stderr[-2000:]
     assert "case-b  smnn" in done.stdout
+    if "--paper" in extra:  # the paper's law beside the aware one, and the cost ratio
+        assert "case-b  smnn/paper" in done.stdout
+        assert "case-b bare smnn: " in done.stdout and "ratio" in done.stdout
 
 
 def test_open_loop_runs_on_every_plant_path() -> None:
