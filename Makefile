@@ -70,8 +70,11 @@ lint: setup-dev
 typecheck: setup-dev
 	$(PY) -m mypy mmctrl
 
+# The suite on every core (pytest-xdist; a test file stays on one worker, so its
+# module-scoped runs are made once); TEST_WORKERS=0 runs it in this one process.
+TEST_WORKERS ?= auto
 unit: setup-dev
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 test: setup-dev browser lint typecheck unit
 
