@@ -101,6 +101,37 @@ DAE = """<?xml version="1.0" encoding="utf-8"?>
 </COLLADA>
 """
 
+#: :data:`DAE` whose material draws image ``d`` (a texture a replay must carry to draw it)
+DAE_TEXTURED = (
+    DAE.replace(
+        "<phong>\n    <diffuse><color>0.9 0.1 0.1 1</color></diffuse></phong>",
+        '<phong><diffuse><texture texture="samp" texcoord="UV"/></diffuse></phong>',
+    )
+    .replace(
+        '<profile_COMMON><technique sid="common">',
+        '<profile_COMMON><newparam sid="surf"><surface type="2D"><init_from>d</init_from></surface>'
+        '</newparam><newparam sid="samp"><sampler2D><source>surf</source></sampler2D></newparam>'
+        '<technique sid="common">',
+    )
+    .replace(
+        '<vertices id="vtx">',
+        '<source id="uv"><float_array id="uv-a" count="8">0 0 1 0 0 1 1 1</float_array>'
+        '<technique_common><accessor source="#uv-a" count="4" stride="2"><param name="S" '
+        'type="float"/><param name="T" type="float"/></accessor></technique_common></source>'
+        '<vertices id="vtx">',
+    )
+    .replace(
+        '<input semantic="VERTEX" source="#vtx" offset="0"/>',
+        '<input semantic="VERTEX" source="#vtx" offset="0"/>'
+        '<input semantic="TEXCOORD" source="#uv" offset="0" set="0"/>',
+    )
+)
+assert (
+    'texture="samp"' in DAE_TEXTURED
+    and "<sampler2D>" in DAE_TEXTURED
+    and "TEXCOORD" in DAE_TEXTURED
+)
+
 
 # ------------------------------------------------------------------------------ helpers
 
@@ -392,7 +423,7 @@ def test_dae_textures_outside_the_folders_are_dropped_with_one_warning(
     (world / "robot" / "tex.png").write_bytes(PNG)
     (world / "robot" / "sub").mkdir()
     dae = world / "robot" / "sub" / "tex.dae"
-    dae.write_text(DAE.format(images=images), encoding="utf-8")
+    dae.write_text(DAE_TEXTURED.format(images=images), encoding="utf-8")
     assert (dae.parent / "../../secret.txt").resolve() == (world / "secret.txt").resolve()
     urdf = write_urdf(world / "robot", "sub/tex.dae")
     log = fake_log(world / "robot" / "ctc.npz", {"source": str(urdf)}, urdf)

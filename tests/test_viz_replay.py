@@ -92,6 +92,15 @@ def _decoded_commands(page: str) -> list[dict]:
     return [umsgpack.unpackb(base64.b64decode(ln)) for ln in lines]
 
 
+def _scene_of(page: str) -> dict:
+    """The page's scene: meshes stored once, their instances, the robots' motion."""
+    import json
+
+    m = re.search(r'<script type="application/json" id="mmctrl-config">(.*?)</script>', page, re.S)
+    assert m, "no config in the page"
+    return json.loads(m.group(1))["scene"]
+
+
 class _ResourceScan(HTMLParser):
     """Collects attributes that make a browser load something, and the style text."""
 
@@ -238,15 +247,21 @@ def test_replay_file_is_self_contained_and_small(replay_file: Path, long_run):
     assert types[-1] == "set_animation" and types.count("set_animation") == 1
     created = [c["path"] for c in cmds if c["type"] == "set_object"]
     animated = [a["path"] for a in cmds[-1]["animations"]]
-    assert len(animated) >= 7  # six geometries, the cart, the trail pieces
+    assert len(animated) >= 2  # the cart, the trail pieces
     for path in animated:
         assert any(p == path or p.startswith(path + "/") for p in created), path
-    # 20 s at 30 fps: 601 frames, on every geometry track
+    # the robot moves by its joints: one track per joint carrying geometry (the planar root,
+    # two wheels, two arm joints), 20 s at 30 fps: 601 frames, quantised in the page's buffer
     t, _, _ = long_run
-    base = next(a for a in cmds[-1]["animations"] if a["path"].endswith("base_link_0"))
-    times = np.frombuffer(base["clip"]["tracks"][0]["times"].data, dtype="<f4")
-    assert times.size == 601 and base["clip"]["fps"] == 30.0
-    assert times[-1] / 30.0 == pytest.approx(t[-1])
+    scene = _scene_of(page)
+    placed = {c["path"] for c in cmds if c["type"] == "set_transform"}
+    paths = [track["path"] for track in scene["tracks"]]
+    assert len(paths) == 5 and set(paths) <= placed
+    assert scene["frames"] == 601 and scene["fps"] == 30.0
+    assert (scene["frames"] - 1) / scene["fps"] == pytest.approx(t[-1])
+    for track in scene["tracks"]:
+        assert track["position"]["type"] == "u2" and track["position"]["count"] == 601 * 3
+        assert track["quaternion"]["type"] == "i2" and track["quaternion"]["count"] == 601 * 4
 
 
 def test_import_of_mmctrl_viz_is_lazy():
@@ -315,7 +330,7 @@ def test_comparison_replay_shows_both_robots(robot, tmp_path: Path):
     assert np.linalg.norm(centroid(red) - centroid(magenta)) > 30.0
 
 
-def test_mesh_robot_replay_inlines_meshes_and_tints_them(tmp_path: Path):
+def test_mesh_robot_replay_stores_each_mesh_once_and_tints_every_robot(tmp_path: Path):
     model, visual = load_mesh_robot(tmp_path)
     t = np.linspace(0.0, 2.0, 201)
     q = np.zeros((t.size, model.nq))
@@ -323,29 +338,42 @@ def test_mesh_robot_replay_inlines_meshes_and_tints_them(tmp_path: Path):
     runs = [
         ReplayRobot("a", model, visual, t, q),
         ReplayRobot("b", model, visual, t, q, offset_xy=(0.0, 1.0)),
+        ReplayRobot("c", model, visual, t, q, offset_xy=(0.0, 2.0)),
     ]
     out = write_replay(tmp_path / "mesh.html", runs, fps=20.0)
-    cmds = _decoded_commands(out.read_text(encoding="utf-8"))
-    objects = {c["path"]: c["object"] for c in cmds if c["type"] == "set_object"}
-    stl = objects["/meshcat/mmctrl/a/visuals/base_link_0"]
-    dae = objects["/meshcat/mmctrl/a/visuals/base_link_1"]
-    assert stl["geometries"][0]["type"] in ("_meshfile", "_meshfile_geometry")
-    assert stl["geometries"][0]["format"] == "stl"
-    assert dae["object"]["type"] == "_meshfile_object" and "<COLLADA" in dae["object"]["data"]
-    # STL: tinted through its material; Collada: through the "color" property
-    colours = {c["path"]: c["value"] for c in cmds if c.get("property") == "color"}
-    assert set(colours) == {
-        "/meshcat/mmctrl/a/visuals/base_link_1",
-        "/meshcat/mmctrl/b/visuals/base_link_1",
-    }
-    assert (
-        colours["/meshcat/mmctrl/a/visuals/base_link_1"]
-        != colours["/meshcat/mmctrl/b/visuals/base_link_1"]
+    page = out.read_text(encoding="utf-8")
+    cmds = _decoded_commands(page)
+    scene = _scene_of(page)
+    # one STL and one COLLADA file, three robots: two meshes stored, six instances of them
+    assert [m["file"] for m in scene["meshes"]] == ["tet.stl", "tet.dae"]
+    assert not [c for c in cmds if c["type"] == "set_object" and "/visuals/" in c["path"]]
+    assert "<COLLADA" not in page and "solid tet" not in page  # no mesh text, binary only
+    by_path = {i["path"]: i for i in scene["instances"]}
+    assert len(by_path) == 6
+    stl = by_path["/meshcat/mmctrl/a/visuals/root_joint/base_link_0"]
+    dae = by_path["/meshcat/mmctrl/a/visuals/root_joint/base_link_1"]
+    assert stl["mesh"] == 0 and dae["mesh"] == 1
+    assert stl["colour"] == pytest.approx([0.5, 0.5, 0.5, 1.0])  # the URDF's material
+    assert dae["colour"] is None  # no URDF material: the file's own (red)
+    assert scene["meshes"][1]["groups"][0]["colour"][:3] == pytest.approx(
+        [0.9, 0.1, 0.1], abs=1 / 255
     )
-    # the x2 mesh scale survives animation (meshcat's Animation drops scale)
-    anim = {a["path"]: a["clip"] for a in cmds[-1]["animations"]}
-    names = [tr["name"] for tr in anim["/meshcat/mmctrl/a/visuals/base_link_0"]["tracks"]]
-    assert names == [".position", ".quaternion", ".scale"]
+    tints = {i["path"].split("/")[3]: tuple(i["tint"]) for i in scene["instances"]}
+    assert len(set(tints.values())) == 3  # each robot its own colour
+    # the x2 mesh scale is in the geometry's placement below its joint's animated node
+    assert stl["joint"] == "/meshcat/mmctrl/a/visuals/root_joint"
+    assert stl["joint"] in {track["path"] for track in scene["tracks"]}
+    T = np.array(stl["matrix"]).reshape(4, 4).T  # column-major, as three.js reads it
+    assert np.linalg.norm(T[:3, :3], axis=0) == pytest.approx([2.0, 2.0, 2.0])
+    # the tetrahedron: 4 triangles per file, quantised positions on its bounding box
+    part = scene["meshes"][0]
+    assert part["position"]["type"] == "u2" and part["index"]["count"] == 12
+    blob = base64.b64decode(scene["blob"])
+    seg = part["position"]
+    xyz = np.frombuffer(blob, "<u2", seg["count"], seg["offset"]).reshape(-1, 3)
+    xyz = np.asarray(seg["lo"]) + xyz * np.asarray(seg["step"])
+    assert xyz.min(axis=0) == pytest.approx([0, 0, 0], abs=1e-6)
+    assert xyz.max(axis=0) == pytest.approx([0.2, 0.2, 0.2], abs=1e-6)
     dom = run_chromium(f"{out.as_uri()}#t=1", ["--dump-dom"], extra=OFFLINE_FLAGS).stdout
     assert 'data-mmctrl-ready="1"' in dom and 'data-mmctrl-errors="0"' in dom
 

@@ -25,17 +25,19 @@ from typing import Any
 import numpy as np
 
 from ..reports.palette import CYCLE, controller_colour
+from ._meshes import MeshStore
 from ._scene import (
     CART_COLOUR,
     REFERENCE_COLOUR,
-    RobotScene,
     camera_for_bounds,
     cart_marker_objects,
     colour_hex,
+    confined_visualizer,
     flat_material,
     has_planar_root,
     reference_ribbon,
     ribbon_geometry,
+    tinted_visual_model,
     to_rgb,
     trail_colour,
 )
@@ -47,6 +49,7 @@ __all__ = [
     "build_replay",
     "frame_indices",
     "packed_track",
+    "quantised_track",
     "meshcat_viewer_js",
     "render_html",
     "write_replay",
@@ -158,6 +161,8 @@ class ReplayBuild:
     legend: list[tuple[str, str]] = field(default_factory=list)
     camera: dict[str, list[float]] = field(default_factory=dict)
     layers: list[dict[str, Any]] = field(default_factory=list)
+    #: the meshes (stored once), their instances and the robots' quantised motion
+    scene: dict[str, Any] = field(default_factory=dict)
 
 
 def frame_indices(t: np.ndarray, frame_times: np.ndarray) -> np.ndarray:
@@ -215,6 +220,9 @@ def build_replay(
         rec["/Grid"].set_property("visible", False)
 
     anim = Animation(default_framerate=fps)
+    store = MeshStore()
+    instances: list[dict[str, Any]] = []
+    tracks: list[dict[str, Any]] = []
     legend: list[tuple[str, str]] = []
     slugs: set[str] = set()
     lo = np.full(2, np.inf)
@@ -241,15 +249,7 @@ def build_replay(
             for part, opacity in (("visuals", SHARED_PATH_OPACITY), ("overlays", 1.0)):
                 path = ["meshcat", *root.split("/"), part]
                 layers.append({"path": path, "opacity": opacity, "rank": rank})
-        scene = RobotScene(
-            rec,
-            robot.model,
-            robot.visual_model,
-            root,
-            colour=colour,
-            tint=robot.tint,
-            asset_roots=robot.asset_roots,
-        )
+        joints = _robot_nodes(rec, robot, colour, root, store, instances)
         offset = np.array([*robot.offset_xy, 0.0])
         if np.any(offset != 0.0):
             T = np.eye(4)
@@ -258,25 +258,18 @@ def build_replay(
         idx = frame_indices(robot.t, frame_times)
         q_frames = robot.q[idx]
 
-        # Geometry poses for every frame.
-        poses = [scene.poses(q) for q in q_frames]
+        # One animated node per joint that carries geometry (its geometries hang below it).
+        poses = _joint_poses(robot.model, q_frames, list(joints))
         base0 = q_frames[0, :3] if has_planar_root(robot.model) else np.zeros(3)
-        for j, name in enumerate(scene.node_names):
-            pos = np.array([p[j][0] for p in poses])
-            quat = np.array([p[j][1] for p in poses])
+        for j, (pos, quat) in zip(joints, poses, strict=True):
             reach = max(reach, float(np.linalg.norm(pos[0, :2] - base0[:2])) + 0.3)
-            node = rec[name]
+            if j == 0:
+                continue  # the world: never moves
             T0 = np.eye(4)
             T0[:3, :3] = _quat_to_matrix(quat[0])
             T0[:3, 3] = pos[0]
-            scale = scene.scales[j]
-            T0[:3, :3] = T0[:3, :3] @ np.diag(scale)
-            node.set_transform(T0)
-            clip = clip_for(node.path)
-            clip.tracks["position"] = packed_track("position", "vector3", frames, pos)
-            clip.tracks["quaternion"] = packed_track("quaternion", "quaternion", frames, quat)
-            if not np.allclose(scale, 1.0):
-                clip.tracks["scale"] = packed_track("scale", "vector3", [0], scale[None, :])
+            rec[joints[j]].set_transform(T0)
+            tracks.append(quantised_track(f"/meshcat/{joints[j]}", pos, quat, store))
 
         # Overlays.
         trail_rgb = trail_colour(colour)
@@ -343,6 +336,13 @@ def build_replay(
         legend=legend,
         camera={"target": target, "position": position},
         layers=layers,
+        scene={
+            **store.payload(),
+            "instances": instances,
+            "tracks": tracks,
+            "frames": n_frames,
+            "fps": float(fps),
+        },
     )
 
 
@@ -396,6 +396,7 @@ def write_replay(
         autoplay=autoplay,
         controls_open=controls_open,
         layers=build.layers,
+        scene=build.scene,
     )
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -424,6 +425,7 @@ def render_html(
     autoplay: bool = True,
     controls_open: bool = True,
     layers: Sequence[dict[str, Any]] = (),
+    scene: dict[str, Any] | None = None,
 ) -> str:
     """The replay page: inlined viewer, commands (base64 msgpack, one per line), loader script.
 
@@ -434,7 +436,10 @@ def render_html(
 
     ``packed_commands``: the commands; ``title``: the page's; ``legend``: ``(label, colour)``
     pairs; ``camera``: its start; ``duration`` and ``t0`` [s]: of the animation;
-    ``autoplay``: start playing; ``controls_open``: show the controls panel.
+    ``autoplay``: start playing; ``controls_open``: show the controls panel; ``scene``:
+    the meshes stored once, their instances and the robots' quantised motion
+    (:attr:`ReplayBuild.scene`), built and animated by the loader before the commands'
+    animation starts.
     """
     js = _script_safe(meshcat_viewer_js())
     lines = "\n".join(base64.b64encode(c).decode("ascii") for c in packed_commands)
@@ -452,6 +457,7 @@ def render_html(
             }
             for layer in layers
         ],
+        "scene": scene or {},
     }
     legend_rows = "\n".join(
         f'<div class="row"><span class="sw" style="background:{html.escape(c)}"></span>'
@@ -464,7 +470,7 @@ def render_html(
         legend=legend_rows,
         viewer_js=js,
         commands=lines,
-        config=_script_safe(json.dumps(config)),
+        config=_script_safe(json.dumps(config, separators=(",", ":"))),
         loader=_LOADER_JS,
     )
 
@@ -513,6 +519,103 @@ def _packed_track_class() -> type:
             }
 
     return PackedTrack
+
+
+def _robot_nodes(
+    rec: CommandRecorder,
+    robot: ReplayRobot,
+    colour: tuple[float, float, float] | None,
+    root: str,
+    store: MeshStore,
+    instances: list[dict[str, Any]],
+) -> dict[int, str]:
+    """Record one robot's visuals: ``root/visuals/JOINT/GEOMETRY`` for each geometry, placed
+    (``set_transform``, its mesh scale included) on the node of the joint that carries it.
+
+    An STL or COLLADA mesh is stored once in ``store`` and listed in ``instances`` (the page
+    builds it); any other geometry is recorded through Pinocchio's visualiser (primitives,
+    the other mesh formats). Every mesh file must lie in ``robot.asset_roots``
+    (:func:`~mmctrl.viz._scene.confined_visualizer`). Returns the joint nodes (joint index
+    -> path below ``/meshcat``) to animate.
+    """
+    import warnings
+
+    import pinocchio as pin
+
+    vm = robot.visual_model
+    shown = vm if colour is None else tinted_visual_model(vm, colour, robot.tint)
+    viz = confined_visualizer(robot.model, shown, robot.asset_roots)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*get_image.*")
+        viz.initViewer(viewer=rec)
+    joints: dict[int, str] = {}
+    joint_slugs: set[str] = set()
+    geom_slugs: set[str] = set()
+    for original, go in zip(vm.geometryObjects, shown.geometryObjects, strict=True):
+        j = int(go.parentJoint)
+        if j not in joints:
+            joints[j] = f"{root}/visuals/{_slug(robot.model.names[j], joint_slugs)}"
+        node = f"{joints[j]}/{_slug(go.name, geom_slugs)}"
+        T = np.asarray(go.placement.homogeneous, dtype=float).copy()
+        T[:3, :3] = T[:3, :3] @ np.diag(np.asarray(go.meshScale, dtype=float))
+        mesh = str(go.meshPath)
+        dae = mesh.lower().endswith(".dae")
+        mesh_id = store.mesh(mesh, robot.asset_roots) if Path(mesh).suffix else None
+        if mesh_id is not None:
+            # a COLLADA file keeps its own materials unless the URDF names one
+            own = dae and not bool(original.overrideMaterial)
+            rgba = [float(c) for c in np.asarray(original.meshColor, dtype=float)[:4]]
+            instances.append(
+                {
+                    "path": f"/meshcat/{node}",
+                    "joint": f"/meshcat/{joints[j]}",
+                    "matrix": [float(v) for v in T.T.reshape(-1)],  # column-major
+                    "mesh": mesh_id,
+                    "colour": None if own else rgba,
+                    "tint": None if colour is None else [*colour, float(robot.tint)],
+                }
+            )
+            continue
+        rec[node].set_transform(T)
+        viz.getViewerNodeName = lambda _go, _kind, node=node: node
+        viz.loadViewerGeometryObject(go, pin.GeometryType.VISUAL)
+        if colour is not None and dae:
+            # Collada meshes keep their materials; the viewer's "color" repaints them
+            rec[node].set_property("color", [float(c) for c in go.meshColor[:4]])
+    return joints
+
+
+def _joint_poses(
+    model: Any, q_frames: np.ndarray, joints: Sequence[int]
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(positions (F, 3), quaternions (F, 4) x y z w) of each joint frame, world, per frame."""
+    import pinocchio as pin
+
+    data = model.createData()
+    pos = np.zeros((len(joints), len(q_frames), 3))
+    quat = np.zeros((len(joints), len(q_frames), 4))
+    quat[..., 3] = 1.0
+    for k, q in enumerate(q_frames):
+        pin.forwardKinematics(model, data, q)
+        for i, j in enumerate(joints):
+            M = data.oMi[j]
+            pos[i, k] = M.translation
+            quat[i, k] = pin.Quaternion(M.rotation).coeffs()
+    # one sign per quaternion from frame to frame (q and -q are one rotation)
+    flip = np.cumprod(np.where(np.sum(quat[:, 1:] * quat[:, :-1], axis=2) < 0, -1.0, 1.0), axis=1)
+    quat[:, 1:] *= flip[..., None]
+    return [(pos[i], quat[i]) for i in range(len(joints))]
+
+
+def quantised_track(path: str, pos: np.ndarray, quat: np.ndarray, store: MeshStore) -> dict:
+    """One node's motion for the page: positions as uint16 on their range (a step of 1/65535
+    of the distance covered: 0.15 mm over 10 m), unit quaternions as int16 (1/32767), one key
+    per frame, in ``store``'s buffer.
+
+    ``path``: the node's scene path; ``pos`` (F, 3) [m] and ``quat`` (F, 4) (x, y, z, w)
+    its world pose per frame.
+    """
+    return {"path": path, "position": store.add_quantised(pos), "quaternion": store.add_unit(quat)}
 
 
 def _as_list(scenes: ReplayRobot | Sequence[ReplayRobot]) -> list[ReplayRobot]:
@@ -613,12 +716,14 @@ def _script_safe(text: str) -> str:
 _LOADER_JS = r"""
 (function () {
   "use strict";
-  var status = {ready: false, applied: 0, errors: [], time: 0};
+  var status = {ready: false, applied: 0, errors: [], time: 0, marks: {start: performance.now()}};
   window.__mmctrl = status;
   window.__mmctrl_ready = false;
   var config = JSON.parse(document.getElementById("mmctrl-config").textContent);
   var pane = document.getElementById("meshcat-pane");
+  status.marks.config = performance.now();
   var viewer = new MeshCat.Viewer(pane);
+  status.marks.viewer = performance.now();
   status.viewer = viewer;
   window.viewer = viewer;
 
@@ -628,6 +733,95 @@ _LOADER_JS = r"""
     for (var i = 0; i < bin.length; i++) { out[i] = bin.charCodeAt(i); }
     return out;
   }
+
+  // The meshes, each stored once: one geometry per part and one texture per image, shared by
+  // every robot's link that shows it; then the robots' motion, dequantised, joins the
+  // commands' animation.
+  var THREE = MeshCat.THREE;
+  var scene = config.scene || {};
+  var blob = scene.blob ? bytesOf(scene.blob).buffer : new ArrayBuffer(0);
+  var TYPES = {u1: Uint8Array, i1: Int8Array, u2: Uint16Array, i2: Int16Array,
+               u4: Uint32Array, f4: Float32Array};
+  function view(seg) { return new TYPES[seg.type](blob, seg.offset, seg.count); }
+  function dequantised(seg) {
+    var q = view(seg), out = new Float32Array(q.length), k = seg.size;
+    for (var i = 0; i < q.length; i++) { out[i] = seg.lo[i % k] + q[i] * seg.step[i % k]; }
+    return out;
+  }
+  function splitPath(p) { return p.split("/").filter(function (x) { return x.length > 0; }); }
+  var loaded = 0;
+  var textures = (scene.images || []).map(function (uri) {
+    var image = new Image();
+    var texture = new THREE.Texture(image);
+    texture.wrapS = texture.wrapT = THREE.RepeatWrapping;
+    if (THREE.SRGBColorSpace) { texture.colorSpace = THREE.SRGBColorSpace; }
+    image.onload = function () {
+      texture.needsUpdate = true;
+      if (++loaded === scene.images.length) { viewer.set_dirty(); }  // one redraw for all
+    };
+    image.src = uri;
+    return texture;
+  });
+  var geometries = (scene.meshes || []).map(function (mesh) {
+    var g = new THREE.BufferGeometry();
+    g.setAttribute("position", new THREE.BufferAttribute(dequantised(mesh.position), 3));
+    g.setAttribute("normal", new THREE.BufferAttribute(view(mesh.normal), 3, true));
+    if (mesh.uv) { g.setAttribute("uv", new THREE.BufferAttribute(dequantised(mesh.uv), 2)); }
+    g.setIndex(new THREE.BufferAttribute(view(mesh.index), 1));
+    mesh.groups.forEach(function (group, k) { g.addGroup(group.start, group.count, k); });
+    g.computeBoundingSphere();
+    return g;
+  });
+  var materials = {};
+  function material(group, inst) {
+    var rgba = inst.colour || group.colour, tint = inst.tint;
+    var rgb = [rgba[0], rgba[1], rgba[2]];
+    if (tint) { rgb = rgb.map(function (c, i) { return (1 - tint[3]) * c + tint[3] * tint[i]; }); }
+    var image = group.image === undefined ? -1 : group.image;
+    var key = rgb.join() + "/" + rgba[3] + "/" + image;
+    if (!materials[key]) {
+      var m = new THREE.MeshPhongMaterial({color: new THREE.Color(rgb[0], rgb[1], rgb[2])});
+      if (image >= 0) { m.map = textures[image]; }
+      if (rgba[3] < 1) { m.transparent = true; m.opacity = rgba[3]; }
+      materials[key] = m;
+    }
+    return materials[key];
+  }
+  // Each instance hangs on its joint's node as a plain three.js mesh (no scene-tree node, so
+  // no control-panel entry of its own: the joint's "visible" box shows and hides it).
+  (scene.instances || []).forEach(function (inst) {
+    try {
+      var mesh = scene.meshes[inst.mesh];
+      var object = new THREE.Mesh(geometries[inst.mesh], mesh.groups.map(function (group) {
+        return material(group, inst);
+      }));
+      object.name = inst.path.split("/").pop();
+      object.matrix.fromArray(inst.matrix);
+      object.matrix.decompose(object.position, object.quaternion, object.scale);
+      object.castShadow = object.receiveShadow = true;
+      viewer.scene_tree.find(splitPath(inst.joint)).object.add(object);
+    } catch (err) {
+      status.errors.push(String(err));
+    }
+  });
+  status.marks.meshes = performance.now();
+  var motion = (scene.tracks || []).map(function (track) {
+    var times = new Float32Array(scene.frames);
+    for (var i = 0; i < times.length; i++) { times[i] = i; }
+    var quat = view(track.quaternion), q = new Float32Array(quat.length);
+    for (var k = 0; k < quat.length; k++) { q[k] = quat[k] / 32767; }
+    return {path: track.path, clip: {fps: scene.fps, name: "default", tracks: [
+      {name: ".position", type: "vector3", times: times, values: dequantised(track.position)},
+      {name: ".quaternion", type: "quaternion", times: times, values: q}]}};
+  });
+  var meshcatHandle = viewer.handle_command.bind(viewer);
+  viewer.handle_command = function (cmd) {
+    if (cmd.type === "set_animation" && motion.length) {
+      cmd.animations = motion.concat(cmd.animations || []);
+      motion = [];
+    }
+    meshcatHandle(cmd);
+  };
 
   // Apply every command now, in order, synchronously; the animation comes last.
   var lines = document.getElementById("mmctrl-commands").textContent.split("\n");
@@ -737,11 +931,18 @@ _LOADER_JS = r"""
     window.requestAnimationFrame(tick);
   })();
 
+  status.applied_ms = performance.now();
+  status.marks.applied = status.applied_ms;
+  try { viewer.render(); } catch (err) { status.errors.push(String(err)); }
+  status.first_frame_ms = performance.now();
   status.ready = true;
   window.__mmctrl_ready = true;
   document.body.setAttribute("data-mmctrl-ready", "1");
   document.body.setAttribute("data-mmctrl-applied", String(status.applied));
   document.body.setAttribute("data-mmctrl-errors", String(status.errors.length));
+  document.body.setAttribute("data-mmctrl-applied-ms", status.applied_ms.toFixed(0));
+  document.body.setAttribute("data-mmctrl-first-frame-ms", status.first_frame_ms.toFixed(0));
+  document.body.setAttribute("data-mmctrl-marks", JSON.stringify(status.marks));
 })();
 """
 
