@@ -247,7 +247,7 @@ def test_replay_file_is_self_contained_and_small(replay_file: Path, long_run):
     assert types[-1] == "set_animation" and types.count("set_animation") == 1
     created = [c["path"] for c in cmds if c["type"] == "set_object"]
     animated = [a["path"] for a in cmds[-1]["animations"]]
-    assert len(animated) >= 2  # the cart, the trail pieces
+    assert len(animated) >= 1  # the cart
     for path in animated:
         assert any(p == path or p.startswith(path + "/") for p in created), path
     # the robot moves by its joints: one track per joint carrying geometry (the planar root,
@@ -259,6 +259,12 @@ def test_replay_file_is_self_contained_and_small(replay_file: Path, long_run):
     assert len(paths) == 5 and set(paths) <= placed
     assert scene["frames"] == 601 and scene["fps"] == 30.0
     assert (scene["frames"] - 1) / scene["fps"] == pytest.approx(t[-1])
+    # the trail: one ribbon, drawn up to each frame (two triangles per segment driven)
+    (trail,) = scene["trails"]
+    assert trail["path"] in created and trail["type"] == "u4" and trail["count"] == 601
+    blob = base64.b64decode(scene["blob"])
+    counts = np.frombuffer(blob, "<u4", trail["count"], trail["offset"])
+    assert counts[0] == 0 and np.all(np.diff(counts.astype(int)) >= 0) and counts[-1] == 6 * 600
     for track in scene["tracks"]:
         assert track["position"]["type"] == "u2" and track["position"]["count"] == 601 * 3
         assert track["quaternion"]["type"] == "i2" and track["quaternion"]["count"] == 601 * 4

@@ -30,12 +30,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MESH_BLOB_FORMATS", "TEXTURE_MAX_PX", "MeshStore"]
+__all__ = ["MESH_BLOB_FORMATS", "TEXTURE_MAX_PX", "TRIANGLE_BUDGET", "MeshStore", "decimated"]
 
 #: Mesh formats read once and sent as binary (the others keep meshcat's own loaders).
 MESH_BLOB_FORMATS = (".stl", ".dae")
 #: [px] a texture larger than this on its longer side is scaled down to it.
 TEXTURE_MAX_PX = 512
+#: the most triangles a mesh file (a link's mesh) keeps in a replay; a larger one is
+#: simplified by vertex clustering (:func:`decimated`) to at most this many
+TRIANGLE_BUDGET = 3000
 _DATA_URI = re.compile(r"data:(image/[a-z]+);base64,(.*)", re.S)
 
 
@@ -160,6 +163,10 @@ class MeshStore:
             self.images.append(_texture_uri(uri))
         return self._image_ids[uri]
 
+    def add_array(self, values: np.ndarray) -> dict[str, Any]:
+        """Append ``values`` as they are (their dtype); its segment."""
+        return self._blob.add(np.asarray(values))
+
     def add_quantised(self, values: np.ndarray) -> dict[str, Any]:
         """Append ``values`` (n, k) as uint16 on their per-column range; its segment."""
         return _quantised(np.asarray(values, dtype=float), self._blob)
@@ -172,6 +179,50 @@ class MeshStore:
     def payload(self) -> dict[str, Any]:
         """What the page reads: the buffer (base64), the meshes and the images."""
         return {"blob": self._blob.base64(), "meshes": self.meshes, "images": self.images}
+
+
+def decimated(
+    vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray | None, budget: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """``(vertices, faces, uv)`` with at most ``budget`` triangles, by vertex clustering.
+
+    The vertices are snapped to a grid over the mesh's bounding box, the finest of 512, 362,
+    256, ... cells along its longest side that leaves at most ``budget`` triangles; each
+    cell's vertices become their mean (and their texture coordinates theirs: vertices whose
+    coordinates differ by more than a cell of the same grid in texture space stay apart, so
+    a texture seam stays a seam), triangles that collapse are dropped, and so are repeats.
+    A mesh within the budget is returned as it is.
+    """
+    if len(faces) <= budget:
+        return vertices, faces, uv
+    lo = vertices.min(axis=0)
+    extent = float(np.max(vertices.max(axis=0) - lo)) or 1.0
+    cells = 512.0
+    while True:
+        key = np.floor((vertices - lo) * (cells / extent)).astype(np.int64)
+        if uv is not None:
+            key = np.column_stack([key, np.floor(uv * cells).astype(np.int64)])
+        _, inverse = np.unique(key, axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        tri = inverse[faces]
+        tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])]
+        # the same three vertices twice (either winding, a fin where two faces met): once
+        _, first = np.unique(np.sort(tri, axis=1), axis=0, return_index=True)
+        tri = tri[np.sort(first)]
+        if len(tri) <= budget or cells <= 2.0:
+            break
+        cells /= np.sqrt(2.0)
+    count = int(inverse.max()) + 1
+    weight = np.bincount(inverse, minlength=count).astype(float)[:, None]
+
+    def mean(values: np.ndarray) -> np.ndarray:
+        out = np.zeros((count, values.shape[1]))
+        np.add.at(out, inverse, values)
+        return out / weight
+
+    used, tri = np.unique(tri, return_inverse=True)  # drop the clusters no triangle uses
+    new_uv = None if uv is None else mean(uv)[used]
+    return mean(vertices)[used], tri.reshape(-1, 3), new_uv
 
 
 def _read_parts(path: Path, roots: Any) -> list[tuple[Any, ...]]:
@@ -205,15 +256,18 @@ def _read_parts(path: Path, roots: Any) -> list[tuple[Any, ...]]:
         vertices = np.asarray(mesh.vertices, dtype=float)
         faces = np.asarray(mesh.faces, dtype=np.int64)
         colour, uv, texture = _material(mesh, images)
+        out.append([vertices, None, uv, faces, colour, texture])
+    total = sum(len(p[3]) for p in out)
+    for p in out:  # the budget shared by the parts, in proportion to their triangles
+        budget = max(12, int(TRIANGLE_BUDGET * len(p[3]) / max(total, 1)))
+        vertices, faces, uv = decimated(p[0], p[3], p[2], budget)
+        mesh = trimesh.Trimesh(vertices, faces, process=False)
         if uv is None:  # split vertices on sharp edges: flat faces stay flat
-            smooth = mesh.smooth_shaded
-            vertices = np.asarray(smooth.vertices, dtype=float)
-            faces = np.asarray(smooth.faces, dtype=np.int64)
-            normals = np.asarray(smooth.vertex_normals, dtype=float)
-        else:
-            normals = np.asarray(mesh.vertex_normals, dtype=float)
-        out.append((vertices, normals, uv, faces, colour, texture))
-    return out
+            mesh = mesh.smooth_shaded
+            vertices = np.asarray(mesh.vertices, dtype=float)
+            faces = np.asarray(mesh.faces, dtype=np.int64)
+        p[0], p[1], p[2], p[3] = vertices, np.asarray(mesh.vertex_normals, dtype=float), uv, faces
+    return [tuple(p) for p in out]
 
 
 def _material(mesh: Any, images: dict[str, str]) -> tuple[list[float], Any, str | None]:

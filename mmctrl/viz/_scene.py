@@ -142,9 +142,18 @@ def ribbon_geometry(xy: np.ndarray, width: float, z: float) -> Any | None:
     vertices[1::2, :2] = right
     vertices[:, 2] = z
     i = np.arange(n - 1)
-    faces = np.concatenate(
-        [np.stack([2 * i, 2 * i + 1, 2 * i + 2], 1), np.stack([2 * i + 1, 2 * i + 3, 2 * i + 2], 1)]
-    ).astype(np.uint32)
+    # segment by segment (two triangles each), so that the first k segments are a prefix
+    faces = (
+        np.stack(
+            [
+                np.stack([2 * i, 2 * i + 1, 2 * i + 2], 1),
+                np.stack([2 * i + 1, 2 * i + 3, 2 * i + 2], 1),
+            ],
+            axis=1,
+        )
+        .reshape(-1, 3)
+        .astype(np.uint32)
+    )
     return mg.TriangularMeshGeometry(vertices, faces)
 
 

@@ -58,7 +58,6 @@ __all__ = [
 ROOT = "mmctrl"
 REFERENCE_Z = 0.001
 TRAIL_Z = 0.002
-MAX_TRAIL_CHUNKS = 300
 #: Opacity of every robot after the first on one path (see :func:`build_replay`).
 SHARED_PATH_OPACITY = 0.55
 #: msgpack extension code that meshcat's viewer (msgpack-lite) decodes as a Float32Array.
@@ -197,8 +196,8 @@ def build_replay(
 
     ``scenes``: the robots and their logs; ``show_grid`` and ``show_axes``: meshcat's grid and
     axes; ``loop``: the animation repeats; ``camera``: ``(position, target)`` [m] (default:
-    framed on the motion); ``trail_chunk_s``: the reference trails are drawn in pieces of
-    this length [s].
+    framed on the motion); ``trail_chunk_s``: ignored (each trail is one ribbon the page
+    draws up to the frame shown; kept for callers that pass it).
     """
     from meshcat.animation import Animation, AnimationClip
 
@@ -223,6 +222,7 @@ def build_replay(
     store = MeshStore()
     instances: list[dict[str, Any]] = []
     tracks: list[dict[str, Any]] = []
+    trails: list[dict[str, Any]] = []
     legend: list[tuple[str, str]] = []
     slugs: set[str] = set()
     lo = np.full(2, np.inf)
@@ -284,7 +284,9 @@ def build_replay(
             pts = path_xy[idx]
             lo, hi = _grow(lo, hi, pts + offset[:2])
             if robot.show_trail and n_frames > 1:
-                _trail(rec, anim, f"{root}/overlays/trail", pts, trail_rgb, fps, trail_chunk_s)
+                trail = _trail(rec, f"{root}/overlays/trail", pts, trail_rgb, store)
+                if trail is not None:
+                    trails.append(trail)
         if robot.cart_xy is not None:
             cart = robot.cart_xy[idx]
             heading = robot.cart_heading[idx] if robot.cart_heading is not None else None
@@ -340,6 +342,7 @@ def build_replay(
             **store.payload(),
             "instances": instances,
             "tracks": tracks,
+            "trails": trails,
             "frames": n_frames,
             "fps": float(fps),
         },
@@ -375,7 +378,7 @@ def write_replay(
         show_grid, show_axes: meshcat's ground grid and world axes.
         controls_open: open meshcat's control panel (play / pause / reset / time scrubber).
         camera: ``(target, position)`` in the world frame; default frames every path.
-        trail_chunk_s: the trail grows in pieces of this duration.
+        trail_chunk_s: ignored (the trail grows frame by frame); kept for callers.
     """
     build = build_replay(
         scenes,
@@ -678,34 +681,18 @@ def _quat_to_matrix(xyzw: np.ndarray) -> np.ndarray:
 
 
 def _trail(
-    rec: CommandRecorder,
-    anim: Any,
-    root: str,
-    pts: np.ndarray,
-    rgb: Sequence[float],
-    fps: float,
-    chunk_s: float,
-) -> None:
-    """A trail of ribbon pieces, each made visible (animated ``visible``) once driven over."""
-    from meshcat.animation import AnimationClip, AnimationTrack
-
-    n = len(pts)
-    per_chunk = max(1, int(round(chunk_s * fps)), int(math.ceil((n - 1) / MAX_TRAIL_CHUNKS)))
-    last = n - 1
-    material = flat_material(rgb)
-    for k, a in enumerate(range(0, last, per_chunk)):
-        b = min(a + per_chunk, last)
-        geom = ribbon_geometry(pts[a : b + 1], 0.02, TRAIL_Z)
-        if geom is None:
-            continue
-        node = rec[f"{root}/{k}"]
-        node.set_object(geom, material)
-        node.set_property("visible", False)
-        keys = [0, b, last] if b < last else [0, b]
-        values = [False, True, True] if b < last else [False, True]
-        clip = AnimationClip(fps=fps)
-        clip.tracks["visible"] = AnimationTrack("visible", "bool", keys, values)
-        anim.clips[node.path] = clip
+    rec: CommandRecorder, root: str, pts: np.ndarray, rgb: Sequence[float], store: MeshStore
+) -> dict[str, Any] | None:
+    """The driven path ``pts`` (one point per frame) as one ribbon at ``root``, and for the
+    page the count of its indices to draw at each frame (it grows as the robot drives)."""
+    geom = ribbon_geometry(pts, 0.02, TRAIL_Z)
+    if geom is None:
+        return None
+    rec[root].set_object(geom, flat_material(rgb))
+    keep = np.ones(len(pts), dtype=bool)
+    keep[1:] = np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9  # as ribbon_geometry
+    counts = 6 * np.maximum(np.cumsum(keep) - 1, 0)  # two triangles per segment driven
+    return {"path": f"/meshcat/{root}", **store.add_array(counts.astype("<u4"))}
 
 
 def _script_safe(text: str) -> str:
@@ -837,6 +824,23 @@ _LOADER_JS = r"""
     }
   }
 
+  // The trails: each one ribbon, drawn up to the frame shown.
+  var trails = (scene.trails || []).map(function (trail) {
+    var node = viewer.scene_tree.find(splitPath(trail.path).concat(["<object>"]));
+    var geometry = node.object && node.object.geometry;
+    if (!geometry) { status.errors.push("no trail at " + trail.path); }
+    return {geometry: geometry, counts: view(trail)};
+  });
+  function showTrails(t) {
+    var k = Math.max(0, Math.round(t * (scene.fps || 0)));
+    trails.forEach(function (trail) {
+      if (trail.geometry && trail.counts.length) {
+        trail.geometry.setDrawRange(0, trail.counts[Math.min(k, trail.counts.length - 1)]);
+      }
+    });
+  }
+  showTrails(0);
+
   // Robots sharing a path: see-through, and pulled toward the camera so none z-fights.
   (config.layers || []).forEach(function (layer) {
     var node = viewer.scene_tree.find(layer.path);
@@ -927,13 +931,23 @@ _LOADER_JS = r"""
   });
   var shown = null;
   (function tick() {
-    if (animator.time !== shown) { shown = animator.time; showTime(shown); }
+    if (animator.time !== shown) {
+      shown = animator.time;
+      showTime(shown);
+      showTrails(shown);
+      viewer.set_dirty();
+    }
     window.requestAnimationFrame(tick);
   })();
 
   status.applied_ms = performance.now();
   status.marks.applied = status.applied_ms;
-  try { viewer.render(); } catch (err) { status.errors.push(String(err)); }
+  try {
+    viewer.render();
+    // wait for the drawing itself (WebGL runs behind the script): read one pixel back
+    var gl = viewer.renderer.getContext();
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
+  } catch (err) { status.errors.push(String(err)); }
   status.first_frame_ms = performance.now();
   status.ready = true;
   window.__mmctrl_ready = true;
