@@ -245,7 +245,7 @@ def _read_parts(path: Path, roots: Any) -> list[tuple[Any, ...]]:
     else:
         loaded = trimesh.load_scene(str(path), file_type="stl", process=False)
         images = {}
-    out = []
+    read: list[tuple[np.ndarray, np.ndarray, Any, list[float], str | None]] = []
     for name in loaded.graph.nodes_geometry:
         transform, geom_name = loaded.graph[name]
         mesh = loaded.geometry[geom_name]
@@ -253,21 +253,23 @@ def _read_parts(path: Path, roots: Any) -> list[tuple[Any, ...]]:
             continue
         mesh = mesh.copy()
         mesh.apply_transform(transform)
-        vertices = np.asarray(mesh.vertices, dtype=float)
-        faces = np.asarray(mesh.faces, dtype=np.int64)
         colour, uv, texture = _material(mesh, images)
-        out.append([vertices, None, uv, faces, colour, texture])
-    total = sum(len(p[3]) for p in out)
-    for p in out:  # the budget shared by the parts, in proportion to their triangles
-        budget = max(12, int(TRIANGLE_BUDGET * len(p[3]) / max(total, 1)))
-        vertices, faces, uv = decimated(p[0], p[3], p[2], budget)
-        mesh = trimesh.Trimesh(vertices, faces, process=False)
+        vertices = np.asarray(mesh.vertices, dtype=float)
+        read.append((vertices, np.asarray(mesh.faces, dtype=np.int64), uv, colour, texture))
+    total = sum(len(faces) for _, faces, _, _, _ in read)
+    out: list[tuple[Any, ...]] = []
+    for vertices, faces, uv, colour, texture in read:
+        # the budget shared by the parts, in proportion to their triangles
+        budget = max(12, int(TRIANGLE_BUDGET * len(faces) / max(total, 1)))
+        vertices, faces, uv = decimated(vertices, faces, uv, budget)
+        shape = trimesh.Trimesh(vertices, faces, process=False)
         if uv is None:  # split vertices on sharp edges: flat faces stay flat
-            mesh = mesh.smooth_shaded
-            vertices = np.asarray(mesh.vertices, dtype=float)
-            faces = np.asarray(mesh.faces, dtype=np.int64)
-        p[0], p[1], p[2], p[3] = vertices, np.asarray(mesh.vertex_normals, dtype=float), uv, faces
-    return [tuple(p) for p in out]
+            shape = shape.smooth_shaded
+            vertices = np.asarray(shape.vertices, dtype=float)
+            faces = np.asarray(shape.faces, dtype=np.int64)
+        normals = np.asarray(shape.vertex_normals, dtype=float)
+        out.append((vertices, normals, uv, faces, colour, texture))
+    return out
 
 
 def _material(mesh: Any, images: dict[str, str]) -> tuple[list[float], Any, str | None]:
