@@ -418,3 +418,45 @@ def test_a_chassis_on_the_ground_is_a_signal_not_a_tip_over(base_only: Robot) ->
         seen.add(plant.validity()["chassis_contact"])
     assert 1.0 in seen and plant.support_margin()[0] > 0.0
     assert plant.settings.tip_angle is None  # no angle criterion by default
+
+
+class _FrictionPower:
+    """MuJoCo's module with ``mj_step`` wrapped: the power [W] of the plant's Coulomb
+    forces (``qfrc . qvel``) at the end of each step they were held over."""
+
+    def __init__(self, plant: MujocoPlant) -> None:
+        self._plant, self._mj, self.power = plant, plant._mj, []
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._mj, name)
+
+    def mj_step(self, m: Any, d: Any, *steps: int) -> None:
+        held = self._plant._friction_qfrc.copy() if self._plant._coulomb else None
+        self._mj.mj_step(m, d, *steps)
+        if held is not None and any(self._plant._sliding):
+            self.power.append(float(held @ d.qvel))
+
+
+def test_coulomb_friction_never_does_positive_work_and_a_bouncing_base_stays_bounded(
+    robots: dict[str, Robot],
+) -> None:
+    """TIAGo's wheels driven by a +-20 N m square wave (three times their traction,
+    reversing every 10 ms, one wheel against the other half the time): they slide, stop,
+    reverse and bounce. A Coulomb force held over a step may stop a slip, never reverse it:
+    its power at each step's end is <= 0 (within 1 mW per newton of the weight, the
+    prediction's first-order error), and the state stays bounded. (Before the plant capped
+    the force, a landing wheel's impact load reversed the slip by 2 m/s in one step, +25 kW,
+    and the normal-force solve returned 2e8 N: the NN run of tiago-dual-realistic diverged
+    at t = 2.11 s.)"""
+    plant = _plant(robots["tiago_dual"])
+    _settle(plant, 0.1)
+    probe = _FrictionPower(plant)
+    plant._mj = probe
+    tau = np.zeros(plant.robot.n)
+    for tick in range(400):
+        sign = 1.0 if (tick // 10) % 2 else -1.0
+        tau[:2] = (20.0 * sign, 20.0 * sign * (1.0 if (tick // 20) % 2 else -1.0))
+        assert plant.advance(_held(plant, tau), 1e-3) == OK, plant.problem
+        assert np.max(np.abs(plant.state()[1])) < 100.0
+    assert len(probe.power) > 100  # the wheels slid
+    assert max(probe.power) <= 1e-3 * plant._weight, max(probe.power)

@@ -813,6 +813,7 @@ class MujocoPlant(EventSchedule):
         self._point3, self._force3, self._torque3 = np.zeros(3), np.zeros(3), np.zeros(3)
         #: the sliding wheels' Coulomb forces of the last step (generalized, MuJoCo's nv)
         self._friction_qfrc = np.zeros(m.nv)
+        self._jacp = np.zeros((3, m.nv))
         self._weight = float(np.sum(m.body_mass)) * float(np.linalg.norm(m.opt.gravity))
         self._q = np.zeros(robot.nq)
         self._theta = 0.0
@@ -1228,7 +1229,10 @@ class MujocoPlant(EventSchedule):
         TIAGo, whose friction below the centre of mass unloads the wheels faster than it
         loads them), until the normal forces change by at most :data:`COULOMB_TOLERANCE`
         of the weight (:data:`COULOMB_ITERATIONS` at most; a wheel cannot pull: ``N >=
-        0``). The forces are kept in :attr:`_friction_qfrc`."""
+        0``). Where Newton does not settle (a wheel landing or unloading within the step,
+        where it returned 2e8 N on TIAGo) ``N`` is the un-iterated one, the normal forces
+        under the state's own. The forces are then capped at what stops the slip within
+        the step (:meth:`_cap_coulomb`) and kept in :attr:`_friction_qfrc`."""
         mj, m, d = self._mj, self.model, self.data
         sliding = [k for k in range(2) if self._sliding[k]]
         if not sliding:
@@ -1245,6 +1249,7 @@ class MujocoPlant(EventSchedule):
 
         guess = np.array([self._normal_force(k) for k in sliding])
         value = normals_under(guess)
+        first = value.copy()
         jac = None
         for _ in range(COULOMB_ITERATIONS):
             if float(np.max(np.abs(value - guess))) <= tol:
@@ -1263,8 +1268,56 @@ class MujocoPlant(EventSchedule):
             except np.linalg.LinAlgError:  # pragma: no cover - a singular load transfer
                 guess = value
             value = normals_under(guess)
+        converged = float(np.max(np.abs(value - guess))) <= tol
+        if not converged or not np.all(np.isfinite(guess)):
+            # Newton did not settle (a wheel landing or unloading within the step): the
+            # normal forces under the state's own N, one fixed-point step, are what is known
+            guess = np.maximum(first, 0.0)
         self._coulomb_forces(guess)
+        self._cap_coulomb(held, sliding, guess)
         d.qfrc_applied[:] = held + self._friction_qfrc
+
+    def _slip_along(self, k: int, qvel: np.ndarray) -> float:
+        """Wheel ``k``'s slip [m/s] along :attr:`_slip_dir` at the generalized velocity
+        ``qvel`` (the contact point's Jacobian of the state; ``mj_forward`` done)."""
+        m, d = self.model, self.data
+        point = self._point3
+        point[:] = d.geom_xpos[self._wheel_geoms[k]]
+        point[2] -= self.robot.radius
+        self._mj.mj_jac(m, d, self._jacp, None, point, self._wheel_bodies[k])
+        v = self._jacp[:2] @ qvel
+        return float(v[0] * self._slip_dir[k, 0] + v[1] * self._slip_dir[k, 1])
+
+    def _cap_coulomb(self, held: np.ndarray, sliding: list[int], normals: np.ndarray) -> None:
+        """Scale the sliding wheels' Coulomb forces (:attr:`_friction_qfrc`) down to what
+        brings their slip to zero over one step and no further: a friction force held over
+        a step may stop the slip but never reverse it (an explicit Coulomb force past zero
+        slip does positive work, the stick-slip instability; a landing wheel's impact load
+        ``N`` of several times the weight would reverse the slip by metres per second in
+        one step). The slip at the step's end is predicted to first order, ``s + h J_p
+        qacc``, with and without the friction forces (``mj_forward`` each, the contacts'
+        response included); the slip is affine in each force's scale."""
+        m, d, mj = self.model, self.data, self._mj
+        h = float(m.opt.timestep)
+        parts = []
+        for i in range(len(sliding)):
+            self._coulomb_forces(np.where(np.arange(len(sliding)) == i, normals, 0.0))
+            parts.append(self._friction_qfrc.copy())
+        d.qfrc_applied[:] = held
+        mj.mj_forward(m, d)
+        free = [self._slip_along(k, d.qvel + h * d.qacc) for k in sliding]
+        scale = np.ones(len(sliding))
+        for _ in range(COULOMB_ITERATIONS):
+            d.qfrc_applied[:] = held + sum(c * q for c, q in zip(scale, parts))
+            mj.mj_forward(m, d)
+            end = [self._slip_along(k, d.qvel + h * d.qacc) for k in sliding]
+            if min(end) >= -STICK_SPEED * 1e-3:
+                break
+            for i, (s0, s1) in enumerate(zip(free, end)):
+                if s1 < 0.0:
+                    # s(c) = s0 + (s1 - s0) c / scale: zero at c = scale s0 / (s0 - s1)
+                    scale[i] = scale[i] * max(s0, 0.0) / (s0 - s1) if s0 > s1 else 0.0
+        self._friction_qfrc[:] = sum(c * q for c, q in zip(scale, parts))
 
     def _coulomb_forces(self, normals: np.ndarray) -> None:
         """:attr:`_friction_qfrc`: the generalized forces of ``-mu N s / |s|`` at the sliding
