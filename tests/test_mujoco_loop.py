@@ -502,3 +502,16 @@ def test_a_dask_sweep_on_the_mujoco_plant_equals_the_local_one(
     local, dask = rows("local"), rows("dask")
     assert len(local) == 4 and local == dask
     assert {r["status"] for r in local} == {"tipped"}
+
+
+def test_tiago_realistic_nn_on_mujoco_stays_bounded_through_its_wheels_bouncing() -> None:
+    """tiago-dual-realistic's NN on MuJoCo to 2.2 s: its saturated wheels bounce (a wheel
+    off the ground about half the time) and slide. Every torque within TIAGo's URDF limits,
+    the state stays bounded and the slip physical. (Before the plant capped a sliding
+    wheel's Coulomb force at what stops the slip within a step, a landing wheel's impact
+    load reversed its slip each step and the run diverged at t = 2.11 s, |eta| ~ 1e8.)"""
+    scenario = load_scenario("tiago-dual-realistic").with_value("plant.engine", "mujoco")
+    result = run_controller(scenario.with_value("duration", 2.2), "nn")
+    assert result.status == "ok", result.metrics["cause"]
+    assert result.metrics["max_slip"] < 2.0, result.metrics["max_slip"]
+    assert np.all(np.isfinite(result.log.eta)) and np.max(np.abs(result.log.eta)) < 50.0
