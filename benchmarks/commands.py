@@ -257,7 +257,7 @@ def print_table(data: dict[str, Any]) -> None:
             print(" | ".join(cells))
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--cases", nargs="+", default=["case-a", "case-b"])
     parser.add_argument("--commands", nargs="+", default=["run", "compare"],
@@ -267,7 +267,7 @@ def main() -> None:
     parser.add_argument("--studies", action="store_true", help="also compare --studies")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--child", help=argparse.SUPPRESS)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if args.child is not None:
         print(json.dumps(child(json.loads(args.child))))
         return

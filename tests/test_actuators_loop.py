@@ -88,7 +88,7 @@ def test_limits_none_is_bit_identical_to_no_plant_table(name: str) -> None:
     plain = _bare_run(_case_a(), name)
     none = run_controller(_case_a(), name)  # case-a says limits = "none"
     sensed = run_controller(_case_a(plant__sensors__seed=3), name)  # no noise: identity
-    assert _case_a().table["plant"] == {"actuators": {"limits": "none"}}
+    assert _case_a().table["plant"] == {"joint_ranges": "none", "actuators": {"limits": "none"}}
     for other in (none, sensed):
         assert other.log.tau_cmd is None
         for field in ("coords", "eta", "tau"):

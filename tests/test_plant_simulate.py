@@ -22,8 +22,10 @@ def _still(robot: Robot) -> Reference:
 
 
 def test_passive_motion_conserves_energy_and_respects_constraints(dual_arm: Robot) -> None:
-    """Frictionless, unforced, 10 s at 1 ms with RK4: energy drift < 1e-6 (relative)."""
-    plant = TruePlant(dual_arm)
+    """Frictionless, unforced, 10 s at 1 ms with RK4: energy drift < 1e-6 (relative)
+    without joint stops; with them (the default, damped one-sided springs) the arms reach
+    their stops and the energy never rises above its start (passivity)."""
+    plant = TruePlant(dual_arm, joint_ranges="none")
     coords0 = dual_arm.coordinates(
         (0.3, -0.2, 0.2), {"right_arm_joint1": 0.5, "left_arm_joint2": -0.3}
     )
@@ -34,6 +36,14 @@ def test_passive_motion_conserves_energy_and_respects_constraints(dual_arm: Robo
     energy = np.array([plant.energy(c, e) for c, e in zip(log.coords[::50], log.eta[::50])])
     drift = np.max(np.abs(energy - energy[0])) / abs(energy[0])
     assert drift < 1e-6, drift
+    stopped = TruePlant(dual_arm)
+    assert stopped.stops  # the dual-arm robot's joints have URDF ranges
+    held = simulate(
+        stopped, OpenLoop(ReducedDynamics(dual_arm)), _still(dual_arm), coords0, eta0, duration=10.0
+    )
+    held_energy = np.array([stopped.energy(c, e) for c, e in zip(held.coords, held.eta)])
+    assert held_energy.max() <= energy[0] * (1 + 1e-6), held_energy.max() / energy[0]
+    assert held_energy[-1] < energy[0] * (1 - 1e-3)  # the stops' damping took some
     # no side slip: P0 moves along its heading (finite differences of the logged poses)
     xy, th = log.coords[:, :2], log.coords[:, 2]
     step = np.diff(xy, axis=0)

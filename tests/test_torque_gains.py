@@ -70,7 +70,8 @@ def test_nn_with_per_coordinate_robust_gains_runs_the_same_on_every_path() -> No
 def test_inspect_prints_the_resolved_gains(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["inspect", "dual-arm", "--gains", "--json"]) == 0
     gains = json.loads(capsys.readouterr().out)["gains"]
-    assert set(gains) == {"ctc", "bsc", "nn", "smnn", "hsmnn"}
+    assert set(gains) == {"ctc", "bsc", "nn", "smnn", "hsmnn", "qp"}
+    assert gains["qp"]["Mbar_ii K4"] == gains["ctc"]["Mbar_ii K4"]  # the same default K4
     assert set(gains["bsc"]["K_b"]) == {
         "left_arm_joint1",
         "left_arm_joint2",

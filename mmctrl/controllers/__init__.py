@@ -128,10 +128,11 @@ def torque_unit_gains(
 
     BSC's ``K4`` (v, omega) and ``K_b`` (arm joints) and NN's ``K4`` and ``K_Z`` are
     resolved per coordinate from the nominal inertia and capped by the effort limits
-    (:func:`~.tracking.torque_gains`). CTC, SMNN and HSMNN write their laws in acceleration
-    units times the nominal ``Mbar0(q)``: their gains (CTC's ``K4``, HSMNN's ``k_v``, SMNN's
-    and HSMNN's switching bound ``psi_max``) are listed as ``Mbar_ii`` times the gain, the
-    torque gain (or bound, N m) at the neutral configuration.
+    (:func:`~.tracking.torque_gains`). CTC, QP, SMNN and HSMNN write their laws in
+    acceleration units times the nominal ``Mbar0(q)``: their gains (CTC's and QP's ``K4``,
+    HSMNN's ``k_v``, SMNN's and HSMNN's switching bound ``psi_max``) are listed as
+    ``Mbar_ii`` times the gain, the torque gain (or bound, N m) at the neutral
+    configuration.
     """
     robot = nominal.robot
     eta, arms = robot.eta_names, robot.arm_joints
@@ -154,7 +155,7 @@ def torque_unit_gains(
         elif name == "nn":
             table["K4"] = pairs(eta, params.K4)
             table["K_Z"] = pairs(eta, params.K_Z)
-        elif name == "ctc":
+        elif name in ("ctc", "qp"):  # both write K4 as an acceleration rate
             table["Mbar_ii K4"] = pairs(eta, inertia * np.asarray(params.K4))
         else:
             controller: Any = cls(nominal, params, path="numpy")

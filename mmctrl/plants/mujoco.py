@@ -361,7 +361,8 @@ def contact_stiffness(
     wheels. Each within :data:`mmctrl._ranges.CONTACT_STIFFNESS`, the stiffest at most
     :data:`mmctrl._ranges.CONTACT_RATIO` times the softest (the default 1 counted: the
     chassis's and any contact not named); a support given both ways, or a name that is not
-    a contact, is a one-line :class:`ParameterError`."""
+    a contact, is a one-line :class:`ParameterError`. ``robot_name``: the robot the
+    errors name."""
     out = {name: 1.0 for name in names}
     supports = [n for n in names if n.startswith("support_")]
     given: dict[str, tuple[str, Any]] = {}
@@ -401,7 +402,7 @@ def contact_stiffness(
 def contact_names(robot: Robot, declared: Sequence[Sequence[float]] | None = None) -> list[str]:
     """The names of the plant's wheel and support contacts, in its order (``wheel_right``,
     ``wheel_left``, ``support_0``, ...: :func:`support_points` with ``declared``), without
-    building the model."""
+    building the model. ``robot``: the robot; ``declared``: ``[robot] supports``."""
     count = len(support_points(robot, declared))
     return ["wheel_right", "wheel_left", *(f"support_{k}" for k in range(count))]
 
