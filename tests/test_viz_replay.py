@@ -434,3 +434,99 @@ def test_robots_on_one_path_are_layered_not_z_fighting(robot, tmp_path: Path):
     assert blended.sum() > 500
     assert red.sum() < 60, "the first robot shows through the second in stripes"
     assert magenta.sum() < 0.2 * blended.sum()
+
+
+# -- a primitive-geometry robot (boxes, cylinders, spheres: meshcat's own objects) ----------
+
+
+@pytest.fixture(scope="module")
+def dual_arm_run():
+    """The bundled dual-arm robot (urdf/, primitives only) for 3 s at 100 Hz: the base drives
+    0.5 m/s along x, the arms swing, and a reference cart runs ahead (its clip, recorded as
+    meshcat commands, lasts the whole run)."""
+    from mmctrl.model.robot import load_robot
+
+    robot = load_robot("dual-arm")
+    model = robot.model
+    t = np.linspace(0.0, 3.0, 301)
+    q = np.tile(pin.neutral(model), (t.size, 1))
+    q[:, 0], q[:, 1] = 0.5 * t, 0.1 * t
+    for name in ("left_arm_joint1", "right_arm_joint2"):
+        q[:, model.idx_qs[model.getJointId(name)]] = 0.6 * np.sin(2.0 * t)
+    cart = np.column_stack([0.5 * t + 0.2, 0.1 * t])
+    return robot, t, q, cart
+
+
+def _dual_arm_replays(dual_arm_run) -> list[ReplayRobot]:
+    robot, t, q, cart = dual_arm_run
+    return [
+        ReplayRobot(
+            "probe", robot.model, robot.visual_model, t, q, colour=PROBE_RGB, tint=1.0,
+            reference_xy=cart, cart_xy=cart,
+        )
+    ]  # fmt: skip
+
+
+def test_primitive_robot_geometry_hangs_on_animated_nodes(dual_arm_run):
+    """Every geometry of a primitive robot (meshcat objects, not stored meshes) lies below a
+    node one of the robot's motion tracks animates."""
+    import umsgpack
+
+    build = build_replay(_dual_arm_replays(dual_arm_run), fps=30.0)
+    animated = [tr["path"] for tr in build.scene["tracks"]]
+    assert len(set(animated)) == len(animated)
+    objects = [
+        c["path"]
+        for c in (umsgpack.unpackb(b) for b in build.recorder.packed())
+        if c.get("type") == "set_object" and "/visuals/" in c.get("path", "")
+    ]
+    robot = dual_arm_run[0]
+    assert len(objects) == len(robot.visual_model.geometryObjects)  # no stored meshes here
+    for path in objects + [inst["path"] for inst in build.scene["instances"]]:
+        assert any(path.startswith(node + "/") for node in animated), path
+    for track in build.scene["tracks"]:
+        assert track["position"]["count"] == 3 * build.n_frames
+        assert track["quaternion"]["count"] == 4 * build.n_frames
+
+
+_PROBE_JS = """<script>(function () {
+  var a = window.viewer.animator;
+  var out = a.actions.map(function (x) {
+    return {name: x.getRoot().name, duration: x._clip.duration, time: x.time,
+            position: x.getRoot().position.toArray()};
+  });
+  document.body.setAttribute("data-probe", JSON.stringify({duration: a.duration, actions: out}));
+})();</script></body>"""
+
+
+def test_primitive_robot_replay_moves_through_the_run(dual_arm_run, tmp_path: Path):
+    """In Chromium the robot's animation lasts the whole run (each motion clip as long as the
+    replay), its base is where the log puts it mid-run, and it is elsewhere at 1 s and 2 s.
+
+    (Motion clips once lasted 1 / fps of the run: the robot then stood at its last pose.)"""
+    import html
+    import json
+
+    _, t, q, _ = dual_arm_run
+    out = write_replay(tmp_path / "dual-arm.html", _dual_arm_replays(dual_arm_run), fps=30.0)
+    probe = tmp_path / "probe.html"
+    probe.write_text(out.read_text(encoding="utf-8").replace("</body>", _PROBE_JS))
+    dom = run_chromium(f"{probe.as_uri()}#t=1.5", ["--dump-dom"], extra=OFFLINE_FLAGS).stdout
+    found = re.search(r'data-probe="([^"]*)"', dom)
+    assert found, "the probe script did not run"
+    state = json.loads(html.unescape(found.group(1)))
+    assert state["duration"] == pytest.approx(3.0, abs=1e-3)
+    assert len(state["actions"]) >= 7  # six moving joints, the root, the cart
+    for action in state["actions"]:
+        assert action["duration"] == pytest.approx(3.0, abs=1e-3), action
+        assert action["time"] == pytest.approx(1.5, abs=1e-3), action
+    (root,) = [a for a in state["actions"] if a["name"] == "root_joint"]
+    k = int(np.argmin(np.abs(t - 1.5)))
+    assert root["position"][:2] == pytest.approx(q[k, :2], abs=1e-3)
+
+    early = red_mask(screenshot(f"{out.as_uri()}#t=1", tmp_path / "t1.png", extra=OFFLINE_FLAGS))
+    late = red_mask(screenshot(f"{out.as_uri()}#t=2", tmp_path / "t2.png", extra=OFFLINE_FLAGS))
+    assert early.sum() > 400 and late.sum() > 400, (early.sum(), late.sum())
+    shift = float(np.linalg.norm(centroid(early) - centroid(late)))
+    print(f"\ndual-arm robot centroid moved {shift:.0f} px from t=1 to t=2")
+    assert shift > 20.0

@@ -813,14 +813,21 @@ _LOADER_JS = r"""
     }
   });
   status.marks.meshes = performance.now();
-  var motion = (scene.tracks || []).map(function (track) {
+  // The key times (frame numbers): one array per track. three.js keeps a Float32Array it is
+  // given and scales it in place by 1 / fps, so two tracks sharing one would be scaled twice
+  // (the motion over in 1 / fps of its time, the robot then still at its last pose).
+  function frameTimes() {
     var times = new Float32Array(scene.frames);
     for (var i = 0; i < times.length; i++) { times[i] = i; }
+    return times;
+  }
+  var motion = (scene.tracks || []).map(function (track) {
     var quat = view(track.quaternion), q = new Float32Array(quat.length);
     for (var k = 0; k < quat.length; k++) { q[k] = quat[k] / 32767; }
     return {path: track.path, clip: {fps: scene.fps, name: "default", tracks: [
-      {name: ".position", type: "vector3", times: times, values: dequantised(track.position)},
-      {name: ".quaternion", type: "quaternion", times: times, values: q}]}};
+      {name: ".position", type: "vector3", times: frameTimes(),
+       values: dequantised(track.position)},
+      {name: ".quaternion", type: "quaternion", times: frameTimes(), values: q}]}};
   });
   var meshcatHandle = viewer.handle_command.bind(viewer);
   viewer.handle_command = function (cmd) {
