@@ -1,6 +1,7 @@
 """Default gains in torque units resolved per coordinate (issue 24): from the nominal
-inertia and capped by the effort limits (BSC's K4 and K_b, NN's K4 and K_Z), printed by
-``mmctrl inspect --gains``; without limits they are the inertia-scaled defaults exactly."""
+inertia and capped by the effort limits (BSC's K4 and K_b, NN's K4), NN's robust gain K_Z
+one number capped by the effort limits, printed by ``mmctrl inspect --gains``; without
+limits they are the inertia-scaled defaults (K_Z: 0.1) exactly."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import pytest
 
 from mmctrl.cli import main
 from mmctrl.controllers import BSCParams, NNParams, torque_unit_gains
-from mmctrl.controllers.nn import ROBUST_RATE
+from mmctrl.controllers.nn import ROBUST_GAIN
 from mmctrl.controllers.saturation import reachable
 from mmctrl.controllers.tracking import FULL_EFFORT_ERROR, neutral_inertia, torque_gains
 from mmctrl.model.dynamics import ReducedDynamics
@@ -34,7 +35,7 @@ def test_without_limits_the_gains_are_the_inertia_scaled_ones(nominal: ReducedDy
     assert bsc.K_b == tuple(20.0 * inertia[2:])  # what K_b was before the effort cap
     nn = NNParams().resolved(nominal)
     assert tuple(20.0 * inertia) == nn.K4
-    assert tuple(ROBUST_RATE * inertia) == nn.K_Z
+    assert (ROBUST_GAIN,) * nominal.n == nn.K_Z  # the robust gain is not inertia-scaled
 
 
 def test_effort_limits_cap_each_coordinate(nominal: ReducedDynamics) -> None:
@@ -47,7 +48,10 @@ def test_effort_limits_cap_each_coordinate(nominal: ReducedDynamics) -> None:
     assert bsc.K4[0] < 20.0 * inertia[0]  # the wheels' 20 N m cap the base's gain
     assert bsc.K_b[1] == pytest.approx(2.0)  # the 2 N m elbow: 2 N m at 1 rad/s
     nn = NNParams(effort_limit=SMALL).resolved(nominal)
-    np.testing.assert_allclose(nn.K_Z, np.minimum(ROBUST_RATE * inertia, g / 10.0), rtol=1e-15)
+    np.testing.assert_allclose(nn.K_Z, np.minimum(ROBUST_GAIN, g / 10.0), rtol=1e-15)
+    tiny = [*SMALL[:3], 0.5, *SMALL[4:]]  # a 0.5 N m elbow: 0.05 at Z_M = 10, 1 rad/s
+    capped = NNParams(effort_limit=tiny).resolved(nominal).K_Z
+    assert capped[3] == pytest.approx(0.05) and capped[2] == ROBUST_GAIN
     # an explicit gain is kept as given
     assert BSCParams(effort_limit=SMALL, K_b=20.0).resolved(nominal).K_b == 20.0
 
@@ -59,12 +63,14 @@ def test_nn_with_per_coordinate_robust_gains_runs_the_same_on_every_path() -> No
     from cases import case_a
 
     case = case_a(duration=0.05)
-    logs = {p: case.run("nn", path=p, effort_limit=SMALL) for p in ("compiled", "interpreted")}
+    K_Z = (0.1, 0.05, 0.02, 0.01, 0.2, 0.004)  # one per coordinate, each its own
+    logs = {
+        p: case.run("nn", path=p, effort_limit=SMALL, K_Z=K_Z) for p in ("compiled", "interpreted")
+    }
     np.testing.assert_array_equal(logs["compiled"].tau, logs["interpreted"].tau)
-    spec = case.run("nn", path="numpy", effort_limit=SMALL)
+    spec = case.run("nn", path="numpy", effort_limit=SMALL, K_Z=K_Z)
     np.testing.assert_allclose(logs["compiled"].tau, spec.tau, rtol=1e-9, atol=1e-9)
-    gains = case.controller("nn", effort_limit=SMALL).K_Z
-    assert len(set(gains.tolist())) > 1  # one per coordinate
+    assert case.controller("nn", effort_limit=SMALL, K_Z=K_Z).K_Z.tolist() == list(K_Z)
 
 
 def test_inspect_prints_the_resolved_gains(capsys: pytest.CaptureFixture[str]) -> None:

@@ -156,12 +156,13 @@ def torque_unit_gains(
             table["K_Z"] = pairs(eta, params.K_Z)
         elif name == "ctc":
             table["Mbar_ii K4"] = pairs(eta, inertia * np.asarray(params.K4))
-        else:
+        elif name in ("smnn", "hsmnn"):
             controller: Any = cls(nominal, params, path="numpy")
             if name == "hsmnn":
                 table["Mbar_ii k_v"] = pairs(eta, inertia * np.asarray(params.k_v))
             table["Mbar_ii psi_max"] = pairs(eta, inertia * controller.psi_max)
-        out[name] = table
+        if table:  # qp: a whole-body QP over accelerations, no velocity-error gain
+            out[name] = table
     return out
 
 

@@ -23,12 +23,15 @@ they are functions of ``V_c`` already), so the input stays Fierro-Lewis's.
 Defaults (ours; docs/model.md section 7.2 says why 10 hidden, F = G = 10 and K4 = 10 in
 force units were too slow): kappa = 0.1, Z_M = 10, F = 300, G = 100; ``K4`` =
 10 s^-1 (base-only) or 20 s^-1 (with arms) times the diagonal of the nominal ``Mbar`` at
-the neutral pose, ``K_Z`` per coordinate 0.01 s^-1 times the same diagonal (0.1 on Case
-B's v, where it was one number, 0.1, for every coordinate: 2 N m s/rad of robust gain on
-a 0.01 kg m^2 head joint is a 200 1/s loop, nothing on a 100 kg base; case-b keeps
-``K_Z = 0.1`` explicitly), both capped by the effort limits (a 1 m/s or 1 rad/s error,
-times ``Z_M`` for ``K_Z``, asks at most a coordinate's effort:
-:func:`~.tracking.torque_gains`); 10 hidden neurons base-only, 80 with arms. Why: ``K4 e_c`` is a
+the neutral pose, capped by the effort limits (a 1 m/s or 1 rad/s error asks at most a
+coordinate's effort: :func:`~.tracking.torque_gains`); ``K_Z`` 0.1 on every coordinate,
+capped likewise with the error times ``Z_M`` (:func:`~.tracking.effort_cap`: 0.032 on a
+0.32 N m head joint). ``K_Z`` is not inertia-scaled: the robust term bounds the network's
+approximation and weight errors, forces of the size of what the network learns (gravity,
+a payload), not of a coordinate's inertia; 0.01/s times ``Mbar_ii`` left the Fetch-like
+arm's joints a robust gain of 1e-5 to 0.05 (tests/test_untuned_robots.py: NN 3.6 m off on
+the reduced plant, diverged on MuJoCo; 0.32 m and 0.24 m with these defaults). 10 hidden
+neurons base-only, 80 with arms. Why: ``K4 e_c`` is a
 generalized force, so K4 = 10 on the 52 kg dual-arm platform is a 0.2 rad/s velocity loop,
 far slower than the kinematic loop, and the run oscillates (Case B) or never settles (Case
 A). Near the equilibrium the weight update acts as an integrator of gain ``~F |sigma|^2``,
@@ -68,15 +71,23 @@ from . import saturation as sat
 from ._params import gain, integer, number
 from .base import Measurement
 from .kinematic import KinematicOutput
-from .tracking import TrackingController, TrackingParams, Vec, frobenius, is_case_a, torque_gains
+from .tracking import (
+    TrackingController,
+    TrackingParams,
+    Vec,
+    effort_cap,
+    frobenius,
+    is_case_a,
+    torque_gains,
+)
 
 _crba = pin.crba
 
-__all__ = ["NN", "NNParams", "ROBUST_RATE", "logistic"]
+__all__ = ["NN", "NNParams", "ROBUST_GAIN", "logistic"]
 
-#: [1/s] NN's default robust-term gain ``K_Z`` per unit of the nominal inertia (ours: 0.1
-#: on Case B's 10 kg v coordinate, the value it had as one number)
-ROBUST_RATE = 0.01
+#: NN's default robust-term gain ``K_Z`` per coordinate before the effort cap (ours: the
+#: one number it was for every coordinate; not inertia-scaled, module docstring)
+ROBUST_GAIN = 0.1
 
 
 def logistic(h: np.ndarray) -> np.ndarray:
@@ -95,9 +106,9 @@ class NNParams(sat.SaturationParams, TrackingParams):
     ``None`` fields take robot-dependent defaults (ours): ``hidden`` 80 neurons with
     arms (Case A), 10 base-only (Case B); ``K4`` = 20 s^-1 (Case A) or 10 s^-1 (Case B)
     times the diagonal of the nominal ``Mbar`` at the neutral configuration (Case B:
-    (100, 50)), capped by the effort limits; ``K_Z`` 0.01 s^-1 times that diagonal, capped
-    likewise (module docstring). ``n_inputs`` / ``n_outputs`` may be given to assert the
-    network size; they must be ``3 n + 1`` and ``n`` for the robot.
+    (100, 50)), capped by the effort limits; ``K_Z`` 0.1 per coordinate, capped likewise
+    with the error times ``Z_M`` (module docstring). ``n_inputs`` / ``n_outputs`` may be
+    given to assert the network size; they must be ``3 n + 1`` and ``n`` for the robot.
     """
 
     hidden: int | None = integer(None, high="MAX_HIDDEN", optional=True)
@@ -125,7 +136,9 @@ class NNParams(sat.SaturationParams, TrackingParams):
             "K4": tuple(float(x) for x in torque_gains(nominal, rate, self.effort_limit)),
             "K_Z": tuple(
                 float(x)
-                for x in torque_gains(nominal, ROBUST_RATE, self.effort_limit, scale=self.Z_M)
+                for x in np.minimum(
+                    ROBUST_GAIN, effort_cap(nominal, self.effort_limit, scale=self.Z_M)
+                )
             ),
         }
 

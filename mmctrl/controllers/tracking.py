@@ -84,6 +84,7 @@ __all__ = [
     "TrackingController",
     "TrackingParams",
     "block_mask",
+    "effort_cap",
     "frobenius",
     "is_case_a",
     "neutral_inertia",
@@ -198,13 +199,21 @@ def torque_gains(
     Without limits ``g`` is infinite and ``K_i = rate Mbar_ii`` exactly.
     """
     inertia = rate * neutral_inertia(nominal)
+    return np.asarray(np.minimum(inertia, effort_cap(nominal, effort_limit, scale)))
+
+
+def effort_cap(
+    nominal: ReducedDynamics, effort_limit: Sequence[float | None] | None, scale: float = 1.0
+) -> np.ndarray:
+    """The largest gain per reduced coordinate whose velocity error :data:`FULL_EFFORT_ERROR`
+    times ``scale`` asks no more than ``g_i = (|Bbar| E)_i`` (:func:`torque_gains`);
+    infinite without limits."""
     effort = effort_vector(
         None if effort_limit is None else tuple(effort_limit),
         nominal.n,
         f"actuator of {nominal.robot.name}",
     )
-    cap = reachable(nominal.Bbar, effort) / (scale * FULL_EFFORT_ERROR)
-    return np.asarray(np.minimum(inertia, cap))
+    return np.asarray(reachable(nominal.Bbar, effort) / (scale * FULL_EFFORT_ERROR))
 
 
 def neutral_inertia(nominal: ReducedDynamics) -> np.ndarray:
