@@ -60,7 +60,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -81,6 +81,7 @@ __all__ = [
     "CONSTRAINTS",
     "QP",
     "QPParams",
+    "QPProblem",
     "QPSolveError",
     "RELAXATION_ORDER",
     "dynamics_equality",
@@ -338,6 +339,18 @@ class _Frame:
     moves: np.ndarray  # (n,) bool: the coordinates the task may move
 
 
+class QPProblem(NamedTuple):
+    """One tick's QP: ``min x^T H x / 2 + g^T x`` s.t. ``A x = b``, ``l <= C x <= u``."""
+
+    H: np.ndarray
+    g: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    C: np.ndarray
+    l: np.ndarray
+    u: np.ndarray
+
+
 class QP(TrackingController, name="qp", params=QPParams):
     """Whole-body QP: accelerations and torques under the dynamics and every limit.
 
@@ -446,7 +459,7 @@ class QP(TrackingController, name="qp", params=QPParams):
         if dt is not None and dt > 0:
             self._dt = dt
         H, g, A, b, C, l, u = self.problem(state, ref, kin)
-        x, level, iters = self.solve(H, g, A, b, C, l, u)
+        x, level, iters = self.solve(QPProblem(H, g, A, b, C, l, u))
         n = self.n
         if level:
             self.relaxed_ticks += 1
@@ -630,26 +643,17 @@ class QP(TrackingController, name="qp", params=QPParams):
         return float(np.min(offsets - normals @ np.array([px, py])))
 
     # ------------------------------------------------------------ the solver
-    def solve(
-        self,
-        H: np.ndarray,
-        g: np.ndarray,
-        A: np.ndarray,
-        b: np.ndarray,
-        C: np.ndarray,
-        l: np.ndarray,
-        u: np.ndarray,
-    ) -> tuple[np.ndarray, int, int]:
-        """The solution ``x = (etadot, tau)`` of ``min x^T H x / 2 + g^T x`` s.t. ``A x = b``,
-        ``l <= C x <= u``, the number of constraint groups relaxed (0: none) and proxsuite's
-        iterations; raises :class:`QPSolveError` when even every relaxation fails."""
+    def solve(self, problem: QPProblem) -> tuple[np.ndarray, int, int]:
+        """The solution ``x = (etadot, tau)`` of ``problem`` (:class:`QPProblem`), the number
+        of constraint groups relaxed (0: none) and proxsuite's iterations; raises
+        :class:`QPSolveError` when even every relaxation fails."""
         relaxable = [c for c in RELAXATION_ORDER if self._rows[c].stop > self._rows[c].start]
         status = None
         for level in range(len(relaxable) + 1):
             soft = np.zeros(self._n_in, dtype=bool)
             for name in relaxable[:level]:
                 soft[self._rows[name]] = True
-            x, status, iters = self._solve_level(level, soft, H, g, A, b, C, l, u)
+            x, status, iters = self._solve_level(level, soft, problem)
             if status is not None:
                 return x[: 2 * self.n], level, iters
         raise QPSolveError(
@@ -658,18 +662,11 @@ class QP(TrackingController, name="qp", params=QPParams):
         )
 
     def _solve_level(
-        self,
-        level: int,
-        soft: np.ndarray,
-        H: np.ndarray,
-        g: np.ndarray,
-        A: np.ndarray,
-        b: np.ndarray,
-        C: np.ndarray,
-        l: np.ndarray,
-        u: np.ndarray,
+        self, level: int, soft: np.ndarray, problem: QPProblem
     ) -> tuple[np.ndarray, Any, int]:
         from proxsuite import proxqp
+
+        H, g, A, b, C, l, u = problem
 
         p = self.params
         k = int(np.count_nonzero(soft))
