@@ -257,7 +257,7 @@ def print_table(data: dict[str, Any]) -> None:
             print(" | ".join(cells))
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--cases", nargs="+", default=["case-a", "case-b"])
     parser.add_argument("--commands", nargs="+", default=["run", "compare"],
@@ -270,13 +270,14 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.child is not None:
         print(json.dumps(child(json.loads(args.child))))
-        return
+        return 0
     data = run_all(args)
     if args.json:
         print(json.dumps(data))
     else:
         print_table(data)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

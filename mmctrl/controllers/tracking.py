@@ -207,7 +207,8 @@ def effort_cap(
 ) -> np.ndarray:
     """The largest gain per reduced coordinate whose velocity error :data:`FULL_EFFORT_ERROR`
     times ``scale`` asks no more than ``g_i = (|Bbar| E)_i`` (:func:`torque_gains`);
-    infinite without limits."""
+    infinite without limits. ``nominal``: the nominal reduced model; ``effort_limit``: one
+    effort limit per actuator (None entries or None: unlimited)."""
     effort = effort_vector(
         None if effort_limit is None else tuple(effort_limit),
         nominal.n,
