@@ -95,8 +95,10 @@ def test_sigkill_during_compare_leaves_no_report_older_than_the_metrics(
     metrics = _mtime(out / "metrics.json")
     for name in names:
         t = _mtime(out / name)
-        if t is not None:  # a report or replay left must be this run's, not the old one
-            assert metrics is not None and t >= metrics > first["metrics.json"], name
+        if t is not None:  # no report or replay left is older than the metrics it goes with
+            assert metrics is not None and t >= metrics, name
+            if t != first[name]:  # a new one: written after this run's new metrics
+                assert metrics > first["metrics.json"], name
     if metrics is None or metrics == first["metrics.json"]:
         assert all(_mtime(out / n) in (None, first[n]) for n in names)
     # the next command into the folder works (the killed run's files are mmctrl's) and
