@@ -111,6 +111,20 @@ def test_with_value_addresses_nested_keys() -> None:
         base.with_value("initial.pose.7", 1.0)
 
 
+def test_a_gain_of_an_unlisted_builtin_controller_can_be_set() -> None:
+    """``--set controllers.qp.K4=40`` on case-b (which lists ctc, nn, smnn, hsmnn): the table
+    is made, as ``tune --controllers qp`` and ``sweep`` need; a name that is no controller is
+    one line naming the built-ins."""
+    base = load_scenario("case-b")
+    assert "qp" not in base.controller_names
+    changed = base.with_value("controllers.qp.K4", 40.0, origin="--set controllers.qp.K4=40")
+    assert changed.value("controllers.qp.K4") == 40.0 and "qp" in changed.controller_names
+    assert changed.controller_params("qp") == {"K4": 40.0}
+    assert base.controller_params("qp") == {}  # the original is left as it was
+    with pytest.raises(ScenarioError, match=r"'qpx' is no controller .*did you mean 'qp'"):
+        base.with_value("controllers.qpx.K4", 40.0)
+
+
 def test_runs_are_deterministic() -> None:
     scenario = load_scenario("case-b").with_value("duration", 1.5)
     one = run_scenario(scenario, ["hsmnn", "nn"])

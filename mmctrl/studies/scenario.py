@@ -657,6 +657,19 @@ class Scenario:
             table.setdefault("limits", {})  # --set limits.memory=... needs no [limits] table
         if parts[0] == "plant" and len(parts) == 2 and parts[1] in ("engine", "joint_ranges"):
             table.setdefault("plant", {})  # --plant mujoco needs no [plant] table
+        if parts[0] == "controllers" and len(parts) >= 3:
+            from ..controllers import CONTROLLERS
+
+            listed = table.setdefault("controllers", {})
+            if isinstance(listed, dict) and parts[1] in CONTROLLERS:
+                listed.setdefault(parts[1], {})  # a built-in's gain needs no table of its own
+            elif isinstance(listed, dict) and parts[1] not in listed:
+                names = list(dict.fromkeys([*CONTROLLERS, *listed]))
+                raise ScenarioError(
+                    f"{origin or self.source}: {key}: {parts[1]!r} is no controller (built in: "
+                    f"{', '.join(CONTROLLERS)}; this scenario's: {', '.join(listed) or 'none'})"
+                    f"{did_you_mean(parts[1].lower(), names)}"
+                )
         tables = ("actuators", "sensors", "mujoco")
         if parts[0] == "plant" and len(parts) >= 3 and parts[1] in tables:
             plant = table.setdefault("plant", {})  # nor --set plant.sensors.seed=1 a table
