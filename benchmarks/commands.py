@@ -10,21 +10,31 @@ process times, exclusively (an inner phase is not billed to the one that called 
 * ``import``: ``import mmctrl.cli`` (Pinocchio, numpy, the command line) and numba;
 * ``build``: the robot, reference and initial state (``assembly.build``) and each
   controller's parts (``assembly.assemble``: nominal model, controller, plant);
-* ``simulation``: the closed loops (``mmctrl.sim.simulate.simulate``), the kernels'
-  loading from numba's cache included;
+* ``kernels``: numba's dispatchers loading the compiled kernels from its cache (or
+  compiling them, on a cold cache), numba's target context and its registries included;
+* ``simulation``: the closed loops (``mmctrl.sim.simulate.simulate``) without the kernels'
+  loading;
 * ``studies``: the report's ``[[report.study]]`` runs (``compare --studies`` only);
 * ``figures``: the PNG figures, the matplotlib import included;
 * ``writing``: the logs, CSVs, ``metrics.json`` and the report (``write_results`` and
   ``write_report`` without their figures);
 * ``other``: the rest (argument parsing, checks, the output folder's lock and manifest).
 
-Each phase's CPU seconds of the child process are reported too (``PHASE_cpu``, ``cpu``:
-their sum without the startup; less sensitive to other processes on the cores). The ratios
-use baselines measured in the same parent process: ``figures_ratio``, a
-command's median wall time with figures over the same command's with ``--no-figures``
-(issue 27: ``run`` within 1.5); ``overhead_s``, the wall time beyond the simulation
-(``compare --no-figures``: within 2 s on a quiet machine); ``figures_ratio_cpu``, the same
-ratio in the child's CPU seconds.
+Each phase's CPU seconds of the child process are reported too (``PHASE_cpu``; less
+sensitive to other processes on the cores): ``cpu`` is the whole child process's CPU
+(``getrusage`` of the parent's children: the interpreter's start and exit included),
+``startup_cpu`` what of it no other phase took. The ratios use baselines measured in the
+same parent process: ``figures_ratio``, a command's median wall time with figures over the
+same command's with ``--no-figures`` (issue 27: ``run`` within 1.5); ``overhead_s`` and
+``overhead_cpu``, the wall and CPU seconds beyond the closed loops (``cpu`` minus
+``simulation_cpu``: the interpreter, imports, build, kernels' loading, writing; issue 27:
+``compare --no-figures`` within 2 s, :data:`OVERHEAD_TARGET`, checked on the CPU seconds
+since the machine's load moves the wall's); ``figures_ratio_cpu``, the same ratio in CPU.
+
+The children write Python's bytecode cache (``__pycache__``) as any installed Python does,
+even under ``PYTHONDONTWRITEBYTECODE`` (set in some sandboxes: with it every command would
+compile mmctrl's modules from source again, about 0.3 s of CPU), and the parent compiles
+``mmctrl/`` first so that the first round is not billed for it.
 
     python benchmarks/commands.py                      # table: both cases, run and compare
     python benchmarks/commands.py --json               # one JSON object
@@ -43,6 +53,7 @@ import importlib.abc
 import importlib.machinery
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -55,7 +66,19 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 ROOT = Path(__file__).resolve().parents[1]
 
-PHASES = ("startup", "import", "build", "simulation", "studies", "figures", "writing", "other")
+PHASES = (
+    "startup",
+    "import",
+    "build",
+    "kernels",
+    "simulation",
+    "studies",
+    "figures",
+    "writing",
+    "other",
+)
+#: issue 27: ``compare CASE --no-figures`` within this many seconds beyond its closed loops
+OVERHEAD_TARGET = 2.0
 #: the controller ``run`` runs per case (the issue's example for Case B)
 RUN_CONTROLLER = {"case-a": "hsmnn", "case-b": "ctc"}
 
@@ -133,7 +156,12 @@ def child(argv: list[str]) -> dict[str, float]:
         from mmctrl.reports import report
         from mmctrl.studies import assembly, experiment, parameter
     phases.wrap(assembly, "build", "build")
+    phases.wrap(experiment, "build", "build")  # the name run_scenario calls
     phases.wrap(experiment, "assemble", "build")
+    if numba_available():
+        from numba.core.dispatcher import Dispatcher
+
+        phases.wrap(Dispatcher, "compile", "kernels")  # a cache load, or a compilation
     phases.wrap(experiment, "simulate", "simulation")
     phases.wrap(parameter, "run_studies", "studies")
     phases.wrap(experiment, "write_results", "writing")
@@ -147,14 +175,40 @@ def child(argv: list[str]) -> dict[str, float]:
             lambda module: phases.wrap(module, "all_figures", "figures"),
         ),
     )
+    sys.argv = ["mmctrl", *argv]  # the console script's call: the program's command line
     with phases.phase("other"):
-        code = cli.main(argv)
+        code = cli.main()
     if code != 0:
         raise SystemExit(f"mmctrl {' '.join(argv)}: exit code {code}")
     seconds: dict[str, float] = dict(phases.seconds)
     seconds.update({f"{k}_cpu": v for k, v in phases.cpu.items()})
     seconds["total"] = time.perf_counter() - start
     return seconds
+
+
+def _children_cpu() -> float:
+    """CPU seconds of this process's finished children (user and system)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def child_env() -> dict[str, str]:
+    """The children's environment: this tree first on the path, bytecode cached."""
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    env = {**os.environ, "PYTHONPATH": path}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
+
+
+def compile_bytecode() -> None:
+    """``mmctrl/``'s bytecode cache, written before the first measured process."""
+    subprocess.run(
+        [sys.executable, "-m", "compileall", "-q", str(ROOT / "mmctrl")],
+        check=True,
+        env=child_env(),
+        stdout=subprocess.DEVNULL,
+        timeout=600,
+    )
 
 
 # ------------------------------------------------------------------ the parent process
@@ -175,31 +229,32 @@ def command_line(case: str, command: str, figures: bool, duration: float | None,
 
 def measure(argv: list[str]) -> dict[str, float]:
     """One fresh process running ``mmctrl argv``: its phases, startup included."""
-    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
-    env = {**os.environ, "PYTHONPATH": path}
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), _children_cpu()
     done = subprocess.run(
         [sys.executable, __file__, "--child", json.dumps(argv)],
         capture_output=True,
         text=True,
-        env=env,
+        env=child_env(),
         timeout=1800,
     )
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, _children_cpu() - start_cpu
     if done.returncode != 0:
         raise SystemExit(done.stderr[-2000:])
     seconds = json.loads(done.stdout.strip().splitlines()[-1])
     seconds["startup"] = max(wall - seconds.pop("total"), 0.0)
     seconds["wall"] = wall
-    seconds["cpu"] = sum(seconds[f"{p}_cpu"] for p in PHASES if p != "startup")
+    billed = sum(seconds[f"{p}_cpu"] for p in PHASES if p != "startup")
+    seconds["cpu"] = max(cpu, billed)
+    seconds["startup_cpu"] = seconds["cpu"] - billed
     return seconds
 
 
 def _summary(samples: list[dict[str, float]]) -> dict[str, Any]:
-    keys = ("wall", "cpu", *PHASES, *(f"{p}_cpu" for p in PHASES if p != "startup"))
+    keys = ("wall", "cpu", *PHASES, *(f"{p}_cpu" for p in PHASES))
     row: dict[str, Any] = {k: statistics.median(s[k] for s in samples) for k in keys}
     row["wall_range"] = [min(s["wall"] for s in samples), max(s["wall"] for s in samples)]
-    row["overhead_s"] = row["wall"] - row["simulation"]
+    row["overhead_s"] = statistics.median(s["wall"] - s["simulation"] for s in samples)
+    row["overhead_cpu"] = statistics.median(s["cpu"] - s["simulation_cpu"] for s in samples)
     return row
 
 
@@ -212,6 +267,7 @@ def run_all(args: argparse.Namespace) -> dict[str, Any]:
             if command == "compare" and args.studies:
                 variants.append((case, command, False, True))
     samples: dict[tuple[Any, ...], list[dict[str, float]]] = {v: [] for v in variants}
+    compile_bytecode()
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(args.repeat):  # interleaved: the load moves every variant alike
             for i, variant in enumerate(variants):
@@ -224,6 +280,15 @@ def run_all(args: argparse.Namespace) -> dict[str, Any]:
     for (case, command, figures, studies), runs in samples.items():
         label = command + ("" if figures else " --no-figures") + (" --studies" if studies else "")
         results.setdefault(case, {})[label] = _summary(runs)
+    targets = {}
+    for case, rows in results.items():
+        row = rows.get("compare --no-figures")
+        if row is not None:
+            targets[case] = {
+                "overhead_cpu": row["overhead_cpu"],
+                "target": OVERHEAD_TARGET,
+                "met": row["overhead_cpu"] <= OVERHEAD_TARGET,
+            }
     for rows in results.values():
         for command in args.commands:
             with_figures, without = rows.get(command), rows.get(f"{command} --no-figures")
@@ -232,7 +297,12 @@ def run_all(args: argparse.Namespace) -> dict[str, Any]:
                 with_figures["figures_ratio_cpu"] = with_figures["cpu"] / without["cpu"]
     from _timing import machine_info
 
-    return {"machine": machine_info(), "repeat": args.repeat, "results": results}
+    return {
+        "machine": machine_info(),
+        "repeat": args.repeat,
+        "results": results,
+        "overhead_target": targets,
+    }
 
 
 def print_table(data: dict[str, Any]) -> None:
@@ -240,7 +310,7 @@ def print_table(data: dict[str, Any]) -> None:
     print(f"{m['cpu']}, {m['cores']} cores, load {m['load_average_1min']}; "
           f"median of {data['repeat']} processes per command [s]")  # fmt: skip
     head = ["case", "command", "wall", "range", *PHASES, "overhead", "figs ratio"]
-    head += ["cpu", "sim cpu", "figs cpu", "figs ratio cpu"]
+    head += ["cpu", *(f"{p} cpu" for p in PHASES), "overhead cpu", "figs ratio cpu"]
     print(" | ".join(head))
     for case, rows in data["results"].items():
         for label, row in rows.items():
@@ -250,11 +320,18 @@ def print_table(data: dict[str, Any]) -> None:
             cells.append(f"{row['overhead_s']:.2f}")
             ratio = row.get("figures_ratio")
             cells.append("" if ratio is None else f"{ratio:.2f}")
-            cells += [f"{row['cpu']:.2f}", f"{row['simulation_cpu']:.2f}"]
-            cells.append(f"{row['figures_cpu']:.2f}")
+            cells.append(f"{row['cpu']:.2f}")
+            cells += [f"{row[f'{p}_cpu']:.2f}" for p in PHASES]
+            cells.append(f"{row['overhead_cpu']:.2f}")
             ratio = row.get("figures_ratio_cpu")
             cells.append("" if ratio is None else f"{ratio:.2f}")
             print(" | ".join(cells))
+    for case, check in data["overhead_target"].items():
+        verdict = "met" if check["met"] else "NOT met"
+        print(
+            f"{case}: compare --no-figures spends {check['overhead_cpu']:.2f} s of CPU beyond "
+            f"its closed loops (target {check['target']:.1f} s, issue 27): {verdict}"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -182,10 +182,15 @@ def test_commands_splits_each_command_into_its_phases() -> None:
     )  # fmt: skip
     rows = data["results"]["case-b"]
     assert set(rows) == {"run", "run --no-figures"}
-    phases = ("startup", "import", "build", "simulation", "studies", "figures", "writing", "other")
+    phases = ("startup", "import", "build", "kernels", "simulation", "studies", "figures")
+    phases += ("writing", "other")
     for row in rows.values():
-        assert all(row[p] >= 0 for p in phases)
+        assert all(row[p] >= 0 and row[f"{p}_cpu"] >= 0 for p in phases)
         assert abs(sum(row[p] for p in phases) - row["wall"]) < 0.05  # every second billed
+        assert abs(sum(row[f"{p}_cpu"] for p in phases) - row["cpu"]) < 0.05
         assert row["simulation"] > 0 and row["import"] > 0 and row["studies"] == 0
+        assert row["build"] > 0 and row["kernels"] > 0  # billed where they happen
+        assert 0 < row["overhead_cpu"] < row["cpu"]
+    assert data["overhead_target"] == {}  # checked on compare --no-figures only
     assert rows["run"]["figures"] > 0 and rows["run --no-figures"]["figures"] == 0
     assert rows["run"]["figures_ratio"] > 0

@@ -37,7 +37,9 @@ Exit codes:
 from __future__ import annotations
 
 import argparse
+import atexit
 import errno
+import gc
 import os
 import sys
 import warnings
@@ -108,12 +110,25 @@ def _show_warning(
 _PYTHON_SHOWWARNING = warnings.showwarning
 
 
+def _end_quickly() -> None:
+    """At the interpreter's exit, before its final garbage collections, every object is
+    moved out of the collector's reach (:func:`gc.freeze`): the process is ending, and
+    those collections over numba's, Pinocchio's and numpy's objects cost a command about
+    0.3 s of CPU. Files are closed by then (every output is written by
+    :mod:`mmctrl.outputs` and closed before its rename), every atexit handler still runs
+    and the standard streams are still flushed."""
+    atexit.register(gc.freeze)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; 0 on success, 2 on bad input, 1 on a bug (one line on stderr).
 
-    ``argv``: the arguments after ``mmctrl`` (default ``sys.argv[1:]``). Exit codes: see
+    ``argv``: the arguments after ``mmctrl`` (default ``sys.argv[1:]``: the program's own
+    command line, which the process ends after, see :func:`_end_quickly`). Exit codes: see
     the module docstring.
     """
+    if argv is None:
+        _end_quickly()
     parser = build_parser()
     args = parser.parse_args(argv)
     held: list[warnings.WarningMessage] = []

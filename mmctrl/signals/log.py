@@ -1,4 +1,4 @@
-"""Simulation logs: preallocated arrays, saved as ``.npz`` and as a tidy CSV.
+"""Simulation logs: preallocated arrays, saved as ``.npz`` (stored members) and as a tidy CSV.
 
 Every array has one row per control tick ``t_k = k dt``, ``k = 0..N`` (the last row is
 the final state; its ``tau`` is what the controller would apply next, not applied).
@@ -200,8 +200,14 @@ class SimulationLog:
         )
 
     # ------------------------------------------------------------------- I/O
-    def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the log as a compressed ``.npz`` (atomically: a temporary file, then a rename)."""
+    def save(self, path: str | os.PathLike[str], *, compress: bool = False) -> Path:
+        """Write the log as an ``.npz`` (atomically: a temporary file, then a rename).
+
+        The members are stored, not deflated, unless ``compress``: a log's float series
+        hardly compress (a Case B log: 3.2 MB stored, 2.1 MB deflated) while deflating them
+        costs about 0.15 s of CPU a log, most of what ``mmctrl compare`` spends writing.
+        Either file reads back the same (:meth:`load`).
+        """
         path = Path(path)
         arrays = {
             f.name: getattr(self, f.name)
@@ -212,7 +218,8 @@ class SimulationLog:
             arrays["tau_cmd"] = self.tau_cmd
         arrays.update({f"signal__{k}": v for k, v in self.signals.items()})
         with atomic_path(path) as tmp, tmp.open("wb") as fh:
-            np.savez_compressed(fh, meta=np.array(json.dumps(self.meta)), **arrays)
+            write = np.savez_compressed if compress else np.savez
+            write(fh, meta=np.array(json.dumps(self.meta)), **arrays)
         return path
 
     @classmethod
