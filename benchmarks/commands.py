@@ -120,10 +120,11 @@ class _Phases:
 
 
 class _TimedImport(importlib.abc.MetaPathFinder):
-    """Times the execution of one module's import (and what it imports) as a phase, then
-    lets ``then(module)`` wrap its functions."""
+    """Times the execution of one module's import (and what it imports) as a phase (``name``;
+    ``None``: the phase that imports it), then lets ``then(module)`` wrap its functions:
+    a module the command may never import is not imported for the timing's sake."""
 
-    def __init__(self, phases: _Phases, module: str, name: str, then: Callable[[Any], None]):
+    def __init__(self, phases: _Phases, module: str, name: str | None, then: Callable[[Any], None]):
         self.phases, self.module, self.name, self.then = phases, module, name, then
 
     def find_spec(self, fullname: str, path: Any, target: Any = None) -> Any:
@@ -136,7 +137,7 @@ class _TimedImport(importlib.abc.MetaPathFinder):
         execute = loader.exec_module
 
         def exec_module(module: Any) -> None:
-            with phases.phase(name):
+            with phases.phase(name) if name is not None else contextlib.nullcontext():
                 execute(module)
             then(module)
 
@@ -154,7 +155,7 @@ def child(argv: list[str]) -> dict[str, float]:
 
         numba_available()  # numba (imported by every command on the compiled path)
         from mmctrl.reports import report
-        from mmctrl.studies import assembly, experiment, parameter
+        from mmctrl.studies import assembly, experiment
     phases.wrap(assembly, "build", "build")
     phases.wrap(experiment, "build", "build")  # the name run_scenario calls
     phases.wrap(experiment, "assemble", "build")
@@ -163,7 +164,6 @@ def child(argv: list[str]) -> dict[str, float]:
 
         phases.wrap(Dispatcher, "compile", "kernels")  # a cache load, or a compilation
     phases.wrap(experiment, "simulate", "simulation")
-    phases.wrap(parameter, "run_studies", "studies")
     phases.wrap(experiment, "write_results", "writing")
     phases.wrap(report, "write_report", "writing")
     sys.meta_path.insert(
@@ -173,6 +173,15 @@ def child(argv: list[str]) -> dict[str, float]:
             "mmctrl.reports.plotting",
             "figures",
             lambda module: phases.wrap(module, "all_figures", "figures"),
+        ),
+    )
+    sys.meta_path.insert(  # imported by compare --studies only (it imports multiprocessing)
+        0,
+        _TimedImport(
+            phases,
+            "mmctrl.studies.parameter",
+            None,
+            lambda module: phases.wrap(module, "run_studies", "studies"),
         ),
     )
     sys.argv = ["mmctrl", *argv]  # the console script's call: the program's command line

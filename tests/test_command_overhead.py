@@ -133,3 +133,23 @@ def test_a_log_is_stored_uncompressed_and_reads_back_the_same(tmp_path: Path) ->
         assert {i.compress_type for i in archive.infolist()} == {zipfile.ZIP_DEFLATED}
     _same(SimulationLog.load(stored), log)
     _same(SimulationLog.load(deflated), log)
+
+
+def test_the_csv_is_what_the_csv_module_writes(tmp_path: Path) -> None:
+    """The rows are joined without ``csv.writer``'s per-field calls (40% of the CSV's CPU):
+    the same bytes, special floats included."""
+    import copy
+    import csv
+    import io
+
+    log = copy.deepcopy(_short_log())
+    log.eta[2, 0], log.eta[4, 0], log.tau[6, 1] = np.nan, -np.inf, -0.0  # rows kept
+    path = log.to_csv(tmp_path / "ctc.csv", every=2)
+    cols = log.columns()
+    expected = io.StringIO()
+    expected.write(path.read_text().splitlines(keepends=True)[0])  # the thinning note
+    writer = csv.writer(expected)
+    writer.writerow(list(cols))
+    writer.writerows(np.column_stack(list(cols.values()))[::2].tolist())
+    assert path.read_bytes() == expected.getvalue().encode()
+    assert "nan" in expected.getvalue() and "-inf" in expected.getvalue()
