@@ -41,6 +41,7 @@ compile mmctrl's modules from source again, about 0.3 s of CPU), and the parent 
     python benchmarks/commands.py --cases case-b --commands run --repeat 5
     python benchmarks/commands.py --duration 0.5 --repeat 1   # quick
     python benchmarks/commands.py --studies            # compare with --studies as well
+    python benchmarks/commands.py --root ../old        # another checkout's mmctrl (before/after)
 
 Run ``mmctrl warmup`` first (otherwise the first process compiles the kernels).
 """
@@ -201,20 +202,20 @@ def _children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def child_env() -> dict[str, str]:
-    """The children's environment: this tree first on the path, bytecode cached."""
-    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+def child_env(root: Path = ROOT) -> dict[str, str]:
+    """The children's environment: ``root``'s mmctrl first on the path, bytecode cached."""
+    path = os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])
     env = {**os.environ, "PYTHONPATH": path}
     env.pop("PYTHONDONTWRITEBYTECODE", None)
     return env
 
 
-def compile_bytecode() -> None:
-    """``mmctrl/``'s bytecode cache, written before the first measured process."""
+def compile_bytecode(root: Path = ROOT) -> None:
+    """``root/mmctrl/``'s bytecode cache, written before the first measured process."""
     subprocess.run(
-        [sys.executable, "-m", "compileall", "-q", str(ROOT / "mmctrl")],
+        [sys.executable, "-m", "compileall", "-q", str(root / "mmctrl")],
         check=True,
-        env=child_env(),
+        env=child_env(root),
         stdout=subprocess.DEVNULL,
         timeout=600,
     )
@@ -236,14 +237,15 @@ def command_line(case: str, command: str, figures: bool, duration: float | None,
     return argv
 
 
-def measure(argv: list[str]) -> dict[str, float]:
-    """One fresh process running ``mmctrl argv``: its phases, startup included."""
+def measure(argv: list[str], root: Path = ROOT) -> dict[str, float]:
+    """One fresh process running ``mmctrl argv`` (``root``'s mmctrl): its phases, startup
+    included."""
     start, start_cpu = time.perf_counter(), _children_cpu()
     done = subprocess.run(
         [sys.executable, __file__, "--child", json.dumps(argv)],
         capture_output=True,
         text=True,
-        env=child_env(),
+        env=child_env(root),
         timeout=1800,
     )
     wall, cpu = time.perf_counter() - start, _children_cpu() - start_cpu
@@ -276,14 +278,15 @@ def run_all(args: argparse.Namespace) -> dict[str, Any]:
             if command == "compare" and args.studies:
                 variants.append((case, command, False, True))
     samples: dict[tuple[Any, ...], list[dict[str, float]]] = {v: [] for v in variants}
-    compile_bytecode()
+    root = Path(args.root).resolve() if args.root else ROOT
+    compile_bytecode(root)
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(args.repeat):  # interleaved: the load moves every variant alike
             for i, variant in enumerate(variants):
                 case, command, figures, studies = variant
                 out = Path(tmp) / str(i)
                 samples[variant].append(
-                    measure(command_line(case, command, figures, args.duration, studies, out))
+                    measure(command_line(case, command, figures, args.duration, studies, out), root)
                 )
     results: dict[str, Any] = {}
     for (case, command, figures, studies), runs in samples.items():
@@ -308,6 +311,7 @@ def run_all(args: argparse.Namespace) -> dict[str, Any]:
 
     return {
         "machine": machine_info(),
+        "root": str(root),
         "repeat": args.repeat,
         "results": results,
         "overhead_target": targets,
@@ -352,6 +356,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, help="shorten the scenarios [s]")
     parser.add_argument("--studies", action="store_true", help="also compare --studies")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--root",
+        help="measure the mmctrl of another checkout (e.g. a git worktree of an older "
+        "commit, after its own `mmctrl warmup`) with this benchmark's phases",
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child is not None:

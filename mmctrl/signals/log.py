@@ -295,7 +295,7 @@ class SimulationLog:
         cols = self.columns()
         names = list(cols)
         every = max(1, int(every))
-        table = np.column_stack([cols[n] for n in names])[::every]
+        table = np.column_stack([cols[n][::every] for n in names])  # the rows kept only
         with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
             if every > 1:
                 fh.write(f"# {thinning_note(self, every)}\n")
