@@ -49,7 +49,7 @@ atexit.register(lambda: print(json.dumps({"frozen": gc.get_freeze_count()})))
 from mmctrl.cli import main
 sys.argv = ["mmctrl", *json.loads(sys.argv[1])]
 code = main()
-print(json.dumps({"code": code, "modules": sorted(sys.modules)}))
+print(json.dumps({"code": code, "modules": sorted(sys.modules), "during": gc.get_freeze_count()}))
 """
 
 
@@ -86,11 +86,14 @@ def test_compare_without_figures_imports_no_heavy_library() -> None:
     assert not imported, f"compare --no-figures imported {imported}"
 
 
-def test_the_command_line_skips_the_final_garbage_collections() -> None:
+def test_the_command_line_spares_the_garbage_collector_its_imports_and_exit() -> None:
     """The interpreter's collections at exit, over numba's, Pinocchio's and numpy's
     objects, cost a command about 0.3 s of CPU: the console script's ``main()`` freezes
-    the collector at exit. (A handler registered before ``main`` runs after its.)"""
-    assert _compare_process()["frozen"] > 100_000
+    the collector at exit (a handler registered before ``main`` runs after its), and the
+    modules imported before it starts."""
+    result = _compare_process()
+    assert result["during"] > 10_000  # the imports' objects: never collected again
+    assert result["frozen"] > result["during"] + 10_000  # and at exit every other one
 
 
 def test_main_with_arguments_leaves_the_collector_alone() -> None:

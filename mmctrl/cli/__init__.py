@@ -110,13 +110,18 @@ def _show_warning(
 _PYTHON_SHOWWARNING = warnings.showwarning
 
 
-def _end_quickly() -> None:
-    """At the interpreter's exit, before its final garbage collections, every object is
-    moved out of the collector's reach (:func:`gc.freeze`): the process is ending, and
-    those collections over numba's, Pinocchio's and numpy's objects cost a command about
-    0.3 s of CPU. Files are closed by then (every output is written by
-    :mod:`mmctrl.outputs` and closed before its rename), every atexit handler still runs
-    and the standard streams are still flushed."""
+def _as_a_program() -> None:
+    """The garbage collector of a process that ends with the command (:func:`gc.freeze`).
+
+    The objects made so far (the modules imported: numpy, Pinocchio, mmctrl) live until
+    the process ends: they are moved out of the collector's reach now, so its full
+    collections during the command do not traverse them again (about 0.05 s of CPU). At
+    the interpreter's exit, before its final collections, so is every other object: those
+    collections over numba's, Pinocchio's and numpy's objects cost a command about 0.3 s of
+    CPU. Files are closed by then (every output is written by :mod:`mmctrl.outputs` and
+    closed before its rename), every atexit handler still runs and the standard streams are
+    still flushed."""
+    gc.freeze()
     atexit.register(gc.freeze)
 
 
@@ -124,11 +129,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; 0 on success, 2 on bad input, 1 on a bug (one line on stderr).
 
     ``argv``: the arguments after ``mmctrl`` (default ``sys.argv[1:]``: the program's own
-    command line, which the process ends after, see :func:`_end_quickly`). Exit codes: see
+    command line, which the process ends after, see :func:`_as_a_program`). Exit codes: see
     the module docstring.
     """
     if argv is None:
-        _end_quickly()
+        _as_a_program()
     parser = build_parser()
     args = parser.parse_args(argv)
     held: list[warnings.WarningMessage] = []
