@@ -10,27 +10,38 @@ process times, exclusively (an inner phase is not billed to the one that called 
 * ``import``: ``import mmctrl.cli`` (Pinocchio, numpy, the command line) and numba;
 * ``build``: the robot, reference and initial state (``assembly.build``) and each
   controller's parts (``assembly.assemble``: nominal model, controller, plant);
-* ``simulation``: the closed loops (``mmctrl.sim.simulate.simulate``), the kernels'
-  loading from numba's cache included;
+* ``kernels``: numba's dispatchers loading the compiled kernels from its cache (or
+  compiling them, on a cold cache), numba's target context and its registries included;
+* ``simulation``: the closed loops (``mmctrl.sim.simulate.simulate``) without the kernels'
+  loading;
 * ``studies``: the report's ``[[report.study]]`` runs (``compare --studies`` only);
 * ``figures``: the PNG figures, the matplotlib import included;
 * ``writing``: the logs, CSVs, ``metrics.json`` and the report (``write_results`` and
   ``write_report`` without their figures);
 * ``other``: the rest (argument parsing, checks, the output folder's lock and manifest).
 
-Each phase's CPU seconds of the child process are reported too (``PHASE_cpu``, ``cpu``:
-their sum without the startup; less sensitive to other processes on the cores). The ratios
-use baselines measured in the same parent process: ``figures_ratio``, a
-command's median wall time with figures over the same command's with ``--no-figures``
-(issue 27: ``run`` within 1.5); ``overhead_s``, the wall time beyond the simulation
-(``compare --no-figures``: within 2 s on a quiet machine); ``figures_ratio_cpu``, the same
-ratio in the child's CPU seconds.
+Each phase's CPU seconds of the child process are reported too (``PHASE_cpu``; less
+sensitive to other processes on the cores): ``cpu`` is the whole child process's CPU
+(``getrusage`` of the parent's children: the interpreter's start and exit included),
+``startup_cpu`` what of it no other phase took. The ratios use baselines measured in the
+same parent process: ``figures_ratio``, a command's median wall time with figures over the
+same command's with ``--no-figures`` (issue 27: ``run`` within 1.5); ``overhead_s`` and
+``overhead_cpu``, the wall and CPU seconds beyond the closed loops (``cpu`` minus
+``simulation_cpu``: the interpreter, imports, build, kernels' loading, writing; issue 27:
+``compare --no-figures`` within 2 s, :data:`OVERHEAD_TARGET`, checked on the CPU seconds
+since the machine's load moves the wall's); ``figures_ratio_cpu``, the same ratio in CPU.
+
+The children write Python's bytecode cache (``__pycache__``) as any installed Python does,
+even under ``PYTHONDONTWRITEBYTECODE`` (set in some sandboxes: with it every command would
+compile mmctrl's modules from source again, about 0.3 s of CPU), and the parent compiles
+``mmctrl/`` first so that the first round is not billed for it.
 
     python benchmarks/commands.py                      # table: both cases, run and compare
     python benchmarks/commands.py --json               # one JSON object
     python benchmarks/commands.py --cases case-b --commands run --repeat 5
     python benchmarks/commands.py --duration 0.5 --repeat 1   # quick
     python benchmarks/commands.py --studies            # compare with --studies as well
+    python benchmarks/commands.py --root ../old        # another checkout's mmctrl (before/after)
 
 Run ``mmctrl warmup`` first (otherwise the first process compiles the kernels).
 """
@@ -43,6 +54,7 @@ import importlib.abc
 import importlib.machinery
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -55,7 +67,19 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 ROOT = Path(__file__).resolve().parents[1]
 
-PHASES = ("startup", "import", "build", "simulation", "studies", "figures", "writing", "other")
+PHASES = (
+    "startup",
+    "import",
+    "build",
+    "kernels",
+    "simulation",
+    "studies",
+    "figures",
+    "writing",
+    "other",
+)
+#: issue 27: ``compare CASE --no-figures`` within this many seconds beyond its closed loops
+OVERHEAD_TARGET = 2.0
 #: the controller ``run`` runs per case (the issue's example for Case B)
 RUN_CONTROLLER = {"case-a": "hsmnn", "case-b": "ctc"}
 
@@ -97,10 +121,11 @@ class _Phases:
 
 
 class _TimedImport(importlib.abc.MetaPathFinder):
-    """Times the execution of one module's import (and what it imports) as a phase, then
-    lets ``then(module)`` wrap its functions."""
+    """Times the execution of one module's import (and what it imports) as a phase (``name``;
+    ``None``: the phase that imports it), then lets ``then(module)`` wrap its functions:
+    a module the command may never import is not imported for the timing's sake."""
 
-    def __init__(self, phases: _Phases, module: str, name: str, then: Callable[[Any], None]):
+    def __init__(self, phases: _Phases, module: str, name: str | None, then: Callable[[Any], None]):
         self.phases, self.module, self.name, self.then = phases, module, name, then
 
     def find_spec(self, fullname: str, path: Any, target: Any = None) -> Any:
@@ -113,7 +138,7 @@ class _TimedImport(importlib.abc.MetaPathFinder):
         execute = loader.exec_module
 
         def exec_module(module: Any) -> None:
-            with phases.phase(name):
+            with phases.phase(name) if name is not None else contextlib.nullcontext():
                 execute(module)
             then(module)
 
@@ -131,11 +156,15 @@ def child(argv: list[str]) -> dict[str, float]:
 
         numba_available()  # numba (imported by every command on the compiled path)
         from mmctrl.reports import report
-        from mmctrl.studies import assembly, experiment, parameter
+        from mmctrl.studies import assembly, experiment
     phases.wrap(assembly, "build", "build")
+    phases.wrap(experiment, "build", "build")  # the name run_scenario calls
     phases.wrap(experiment, "assemble", "build")
+    if numba_available():
+        from numba.core.dispatcher import Dispatcher
+
+        phases.wrap(Dispatcher, "compile", "kernels")  # a cache load, or a compilation
     phases.wrap(experiment, "simulate", "simulation")
-    phases.wrap(parameter, "run_studies", "studies")
     phases.wrap(experiment, "write_results", "writing")
     phases.wrap(report, "write_report", "writing")
     sys.meta_path.insert(
@@ -147,14 +176,49 @@ def child(argv: list[str]) -> dict[str, float]:
             lambda module: phases.wrap(module, "all_figures", "figures"),
         ),
     )
+    sys.meta_path.insert(  # imported by compare --studies only (it imports multiprocessing)
+        0,
+        _TimedImport(
+            phases,
+            "mmctrl.studies.parameter",
+            None,
+            lambda module: phases.wrap(module, "run_studies", "studies"),
+        ),
+    )
+    sys.argv = ["mmctrl", *argv]  # the console script's call: the program's command line
     with phases.phase("other"):
-        code = cli.main(argv)
+        code = cli.main()
     if code != 0:
         raise SystemExit(f"mmctrl {' '.join(argv)}: exit code {code}")
     seconds: dict[str, float] = dict(phases.seconds)
     seconds.update({f"{k}_cpu": v for k, v in phases.cpu.items()})
     seconds["total"] = time.perf_counter() - start
     return seconds
+
+
+def _children_cpu() -> float:
+    """CPU seconds of this process's finished children (user and system)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def child_env(root: Path = ROOT) -> dict[str, str]:
+    """The children's environment: ``root``'s mmctrl first on the path, bytecode cached."""
+    path = os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])
+    env = {**os.environ, "PYTHONPATH": path}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
+
+
+def compile_bytecode(root: Path = ROOT) -> None:
+    """``root/mmctrl/``'s bytecode cache, written before the first measured process."""
+    subprocess.run(
+        [sys.executable, "-m", "compileall", "-q", str(root / "mmctrl")],
+        check=True,
+        env=child_env(root),
+        stdout=subprocess.DEVNULL,
+        timeout=600,
+    )
 
 
 # ------------------------------------------------------------------ the parent process
@@ -173,33 +237,35 @@ def command_line(case: str, command: str, figures: bool, duration: float | None,
     return argv
 
 
-def measure(argv: list[str]) -> dict[str, float]:
-    """One fresh process running ``mmctrl argv``: its phases, startup included."""
-    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
-    env = {**os.environ, "PYTHONPATH": path}
-    start = time.perf_counter()
+def measure(argv: list[str], root: Path = ROOT) -> dict[str, float]:
+    """One fresh process running ``mmctrl argv`` (``root``'s mmctrl): its phases, startup
+    included."""
+    start, start_cpu = time.perf_counter(), _children_cpu()
     done = subprocess.run(
         [sys.executable, __file__, "--child", json.dumps(argv)],
         capture_output=True,
         text=True,
-        env=env,
+        env=child_env(root),
         timeout=1800,
     )
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, _children_cpu() - start_cpu
     if done.returncode != 0:
         raise SystemExit(done.stderr[-2000:])
     seconds = json.loads(done.stdout.strip().splitlines()[-1])
     seconds["startup"] = max(wall - seconds.pop("total"), 0.0)
     seconds["wall"] = wall
-    seconds["cpu"] = sum(seconds[f"{p}_cpu"] for p in PHASES if p != "startup")
+    billed = sum(seconds[f"{p}_cpu"] for p in PHASES if p != "startup")
+    seconds["cpu"] = max(cpu, billed)
+    seconds["startup_cpu"] = seconds["cpu"] - billed
     return seconds
 
 
 def _summary(samples: list[dict[str, float]]) -> dict[str, Any]:
-    keys = ("wall", "cpu", *PHASES, *(f"{p}_cpu" for p in PHASES if p != "startup"))
+    keys = ("wall", "cpu", *PHASES, *(f"{p}_cpu" for p in PHASES))
     row: dict[str, Any] = {k: statistics.median(s[k] for s in samples) for k in keys}
     row["wall_range"] = [min(s["wall"] for s in samples), max(s["wall"] for s in samples)]
-    row["overhead_s"] = row["wall"] - row["simulation"]
+    row["overhead_s"] = statistics.median(s["wall"] - s["simulation"] for s in samples)
+    row["overhead_cpu"] = statistics.median(s["cpu"] - s["simulation_cpu"] for s in samples)
     return row
 
 
@@ -212,18 +278,29 @@ def run_all(args: argparse.Namespace) -> dict[str, Any]:
             if command == "compare" and args.studies:
                 variants.append((case, command, False, True))
     samples: dict[tuple[Any, ...], list[dict[str, float]]] = {v: [] for v in variants}
+    root = Path(args.root).resolve() if args.root else ROOT
+    compile_bytecode(root)
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(args.repeat):  # interleaved: the load moves every variant alike
             for i, variant in enumerate(variants):
                 case, command, figures, studies = variant
                 out = Path(tmp) / str(i)
                 samples[variant].append(
-                    measure(command_line(case, command, figures, args.duration, studies, out))
+                    measure(command_line(case, command, figures, args.duration, studies, out), root)
                 )
     results: dict[str, Any] = {}
     for (case, command, figures, studies), runs in samples.items():
         label = command + ("" if figures else " --no-figures") + (" --studies" if studies else "")
         results.setdefault(case, {})[label] = _summary(runs)
+    targets = {}
+    for case, rows in results.items():
+        row = rows.get("compare --no-figures")
+        if row is not None:
+            targets[case] = {
+                "overhead_cpu": row["overhead_cpu"],
+                "target": OVERHEAD_TARGET,
+                "met": row["overhead_cpu"] <= OVERHEAD_TARGET,
+            }
     for rows in results.values():
         for command in args.commands:
             with_figures, without = rows.get(command), rows.get(f"{command} --no-figures")
@@ -232,7 +309,13 @@ def run_all(args: argparse.Namespace) -> dict[str, Any]:
                 with_figures["figures_ratio_cpu"] = with_figures["cpu"] / without["cpu"]
     from _timing import machine_info
 
-    return {"machine": machine_info(), "repeat": args.repeat, "results": results}
+    return {
+        "machine": machine_info(),
+        "root": str(root),
+        "repeat": args.repeat,
+        "results": results,
+        "overhead_target": targets,
+    }
 
 
 def print_table(data: dict[str, Any]) -> None:
@@ -240,7 +323,7 @@ def print_table(data: dict[str, Any]) -> None:
     print(f"{m['cpu']}, {m['cores']} cores, load {m['load_average_1min']}; "
           f"median of {data['repeat']} processes per command [s]")  # fmt: skip
     head = ["case", "command", "wall", "range", *PHASES, "overhead", "figs ratio"]
-    head += ["cpu", "sim cpu", "figs cpu", "figs ratio cpu"]
+    head += ["cpu", *(f"{p} cpu" for p in PHASES), "overhead cpu", "figs ratio cpu"]
     print(" | ".join(head))
     for case, rows in data["results"].items():
         for label, row in rows.items():
@@ -250,11 +333,18 @@ def print_table(data: dict[str, Any]) -> None:
             cells.append(f"{row['overhead_s']:.2f}")
             ratio = row.get("figures_ratio")
             cells.append("" if ratio is None else f"{ratio:.2f}")
-            cells += [f"{row['cpu']:.2f}", f"{row['simulation_cpu']:.2f}"]
-            cells.append(f"{row['figures_cpu']:.2f}")
+            cells.append(f"{row['cpu']:.2f}")
+            cells += [f"{row[f'{p}_cpu']:.2f}" for p in PHASES]
+            cells.append(f"{row['overhead_cpu']:.2f}")
             ratio = row.get("figures_ratio_cpu")
             cells.append("" if ratio is None else f"{ratio:.2f}")
             print(" | ".join(cells))
+    for case, check in data["overhead_target"].items():
+        verdict = "met" if check["met"] else "NOT met"
+        print(
+            f"{case}: compare --no-figures spends {check['overhead_cpu']:.2f} s of CPU beyond "
+            f"its closed loops (target {check['target']:.1f} s, issue 27): {verdict}"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -266,6 +356,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, help="shorten the scenarios [s]")
     parser.add_argument("--studies", action="store_true", help="also compare --studies")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--root",
+        help="measure the mmctrl of another checkout (e.g. a git worktree of an older "
+        "commit, after its own `mmctrl warmup`) with this benchmark's phases",
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child is not None:
