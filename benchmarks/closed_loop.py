@@ -48,6 +48,12 @@ and prints what the saturation-aware law costs per step over it (issue 24 asks a
 with ``--features all`` the limits make the aware laws saturate.
 
     python benchmarks/closed_loop.py --paper --controllers nn smnn hsmnn --features bare all
+
+``--command-filter`` prints, per case and controller, what the command filter
+(``command_filter = true``, :mod:`mmctrl.controllers.command`) costs per step over the
+scenario without it, measured as ``--paper`` is (:func:`filter_over_plain`).
+
+    python benchmarks/closed_loop.py --command-filter --duration 2 --features bare all
 """
 
 from __future__ import annotations
@@ -296,9 +302,28 @@ def aware_over_paper(
     (``anti_windup = false``) on ``case`` with ``features``, ``repeat`` runs of each
     interleaved (aware, paper, aware, ...), the least of each: the ratio of two rows timed
     apart moves with the machine's load, this one much less."""
+    return interleaved(
+        [scenario_for(case, [name], duration, features, paper) for paper in (False, True)],
+        name,
+        repeat,
+    )
+
+
+def filter_over_plain(
+    case: str, name: str, features: str, duration: float | None, repeat: int
+) -> tuple[float, float]:
+    """CPU seconds per step of ``name`` with the command filter (``command_filter = true``,
+    mmctrl.controllers.command) and without it (the scenarios' own ``false``) on ``case``
+    with ``features``: interleaved runs, the least of each (:func:`interleaved`)."""
+    plain = scenario_for(case, [name], duration, features)
+    return interleaved([plain.with_value("command_filter", True), plain], name, repeat)
+
+
+def interleaved(scenarios: list[Scenario], name: str, repeat: int) -> tuple[float, float]:
+    """CPU seconds per step of controller ``name`` on each of the two ``scenarios``,
+    ``repeat`` runs of each interleaved (first, second, first, ...), the least of each."""
     runs = []
-    for paper in (False, True):
-        scenario = scenario_for(case, [name], duration, features, paper)
+    for scenario in scenarios:
         built = assembly.build(scenario)
         controller = make(scenario, name, "compiled")
         plant = TruePlant(built.robot, built.events, joint_ranges=scenario.joint_ranges)
@@ -387,6 +412,11 @@ def main(argv: list[str] | None = None) -> int:
         help="add the paper's laws (anti_windup = false) of nn, smnn, hsmnn and their cost ratio",
     )
     parser.add_argument(
+        "--command-filter",
+        action="store_true",
+        help="print what the command filter (command_filter = true) costs per step over none",
+    )
+    parser.add_argument(
         "--features",
         nargs="+",
         default=["bare"],
@@ -444,6 +474,21 @@ def main(argv: list[str] | None = None) -> int:
                     print(
                         f"  {case} {features} {name}: {1e6 * aware:.1f} us against "
                         f"{1e6 * paper:.1f}, ratio {aware / paper:.3f}"
+                    )
+    if args.command_filter:
+        print(
+            "\ncommand filter on per step over off (interleaved runs, the least CPU time per "
+            f"step of {max(args.repeat, 5)} each):"
+        )
+        for case in args.cases:
+            for features in args.features:
+                for name in args.controllers:
+                    on, off = filter_over_plain(
+                        case, name, features, args.duration, max(args.repeat, 5)
+                    )
+                    print(
+                        f"  {case} {features} {name}: {1e6 * on:.1f} us against "
+                        f"{1e6 * off:.1f}, ratio {on / off:.3f}"
                     )
     return 0
 

@@ -40,7 +40,7 @@ def pd_tick(
     out: np.ndarray,
 ) -> int:
     """``out = (tau, e, z1, e_s, V_cd, V_cd_dot, V_kin, lyapunov)``; a status."""
-    status = kinematics(ip, w, coords, eta, ref, out)  # e ... V_cd_dot and V_kin into out
+    status = kinematics(ip, w, dt, coords, eta, ref, out)  # e ... V_cd_dot and V_kin into out
     if status != tick.OK:
         return status
     n = ip[tick.N]  # the common slots through the module: numba reads them as constants

@@ -74,7 +74,13 @@ def test_closed_loop_features_all_turns_every_model_on() -> None:
 
 
 @pytest.mark.parametrize(
-    "extra", [["--breakdown", "--floor"], ["--paths", "interpreted", "pure"], ["--paper"]]
+    "extra",
+    [
+        ["--breakdown", "--floor"],
+        ["--paths", "interpreted", "pure"],
+        ["--paper"],
+        ["--command-filter"],
+    ],
 )
 def test_closed_loop_options_run(extra: list[str]) -> None:
     done = subprocess.run(
@@ -99,6 +105,9 @@ def test_closed_loop_options_run(extra: list[str]) -> None:
     assert "case-b  smnn" in done.stdout
     if "--paper" in extra:  # the paper's law beside the aware one, and the cost ratio
         assert "case-b  smnn/paper" in done.stdout
+        assert "case-b bare smnn: " in done.stdout and "ratio" in done.stdout
+    if "--command-filter" in extra:  # the filter's cost per step over none
+        assert "command filter on per step over off" in done.stdout
         assert "case-b bare smnn: " in done.stdout and "ratio" in done.stdout
 
 

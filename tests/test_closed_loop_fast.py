@@ -356,6 +356,11 @@ VARIANTS = [
     ("smnn", {"effort_limit": 3.0, "weight_bound": 0.05, "psi_max": 1.0, "psi_init": 50.0}),
     ("hsmnn", {"effort_limit": 3.0, "K_xi": 2.0}),
     ("hsmnn", {"effort_limit": 3.0, "anti_windup": False}),
+    # the command filter (controllers.command), its speed and acceleration limits reached
+    ("ctc", {"command_filter": True, "effort_limit": 3.0, "velocity_limit": 2.0}),
+    ("bsc", {"command_filter": True, "effort_limit": 3.0, "velocity_limit": 2.0}),
+    ("nn", {"command_filter": True, "effort_limit": 3.0, "velocity_limit": 2.0}),
+    ("hsmnn", {"command_filter": True, "effort_limit": 3.0, "command_filter_wn": 5.0}),
 ]
 
 

@@ -29,7 +29,9 @@ def test_hsmnn_on_the_dual_three_link_platform(tmp_path: Path) -> None:
     assert hsmnn["final_position_error"] < 0.05
     assert hsmnn["sse_position"] < bsc["sse_position"]
     assert hsmnn["peak_tau_cmd"] <= 200.0  # what it commands is what its joints can give
-    paper = run_scenario(sc.with_value("controllers.hsmnn.anti_windup", False), ["hsmnn"])
+    # the literal paper's law: no saturation-aware adaptation, the command unshaped
+    literal = sc.with_value("controllers.hsmnn.anti_windup", False)
+    paper = run_scenario(literal.with_value("command_filter", False), ["hsmnn"])
     assert paper["hsmnn"].metrics["peak_tau_cmd"] > 200.0
 
 

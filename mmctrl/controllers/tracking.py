@@ -67,8 +67,9 @@ from ..kernels.ticks import common as tick
 from ..kernels.ticks.common import Spec
 from ..model.dynamics import ReducedDynamics
 from ..signals.reference import ReferenceSample
-from ._params import Params, choice, gain, gain_vector, nested
+from ._params import Params, choice, flag, gain, gain_vector, nested, number
 from .base import Controller, ControlOutput, Measurement, PackedTick
+from .command import command_limits, filter_start, filter_step
 from .kinematic import (
     KINEMATIC_LAWS,
     KanayamaGains,
@@ -77,7 +78,7 @@ from .kinematic import (
     TsaiGains,
     alpha_bound_error,
 )
-from .saturation import effort_vector, reachable
+from .saturation import coerce_limits, effort_vector, reachable
 
 __all__ = [
     "FULL_EFFORT_ERROR",
@@ -110,11 +111,32 @@ class TrackingParams(Params):
     defaults (Case B: k1 = 10, k2 = 16, k3 = 8; Case A: k1 = 2, k2 = 4, delta = 2,
     alpha = 0.05). ``K_arm``: eq. (10) gain K_i [1/s], a scalar or one per arm joint
     (eta order).
+
+    The command filter (:mod:`~mmctrl.controllers.command`, commands within reach):
+    ``command_filter`` (default false here, true in a scenario) shapes ``V_cd`` and
+    ``V_cd_dot`` by a second-order filter of natural frequency ``command_filter_wn``
+    [rad/s] whose speed and acceleration limits follow from the actuators' nominal
+    ``velocity_limit`` [rad/s or m/s] and ``effort_limit`` [N m or N] (per actuator,
+    ``robot.tau_names``; None: unlimited; a scenario fills both from its actuator table),
+    the acceleration box asking at most ``command_filter_fraction`` of each effort; the
+    arm joints' rates get speed limits only with ``command_filter_arm_speed``.
     """
 
     kinematic: str | None = choice(None, KINEMATIC_LAWS, optional=True)
     kinematic_gains: KanayamaGains | TsaiGains | None = nested(None)
     K_arm: float | tuple[float, ...] = gain(5.0)
+    command_filter: bool = flag(False)
+    command_filter_wn: float = number(30.0, high=1e4)
+    command_filter_fraction: float = number(0.8, high=1.0)
+    command_filter_arm_speed: bool = flag(False)
+    effort_limit: tuple[float | None, ...] | None = nested(None)
+    velocity_limit: tuple[float | None, ...] | None = nested(None)
+
+    def _coerce_effort_limit(self, value: Any) -> tuple[float | None, ...] | None:
+        return coerce_limits(type(self).__name__, "effort_limit", value)
+
+    def _coerce_velocity_limit(self, value: Any) -> tuple[float | None, ...] | None:
+        return coerce_limits(type(self).__name__, "velocity_limit", value)
 
     def _coerce_kinematic_gains(self, value: Any) -> KanayamaGains | TsaiGains | None:
         owner = type(self).__name__
@@ -330,6 +352,18 @@ class TrackingController(Controller, abc.ABC):
         self.Bbar_inv = np.linalg.inv(nominal.Bbar)
         self._t_prev: float | None = None
         self._lyapunov: float | None = None
+        #: the command filter's speed and acceleration limits per reduced coordinate
+        #: (:func:`~mmctrl.controllers.command.command_limits`); None without the filter
+        self.command_limits: tuple[np.ndarray, np.ndarray] | None = None
+        if self.params.command_filter:
+            p = self.params
+            self.command_limits = command_limits(
+                nominal,
+                p.effort_limit,
+                p.velocity_limit,
+                p.command_filter_fraction,
+                p.command_filter_arm_speed,
+            )
         self._setup()
         #: ``"compiled"``, ``"interpreted"`` or ``"numpy"`` (see the module docstring)
         self.path: str = self._resolve_path(path)
@@ -411,6 +445,9 @@ class TrackingController(Controller, abc.ABC):
             self._integrate(dt)
         self._t_prev = float(t)
         kin = self.kinematics(state.coords, eta, ref)
+        raw = kin.V_cd
+        if self.command_limits is not None:
+            kin = self._filtered(kin, dt, eta)
         tau, extra, lyap = self._control(dt, state, ref, kin)
         self._lyapunov = float(lyap)
         signals: dict[str, np.ndarray | float] = {
@@ -419,11 +456,24 @@ class TrackingController(Controller, abc.ABC):
             "e_s": kin.e_s,
             "V_cd": kin.V_cd,
             "V_cd_dot": kin.V_cd_dot,
-            "V_kin": kin.lyapunov,
-            "lyapunov": self._lyapunov,
-            **extra,
         }
+        if self.command_limits is not None:
+            signals["V_raw"] = raw
+        signals.update({"V_kin": kin.lyapunov, "lyapunov": self._lyapunov, **extra})
         return ControlOutput(np.asarray(tau, dtype=float), signals)
+
+    def _filtered(self, kin: KinematicOutput, dt: float | None, eta: np.ndarray) -> KinematicOutput:
+        """``kin`` through the command filter (numpy path): its state advances by ``dt``
+        (None: the first tick, the filter starts at the measured ``eta``), then ``x1`` and
+        ``x2`` replace ``V_cd`` and ``V_cd_dot`` and ``e_s = x1 - eta``."""
+        assert self.command_limits is not None
+        M, R = self.command_limits
+        x1, x2 = self._filter_state
+        if dt is None:
+            x1[:], x2[:] = filter_start(eta, M)
+        else:
+            x1[:], x2[:] = filter_step(x1, x2, kin.V_cd, M, R, self.params.command_filter_wn, dt)
+        return dataclasses.replace(kin, V_cd=x1.copy(), V_cd_dot=x2.copy(), e_s=x1 - eta)
 
     # ------------------------------------------------------- the tick paths' glue
     def _shape_error(self, eta: np.ndarray, state: Measurement) -> DimensionError:
@@ -496,12 +546,23 @@ class TrackingController(Controller, abc.ABC):
         lay.floats(tick.W_KARM, self.kinematics.K_arm)
         lay.floats(tick.W_BINV, self.Bbar_inv)
         lay.floats(tick.W_MBAR, n * n)
+        limits = self.command_limits
+        lay.set(tick.CMDF, int(limits is not None))
+        dims = {"n": n, "n_arm": narm, "n_cf": n if limits is not None else 0, **self._dims()}
+        if limits is not None:  # the command filter: x1, x2 (zeros), M, R, omega_n
+            wn = self.params.command_filter_wn
+            lay.floats(tick.W_CF, np.concatenate([np.zeros(2 * n), *limits, [wn]]))
+            lay.offsets(tick.COMMAND_FILTER_SLOTS, tick.COMMAND_FILTER.offsets(dims))
         self._layout(lay)
-        dims = {"n": n, "n_arm": narm, **self._dims()}
         #: the slices of the declared states within ``W_X`` (for the Python views)
         self._states = spec.lay_out(lay, self.params, dims)
         self._build_out(lay, dims)
         self._ip, self._w = lay.build()
+        if limits is not None:  # views of the filter's state (the numpy path's too)
+            cf = tick.COMMAND_FILTER.slices(dims)
+            self._filter_state = tuple(
+                self._view(tick.W_CF, cf[name].start, n) for name in ("x1", "x2")
+            )
         nominal = self.nominal
         self._model, self._data = nominal.model, nominal.data
         self._eta_shape, self._coords_shape, self._arm_shape = (n,), (robot.nv,), (narm,)
@@ -525,6 +586,8 @@ class TrackingController(Controller, abc.ABC):
         if sorted(order) != sorted(own):
             raise ValueError(f"{type(self).__name__}.signal_order must name {own}")
         names = (*common.names[1:], *tick.SCALARS, *order)
+        if self.command_limits is None:  # V_raw (n_cf = 0) is no signal without the filter
+            names = tuple(name for name in names if name != "V_raw")
         self._slots = [(name, *signals[name]) for name in names]
 
     def _view(self, slot: int, start: int, size: int) -> np.ndarray:

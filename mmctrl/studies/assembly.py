@@ -576,6 +576,8 @@ def make_controller(
             # the controller knows its actuators' nominal limits (controllers.saturation)
             values = getattr(make_actuators(scenario, nominal.robot), attr).tolist()
             params[key] = [None if math.isinf(e) else e for e in values]
+    if "command_filter" in fields and "command_filter" not in params:
+        params["command_filter"] = scenario.command_filter  # the scenario's, default true
     if "supports" in fields and "supports" not in params and scenario.supports():
         params["supports"] = scenario.supports()  # the declared [robot] supports (qp)
     if "period" in fields and "period" not in params:

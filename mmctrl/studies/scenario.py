@@ -386,6 +386,7 @@ SCENARIO_KEYS: tuple[str, ...] = (
     "dt",
     "substeps",
     "seed",
+    "command_filter",
     # [robot]
     "robot",
     "robot.urdf",
@@ -737,6 +738,8 @@ class Scenario:
             arms = c.table(robot["arms"], "robot.arms", None)
             for arm, joints in arms.items():
                 c.names(joints, f"robot.arms.{arm}")
+        if "command_filter" in t and not isinstance(t["command_filter"], bool):
+            raise c.fail("command_filter", "must be true or false")
         for flag in ("auto_lock_casters", "repair_inertia"):
             if flag in robot and not isinstance(robot[flag], bool):
                 raise c.fail(f"robot.{flag}", "must be true or false")
@@ -957,6 +960,13 @@ class Scenario:
     def plant_engine(self) -> str:
         """``[plant] engine``: ``"reduced"`` (the default) or ``"mujoco"``."""
         return str(self.table.get("plant", {}).get("engine", "reduced"))
+
+    @property
+    def command_filter(self) -> bool:
+        """``command_filter``: whether the controllers shape their kinematic command by the
+        command filter (:mod:`mmctrl.controllers.command`) unless their table says
+        otherwise; true by default (case-a and case-b set false: the paper's demands)."""
+        return bool(self.table.get("command_filter", True))
 
     def supports(self) -> list[tuple[float, ...]] | None:
         """``[robot] supports``: the declared support points ``(x, y)`` [m] of P0's frame

@@ -25,12 +25,13 @@ def bsc_kinematics(
 ) -> int:
     """BSC, part 1: kinematics, the cross term c(e) and ``v = S eta`` (for the Coriolis matrix).
 
-    ``dt`` is not used (BSC has no states): the ticks all take the same leading arguments.
+    ``dt``: the time since the previous tick [s] (the command filter's step; BSC has no
+    states of its own).
     ``ip``, ``w``: the tick's :data:`~.common.TICK` header and index maps, and its
     float64 buffer; ``coords`` (nv), ``eta`` (n): the measured state; ``ref``: the
     reference row; ``v`` (nv): written; ``out``: the tick's output vector (:mod:`.common`).
     """
-    status = kinematics(ip, w, coords, eta, ref, out)
+    status = kinematics(ip, w, dt, coords, eta, ref, out)
     if status != tick.OK:
         return status
     coupling(ip, w, out, ip[tick.W_TMP] + ip[T_C])

@@ -43,7 +43,10 @@ all logged signals into one fresh vector ``out``, declared as :data:`OUT` (offse
 header at :data:`OUT_SLOTS`), the tick's extra arrays (offsets in its own header slots,
 :class:`Spec`), then the scalars (:data:`SCALARS` and the tick's own, from ``ip[O_F]``):
 
-    tau (n) | e (3) | z1 (n_arm) | e_s (n) | V_cd (n) | V_cd_dot (n) | extras | V_kin, lyapunov, ...
+    tau (n) | e (3) | z1 (n_arm) | e_s (n) | V_cd (n) | V_cd_dot (n) | V_raw (n_cf) | extras
+    | V_kin, lyapunov, ...
+
+(``n_cf`` is ``n`` with the command filter, 0 without: :func:`command_filter`.)
 
 The Python side computes every offset from these declarations
 (:class:`~mmctrl.kernels.layout.Segments`, one :class:`Spec` per tick module) and names the
@@ -75,6 +78,15 @@ Num = Any
 
 __all__ = [
     "ALPHA_BOUND",
+    "CF_ZETA",
+    "CMDF",
+    "COMMAND_FILTER",
+    "COMMAND_FILTER_SLOTS",
+    "C_ACCEL",
+    "C_SPEED",
+    "C_WN",
+    "C_X1",
+    "C_X2",
     "CROSS_TERM",
     "F_LYAP",
     "F_VKIN",
@@ -101,6 +113,7 @@ __all__ = [
     "O_F",
     "O_VC",
     "O_VD",
+    "O_VR",
     "O_Z1",
     "RATES",
     "SAMPLED_LAYER",
@@ -118,6 +131,7 @@ __all__ = [
     "Vec",
     "W_BINV",
     "W_CBAR",
+    "W_CF",
     "W_DX",
     "W_GAIN",
     "W_GV",
@@ -128,6 +142,7 @@ __all__ = [
     "W_X",
     "ANTI_WINDUP",
     "block_energy",
+    "command_filter",
     "coupling",
     "kanayama_turn",
     "kinematics",
@@ -156,6 +171,7 @@ TICK = (
     *("W_GAIN", "W_KARM", "W_BINV", "W_MBAR", "W_CBAR", "W_PAR", "W_GV", "W_X", "W_DX", "W_TMP"),
     "O_F",
     *("O_E", "O_Z1", "O_ES", "O_VC", "O_VD"),
+    *("O_VR", "CMDF", "W_CF", "C_X1", "C_X2", "C_SPEED", "C_ACCEL", "C_WN"),
 )
 # the slot numbers, in the order of TICK (tests/test_kernels.py checks the two agree)
 NARM, LAW, NSUB, NHID, NX, SWITCH, FLAGS, RATES = range(6, 14)
@@ -163,6 +179,10 @@ I_ARM, I_SUB, I_SID = range(14, 17)
 W_GAIN, W_KARM, W_BINV, W_MBAR, W_CBAR, W_PAR, W_GV, W_X, W_DX, W_TMP = range(17, 27)
 O_F = 27
 O_E, O_Z1, O_ES, O_VC, O_VD = range(28, 33)
+# the command filter (command_filter): raw V_cd in out, on/off, its segment in w and the
+# offsets of its parts within it (COMMAND_FILTER)
+O_VR, CMDF, W_CF = range(33, 36)
+C_X1, C_X2, C_SPEED, C_ACCEL, C_WN = range(36, 41)
 
 #: the segments of ``out`` every tick writes first (the controller's extras follow, then
 #: :data:`SCALARS`); :data:`OUT_SLOTS` names the header entries of their offsets
@@ -173,8 +193,16 @@ OUT = Segments(
     ("e_s", "n"),
     ("V_cd", "n"),
     ("V_cd_dot", "n"),
+    ("V_raw", "n_cf"),
 )
-OUT_SLOTS = {"e": O_E, "z1": O_Z1, "e_s": O_ES, "V_cd": O_VC, "V_cd_dot": O_VD}
+OUT_SLOTS = {"e": O_E, "z1": O_Z1, "e_s": O_ES, "V_cd": O_VC, "V_cd_dot": O_VD, "V_raw": O_VR}
+#: the command filter's segment at ``W_CF`` (:func:`command_filter`): its state ``x1``,
+#: ``x2``, the speed and acceleration limits ``M``, ``R`` and ``omega_n``; the header slots
+#: of their offsets within it
+COMMAND_FILTER = Segments(("x1", "n"), ("x2", "n"), ("speed", "n"), ("accel", "n"), ("wn", 1))
+COMMAND_FILTER_SLOTS = {"x1": C_X1, "x2": C_X2, "speed": C_SPEED, "accel": C_ACCEL, "wn": C_WN}
+#: the command filter's damping ratio zeta (critically damped: no overshoot of a step)
+CF_ZETA = 1.0
 #: the scalars every tick writes at ``ip[O_F]``, in this order (a tick adds its own after)
 SCALARS = ("V_kin", "lyapunov")
 F_VKIN, F_LYAP = range(len(SCALARS))
@@ -411,8 +439,10 @@ def sum_squares(w: Vec, start: int, size: int) -> float:
     return acc
 
 
-def kinematics(ip: Vec, w: Vec, coords: Vec, eta: Vec, ref: Vec, out: Vec) -> int:
-    """The kinematic step (eqs. 8-10, 13): e, z1, e_s, V_cd, V_cd_dot and V_kin into ``out``.
+def kinematics(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, out: Vec) -> int:
+    """The kinematic step (eqs. 8-10, 13): e, z1, e_s, V_cd, V_cd_dot and V_kin into ``out``,
+    through the command filter when it is on (:func:`command_filter`, ``dt`` [s] since the
+    previous tick, negative on the first).
 
     ``ref``: the reference row (:meth:`mmctrl.signals.reference.Reference.table`: x, y, th, v,
     omega, v_dot, omega_dot, then q_d, dq_d, ddq_d).
@@ -492,10 +522,59 @@ def kinematics(ip: Vec, w: Vec, coords: Vec, eta: Vec, ref: Vec, out: Vec) -> in
         out[ovc + 2 + j] = -K * z + ref[odq + j]
         out[ovd + 2 + j] = -K * (eta[2 + j] - ref[odq + j]) + ref[oddq + j]
         v_arm += z * z
+    out[ip[O_F] + F_VKIN] = v_base + 0.5 * v_arm
+    if ip[CMDF] != 0:
+        command_filter(ip, w, dt, eta, out)
     for i in range(n):
         out[oes + i] = out[ovc + i] - eta[i]
-    out[ip[O_F] + F_VKIN] = v_base + 0.5 * v_arm
     return OK
+
+
+def command_filter(ip: Vec, w: Vec, dt: float, eta: Vec, out: Vec) -> None:
+    """The command filter (:mod:`mmctrl.controllers.command`): one step of ``dt`` seconds
+    (``dt < 0``: the first tick, the filter starts at ``x1 = S_M(eta)``, ``x2 = 0``) with the
+    raw ``V_cd`` of ``out`` as input, copied to ``V_raw``; ``x1`` and ``x2`` then replace
+    ``V_cd`` and ``V_cd_dot`` in ``out`` (the caller forms ``e_s = x1 - eta``).
+
+    ``ip``, ``w``: the tick's :data:`TICK` header and buffer (the filter's segment at
+    ``W_CF``, :data:`COMMAND_FILTER`); ``eta`` (n): the measured state; ``out``: the tick's
+    output vector after the kinematic law.
+    """
+    n, ovc, ovd, ovr = ip[N], ip[O_VC], ip[O_VD], ip[O_VR]
+    c0 = ip[W_CF]
+    x1, x2, sp, ac = c0 + ip[C_X1], c0 + ip[C_X2], c0 + ip[C_SPEED], c0 + ip[C_ACCEL]
+    wn = w[c0 + ip[C_WN]]
+    k = 2.0 * CF_ZETA * wn
+    g = wn / (2.0 * CF_ZETA)
+    for i in range(n):
+        M = w[sp + i]
+        R = w[ac + i]
+        raw = out[ovc + i]
+        out[ovr + i] = raw
+        if dt < 0.0:
+            s = eta[i]
+            if s > M:
+                s = M
+            elif s < -M:
+                s = -M
+            w[x1 + i] = s
+            w[x2 + i] = 0.0
+        else:
+            u = raw
+            if u > M:
+                u = M
+            elif u < -M:
+                u = -M
+            r = g * (u - w[x1 + i])
+            if r > R:
+                r = R
+            elif r < -R:
+                r = -R
+            v2 = (w[x2 + i] + dt * k * r) / (1.0 + dt * k)
+            w[x2 + i] = v2
+            w[x1 + i] = w[x1 + i] + dt * v2
+        out[ovc + i] = w[x1 + i]
+        out[ovd + i] = w[x2 + i]
 
 
 def coupling(ip: Vec, w: Vec, out: Vec, d0: int) -> None:

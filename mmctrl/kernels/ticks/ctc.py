@@ -20,7 +20,8 @@ def ctc_accel(
 ) -> int:
     """CTC, part 1: kinematics, ``u = Vdot_cd + K4 e_s``, ``v = S eta`` and ``a = S u``.
 
-    ``dt`` is not used (CTC has no states): the ticks all take the same leading arguments.
+    ``dt``: the time since the previous tick [s] (the command filter's step; CTC has no
+    states of its own).
 
     The caller then evaluates ``pin.rnea(q, v, a) = M S u + C S eta + g``, whose projection
     ``S^T`` is ``Mbar u + Cbar eta + Gbar`` (``Sdot = 0``): one Pinocchio call instead of
@@ -29,7 +30,7 @@ def ctc_accel(
     float64 buffer; ``coords`` (nv), ``eta`` (n): the measured state; ``ref``: the
     reference row.
     """
-    status = kinematics(ip, w, coords, eta, ref, out)
+    status = kinematics(ip, w, dt, coords, eta, ref, out)
     if status != tick.OK:
         return status
     n, oes, ovd = ip[tick.N], ip[tick.O_ES], ip[tick.O_VD]

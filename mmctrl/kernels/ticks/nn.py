@@ -75,7 +75,7 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
             w[x0 + i] = w[x0 + i] + dt * w[d0 + i]
         if aw:  # projection of W onto its ball (inactive inside)
             project_ball(w, oW, hid * n, W_max)
-    status = kinematics(ip, w, coords, eta, ref, out)
+    status = kinematics(ip, w, dt, coords, eta, ref, out)
     if status != tick.OK:
         return status
     oes, ovc = ip[tick.O_ES], ip[tick.O_VC]

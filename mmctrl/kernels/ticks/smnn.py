@@ -126,7 +126,7 @@ def smnn_tick(
         if aw:  # projection: each row of W onto its ball (inactive inside)
             for i in range(n):
                 project_ball(w, oW + i * k, k, w[wmax + i])
-    status = kinematics(ip, w, coords, eta, ref, out)
+    status = kinematics(ip, w, dt, coords, eta, ref, out)
     if status != tick.OK:
         return status
     oes, ovd = ip[tick.O_ES], ip[tick.O_VD]
