@@ -137,8 +137,8 @@ sys.exit(code)
 @pytest.mark.needs_numba
 def test_no_compilation_after_warmup(tmp_path):
     """``mmctrl warmup``, then in a second process a scenario it did not run (another robot,
-    controller, actuator and sensor features): no compile notice, and numba compiles
-    nothing."""
+    controller, actuator and sensor features, the command filter): no compile notice, and
+    numba compiles nothing."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     env.pop("MMCTRL_PURE_PYTHON", None)
     warm = [sys.executable, "-m", "mmctrl.cli", "warmup"]
@@ -152,6 +152,7 @@ def test_no_compilation_after_warmup(tmp_path):
         "plant.actuators.lag=0.005",
         "plant.sensors.noise.eta=0.01",
         "plant.sensors.encoder_counts.arms=65536",
+        "command_filter=true",  # the command filter's path through the same ticks
     ):
         cmd += ["--set", item]
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
