@@ -76,7 +76,7 @@ def test_a_start_from_rest_asks_only_what_the_wheels_can_give(
 
 def test_the_limits_follow_from_the_actuators(scenario: Scenario) -> None:
     """Speed: a wheel pair's ``r V / 2`` for v (the box of v and omega within the wheels'
-    speed), the arm joints' rates unlimited unless ``command_filter_arm_speed``, then each
+    speed), the arm joints' rates unlimited unless ``command_filter_joint_speed``, then each
     joint's own URDF velocity; acceleration: the box's demand on every actuator at most
     ``fraction E`` at the nominal inertia; unlimited actuators: no limit."""
     parts = assembly.assemble(scenario, "ctc")
@@ -93,7 +93,7 @@ def test_the_limits_follow_from_the_actuators(scenario: Scenario) -> None:
     E = np.array(p.effort_limit, dtype=float)
     assert np.all(demand <= p.command_filter_fraction * E * (1 + 1e-12))
     assert np.any(demand >= p.command_filter_fraction * E * (1 - 1e-12))  # a row is tight
-    arms, _ = command_limits(nominal, p.effort_limit, p.velocity_limit, 0.8, arm_speed=True)
+    arms, _ = command_limits(nominal, p.effort_limit, p.velocity_limit, 0.8, joint_speed=True)
     np.testing.assert_array_equal(arms[:2], M[:2])
     np.testing.assert_allclose(arms[2:], p.velocity_limit[2:])  # each joint's own motor
     speeds = np.abs(np.asarray(nominal.Bbar).T) @ arms

@@ -36,7 +36,7 @@ On the first tick after a reset the filter starts at the measured state, ``x1 = 
 The limits (:func:`command_limits`, once at build, from the actuators' nominal limits per
 actuator ``j``: speed ``V_j``, effort ``E_j``):
 
-* speed (the base's ``v``, ``omega``; the arm joints' rates too with ``arm_speed``):
+* speed (the base's ``v``, ``omega``; the arm joints' rates too with ``joint_speed``):
   actuator ``j``'s rate is ``(Bbar^T eta)_j`` (power: ``tau^T qdot_a = tau^T Bbar^T
   eta``), so coordinate ``i`` alone reaches ``m_i = min_j V_j / |Bbar_ij|`` (a wheel pair:
   ``v <= r V``, ``omega <= r V / b``); the box ``|eta_i| <= M_i`` lies inside every
@@ -104,14 +104,14 @@ def command_limits(
     effort_limit: Sequence[float | None] | None,
     velocity_limit: Sequence[float | None] | None,
     fraction: float,
-    arm_speed: bool = False,
+    joint_speed: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(M, R)``: the command filter's speed and acceleration limits per reduced
     coordinate [m/s, rad/s; m/s^2, rad/s^2] (module docstring), ``inf`` where unlimited.
 
     ``nominal``: the controller's nominal model; ``effort_limit``, ``velocity_limit``: one
     per actuator (``robot.tau_names``; None entries or None: unlimited); ``fraction``: the
-    share of each actuator's effort the acceleration box may ask; ``arm_speed``: whether
+    share of each actuator's effort the acceleration box may ask; ``joint_speed``: whether
     the arm joints' rates get speed limits too (else only the base's ``v``, ``omega``).
     """
     robot = nominal.robot
@@ -121,7 +121,7 @@ def command_limits(
     speed = effort_vector(None if velocity_limit is None else tuple(velocity_limit), n, what)
     Bbar = np.asarray(nominal.Bbar, dtype=float)
     M = _box(Bbar.T, speed)  # actuator rates Bbar^T eta
-    if not arm_speed:
+    if not joint_speed:
         M[2:] = math.inf  # the base's v, omega only
     inertia = nominal.mass(robot.configuration(robot.neutral_coordinates()))
     A = np.linalg.solve(Bbar, inertia)  # torques per unit acceleration

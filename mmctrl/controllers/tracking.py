@@ -119,7 +119,7 @@ class TrackingParams(Params):
     ``velocity_limit`` [rad/s or m/s] and ``effort_limit`` [N m or N] (per actuator,
     ``robot.tau_names``; None: unlimited; a scenario fills both from its actuator table),
     the acceleration box asking at most ``command_filter_fraction`` of each effort; the
-    arm joints' rates get speed limits only with ``command_filter_arm_speed``.
+    arm joints' rates get speed limits only with ``command_filter_joint_speed``.
     """
 
     kinematic: str | None = choice(None, KINEMATIC_LAWS, optional=True)
@@ -128,7 +128,7 @@ class TrackingParams(Params):
     command_filter: bool = flag(False)
     command_filter_wn: float = number(30.0, high=1e4)
     command_filter_fraction: float = number(0.8, high=1.0)
-    command_filter_arm_speed: bool = flag(False)
+    command_filter_joint_speed: bool = flag(False)
     effort_limit: tuple[float | None, ...] | None = nested(None)
     velocity_limit: tuple[float | None, ...] | None = nested(None)
 
@@ -362,7 +362,7 @@ class TrackingController(Controller, abc.ABC):
                 p.effort_limit,
                 p.velocity_limit,
                 p.command_filter_fraction,
-                p.command_filter_arm_speed,
+                p.command_filter_joint_speed,
             )
         self._setup()
         #: ``"compiled"``, ``"interpreted"`` or ``"numpy"`` (see the module docstring)
