@@ -196,6 +196,19 @@ def test_replay_robot_validates_shapes(robot, long_run):
         build_replay([])
 
 
+def test_the_removed_trail_chunk_keyword_is_refused_by_name(robot, tmp_path):
+    """``trail_chunk_s`` was accepted and ignored (the trail is one ribbon): a caller
+    passing it is told, by name, rather than getting a replay that ignores it."""
+    model, visual = robot
+    t, q, _ = circle_trajectory(model, duration=0.2, rate_hz=50.0)
+    run = ReplayRobot("x", model, visual, t, q)
+    with pytest.raises(TypeError, match="trail_chunk_s"):
+        build_replay([run], fps=10.0, trail_chunk_s=0.25)  # type: ignore[call-arg]
+    with pytest.raises(TypeError, match="trail_chunk_s"):
+        write_replay(tmp_path / "r.html", [run], trail_chunk_s=0.25)  # type: ignore[call-arg]
+    assert not (tmp_path / "r.html").exists()
+
+
 def test_comparison_assigns_distinct_colours_and_legend(robot):
     model, visual = robot
     t, q, ref = circle_trajectory(model, duration=2.0, rate_hz=200.0)

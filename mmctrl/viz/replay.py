@@ -196,7 +196,6 @@ def build_replay(
     show_axes: bool = False,
     loop: bool = False,
     camera: tuple[Sequence[float], Sequence[float]] | None = None,
-    trail_chunk_s: float = 0.25,
 ) -> ReplayBuild:
     """Record the meshcat commands of a replay (objects, overlays, then the animation).
 
@@ -205,8 +204,9 @@ def build_replay(
 
     ``scenes``: the robots and their logs; ``show_grid`` and ``show_axes``: meshcat's grid and
     axes; ``loop``: the animation repeats; ``camera``: ``(position, target)`` [m] (default:
-    framed on the motion); ``trail_chunk_s``: ignored (each trail is one ribbon the page
-    draws up to the frame shown; kept for callers that pass it).
+    framed on the motion). Each trail is one ribbon the page draws up to the frame shown
+    (the keyword ``trail_chunk_s`` of the chunked trails is gone: passing it is a
+    ``TypeError`` naming it).
     """
     from meshcat.animation import Animation, AnimationClip
 
@@ -373,7 +373,6 @@ def write_replay(
     show_axes: bool = False,
     controls_open: bool = True,
     camera: tuple[Sequence[float], Sequence[float]] | None = None,
-    trail_chunk_s: float = 0.25,
 ) -> Path:
     """Write a self-contained replay HTML file and return its path.
 
@@ -390,7 +389,9 @@ def write_replay(
         show_grid, show_axes: meshcat's ground grid and world axes.
         controls_open: open meshcat's control panel (play / pause / reset / time scrubber).
         camera: ``(target, position)`` in the world frame; default frames every path.
-        trail_chunk_s: ignored (the trail grows frame by frame); kept for callers.
+
+    Each trail is one ribbon drawn up to the frame shown (``trail_chunk_s``, of the
+    chunked trails, is gone: passing it is a ``TypeError`` naming it).
     """
     build = build_replay(
         scenes,
@@ -399,7 +400,6 @@ def write_replay(
         show_axes=show_axes,
         loop=loop,
         camera=camera,
-        trail_chunk_s=trail_chunk_s,
     )
     page = render_html(
         build.recorder.packed(),
