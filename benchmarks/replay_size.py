@@ -40,23 +40,10 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from mmctrl.viz.chromium import CHROMIUM_FLAGS, OFFLINE_FLAGS  # noqa: E402
 
 ROBOTS = ("anymal_c", "tiago")
 CONTROLLERS = ("ctc", "smnn", "hsmnn")
-
-CHROMIUM_FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--enable-unsafe-swiftshader",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--window-size=800,600",
-    "--proxy-server=127.0.0.1:9",
-    "--host-resolver-rules=MAP * ~NOTFOUND",
-]
 
 
 def load_visual_robot(name: str) -> tuple[Any, Any, tuple[Path, ...]]:
@@ -144,6 +131,7 @@ def first_frame(page: Path, *, timeout: float = 300.0, budget_ms: int = 100) -> 
         cmd = [
             exe,
             *CHROMIUM_FLAGS,
+            *OFFLINE_FLAGS,
             f"--user-data-dir={profile}",
             f"--virtual-time-budget={budget_ms}",
             "--dump-dom",

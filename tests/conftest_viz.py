@@ -13,6 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+# the headless Chromium's flags, one list with benchmarks/replay_size.py (tests import them here)
+from mmctrl.viz.chromium import CHROMIUM_FLAGS, OFFLINE_FLAGS  # noqa: F401
+
 #: The probe colour: no overlay, background or GUI element of meshcat comes close to it.
 PROBE_RGB = (230 / 255, 30 / 255, 30 / 255)
 
@@ -102,21 +105,6 @@ def circle_trajectory(
 
 
 # -- headless Chromium ------------------------------------------------------------------------
-
-CHROMIUM_FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--enable-unsafe-swiftshader",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--disable-quic",
-    "--window-size=800,600",
-]
-#: No network at all for file:// pages: any http(s) load fails (proxy refuses, no DNS).
-OFFLINE_FLAGS = ["--proxy-server=127.0.0.1:9", "--host-resolver-rules=MAP * ~NOTFOUND"]
 
 
 def chromium_or_skip() -> str:
