@@ -13,7 +13,9 @@ process times, exclusively (an inner phase is not billed to the one that called 
 * ``simulation``: the closed loops (``mmctrl.sim.simulate.simulate``), the kernels'
   loading from numba's cache included;
 * ``studies``: the report's ``[[report.study]]`` runs (``compare --studies`` only);
-* ``figures``: the PNG figures, the matplotlib import included;
+* ``figures``: the PNG figures, the matplotlib import included: the command's wait for its
+  figures' worker and their writing (``figures_cpu`` adds the worker's CPU seconds,
+  ``worker_cpu``; a command that draws them itself: the drawing);
 * ``writing``: the logs, CSVs, ``metrics.json`` and the report (``write_results`` and
   ``write_report`` without their figures);
 * ``other``: the rest (argument parsing, checks, the output folder's lock and manifest).
@@ -43,6 +45,7 @@ import importlib.abc
 import importlib.machinery
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -130,7 +133,7 @@ def child(argv: list[str]) -> dict[str, float]:
         from mmctrl.kernels.family import numba_available
 
         numba_available()  # numba (imported by every command on the compiled path)
-        from mmctrl.reports import report
+        from mmctrl.reports import figure_worker, report
         from mmctrl.studies import assembly, experiment, parameter
     phases.wrap(assembly, "build", "build")
     phases.wrap(experiment, "assemble", "build")
@@ -138,6 +141,8 @@ def child(argv: list[str]) -> dict[str, float]:
     phases.wrap(parameter, "run_studies", "studies")
     phases.wrap(experiment, "write_results", "writing")
     phases.wrap(report, "write_report", "writing")
+    # waiting for the figures' worker (or drawing them here) and writing them
+    phases.wrap(figure_worker.FigureDrawer, "write", "figures")
     sys.meta_path.insert(
         0,
         _TimedImport(
@@ -152,6 +157,10 @@ def child(argv: list[str]) -> dict[str, float]:
     if code != 0:
         raise SystemExit(f"mmctrl {' '.join(argv)}: exit code {code}")
     seconds: dict[str, float] = dict(phases.seconds)
+    # the figures' worker (reaped by the command): its CPU seconds are the figures'
+    worker = resource.getrusage(resource.RUSAGE_CHILDREN)
+    seconds["worker_cpu"] = worker.ru_utime + worker.ru_stime
+    phases.cpu["figures"] += seconds["worker_cpu"]
     seconds.update({f"{k}_cpu": v for k, v in phases.cpu.items()})
     seconds["total"] = time.perf_counter() - start
     return seconds
@@ -196,7 +205,7 @@ def measure(argv: list[str]) -> dict[str, float]:
 
 
 def _summary(samples: list[dict[str, float]]) -> dict[str, Any]:
-    keys = ("wall", "cpu", *PHASES, *(f"{p}_cpu" for p in PHASES if p != "startup"))
+    keys = ("wall", "cpu", "worker_cpu", *PHASES, *(f"{p}_cpu" for p in PHASES if p != "startup"))
     row: dict[str, Any] = {k: statistics.median(s[k] for s in samples) for k in keys}
     row["wall_range"] = [min(s["wall"] for s in samples), max(s["wall"] for s in samples)]
     row["overhead_s"] = row["wall"] - row["simulation"]

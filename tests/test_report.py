@@ -159,6 +159,7 @@ def test_arm_figures_per_arm_with_units(
         return save(fig, path)
 
     monkeypatch.setattr(plotting, "_save", spy)
+    monkeypatch.setenv("MMCTRL_FIGURE_WORKER", "0")  # drawn here, where the spy is
     out = tmp_path / "a"
     argv = ["compare", "case-a", "--duration", "0.05", "--no-studies", "--out", str(out)]
     assert main([*argv, "--quiet"]) == 0

@@ -210,14 +210,18 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
         scenario.controller_params(name)  # unknown names: refused before --out is created
     tuned_scenario, tuned_names = _tuned_variant(args, scenario, planned_names)
     inputs = run_inputs(scenario, getattr(args, "gains", None))
-    with OutputFolder(out, force=args.force, inputs=inputs) as folder:
+    from ..reports.figure_worker import FigureDrawer
+
+    # the figures' worker is forked now: it imports matplotlib while the runs simulate
+    drawer = FigureDrawer(enabled=not args.no_figures)
+    with drawer, OutputFolder(out, force=args.force, inputs=inputs) as folder:
         # refuse before simulating: every file this command will write
         planned = [f"{n}.{ext}" for n in planned_names for ext in ("npz", "csv")]
         planned.append("metrics.json")
         if not args.no_figures:
-            from ..reports.plotting import FIGURES
+            from ..reports.figure_list import CAPTIONS
 
-            planned += [f"{key}.png" for key in FIGURES]
+            planned += [f"{key}.png" for key in CAPTIONS]
         if report:
             planned += ["report.md", "report.html"]
         folder.plan(planned)
@@ -237,15 +241,22 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
         except RunInterrupted as exc:
             results, interrupted = exc.results, exc.interrupted
         folder.begin()  # from here on no previous report, replay or metrics is left
-        written = write_results(
-            scenario,
-            results,
-            out,
-            figures=not args.no_figures and not interrupted,
-            interrupted=interrupted,
-        )
+        if not interrupted:  # drawn while the logs, replay and studies are written
+            drawer.submit(results)
+        written = write_results(scenario, results, out, figures=False, interrupted=interrupted)
         for path in written.values():
             folder.wrote(path)
+
+        def write_figures() -> None:
+            if not drawer.enabled:
+                return
+            figures = drawer.write(out)
+            for path in figures.values():
+                folder.wrote(path)
+            written.update(figures)
+
+        if not report:
+            write_figures()
         data = summary(scenario, results, interrupted)
         if interrupted:
             folder.finish()
@@ -278,7 +289,6 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
             from ..reports.claims import check_claims, claim_verdict
             from ..reports.report import write_report
 
-            figures = {k: v for k, v in written.items() if k.endswith(".png")}
             rel_replay = None
             if replay is not None:
                 rel_replay = Path(os.path.relpath(replay, out))
@@ -299,6 +309,7 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
                         scenario, planned_studies, workers=min(2, os.cpu_count() or 1)
                     )
                 except KeyboardInterrupt:
+                    write_figures()
                     folder.finish()
                     print(
                         f"mmctrl: interrupted during the studies: the runs' results are in "
@@ -309,6 +320,8 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
             tuned = None
             if tuned_scenario is not None:  # compare --gains: the tuned gains beside
                 tuned = {**results, **run_scenario(tuned_scenario, tuned_names)}
+            write_figures()
+            figures = {k: v for k, v in written.items() if k.endswith(".png")}
             md, html_path = write_report(
                 scenario,
                 results,
@@ -479,7 +492,11 @@ def _compare_plants(args: argparse.Namespace) -> int:
     _preflight_outputs(args, out)
     codes, runs = [], {}
     inputs = run_inputs(scenario, getattr(args, "gains", None))
-    with OutputFolder(out, force=args.force, inputs=inputs) as folder:
+    from ..reports.figure_worker import FigureDrawer
+
+    # the figures' worker is forked now: it imports matplotlib while the runs simulate
+    drawer = FigureDrawer(enabled=not args.no_figures)
+    with drawer, OutputFolder(out, force=args.force, inputs=inputs) as folder:
         folder.plan(["plants.md", "plants.html"])  # refused before any plant runs
         for plant in plants:
             folder.subfolder(plant)  # each plant's own --out: not a link

@@ -11,9 +11,11 @@ logs only.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import functools
+import io
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import matplotlib
 
@@ -31,9 +33,17 @@ from ..sim.metrics import (  # noqa: E402
     position_error,
     velocity_error,
 )
+from .figure_list import CAPTIONS, ee_figure_name  # noqa: E402
 from .palette import controller_colour  # noqa: E402
 
-__all__ = ["FIGURES", "all_figures", "ee_figure_name", "figure_ee"]
+__all__ = [
+    "FIGURES",
+    "all_figures",
+    "ee_figure_name",
+    "figure_ee",
+    "figure_files",
+    "render_figures",
+]
 
 colour = controller_colour
 
@@ -89,11 +99,19 @@ def _subplots(*args: Any, **kwargs: Any) -> Any:
         return plt.subplots(*args, **kwargs)
 
 
-def _save(fig: Any, path: Path) -> Path:
+_Target = TypeVar("_Target", Path, io.BytesIO)
+
+
+def _save(fig: Any, path: _Target) -> _Target:
+    """Place the axes of ``fig`` (:func:`_fixed_layout`), write it as PNG to ``path`` (a
+    file, atomically, or a buffer :func:`render_figures` reads) and close it."""
     _fixed_layout(fig)
     try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=DPI, format="png")
+        if isinstance(path, io.BytesIO):
+            fig.savefig(path, dpi=DPI, format="png", pil_kwargs=PNG)
+        else:
+            with atomic_path(path) as tmp:
+                fig.savefig(tmp, dpi=DPI, format="png", pil_kwargs=PNG)
     finally:
         plt.close(fig)
     return path
@@ -101,6 +119,9 @@ def _save(fig: Any, path: Path) -> Path:
 
 #: the figures' resolution [dots per inch]
 DPI = 110
+#: the PNG writer's settings: zlib's fastest level (the default, 6, took a tenth of a
+#: figure's time for files a sixth smaller)
+PNG = {"compress_level": 1}
 
 
 def thinned(x: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np.ndarray]:
@@ -418,29 +439,20 @@ def figure_arm_torques(results: Mapping[str, Any], path: Path) -> Path | None:
     return _figure_arms(results, path, "torques")
 
 
-#: name -> (function, caption); a function returns None where the figure does not apply
-FIGURES = {
-    "xy": (figure_xy, "x-y paths of the platform against the reference"),
-    "sse": (figure_sse, "running SSE of the overall position and velocity errors"),
-    "effort": (figure_effort, "absolute magnitude sum of the applied torques"),
-    "performance": (figure_performance, "performance comparison (SSE and effort)"),
-    "errors": (figure_errors, "position errors e1, e2, e3"),
-    "velocities": (figure_velocities, "platform velocities"),
-    "torques": (figure_torques, "wheel torques"),
-    "sliding": (figure_sliding, "sliding surfaces"),
-    "arm_errors": (figure_arm_errors, "arm joint tracking errors z = q - q_d, per arm"),
-    "arm_torques": (figure_arm_torques, "arm joint torques, per arm"),
+_FUNCTIONS = {
+    "xy": figure_xy,
+    "sse": figure_sse,
+    "effort": figure_effort,
+    "performance": figure_performance,
+    "errors": figure_errors,
+    "velocities": figure_velocities,
+    "torques": figure_torques,
+    "sliding": figure_sliding,
+    "arm_errors": figure_arm_errors,
+    "arm_torques": figure_arm_torques,
 }
-
-
-def ee_figure_name(name: str) -> str:
-    """The file of end-effector task ``name``'s figure: ``ee_<name>.png``, every character
-    but letters, digits, ``-`` and ``_`` replaced by ``_``."""
-    return (
-        "ee_"
-        + "".join(ch if ch.isascii() and (ch.isalnum() or ch in "-_") else "_" for ch in name)
-        + ".png"
-    )
+#: name -> (function, caption); a function returns None where the figure does not apply
+FIGURES = {name: (_FUNCTIONS[name], text) for name, text in CAPTIONS.items()}
 
 
 def figure_ee(results: Mapping[str, Any], name: str, path: Path) -> Path | None:
@@ -484,6 +496,18 @@ def figure_ee(results: Mapping[str, Any], name: str, path: Path) -> Path | None:
     return _save(fig, path)
 
 
+def _drawings(results: Mapping[str, Any]) -> Iterator[tuple[str, Callable[[Any], Any]]]:
+    """``(file name, draw)`` for every figure of ``results``: ``draw(target)`` writes it
+    to ``target`` (a path or a buffer), or returns None where it does not apply."""
+    for key, (fn, _) in FIGURES.items():
+        yield f"{key}.png", functools.partial(fn, results)
+    tasks: dict[str, Any] = {}
+    for r in results.values():
+        tasks.update(r.log.meta.get("ee_tasks") or {})
+    for name in tasks:  # one figure per end-effector task
+        yield ee_figure_name(name), functools.partial(figure_ee, results, name)
+
+
 def all_figures(results: Mapping[str, Any], out: Path) -> dict[str, Path]:
     """Write every figure that applies as ``out/<name>.png`` (no arm figures without arms).
 
@@ -491,16 +515,34 @@ def all_figures(results: Mapping[str, Any], out: Path) -> dict[str, Path]:
     """
     out = Path(out)
     written: dict[str, Path] = {}
-    for key, (fn, _) in FIGURES.items():
-        path = fn(results, out / f"{key}.png")
-        if path is not None:
-            written[f"{key}.png"] = path
-    tasks: dict[str, Any] = {}
-    for r in results.values():
-        tasks.update(r.log.meta.get("ee_tasks") or {})
-    for name in tasks:  # one figure per end-effector task
-        file = ee_figure_name(name)
-        path = figure_ee(results, name, out / file)
-        if path is not None:
-            written[file] = path
+    for file, draw in _drawings(results):
+        if draw(out / file) is not None:
+            written[file] = out / file
     return written
+
+
+def figure_files(results: Mapping[str, Any]) -> list[str]:
+    """The file names of every figure :func:`all_figures` may write for ``results``, in the
+    order it writes them (a figure that does not apply is not written).
+
+    ``results``: name -> :class:`~mmctrl.studies.experiment.RunResult`.
+    """
+    return [file for file, _ in _drawings(results)]
+
+
+def render_figures(results: Mapping[str, Any], part: int = 0, parts: int = 1) -> dict[str, bytes]:
+    """The PNG bytes of the figures :func:`all_figures` writes, by file name (the same
+    bytes), written nowhere (:mod:`mmctrl.reports.figure_worker` draws them in a worker):
+    every ``parts``-th of :func:`figure_files` from the ``part``-th (all by default), so
+    that ``parts`` processes can share them.
+
+    ``results``: name -> :class:`~mmctrl.studies.experiment.RunResult`.
+    """
+    images: dict[str, bytes] = {}
+    for k, (file, draw) in enumerate(_drawings(results)):
+        if k % parts != part:
+            continue
+        buffer = io.BytesIO()
+        if draw(buffer) is not None:
+            images[file] = buffer.getvalue()
+    return images

@@ -287,13 +287,11 @@ def report_document(
     if replay is not None:
         doc.append(Link("3-D replay (meshcat, opens offline): ", replay.name, replay.as_posix()))
     if figures:
-        from .plotting import FIGURES  # matplotlib: only for a report with figures
+        from .figure_list import caption
 
         doc.append(Heading(2, "Figures"))
         for name, path in figures.items():
-            key = Path(name).stem
-            caption = FIGURES.get(key, (None, key))[1]
-            doc.append(Figure(caption, Path(path), Path(path).name))
+            doc.append(Figure(caption(Path(name).stem), Path(path), Path(path).name))
     return doc
 
 

@@ -1,0 +1,227 @@
+"""The PNG figures of a command, drawn in a worker process while the command goes on.
+
+A :class:`FigureDrawer` forks a worker at the start of a command (``mmctrl run``,
+``compare``): the worker imports matplotlib (about 0.7 s of CPU) while the command
+simulates, takes the runs' results when they are done (:meth:`FigureDrawer.submit`) and
+draws the figures (:func:`mmctrl.reports.plotting.render_figures`) while the command writes
+its logs, CSVs and metrics, builds its replay or runs its studies; :meth:`FigureDrawer.write`
+waits for the PNG bytes and writes them (atomically, through :mod:`mmctrl.outputs`) in the
+command's own process. The worker writes no file, so a killed worker leaves nothing behind.
+The files are the ones :func:`~mmctrl.reports.plotting.all_figures` writes, byte for byte.
+
+The worker never outlives the command: it dies with its parent (``PR_SET_PDEATHSIG`` on
+Linux, and it exits when the pipe to its parent closes), ignores Ctrl-C (the terminal's
+SIGINT goes to the whole process group: the command stops it), and :meth:`FigureDrawer.close`
+kills and reaps it on every way out of the command.
+
+The figures are drawn in the command's process instead (the same bytes) where a fork is not
+safe or not there: outside Linux, in a process that runs other threads (a fork copies one
+thread only), with ``MMCTRL_FIGURE_WORKER=0``, or when the worker fails or dies (a bug in a
+figure then raises in the command, as without a worker).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+import threading
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from ..outputs import atomic_write_bytes
+
+__all__ = ["FigureDrawer", "worker_possible"]
+
+#: the environment variable that, set to ``0``, draws the figures in the command's process
+ENVIRONMENT = "MMCTRL_FIGURE_WORKER"
+
+
+def worker_possible() -> bool:
+    """Whether a figure worker may be forked here: Linux, no other thread running in this
+    process, and ``MMCTRL_FIGURE_WORKER`` not ``0``."""
+    return (
+        sys.platform.startswith("linux")
+        and threading.active_count() == 1
+        and os.environ.get(ENVIRONMENT, "1").strip() != "0"
+    )
+
+
+def _die_with(parent: int) -> None:
+    """The kernel kills this process when its parent dies (Linux ``prctl``); if the parent
+    is already gone, exit now."""
+    with contextlib.suppress(OSError, AttributeError):
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:
+        os._exit(0)
+
+
+def _serve(conn: Any, other_end: Any, parent: int) -> None:
+    """The worker: import the plotting module, wait for the results, send back the PNG
+    bytes (``("ok", images)``) or ``("error", None)``; never writes a file or prints."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with(parent)
+    other_end.close()  # the parent's end: the pipe closes when the parent dies
+    devnull = os.open(os.devnull, os.O_RDWR)
+    for fd in (0, 1, 2):  # hold none of the parent's terminal or pipes
+        os.dup2(devnull, fd)
+    try:
+        from . import plotting  # matplotlib, while the parent simulates
+
+        results = conn.recv()
+    except BaseException:  # the parent closed the pipe (or is gone): nothing to draw
+        os._exit(0)
+    try:
+        reply: tuple[str, Any] = ("ok", _render_in_two(plotting, results))
+    except BaseException:  # a bug in a figure: the parent draws again and raises it
+        reply = ("error", None)
+    with contextlib.suppress(BaseException):
+        conn.send(reply)
+    os._exit(0)
+
+
+def _render_in_two(plotting: Any, results: Mapping[str, Any]) -> dict[str, bytes]:
+    """Every figure of ``results``, half of them drawn by a helper forked from this worker
+    (matplotlib imported and the results in memory already: it costs a fork), so that two
+    free cores draw them in half the time; by file name, in the order of
+    :func:`~mmctrl.reports.plotting.figure_files`. Raises if either half fails."""
+    import pickle
+
+    read, write = os.pipe()
+    me = os.getpid()
+    helper = os.fork()
+    if helper == 0:  # the helper: the odd figures, pickled into the pipe
+        status = 1
+        try:
+            os.close(read)
+            _die_with(me)
+            data = pickle.dumps(plotting.render_figures(results, 1, 2))
+            with os.fdopen(write, "wb") as pipe:
+                pipe.write(data)
+            status = 0
+        finally:
+            os._exit(status)
+    os.close(write)
+    try:
+        images = plotting.render_figures(results, 0, 2)
+        with os.fdopen(read, "rb") as pipe:
+            data = pipe.read()
+    finally:
+        _, status = os.waitpid(helper, 0)
+    if status != 0:
+        raise RuntimeError("the figures' helper failed")
+    images.update(pickle.loads(data))
+    return {file: images[file] for file in plotting.figure_files(results) if file in images}
+
+
+class FigureDrawer:
+    """The figures of one command: a worker forked now that draws them later
+    (:func:`worker_possible`), else drawn in this process by :meth:`write`.
+
+    ``enabled``: whether the command draws figures at all (False: no worker, and
+    :meth:`write` writes nothing). Use it as a context manager: leaving the block kills and
+    reaps the worker, however the block ends.
+    """
+
+    def __init__(self, enabled: bool = True) -> None:
+        self.enabled = enabled
+        self._results: Mapping[str, Any] | None = None
+        self._process: Any = None
+        self._conn: Any = None
+        self._sender: threading.Thread | None = None
+        if enabled and worker_possible():
+            self._start()
+
+    def _start(self) -> None:
+        import multiprocessing
+
+        context = multiprocessing.get_context("fork")
+        ours, theirs = context.Pipe()
+        for stream in (sys.stdout, sys.stderr):  # the child must not write them again
+            with contextlib.suppress(Exception):
+                stream.flush()
+        process = context.Process(
+            target=_serve, args=(theirs, ours, os.getpid()), name="mmctrl-figures", daemon=True
+        )
+        try:
+            process.start()
+        except OSError:  # no fork (out of processes or memory): draw here
+            ours.close()
+            theirs.close()
+            return
+        theirs.close()
+        self._process, self._conn = process, ours
+
+    @property
+    def worker_pid(self) -> int | None:
+        """The worker's process id (None: the figures are drawn in this process)."""
+        return None if self._process is None else self._process.pid
+
+    def submit(self, results: Mapping[str, Any]) -> None:
+        """Hand the runs' results (name -> :class:`~mmctrl.studies.experiment.RunResult`)
+        to the worker, which starts drawing; returns at once (a thread feeds the pipe)."""
+        self._results = results
+        if self._conn is None:
+            return
+        conn = self._conn
+
+        def send() -> None:
+            with contextlib.suppress(OSError, ValueError):  # the worker is gone: write() draws
+                conn.send(dict(results))
+
+        self._sender = threading.Thread(target=send, name="mmctrl-figures-send", daemon=True)
+        self._sender.start()
+
+    def _images(self) -> dict[str, bytes] | None:
+        """The worker's PNG bytes, waiting for them; None if it failed or died."""
+        if self._conn is None:
+            return None
+        if self._sender is not None:
+            self._sender.join()
+        try:
+            status, images = self._conn.recv()
+        except (EOFError, OSError):
+            return None
+        return images if status == "ok" else None
+
+    def write(self, out: str | os.PathLike[str]) -> dict[str, Path]:
+        """Write the figures of the results given to :meth:`submit` as ``out/<name>.png``
+        (the files :func:`~mmctrl.reports.plotting.all_figures` writes); file name -> path.
+        Nothing without results or when not ``enabled``.
+
+        ``out``: the output folder."""
+        if not self.enabled or not self._results:
+            return {}
+        images = self._images()
+        self.close()
+        out = Path(out)
+        if images is None:  # no worker, or it failed: draw here (a bug raises here)
+            from .plotting import all_figures
+
+            return all_figures(self._results, out)
+        return {file: atomic_write_bytes(out / file, data) for file, data in images.items()}
+
+    def close(self) -> None:
+        """Kill and reap the worker (if any); the figures not yet written are not drawn."""
+        process, conn, sender = self._process, self._conn, self._sender
+        self._process = self._conn = self._sender = None
+        if process is not None:
+            with contextlib.suppress(Exception):
+                process.kill()
+            process.join()
+            with contextlib.suppress(Exception):
+                process.close()
+        if sender is not None:  # its write fails at once once the worker is gone
+            sender.join(5.0)
+        if conn is not None:
+            conn.close()
+
+    def __enter__(self) -> FigureDrawer:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
