@@ -63,7 +63,11 @@ def test_three_anymal_runs_fit_8_mb_and_draw_their_first_frame(bench, tmp_path: 
     assert len(counts) == 19 and max(counts) <= TRIANGLE_BUDGET
 
 
-def test_a_mesh_over_the_budget_is_simplified_within_it_and_keeps_its_shape() -> None:
+@pytest.mark.parametrize("corners", [False, True])
+def test_a_mesh_over_the_budget_is_simplified_within_it_and_keeps_its_shape(corners) -> None:
+    """Quadric simplification (``fast-simplification``) of a sphere: within the budget,
+    on the sphere, each texture coordinate near the one of its position; ``corners``: the
+    vertices repeated per triangle corner, as an STL reader gives them (welded first)."""
     import numpy as np
     import trimesh
 
@@ -71,13 +75,28 @@ def test_a_mesh_over_the_budget_is_simplified_within_it_and_keeps_its_shape() ->
 
     sphere = trimesh.creation.icosphere(subdivisions=5)  # 20480 triangles, radius 1
     v, f = np.asarray(sphere.vertices), np.asarray(sphere.faces)
+    if corners:
+        v, f = v[f].reshape(-1, 3), np.arange(3 * len(f)).reshape(-1, 3)
     uv = (v[:, :2] + 1.0) / 2.0
     out_v, out_f, out_uv = decimated(v, f, uv, 500)
-    assert 100 < len(out_f) <= 500 and out_uv is not None and len(out_uv) == len(out_v)
+    assert 400 < len(out_f) <= 500 and out_uv is not None and len(out_uv) == len(out_v)
     assert out_f.max() < len(out_v) and len(np.unique(np.sort(out_f, axis=1), axis=0)) == len(out_f)
+    assert len(out_v) < 300  # welded: about half as many vertices as triangles
     radius = np.linalg.norm(out_v, axis=1)
-    assert np.all(radius > 0.9) and np.all(radius <= 1.0 + 1e-9)
+    assert np.all(np.abs(radius - 1.0) < 0.02)
     assert np.all((out_uv >= 0) & (out_uv <= 1))
+    assert np.abs(out_uv - (out_v[:, :2] + 1.0) / 2.0).max() < 0.05
+    assert decimated(v, f, None, 500)[2] is None
     # within the budget: as it was
     same = decimated(v, f, uv, 30000)
     assert same[0] is v and same[1] is f and same[2] is uv
+
+
+def test_the_benchmark_and_the_browser_tests_run_one_chromium(bench) -> None:
+    """One list of Chromium flags for benchmarks/replay_size.py and the browser tests."""
+    import conftest_viz
+
+    from mmctrl.viz import chromium
+
+    assert bench.CHROMIUM_FLAGS is conftest_viz.CHROMIUM_FLAGS is chromium.CHROMIUM_FLAGS
+    assert bench.OFFLINE_FLAGS is conftest_viz.OFFLINE_FLAGS is chromium.OFFLINE_FLAGS

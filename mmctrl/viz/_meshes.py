@@ -37,7 +37,7 @@ MESH_BLOB_FORMATS = (".stl", ".dae")
 #: [px] a texture larger than this on its longer side is scaled down to it.
 TEXTURE_MAX_PX = 512
 #: the most triangles a mesh file (a link's mesh) keeps in a replay; a larger one is
-#: simplified by vertex clustering (:func:`decimated`) to at most this many
+#: simplified by quadric edge collapse (:func:`decimated`) to at most this many
 TRIANGLE_BUDGET = 3000
 _DATA_URI = re.compile(r"data:(image/[a-z]+);base64,(.*)", re.S)
 
@@ -184,45 +184,60 @@ class MeshStore:
 def decimated(
     vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray | None, budget: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """``(vertices, faces, uv)`` with at most ``budget`` triangles, by vertex clustering.
+    """``(vertices, faces, uv)`` with at most ``budget`` triangles, by quadric edge
+    collapse (``fast-simplification``, Fast-Quadric-Mesh-Simplification: each collapse
+    the one that moves the surface least, measured by the quadric error of Garland and
+    Heckbert).
 
-    The vertices are snapped to a grid over the mesh's bounding box, the finest of 512, 362,
-    256, ... cells along its longest side that leaves at most ``budget`` triangles; each
-    cell's vertices become their mean (and their texture coordinates theirs: vertices whose
-    coordinates differ by more than a cell of the same grid in texture space stay apart, so
-    a texture seam stays a seam), triangles that collapse are dropped, and so are repeats.
-    A mesh within the budget is returned as it is.
+    The vertices are welded first, one per position and texture coordinate (STL and
+    COLLADA readers repeat them per corner), so the simplification sees the surface's
+    connectivity; a texture seam (one position, two texture coordinates) stays an edge
+    between two charts (a collapse follows an edge: the vertices merged into one are of one
+    chart), and a vertex kept takes the mean texture coordinate of the vertices merged into
+    it. A mesh within the budget is returned as it is.
     """
     if len(faces) <= budget:
         return vertices, faces, uv
-    lo = vertices.min(axis=0)
-    extent = float(np.max(vertices.max(axis=0) - lo)) or 1.0
-    cells = 512.0
-    while True:
-        key = np.floor((vertices - lo) * (cells / extent)).astype(np.int64)
-        if uv is not None:
-            key = np.column_stack([key, np.floor(uv * cells).astype(np.int64)])
-        _, inverse = np.unique(key, axis=0, return_inverse=True)
-        inverse = inverse.reshape(-1)
-        tri = inverse[faces]
-        tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])]
-        # the same three vertices twice (either winding, a fin where two faces met): once
-        _, first = np.unique(np.sort(tri, axis=1), axis=0, return_index=True)
-        tri = tri[np.sort(first)]
-        if len(tri) <= budget or cells <= 2.0:
+    import fast_simplification
+
+    key = vertices if uv is None else np.column_stack([vertices, uv])
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    points, welded_uv = vertices[first], None if uv is None else uv[first]
+    tri = _distinct(inverse[faces])
+    target = budget
+    for _ in range(8):  # the library may stop above its target: ask for fewer
+        new_points, new_tri, collapses = fast_simplification.simplify(
+            points, tri, target_count=min(target, len(tri) - 1), return_collapses=True
+        )
+        new_tri = _distinct(new_tri.astype(np.int64))
+        if len(new_tri) <= budget:
             break
-        cells /= np.sqrt(2.0)
-    count = int(inverse.max()) + 1
-    weight = np.bincount(inverse, minlength=count).astype(float)[:, None]
+        target = max(4, int(target * budget / len(new_tri)) - 1)
+    else:
+        raise ValueError(f"cannot simplify a mesh of {len(faces)} triangles to {budget}")
+    new_uv = None
+    if welded_uv is not None:  # the mean texture coordinate of the vertices merged into each
+        _, _, mapping = fast_simplification.replay_simplification(points, tri, collapses)
+        inside = (mapping >= 0) & (mapping < len(new_points))
+        count = np.bincount(mapping[inside], minlength=len(new_points)).astype(float)
+        new_uv = np.zeros((len(new_points), welded_uv.shape[1]))
+        np.add.at(new_uv, mapping[inside], welded_uv[inside])
+        new_uv /= np.maximum(count, 1.0)[:, None]
+    used, new_tri = np.unique(new_tri, return_inverse=True)  # drop the unused vertices
+    return (
+        np.asarray(new_points, dtype=float)[used],
+        new_tri.reshape(-1, 3),
+        None if new_uv is None else new_uv[used],
+    )
 
-    def mean(values: np.ndarray) -> np.ndarray:
-        out = np.zeros((count, values.shape[1]))
-        np.add.at(out, inverse, values)
-        return out / weight
 
-    used, tri = np.unique(tri, return_inverse=True)  # drop the clusters no triangle uses
-    new_uv = None if uv is None else mean(uv)[used]
-    return mean(vertices)[used], tri.reshape(-1, 3), new_uv
+def _distinct(tri: np.ndarray) -> np.ndarray:
+    """The triangles of ``tri`` (m, 3) with three distinct corners, each set of corners once
+    (either winding: a fin where two faces met), in their order."""
+    tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])]
+    _, first = np.unique(np.sort(tri, axis=1), axis=0, return_index=True)
+    return tri[np.sort(first)]
 
 
 def _read_parts(path: Path, roots: Any) -> list[tuple[Any, ...]]:
