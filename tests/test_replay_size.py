@@ -20,7 +20,7 @@ import pytest
 pytest.importorskip("meshcat")
 pytest.importorskip("example_robot_data")
 
-from mmctrl.viz._meshes import TRIANGLE_BUDGET  # noqa: E402
+from mmctrl.viz._meshes import DRAWN_BUDGET, TRIANGLE_BUDGET  # noqa: E402
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 #: the size target (issue 27) [B]
@@ -61,6 +61,9 @@ def test_three_anymal_runs_fit_8_mb_and_draw_their_first_frame(bench, tmp_path: 
     scene = json.loads(re.search(r'id="mmctrl-config">(.*?)</script>', page, re.S).group(1))
     counts = [m["index"]["count"] // 3 for m in scene["scene"]["meshes"]]
     assert len(counts) == 19 and max(counts) <= TRIANGLE_BUDGET
+    # what a frame draws: every link of every robot (111,000 triangles before the budget)
+    drawn = sum(counts[i["mesh"]] for i in scene["scene"]["instances"])
+    assert drawn <= DRAWN_BUDGET
 
 
 @pytest.mark.parametrize("corners", [False, True])
@@ -90,6 +93,32 @@ def test_a_mesh_over_the_budget_is_simplified_within_it_and_keeps_its_shape(corn
     # within the budget: as it was
     same = decimated(v, f, uv, 30000)
     assert same[0] is v and same[1] is f and same[2] is uv
+
+
+def test_the_triangles_a_frame_draws_are_within_the_drawn_budget(tmp_path: Path) -> None:
+    """Two meshes, one shown on 30 links: each file within its budget, and every link's
+    triangles together within :data:`DRAWN_BUDGET` (the files simplified alike: the one
+    shown once keeps as large a share of its triangles as the other); a replay drawing
+    less than the budget keeps every file as the per-file budget leaves it."""
+    import trimesh
+
+    from mmctrl.viz._meshes import MeshStore
+
+    big, small = tmp_path / "big.stl", tmp_path / "small.stl"
+    trimesh.creation.icosphere(subdivisions=5).export(big)  # 20480 triangles
+    trimesh.creation.icosphere(subdivisions=4).export(small)  # 5120
+    store = MeshStore()
+    ids = [store.mesh(big)] + [store.mesh(small) for _ in range(30)]
+    assert ids == [0] + [1] * 30
+    counts = [m["index"]["count"] // 3 for m in store.payload()["meshes"]]
+    assert max(counts) <= TRIANGLE_BUDGET
+    drawn = counts[0] + 30 * counts[1]
+    assert 0.9 * DRAWN_BUDGET < drawn <= DRAWN_BUDGET
+    assert abs(counts[0] / counts[1] - 1.0) < 0.1  # both capped at 3000, then scaled alike
+    alone = MeshStore()
+    alone.mesh(big)
+    alone.mesh(small)
+    assert [m["index"]["count"] // 3 for m in alone.payload()["meshes"]] == [3000, 3000]
 
 
 def test_the_benchmark_and_the_browser_tests_run_one_chromium(bench) -> None:

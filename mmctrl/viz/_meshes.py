@@ -10,7 +10,11 @@ dropped exactly as before) and packs its triangles into one binary buffer:
   on a 1 m part), normals as ``int8`` (unit vectors to 1/127), texture coordinates as
   ``uint16`` on their range, indices as ``uint16`` (``uint32`` past 65,535 vertices);
 * each texture once, its image as read, or scaled down to :data:`TEXTURE_MAX_PX` pixels on
-  its longer side (JPEG, or PNG when it has transparency) when larger.
+  its longer side (JPEG, or PNG when it has transparency) when larger;
+* each file simplified (:func:`decimated`) to at most :data:`TRIANGLE_BUDGET` triangles, and
+  all of them further, alike, until every link of every robot draws at most
+  :data:`DRAWN_BUDGET` in all (the uses are counted as the robots are recorded; the files
+  are simplified and packed when the page's payload is made).
 
 The page (:mod:`mmctrl.viz.replay`) builds one three.js geometry per part and one texture per
 image, and every robot's link that shows the mesh refers to those (a mesh is uploaded to the
@@ -30,7 +34,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MESH_BLOB_FORMATS", "TEXTURE_MAX_PX", "TRIANGLE_BUDGET", "MeshStore", "decimated"]
+__all__ = [
+    "DRAWN_BUDGET",
+    "MESH_BLOB_FORMATS",
+    "TEXTURE_MAX_PX",
+    "TRIANGLE_BUDGET",
+    "MeshStore",
+    "decimated",
+]
 
 #: Mesh formats read once and sent as binary (the others keep meshcat's own loaders).
 MESH_BLOB_FORMATS = (".stl", ".dae")
@@ -39,6 +50,10 @@ TEXTURE_MAX_PX = 512
 #: the most triangles a mesh file (a link's mesh) keeps in a replay; a larger one is
 #: simplified by quadric edge collapse (:func:`decimated`) to at most this many
 TRIANGLE_BUDGET = 3000
+#: the most triangles a replay draws per frame, every link of every robot counted (the
+#: files are simplified further, all alike, to keep within it): a software renderer
+#: (headless Chromium's SwiftShader) draws about 100,000 in one to two seconds per frame
+DRAWN_BUDGET = 40_000
 _DATA_URI = re.compile(r"data:(image/[a-z]+);base64,(.*)", re.S)
 
 
@@ -107,27 +122,62 @@ class MeshStore:
     def __init__(self) -> None:
         self._blob = _Blob()
         self._ids: dict[tuple[str, tuple[str, ...] | None], int | None] = {}
+        # (file name, parts within the file's budget), simplified further when packed
+        self._raw: list[tuple[str, list[tuple[Any, ...]]]] = []
+        self._uses: list[int] = []
         self.meshes: list[dict[str, Any]] = []
         self.images: list[str] = []
         self._image_ids: dict[str, int] = {}
         self.triangles = 0
 
     def mesh(self, path: str | os.PathLike[str], roots: Any = None) -> int | None:
+        """The id of ``path``'s entry (read now, on its first use), counted as one more use:
+        one more link that shows it (the triangles drawn per frame, :data:`DRAWN_BUDGET`);
+        ``None`` when meshcat's loaders are to show it."""
         real = os.path.realpath(os.fspath(path))
         key = (real, None if roots is None else tuple(str(r) for r in roots))
         if key not in self._ids:
-            self._ids[key] = self._load(Path(real), roots)
-        return self._ids[key]
+            self._ids[key] = self._read(Path(real), roots)
+        mesh_id = self._ids[key]
+        if mesh_id is not None:
+            self._uses[mesh_id] += 1
+        return mesh_id
 
-    def _load(self, path: Path, roots: Any) -> int | None:
+    def _read(self, path: Path, roots: Any) -> int | None:
         if path.suffix.lower() not in MESH_BLOB_FORMATS:
             return None
-        try:
-            parts = _read_parts(path, roots)
+        try:  # within the file's budget at once: what is kept is at most that
+            parts = _reduced(_read_raw(path, roots), TRIANGLE_BUDGET)
         except Exception:  # noqa: BLE001 (any reader failure: meshcat's loaders take over)
             return None
         if not parts:
             return None
+        self._raw.append((path.name, parts))
+        self._uses.append(0)
+        return len(self._raw) - 1
+
+    def budgets(self) -> list[int]:
+        """Each entry's triangle budget: at most :data:`TRIANGLE_BUDGET` per file, and all
+        of them scaled alike so that every use (each link of each robot showing it) draws
+        at most :data:`DRAWN_BUDGET` triangles in all (at least 12 per part)."""
+        raw = [sum(len(p[1]) for p in parts) for _, parts in self._raw]
+        capped = [min(n, TRIANGLE_BUDGET) for n in raw]
+        drawn = sum(u * n for u, n in zip(self._uses, capped, strict=True))
+        scale = min(1.0, DRAWN_BUDGET / drawn) if drawn else 1.0
+        return [
+            min(n, max(12 * len(parts), int(scale * c)))
+            for n, c, (_, parts) in zip(raw, capped, self._raw, strict=True)
+        ]
+
+    def _pack(self) -> None:
+        """Simplify every file to its budget (:meth:`budgets`) and pack it into the
+        buffer, once, when the uses are all known (the page's payload)."""
+        if len(self.meshes) == len(self._raw):
+            return
+        for (name, read), budget in zip(self._raw, self.budgets(), strict=True):
+            self.meshes.append(self._entry(name, _simplified(read, budget)))
+
+    def _entry(self, name: str, parts: list[tuple[Any, ...]]) -> dict[str, Any]:
         # one geometry per file: the parts' vertices one after the other, one draw group
         # (and one material) per part
         sizes = [len(p[0]) for p in parts]
@@ -135,7 +185,7 @@ class MeshStore:
         vertices = np.concatenate([p[0] for p in parts])
         normals = np.concatenate([p[1] for p in parts])
         faces = np.concatenate([p[3] + b for p, b in zip(parts, base, strict=True)])
-        entry: dict[str, Any] = {"file": path.name, "position": _quantised(vertices, self._blob)}
+        entry: dict[str, Any] = {"file": name, "position": _quantised(vertices, self._blob)}
         entry["normal"] = self._blob.add(np.rint(np.clip(normals, -1, 1) * 127).astype("i1"))
         if any(p[2] is not None for p in parts):
             uv = np.concatenate([p[2] if p[2] is not None else np.zeros((n, 2)) for p, n in
@@ -154,8 +204,7 @@ class MeshStore:
             start += 3 * len(faces_k)
         entry["groups"] = groups
         self.triangles += len(faces)
-        self.meshes.append(entry)
-        return len(self.meshes) - 1
+        return entry
 
     def _image(self, uri: str) -> int:
         if uri not in self._image_ids:
@@ -177,7 +226,9 @@ class MeshStore:
         return {**self._blob.add(q.astype("<i2")), "size": int(np.shape(values)[1])}
 
     def payload(self) -> dict[str, Any]:
-        """What the page reads: the buffer (base64), the meshes and the images."""
+        """What the page reads: the buffer (base64), the meshes (simplified to their
+        budgets now) and the images."""
+        self._pack()
         return {"blob": self._blob.base64(), "meshes": self.meshes, "images": self.images}
 
 
@@ -214,8 +265,8 @@ def decimated(
         if len(new_tri) <= budget:
             break
         target = max(4, int(target * budget / len(new_tri)) - 1)
-    else:
-        raise ValueError(f"cannot simplify a mesh of {len(faces)} triangles to {budget}")
+    else:  # never seen: the budget holds, at the cost of holes
+        new_tri = new_tri[:budget]
     new_uv = None
     if welded_uv is not None:  # the mean texture coordinate of the vertices merged into each
         _, _, mapping = fast_simplification.replay_simplification(points, tri, collapses)
@@ -240,8 +291,8 @@ def _distinct(tri: np.ndarray) -> np.ndarray:
     return tri[np.sort(first)]
 
 
-def _read_parts(path: Path, roots: Any) -> list[tuple[Any, ...]]:
-    """``(vertices, normals, uv, faces, rgba, texture data URI)`` of each part of ``path``."""
+def _read_raw(path: Path, roots: Any) -> list[tuple[Any, ...]]:
+    """``(vertices, faces, uv, rgba, texture data URI)`` of each part of ``path``, as read."""
     import trimesh
 
     from ..model.resources import dae_with_textures
@@ -271,12 +322,28 @@ def _read_parts(path: Path, roots: Any) -> list[tuple[Any, ...]]:
         colour, uv, texture = _material(mesh, images)
         vertices = np.asarray(mesh.vertices, dtype=float)
         read.append((vertices, np.asarray(mesh.faces, dtype=np.int64), uv, colour, texture))
+    return read
+
+
+def _reduced(read: list[tuple[Any, ...]], budget: int) -> list[tuple[Any, ...]]:
+    """The parts of a file as :func:`_read_raw` reads them, simplified to ``budget``
+    triangles in all, shared by the parts in proportion to their triangles (at least 12
+    each)."""
     total = sum(len(faces) for _, faces, _, _, _ in read)
     out: list[tuple[Any, ...]] = []
     for vertices, faces, uv, colour, texture in read:
-        # the budget shared by the parts, in proportion to their triangles
-        budget = max(12, int(TRIANGLE_BUDGET * len(faces) / max(total, 1)))
-        vertices, faces, uv = decimated(vertices, faces, uv, budget)
+        part = max(12, int(budget * len(faces) / max(total, 1)))
+        out.append((*decimated(vertices, faces, uv, part), colour, texture))
+    return out
+
+
+def _simplified(read: list[tuple[Any, ...]], budget: int) -> list[tuple[Any, ...]]:
+    """``(vertices, normals, uv, faces, rgba, texture)`` of each part of a file
+    (:func:`_reduced` to ``budget``), normals per vertex."""
+    import trimesh
+
+    out: list[tuple[Any, ...]] = []
+    for vertices, faces, uv, colour, texture in _reduced(read, budget):
         shape = trimesh.Trimesh(vertices, faces, process=False)
         if uv is None:  # split vertices on sharp edges: flat faces stay flat
             shape = shape.smooth_shaded
