@@ -152,6 +152,9 @@ def first_frame(page: Path, *, timeout: float = 300.0, budget_ms: int = 100) -> 
         "wall_s": wall,
         "ready": attrs.get("data-mmctrl-ready") == "1",
         "errors": int(attrs.get("data-mmctrl-errors", "-1")),
+        # a software renderer found, and the viewer's context then without multisampling
+        "software": attrs.get("data-mmctrl-software") == "1",
+        "antialias": attrs.get("data-mmctrl-antialias") == "1",
     }
     for key in ("applied-ms", "first-frame-ms", "marks"):
         if f"data-mmctrl-{key}" in attrs:

@@ -53,6 +53,8 @@ def test_three_anymal_runs_fit_8_mb_and_draw_their_first_frame(bench, tmp_path: 
     assert row["joints"] == 12 and row["runs"] == 3
     assert row["bytes"] < MAX_BYTES
     assert browser["ready"] and browser["errors"] == 0
+    # SwiftShader: found, and the viewer draws without multisampling
+    assert browser["software"] and not browser["antialias"]
     assert browser["first_frame_ms"] < MAX_FIRST_FRAME_MS
     page = (tmp_path / "anymal_c.html").read_text(encoding="utf-8")
     # each mesh file once: 19 files, however many links and robots show them, each within

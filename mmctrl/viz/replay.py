@@ -730,7 +730,30 @@ _LOADER_JS = r"""
   var config = JSON.parse(document.getElementById("mmctrl-config").textContent);
   var pane = document.getElementById("meshcat-pane");
   status.marks.config = performance.now();
+  // A software renderer (headless Chromium's SwiftShader, Mesa's llvmpipe) draws without
+  // multisampling: its 4x antialiasing costs every frame, the first one most.
+  var software = (function () {
+    try {
+      var gl = document.createElement("canvas").getContext("webgl");
+      var info = gl && gl.getExtension("WEBGL_debug_renderer_info");
+      var name = info ? String(gl.getParameter(info.UNMASKED_RENDERER_WEBGL)) : "";
+      var lose = gl && gl.getExtension("WEBGL_lose_context");
+      if (lose) { lose.loseContext(); }
+      return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+    } catch (err) { return false; }
+  })();
+  status.software = software;
+  var getContext = HTMLCanvasElement.prototype.getContext;
+  if (software) {
+    HTMLCanvasElement.prototype.getContext = function (kind, attributes) {
+      if (String(kind).indexOf("webgl") === 0) {
+        attributes = Object.assign({}, attributes || {}, {antialias: false});
+      }
+      return getContext.call(this, kind, attributes);
+    };
+  }
   var viewer = new MeshCat.Viewer(pane);
+  HTMLCanvasElement.prototype.getContext = getContext;
   status.marks.viewer = performance.now();
   status.viewer = viewer;
   window.viewer = viewer;
@@ -985,6 +1008,9 @@ _LOADER_JS = r"""
   document.body.setAttribute("data-mmctrl-applied-ms", status.applied_ms.toFixed(0));
   document.body.setAttribute("data-mmctrl-first-frame-ms", status.first_frame_ms.toFixed(0));
   document.body.setAttribute("data-mmctrl-marks", JSON.stringify(status.marks));
+  document.body.setAttribute("data-mmctrl-software", software ? "1" : "0");
+  var attributes = viewer.renderer.getContext().getContextAttributes() || {};
+  document.body.setAttribute("data-mmctrl-antialias", attributes.antialias ? "1" : "0");
 })();
 """
 
