@@ -142,19 +142,27 @@ def test_a_sigkilled_run_leaves_no_worker_and_no_half_figure(tmp_path: Path, whe
     _complete_pngs(out)
 
 
-def test_ctrl_c_stops_the_worker_with_the_command(tmp_path: Path) -> None:
+@pytest.mark.parametrize("when", ["simulating", "drawing"])
+def test_ctrl_c_stops_the_worker_with_the_command(tmp_path: Path, when: str) -> None:
     """SIGINT to the whole process group, as a terminal sends it: the command ends with 130
-    and its one line, the worker (which ignores it) is stopped with it, no traceback."""
+    and its one line, the worker (which ignores it) is stopped with it, no traceback;
+    ``drawing``: while the command waits for its figures (its logs written)."""
     out = tmp_path / "out"
+    duration = "120" if when == "simulating" else "1"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "mmctrl.cli", *RUN[:-2], "--duration", "20", "--out", str(out)],
+        [sys.executable, "-m", "mmctrl.cli", *RUN[:-2], "--duration", duration, "--out", str(out)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         start_new_session=True,  # its own process group, the test's is not signalled
     )
     try:
         worker = _worker_of(proc)
-        time.sleep(0.5)
+        if when == "simulating":
+            time.sleep(0.5)
+        else:
+            deadline = time.monotonic() + 120
+            while not (out / "metrics.json").exists() and time.monotonic() < deadline:
+                time.sleep(0.005)
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=60)
     finally:
@@ -165,4 +173,6 @@ def test_ctrl_c_stops_the_worker_with_the_command(tmp_path: Path) -> None:
     assert proc.returncode == 130, text
     assert "Traceback" not in text and "interrupted" in text
     assert _gone(worker)
-    assert not list(out.glob("*.png"))  # interrupted: no figures
+    if when == "simulating":
+        assert not list(out.glob("*.png"))  # interrupted: no figures
+    _complete_pngs(out)

@@ -23,6 +23,7 @@ figure then raises in the command, as without a worker).
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import signal
 import sys
@@ -93,6 +94,7 @@ def _render_in_two(plotting: Any, results: Mapping[str, Any]) -> dict[str, bytes
 
     read, write = os.pipe()
     me = os.getpid()
+    gc.freeze()  # as for the worker: the helper's collections skip the inherited objects
     helper = os.fork()
     if helper == 0:  # the helper: the odd figures, pickled into the pipe
         status = 1
@@ -147,12 +149,15 @@ class FigureDrawer:
         process = context.Process(
             target=_serve, args=(theirs, ours, os.getpid()), name="mmctrl-figures", daemon=True
         )
+        gc.freeze()  # the worker's collections skip (and so never copy) this process's objects
         try:
             process.start()
         except OSError:  # no fork (out of processes or memory): draw here
             ours.close()
             theirs.close()
             return
+        finally:
+            gc.unfreeze()
         theirs.close()
         self._process, self._conn = process, ours
 
