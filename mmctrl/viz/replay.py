@@ -196,7 +196,6 @@ def build_replay(
     show_axes: bool = False,
     loop: bool = False,
     camera: tuple[Sequence[float], Sequence[float]] | None = None,
-    trail_chunk_s: float = 0.25,
 ) -> ReplayBuild:
     """Record the meshcat commands of a replay (objects, overlays, then the animation).
 
@@ -205,8 +204,9 @@ def build_replay(
 
     ``scenes``: the robots and their logs; ``show_grid`` and ``show_axes``: meshcat's grid and
     axes; ``loop``: the animation repeats; ``camera``: ``(position, target)`` [m] (default:
-    framed on the motion); ``trail_chunk_s``: ignored (each trail is one ribbon the page
-    draws up to the frame shown; kept for callers that pass it).
+    framed on the motion). Each trail is one ribbon the page draws up to the frame shown
+    (the keyword ``trail_chunk_s`` of the chunked trails is gone: passing it is a
+    ``TypeError`` naming it).
     """
     from meshcat.animation import Animation, AnimationClip
 
@@ -373,7 +373,6 @@ def write_replay(
     show_axes: bool = False,
     controls_open: bool = True,
     camera: tuple[Sequence[float], Sequence[float]] | None = None,
-    trail_chunk_s: float = 0.25,
 ) -> Path:
     """Write a self-contained replay HTML file and return its path.
 
@@ -390,7 +389,9 @@ def write_replay(
         show_grid, show_axes: meshcat's ground grid and world axes.
         controls_open: open meshcat's control panel (play / pause / reset / time scrubber).
         camera: ``(target, position)`` in the world frame; default frames every path.
-        trail_chunk_s: ignored (the trail grows frame by frame); kept for callers.
+
+    Each trail is one ribbon drawn up to the frame shown (``trail_chunk_s``, of the
+    chunked trails, is gone: passing it is a ``TypeError`` naming it).
     """
     build = build_replay(
         scenes,
@@ -399,7 +400,6 @@ def write_replay(
         show_axes=show_axes,
         loop=loop,
         camera=camera,
-        trail_chunk_s=trail_chunk_s,
     )
     page = render_html(
         build.recorder.packed(),
@@ -730,7 +730,30 @@ _LOADER_JS = r"""
   var config = JSON.parse(document.getElementById("mmctrl-config").textContent);
   var pane = document.getElementById("meshcat-pane");
   status.marks.config = performance.now();
+  // A software renderer (headless Chromium's SwiftShader, Mesa's llvmpipe) draws without
+  // multisampling: its 4x antialiasing costs every frame, the first one most.
+  var software = (function () {
+    try {
+      var gl = document.createElement("canvas").getContext("webgl");
+      var info = gl && gl.getExtension("WEBGL_debug_renderer_info");
+      var name = info ? String(gl.getParameter(info.UNMASKED_RENDERER_WEBGL)) : "";
+      var lose = gl && gl.getExtension("WEBGL_lose_context");
+      if (lose) { lose.loseContext(); }
+      return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+    } catch (err) { return false; }
+  })();
+  status.software = software;
+  var getContext = HTMLCanvasElement.prototype.getContext;
+  if (software) {
+    HTMLCanvasElement.prototype.getContext = function (kind, attributes) {
+      if (String(kind).indexOf("webgl") === 0) {
+        attributes = Object.assign({}, attributes || {}, {antialias: false});
+      }
+      return getContext.call(this, kind, attributes);
+    };
+  }
   var viewer = new MeshCat.Viewer(pane);
+  HTMLCanvasElement.prototype.getContext = getContext;
   status.marks.viewer = performance.now();
   status.viewer = viewer;
   window.viewer = viewer;
@@ -985,6 +1008,9 @@ _LOADER_JS = r"""
   document.body.setAttribute("data-mmctrl-applied-ms", status.applied_ms.toFixed(0));
   document.body.setAttribute("data-mmctrl-first-frame-ms", status.first_frame_ms.toFixed(0));
   document.body.setAttribute("data-mmctrl-marks", JSON.stringify(status.marks));
+  document.body.setAttribute("data-mmctrl-software", software ? "1" : "0");
+  var attributes = viewer.renderer.getContext().getContextAttributes() || {};
+  document.body.setAttribute("data-mmctrl-antialias", attributes.antialias ? "1" : "0");
 })();
 """
 
