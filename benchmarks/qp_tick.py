@@ -1,12 +1,19 @@
 """The QP controller's tick against the CTC tick, in the same process, on TIAGo.
 
-TIAGo dual (``tiago-dual-realistic``: 17 reduced coordinates, its URDF limits) in closed
-loop on the reduced plant for ``--duration`` seconds at 1 kHz, once per controller. Per
-tick: the process CPU time of the controller's ``compute`` (the QP's split into its parts: the
-kinematic law, building the QP's matrices (Pinocchio's ``crba``, ``nonLinearEffects``,
-Jacobians and centroidal map, numpy), and proxsuite's ``update`` + ``solve``), the median
-over the run's ticks but the first; and the closed loop's wall time (the whole
-``simulate``: plant, actuators, sensors, log), with the ratio QP / CTC.
+TIAGo dual (17 reduced coordinates, its URDF limits) in closed loop on the reduced plant
+at 1 kHz, once per controller and scenario (``tiago-dual-realistic``: joint-space
+references; ``tiago-ee``: two end-effector tasks), ``--duration`` seconds each:
+
+* the tick: the process CPU time of the controller's ``compute`` (the compiled tick: the
+  kinematic law, Pinocchio's terms, the QP built in the tick's buffer with the torques
+  eliminated, the last tick's active set checked against the KKT conditions, proxsuite
+  when that check fails), the median over the run's ticks but the first; for the QP also
+  the share of ticks that called proxsuite, the median tick with and without it, and
+  proxsuite's ``update`` + ``solve`` alone (the same problems replayed in the same order
+  on one warm-started solver: the solver's floor on this problem);
+* the closed loop: wall seconds of the whole ``simulate`` (plant, actuators, sensors,
+  log; the simulator's packed ticks), microseconds per control step, and the ratio QP /
+  CTC.
 
     python benchmarks/qp_tick.py                 # table
     python benchmarks/qp_tick.py --json          # one JSON object
@@ -24,6 +31,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _timing import machine_info  # noqa: E402
@@ -33,6 +42,8 @@ from mmctrl.studies import assembly  # noqa: E402
 from mmctrl.studies.scenario import load_scenario  # noqa: E402
 
 TARGET_US = 60.0  # issue 25: the QP tick on a TIAGo-size robot
+SCENARIOS = ("tiago-dual-realistic", "tiago-ee")
+NAMES = ("ctc", "qp")
 
 
 def _timed(fn: Callable[..., Any], into: list[float]) -> Callable[..., Any]:
@@ -48,28 +59,21 @@ def _timed(fn: Callable[..., Any], into: list[float]) -> Callable[..., Any]:
     return wrapper
 
 
-def run(name: str, duration: float) -> dict[str, float]:
-    """One closed loop of controller ``name`` on TIAGo: per-tick medians [us], wall [s]."""
+def _parts(scenario_name: str, name: str, duration: float) -> Any:
     scenario = (
-        load_scenario("tiago-dual-realistic")
+        load_scenario(scenario_name)
         .with_value("duration", duration)
         .with_value(f"controllers.{name}", {})
     )
-    parts = assembly.assemble(scenario, name)
-    ctrl = parts.controller
-    ticks: list[float] = []
-    if name == "qp":
-        problem: list[float] = []
-        solve: list[float] = []
-        ctrl.problem = _timed(ctrl.problem, problem)  # type: ignore[method-assign]
-        ctrl.solve = _timed(ctrl.solve, solve)  # type: ignore[method-assign]
-    ctrl.packed = lambda: None  # type: ignore[method-assign]  # compute() every tick
-    ctrl.compute = _timed(ctrl.compute, ticks)  # type: ignore[method-assign]
+    return scenario, assembly.assemble(scenario, name)
+
+
+def _simulate(scenario: Any, parts: Any) -> float:
     built = parts.built
     t0 = time.perf_counter()
     simulate(
         parts.plant,
-        ctrl,
+        parts.controller,
         built.reference,
         built.coords0,
         built.eta0,
@@ -78,13 +82,76 @@ def run(name: str, duration: float) -> dict[str, float]:
         actuators=parts.actuators,
         sensors=parts.sensors,
     )
-    wall = time.perf_counter() - t0
-    out = {"tick_us": 1e6 * statistics.median(ticks[1:]), "wall_s": wall, "ticks": len(ticks)}
+    return time.perf_counter() - t0
+
+
+def ticks(scenario_name: str, name: str, duration: float) -> dict[str, float]:
+    """Per-tick CPU times [us] of controller ``name`` (``compute`` every tick)."""
+    scenario, parts = _parts(scenario_name, name, duration)
+    ctrl = parts.controller
+    times: list[float] = []
+    out: dict[str, float] = {}
+    problems: list[tuple[np.ndarray, ...]] = []
     if name == "qp":
-        out["problem_us"] = 1e6 * statistics.median(problem[1:])
-        out["solve_us"] = 1e6 * statistics.median(solve[1:])
+        solve = ctrl.solve
+        calls: list[int] = []
+
+        def counted(problem: Any) -> Any:
+            calls.append(len(times))
+            problems.append(tuple(None if a is None else np.array(a) for a in problem))
+            return solve(problem)
+
+        ctrl.solve = counted  # type: ignore[method-assign]
+    ctrl.packed = lambda: None  # type: ignore[method-assign]  # compute() every tick
+    ctrl.compute = _timed(ctrl.compute, times)  # type: ignore[method-assign]
+    _simulate(scenario, parts)
+    out["tick_us"] = 1e6 * statistics.median(times[1:])
+    out["ticks"] = float(len(times))
+    if name == "qp":
+        solved = set(calls[1:])
+        with_solver = [t for i, t in enumerate(times) if i in solved and i > 0]
+        without = [t for i, t in enumerate(times) if i not in solved and i > 0]
+        out["solver_share"] = len(with_solver) / max(len(times) - 1, 1)
+        out["tick_without_solver_us"] = 1e6 * statistics.median(without) if without else 0.0
+        out["tick_with_solver_us"] = 1e6 * statistics.median(with_solver) if with_solver else 0.0
+        out["tick_mean_us"] = 1e6 * statistics.fmean(times[1:])
+        out["proxsuite_us"] = proxsuite_alone(problems, ctrl.params) if problems else 0.0
         out["relaxed_ticks"] = float(ctrl.relaxed_ticks)
     return out
+
+
+def proxsuite_alone(problems: list[tuple[np.ndarray, ...]], params: Any) -> float:
+    """Median CPU time [us] of proxsuite's ``update`` + ``solve`` on ``problems`` replayed
+    in order on one solver, warm-started from its previous result as the controller does,
+    with the controller's settings ``params``: the solver's own cost on these problems."""
+    from proxsuite import proxqp
+
+    H, g, A, b, C, l, u = problems[0]
+    solver = proxqp.dense.QP(H.shape[0], 0 if A is None else A.shape[0], C.shape[0])
+    solver.settings.eps_abs = params.eps_abs
+    solver.settings.eps_rel = 0.0
+    solver.settings.max_iter = params.max_iter
+    solver.settings.verbose = False
+    solver.init(H, g, A, b, C, l, u)
+    solver.solve()
+    times = []
+    for H, g, A, b, C, l, u in problems[1:]:
+        t0 = time.process_time()
+        res = solver.results
+        x0, y0, z0 = res.x.copy(), res.y.copy(), res.z.copy()
+        solver.settings.initial_guess = proxqp.InitialGuess.WARM_START
+        solver.update(H, g, A, b, C, l, u, update_preconditioner=False)
+        solver.solve(x0, y0, z0)
+        times.append(time.process_time() - t0)
+    return 1e6 * statistics.median(times) if times else 0.0
+
+
+def closed_loop(scenario_name: str, name: str, duration: float) -> dict[str, float]:
+    """The whole closed loop of ``name`` as the simulator runs it: wall [s], us per step."""
+    scenario, parts = _parts(scenario_name, name, duration)
+    wall = _simulate(scenario, parts)
+    steps = round(scenario.duration / scenario.dt)
+    return {"wall_s": wall, "us_per_step": 1e6 * wall / max(steps, 1)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -92,30 +159,46 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=0.5, help="closed-loop horizon [s]")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     args = p.parse_args(argv)
-    for name in ("ctc", "qp"):  # warm-up: numba's kernels loaded, proxsuite imported
-        run(name, 0.01)
-    results = {name: run(name, args.duration) for name in ("ctc", "qp")}
-    qp, ctc = results["qp"], results["ctc"]
+    for scen in SCENARIOS:  # warm-up: numba's kernels loaded, proxsuite imported
+        for name in NAMES:
+            closed_loop(scen, name, 0.01)
+    results: dict[str, dict[str, Any]] = {}
+    for scen in SCENARIOS:
+        row: dict[str, Any] = {}
+        for name in NAMES:
+            row[name] = {
+                **ticks(scen, name, args.duration),
+                **closed_loop(scen, name, args.duration),
+            }
+        qp, ctc = row["qp"], row["ctc"]
+        row["tick_ratio"] = qp["tick_us"] / ctc["tick_us"]
+        row["closed_loop_ratio"] = qp["wall_s"] / ctc["wall_s"]
+        results[scen] = row
     summary = {
         "machine": machine_info(),
         "robot": "tiago_dual (17 reduced coordinates)",
         "duration_s": args.duration,
         "results": results,
-        "tick_ratio": qp["tick_us"] / ctc["tick_us"],
-        "closed_loop_ratio": qp["wall_s"] / ctc["wall_s"],
         "target_us": TARGET_US,
     }
     if args.json:
         print(json.dumps(summary))
         return 0
-    print(f"TIAGo, {args.duration:g} s closed loop at 1 kHz on the reduced plant")
-    print(f"  ctc tick (compute)     {ctc['tick_us']:9.1f} us")
-    print(f"  qp tick (compute)      {qp['tick_us']:9.1f} us   (target {TARGET_US:g} us)")
-    print(f"    building the QP      {qp['problem_us']:9.1f} us")
-    print(f"    proxsuite solve      {qp['solve_us']:9.1f} us")
-    print(f"  tick ratio qp / ctc    {summary['tick_ratio']:9.1f}")
-    print(f"  closed loop: ctc {ctc['wall_s']:.2f} s, qp {qp['wall_s']:.2f} s, ratio "
-          f"{summary['closed_loop_ratio']:.1f}")  # fmt: skip
+    print(f"TIAGo, {args.duration:g} s closed loops at 1 kHz on the reduced plant")
+    for scen, row in results.items():
+        qp, ctc = row["qp"], row["ctc"]
+        print(f"{scen}:")
+        print(f"  ctc tick (compute)        {ctc['tick_us']:8.1f} us")
+        print(f"  qp tick (compute)         {qp['tick_us']:8.1f} us   (target {TARGET_US:g} us; "
+              f"mean {qp['tick_mean_us']:.1f} us)")  # fmt: skip
+        print(f"    ticks without proxsuite {qp['tick_without_solver_us']:8.1f} us   "
+              f"({100 * (1 - qp['solver_share']):.0f} % of ticks)")  # fmt: skip
+        print(f"    ticks with proxsuite    {qp['tick_with_solver_us']:8.1f} us   "
+              f"({100 * qp['solver_share']:.0f} %)")  # fmt: skip
+        print(f"    proxsuite update+solve  {qp['proxsuite_us']:8.1f} us   (alone, same problems)")
+        print(f"  tick ratio qp / ctc       {row['tick_ratio']:8.1f}")
+        print(f"  closed loop: ctc {ctc['us_per_step']:.1f} us/step, qp {qp['us_per_step']:.1f} "
+              f"us/step, ratio {row['closed_loop_ratio']:.1f}")  # fmt: skip
     return 0
 
 

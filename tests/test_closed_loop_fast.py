@@ -66,8 +66,13 @@ from mmctrl.studies.assembly import Built
 from mmctrl.studies.experiment import run_controller
 from mmctrl.studies.scenario import Scenario, load_scenario
 
-#: the controllers with a tick (compiled and interpreted paths); qp has only the numpy one
+#: the controllers with a tick (compiled and interpreted paths)
 NAMES = tuple(name for name, (cls, _) in CONTROLLERS.items() if cls.has_tick)
+#: the controllers whose runs are not reproducible bit for bit: qp calls proxsuite on the
+#: ticks where its active set changes, and proxsuite's results move in the last bits with
+#: where its own workspace lands in memory (3.6e-15 between two fresh solvers on the same
+#: problems); its kernels agree bit for bit on the same inputs (tests/test_qp.py)
+NOT_BITWISE = ("qp",)
 CASES = ("case-a", "case-b")
 HORIZON = 2.0  # [s]
 METRICS = ("sse_position", "sse_velocity", "effort", "final_position_error")
@@ -152,6 +157,18 @@ def metrics_rel(a: SimulationLog, b: SimulationLog) -> float:
     return max(abs(ma[k] - mb[k]) / abs(mb[k]) for k in METRICS)
 
 
+def assert_same_runs(a: SimulationLog, b: SimulationLog, name: str) -> None:
+    """:func:`assert_identical_logs`, or for a controller of :data:`NOT_BITWISE` the same
+    logs to 1e-9 relative (the same signals, the same relaxed ticks)."""
+    if name not in NOT_BITWISE:
+        assert_identical_logs(a, b)
+        return
+    for field in ("coords", "eta", "tau"):
+        assert rel_err(getattr(a, field), getattr(b, field)) <= 1e-9, field
+    assert list(a.signals) == list(b.signals)
+    np.testing.assert_array_equal(a.signals["qp_relaxed"], b.signals["qp_relaxed"])
+
+
 def assert_identical_logs(a: SimulationLog, b: SimulationLog) -> None:
     for field in ("coords", "eta", "tau"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
@@ -173,7 +190,7 @@ def test_compiled_and_interpreted_paths_agree_in_closed_loop(case: str, name: st
     fast, ref = closed_loop(case, name, "compiled"), closed_loop(case, name, "interpreted")
     assert len(fast) == len(ref) == int(round(HORIZON / 1e-3)) + 1
     assert metrics_rel(fast, ref) <= 1e-9
-    assert_identical_logs(fast, ref)
+    assert_same_runs(fast, ref, name)
 
 
 @needs_numba
@@ -193,7 +210,7 @@ def test_fused_loop_is_the_compute_loop(case: str, name: str) -> None:
     """The simulator's fused loop (packed ticks into one output row per tick) logs what the
     per-tick ``compute`` loop logs, bit for bit: every signal, in the same order."""
     fused, computed = closed_loop(case, name, "compiled"), closed_loop(case, name, "compute")
-    assert_identical_logs(fused, computed)
+    assert_same_runs(fused, computed, name)
     for field in ("ref_pose", "ref_velocity", "q_d", "dq_d"):
         np.testing.assert_array_equal(getattr(fused, field), getattr(computed, field))
     for key, value in fused.signals.items():
@@ -210,7 +227,11 @@ def test_fused_loop_leaves_the_controller_as_compute_does(name: str) -> None:
         plant = TruePlant(built.robot, built.events)
         simulate(plant, ctrl, built.reference, built.coords0, built.eta0, duration=0.3, dt=sc.dt)
     a, b = ctrls
-    assert a.lyapunov() == b.lyapunov() and isinstance(a.lyapunov(), float)
+    assert isinstance(a.lyapunov(), float)
+    if name in NOT_BITWISE:
+        assert a.lyapunov() == pytest.approx(b.lyapunov(), rel=1e-9)
+    else:
+        assert a.lyapunov() == b.lyapunov()
     for attr in ("W", "V", "m", "c", "psi", "integral", "xi"):
         if hasattr(a, attr):
             np.testing.assert_array_equal(getattr(a, attr), getattr(b, attr), err_msg=attr)
@@ -290,7 +311,8 @@ def test_everything_on_the_reference_path_matches_through_the_public_api(
 ) -> None:
     """``run_controller`` with ``MMCTRL_PURE_PYTHON=1`` (plant and controller on their
     reference paths: every kernel run by CPython) against the default run (everything
-    compiled): metrics to 1e-9, and in fact the same logs bit for bit."""
+    compiled): metrics to 1e-9, and in fact the same logs bit for bit (qp: to 1e-9,
+    :data:`NOT_BITWISE`)."""
     fast = run_controller(scenario(case), name)
     monkeypatch.setenv(PURE_PYTHON_ENV, "1")
     pure = run_controller(scenario(case), name)
@@ -298,7 +320,7 @@ def test_everything_on_the_reference_path_matches_through_the_public_api(
     assert max(abs(fast.metrics[k] - pure.metrics[k]) / abs(pure.metrics[k]) for k in METRICS) <= (
         1e-9
     )
-    assert_identical_logs(fast.log, pure.log)
+    assert_same_runs(fast.log, pure.log, name)
 
 
 @pytest.mark.slow

@@ -311,6 +311,87 @@ def test_zmp(tiago: Robot, with_it: bool) -> None:
     assert (margin >= 0.02 - 1e-6) if with_it else (margin < 0.0), margin
 
 
+# ----------------------------------------------------------------- the tick paths
+def _states(robot: Robot, ticks: int) -> tuple[QP, list[tuple[float, Measurement, Any]]]:
+    """TIAGo from rest towards a reference ahead (its wheels at their effort limits, the
+    active set changing): the measured states of a nominal closed loop on the numpy path."""
+    limits = [robot.urdf_limits[j][0] for j in robot.tau_names]
+    speeds = [robot.urdf_limits[j][1] for j in robot.tau_names]
+    spec = _qp(robot, path="numpy", effort_limit=limits, velocity_limit=speeds)
+    coords, eta = _rest(robot, {"arm_left_2_joint": 0.4})
+    ref = _ref(robot, np.full(len(robot.arm_joints), 0.3), v=0.3, pose=(0.3, 0.05, 0.1))
+    run = _loop(spec, coords, eta, ref, ticks)
+    states = [(0.0, _measure(robot, 0.0, coords, eta), ref)]
+    for k in range(ticks - 1):
+        t = (k + 1) * DT
+        states.append((t, _measure(robot, t, run["coords"][k], run["eta"][k]), ref))
+    return spec, states
+
+
+def test_the_tick_path_solves_the_numpy_paths_qp(tiago: Robot) -> None:
+    """The compiled tick (torques eliminated, the last active set checked against the KKT
+    conditions, proxsuite when it fails) against the numpy path's QP in (etadot, tau), on
+    the same states: the same torques within the solver's tolerance, the same relaxation,
+    and the dynamics hold at the tick's solution; most ticks need no solver."""
+    spec, states = _states(tiago, 60)
+    fast = QP(spec.nominal, spec.params, path="compiled")
+    spec.reset()
+    iterations = []
+    for t, m, ref in states:
+        a, b = fast.compute(t, m, ref), spec.compute(t, m, ref)
+        scale = max(1.0, float(np.max(np.abs(b.tau))))
+        assert np.max(np.abs(a.tau - b.tau)) <= 1e-5 * scale, t
+        assert a.signals["qp_relaxed"] == b.signals["qp_relaxed"] == 0.0
+        assert a.signals["zmp_margin"] == pytest.approx(b.signals["zmp_margin"], abs=1e-6)
+        etadot = fast.last_solution[: tiago.n]
+        Mbar, bias = fast.nominal.mass_and_bias(m.q, m.eta)
+        assert Mbar @ etadot + bias == pytest.approx(fast.nominal.Bbar @ a.tau, abs=1e-6)
+        assert np.all(np.abs(a.tau) <= np.array(fast.effort))
+        iterations.append(a.signals["qp_iterations"])
+    solved = np.count_nonzero(iterations)
+    assert 0 < solved < len(states) / 2, iterations  # the active set does change
+
+
+def test_the_eliminated_qp_is_the_numpy_paths_with_tau_substituted(tiago: Robot) -> None:
+    """The tick's ``(Hq, gq, Cq, lq, uq)`` are the numpy path's ``(H, g, C, l, u)`` with
+    ``tau = Bbar^-1 (Mbar a + h)`` substituted (to 1e-9 relative), at a moving state."""
+    spec, states = _states(tiago, 5)
+    t, m, ref = states[-1]
+    fast = QP(spec.nominal, spec.params, path="compiled")
+    fast.compute(t, m, ref)
+    kin = spec.kinematics(m.coords, m.eta, ref)
+    spec._dt = fast._dt
+    H, g, A, b, C, l, u = spec.problem(m, ref, kin)
+    n = tiago.n
+    T = np.linalg.solve(spec.nominal.Bbar, A[:, :n])  # A = [Mbar, -Bbar], b = -h
+    t0 = np.linalg.solve(spec.nominal.Bbar, -b)
+    Hq = H[:n, :n] + T.T @ H[n:, n:] @ T
+    gq = g[:n] + T.T @ (H[n:, n:] @ t0 + g[n:])
+    Cq = C[:, :n] + C[:, n:] @ T
+    offset = C[:, n:] @ t0
+    got = fast._reduced
+    assert got.A is None and got.b is None
+    for mine, theirs in ((got.H, Hq), (got.g, gq), (got.C, Cq)):
+        assert np.max(np.abs(mine - theirs)) <= 1e-9 * max(1.0, float(np.max(np.abs(theirs))))
+    for mine, theirs in ((got.l, l - offset), (got.u, u - offset)):
+        finite = np.isfinite(theirs)
+        assert np.array_equal(np.isfinite(mine), finite)
+        assert mine[finite] == pytest.approx(theirs[finite], rel=1e-9, abs=1e-9)
+
+
+def test_the_tick_kernels_agree_bit_for_bit(tiago: Robot) -> None:
+    """Compiled and interpreted ticks on the same states: the same torques and signals bit
+    for bit (proxsuite, called on the same inputs by both, included)."""
+    spec, states = _states(tiago, 25)
+    pair = [QP(spec.nominal, spec.params, path=p) for p in ("compiled", "interpreted")]
+    for t, m, ref in states:
+        a, b = (c.compute(t, m, ref) for c in pair)
+        assert np.array_equal(a.tau, b.tau), t
+        for key in a.signals:
+            assert np.array_equal(a.signals[key], b.signals[key], equal_nan=True), key
+    assert np.array_equal(pair[0]._w, pair[1]._w)
+
+
 # ----------------------------------------------------------------- relaxation, warm start
 def test_relaxation_counts_and_never_touches_the_effort_limits(tiago: Robot) -> None:
     """A joint moving at 2 rad/s under a 0.1 rad/s speed limit: the speed group cannot hold

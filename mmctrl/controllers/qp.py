@@ -67,6 +67,9 @@ import pinocchio as pin
 
 from .._ranges import Range
 from ..errors import MmctrlError, ParameterError, shown
+from ..kernels.layout import Layout
+from ..kernels.ticks import common as tick
+from ..kernels.ticks import qp as qp_tick
 from ..model.dynamics import ReducedDynamics
 from ..model.supports import ground_points, load_map, support_polygon
 from ..signals.ee import EETask
@@ -75,7 +78,7 @@ from ._params import flag, gain, integer, nested, number
 from .base import Measurement
 from .kinematic import KinematicOutput
 from .saturation import coerce_limits, effort_vector, reachable
-from .tracking import TrackingController, TrackingParams, is_case_a
+from .tracking import TrackingController, TrackingParams, Vec, is_case_a
 
 __all__ = [
     "CONSTRAINTS",
@@ -99,6 +102,11 @@ CONSTRAINTS = ("effort", "traction", "speed", "range", "zmp")
 RELAXATION_ORDER = ("traction", "speed", "range", "zmp")
 
 _LARGE = math.inf
+
+_crba = pin.crba
+_nle = pin.nonLinearEffects
+_centroidal = pin.computeCentroidalMapTimeVariation
+_com = pin.centerOfMass
 
 
 class QPSolveError(MmctrlError, RuntimeError):
@@ -329,6 +337,13 @@ def frame_task(
     return J, a_ref - drift
 
 
+def _aligned_like(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous float64 array of ``a``'s shape whose data starts on 64 bytes."""
+    buf = np.empty(a.size + 8)
+    skip = (-buf.ctypes.data % 64) // 8
+    return buf[skip : skip + a.size].reshape(a.shape)
+
+
 # ----------------------------------------------------------------- the controller
 @dataclasses.dataclass
 class _Frame:
@@ -340,18 +355,19 @@ class _Frame:
 
 
 class QPProblem(NamedTuple):
-    """One tick's QP: ``min x^T H x / 2 + g^T x`` s.t. ``A x = b``, ``l <= C x <= u``."""
+    """One tick's QP: ``min x^T H x / 2 + g^T x`` s.t. ``A x = b``, ``l <= C x <= u`` (no
+    equality when ``A`` and ``b`` are None: the tick paths' program in the accelerations)."""
 
     H: np.ndarray
     g: np.ndarray
-    A: np.ndarray
-    b: np.ndarray
+    A: np.ndarray | None
+    b: np.ndarray | None
     C: np.ndarray
     l: np.ndarray
     u: np.ndarray
 
 
-class QP(TrackingController, name="qp", params=QPParams):
+class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
     """Whole-body QP: accelerations and torques under the dynamics and every limit.
 
     The module docstring gives the program. ``ee_tasks``: the end-effector tasks
@@ -428,7 +444,89 @@ class QP(TrackingController, name="qp", params=QPParams):
             start += groups[name]
         self._n_in = start
         self._solvers: dict[int, Any] = {}
+        self._inputs: dict[int, tuple[np.ndarray | None, ...]] = {}
         self._BbarT = np.ascontiguousarray(self.nominal.Bbar.T)
+        self._speed_lim = p.speed_fraction * self.velocity_limit[self._speed_idx]
+
+    # ------------------------------------------------------------ the tick path's buffers
+    def _dims(self) -> dict[str, int]:
+        return {"rows": self._n_in, "edges": len(self._offsets)}
+
+    def _layout(self, lay: Layout) -> None:
+        # W_GV: K4, the joint task weights, COUNTS, the row tables (kernels/ticks/qp.py)
+        p = self.params
+        counts = {
+            "effort_rows": len(self._effort_idx),
+            "traction_rows": 2 if self._traction else 0,
+            "speed_rows": len(self._speed_idx),
+            "range_rows": len(self._range_eta),
+            "edges": len(self._offsets),
+            "zmp": int(self._zmp),
+            "weight": self._weight,
+            "radius": self.robot.radius,
+            "mu": p.mu,
+            "zmp_margin": p.zmp_margin,
+            "w_acc": p.w_acc,
+            "w_tau": p.w_tau,
+            "eps_abs": p.eps_abs,
+        }
+        tables = [
+            np.column_stack([self._effort_idx, self.effort[self._effort_idx]]).ravel(),
+            np.column_stack([self._speed_lim, self._BbarT[self._speed_idx]]).ravel(),
+            np.column_stack(
+                [
+                    self._range_eta,
+                    self._range_coord,
+                    self._range_lo,
+                    self._range_hi,
+                    self._brake,
+                    self._reach,
+                ]
+            ).ravel(),
+            self._load_map.ravel(),
+            np.column_stack([self._normals, self._offsets]).ravel(),
+        ]
+        head = [counts[name] for name in qp_tick.COUNTS]
+        lay.floats(tick.W_GV, np.concatenate([self.K4, self._w_joint, head, *tables]))
+        nv = self.robot.nv
+        self._v = np.zeros(nv)  # S eta, for Pinocchio
+
+    def _build_buffers(self) -> None:
+        super()._build_buffers()
+        n, m = self.n, self._n_in
+        data = self._pdata
+        # Pinocchio's results as views of its data (filled in place by crba,
+        # nonLinearEffects, computeCentroidalMapTimeVariation, centerOfMass)
+        self._pin_views = (data.M, data.nle, data.Ag, data.dAg, data.com[0])
+
+        def scratch(slot: int, size: int) -> np.ndarray:
+            return self._view(tick.W_TMP, int(self._ip[slot]), size)
+
+        self._Hf, self._gf = scratch(qp_tick.T_HF, n * n).reshape(n, n), scratch(qp_tick.T_GF, n)
+        self._xs = scratch(qp_tick.T_XS, n)
+        self._act = scratch(qp_tick.T_ACT, m)
+        self._u_joint = scratch(qp_tick.T_U, n)
+        # the eliminated QP in the accelerations (views of the tick's buffer)
+        self._reduced = QPProblem(
+            scratch(qp_tick.T_HQ, n * n).reshape(n, n),
+            scratch(qp_tick.T_GQ, n),
+            None,
+            None,
+            scratch(qp_tick.T_CQ, m * n).reshape(m, n),
+            scratch(qp_tick.T_LQ, m),
+            scratch(qp_tick.T_UQ, m),
+        )
+
+    @property
+    def last_solution(self) -> np.ndarray | None:
+        """The last tick's ``(etadot, tau)`` (None before the first tick); on the tick
+        paths ``tau`` is the command (on the effort box), on the numpy path the solver's."""
+        if self._ticks is None:
+            return self._last_x
+        out = self._last_out
+        if out is None:
+            return None
+        return np.concatenate([self._xs, out[: self.n]])
 
     def _bind(self, task: EETask) -> _Frame:
         model, robot = self.nominal.model, self.robot
@@ -449,8 +547,11 @@ class QP(TrackingController, name="qp", params=QPParams):
 
     def _reset_states(self) -> None:
         self._dt = self.params.period
-        self.last_solution: np.ndarray | None = None
+        self._last_x: np.ndarray | None = None
         self.relaxed_ticks = 0
+        self._solvers.clear()  # a run does not start from the last run's solver state
+        if self._ticks is not None:
+            self._act[:] = 0.0  # no active set guessed before the first tick
 
     # ------------------------------------------------------------ one tick
     def _control(
@@ -458,12 +559,19 @@ class QP(TrackingController, name="qp", params=QPParams):
     ) -> tuple[np.ndarray, dict[str, np.ndarray | float], float]:
         if dt is not None and dt > 0:
             self._dt = dt
+        # the measurement as float arrays (compute() takes lists, as the kernel paths do)
+        state = Measurement(
+            state.t,
+            np.asarray(state.coords, dtype=float),
+            np.asarray(state.q, dtype=float),
+            np.asarray(state.eta, dtype=float),
+        )
         H, g, A, b, C, l, u = self.problem(state, ref, kin)
         x, level, iters = self.solve(QPProblem(H, g, A, b, C, l, u))
         n = self.n
         if level:
             self.relaxed_ticks += 1
-        self.last_solution = x
+        self._last_x = x
         # onto the effort box: moves a torque by at most the solver's tolerance, so the
         # actuator never clamps the command (commanded = applied, bit for bit)
         tau = np.clip(x[n:], -self.effort, self.effort) if len(self._effort_idx) else x[n:]
@@ -473,6 +581,51 @@ class QP(TrackingController, name="qp", params=QPParams):
             "zmp_margin": self._zmp_margin(x[:n]),
         }
         return tau.copy(), signals, 0.5 * float(kin.e_s @ kin.e_s)
+
+    def _run_tick(self, dt: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:
+        ip, w, v, ticks = self._ip, self._w, self._v, self._ticks
+        if status := self._entry(ip, w, dt, coords, eta, ref, v, out):
+            self._check_status(status, out)
+        if dt > 0:
+            self._dt = dt
+        model, data = self._model, self._pdata
+        M, nle, Ag, dAg, com = self._pin_views
+        _crba(model, data, q)  # into data.M (upper triangle), nle into data.nle: views
+        _nle(model, data, q, v)
+        if self._frames:
+            self._frame_terms(q, v)
+        if self._zmp:
+            _centroidal(model, data, q, v)  # data.Ag, data.dAg, data.com[0]
+        elif self._traction:
+            _com(model, data, q, False)
+        if ticks.qp_build(ip, w, self._dt, coords, eta, M, nle, Ag, dAg, v, com, out):
+            x, level, iters = self.solve(self._reduced)
+            act = self._act
+            if level:
+                self.relaxed_ticks += 1
+                act[:] = 0.0  # the next tick guesses no active row
+            else:
+                # the active rows: the solver's non-zero multipliers (inactive ones decay
+                # towards 0 without reaching it: below 1e-9 of the largest counts as 0)
+                z = self._solvers[0].results.z
+                big = float(np.max(np.abs(z), initial=0.0))
+                np.copysign(np.abs(z) > 1e-9 * big, z, out=act) if big > 0 else act.fill(0.0)
+                if ticks.qp_polish(ip, w, self._n_in):
+                    x = self._xs  # the KKT point of that active set: exact to rounding
+            self._xs[:] = x
+            ticks.qp_finish(ip, w, float(level), float(iters), out)
+
+    def _frame_terms(self, q: np.ndarray, v: np.ndarray) -> None:
+        """The end-effector tasks' ``(H, g)`` at ``(q, v)`` into the tick's ``hf``, ``gf``."""
+        model, data = self.nominal.model, self._pdata
+        pin.computeJointJacobians(model, data, q)
+        pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
+        pin.updateFramePlacements(model, data)
+        rows: list[tuple[np.ndarray, np.ndarray, np.ndarray | float]] = []
+        t, S, u_joint = float(self._t_prev or 0.0), self.nominal.S, self._u_joint
+        for frame in self._frames:
+            rows += self._frame_rows(frame, t, S, u_joint)
+        self._Hf[:], self._gf[:] = least_squares(rows, self.n)
 
     def problem(
         self, state: Measurement, ref: ReferenceSample, kin: KinematicOutput
@@ -643,6 +796,23 @@ class QP(TrackingController, name="qp", params=QPParams):
         return float(np.min(offsets - normals @ np.array([px, py])))
 
     # ------------------------------------------------------------ the solver
+    def _aligned(self, level: int, arrays: tuple[np.ndarray | None, ...]) -> tuple[Any, ...]:
+        """``arrays`` copied into 64-byte aligned buffers kept per relaxation ``level``:
+        proxsuite's results depend in the last bits on its inputs' alignment (measured:
+        3.6e-15 between offsets), which would make a run depend on where numpy put them."""
+        kept = self._inputs.get(level)
+        if kept is None or any(
+            (a is None) != (k is None) or (a is not None and k is not None and a.shape != k.shape)
+            for a, k in zip(arrays, kept)
+        ):
+            kept = self._inputs[level] = tuple(
+                None if a is None else _aligned_like(a) for a in arrays
+            )
+        for a, k in zip(arrays, kept):
+            if a is not None and k is not None:
+                np.copyto(k, a)
+        return kept
+
     def solve(self, problem: QPProblem) -> tuple[np.ndarray, int, int]:
         """The solution ``x = (etadot, tau)`` of ``problem`` (:class:`QPProblem`), the number
         of constraint groups relaxed (0: none) and proxsuite's iterations; raises
@@ -655,7 +825,7 @@ class QP(TrackingController, name="qp", params=QPParams):
                 soft[self._rows[name]] = True
             x, status, iters = self._solve_level(level, soft, problem)
             if status is not None:
-                return x[: 2 * self.n], level, iters
+                return x[: problem.H.shape[0]], level, iters
         raise QPSolveError(
             f"qp on {self.robot.name}: proxsuite found no solution with "
             f"{', '.join(relaxable) or 'no constraint'} relaxed (only the effort limits hard)"
@@ -670,14 +840,16 @@ class QP(TrackingController, name="qp", params=QPParams):
 
         p = self.params
         k = int(np.count_nonzero(soft))
-        nx = 2 * self.n + k
+        size = H.shape[0]
+        nx = size + k
         if k:
             Hk = np.zeros((nx, nx))
-            Hk[: 2 * self.n, : 2 * self.n] = H
-            Hk[2 * self.n :, 2 * self.n :] = p.slack_weight * np.eye(k)
+            Hk[:size, :size] = H
+            Hk[size:, size:] = p.slack_weight * np.eye(k)
             H = Hk
             g = np.concatenate([g, np.zeros(k)])
-            A = np.hstack([A, np.zeros((A.shape[0], k))])
+            if A is not None:
+                A = np.hstack([A, np.zeros((A.shape[0], k))])
             Ck = np.zeros((C.shape[0], k))
             Ck[np.flatnonzero(soft), np.arange(k)] = 1.0
             C = np.hstack([C, Ck])
@@ -685,9 +857,10 @@ class QP(TrackingController, name="qp", params=QPParams):
             if crossed.any():
                 l, u = l.copy(), u.copy()
                 l[crossed] = u[crossed] = 0.5 * (l[crossed] + u[crossed])
+        H, g, A, b, C, l, u = self._aligned(level, (H, g, A, b, C, l, u))
         solver = self._solvers.get(level)
         if solver is None or not p.warm_start:
-            solver = proxqp.dense.QP(nx, A.shape[0], C.shape[0])
+            solver = proxqp.dense.QP(nx, 0 if A is None else A.shape[0], C.shape[0])
             solver.settings.eps_abs = p.eps_abs
             solver.settings.eps_rel = 0.0
             solver.settings.max_iter = p.max_iter
@@ -701,7 +874,7 @@ class QP(TrackingController, name="qp", params=QPParams):
             # WARM_START_WITH_PREVIOUS_RESULT keeps the previous penalties too and took
             # over 10^4 iterations on ticks where the active set changes
             res = solver.results
-            x0, y0, z0 = res.x.copy(), res.y.copy(), res.z.copy()
+            x0, y0, z0 = self._aligned(-1 - level, (res.x, res.y, res.z))
             solver.settings.initial_guess = proxqp.InitialGuess.WARM_START
             solver.update(H, g, A, b, C, l, u, update_preconditioner=False)
             solver.solve(x0, y0, z0)

@@ -1,7 +1,7 @@
 """The controllers' ticks, one module per law family, compiled or interpreted together.
 
 :mod:`.common` holds what every tick shares (the kinematic step, the layout :data:`TICK`,
-the status codes); :mod:`.ctc`, :mod:`.bsc`, :mod:`.nn` and :mod:`.smnn` one law family
+the status codes); :mod:`.ctc`, :mod:`.bsc`, :mod:`.nn`, :mod:`.smnn` and :mod:`.qp` one law family
 each. :data:`FAMILY` (:class:`mmctrl.kernels.family.Family`) runs their entry points
 compiled by numba or interpreted by CPython, bit for bit the same. A new tick is a new
 module here that declares a :class:`~.common.Spec`, added to :data:`LAWS`, from which
@@ -12,12 +12,12 @@ from __future__ import annotations
 
 from .. import sparse
 from ..family import Family
-from . import bsc, common, ctc, nn, smnn
+from . import bsc, common, ctc, nn, qp, smnn
 
 __all__ = ["ENTRIES", "FAMILY", "LAWS", "MODULES", "WRITTEN"]
 
 #: the law families' tick modules
-LAWS = (ctc, bsc, nn, smnn)
+LAWS = (ctc, bsc, nn, smnn, qp)
 #: every module of the family (the sparse kernels they call first)
 MODULES = (sparse, common, *LAWS)
 #: the ticks' entry points (each module declares its own in its ``SPEC``)

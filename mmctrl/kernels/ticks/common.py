@@ -75,6 +75,7 @@ Num = Any
 
 __all__ = [
     "ALPHA_BOUND",
+    "velocity_task",
     "CROSS_TERM",
     "F_LYAP",
     "F_VKIN",
@@ -495,6 +496,24 @@ def kinematics(ip: Vec, w: Vec, coords: Vec, eta: Vec, ref: Vec, out: Vec) -> in
     for i in range(n):
         out[oes + i] = out[ovc + i] - eta[i]
     out[ip[O_F] + F_VKIN] = v_base + 0.5 * v_arm
+    return OK
+
+
+def velocity_task(ip: Vec, w: Vec, coords: Vec, eta: Vec, ref: Vec, out: Vec, u: int) -> int:
+    """:func:`kinematics`, then the task accelerations ``u = Vdot_cd + K4 e_s`` (K4 at
+    ``W_GV``) into ``w[u:u+n]`` and the lyapunov scalar ``e_s^T e_s / 2`` (CTC's and the
+    QP's). ``ip``, ``w``, ``coords``, ``eta``, ``ref``, ``out`` as :func:`kinematics`.
+    Returns its status."""
+    status = kinematics(ip, w, coords, eta, ref, out)
+    if status != OK:
+        return status
+    n, oes, ovd, gv = ip[N], ip[O_ES], ip[O_VD], ip[W_GV]
+    ss = 0.0
+    for i in range(n):
+        es = out[oes + i]
+        w[u + i] = out[ovd + i] + w[gv + i] * es
+        ss += es * es
+    out[ip[O_F] + F_LYAP] = 0.5 * ss
     return OK
 
 

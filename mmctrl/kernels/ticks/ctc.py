@@ -5,7 +5,7 @@ from __future__ import annotations
 from ..layout import Segments
 from ..sparse import lift, matvec, project
 from . import common as tick
-from .common import Vec, kinematics
+from .common import Vec, velocity_task
 
 __all__ = ["SPEC", "ctc_accel", "ctc_torque"]
 
@@ -29,19 +29,12 @@ def ctc_accel(
     float64 buffer; ``coords`` (nv), ``eta`` (n): the measured state; ``ref``: the
     reference row.
     """
-    status = kinematics(ip, w, coords, eta, ref, out)
+    u = ip[tick.W_TMP] + ip[T_U]
+    status = velocity_task(ip, w, coords, eta, ref, out, u)
     if status != tick.OK:
         return status
-    n, oes, ovd = ip[tick.N], ip[tick.O_ES], ip[tick.O_VD]
-    gv, u = ip[tick.W_GV], ip[tick.W_TMP] + ip[T_U]
-    ss = 0.0
-    for i in range(n):
-        es = out[oes + i]
-        w[u + i] = out[ovd + i] + w[gv + i] * es
-        ss += es * es
     lift(eta, 0, ip, w, v, 0)
     lift(w, u, ip, w, a, 0)
-    out[ip[tick.O_F] + tick.F_LYAP] = 0.5 * ss
     return tick.OK
 
 
