@@ -4,10 +4,12 @@ TIAGo dual (17 reduced coordinates, its URDF limits) in closed loop on the reduc
 at 1 kHz, once per controller and scenario (``tiago-dual-realistic``: joint-space
 references; ``tiago-ee``: two end-effector tasks), ``--duration`` seconds each:
 
-* the tick: the process CPU time of the controller's ``compute`` (the compiled tick: the
-  kinematic law, Pinocchio's terms, the QP built in the tick's buffer with the torques
-  eliminated, the last tick's active set checked against the KKT conditions, proxsuite
-  when that check fails), the median over the run's ticks but the first; for the QP also
+* the tick: the process CPU time of the controller's packed tick, the one the simulator
+  calls (the compiled tick: the kinematic law, Pinocchio's terms, the QP built in the
+  tick's buffer with the torques eliminated, the last tick's active set checked against
+  the KKT conditions, proxsuite when that check fails), the median over the run's ticks
+  but the first; beside it the same through ``compute`` (its checks, the reference
+  sample turned into a row, the signals' dictionary, in another run); for the QP also
   the share of ticks that called proxsuite, the median tick with and without it, and
   proxsuite's ``update`` + ``solve`` alone (the same problems replayed in the same order
   on one warm-started solver: the solver's floor on this problem);
@@ -85,8 +87,19 @@ def _simulate(scenario: Any, parts: Any) -> float:
     return time.perf_counter() - t0
 
 
+def compute_ticks(scenario_name: str, name: str, duration: float) -> float:
+    """The median CPU time [us] of ``compute`` (the simulator calling it every tick)."""
+    scenario, parts = _parts(scenario_name, name, duration)
+    ctrl = parts.controller
+    times: list[float] = []
+    ctrl.packed = lambda: None  # type: ignore[method-assign]  # compute() every tick
+    ctrl.compute = _timed(ctrl.compute, times)  # type: ignore[method-assign]
+    _simulate(scenario, parts)
+    return 1e6 * statistics.median(times[1:])
+
+
 def ticks(scenario_name: str, name: str, duration: float) -> dict[str, float]:
-    """Per-tick CPU times [us] of controller ``name`` (``compute`` every tick)."""
+    """Per-tick CPU times [us] of controller ``name``'s packed tick (the simulator's)."""
     scenario, parts = _parts(scenario_name, name, duration)
     ctrl = parts.controller
     times: list[float] = []
@@ -102,10 +115,10 @@ def ticks(scenario_name: str, name: str, duration: float) -> dict[str, float]:
             return solve(problem)
 
         ctrl.solve = counted  # type: ignore[method-assign]
-    ctrl.packed = lambda: None  # type: ignore[method-assign]  # compute() every tick
-    ctrl.compute = _timed(ctrl.compute, times)  # type: ignore[method-assign]
+    ctrl._packed_tick = _timed(ctrl._packed_tick, times)  # type: ignore[method-assign]
     _simulate(scenario, parts)
     out["tick_us"] = 1e6 * statistics.median(times[1:])
+    out["compute_us"] = compute_ticks(scenario_name, name, duration)
     out["ticks"] = float(len(times))
     if name == "qp":
         solved = set(calls[1:])
@@ -188,9 +201,10 @@ def main(argv: list[str] | None = None) -> int:
     for scen, row in results.items():
         qp, ctc = row["qp"], row["ctc"]
         print(f"{scen}:")
-        print(f"  ctc tick (compute)        {ctc['tick_us']:8.1f} us")
-        print(f"  qp tick (compute)         {qp['tick_us']:8.1f} us   (target {TARGET_US:g} us; "
-              f"mean {qp['tick_mean_us']:.1f} us)")  # fmt: skip
+        print(f"  ctc tick                  {ctc['tick_us']:8.1f} us   (compute: "
+              f"{ctc['compute_us']:.1f} us)")  # fmt: skip
+        print(f"  qp tick                   {qp['tick_us']:8.1f} us   (target {TARGET_US:g} us; "
+              f"mean {qp['tick_mean_us']:.1f} us; compute: {qp['compute_us']:.1f} us)")  # fmt: skip
         print(f"    ticks without proxsuite {qp['tick_without_solver_us']:8.1f} us   "
               f"({100 * (1 - qp['solver_share']):.0f} % of ticks)")  # fmt: skip
         print(f"    ticks with proxsuite    {qp['tick_with_solver_us']:8.1f} us   "

@@ -165,13 +165,15 @@ def test_tune_throughput_runs() -> None:
     assert row["trials"] == 2 and row["ratio"] == 1.0 and row["trials_per_minute"] > 0
 
 
-@pytest.mark.slow  # four TIAGo closed loops (warm-up and timed, CTC and QP): ~30 s on 2 cores
+@pytest.mark.slow  # 12 short TIAGo closed loops (warm-up, ticks, loop; CTC and QP): ~40 s
 def test_qp_tick_prints_the_tick_times() -> None:
     data = run_json("qp_tick.py", "--duration", "0.02")
-    assert set(data["results"]) == {"ctc", "qp"}
-    qp = data["results"]["qp"]
-    assert qp["tick_us"] > 0 and qp["problem_us"] > 0 and qp["solve_us"] > 0
-    assert data["tick_ratio"] > 0 and data["target_us"] == 60.0
+    assert set(data["results"]) == {"tiago-dual-realistic", "tiago-ee"}
+    for row in data["results"].values():
+        qp, ctc = row["qp"], row["ctc"]
+        assert qp["tick_us"] > 0 and ctc["tick_us"] > 0 and 0.0 <= qp["solver_share"] <= 1.0
+        assert qp["us_per_step"] > 0 and row["tick_ratio"] > 0 and row["closed_loop_ratio"] > 0
+    assert data["target_us"] == 60.0
 
 
 @pytest.mark.slow  # two fresh mmctrl processes (imports, numba's cache, matplotlib): 10-70 s

@@ -455,6 +455,18 @@ class _Point:
     def positions(self, t: np.ndarray) -> np.ndarray:
         return np.array([self.target(float(s)).position for s in t])
 
+    def targets(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
+        rows = [self.target(float(s)) for s in t]
+        eye = np.eye(3)
+        return (
+            np.array([r.position for r in rows]),
+            np.array([r.velocity for r in rows]),
+            np.array([r.acceleration for r in rows]),
+            np.array([eye for _ in rows]),
+            np.array([r.angular_velocity for r in rows]),
+            np.array([r.angular_acceleration for r in rows]),
+        )
+
 
 def test_an_end_effector_task_reaches_its_point_with_its_joints_only(tiago: Robot) -> None:
     robot = tiago
@@ -524,3 +536,16 @@ def test_cli_runs_qp(case: str, plant: str, tmp_path: Any) -> None:
     assert line.split("  ")[-1].strip().startswith("ok"), line
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert "qp_relaxed_ticks" in json.dumps(saved)
+
+
+def test_the_end_effector_references_read_on_the_grid_are_the_tasks() -> None:
+    """tiago-ee's tasks read through the QP's chunks (``task.targets`` on the control
+    grid) are ``task.target`` bit for bit, on the grid and off it."""
+    ctrl = assembly.assemble(load_scenario("tiago-ee").with_value("controllers.qp", {}), "qp")
+    qp = ctrl.controller
+    assert isinstance(qp, QP) and qp._frames
+    for frame in qp._frames:
+        for t in [k * 1e-3 for k in range(0, 1200, 37)] + [0.0105, 0.5 + 1e-9]:
+            a, b = frame.task.target(t), qp._frame_target(frame, t)
+            for x, y in zip(dataclasses.astuple(a), dataclasses.astuple(b)):
+                assert (x is None) == (y is None) and (x is None or np.array_equal(x, y)), t

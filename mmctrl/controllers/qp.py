@@ -72,7 +72,7 @@ from ..kernels.ticks import common as tick
 from ..kernels.ticks import qp as qp_tick
 from ..model.dynamics import ReducedDynamics
 from ..model.supports import ground_points, load_map, support_polygon
-from ..signals.ee import EETask
+from ..signals.ee import EETarget, EETask
 from ..signals.reference import ReferenceSample
 from ._params import flag, gain, integer, nested, number
 from .base import Measurement
@@ -82,6 +82,7 @@ from .tracking import TrackingController, TrackingParams, Vec, is_case_a
 
 __all__ = [
     "CONSTRAINTS",
+    "EE_CHUNK",
     "QP",
     "QPParams",
     "QPProblem",
@@ -100,6 +101,8 @@ __all__ = [
 CONSTRAINTS = ("effort", "traction", "speed", "range", "zmp")
 #: the groups an infeasible tick relaxes, lowest priority first (effort: never)
 RELAXATION_ORDER = ("traction", "speed", "range", "zmp")
+#: the control instants an end-effector task's references are evaluated for at once
+EE_CHUNK = 256
 
 _LARGE = math.inf
 
@@ -352,6 +355,10 @@ class _Frame:
     task: EETask
     fid: int
     moves: np.ndarray  # (n,) bool: the coordinates the task may move
+    rotates: bool  # the task holds an orientation (its targets have a rotation)
+    #: the task's references on the next :data:`EE_CHUNK` control instants from tick
+    #: ``k0`` (``task.targets``), or None
+    chunk: tuple[int, tuple[np.ndarray, ...]] | None = None
 
 
 class QPProblem(NamedTuple):
@@ -543,13 +550,16 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
                     f"{robot.name} ({', '.join(robot.arm_joints)})"
                 )
             moves[arm_pos[joint]] = True
-        return _Frame(task, int(model.getFrameId(task.frame)), moves)
+        rotates = task.target(0.0).rotation is not None
+        return _Frame(task, int(model.getFrameId(task.frame)), moves, rotates)
 
     def _reset_states(self) -> None:
         self._dt = self.params.period
         self._last_x: np.ndarray | None = None
         self.relaxed_ticks = 0
         self._solvers.clear()  # a run does not start from the last run's solver state
+        for frame in self._frames:
+            frame.chunk = None
         if self._ticks is not None:
             self._act[:] = 0.0  # no active set guessed before the first tick
 
@@ -669,7 +679,7 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
         acc = pin.getFrameClassicalAcceleration(model, data, frame.fid, world)
         vel = pin.getFrameVelocity(model, data, frame.fid, world)
         pose = data.oMf[frame.fid]
-        target = frame.task.target(t)
+        target = self._frame_target(frame, t)
         fixed = ~frame.moves
         # the coordinates the task may not move follow their own task accelerations
         drift = np.concatenate([acc.linear, acc.angular]) + J[:, fixed] @ u_joint[fixed]
@@ -709,6 +719,21 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
                 )
             )
         return out
+
+    def _frame_target(self, frame: _Frame, t: float) -> EETarget:
+        """``frame.task.target(t)``, read from the task's references on the control grid
+        (``k period``, the simulator's instants) evaluated :data:`EE_CHUNK` at a time by
+        ``task.targets``; an instant off the grid is evaluated alone."""
+        period = self.params.period
+        k = round(t / period)
+        if float(k) * period != t:
+            return frame.task.target(t)
+        chunk = frame.chunk
+        if chunk is None or not chunk[0] <= k < chunk[0] + EE_CHUNK:
+            chunk = frame.chunk = (k, frame.task.targets(np.arange(k, k + EE_CHUNK) * period))
+        i = k - chunk[0]
+        p, v, a, rot, w, wd = (x[i] for x in chunk[1])
+        return EETarget(p, v, a, rot if frame.rotates else None, w, wd)
 
     def _inequalities(
         self, state: Measurement, v: np.ndarray, S: np.ndarray

@@ -79,6 +79,12 @@ class EETask(Protocol):
         """The reference positions at the times ``t`` (shape (k,)): shape (k, 3)."""
         ...
 
+    def targets(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The references at the times ``t`` (shape (k,)), as arrays over ``t``: position,
+        velocity, acceleration (k, 3), rotation (k, 3, 3; identities when free), angular
+        velocity and acceleration (k, 3); row i is :meth:`target` at ``t[i]``."""
+        ...
+
 
 # --------------------------------------------------------------------- the paths
 #: ``(p, dp, ddp)``: positions [m] and their first and second time derivatives, (k, 3) each
@@ -334,6 +340,12 @@ class PathTask:
     def positions(self, t: np.ndarray) -> np.ndarray:
         """The reference positions at the times ``t`` (shape (k,)): shape (k, 3)."""
         return self._world(t)[0]
+
+    def targets(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The references at the times ``t`` (shape (k,)), as arrays over ``t``: position,
+        velocity, acceleration (k, 3), rotation (k, 3, 3; identities when free), angular
+        velocity and acceleration (k, 3); row i is :meth:`target` at ``t[i]``."""
+        return self._world(t)
 
     def rotations(self, t: np.ndarray) -> np.ndarray:
         """The held orientations at the times ``t``: (k, 3, 3) (identities when free)."""
