@@ -10,9 +10,9 @@ references; ``tiago-ee``: two end-effector tasks), ``--duration`` seconds each:
   the KKT conditions, proxsuite when that check fails), the median over the run's ticks
   but the first; beside it the same through ``compute`` (its checks, the reference
   sample turned into a row, the signals' dictionary, in another run); for the QP also
-  the share of ticks that called proxsuite, the median tick with and without it, and
-  proxsuite's ``update`` + ``solve`` alone (the same problems replayed in the same order
-  on one warm-started solver: the solver's floor on this problem);
+  the share of ticks that called proxsuite, the median tick with and without it, the
+  median of proxsuite's ``update`` + ``solve`` per call (``QP._solve_level``: the solver
+  itself and the copies of its inputs) and its mean iterations on those ticks;
 * the closed loop: wall seconds of the whole ``simulate`` (plant, actuators, sensors,
   log; the simulator's packed ticks), microseconds per control step, and the ratio QP /
   CTC.
@@ -70,10 +70,10 @@ def _parts(scenario_name: str, name: str, duration: float) -> Any:
     return scenario, assembly.assemble(scenario, name)
 
 
-def _simulate(scenario: Any, parts: Any) -> float:
+def _simulate(scenario: Any, parts: Any) -> tuple[float, Any]:
     built = parts.built
     t0 = time.perf_counter()
-    simulate(
+    log = simulate(
         parts.plant,
         parts.controller,
         built.reference,
@@ -84,7 +84,7 @@ def _simulate(scenario: Any, parts: Any) -> float:
         actuators=parts.actuators,
         sensors=parts.sensors,
     )
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, log
 
 
 def compute_ticks(scenario_name: str, name: str, duration: float) -> float:
@@ -104,65 +104,33 @@ def ticks(scenario_name: str, name: str, duration: float) -> dict[str, float]:
     ctrl = parts.controller
     times: list[float] = []
     out: dict[str, float] = {}
-    problems: list[tuple[np.ndarray, ...]] = []
-    if name == "qp":
-        solve = ctrl.solve
-        calls: list[int] = []
-
-        def counted(problem: Any) -> Any:
-            calls.append(len(times))
-            problems.append(tuple(None if a is None else np.array(a) for a in problem))
-            return solve(problem)
-
-        ctrl.solve = counted  # type: ignore[method-assign]
+    solves: list[float] = []
+    if name == "qp":  # proxsuite's update + solve (and the copies of its inputs)
+        ctrl._solve_level = _timed(ctrl._solve_level, solves)  # type: ignore[method-assign]
     ctrl._packed_tick = _timed(ctrl._packed_tick, times)  # type: ignore[method-assign]
-    _simulate(scenario, parts)
+    _, log = _simulate(scenario, parts)
     out["tick_us"] = 1e6 * statistics.median(times[1:])
     out["compute_us"] = compute_ticks(scenario_name, name, duration)
     out["ticks"] = float(len(times))
     if name == "qp":
-        solved = set(calls[1:])
-        with_solver = [t for i, t in enumerate(times) if i in solved and i > 0]
-        without = [t for i, t in enumerate(times) if i not in solved and i > 0]
+        iterations = np.asarray(log.signals["qp_iterations"])
+        solved = [k for k in range(1, len(times)) if iterations[k] > 0]
+        with_solver = [times[k] for k in solved]
+        without = [times[k] for k in range(1, len(times)) if iterations[k] == 0]
         out["solver_share"] = len(with_solver) / max(len(times) - 1, 1)
         out["tick_without_solver_us"] = 1e6 * statistics.median(without) if without else 0.0
         out["tick_with_solver_us"] = 1e6 * statistics.median(with_solver) if with_solver else 0.0
         out["tick_mean_us"] = 1e6 * statistics.fmean(times[1:])
-        out["proxsuite_us"] = proxsuite_alone(problems, ctrl.params) if problems else 0.0
+        out["proxsuite_us"] = 1e6 * statistics.median(solves) if solves else 0.0
+        out["proxsuite_iterations"] = float(np.mean(iterations[solved])) if solved else 0.0
         out["relaxed_ticks"] = float(ctrl.relaxed_ticks)
     return out
-
-
-def proxsuite_alone(problems: list[tuple[np.ndarray, ...]], params: Any) -> float:
-    """Median CPU time [us] of proxsuite's ``update`` + ``solve`` on ``problems`` replayed
-    in order on one solver, warm-started from its previous result as the controller does,
-    with the controller's settings ``params``: the solver's own cost on these problems."""
-    from proxsuite import proxqp
-
-    H, g, A, b, C, l, u = problems[0]
-    solver = proxqp.dense.QP(H.shape[0], 0 if A is None else A.shape[0], C.shape[0])
-    solver.settings.eps_abs = params.eps_abs
-    solver.settings.eps_rel = 0.0
-    solver.settings.max_iter = params.max_iter
-    solver.settings.verbose = False
-    solver.init(H, g, A, b, C, l, u)
-    solver.solve()
-    times = []
-    for H, g, A, b, C, l, u in problems[1:]:
-        t0 = time.process_time()
-        res = solver.results
-        x0, y0, z0 = res.x.copy(), res.y.copy(), res.z.copy()
-        solver.settings.initial_guess = proxqp.InitialGuess.WARM_START
-        solver.update(H, g, A, b, C, l, u, update_preconditioner=False)
-        solver.solve(x0, y0, z0)
-        times.append(time.process_time() - t0)
-    return 1e6 * statistics.median(times) if times else 0.0
 
 
 def closed_loop(scenario_name: str, name: str, duration: float) -> dict[str, float]:
     """The whole closed loop of ``name`` as the simulator runs it: wall [s], us per step."""
     scenario, parts = _parts(scenario_name, name, duration)
-    wall = _simulate(scenario, parts)
+    wall, _ = _simulate(scenario, parts)
     steps = round(scenario.duration / scenario.dt)
     return {"wall_s": wall, "us_per_step": 1e6 * wall / max(steps, 1)}
 
@@ -209,7 +177,8 @@ def main(argv: list[str] | None = None) -> int:
               f"({100 * (1 - qp['solver_share']):.0f} % of ticks)")  # fmt: skip
         print(f"    ticks with proxsuite    {qp['tick_with_solver_us']:8.1f} us   "
               f"({100 * qp['solver_share']:.0f} %)")  # fmt: skip
-        print(f"    proxsuite update+solve  {qp['proxsuite_us']:8.1f} us   (alone, same problems)")
+        print(f"    proxsuite update+solve  {qp['proxsuite_us']:8.1f} us   (per call, "
+              f"{qp['proxsuite_iterations']:.1f} iterations per solver tick)")  # fmt: skip
         print(f"  tick ratio qp / ctc       {row['tick_ratio']:8.1f}")
         print(f"  closed loop: ctc {ctc['us_per_step']:.1f} us/step, qp {qp['us_per_step']:.1f} "
               f"us/step, ratio {row['closed_loop_ratio']:.1f}")  # fmt: skip

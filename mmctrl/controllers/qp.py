@@ -83,6 +83,7 @@ from .tracking import TrackingController, TrackingParams, Vec, is_case_a
 __all__ = [
     "CONSTRAINTS",
     "EE_CHUNK",
+    "SCREEN_EPS",
     "QP",
     "QPParams",
     "QPProblem",
@@ -103,6 +104,9 @@ CONSTRAINTS = ("effort", "traction", "speed", "range", "zmp")
 RELAXATION_ORDER = ("traction", "speed", "range", "zmp")
 #: the control instants an end-effector task's references are evaluated for at once
 EE_CHUNK = 256
+#: proxsuite's absolute tolerance on the tick paths' first try: enough to find the active
+#: set, whose KKT point (exact to rounding) is then checked (QP._solve_tick)
+SCREEN_EPS = 1e-4
 
 _LARGE = math.inf
 
@@ -512,6 +516,7 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
         self._Hf, self._gf = scratch(qp_tick.T_HF, n * n).reshape(n, n), scratch(qp_tick.T_GF, n)
         self._xs = scratch(qp_tick.T_XS, n)
         self._act = scratch(qp_tick.T_ACT, m)
+        self._zs = scratch(qp_tick.T_ZS, m)
         self._u_joint = scratch(qp_tick.T_U, n)
         # the eliminated QP in the accelerations (views of the tick's buffer)
         self._reduced = QPProblem(
@@ -562,6 +567,7 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
             frame.chunk = None
         if self._ticks is not None:
             self._act[:] = 0.0  # no active set guessed before the first tick
+            self._zs[:] = 0.0
 
     # ------------------------------------------------------------ one tick
     def _control(
@@ -609,21 +615,41 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
         elif self._traction:
             _com(model, data, q, False)
         if ticks.qp_build(ip, w, self._dt, coords, eta, M, nle, Ag, dAg, v, com, out):
-            x, level, iters = self.solve(self._reduced)
-            act = self._act
+            x, level, iters = self._solve_tick()
             if level:
                 self.relaxed_ticks += 1
-                act[:] = 0.0  # the next tick guesses no active row
-            else:
-                # the active rows: the solver's non-zero multipliers (inactive ones decay
-                # towards 0 without reaching it: below 1e-9 of the largest counts as 0)
-                z = self._solvers[0].results.z
-                big = float(np.max(np.abs(z), initial=0.0))
-                np.copysign(np.abs(z) > 1e-9 * big, z, out=act) if big > 0 else act.fill(0.0)
-                if ticks.qp_polish(ip, w, self._n_in):
-                    x = self._xs  # the KKT point of that active set: exact to rounding
             self._xs[:] = x
             ticks.qp_finish(ip, w, float(level), float(iters), out)
+
+    def _solve_tick(self) -> tuple[np.ndarray, int, int]:
+        """The tick paths' QP when the last active set no longer holds: proxsuite at
+        :data:`SCREEN_EPS` from the last active set's point on this tick's problem and the
+        last tick's multipliers (the solver's own last result may be many ticks old), its
+        active set polished (:meth:`_polished`); when that fails, :meth:`solve` (``eps_abs``,
+        relaxation) and the same polish. Returns :meth:`solve`'s triple."""
+        problem = self._reduced
+        soft = np.zeros(self._n_in, dtype=bool)
+        x, status, iters = self._solve_level(0, soft, problem, (self._xs, self._zs), SCREEN_EPS)
+        if status is not None and self._polished():
+            return self._xs, 0, iters
+        x, level, more = self.solve(problem)
+        if level:
+            self._act[:] = 0.0  # the next tick guesses no active row
+        elif self._polished():
+            x = self._xs
+        else:
+            self._zs[:] = self._solvers[0].results.z
+        return x, level, iters + more
+
+    def _polished(self) -> bool:
+        """The unrelaxed solver's active rows (its multipliers of magnitude above 1e-9 of
+        the largest: inactive ones decay towards 0 without reaching it) into the tick's
+        ``act``, and whether their KKT point holds (``qp_polish``: then it is at ``xs``,
+        the QP's solution to rounding)."""
+        z, act = self._solvers[0].results.z, self._act
+        big = float(np.max(np.abs(z), initial=0.0))
+        np.copysign(np.abs(z) > 1e-9 * big, z, out=act) if big > 0 else act.fill(0.0)
+        return bool(self._ticks.qp_polish(self._ip, self._w, self._n_in))
 
     def _frame_terms(self, q: np.ndarray, v: np.ndarray) -> None:
         """The end-effector tasks' ``(H, g)`` at ``(q, v)`` into the tick's ``hf``, ``gf``."""
@@ -839,9 +865,10 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
         return kept
 
     def solve(self, problem: QPProblem) -> tuple[np.ndarray, int, int]:
-        """The solution ``x = (etadot, tau)`` of ``problem`` (:class:`QPProblem`), the number
-        of constraint groups relaxed (0: none) and proxsuite's iterations; raises
-        :class:`QPSolveError` when even every relaxation fails."""
+        """The solution ``x`` of ``problem`` (:class:`QPProblem`; ``(etadot, tau)`` on the
+        numpy path, ``etadot`` on the tick paths), the number of constraint groups relaxed
+        (0: none) and proxsuite's iterations; raises :class:`QPSolveError` when even every
+        relaxation fails."""
         relaxable = [c for c in RELAXATION_ORDER if self._rows[c].stop > self._rows[c].start]
         status = None
         for level in range(len(relaxable) + 1):
@@ -857,7 +884,12 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
         )
 
     def _solve_level(
-        self, level: int, soft: np.ndarray, problem: QPProblem
+        self,
+        level: int,
+        soft: np.ndarray,
+        problem: QPProblem,
+        guess: tuple[np.ndarray, np.ndarray] | None = None,
+        eps: float | None = None,
     ) -> tuple[np.ndarray, Any, int]:
         from proxsuite import proxqp
 
@@ -891,6 +923,7 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
             solver.settings.max_iter = p.max_iter
             solver.settings.max_iter_in = 1500
             solver.settings.verbose = False
+            solver.settings.eps_abs = p.eps_abs if eps is None else eps
             solver.init(H, g, A, b, C, l, u)
             solver.solve()
             self._solvers[level] = solver
@@ -899,8 +932,10 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
             # WARM_START_WITH_PREVIOUS_RESULT keeps the previous penalties too and took
             # over 10^4 iterations on ticks where the active set changes
             res = solver.results
-            x0, y0, z0 = self._aligned(-1 - level, (res.x, res.y, res.z))
+            start = (res.x, res.y, res.z) if guess is None else (guess[0], res.y, guess[1])
+            x0, y0, z0 = self._aligned(-1 - level, start)
             solver.settings.initial_guess = proxqp.InitialGuess.WARM_START
+            solver.settings.eps_abs = p.eps_abs if eps is None else eps
             solver.update(H, g, A, b, C, l, u, update_preconditioner=False)
             solver.solve(x0, y0, z0)
         info = solver.results.info

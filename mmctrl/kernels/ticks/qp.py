@@ -65,6 +65,7 @@ SPEC = tick.Spec(
         ("rhs", "n"),
         ("xs", "n"),
         ("act", "rows"),
+        ("zs", "rows"),
         ("ky", "rows * n"),
         ("ks", "rows * rows"),
         ("kr", "rows"),
@@ -78,8 +79,9 @@ SPEC = tick.Spec(
         ("poly", "3 * edges"),
     ),
 )
-(T_U, T_MBAR, T_H, T_TA, T_T0, T_HQ, T_GQ, T_HF, T_GF, T_CHOL, T_RHS, T_XS, T_ACT, T_KY, T_KS,
- T_KR, T_KL, T_CQ, T_LQ, T_UQ, T_AG, T_DR, T_COM, T_POLY) = SPEC.scratch_slots.values()  # fmt: skip
+(T_U, T_MBAR, T_H, T_TA, T_T0, T_HQ, T_GQ, T_HF, T_GF, T_CHOL, T_RHS, T_XS, T_ACT, T_ZS, T_KY,
+ T_KS, T_KR, T_KL, T_CQ, T_LQ, T_UQ, T_AG, T_DR, T_COM,
+ T_POLY) = SPEC.scratch_slots.values()  # fmt: skip
 F_RELAXED, F_ITER, F_ZMP = range(len(tick.SCALARS), len(SPEC.scalars))
 
 #: the entries of W_GV after K4 and the joint weights, in this order
@@ -278,8 +280,8 @@ def kkt_solution(ip: Vec, w: Vec, rows: int) -> bool:
     """The minimiser with the active rows ``act`` held at their bounds into ``xs``
     (:func:`active_set_solution`, from ``Hq``'s factor at ``chol``), and whether it
     satisfies the KKT conditions: multipliers of the right signs and every row within its
-    bounds up to ``eps_abs``. ``rows``: the rows; ``ip``, ``w``: the tick's header and
-    float64 buffer."""
+    bounds up to ``eps_abs`` (then the multipliers, per row, into ``zs``). ``rows``: the
+    rows; ``ip``, ``w``: the tick's header and float64 buffer."""
     n, tmp = ip[tick.N], ip[tick.W_TMP]
     ch, rhs, xs, gq = tmp + ip[T_CHOL], tmp + ip[T_RHS], tmp + ip[T_XS], tmp + ip[T_GQ]
     cq, lq, uq = tmp + ip[T_CQ], tmp + ip[T_LQ], tmp + ip[T_UQ]
@@ -296,6 +298,14 @@ def kkt_solution(ip: Vec, w: Vec, rows: int) -> bool:
             acc += w[cq + i * n + b] * w[xs + b]
         if not (acc >= w[lq + i] - eps and acc <= w[uq + i] + eps):
             return False
+    zs, kl, act, k = tmp + ip[T_ZS], tmp + ip[T_KL], tmp + ip[T_ACT], 0
+    for i in range(rows):  # the multipliers per row (0 when free): the solver's next guess
+        side = w[act + i]
+        if side == 1.0 or side == -1.0:
+            w[zs + i] = w[kl + k]
+            k += 1
+        else:
+            w[zs + i] = 0.0
     return True
 
 
