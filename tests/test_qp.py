@@ -549,3 +549,32 @@ def test_the_end_effector_references_read_on_the_grid_are_the_tasks() -> None:
             a, b = frame.task.target(t), qp._frame_target(frame, t)
             for x, y in zip(dataclasses.astuple(a), dataclasses.astuple(b)):
                 assert (x is None) == (y is None) and (x is None or np.array_equal(x, y)), t
+
+
+def test_the_tick_end_effector_terms_are_the_numpy_paths() -> None:
+    """tiago-ee's two hand tasks (one holding an orientation) at a moving state: the tick's
+    ``(H, g)`` of the tasks (kernels/ticks/qp.py ``qp_frame``) are the numpy path's rows
+    through ``least_squares`` to 1e-9 relative; the torques agree to 1e-5."""
+    parts = assembly.assemble(load_scenario("tiago-ee").with_value("controllers.qp", {}), "qp")
+    fast = parts.controller
+    assert isinstance(fast, QP) and any(f.rotates for f in fast._frames)
+    spec = QP(fast.nominal, fast.params, path="numpy", ee_tasks=fast._tasks)
+    robot, built = fast.robot, parts.built
+    rng = np.random.default_rng(5)
+    coords = built.coords0.copy()
+    eta = rng.normal(0.0, 0.2, robot.n)
+    t = 0.25
+    m = _measure(robot, t, coords, eta)
+    ref = built.reference.sample(t)
+    a, b = fast.compute(t, m, ref), spec.compute(t, m, ref)
+    assert np.max(np.abs(a.tau - b.tau)) <= 1e-5 * max(1.0, float(np.max(np.abs(b.tau))))
+    kin = spec.kinematics(m.coords, m.eta, ref)
+    model, data = spec.nominal.model, spec._pdata
+    pin.computeJointJacobians(model, data, m.q)
+    pin.forwardKinematics(model, data, m.q, spec.nominal.velocity(eta), np.zeros(model.nv))
+    pin.updateFramePlacements(model, data)
+    u_joint = kin.V_cd_dot + spec.K4 * kin.e_s
+    rows = [r for f in spec._frames for r in spec._frame_rows(f, t, spec.nominal.S, u_joint)]
+    H, g = least_squares(rows, robot.n)
+    assert np.max(np.abs(fast._Hf - H)) <= 1e-9 * float(np.max(np.abs(H)))
+    assert np.max(np.abs(fast._gf - g)) <= 1e-9 * float(np.max(np.abs(g)))

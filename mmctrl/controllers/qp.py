@@ -110,6 +110,10 @@ SCREEN_EPS = 1e-4
 
 _LARGE = math.inf
 
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_frame_jacobian = pin.getFrameJacobian
+_frame_acceleration = pin.getFrameClassicalAcceleration
+_frame_velocity = pin.getFrameVelocity
 _crba = pin.crba
 _nle = pin.nonLinearEffects
 _centroidal = pin.computeCentroidalMapTimeVariation
@@ -360,6 +364,7 @@ class _Frame:
     fid: int
     moves: np.ndarray  # (n,) bool: the coordinates the task may move
     rotates: bool  # the task holds an orientation (its targets have a rotation)
+    moved: np.ndarray  # (n,) float: moves as 1.0 and 0.0 (the tick's kernel reads it)
     #: the task's references on the next :data:`EE_CHUNK` control instants from tick
     #: ``k0`` (``task.targets``), or None
     chunk: tuple[int, tuple[np.ndarray, ...]] | None = None
@@ -480,6 +485,10 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
             "w_acc": p.w_acc,
             "w_tau": p.w_tau,
             "eps_abs": p.eps_abs,
+            "w_ee": p.w_ee,
+            "w_ee_rot": p.w_ee_rot,
+            "Kp_ee": p.Kp_ee,
+            "Kd_ee": p.Kd_ee,
         }
         tables = [
             np.column_stack([self._effort_idx, self.effort[self._effort_idx]]).ravel(),
@@ -501,6 +510,7 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
         lay.floats(tick.W_GV, np.concatenate([self.K4, self._w_joint, head, *tables]))
         nv = self.robot.nv
         self._v = np.zeros(nv)  # S eta, for Pinocchio
+        self._frame_target_row = np.zeros(qp_tick.FRAME_TARGET)
 
     def _build_buffers(self) -> None:
         super()._build_buffers()
@@ -556,7 +566,7 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
                 )
             moves[arm_pos[joint]] = True
         rotates = task.target(0.0).rotation is not None
-        return _Frame(task, int(model.getFrameId(task.frame)), moves, rotates)
+        return _Frame(task, int(model.getFrameId(task.frame)), moves, rotates, moves.astype(float))
 
     def _reset_states(self) -> None:
         self._dt = self.params.period
@@ -657,11 +667,21 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
         pin.computeJointJacobians(model, data, q)
         pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
         pin.updateFramePlacements(model, data)
-        rows: list[tuple[np.ndarray, np.ndarray, np.ndarray | float]] = []
-        t, S, u_joint = float(self._t_prev or 0.0), self.nominal.S, self._u_joint
-        for frame in self._frames:
-            rows += self._frame_rows(frame, t, S, u_joint)
-        self._Hf[:], self._gf[:] = least_squares(rows, self.n)
+        t, world, ip, w = float(self._t_prev or 0.0), _LWA, self._ip, self._w
+        target, kernel = self._frame_target_row, self._ticks.qp_frame
+        for i, frame in enumerate(self._frames):
+            fid = frame.fid
+            J = _frame_jacobian(model, data, fid, world)
+            acc = _frame_acceleration(model, data, fid, world).vector
+            vel = _frame_velocity(model, data, fid, world).vector
+            pose = data.oMf[fid]
+            ref = self._frame_target(frame, t)
+            target[:3], target[3:6], target[6:9] = ref.position, ref.velocity, ref.acceleration
+            target[9:12], target[12:15] = ref.angular_velocity, ref.angular_acceleration
+            if ref.rotation is not None:
+                target[15:18] = pin.log3(ref.rotation @ pose.rotation.T)
+            target[18:21] = pose.translation
+            kernel(ip, w, J, acc, vel, target, frame.moved, int(frame.rotates), int(i == 0))
 
     def problem(
         self, state: Measurement, ref: ReferenceSample, kin: KinematicOutput

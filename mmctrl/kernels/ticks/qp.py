@@ -41,7 +41,16 @@ from ..sparse import (
 from . import common as tick
 from .common import Vec, velocity_task
 
-__all__ = ["COUNTS", "SPEC", "qp_build", "qp_finish", "qp_polish", "qp_tasks"]
+__all__ = [
+    "COUNTS",
+    "FRAME_TARGET",
+    "SPEC",
+    "qp_build",
+    "qp_finish",
+    "qp_frame",
+    "qp_polish",
+    "qp_tasks",
+]
 
 #: the QP tick's declaration: scratch at W_TMP (``rows``: the inequality rows, ``edges``:
 #: the support polygon's edges); scalars after the common ones
@@ -50,6 +59,7 @@ SPEC = tick.Spec(
     "qp_build",
     "qp_polish",
     "qp_finish",
+    "qp_frame",
     scalars=(*tick.SCALARS, "qp_relaxed", "qp_iterations", "zmp_margin"),
     scratch=Segments(
         ("u", "n"),
@@ -77,11 +87,12 @@ SPEC = tick.Spec(
         ("dr", 6),
         ("com", 3),
         ("poly", "3 * edges"),
+        ("js", "6 * n"),
     ),
 )
 (T_U, T_MBAR, T_H, T_TA, T_T0, T_HQ, T_GQ, T_HF, T_GF, T_CHOL, T_RHS, T_XS, T_ACT, T_ZS, T_KY,
  T_KS, T_KR, T_KL, T_CQ, T_LQ, T_UQ, T_AG, T_DR, T_COM,
- T_POLY) = SPEC.scratch_slots.values()  # fmt: skip
+ T_POLY, T_JS) = SPEC.scratch_slots.values()  # fmt: skip
 F_RELAXED, F_ITER, F_ZMP = range(len(tick.SCALARS), len(SPEC.scalars))
 
 #: the entries of W_GV after K4 and the joint weights, in this order
@@ -99,9 +110,17 @@ COUNTS = (
     "w_acc",
     "w_tau",
     "eps_abs",
+    "w_ee",
+    "w_ee_rot",
+    "Kp_ee",
+    "Kd_ee",
 )
 (C_NE, C_NT, C_NS, C_NR, C_ED, C_ZMP, C_WEIGHT, C_RADIUS, C_MU, C_MARGIN, C_WACC, C_WTAU,
- C_EPS) = range(len(COUNTS))  # fmt: skip
+ C_EPS, C_WEE, C_WROT, C_KP, C_KD) = range(len(COUNTS))  # fmt: skip
+#: the layout of :func:`qp_frame`'s ``target``: the reference's position, velocity,
+#: acceleration, angular velocity and acceleration, the orientation error ``log(R_d
+#: R^T)`` (zeros when free), the frame's position, 3 each
+FRAME_TARGET = 21
 #: build statuses: the unconstrained minimiser satisfies every row; it does not (solve)
 FEASIBLE, SOLVE = 0, 1
 
@@ -118,6 +137,59 @@ def qp_tasks(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, v: Vec
     if status != tick.OK:
         return status
     lift(eta, 0, ip, w, v, 0)
+    return tick.OK
+
+
+def qp_frame(
+    ip: Vec, w: Vec, J: Vec, acc: Vec, vel: Vec, target: Vec, moves: Vec, rotates: int, first: int
+) -> int:
+    """One end-effector task's terms added to ``hf``, ``gf`` (cleared first when ``first``):
+    :meth:`mmctrl.controllers.qp.QP._frame_rows` and ``least_squares`` on the numpy path.
+
+    ``J``: the frame's Jacobian (6 x nv, world-aligned at the frame); ``acc``, ``vel``: its
+    classical acceleration at ``etadot = 0`` and its velocity (6: linear, angular);
+    ``target``: :data:`FRAME_TARGET`; ``moves`` (n): 1 for the coordinates the task moves;
+    ``rotates``: the orientation rows too. The rows ``J_m a = a_ref - drift`` (``J_m``: the
+    moved columns of ``J S``, ``drift = acc + J S u`` over the others, with their task
+    accelerations ``u``) weigh ``w_ee`` (position) and ``w_ee_rot`` (orientation), ``a_ref =
+    a_d + Kd (v_d - v) + Kp (p_d - p)``, for the orientation ``alpha_d + Kd (w_d - w) + Kp
+    log(R_d R^T)``. ``ip``, ``w``: the tick's header and float64 buffer.
+    """
+    n, tmp = ip[tick.N], ip[tick.W_TMP]
+    hf, gf, js, uu = tmp + ip[T_HF], tmp + ip[T_GF], tmp + ip[T_JS], tmp + ip[T_U]
+    c = ip[tick.W_GV] + 2 * n
+    kp, kd = w[c + C_KP], w[c + C_KD]
+    cp, rw, sv = ip[CP], ip[RW], ip[SV]
+    if first:
+        for i in range(n * n):
+            w[hf + i] = 0.0
+        for i in range(n):
+            w[gf + i] = 0.0
+    for s in range(6 if rotates else 3):
+        drift = acc[s]
+        for a in range(n):  # (J S)[s, a]; the coordinates not moved go to the drift
+            acc_sa = 0.0
+            for p in range(ip[cp + a], ip[cp + a + 1]):
+                acc_sa += w[sv + p] * J[s, ip[rw + p]]
+            if moves[a] != 0.0:
+                w[js + s * n + a] = acc_sa
+            else:
+                w[js + s * n + a] = 0.0
+                drift += acc_sa * w[uu + a]
+        if s < 3:
+            ref = target[6 + s] + kd * (target[3 + s] - vel[s]) + kp * (target[s] - target[18 + s])
+            weight = w[c + C_WEE]
+        else:
+            k = s - 3
+            ref = target[12 + k] + kd * (target[9 + k] - vel[s]) + kp * target[15 + k]
+            weight = w[c + C_WROT]
+        r = ref - drift
+        for a in range(n):
+            ja = weight * w[js + s * n + a]
+            if ja != 0.0:
+                for b in range(n):
+                    w[hf + a * n + b] += ja * w[js + s * n + b]
+                w[gf + a] -= ja * r
     return tick.OK
 
 
