@@ -105,8 +105,16 @@ def ticks(scenario_name: str, name: str, duration: float) -> dict[str, float]:
     times: list[float] = []
     out: dict[str, float] = {}
     solves: list[float] = []
+    called: set[int] = set()  # the ticks that called proxsuite
     if name == "qp":  # proxsuite's update + solve (and the copies of its inputs)
         ctrl._solve_level = _timed(ctrl._solve_level, solves)  # type: ignore[method-assign]
+        solve_tick = ctrl._solve_tick
+
+        def counted() -> Any:
+            called.add(len(times))
+            return solve_tick()
+
+        ctrl._solve_tick = counted  # type: ignore[method-assign]
     ctrl._packed_tick = _timed(ctrl._packed_tick, times)  # type: ignore[method-assign]
     _, log = _simulate(scenario, parts)
     out["tick_us"] = 1e6 * statistics.median(times[1:])
@@ -114,9 +122,9 @@ def ticks(scenario_name: str, name: str, duration: float) -> dict[str, float]:
     out["ticks"] = float(len(times))
     if name == "qp":
         iterations = np.asarray(log.signals["qp_iterations"])
-        solved = [k for k in range(1, len(times)) if iterations[k] > 0]
+        solved = sorted(k for k in called if k > 0)
         with_solver = [times[k] for k in solved]
-        without = [times[k] for k in range(1, len(times)) if iterations[k] == 0]
+        without = [times[k] for k in range(1, len(times)) if k not in called]
         out["solver_share"] = len(with_solver) / max(len(times) - 1, 1)
         out["tick_without_solver_us"] = 1e6 * statistics.median(without) if without else 0.0
         out["tick_with_solver_us"] = 1e6 * statistics.median(with_solver) if with_solver else 0.0

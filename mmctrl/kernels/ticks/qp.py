@@ -123,6 +123,10 @@ COUNTS = (
 FRAME_TARGET = 21
 #: build statuses: the unconstrained minimiser satisfies every row; it does not (solve)
 FEASIBLE, SOLVE = 0, 1
+#: active_set_solution's statuses: the set's point, a multiplier of the wrong sign, singular
+HELD, WRONG_SIGN, SINGULAR_SET = 0, 1, 2
+#: the active-set changes kkt_solution tries before the solver is called
+KKT_ROUNDS = 4
 
 
 def qp_tasks(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, v: Vec, out: Vec) -> int:
@@ -352,25 +356,55 @@ def kkt_solution(ip: Vec, w: Vec, rows: int) -> bool:
     """The minimiser with the active rows ``act`` held at their bounds into ``xs``
     (:func:`active_set_solution`, from ``Hq``'s factor at ``chol``), and whether it
     satisfies the KKT conditions: multipliers of the right signs and every row within its
-    bounds up to ``eps_abs`` (then the multipliers, per row, into ``zs``). ``rows``: the
-    rows; ``ip``, ``w``: the tick's header and float64 buffer."""
+    bounds up to ``eps_abs`` (then the multipliers, per row, into ``zs``). Up to
+    :data:`KKT_ROUNDS` times the rows of wrong-signed multipliers are let go, or else the
+    rows the point crosses held, and the point solved again (``act`` keeps the last set).
+    ``rows``: the rows; ``ip``, ``w``: the tick's header and float64 buffer."""
     n, tmp = ip[tick.N], ip[tick.W_TMP]
     ch, rhs, xs, gq = tmp + ip[T_CHOL], tmp + ip[T_RHS], tmp + ip[T_XS], tmp + ip[T_GQ]
     cq, lq, uq = tmp + ip[T_CQ], tmp + ip[T_LQ], tmp + ip[T_UQ]
-    for i in range(n):  # the unconstrained minimiser -Hq^-1 gq
-        w[rhs + i] = -w[gq + i]
-    if cholesky_substitute(w, ch, rhs, n, w, xs) != tick.OK:
-        return False
-    if not active_set_solution(ip, w, rows):
-        return False
+    act, kl = tmp + ip[T_ACT], tmp + ip[T_KL]
     eps = w[ip[tick.W_GV] + 2 * n + C_EPS]
-    for i in range(rows):
-        acc = 0.0
-        for b in range(n):
-            acc += w[cq + i * n + b] * w[xs + b]
-        if not (acc >= w[lq + i] - eps and acc <= w[uq + i] + eps):
+    held = False
+    for _ in range(KKT_ROUNDS):
+        for i in range(n):  # the unconstrained minimiser -Hq^-1 gq (rhs is scratch below)
+            w[rhs + i] = -w[gq + i]
+        if cholesky_substitute(w, ch, rhs, n, w, xs) != tick.OK:
             return False
-    zs, kl, act, k = tmp + ip[T_ZS], tmp + ip[T_KL], tmp + ip[T_ACT], 0
+        status = active_set_solution(ip, w, rows)
+        if status == SINGULAR_SET:
+            return False
+        changed = False
+        if status == WRONG_SIGN:  # let go of the rows that pull instead of pressing
+            j = 0
+            for i in range(rows):
+                side = w[act + i]
+                if side == 1.0 or side == -1.0:
+                    if not (w[kl + j] * side >= 0.0):
+                        w[act + i] = 0.0
+                        changed = True
+                    j += 1
+            if changed:
+                continue
+            return False
+        for i in range(rows):  # hold the rows the point crosses
+            acc = 0.0
+            for b in range(n):
+                acc += w[cq + i * n + b] * w[xs + b]
+            if acc > w[uq + i] + eps:
+                w[act + i] = 1.0
+                changed = True
+            elif acc < w[lq + i] - eps:
+                w[act + i] = -1.0
+                changed = True
+            elif not (acc >= w[lq + i] - eps and acc <= w[uq + i] + eps):
+                return False  # not finite
+        if not changed:
+            held = True
+            break
+    if not held:
+        return False
+    zs, k = tmp + ip[T_ZS], 0
     for i in range(rows):  # the multipliers per row (0 when free): the solver's next guess
         side = w[act + i]
         if side == 1.0 or side == -1.0:
@@ -424,13 +458,14 @@ def qp_polish(ip: Vec, w: Vec, rows: int) -> int:
     return 1
 
 
-def active_set_solution(ip: Vec, w: Vec, rows: int) -> bool:
+def active_set_solution(ip: Vec, w: Vec, rows: int) -> int:
     """The minimiser with the rows of the last tick's active set (``act``: +1 at the upper
     bound, -1 at the lower, any other value free) held at their bounds, into ``xs`` (which holds the
     unconstrained minimiser, with ``Hq``'s Cholesky factor at ``chol``): ``a = a* - Hq^-1
     C_W^T lambda``, ``(C_W Hq^-1 C_W^T) lambda = C_W a* - b_W``. False (``xs`` unchanged
     or not) when a multiplier has the wrong sign (``lambda >= 0`` at an upper bound, ``<=
-    0`` at a lower one) or the system is singular: then the caller solves the QP. With
+    0`` at a lower one: returns :data:`WRONG_SIGN`, the multipliers at ``kl``) or the system
+    is singular (:data:`SINGULAR_SET`); :data:`HELD` otherwise. With
     every multiplier of the right sign and every row feasible (the caller checks) the
     point satisfies the QP's KKT conditions: it is its solution. ``rows``: the rows.
     ``ip``, ``w``: the tick's header and float64 buffer."""
@@ -444,7 +479,7 @@ def active_set_solution(ip: Vec, w: Vec, rows: int) -> bool:
         if side != 1.0 and side != -1.0:
             continue
         if k == n:
-            return False  # more active rows than unknowns: let the solver decide
+            return SINGULAR_SET  # more active rows than unknowns: let the solver decide
         for b in range(n):  # y_k = Hq^-1 C_i^T
             w[rhs + b] = w[cq + i * n + b]
         cholesky_substitute(w, ch, rhs, n, w, ky + k * n)
@@ -454,7 +489,7 @@ def active_set_solution(ip: Vec, w: Vec, rows: int) -> bool:
         w[kr + k] = acc - (w[uq + i] if side > 0.0 else w[lq + i])
         k += 1
     if k == 0:
-        return True
+        return HELD
     j = 0
     for i in range(rows):  # S = C_W Hq^-1 C_W^T (k x k)
         if w[act + i] != 1.0 and w[act + i] != -1.0:
@@ -466,7 +501,7 @@ def active_set_solution(ip: Vec, w: Vec, rows: int) -> bool:
             w[ks + j * k + m] = acc
         j += 1
     if cholesky_solve(w, ks, kr, k, w, kl) != tick.OK:
-        return False
+        return SINGULAR_SET
     j = 0
     for i in range(rows):
         side = w[act + i]
@@ -474,13 +509,13 @@ def active_set_solution(ip: Vec, w: Vec, rows: int) -> bool:
             continue
         lam = w[kl + j]
         if not (lam * side >= 0.0):
-            return False
+            return WRONG_SIGN
         j += 1
     for m in range(k):
         lam = w[kl + m]
         for b in range(n):
             w[xs + b] -= lam * w[ky + m * n + b]
-    return True
+    return HELD
 
 
 def zmp_rows(
