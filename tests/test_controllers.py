@@ -285,18 +285,14 @@ def test_signals_reported_for_logging(dual_arm) -> None:
 
 
 # ----------------------------------------------------------------- closed loops
-@pytest.mark.parametrize(
-    "name",
-    # qp: slow (8 s of Case B at 1 kHz on its numpy path, ~36 s under load on 2 cores)
-    [pytest.param(n, marks=pytest.mark.slow) if n == "qp" else n for n in NAMES],
-)
+@pytest.mark.parametrize("name", NAMES)
 def test_nominal_case_b_converges(name: str) -> None:
     """Case B line, plant = nominal model: position errors < 1e-3 over the last 0.5 s of 8 s."""
     err = position_error(run("B", name))
     assert np.max(err[-500:]) < 1e-3, err[-1]
 
 
-@pytest.mark.parametrize("name", [n for n in NAMES if n != "qp"])  # qp: 12 s at ~2 ms a tick
+@pytest.mark.parametrize("name", NAMES)
 def test_nominal_case_a_converges(name: str) -> None:
     """Case A circle, plant = nominal: base and arm errors < 1e-3 over the last 0.5 s of 12 s."""
     err = position_error(run("A", name))
