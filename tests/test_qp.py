@@ -578,3 +578,18 @@ def test_the_tick_end_effector_terms_are_the_numpy_paths() -> None:
     H, g = least_squares(rows, robot.n)
     assert np.max(np.abs(fast._Hf - H)) <= 1e-9 * float(np.max(np.abs(H)))
     assert np.max(np.abs(fast._gf - g)) <= 1e-9 * float(np.max(np.abs(g)))
+
+
+@pytest.mark.needs_numba
+def test_warm_kernels_compiles_the_occasional_kernels_and_changes_nothing(dual_arm: Robot) -> None:
+    """``QP.warm_kernels`` (``mmctrl warmup``) compiles ``qp_frame`` and ``qp_polish`` for
+    the controller's buffers and leaves the controller as it was: the next ticks are
+    those of a fresh controller, bit for bit."""
+    coords, eta = _rest(dual_arm)
+    ref = _ref(dual_arm, np.full(4, 0.5))
+    warmed, fresh = _qp(dual_arm, effort_limit=30.0), _qp(dual_arm, effort_limit=30.0)
+    warmed.warm_kernels()
+    kernels = warmed._ticks
+    assert kernels.qp_frame.signatures and kernels.qp_polish.signatures
+    a, b = _loop(warmed, coords, eta, ref, 20), _loop(fresh, coords, eta, ref, 20)
+    assert np.array_equal(a["tau"], b["tau"])

@@ -539,6 +539,25 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
             scratch(qp_tick.T_UQ, m),
         )
 
+    def warm_kernels(self) -> None:
+        """Compile (or load from numba's cache) the tick's kernels a run reaches only on
+        some ticks, with this controller's buffers: the end-effector terms (``qp_frame``)
+        and the polish of a solver's solution (``qp_polish``). The buffers are put back and
+        the controller reset; nothing on the numpy path. For ``mmctrl warmup``."""
+        if self._ticks is None:
+            return
+        saved = self._w.copy()
+        nv = self.robot.nv
+        zeros6 = np.zeros(6)
+        J = np.zeros((6, nv))  # as getFrameJacobian returns it (C order)
+        moved = np.zeros(self.n)
+        self._ticks.qp_frame(
+            self._ip, self._w, J, zeros6, zeros6, self._frame_target_row, moved, 0, 1
+        )
+        self._ticks.qp_polish(self._ip, self._w, self._n_in)
+        self._w[:] = saved
+        self.reset()
+
     @property
     def last_solution(self) -> np.ndarray | None:
         """The last tick's ``(etadot, tau)`` (None before the first tick); on the tick

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..controllers import CONTROLLERS
+from ..controllers.qp import QP
 from ..kernels.family import default_path
 from .assembly import assemble
 from .experiment import run_scenario
@@ -98,6 +99,14 @@ def _reduced_model(scenario: Scenario) -> None:
     dyn.forward(q, eta, zeros, zeros, zeros)
 
 
+def _qp_kernels(scenario: Scenario) -> None:
+    """The QP tick's kernels its warm-up runs may not reach (end-effector terms, the polish
+    after a solver call): :meth:`~mmctrl.controllers.qp.QP.warm_kernels`."""
+    ctrl = assemble(scenario, "qp").controller
+    assert isinstance(ctrl, QP)
+    ctrl.warm_kernels()
+
+
 def warmup() -> Warmed:
     """Compile (or load from the cache) every kernel the commands reach; see the module."""
     start = time.perf_counter()
@@ -110,5 +119,6 @@ def warmup() -> Warmed:
         for scenario in scenarios:
             run_scenario(scenario, list(CONTROLLERS))
         _reduced_model(scenarios[0])
+        _qp_kernels(scenarios[0])
     runs = len(scenarios) * len(CONTROLLERS)
     return Warmed(counter[0], runs, time.perf_counter() - start, path)
