@@ -311,6 +311,87 @@ def test_zmp(tiago: Robot, with_it: bool) -> None:
     assert (margin >= 0.02 - 1e-6) if with_it else (margin < 0.0), margin
 
 
+# ----------------------------------------------------------------- the tick paths
+def _states(robot: Robot, ticks: int) -> tuple[QP, list[tuple[float, Measurement, Any]]]:
+    """TIAGo from rest towards a reference ahead (its wheels at their effort limits, the
+    active set changing): the measured states of a nominal closed loop on the numpy path."""
+    limits = [robot.urdf_limits[j][0] for j in robot.tau_names]
+    speeds = [robot.urdf_limits[j][1] for j in robot.tau_names]
+    spec = _qp(robot, path="numpy", effort_limit=limits, velocity_limit=speeds)
+    coords, eta = _rest(robot, {"arm_left_2_joint": 0.4})
+    ref = _ref(robot, np.full(len(robot.arm_joints), 0.3), v=0.3, pose=(0.3, 0.05, 0.1))
+    run = _loop(spec, coords, eta, ref, ticks)
+    states = [(0.0, _measure(robot, 0.0, coords, eta), ref)]
+    for k in range(ticks - 1):
+        t = (k + 1) * DT
+        states.append((t, _measure(robot, t, run["coords"][k], run["eta"][k]), ref))
+    return spec, states
+
+
+def test_the_tick_path_solves_the_numpy_paths_qp(tiago: Robot) -> None:
+    """The compiled tick (torques eliminated, the last active set checked against the KKT
+    conditions, proxsuite when it fails) against the numpy path's QP in (etadot, tau), on
+    the same states: the same torques within the solver's tolerance, the same relaxation,
+    and the dynamics hold at the tick's solution; most ticks need no solver."""
+    spec, states = _states(tiago, 60)
+    fast = QP(spec.nominal, spec.params, path="compiled")
+    spec.reset()
+    iterations = []
+    for t, m, ref in states:
+        a, b = fast.compute(t, m, ref), spec.compute(t, m, ref)
+        scale = max(1.0, float(np.max(np.abs(b.tau))))
+        assert np.max(np.abs(a.tau - b.tau)) <= 1e-5 * scale, t
+        assert a.signals["qp_relaxed"] == b.signals["qp_relaxed"] == 0.0
+        assert a.signals["zmp_margin"] == pytest.approx(b.signals["zmp_margin"], abs=1e-6)
+        etadot = fast.last_solution[: tiago.n]
+        Mbar, bias = fast.nominal.mass_and_bias(m.q, m.eta)
+        assert Mbar @ etadot + bias == pytest.approx(fast.nominal.Bbar @ a.tau, abs=1e-6)
+        assert np.all(np.abs(a.tau) <= np.array(fast.effort))
+        iterations.append(a.signals["qp_iterations"])
+    solved = np.count_nonzero(iterations)
+    assert 0 < solved < len(states) / 2, iterations  # the active set does change
+
+
+def test_the_eliminated_qp_is_the_numpy_paths_with_tau_substituted(tiago: Robot) -> None:
+    """The tick's ``(Hq, gq, Cq, lq, uq)`` are the numpy path's ``(H, g, C, l, u)`` with
+    ``tau = Bbar^-1 (Mbar a + h)`` substituted (to 1e-9 relative), at a moving state."""
+    spec, states = _states(tiago, 5)
+    t, m, ref = states[-1]
+    fast = QP(spec.nominal, spec.params, path="compiled")
+    fast.compute(t, m, ref)
+    kin = spec.kinematics(m.coords, m.eta, ref)
+    spec._dt = fast._dt
+    H, g, A, b, C, l, u = spec.problem(m, ref, kin)
+    n = tiago.n
+    T = np.linalg.solve(spec.nominal.Bbar, A[:, :n])  # A = [Mbar, -Bbar], b = -h
+    t0 = np.linalg.solve(spec.nominal.Bbar, -b)
+    Hq = H[:n, :n] + T.T @ H[n:, n:] @ T
+    gq = g[:n] + T.T @ (H[n:, n:] @ t0 + g[n:])
+    Cq = C[:, :n] + C[:, n:] @ T
+    offset = C[:, n:] @ t0
+    got = fast._reduced
+    assert got.A is None and got.b is None
+    for mine, theirs in ((got.H, Hq), (got.g, gq), (got.C, Cq)):
+        assert np.max(np.abs(mine - theirs)) <= 1e-9 * max(1.0, float(np.max(np.abs(theirs))))
+    for mine, theirs in ((got.l, l - offset), (got.u, u - offset)):
+        finite = np.isfinite(theirs)
+        assert np.array_equal(np.isfinite(mine), finite)
+        assert mine[finite] == pytest.approx(theirs[finite], rel=1e-9, abs=1e-9)
+
+
+def test_the_tick_kernels_agree_bit_for_bit(tiago: Robot) -> None:
+    """Compiled and interpreted ticks on the same states: the same torques and signals bit
+    for bit (proxsuite, called on the same inputs by both, included)."""
+    spec, states = _states(tiago, 25)
+    pair = [QP(spec.nominal, spec.params, path=p) for p in ("compiled", "interpreted")]
+    for t, m, ref in states:
+        a, b = (c.compute(t, m, ref) for c in pair)
+        assert np.array_equal(a.tau, b.tau), t
+        for key in a.signals:
+            assert np.array_equal(a.signals[key], b.signals[key], equal_nan=True), key
+    assert np.array_equal(pair[0]._w, pair[1]._w)
+
+
 # ----------------------------------------------------------------- relaxation, warm start
 def test_relaxation_counts_and_never_touches_the_effort_limits(tiago: Robot) -> None:
     """A joint moving at 2 rad/s under a 0.1 rad/s speed limit: the speed group cannot hold
@@ -373,6 +454,18 @@ class _Point:
 
     def positions(self, t: np.ndarray) -> np.ndarray:
         return np.array([self.target(float(s)).position for s in t])
+
+    def targets(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
+        rows = [self.target(float(s)) for s in t]
+        eye = np.eye(3)
+        return (
+            np.array([r.position for r in rows]),
+            np.array([r.velocity for r in rows]),
+            np.array([r.acceleration for r in rows]),
+            np.array([eye for _ in rows]),
+            np.array([r.angular_velocity for r in rows]),
+            np.array([r.angular_acceleration for r in rows]),
+        )
 
 
 def test_an_end_effector_task_reaches_its_point_with_its_joints_only(tiago: Robot) -> None:
@@ -443,3 +536,60 @@ def test_cli_runs_qp(case: str, plant: str, tmp_path: Any) -> None:
     assert line.split("  ")[-1].strip().startswith("ok"), line
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert "qp_relaxed_ticks" in json.dumps(saved)
+
+
+def test_the_end_effector_references_read_on_the_grid_are_the_tasks() -> None:
+    """tiago-ee's tasks read through the QP's chunks (``task.targets`` on the control
+    grid) are ``task.target`` bit for bit, on the grid and off it."""
+    ctrl = assembly.assemble(load_scenario("tiago-ee").with_value("controllers.qp", {}), "qp")
+    qp = ctrl.controller
+    assert isinstance(qp, QP) and qp._frames
+    for frame in qp._frames:
+        for t in [k * 1e-3 for k in range(0, 1200, 37)] + [0.0105, 0.5 + 1e-9]:
+            a, b = frame.task.target(t), qp._frame_target(frame, t)
+            for x, y in zip(dataclasses.astuple(a), dataclasses.astuple(b)):
+                assert (x is None) == (y is None) and (x is None or np.array_equal(x, y)), t
+
+
+def test_the_tick_end_effector_terms_are_the_numpy_paths() -> None:
+    """tiago-ee's two hand tasks (one holding an orientation) at a moving state: the tick's
+    ``(H, g)`` of the tasks (kernels/ticks/qp.py ``qp_frame``) are the numpy path's rows
+    through ``least_squares`` to 1e-9 relative; the torques agree to 1e-5."""
+    parts = assembly.assemble(load_scenario("tiago-ee").with_value("controllers.qp", {}), "qp")
+    fast = parts.controller
+    assert isinstance(fast, QP) and any(f.rotates for f in fast._frames)
+    spec = QP(fast.nominal, fast.params, path="numpy", ee_tasks=fast._tasks)
+    robot, built = fast.robot, parts.built
+    rng = np.random.default_rng(5)
+    coords = built.coords0.copy()
+    eta = rng.normal(0.0, 0.2, robot.n)
+    t = 0.25
+    m = _measure(robot, t, coords, eta)
+    ref = built.reference.sample(t)
+    a, b = fast.compute(t, m, ref), spec.compute(t, m, ref)
+    assert np.max(np.abs(a.tau - b.tau)) <= 1e-5 * max(1.0, float(np.max(np.abs(b.tau))))
+    kin = spec.kinematics(m.coords, m.eta, ref)
+    model, data = spec.nominal.model, spec._pdata
+    pin.computeJointJacobians(model, data, m.q)
+    pin.forwardKinematics(model, data, m.q, spec.nominal.velocity(eta), np.zeros(model.nv))
+    pin.updateFramePlacements(model, data)
+    u_joint = kin.V_cd_dot + spec.K4 * kin.e_s
+    rows = [r for f in spec._frames for r in spec._frame_rows(f, t, spec.nominal.S, u_joint)]
+    H, g = least_squares(rows, robot.n)
+    assert np.max(np.abs(fast._Hf - H)) <= 1e-9 * float(np.max(np.abs(H)))
+    assert np.max(np.abs(fast._gf - g)) <= 1e-9 * float(np.max(np.abs(g)))
+
+
+@pytest.mark.needs_numba
+def test_warm_kernels_compiles_the_occasional_kernels_and_changes_nothing(dual_arm: Robot) -> None:
+    """``QP.warm_kernels`` (``mmctrl warmup``) compiles ``qp_frame`` and ``qp_polish`` for
+    the controller's buffers and leaves the controller as it was: the next ticks are
+    those of a fresh controller, bit for bit."""
+    coords, eta = _rest(dual_arm)
+    ref = _ref(dual_arm, np.full(4, 0.5))
+    warmed, fresh = _qp(dual_arm, effort_limit=30.0), _qp(dual_arm, effort_limit=30.0)
+    warmed.warm_kernels()
+    kernels = warmed._ticks
+    assert kernels.qp_frame.signatures and kernels.qp_polish.signatures
+    a, b = _loop(warmed, coords, eta, ref, 20), _loop(fresh, coords, eta, ref, 20)
+    assert np.array_equal(a["tau"], b["tau"])

@@ -67,18 +67,23 @@ import pinocchio as pin
 
 from .._ranges import Range
 from ..errors import MmctrlError, ParameterError, shown
+from ..kernels.layout import Layout
+from ..kernels.ticks import common as tick
+from ..kernels.ticks import qp as qp_tick
 from ..model.dynamics import ReducedDynamics
 from ..model.supports import ground_points, load_map, support_polygon
-from ..signals.ee import EETask
+from ..signals.ee import EETarget, EETask
 from ..signals.reference import ReferenceSample
 from ._params import flag, gain, integer, nested, number
 from .base import Measurement
 from .kinematic import KinematicOutput
 from .saturation import coerce_limits, effort_vector, reachable
-from .tracking import TrackingController, TrackingParams, is_case_a
+from .tracking import TrackingController, TrackingParams, Vec, is_case_a
 
 __all__ = [
     "CONSTRAINTS",
+    "EE_CHUNK",
+    "SCREEN_EPS",
     "QP",
     "QPParams",
     "QPProblem",
@@ -97,8 +102,22 @@ __all__ = [
 CONSTRAINTS = ("effort", "traction", "speed", "range", "zmp")
 #: the groups an infeasible tick relaxes, lowest priority first (effort: never)
 RELAXATION_ORDER = ("traction", "speed", "range", "zmp")
+#: the control instants an end-effector task's references are evaluated for at once
+EE_CHUNK = 256
+#: proxsuite's absolute tolerance on the tick paths' first try: enough to find the active
+#: set, whose KKT point (exact to rounding) is then checked (QP._solve_tick)
+SCREEN_EPS = 1e-4
 
 _LARGE = math.inf
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_frame_jacobian = pin.getFrameJacobian
+_frame_acceleration = pin.getFrameClassicalAcceleration
+_frame_velocity = pin.getFrameVelocity
+_crba = pin.crba
+_nle = pin.nonLinearEffects
+_centroidal = pin.computeCentroidalMapTimeVariation
+_com = pin.centerOfMass
 
 
 class QPSolveError(MmctrlError, RuntimeError):
@@ -329,6 +348,13 @@ def frame_task(
     return J, a_ref - drift
 
 
+def _aligned_like(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous float64 array of ``a``'s shape whose data starts on 64 bytes."""
+    buf = np.empty(a.size + 8)
+    skip = (-buf.ctypes.data % 64) // 8
+    return buf[skip : skip + a.size].reshape(a.shape)
+
+
 # ----------------------------------------------------------------- the controller
 @dataclasses.dataclass
 class _Frame:
@@ -337,21 +363,27 @@ class _Frame:
     task: EETask
     fid: int
     moves: np.ndarray  # (n,) bool: the coordinates the task may move
+    rotates: bool  # the task holds an orientation (its targets have a rotation)
+    moved: np.ndarray  # (n,) float: moves as 1.0 and 0.0 (the tick's kernel reads it)
+    #: the task's references on the next :data:`EE_CHUNK` control instants from tick
+    #: ``k0`` (``task.targets``), or None
+    chunk: tuple[int, tuple[np.ndarray, ...]] | None = None
 
 
 class QPProblem(NamedTuple):
-    """One tick's QP: ``min x^T H x / 2 + g^T x`` s.t. ``A x = b``, ``l <= C x <= u``."""
+    """One tick's QP: ``min x^T H x / 2 + g^T x`` s.t. ``A x = b``, ``l <= C x <= u`` (no
+    equality when ``A`` and ``b`` are None: the tick paths' program in the accelerations)."""
 
     H: np.ndarray
     g: np.ndarray
-    A: np.ndarray
-    b: np.ndarray
+    A: np.ndarray | None
+    b: np.ndarray | None
     C: np.ndarray
     l: np.ndarray
     u: np.ndarray
 
 
-class QP(TrackingController, name="qp", params=QPParams):
+class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
     """Whole-body QP: accelerations and torques under the dynamics and every limit.
 
     The module docstring gives the program. ``ee_tasks``: the end-effector tasks
@@ -428,7 +460,114 @@ class QP(TrackingController, name="qp", params=QPParams):
             start += groups[name]
         self._n_in = start
         self._solvers: dict[int, Any] = {}
+        self._inputs: dict[int, tuple[np.ndarray | None, ...]] = {}
         self._BbarT = np.ascontiguousarray(self.nominal.Bbar.T)
+        self._speed_lim = p.speed_fraction * self.velocity_limit[self._speed_idx]
+
+    # ------------------------------------------------------------ the tick path's buffers
+    def _dims(self) -> dict[str, int]:
+        return {"rows": self._n_in, "edges": len(self._offsets)}
+
+    def _layout(self, lay: Layout) -> None:
+        # W_GV: K4, the joint task weights, COUNTS, the row tables (kernels/ticks/qp.py)
+        p = self.params
+        counts = {
+            "effort_rows": len(self._effort_idx),
+            "traction_rows": 2 if self._traction else 0,
+            "speed_rows": len(self._speed_idx),
+            "range_rows": len(self._range_eta),
+            "edges": len(self._offsets),
+            "zmp": int(self._zmp),
+            "weight": self._weight,
+            "radius": self.robot.radius,
+            "mu": p.mu,
+            "zmp_margin": p.zmp_margin,
+            "w_acc": p.w_acc,
+            "w_tau": p.w_tau,
+            "eps_abs": p.eps_abs,
+            "w_ee": p.w_ee,
+            "w_ee_rot": p.w_ee_rot,
+            "Kp_ee": p.Kp_ee,
+            "Kd_ee": p.Kd_ee,
+        }
+        tables = [
+            np.column_stack([self._effort_idx, self.effort[self._effort_idx]]).ravel(),
+            np.column_stack([self._speed_lim, self._BbarT[self._speed_idx]]).ravel(),
+            np.column_stack(
+                [
+                    self._range_eta,
+                    self._range_coord,
+                    self._range_lo,
+                    self._range_hi,
+                    self._brake,
+                    self._reach,
+                ]
+            ).ravel(),
+            self._load_map.ravel(),
+            np.column_stack([self._normals, self._offsets]).ravel(),
+        ]
+        head = [counts[name] for name in qp_tick.COUNTS]
+        lay.floats(tick.W_GV, np.concatenate([self.K4, self._w_joint, head, *tables]))
+        nv = self.robot.nv
+        self._v = np.zeros(nv)  # S eta, for Pinocchio
+        self._frame_target_row = np.zeros(qp_tick.FRAME_TARGET)
+
+    def _build_buffers(self) -> None:
+        super()._build_buffers()
+        n, m = self.n, self._n_in
+        data = self._pdata
+        # Pinocchio's results as views of its data (filled in place by crba,
+        # nonLinearEffects, computeCentroidalMapTimeVariation, centerOfMass)
+        self._pin_views = (data.M, data.nle, data.Ag, data.dAg, data.com[0])
+
+        def scratch(slot: int, size: int) -> np.ndarray:
+            return self._view(tick.W_TMP, int(self._ip[slot]), size)
+
+        self._Hf, self._gf = scratch(qp_tick.T_HF, n * n).reshape(n, n), scratch(qp_tick.T_GF, n)
+        self._xs = scratch(qp_tick.T_XS, n)
+        self._act = scratch(qp_tick.T_ACT, m)
+        self._zs = scratch(qp_tick.T_ZS, m)
+        self._u_joint = scratch(qp_tick.T_U, n)
+        # the eliminated QP in the accelerations (views of the tick's buffer)
+        self._reduced = QPProblem(
+            scratch(qp_tick.T_HQ, n * n).reshape(n, n),
+            scratch(qp_tick.T_GQ, n),
+            None,
+            None,
+            scratch(qp_tick.T_CQ, m * n).reshape(m, n),
+            scratch(qp_tick.T_LQ, m),
+            scratch(qp_tick.T_UQ, m),
+        )
+
+    def warm_kernels(self) -> None:
+        """Compile (or load from numba's cache) the tick's kernels a run reaches only on
+        some ticks, with this controller's buffers: the end-effector terms (``qp_frame``)
+        and the polish of a solver's solution (``qp_polish``). The buffers are put back and
+        the controller reset; nothing on the numpy path. For ``mmctrl warmup``."""
+        if self._ticks is None:
+            return
+        saved = self._w.copy()
+        nv = self.robot.nv
+        zeros6 = np.zeros(6)
+        J = np.zeros((6, nv))  # as getFrameJacobian returns it (C order)
+        moved = np.zeros(self.n)
+        self._ticks.qp_frame(
+            self._ip, self._w, J, zeros6, zeros6, self._frame_target_row, moved, 0, 1
+        )
+        self._ticks.qp_polish(self._ip, self._w, self._n_in)
+        self._w[:] = saved
+        self.reset()
+
+    @property
+    def last_solution(self) -> np.ndarray | None:
+        """The last tick's ``(etadot, tau)`` (None before the first tick); on the tick
+        paths ``tau`` is the command (on the effort box), on the numpy path the solver's."""
+        if self._ticks is None:
+            return self._last_x
+        out = self._last_out
+        if out is None:
+            return None
+        return np.concatenate([self._xs, out[: self.n]])
 
     def _bind(self, task: EETask) -> _Frame:
         model, robot = self.nominal.model, self.robot
@@ -445,12 +584,19 @@ class QP(TrackingController, name="qp", params=QPParams):
                     f"{robot.name} ({', '.join(robot.arm_joints)})"
                 )
             moves[arm_pos[joint]] = True
-        return _Frame(task, int(model.getFrameId(task.frame)), moves)
+        rotates = task.target(0.0).rotation is not None
+        return _Frame(task, int(model.getFrameId(task.frame)), moves, rotates, moves.astype(float))
 
     def _reset_states(self) -> None:
         self._dt = self.params.period
-        self.last_solution: np.ndarray | None = None
+        self._last_x: np.ndarray | None = None
         self.relaxed_ticks = 0
+        self._solvers.clear()  # a run does not start from the last run's solver state
+        for frame in self._frames:
+            frame.chunk = None
+        if self._ticks is not None:
+            self._act[:] = 0.0  # no active set guessed before the first tick
+            self._zs[:] = 0.0
 
     # ------------------------------------------------------------ one tick
     def _control(
@@ -458,12 +604,19 @@ class QP(TrackingController, name="qp", params=QPParams):
     ) -> tuple[np.ndarray, dict[str, np.ndarray | float], float]:
         if dt is not None and dt > 0:
             self._dt = dt
+        # the measurement as float arrays (compute() takes lists, as the kernel paths do)
+        state = Measurement(
+            state.t,
+            np.asarray(state.coords, dtype=float),
+            np.asarray(state.q, dtype=float),
+            np.asarray(state.eta, dtype=float),
+        )
         H, g, A, b, C, l, u = self.problem(state, ref, kin)
         x, level, iters = self.solve(QPProblem(H, g, A, b, C, l, u))
         n = self.n
         if level:
             self.relaxed_ticks += 1
-        self.last_solution = x
+        self._last_x = x
         # onto the effort box: moves a torque by at most the solver's tolerance, so the
         # actuator never clamps the command (commanded = applied, bit for bit)
         tau = np.clip(x[n:], -self.effort, self.effort) if len(self._effort_idx) else x[n:]
@@ -473,6 +626,81 @@ class QP(TrackingController, name="qp", params=QPParams):
             "zmp_margin": self._zmp_margin(x[:n]),
         }
         return tau.copy(), signals, 0.5 * float(kin.e_s @ kin.e_s)
+
+    def _run_tick(self, dt: float, coords: Vec, eta: Vec, q: Vec, ref: Vec, out: Vec) -> None:
+        ip, w, v, ticks = self._ip, self._w, self._v, self._ticks
+        if status := self._entry(ip, w, dt, coords, eta, ref, v, out):
+            self._check_status(status, out)
+        if dt > 0:
+            self._dt = dt
+        model, data = self._model, self._pdata
+        M, nle, Ag, dAg, com = self._pin_views
+        _crba(model, data, q)  # into data.M (upper triangle), nle into data.nle: views
+        _nle(model, data, q, v)
+        if self._frames:
+            self._frame_terms(q, v)
+        if self._zmp:
+            _centroidal(model, data, q, v)  # data.Ag, data.dAg, data.com[0]
+        elif self._traction:
+            _com(model, data, q, False)
+        if ticks.qp_build(ip, w, self._dt, coords, eta, M, nle, Ag, dAg, v, com, out):
+            x, level, iters = self._solve_tick()
+            if level:
+                self.relaxed_ticks += 1
+            self._xs[:] = x
+            ticks.qp_finish(ip, w, float(level), float(iters), out)
+
+    def _solve_tick(self) -> tuple[np.ndarray, int, int]:
+        """The tick paths' QP when the last active set no longer holds: proxsuite at
+        :data:`SCREEN_EPS` from the last active set's point on this tick's problem and the
+        last tick's multipliers (the solver's own last result may be many ticks old), its
+        active set polished (:meth:`_polished`); when that fails, :meth:`solve` (``eps_abs``,
+        relaxation) and the same polish. Returns :meth:`solve`'s triple."""
+        problem = self._reduced
+        soft = np.zeros(self._n_in, dtype=bool)
+        x, status, iters = self._solve_level(0, soft, problem, (self._xs, self._zs), SCREEN_EPS)
+        if status is not None and self._polished():
+            return self._xs, 0, iters
+        x, level, more = self.solve(problem)
+        if level:
+            self._act[:] = 0.0  # the next tick guesses no active row
+        elif self._polished():
+            x = self._xs
+        else:
+            self._zs[:] = self._solvers[0].results.z
+        return x, level, iters + more
+
+    def _polished(self) -> bool:
+        """The unrelaxed solver's active rows (its multipliers of magnitude above 1e-9 of
+        the largest: inactive ones decay towards 0 without reaching it) into the tick's
+        ``act``, and whether their KKT point holds (``qp_polish``: then it is at ``xs``,
+        the QP's solution to rounding)."""
+        z, act = self._solvers[0].results.z, self._act
+        big = float(np.max(np.abs(z), initial=0.0))
+        np.copysign(np.abs(z) > 1e-9 * big, z, out=act) if big > 0 else act.fill(0.0)
+        return bool(self._ticks.qp_polish(self._ip, self._w, self._n_in))
+
+    def _frame_terms(self, q: np.ndarray, v: np.ndarray) -> None:
+        """The end-effector tasks' ``(H, g)`` at ``(q, v)`` into the tick's ``hf``, ``gf``."""
+        model, data = self.nominal.model, self._pdata
+        pin.computeJointJacobians(model, data, q)
+        pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
+        pin.updateFramePlacements(model, data)
+        t, world, ip, w = float(self._t_prev or 0.0), _LWA, self._ip, self._w
+        target, kernel = self._frame_target_row, self._ticks.qp_frame
+        for i, frame in enumerate(self._frames):
+            fid = frame.fid
+            J = _frame_jacobian(model, data, fid, world)
+            acc = _frame_acceleration(model, data, fid, world).vector
+            vel = _frame_velocity(model, data, fid, world).vector
+            pose = data.oMf[fid]
+            ref = self._frame_target(frame, t)
+            target[:3], target[3:6], target[6:9] = ref.position, ref.velocity, ref.acceleration
+            target[9:12], target[12:15] = ref.angular_velocity, ref.angular_acceleration
+            if ref.rotation is not None:
+                target[15:18] = pin.log3(ref.rotation @ pose.rotation.T)
+            target[18:21] = pose.translation
+            kernel(ip, w, J, acc, vel, target, frame.moved, int(frame.rotates), int(i == 0))
 
     def problem(
         self, state: Measurement, ref: ReferenceSample, kin: KinematicOutput
@@ -516,7 +744,7 @@ class QP(TrackingController, name="qp", params=QPParams):
         acc = pin.getFrameClassicalAcceleration(model, data, frame.fid, world)
         vel = pin.getFrameVelocity(model, data, frame.fid, world)
         pose = data.oMf[frame.fid]
-        target = frame.task.target(t)
+        target = self._frame_target(frame, t)
         fixed = ~frame.moves
         # the coordinates the task may not move follow their own task accelerations
         drift = np.concatenate([acc.linear, acc.angular]) + J[:, fixed] @ u_joint[fixed]
@@ -556,6 +784,21 @@ class QP(TrackingController, name="qp", params=QPParams):
                 )
             )
         return out
+
+    def _frame_target(self, frame: _Frame, t: float) -> EETarget:
+        """``frame.task.target(t)``, read from the task's references on the control grid
+        (``k period``, the simulator's instants) evaluated :data:`EE_CHUNK` at a time by
+        ``task.targets``; an instant off the grid is evaluated alone."""
+        period = self.params.period
+        k = round(t / period)
+        if float(k) * period != t:
+            return frame.task.target(t)
+        chunk = frame.chunk
+        if chunk is None or not chunk[0] <= k < chunk[0] + EE_CHUNK:
+            chunk = frame.chunk = (k, frame.task.targets(np.arange(k, k + EE_CHUNK) * period))
+        i = k - chunk[0]
+        p, v, a, rot, w, wd = (x[i] for x in chunk[1])
+        return EETarget(p, v, a, rot if frame.rotates else None, w, wd)
 
     def _inequalities(
         self, state: Measurement, v: np.ndarray, S: np.ndarray
@@ -643,10 +886,28 @@ class QP(TrackingController, name="qp", params=QPParams):
         return float(np.min(offsets - normals @ np.array([px, py])))
 
     # ------------------------------------------------------------ the solver
+    def _aligned(self, level: int, arrays: tuple[np.ndarray | None, ...]) -> tuple[Any, ...]:
+        """``arrays`` copied into 64-byte aligned buffers kept per relaxation ``level``:
+        proxsuite's results depend in the last bits on its inputs' alignment (measured:
+        3.6e-15 between offsets), which would make a run depend on where numpy put them."""
+        kept = self._inputs.get(level)
+        if kept is None or any(
+            (a is None) != (k is None) or (a is not None and k is not None and a.shape != k.shape)
+            for a, k in zip(arrays, kept)
+        ):
+            kept = self._inputs[level] = tuple(
+                None if a is None else _aligned_like(a) for a in arrays
+            )
+        for a, k in zip(arrays, kept):
+            if a is not None and k is not None:
+                np.copyto(k, a)
+        return kept
+
     def solve(self, problem: QPProblem) -> tuple[np.ndarray, int, int]:
-        """The solution ``x = (etadot, tau)`` of ``problem`` (:class:`QPProblem`), the number
-        of constraint groups relaxed (0: none) and proxsuite's iterations; raises
-        :class:`QPSolveError` when even every relaxation fails."""
+        """The solution ``x`` of ``problem`` (:class:`QPProblem`; ``(etadot, tau)`` on the
+        numpy path, ``etadot`` on the tick paths), the number of constraint groups relaxed
+        (0: none) and proxsuite's iterations; raises :class:`QPSolveError` when even every
+        relaxation fails."""
         relaxable = [c for c in RELAXATION_ORDER if self._rows[c].stop > self._rows[c].start]
         status = None
         for level in range(len(relaxable) + 1):
@@ -655,14 +916,19 @@ class QP(TrackingController, name="qp", params=QPParams):
                 soft[self._rows[name]] = True
             x, status, iters = self._solve_level(level, soft, problem)
             if status is not None:
-                return x[: 2 * self.n], level, iters
+                return x[: problem.H.shape[0]], level, iters
         raise QPSolveError(
             f"qp on {self.robot.name}: proxsuite found no solution with "
             f"{', '.join(relaxable) or 'no constraint'} relaxed (only the effort limits hard)"
         )
 
     def _solve_level(
-        self, level: int, soft: np.ndarray, problem: QPProblem
+        self,
+        level: int,
+        soft: np.ndarray,
+        problem: QPProblem,
+        guess: tuple[np.ndarray, np.ndarray] | None = None,
+        eps: float | None = None,
     ) -> tuple[np.ndarray, Any, int]:
         from proxsuite import proxqp
 
@@ -670,14 +936,16 @@ class QP(TrackingController, name="qp", params=QPParams):
 
         p = self.params
         k = int(np.count_nonzero(soft))
-        nx = 2 * self.n + k
+        size = H.shape[0]
+        nx = size + k
         if k:
             Hk = np.zeros((nx, nx))
-            Hk[: 2 * self.n, : 2 * self.n] = H
-            Hk[2 * self.n :, 2 * self.n :] = p.slack_weight * np.eye(k)
+            Hk[:size, :size] = H
+            Hk[size:, size:] = p.slack_weight * np.eye(k)
             H = Hk
             g = np.concatenate([g, np.zeros(k)])
-            A = np.hstack([A, np.zeros((A.shape[0], k))])
+            if A is not None:
+                A = np.hstack([A, np.zeros((A.shape[0], k))])
             Ck = np.zeros((C.shape[0], k))
             Ck[np.flatnonzero(soft), np.arange(k)] = 1.0
             C = np.hstack([C, Ck])
@@ -685,14 +953,16 @@ class QP(TrackingController, name="qp", params=QPParams):
             if crossed.any():
                 l, u = l.copy(), u.copy()
                 l[crossed] = u[crossed] = 0.5 * (l[crossed] + u[crossed])
+        H, g, A, b, C, l, u = self._aligned(level, (H, g, A, b, C, l, u))
         solver = self._solvers.get(level)
         if solver is None or not p.warm_start:
-            solver = proxqp.dense.QP(nx, A.shape[0], C.shape[0])
+            solver = proxqp.dense.QP(nx, 0 if A is None else A.shape[0], C.shape[0])
             solver.settings.eps_abs = p.eps_abs
             solver.settings.eps_rel = 0.0
             solver.settings.max_iter = p.max_iter
             solver.settings.max_iter_in = 1500
             solver.settings.verbose = False
+            solver.settings.eps_abs = p.eps_abs if eps is None else eps
             solver.init(H, g, A, b, C, l, u)
             solver.solve()
             self._solvers[level] = solver
@@ -701,8 +971,10 @@ class QP(TrackingController, name="qp", params=QPParams):
             # WARM_START_WITH_PREVIOUS_RESULT keeps the previous penalties too and took
             # over 10^4 iterations on ticks where the active set changes
             res = solver.results
-            x0, y0, z0 = res.x.copy(), res.y.copy(), res.z.copy()
+            start = (res.x, res.y, res.z) if guess is None else (guess[0], res.y, guess[1])
+            x0, y0, z0 = self._aligned(-1 - level, start)
             solver.settings.initial_guess = proxqp.InitialGuess.WARM_START
+            solver.settings.eps_abs = p.eps_abs if eps is None else eps
             solver.update(H, g, A, b, C, l, u, update_preconditioner=False)
             solver.solve(x0, y0, z0)
         info = solver.results.info

@@ -87,6 +87,7 @@ __all__ = [
     "C_WN",
     "C_X1",
     "C_X2",
+    "velocity_task",
     "CROSS_TERM",
     "F_LYAP",
     "F_VKIN",
@@ -575,6 +576,26 @@ def command_filter(ip: Vec, w: Vec, dt: float, eta: Vec, out: Vec) -> None:
             w[x1 + i] = w[x1 + i] + dt * v2
         out[ovc + i] = w[x1 + i]
         out[ovd + i] = w[x2 + i]
+
+
+def velocity_task(
+    ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, out: Vec, u: int
+) -> int:
+    """:func:`kinematics`, then the task accelerations ``u = Vdot_cd + K4 e_s`` (K4 at
+    ``W_GV``) into ``w[u:u+n]`` and the lyapunov scalar ``e_s^T e_s / 2`` (CTC's and the
+    QP's). ``ip``, ``w``, ``dt``, ``coords``, ``eta``, ``ref``, ``out`` as :func:`kinematics`.
+    Returns its status."""
+    status = kinematics(ip, w, dt, coords, eta, ref, out)
+    if status != OK:
+        return status
+    n, oes, ovd, gv = ip[N], ip[O_ES], ip[O_VD], ip[W_GV]
+    ss = 0.0
+    for i in range(n):
+        es = out[oes + i]
+        w[u + i] = out[ovd + i] + w[gv + i] * es
+        ss += es * es
+    out[ip[O_F] + F_LYAP] = 0.5 * ss
+    return OK
 
 
 def coupling(ip: Vec, w: Vec, out: Vec, d0: int) -> None:
