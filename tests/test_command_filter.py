@@ -180,10 +180,11 @@ def test_compiled_and_interpreted_agree_bit_for_bit_with_the_filter(
     assert list(a.signals) == list(b.signals)
     for key in a.signals:
         np.testing.assert_array_equal(a.signals[key], b.signals[key], err_msg=key)
-    if name in ("ctc", "bsc"):  # no adaptation to amplify rounding: the numpy path is close
+    if name in ("ctc", "bsc", "qp"):  # no adaptation to amplify rounding: numpy is close
         c = _paths(scenario, name, "numpy")
-        np.testing.assert_allclose(c.eta, a.eta, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(c.signals["V_cd"], a.signals["V_cd"], rtol=0, atol=1e-9)
+        tol = 1e-6 if name == "qp" else 1e-9  # qp's numpy path: proxsuite at eps_abs 1e-7
+        np.testing.assert_allclose(c.eta, a.eta, rtol=0, atol=tol)
+        np.testing.assert_allclose(c.signals["V_cd"], a.signals["V_cd"], rtol=0, atol=tol)
 
 
 @pytest.mark.parametrize(
