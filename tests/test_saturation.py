@@ -19,6 +19,7 @@ import pytest
 from mmctrl.controllers import make_controller
 from mmctrl.errors import ParameterError
 from mmctrl.model.dynamics import ReducedDynamics
+from mmctrl.model.robot import Robot
 from mmctrl.plants.reduced import TruePlant
 from mmctrl.signals.log import SimulationLog
 from mmctrl.sim.simulate import simulate
@@ -182,3 +183,20 @@ def test_a_ramped_reference_starts_from_rest_and_is_its_path_at_a_warped_time() 
     assert ramp_warp(5.0, 2.0) == (4.0, 1.0, 0.0)
     with pytest.raises(Exception, match="reference.ramp"):
         assembly.build(load_scenario("case-a").with_value("reference.ramp", -1.0))
+
+
+def test_nn_output_weight_step_is_capped_only_on_light_coordinates(dual_arm: Robot) -> None:
+    """NN's per-output learning-rate scale ``Gamma_i = min(1, adapt_step Mbar0_ii / (F
+    hidden dt^2))``: exactly 1 on the dual-arm robot at 1 ms (Case A keeps the paper's
+    law), below 1 and by the formula when the step bound is tight (a light joint)."""
+    from mmctrl.controllers.tracking import neutral_inertia
+
+    nominal = ReducedDynamics(dual_arm)
+    ctrl = make_controller("nn", nominal)
+    assert np.array_equal(ctrl.step_scale(1e-3), np.ones(nominal.n))
+    tight = make_controller("nn", nominal, adapt_step=1e-3)
+    m = neutral_inertia(nominal)
+    expected = np.minimum(1.0, 1e-3 * m / (300.0 * 80 * 1e-3 * 1e-3))
+    assert np.any(expected < 1.0)
+    np.testing.assert_array_equal(tight.step_scale(1e-3), expected)
+    assert np.array_equal(tight.step_scale(-1.0), np.ones(nominal.n))

@@ -78,6 +78,7 @@ from .tracking import (
     effort_cap,
     frobenius,
     is_case_a,
+    neutral_inertia,
     torque_gains,
 )
 
@@ -123,6 +124,8 @@ class NNParams(sat.SaturationParams, TrackingParams):
         None, optional=True, tunable=(10.0, 1e5, "log")
     )
     V_init: float = number(0.1, strict=False)  # input-layer initialisation half-width
+    # the largest F hidden h^2 / Mbar_ii of one tick's output-weight step (module docstring)
+    adapt_step: float = number(0.25)
     seed: int = integer(0, low=0)
     n_inputs: int | None = integer(None, optional=True)
     n_outputs: int | None = integer(None, optional=True)
@@ -168,6 +171,7 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         self.K_Z = self._vector("K_Z", self.n, self.eta_description)
         self.effort = sat.effort_vector(p.effort_limit, self.n, f"actuator of {self.robot.name}")
         self.Bbar = np.array(self.nominal.Bbar, dtype=float)
+        self.inertia = neutral_inertia(self.nominal)
         g = sat.reachable(self.Bbar, self.effort)
         self.weight_bound = (
             p.weight_bound if p.weight_bound is not None else sat.MARGIN * float(np.sqrt(g @ g))
@@ -184,7 +188,9 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         bounds = [p.K_xi, self.weight_bound]
         lay.floats(
             tick.W_GV,
-            np.concatenate([self.K4, self.effort, self.Bbar.ravel(), bounds, self.K_Z]),
+            np.concatenate(
+                [self.K4, self.effort, self.Bbar.ravel(), bounds, self.K_Z, self.inertia]
+            ),
         )
 
     def _reset_states(self) -> None:
@@ -207,10 +213,22 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         if self._rates is not None:
             W_dot, V_dot, xi_dot = self._rates
             self.xi += dt * xi_dot
-            self.W += dt * W_dot
+            self.W += dt * (W_dot * self.step_scale(dt))
             self.V += dt * V_dot
             if self.params.anti_windup:  # projection (inactive inside the ball)
                 sat.project_ball(self.W, self.weight_bound)
+
+    def step_scale(self, dt: float) -> np.ndarray:
+        """``Gamma_i = min(1, adapt_step Mbar0_ii / (F hidden dt^2))`` per output (module
+        docstring): the output weights' learning rate of coordinate ``i`` is ``F Gamma_i``,
+        so one tick's step of ``f_hat_i`` moves coordinate ``i`` at most ``adapt_step``
+        times its error (1 for every coordinate when ``dt <= 0``)."""
+        p = self.params
+        if dt <= 0.0:
+            return np.ones(self.n)
+        return np.asarray(
+            np.minimum(1.0, p.adapt_step * self.inertia / (p.F * self.hidden * dt * dt))
+        )
 
     def _tick_inputs(self, eta: Vec, q: Vec) -> tuple[Vec, ...]:
         return (_crba(self._model, self._data, q),)

@@ -23,7 +23,7 @@ __all__ = ["SPEC", "nn_tick"]
 #: hidden), their rates at W_DX in the same layout
 SPEC = tick.Spec(
     "nn_tick",
-    parameters=("F", "G", "kappa", "Z_M"),
+    parameters=("F", "G", "kappa", "Z_M", "adapt_step"),
     extras=Segments(("f_hat", "n"), ("xi", "n")),
     scalars=(*tick.SCALARS, "W_norm", "V_norm"),
     states=Segments(("xi", "n"), ("W", "hidden * n"), ("V", "n_x * hidden")),
@@ -40,7 +40,7 @@ SPEC = tick.Spec(
         ("work", "n * n + n"),
     ),
 )
-P_F, P_G, P_KAPPA, P_ZM = range(len(SPEC.parameters))
+P_F, P_G, P_KAPPA, P_ZM, P_STEP = range(len(SPEC.parameters))
 F_WNORM, F_VNORM = range(len(tick.SCALARS), len(SPEC.scalars))
 #: the own header slots (Spec): the offset of f_hat in ``out``, of the states
 #: within W_X (and W_DX), of the scratch within W_TMP
@@ -65,14 +65,26 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
     oV, dV = ip[tick.W_X] + ip[X_V], ip[tick.W_DX] + ip[X_V]
     oxi, dxi = ip[tick.W_X] + ip[X_XI], ip[tick.W_DX] + ip[X_XI]
     aw = (ip[tick.FLAGS] & tick.ANTI_WINDUP) != 0
-    gv = ip[tick.W_GV]  # K4, E (n each), Bbar (n x n), K_xi, W_max, K_Z (n)
+    gv = ip[tick.W_GV]  # K4, E (n each), Bbar (n x n), K_xi, W_max, K_Z, Mbar0_ii (n each)
     lim, bb = gv + n, gv + 2 * n
     K_xi, W_max = w[bb + n * n], w[bb + n * n + 1]
     kz = bb + n * n + 2
+    m0 = kz + n
+    par = ip[tick.W_PAR]
+    F = w[par + P_F]
     if dt >= 0.0 and ip[tick.RATES] == 1:
-        x0, d0 = ip[tick.W_X], ip[tick.W_DX]  # xi, W and V, one loop over the state segment
-        for i in range(n + hid * n + nx * hid):
-            w[x0 + i] = w[x0 + i] + dt * w[d0 + i]
+        for i in range(n):  # xi
+            w[oxi + i] = w[oxi + i] + dt * w[dxi + i]
+        step = w[par + P_STEP]
+        for i in range(n):  # W's column i at F Gamma_i (controllers.nn: NN.step_scale)
+            g = 1.0
+            if dt > 0.0:
+                g = min(1.0, step * w[m0 + i] / (F * hid * dt * dt))
+            for j in range(hid):
+                k = j * n + i
+                w[oW + k] = w[oW + k] + dt * (w[dW + k] * g)
+        for i in range(nx * hid):  # V
+            w[oV + i] = w[oV + i] + dt * w[dV + i]
         if aw:  # projection of W onto its ball (inactive inside)
             project_ball(w, oW, hid * n, W_max)
     status = kinematics(ip, w, dt, coords, eta, ref, out)
@@ -80,8 +92,7 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
         return status
     oes, ovc = ip[tick.O_ES], ip[tick.O_VC]
     ox, of = ip[O_FHAT], ip[tick.O_F]
-    par = ip[tick.W_PAR]
-    F, G, kappa = w[par + P_F], w[par + P_G], w[par + P_KAPPA]
+    G, kappa = w[par + P_G], w[par + P_KAPPA]
     Z_M = w[par + P_ZM]
     t0 = ip[tick.W_TMP]  # x (n_x), h, sig, dsig, W e (hidden each), tau_bar (n)
     x, h, sg, ds = t0 + ip[T_X], t0 + ip[T_H], t0 + ip[T_SIG], t0 + ip[T_DSIG]
