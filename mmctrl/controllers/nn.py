@@ -125,7 +125,7 @@ class NNParams(sat.SaturationParams, TrackingParams):
     )
     V_init: float = number(0.1, strict=False)  # input-layer initialisation half-width
     # the largest F hidden h^2 / Mbar_ii of one tick's output-weight step (module docstring)
-    adapt_step: float = number(0.25)
+    adapt_step: float = number(0.06)
     seed: int = integer(0, low=0)
     n_inputs: int | None = integer(None, optional=True)
     n_outputs: int | None = integer(None, optional=True)
