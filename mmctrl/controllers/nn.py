@@ -15,7 +15,8 @@ A two-layer sigmoid network ``f_hat = W^T sigma(V^T x)`` learns the robot functi
 (e-modification; as implemented ``W``'s rate is right-multiplied by ``Gamma = diag(min(1,
 adapt_step Mbar0_ii / (F hidden h^2)))``, 1 on case-a and case-b, see
 docs/controllers.md "NN's learning rate per coordinate"; ``Z = diag(W, V)``, ``sigma' =
-diag(sigma (1 - sigma))``; ``F`` and ``G`` are scalars times the identity). The torque uses no model term but ``Bbar``.
+diag(sigma (1 - sigma))``; ``F`` and ``G`` are scalars times the identity). The torque uses
+no model term but ``Bbar``.
 
 Input ``x = (eta, V_c, Vdot_c, 1)``, sized from the robot: ``3 n + 1`` entries (7 for
 the base alone, 19 for the dual-arm robot). With arms ``f`` also depends on the arm
