@@ -5,17 +5,19 @@ The robots and scenarios are written by the test (:mod:`untuned_robots`): a dual
 figure-eight with two payload steps, and a Fetch-like robot with Fetch's masses and URDF
 limits (8.85 N m wheels, 0.32 / 0.68 N m head) from rest onto a 0.4 m/s circle with a
 1.5 kg payload at 3 s, on both plants. Every run uses its URDF's limits (the scenario
-default ``limits = "urdf"``). Marked slow: each is a full run of several controllers.
+default ``limits = "urdf"``). The full runs are marked slow (several controllers each); the
+NN windup check runs 1 s of one controller.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from untuned_robots import fetch_like_scenario, fetch_like_urdf, tri_arm_scenario, tri_arm_urdf
 
-from mmctrl import load_scenario, run_scenario
+from mmctrl import load_scenario, run_controller, run_scenario
 
 
 @pytest.mark.slow
@@ -52,3 +54,21 @@ def test_every_controller_on_a_fetch_like_robot(tmp_path: Path, engine: str) -> 
     for name, r in res.items():
         assert final[name] < 0.5, final
         assert r.metrics["range_violation"] <= 0.05, (name, r.metrics)
+
+
+def test_nn_weights_stay_bounded_on_the_fetch_like_robots_light_joints(tmp_path: Path) -> None:
+    """NN's first second on the Fetch-like robot (reduced plant): the output weights stay
+    well inside their ball and the first layer bounded, few ticks saturated. Before the
+    per-coordinate learning rate (``adapt_step``) one tick's weight step overshot the
+    light head and wrist joints (``Mbar_ii`` 1e-3 kg m^2), they oscillated tick to tick,
+    the clipped torque wound the auxiliary state up and through it the weights: ``|W|`` at
+    its ball (1130), ``|V|`` 1e18, every actuator saturated 83-99 % of the time."""
+
+    sc = load_scenario(fetch_like_scenario(tmp_path, fetch_like_urdf(tmp_path), "reduced"))
+    r = run_controller(sc.with_value("duration", 1.0), "nn")
+    assert r.status == "ok"
+    signals = r.log.signals
+    assert np.max(signals["W_norm"]) < 100.0 and np.max(signals["V_norm"]) < 100.0
+    effort = np.asarray(r.log.meta["effort_limits"])
+    clipped = np.abs(np.abs(np.asarray(r.log.commanded)) - effort) < 1e-9
+    assert np.mean(clipped) < 0.1, np.mean(clipped, axis=0)
