@@ -200,3 +200,16 @@ def test_nn_output_weight_step_is_capped_only_on_light_coordinates(dual_arm: Rob
     assert np.any(expected < 1.0)
     np.testing.assert_array_equal(tight.step_scale(1e-3), expected)
     assert np.array_equal(tight.step_scale(-1.0), np.ones(nominal.n))
+
+
+@pytest.mark.needs_numba
+def test_nn_scaled_learning_rate_is_the_same_on_every_path() -> None:
+    """``adapt_step`` small enough that ``Gamma < 1`` on case-a's arm joints (0.4 s): the
+    compiled and interpreted ticks give the same bits, the numpy formulas the same log to
+    1e-9, and the weights move differently from ``Gamma = 1``."""
+    a = run("case-a", "nn", 0.4, path="compiled", adapt_step=0.01)
+    b = run("case-a", "nn", 0.4, path="interpreted", adapt_step=0.01)
+    same_log(a, b)
+    c = run("case-a", "nn", 0.4, path="numpy", adapt_step=0.01)
+    np.testing.assert_allclose(c.tau, a.tau, rtol=1e-9, atol=1e-9)
+    assert not np.array_equal(a.signals["W_norm"], run("case-a", "nn", 0.4).signals["W_norm"])
