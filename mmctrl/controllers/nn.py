@@ -233,6 +233,15 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
             np.minimum(1.0, p.adapt_step * self.inertia / (p.F * self.hidden * dt * dt))
         )
 
+    def xi_rate(self, dt: float | None) -> np.ndarray:
+        """The auxiliary state's rate per coordinate, ``K_xi,i = max(K_xi, omega_i)`` with
+        ``omega_i = sqrt(F Gamma_i hidden / Mbar0_ii)`` (module docstring): under saturation
+        ``xi`` and the output weights form an oscillator of frequency up to ``omega_i``,
+        damped by ``K_xi,i`` alone; ``dt``: the tick's period (None on the first tick)."""
+        p = self.params
+        scale = self.step_scale(-1.0 if dt is None else dt)
+        return np.asarray(np.maximum(p.K_xi, np.sqrt(p.F * scale * self.hidden / self.inertia)))
+
     def _tick_inputs(self, eta: Vec, q: Vec) -> tuple[Vec, ...]:
         return (_crba(self._model, self._data, q),)
 
@@ -256,7 +265,7 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         xi_dot = np.zeros(self.n)
         if p.anti_windup:  # the command saturated; e_s - xi drives the adaptation
             tau, dtau, clipped = sat.saturate(tau, self.effort)
-            xi_dot = -p.K_xi * xi - sat.saturation_deficit(Mbar, self.Bbar, dtau, clipped)
+            xi_dot = -self.xi_rate(dt) * xi - sat.saturation_deficit(Mbar, self.Bbar, dtau, clipped)
         e_norm = frobenius(e)  # e-modification with the measured error (not e_s - xi)
         if p.anti_windup:
             e = e - xi

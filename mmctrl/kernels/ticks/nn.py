@@ -136,9 +136,13 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
         else:
             for i in range(n):
                 w[tdu + i] = 0.0
-        for i in range(n):  # e_s - xi drives the adaptation; xi' = -K_xi xi - du
+        for i in range(n):  # e_s - xi drives the adaptation; xi' = -K_xi,i xi - du
             w[ea + i] = out[oes + i] - w[oxi + i]
-            w[dxi + i] = -K_xi * w[oxi + i] - w[tdu + i]
+            g = 1.0  # K_xi,i = max(K_xi, sqrt(F Gamma_i hidden / Mbar0_ii)) (NN.xi_rate)
+            if dt > 0.0:
+                g = min(1.0, w[par + P_STEP] * w[m0 + i] / (F * hid * dt * dt))
+            kx = max(K_xi, math.sqrt(F * g * hid / w[m0 + i]))
+            w[dxi + i] = -kx * w[oxi + i] - w[tdu + i]
     else:
         for i in range(n):
             w[ea + i] = out[oes + i]
