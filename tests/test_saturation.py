@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from mmctrl.controllers import make_controller
+from mmctrl.controllers.tracking import neutral_inertia
 from mmctrl.errors import ParameterError
 from mmctrl.model.dynamics import ReducedDynamics
 from mmctrl.model.robot import Robot
@@ -189,8 +190,6 @@ def test_nn_output_weight_step_is_capped_only_on_light_coordinates(dual_arm: Rob
     """NN's per-output learning-rate scale ``Gamma_i = min(1, adapt_step Mbar0_ii / (F
     hidden dt^2))``: exactly 1 on the dual-arm robot at 1 ms (Case A keeps the paper's
     law), below 1 and by the formula when the step bound is tight (a light joint)."""
-    from mmctrl.controllers.tracking import neutral_inertia
-
     nominal = ReducedDynamics(dual_arm)
     ctrl = make_controller("nn", nominal)
     assert np.array_equal(ctrl.step_scale(1e-3), np.ones(nominal.n))
@@ -213,3 +212,18 @@ def test_nn_scaled_learning_rate_is_the_same_on_every_path() -> None:
     c = run("case-a", "nn", 0.4, path="numpy", adapt_step=0.01)
     np.testing.assert_allclose(c.tau, a.tau, rtol=1e-9, atol=1e-9)
     assert not np.array_equal(a.signals["W_norm"], run("case-a", "nn", 0.4).signals["W_norm"])
+
+
+def test_nn_auxiliary_rate_is_at_least_the_adaptation_loops_frequency(dual_arm: Robot) -> None:
+    """``K_xi,i = max(K_xi, sqrt(F Gamma_i hidden / Mbar0_ii))``: on the dual-arm robot at
+    1 ms (``Gamma = 1``) the arm joints' loop (up to 240 rad/s) sets it, never below
+    ``K_xi``; the first tick (no period yet) takes ``Gamma = 1``."""
+    nominal = ReducedDynamics(dual_arm)
+    ctrl = make_controller("nn", nominal, K_xi=10.0)
+    m = neutral_inertia(nominal)
+    expected = np.maximum(10.0, np.sqrt(300.0 * 1.0 * 80 / m))
+    np.testing.assert_array_equal(ctrl.xi_rate(1e-3), expected)
+    np.testing.assert_array_equal(ctrl.xi_rate(None), expected)
+    assert np.all(expected >= 10.0) and np.max(expected) > 200.0
+    tight = make_controller("nn", nominal, adapt_step=1e-3)
+    assert np.all(tight.xi_rate(1e-3) * 1e-3 <= math.sqrt(1e-3) + 1e-12)

@@ -14,7 +14,9 @@ Two standard remedies, together (docs/controllers.md, "Saturation-aware adaptati
 
   .. math:: \dot\xi = -K_\xi\,\xi - \bar M_0(q)^{-1}\bar B\,\Delta\tau,\qquad \xi(0) = 0,
 
-  which is the part of the velocity error (and of ``S``) that the missing torque caused:
+  (NN: ``K_xi`` per coordinate, at least the frequency of the loop ``xi`` closes with the
+  output weights, :meth:`~mmctrl.controllers.nn.NN.xi_rate`), which is the part of the
+  velocity error (and of ``S``) that the missing torque caused:
   ``e_s`` obeys ``e_s' = ... - Mbar^-1 Bbar tau_s``, so ``e_s - xi`` obeys the unsaturated
   error dynamics plus ``K_xi xi``. The adaptation laws are driven by ``e_s - xi`` (NN) or
   ``S - xi`` (SMNN, HSMNN) in place of ``e_s`` / ``S``; the command itself is the paper's.
