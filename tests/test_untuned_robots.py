@@ -62,7 +62,8 @@ def test_nn_weights_stay_bounded_on_the_fetch_like_robots_light_joints(tmp_path:
     per-coordinate learning rate (``adapt_step``) one tick's weight step overshot the
     light head and wrist joints (``Mbar_ii`` 1e-3 kg m^2), they oscillated tick to tick,
     the clipped torque wound the auxiliary state up and through it the weights: ``|W|`` at
-    its ball (1130), ``|V|`` 1e18, every actuator saturated 83-99 % of the time."""
+    its ball (1130), ``|V|`` 1e18, every actuator saturated 83-99 % of the time; before
+    the robust gain's cap (``robust_step``) the light joints chattered tick to tick."""
 
     sc = load_scenario(fetch_like_scenario(tmp_path, fetch_like_urdf(tmp_path), "reduced"))
     r = run_controller(sc.with_value("duration", 1.0), "nn")
@@ -72,3 +73,7 @@ def test_nn_weights_stay_bounded_on_the_fetch_like_robots_light_joints(tmp_path:
     effort = np.asarray(r.log.meta["effort_limits"])
     clipped = np.abs(np.abs(np.asarray(r.log.commanded)) - effort) < 1e-9
     assert np.mean(clipped) < 0.1, np.mean(clipped, axis=0)
+    # no coordinate's error flips sign tick to tick (the robust gain K_Z (|Z| + Z_M) above
+    # a light joint's stable step did so on 60-75 % of the ticks: shoulder pan and rolls)
+    flips = np.mean(np.diff(np.sign(np.asarray(signals["e_s"])), axis=0) != 0, axis=0)
+    assert np.max(flips) < 0.2, flips

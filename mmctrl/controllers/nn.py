@@ -12,7 +12,8 @@ A two-layer sigmoid network ``f_hat = W^T sigma(V^T x)`` learns the robot functi
     \dot W = F\sigma e_c^T - F\sigma' V^T x\, e_c^T - \kappa F\|e_c\| W,\qquad
     \dot V = G x (\sigma'^T W e_c)^T - \kappa G\|e_c\| V
 
-(e-modification; as implemented ``W``'s rate is right-multiplied by ``Gamma = diag(min(1,
+(e-modification; as implemented the robust gain is capped per coordinate at
+``robust_step Mbar0_ii / h`` and ``W``'s rate is right-multiplied by ``Gamma = diag(min(1,
 adapt_step Mbar0_ii / (F hidden h^2)))``, 1 on case-a and case-b, see
 docs/controllers.md "NN's learning rate per coordinate"; ``Z = diag(W, V)``, ``sigma' =
 diag(sigma (1 - sigma))``; ``F`` and ``G`` are scalars times the identity). The torque uses
@@ -129,6 +130,8 @@ class NNParams(sat.SaturationParams, TrackingParams):
     V_init: float = number(0.1, strict=False)  # input-layer initialisation half-width
     # the largest F hidden h^2 / Mbar_ii of one tick's output-weight step (module docstring)
     adapt_step: float = number(0.06)
+    # the largest K_Z,i (|Z| + Z_M) h / Mbar0_ii of the robust term (module docstring)
+    robust_step: float = number(0.25)
     seed: int = integer(0, low=0)
     n_inputs: int | None = integer(None, optional=True)
     n_outputs: int | None = integer(None, optional=True)
@@ -258,7 +261,10 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         W_norm = frobenius(self.W)
         V_norm = frobenius(self.V)
         Z_norm = float(np.hypot(W_norm, V_norm))
-        tau_bar = f_hat + self.K4 * e + self.K_Z * (Z_norm + p.Z_M) * e
+        robust = self.K_Z * (Z_norm + p.Z_M)
+        if dt is not None and dt > 0.0:  # within one tick's stable step (robust_step)
+            robust = np.minimum(robust, p.robust_step * self.inertia / dt)
+        tau_bar = f_hat + self.K4 * e + robust * e
         tau = self.Bbar_inv @ tau_bar
         Mbar = self.nominal.mass(state.q)
         xi = self.xi.copy()

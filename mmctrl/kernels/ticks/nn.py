@@ -23,7 +23,7 @@ __all__ = ["SPEC", "nn_tick"]
 #: hidden), their rates at W_DX in the same layout
 SPEC = tick.Spec(
     "nn_tick",
-    parameters=("F", "G", "kappa", "Z_M", "adapt_step"),
+    parameters=("F", "G", "kappa", "Z_M", "adapt_step", "robust_step"),
     extras=Segments(("f_hat", "n"), ("xi", "n")),
     scalars=(*tick.SCALARS, "W_norm", "V_norm"),
     states=Segments(("xi", "n"), ("W", "hidden * n"), ("V", "n_x * hidden")),
@@ -40,7 +40,7 @@ SPEC = tick.Spec(
         ("work", "n * n + n"),
     ),
 )
-P_F, P_G, P_KAPPA, P_ZM, P_STEP = range(len(SPEC.parameters))
+P_F, P_G, P_KAPPA, P_ZM, P_STEP, P_RSTEP = range(len(SPEC.parameters))
 F_WNORM, F_VNORM = range(len(tick.SCALARS), len(SPEC.scalars))
 #: the own header slots (Spec): the offset of f_hat in ``out``, of the states
 #: within W_X (and W_DX), of the scratch within W_TMP
@@ -120,9 +120,13 @@ def nn_tick(ip: Vec, w: Vec, dt: float, coords: Vec, eta: Vec, ref: Vec, M: Vec,
     V_norm = math.sqrt(sum_squares(w, oV, nx * hid))
     Z_norm = math.sqrt(W_norm * W_norm + V_norm * V_norm)
     Z_sum = Z_norm + Z_M
+    rstep = w[par + P_RSTEP]
     for i in range(n):
         e = out[oes + i]
-        w[tb + i] = out[ox + i] + w[gv + i] * e + w[kz + i] * Z_sum * e
+        robust = w[kz + i] * Z_sum
+        if dt > 0.0:  # within one tick's stable step (NNParams.robust_step)
+            robust = min(robust, rstep * w[m0 + i] / dt)
+        w[tb + i] = out[ox + i] + w[gv + i] * e + robust * e
     matvec(w, ip[tick.W_BINV], n, w, tb, out, 0)
     mb = ip[tick.W_MBAR]
     reduce(M, True, ip, w, w, mb)
