@@ -17,8 +17,10 @@ import numpy as np
 import pytest
 
 from mmctrl.controllers import make_controller
+from mmctrl.controllers.tracking import neutral_inertia
 from mmctrl.errors import ParameterError
 from mmctrl.model.dynamics import ReducedDynamics
+from mmctrl.model.robot import Robot
 from mmctrl.plants.reduced import TruePlant
 from mmctrl.signals.log import SimulationLog
 from mmctrl.sim.simulate import simulate
@@ -182,3 +184,46 @@ def test_a_ramped_reference_starts_from_rest_and_is_its_path_at_a_warped_time() 
     assert ramp_warp(5.0, 2.0) == (4.0, 1.0, 0.0)
     with pytest.raises(Exception, match="reference.ramp"):
         assembly.build(load_scenario("case-a").with_value("reference.ramp", -1.0))
+
+
+def test_nn_output_weight_step_is_capped_only_on_light_coordinates(dual_arm: Robot) -> None:
+    """NN's per-output learning-rate scale ``Gamma_i = min(1, adapt_step Mbar0_ii / (F
+    hidden dt^2))``: exactly 1 on the dual-arm robot at 1 ms (Case A keeps the paper's
+    law), below 1 and by the formula when the step bound is tight (a light joint)."""
+    nominal = ReducedDynamics(dual_arm)
+    ctrl = make_controller("nn", nominal)
+    assert np.array_equal(ctrl.step_scale(1e-3), np.ones(nominal.n))
+    tight = make_controller("nn", nominal, adapt_step=1e-3)
+    m = neutral_inertia(nominal)
+    expected = np.minimum(1.0, 1e-3 * m / (300.0 * 80 * 1e-3 * 1e-3))
+    assert np.any(expected < 1.0)
+    np.testing.assert_array_equal(tight.step_scale(1e-3), expected)
+    assert np.array_equal(tight.step_scale(-1.0), np.ones(nominal.n))
+
+
+@pytest.mark.needs_numba
+def test_nn_scaled_learning_rate_is_the_same_on_every_path() -> None:
+    """``adapt_step`` small enough that ``Gamma < 1`` on case-a's arm joints (0.4 s): the
+    compiled and interpreted ticks give the same bits, the numpy formulas the same log to
+    1e-9, and the weights move differently from ``Gamma = 1``."""
+    a = run("case-a", "nn", 0.4, path="compiled", adapt_step=0.01)
+    b = run("case-a", "nn", 0.4, path="interpreted", adapt_step=0.01)
+    same_log(a, b)
+    c = run("case-a", "nn", 0.4, path="numpy", adapt_step=0.01)
+    np.testing.assert_allclose(c.tau, a.tau, rtol=1e-9, atol=1e-9)
+    assert not np.array_equal(a.signals["W_norm"], run("case-a", "nn", 0.4).signals["W_norm"])
+
+
+def test_nn_auxiliary_rate_is_at_least_the_adaptation_loops_frequency(dual_arm: Robot) -> None:
+    """``K_xi,i = max(K_xi, sqrt(F Gamma_i hidden / Mbar0_ii))``: on the dual-arm robot at
+    1 ms (``Gamma = 1``) the arm joints' loop (up to 240 rad/s) sets it, never below
+    ``K_xi``; the first tick (no period yet) takes ``Gamma = 1``."""
+    nominal = ReducedDynamics(dual_arm)
+    ctrl = make_controller("nn", nominal, K_xi=10.0)
+    m = neutral_inertia(nominal)
+    expected = np.maximum(10.0, np.sqrt(300.0 * 1.0 * 80 / m))
+    np.testing.assert_array_equal(ctrl.xi_rate(1e-3), expected)
+    np.testing.assert_array_equal(ctrl.xi_rate(None), expected)
+    assert np.all(expected >= 10.0) and np.max(expected) > 200.0
+    tight = make_controller("nn", nominal, adapt_step=1e-3)
+    assert np.all(tight.xi_rate(1e-3) * 1e-3 <= math.sqrt(1e-3) + 1e-12)

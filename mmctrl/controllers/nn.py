@@ -12,8 +12,12 @@ A two-layer sigmoid network ``f_hat = W^T sigma(V^T x)`` learns the robot functi
     \dot W = F\sigma e_c^T - F\sigma' V^T x\, e_c^T - \kappa F\|e_c\| W,\qquad
     \dot V = G x (\sigma'^T W e_c)^T - \kappa G\|e_c\| V
 
-(e-modification; ``Z = diag(W, V)``, ``sigma' = diag(sigma (1 - sigma))``; ``F`` and ``G``
-are scalars times the identity). The torque uses no model term but ``Bbar``.
+(e-modification; as implemented the robust gain is capped per coordinate at
+``robust_step Mbar0_ii / h`` and ``W``'s rate is right-multiplied by ``Gamma = diag(min(1,
+adapt_step Mbar0_ii / (F hidden h^2)))``, 1 on case-a and case-b, see
+docs/controllers.md "NN's learning rate per coordinate"; ``Z = diag(W, V)``, ``sigma' =
+diag(sigma (1 - sigma))``; ``F`` and ``G`` are scalars times the identity). The torque uses
+no model term but ``Bbar``.
 
 Input ``x = (eta, V_c, Vdot_c, 1)``, sized from the robot: ``3 n + 1`` entries (7 for
 the base alone, 19 for the dual-arm robot). With arms ``f`` also depends on the arm
@@ -78,6 +82,7 @@ from .tracking import (
     effort_cap,
     frobenius,
     is_case_a,
+    neutral_inertia,
     torque_gains,
 )
 
@@ -123,6 +128,10 @@ class NNParams(sat.SaturationParams, TrackingParams):
         None, optional=True, tunable=(10.0, 1e5, "log")
     )
     V_init: float = number(0.1, strict=False)  # input-layer initialisation half-width
+    # the largest F hidden h^2 / Mbar_ii of one tick's output-weight step (module docstring)
+    adapt_step: float = number(0.06)
+    # the largest K_Z,i (|Z| + Z_M) h / Mbar0_ii of the robust term (module docstring)
+    robust_step: float = number(0.25)
     seed: int = integer(0, low=0)
     n_inputs: int | None = integer(None, optional=True)
     n_outputs: int | None = integer(None, optional=True)
@@ -168,6 +177,7 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         self.K_Z = self._vector("K_Z", self.n, self.eta_description)
         self.effort = sat.effort_vector(p.effort_limit, self.n, f"actuator of {self.robot.name}")
         self.Bbar = np.array(self.nominal.Bbar, dtype=float)
+        self.inertia = neutral_inertia(self.nominal)
         g = sat.reachable(self.Bbar, self.effort)
         self.weight_bound = (
             p.weight_bound if p.weight_bound is not None else sat.MARGIN * float(np.sqrt(g @ g))
@@ -184,7 +194,9 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         bounds = [p.K_xi, self.weight_bound]
         lay.floats(
             tick.W_GV,
-            np.concatenate([self.K4, self.effort, self.Bbar.ravel(), bounds, self.K_Z]),
+            np.concatenate(
+                [self.K4, self.effort, self.Bbar.ravel(), bounds, self.K_Z, self.inertia]
+            ),
         )
 
     def _reset_states(self) -> None:
@@ -207,10 +219,31 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         if self._rates is not None:
             W_dot, V_dot, xi_dot = self._rates
             self.xi += dt * xi_dot
-            self.W += dt * W_dot
+            self.W += dt * (W_dot * self.step_scale(dt))
             self.V += dt * V_dot
             if self.params.anti_windup:  # projection (inactive inside the ball)
                 sat.project_ball(self.W, self.weight_bound)
+
+    def step_scale(self, dt: float) -> np.ndarray:
+        """``Gamma_i = min(1, adapt_step Mbar0_ii / (F hidden dt^2))`` per output (module
+        docstring): the output weights' learning rate of coordinate ``i`` is ``F Gamma_i``,
+        so one tick's step of ``f_hat_i`` moves coordinate ``i`` at most ``adapt_step``
+        times its error (1 for every coordinate when ``dt <= 0``)."""
+        p = self.params
+        if dt <= 0.0:
+            return np.ones(self.n)
+        return np.asarray(
+            np.minimum(1.0, p.adapt_step * self.inertia / (p.F * self.hidden * dt * dt))
+        )
+
+    def xi_rate(self, dt: float | None) -> np.ndarray:
+        """The auxiliary state's rate per coordinate, ``K_xi,i = max(K_xi, omega_i)`` with
+        ``omega_i = sqrt(F Gamma_i hidden / Mbar0_ii)`` (module docstring): under saturation
+        ``xi`` and the output weights form an oscillator of frequency up to ``omega_i``,
+        damped by ``K_xi,i`` alone; ``dt``: the tick's period (None on the first tick)."""
+        p = self.params
+        scale = self.step_scale(-1.0 if dt is None else dt)
+        return np.asarray(np.maximum(p.K_xi, np.sqrt(p.F * scale * self.hidden / self.inertia)))
 
     def _tick_inputs(self, eta: Vec, q: Vec) -> tuple[Vec, ...]:
         return (_crba(self._model, self._data, q),)
@@ -228,14 +261,17 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         W_norm = frobenius(self.W)
         V_norm = frobenius(self.V)
         Z_norm = float(np.hypot(W_norm, V_norm))
-        tau_bar = f_hat + self.K4 * e + self.K_Z * (Z_norm + p.Z_M) * e
+        robust = self.K_Z * (Z_norm + p.Z_M)
+        if dt is not None and dt > 0.0:  # within one tick's stable step (robust_step)
+            robust = np.minimum(robust, p.robust_step * self.inertia / dt)
+        tau_bar = f_hat + self.K4 * e + robust * e
         tau = self.Bbar_inv @ tau_bar
         Mbar = self.nominal.mass(state.q)
         xi = self.xi.copy()
         xi_dot = np.zeros(self.n)
         if p.anti_windup:  # the command saturated; e_s - xi drives the adaptation
             tau, dtau, clipped = sat.saturate(tau, self.effort)
-            xi_dot = -p.K_xi * xi - sat.saturation_deficit(Mbar, self.Bbar, dtau, clipped)
+            xi_dot = -self.xi_rate(dt) * xi - sat.saturation_deficit(Mbar, self.Bbar, dtau, clipped)
         e_norm = frobenius(e)  # e-modification with the measured error (not e_s - xi)
         if p.anti_windup:
             e = e - xi
