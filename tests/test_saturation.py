@@ -199,6 +199,21 @@ def test_nn_output_weight_step_is_capped_only_on_light_coordinates(dual_arm: Rob
     assert np.any(expected < 1.0)
     np.testing.assert_array_equal(tight.step_scale(1e-3), expected)
     assert np.array_equal(tight.step_scale(-1.0), np.ones(nominal.n))
+    # the literal paper's law has no step limits: Gamma = 1 however tight adapt_step is
+    paper = make_controller("nn", nominal, adapt_step=1e-3, anti_windup=False)
+    assert np.array_equal(paper.step_scale(1e-3), np.ones(nominal.n))
+
+
+@pytest.mark.needs_numba
+def test_nn_paper_law_has_no_step_limits_on_every_path() -> None:
+    """``anti_windup = false`` with ``adapt_step`` and ``robust_step`` tight enough to act on
+    case-a: the same run, bit for bit, as with them at their defaults (where they do not
+    act on case-a), on the compiled path; the saturation-aware law's run differs."""
+    loose = run("case-a", "nn", 0.2, anti_windup=False)
+    tight = run("case-a", "nn", 0.2, anti_windup=False, adapt_step=0.01, robust_step=1e-4)
+    same_log(loose, tight)
+    aware = run("case-a", "nn", 0.2, adapt_step=0.01, robust_step=1e-4)
+    assert not np.array_equal(aware.tau, tight.tau)
 
 
 @pytest.mark.needs_numba

@@ -177,7 +177,10 @@ class NN(TrackingController, name="nn", params=NNParams, tick=nn_tick.SPEC):
         self.K_Z = self._vector("K_Z", self.n, self.eta_description)
         self.effort = sat.effort_vector(p.effort_limit, self.n, f"actuator of {self.robot.name}")
         self.Bbar = np.array(self.nominal.Bbar, dtype=float)
-        self.inertia = neutral_inertia(self.nominal)
+        # the step limits' inertias (adapt_step, robust_step, the auxiliary rate); the
+        # literal paper's law (anti_windup = false) has none: inf makes Gamma = 1 and the
+        # robust cap inactive exactly (min(1, inf) = 1, min(x, inf) = x)
+        self.inertia = neutral_inertia(self.nominal) if p.anti_windup else np.full(self.n, np.inf)
         g = sat.reachable(self.Bbar, self.effort)
         self.weight_bound = (
             p.weight_bound if p.weight_bound is not None else sat.MARGIN * float(np.sqrt(g @ g))
