@@ -205,9 +205,10 @@ class _Constant(Controller):
         return PackedTick(tick, self._like.size, self._like.signals)
 
 
-def make(scenario: Scenario, name: str, path: str) -> Any:
-    """The controller of a row: ``name`` on ``path``, or a floor (``floor``, path the kind)."""
-    built = assembly.build(scenario)
+def make(scenario: Scenario, name: str, path: str, built: Any = None) -> Any:
+    """The controller of a row: ``name`` on ``path``, or a floor (``floor``, path the kind);
+    ``built``: the scenario's :func:`assembly.build` if made already."""
+    built = assembly.build(scenario) if built is None else built
     nominal = ReducedDynamics(built.robot)
     if name == "floor":
         like = (
@@ -222,37 +223,55 @@ def make(scenario: Scenario, name: str, path: str) -> Any:
     return controller
 
 
+class Loop:
+    """One row's closed loop, assembled once: the scenario's robot, controller ``name`` on
+    ``path`` (:func:`make`), the true plant (interpreted for ``pure``; ``joint_ranges`` as
+    :class:`TruePlant` takes it), actuators, sensors."""
+
+    def __init__(
+        self, scenario: Scenario, name: str, path: str, joint_ranges: str = "urdf"
+    ) -> None:
+        self.scenario, self.name = scenario, name
+        self.built = built = assembly.build(scenario)
+        self.controller = make(scenario, name, path, built)
+        self.plant = TruePlant(
+            built.robot,
+            built.events,
+            path="interpreted" if path == "pure" else None,
+            joint_ranges=joint_ranges,
+        )
+        self.substeps = int(scenario.table.get("substeps", 1))
+        self.actuators = assembly.make_actuators(scenario, built.robot)
+        self.sensors = assembly.run_sensors(scenario, built.robot)
+
+    def steps(self, seconds: float, ctrl: Any = None, reference: Any = None) -> int:
+        """The control steps of one run of ``seconds`` (of ``ctrl`` and ``reference``, the
+        row's own by default); RuntimeError when it does not finish."""
+        log = simulate(
+            self.plant,
+            self.controller if ctrl is None else ctrl,
+            self.built.reference if reference is None else reference,
+            self.built.coords0,
+            self.built.eta0,
+            duration=seconds,
+            dt=self.scenario.dt,
+            substeps=self.substeps,
+            actuators=self.actuators,
+            sensors=self.sensors,
+        )
+        if log.status != "ok":
+            raise RuntimeError(f"{self.scenario.name}/{self.name}: {log.meta['message']}")
+        return len(log) - 1
+
+
 def run_case(
     scenario: Scenario, name: str, *, path: str, repeat: int, breakdown: bool
 ) -> dict[str, Any]:
     """``repeat`` timed closed-loop runs of one controller, the bare cost around each."""
-    built = assembly.build(scenario)
-    robot = built.robot
-    controller = make(scenario, name, path)
-    plant = TruePlant(robot, built.events, path="interpreted" if path == "pure" else None)
-    substeps = int(scenario.table.get("substeps", 1))
-    dt, duration = scenario.dt, scenario.duration
-    actuators = assembly.make_actuators(scenario, robot)
-    sensors = assembly.run_sensors(scenario, robot)
-
-    def simulate_with(ctrl: Any, reference: Any, seconds: float) -> int:
-        log = simulate(
-            plant,
-            ctrl,
-            reference,
-            built.coords0,
-            built.eta0,
-            duration=seconds,
-            dt=dt,
-            substeps=substeps,
-            actuators=actuators,
-            sensors=sensors,
-        )
-        if log.status != "ok":
-            raise RuntimeError(f"{scenario.name}/{name}: {log.meta['message']}")
-        return len(log) - 1
-
-    simulate_with(controller, built.reference, 10 * dt)  # warm-up: kernels loaded, first calls
+    loop = Loop(scenario, name, path)
+    built, robot, controller, plant = loop.built, loop.built.robot, loop.controller, loop.plant
+    substeps, dt, duration = loop.substeps, scenario.dt, scenario.duration
+    loop.steps(10 * dt)  # warm-up: kernels loaded, first calls
     q0 = robot.configuration(built.coords0)
     v0 = plant.dynamics.S @ np.full(robot.n, 0.5)  # a generic velocity (cost does not depend)
 
@@ -265,7 +284,7 @@ def run_case(
     steps: list[int] = []
 
     def run() -> int:
-        steps.append(simulate_with(controller, built.reference, duration))
+        steps.append(loop.steps(duration))
         return 4 * substeps * steps[-1]
 
     stats = overhead_ratio(run, bare, repeat=repeat)
@@ -285,7 +304,7 @@ def run_case(
         timed_ctrl = _Timed(controller)
         timed_ref = _TimedReference(built.reference.base, built.reference.arms)
         start = time.perf_counter()
-        n = simulate_with(timed_ctrl, timed_ref, duration)
+        n = loop.steps(duration, timed_ctrl, timed_ref)
         total = time.perf_counter() - start
         result["breakdown_us"] = {
             "controller": 1e6 * timed_ctrl.seconds / (n + 1),
@@ -322,45 +341,19 @@ def filter_over_plain(
 def interleaved(scenarios: list[Scenario], name: str, repeat: int) -> tuple[float, float]:
     """CPU seconds per step of controller ``name`` on each of the two ``scenarios``,
     ``repeat`` runs of each interleaved (first, second, first, ...), the least of each."""
-    runs = []
-    for scenario in scenarios:
-        built = assembly.build(scenario)
-        controller = make(scenario, name, "compiled")
-        plant = TruePlant(built.robot, built.events, joint_ranges=scenario.joint_ranges)
-        actuators = assembly.make_actuators(scenario, built.robot)
-        sensors = assembly.run_sensors(scenario, built.robot)
+    loops = [Loop(s, name, "compiled", joint_ranges=s.joint_ranges) for s in scenarios]
 
-        def run(
-            s: Scenario = scenario,
-            b: Any = built,
-            c: Any = controller,
-            p: Any = plant,
-            a: Any = actuators,
-            r: Any = sensors,
-        ) -> float:
-            start = time.process_time()
-            log = simulate(
-                p,
-                c,
-                b.reference,
-                b.coords0,
-                b.eta0,
-                duration=s.duration,
-                dt=s.dt,
-                substeps=int(s.table.get("substeps", 1)),
-                actuators=a,
-                sensors=r,
-            )
-            if log.status != "ok":
-                raise RuntimeError(f"{s.name}/{name}: {log.meta['message']}")
-            return (time.process_time() - start) / (len(log) - 1)
+    def per_step(loop: Loop) -> float:
+        start = time.process_time()
+        steps = loop.steps(loop.scenario.duration)
+        return (time.process_time() - start) / steps
 
-        run()  # warm-up
-        runs.append(run)
+    for loop in loops:
+        per_step(loop)  # warm-up
     times: list[list[float]] = [[], []]
     for _ in range(repeat):
-        for k, run in enumerate(runs):
-            times[k].append(run())
+        for k, loop in enumerate(loops):
+            times[k].append(per_step(loop))
     return min(times[0]), min(times[1])
 
 
@@ -390,6 +383,19 @@ def _table(results: dict[Key, dict[str, Any]], breakdown: bool) -> str:
             line += f" {b['controller']:>8.1f} {b['reference']:>7.1f} {b['plant_and_loop']:>8.1f}"
         lines.append(line)
     return "\n".join(lines)
+
+
+def _print_pairs(args: Any, pair: Any, names: list[str], repeat: int) -> None:
+    """One line per case, feature set and controller of ``names``: ``pair``'s (first,
+    second) CPU seconds per step (:func:`aware_over_paper`, :func:`filter_over_plain`)."""
+    for case in args.cases:
+        for features in args.features:
+            for name in names:
+                first, second = pair(case, name, features, args.duration, repeat)
+                print(
+                    f"  {case} {features} {name}: {1e6 * first:.1f} us against "
+                    f"{1e6 * second:.1f}, ratio {first / second:.3f}"
+                )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -460,36 +466,16 @@ def main(argv: list[str] | None = None) -> int:
         "x steps)\n"
     )
     print(_table(results, args.breakdown))
+    repeat = max(args.repeat, 5)
+    how = f"(interleaved runs, the least CPU time per step of {repeat} each"
     if args.paper:
         print(
-            "\nsaturation-aware law per step over the paper's (interleaved runs, the least "
-            f"CPU time per step of {max(args.repeat, 5)} each; issue 24 asks at most 1.10):"
+            f"\nsaturation-aware law per step over the paper's {how}; issue 24 asks at most 1.10):"
         )
-        for case in args.cases:
-            for features in args.features:
-                for name in (n for n in args.controllers if n in AWARE):
-                    aware, paper = aware_over_paper(
-                        case, name, features, args.duration, max(args.repeat, 5)
-                    )
-                    print(
-                        f"  {case} {features} {name}: {1e6 * aware:.1f} us against "
-                        f"{1e6 * paper:.1f}, ratio {aware / paper:.3f}"
-                    )
+        _print_pairs(args, aware_over_paper, [n for n in args.controllers if n in AWARE], repeat)
     if args.command_filter:
-        print(
-            "\ncommand filter on per step over off (interleaved runs, the least CPU time per "
-            f"step of {max(args.repeat, 5)} each):"
-        )
-        for case in args.cases:
-            for features in args.features:
-                for name in args.controllers:
-                    on, off = filter_over_plain(
-                        case, name, features, args.duration, max(args.repeat, 5)
-                    )
-                    print(
-                        f"  {case} {features} {name}: {1e6 * on:.1f} us against "
-                        f"{1e6 * off:.1f}, ratio {on / off:.3f}"
-                    )
+        print(f"\ncommand filter on per step over off {how}):")
+        _print_pairs(args, filter_over_plain, args.controllers, repeat)
     return 0
 
 
