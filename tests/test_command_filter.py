@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from cases import run_built
 from untuned_robots import fetch_like_scenario, fetch_like_urdf
 
 from mmctrl.controllers import CONTROLLERS
@@ -28,7 +29,6 @@ from mmctrl.kernels.family import numba_available
 from mmctrl.model.dynamics import ReducedDynamics
 from mmctrl.plants.reduced import TruePlant
 from mmctrl.signals.log import SimulationLog
-from mmctrl.sim.simulate import simulate
 from mmctrl.studies import assembly
 from mmctrl.studies.experiment import run_controller
 from mmctrl.studies.scenario import Scenario, load_scenario
@@ -157,16 +157,7 @@ def _paths(sc: Scenario, name: str, path: str) -> SimulationLog:
     assert ctrl.path == path and ctrl.command_limits is not None
     plant = TruePlant(built.robot, built.events, joint_ranges=sc.joint_ranges)
     parts = assembly.assemble(sc, name, built=built)
-    return simulate(
-        plant,
-        ctrl,
-        built.reference,
-        built.coords0,
-        built.eta0,
-        duration=sc.duration,
-        dt=sc.dt,
-        actuators=parts.actuators,
-    )
+    return run_built(sc, built, plant, ctrl, actuators=parts.actuators)
 
 
 @pytest.mark.skipif(not numba_available(), reason="numba is not installed")
