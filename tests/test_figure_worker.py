@@ -39,7 +39,7 @@ def spy(self):
 figure_worker.FigureDrawer._start = spy
 if sys.argv[1] == "fail":
     from mmctrl.reports import plotting
-    def fail(results, part=0, parts=1):
+    def fail(results, files=None):
         raise RuntimeError("a bug in a figure")
     plotting.render_figures = fail  # the fork inherits it: the worker's drawing fails
 from mmctrl.cli import main
@@ -79,8 +79,9 @@ def test_run_draws_its_figures_in_a_worker_the_same_bytes(
     monkeypatch.setenv("MMCTRL_FIGURE_WORKER", "0")
     assert main([*argv, "--out", str(tmp_path / "here")]) == 0
     worker, here = _pngs(tmp_path / "worker"), _pngs(tmp_path / "here")
-    assert set(worker) == {f"{k}.png" for k in ("xy", "sse", "effort", "performance",
-                                                "errors", "velocities", "torques")}  # fmt: skip
+    # one controller: no performance comparison
+    assert set(worker) == {f"{k}.png" for k in ("xy", "sse", "effort", "errors",
+                                                "velocities", "torques")}  # fmt: skip
     assert worker == here
     listed = json.loads((tmp_path / "worker" / ".mmctrl-manifest.json").read_text())["files"]
     assert set(worker) <= set(listed)
@@ -92,7 +93,7 @@ def test_a_failing_worker_leaves_the_drawing_to_the_command(tmp_path: Path) -> N
     figure would raise there, one line), and writes every one."""
     seen = _script("fail", [*RUN, "--duration", "0.1", "--out", str(tmp_path)])
     assert seen["code"] == 0 and seen["pids"] and seen["matplotlib"] is True
-    assert len(_pngs(tmp_path)) == 7
+    assert len(_pngs(tmp_path)) == 6  # one controller: no performance figure
 
 
 def _worker_of(proc: subprocess.Popen[bytes], timeout: float = 60.0) -> psutil.Process:

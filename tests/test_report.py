@@ -394,7 +394,7 @@ def test_fixed_layouts_keep_every_label_inside_and_apart(
         return save(fig, path)
 
     monkeypatch.setattr(plotting, "_save", check)
-    for case, names in (("case-a", ["hsmnn"]), ("case-b", ["ctc"])):
+    for case, names in (("case-a", ["hsmnn"]), ("case-b", ["ctc", "bsc"])):
         scenario = load_scenario(case).with_value("duration", 0.02)
         (tmp_path / case).mkdir()
         plotting.all_figures(run_scenario(scenario, names), tmp_path / case)
@@ -409,6 +409,43 @@ def test_a_run_without_sliding_surfaces_draws_no_sliding_figure(tmp_path: Path) 
     written = all_figures(run_scenario(scenario, ["ctc"]), tmp_path)
     assert "sliding.png" not in written and not (tmp_path / "sliding.png").exists()
     assert {"xy.png", "sse.png", "torques.png"} <= set(written)
+
+
+def test_one_controller_has_no_performance_comparison_two_have(tmp_path: Path) -> None:
+    """``performance`` compares the controllers' SSE and effort: a run of one controller
+    draws none (its numbers are in metrics.json), a comparison of two does."""
+    from mmctrl.reports.plotting import all_figures
+    from mmctrl.studies.experiment import run_scenario
+
+    scenario = load_scenario("case-b").with_value("duration", 0.05)
+    (tmp_path / "one").mkdir()
+    (tmp_path / "two").mkdir()
+    one = all_figures(run_scenario(scenario, ["ctc"]), tmp_path / "one")
+    two = all_figures(run_scenario(scenario, ["ctc", "bsc"]), tmp_path / "two")
+    assert "performance.png" not in one and not (tmp_path / "one" / "performance.png").exists()
+    assert "performance.png" in two and (tmp_path / "two" / "performance.png").stat().st_size > 0
+
+
+def test_prepared_figures_draw_the_same_bytes() -> None:
+    """:func:`prepare` makes the fixed figures' axes ahead (the worker does it while the
+    command simulates): the PNG bytes are those of a drawing without it, figure by figure
+    in any order; an unknown figure is refused."""
+    from mmctrl.reports import plotting
+    from mmctrl.studies.experiment import run_scenario
+
+    scenario = load_scenario("case-b").with_value("duration", 0.05)
+    results = run_scenario(scenario, ["ctc", "smnn"])
+    plain = plotting.render_figures(results)
+    assert {"performance.png", "sliding.png", "errors.png"} <= set(plain)
+    plotting.prepare()
+    files = plotting.largest_first(plotting.figure_files(results))
+    assert files[0] in ("arm_errors.png", "arm_torques.png")  # the most axes
+    one_by_one: dict[str, bytes] = {}
+    for file in files:
+        one_by_one.update(plotting.render_figures(results, [file]))
+    assert one_by_one == plain
+    with pytest.raises(ValueError, match="no figure"):
+        plotting.render_figures(results, ["nope.png"])
 
 
 def test_a_report_without_figures_imports_no_matplotlib(tmp_path: Path) -> None:

@@ -1,9 +1,11 @@
 """The PNG figures of a command, drawn in a worker process while the command goes on.
 
 A :class:`FigureDrawer` forks a worker at the start of a command (``mmctrl run``,
-``compare``): the worker imports matplotlib (about 0.7 s of CPU) while the command
+``compare``): the worker imports matplotlib (about 0.7 s of CPU) and makes the figures'
+axes (:func:`mmctrl.reports.plotting.prepare`, a third of their drawing) while the command
 simulates, takes the runs' results when they are done (:meth:`FigureDrawer.submit`) and
-draws the figures (:func:`mmctrl.reports.plotting.render_figures`) while the command writes
+draws the figures (:func:`mmctrl.reports.plotting.render_figures`), with a helper it forks
+then, the two taking them from one queue, while the command writes
 its logs, CSVs and metrics, builds its replay or runs its studies; :meth:`FigureDrawer.write`
 waits for the PNG bytes and writes them (atomically, through :mod:`mmctrl.outputs`) in the
 command's own process. The worker writes no file, so a killed worker leaves nothing behind.
@@ -62,9 +64,12 @@ def _die_with(parent: int) -> None:
 
 
 def _serve(conn: Any, other_end: Any, parent: int) -> None:
-    """The worker: import the plotting module, wait for the results, send back the PNG
-    bytes (``("ok", images)``) or ``("error", None)``; never writes a file or prints."""
+    """The worker: import the plotting module and prepare the figures' axes
+    (:func:`~mmctrl.reports.plotting.prepare`, until the results come) while the parent
+    simulates, wait for the results, send back the PNG bytes (``("ok", images)``) or
+    ``("error", None)``; never writes a file or prints."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked by the fork's caller
     _die_with(parent)
     other_end.close()  # the parent's end: the pipe closes when the parent dies
     devnull = os.open(os.devnull, os.O_RDWR)
@@ -73,6 +78,11 @@ def _serve(conn: Any, other_end: Any, parent: int) -> None:
     try:
         from . import plotting  # matplotlib, while the parent simulates
 
+        # the figures' axes, the largest first, until the results come (never waits)
+        for file in plotting.largest_first(f"{name}.png" for name in plotting.GRIDS):
+            if conn.poll():
+                break
+            plotting.prepare([file.removesuffix(".png")])
         results = conn.recv()
     except BaseException:  # the parent closed the pipe (or is gone): nothing to draw
         os._exit(0)
@@ -86,38 +96,59 @@ def _serve(conn: Any, other_end: Any, parent: int) -> None:
 
 
 def _render_in_two(plotting: Any, results: Mapping[str, Any]) -> dict[str, bytes]:
-    """Every figure of ``results``, half of them drawn by a helper forked from this worker
-    (matplotlib imported and the results in memory already: it costs a fork), so that two
-    free cores draw them in half the time; by file name, in the order of
-    :func:`~mmctrl.reports.plotting.figure_files`. Raises if either half fails."""
+    """Every figure of ``results``, drawn by this worker and a helper forked from it
+    (matplotlib imported, the figures prepared and the results in memory already: it
+    costs a fork), so that two free cores draw them in about half the time; by file name,
+    in the order of :func:`~mmctrl.reports.plotting.figure_files`. Raises if either fails.
+
+    The two share a queue (a pipe holding the figures' numbers, largest first,
+    :func:`~mmctrl.reports.plotting.largest_first`): each takes the next figure when it is
+    done with one, so neither waits for the other however the figures' times fall."""
     import pickle
+
+    files = plotting.figure_files(results)
+    order = plotting.largest_first(files)
+    queue_read, queue_write = os.pipe()
+    os.write(queue_write, b"".join(files.index(f).to_bytes(2, "big") for f in order))
+    os.close(queue_write)  # an empty queue reads as the end
+
+    def mine() -> dict[str, bytes]:
+        """Draw figures from the queue until it is empty."""
+        images: dict[str, bytes] = {}
+        while len(item := os.read(queue_read, 2)) == 2:  # a pipe's read of 2 is atomic
+            images.update(plotting.render_figures(results, [files[int.from_bytes(item, "big")]]))
+        return images
 
     read, write = os.pipe()
     me = os.getpid()
     gc.freeze()  # as for the worker: the helper's collections skip the inherited objects
     helper = os.fork()
-    if helper == 0:  # the helper: the odd figures, pickled into the pipe
+    if helper == 0:  # the helper: its figures, pickled into the pipe
         status = 1
         try:
             os.close(read)
             _die_with(me)
-            data = pickle.dumps(plotting.render_figures(results, 1, 2))
-            with os.fdopen(write, "wb") as pipe:
-                pipe.write(data)
+            data = pickle.dumps(mine())
+            with os.fdopen(write, "wb") as out:
+                out.write(data)
             status = 0
         finally:
             os._exit(status)
     os.close(write)
     try:
-        images = plotting.render_figures(results, 0, 2)
+        images = mine()
         with os.fdopen(read, "rb") as pipe:
             data = pipe.read()
+    except BaseException:  # not reading its pipe: the helper could wait on it for ever
+        os.kill(helper, signal.SIGKILL)
+        raise
     finally:
+        os.close(queue_read)
         _, status = os.waitpid(helper, 0)
     if status != 0:
         raise RuntimeError("the figures' helper failed")
     images.update(pickle.loads(data))
-    return {file: images[file] for file in plotting.figure_files(results) if file in images}
+    return {file: images[file] for file in files if file in images}
 
 
 class FigureDrawer:
@@ -150,6 +181,9 @@ class FigureDrawer:
             target=_serve, args=(theirs, ours, os.getpid()), name="mmctrl-figures", daemon=True
         )
         gc.freeze()  # the worker's collections skip (and so never copy) this process's objects
+        # a Ctrl-C between the fork and the worker's ignoring it would print a traceback
+        # from the worker: SIGINT waits (here, and in the worker until it ignores it)
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             process.start()
         except OSError:  # no fork (out of processes or memory): draw here
@@ -157,6 +191,7 @@ class FigureDrawer:
             theirs.close()
             return
         finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
             gc.unfreeze()
         theirs.close()
         self._process, self._conn = process, ours

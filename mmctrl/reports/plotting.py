@@ -11,9 +11,10 @@ logs only.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import io
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -38,10 +39,14 @@ from .palette import controller_colour  # noqa: E402
 
 __all__ = [
     "FIGURES",
+    "GRIDS",
+    "Grid",
     "all_figures",
     "ee_figure_name",
     "figure_ee",
     "figure_files",
+    "largest_first",
+    "prepare",
     "render_figures",
 ]
 
@@ -97,6 +102,69 @@ def _subplots(*args: Any, **kwargs: Any) -> Any:
     """``plt.subplots(*args, **kwargs)`` with the axes made under :data:`RC`."""
     with plt.rc_context(RC):
         return plt.subplots(*args, **kwargs)
+
+
+@dataclasses.dataclass(frozen=True)
+class Grid:
+    """The axes grid of a figure whose layout does not depend on the data: ``rows`` x
+    ``cols`` axes in a ``width`` x ``height`` [in] figure, rows sharing their x axis
+    (``sharex``)."""
+
+    rows: int
+    cols: int
+    width: float
+    height: float
+    sharex: bool = False
+
+    def make(self) -> Any:
+        """A new ``(figure, axes)`` of this grid (one axes, or an array of them)."""
+        if self.rows == self.cols == 1:
+            return _subplots(figsize=(self.width, self.height))
+        return _subplots(
+            self.rows, self.cols, figsize=(self.width, self.height), sharex=self.sharex
+        )
+
+
+#: the grids of the figures whose layout is fixed (the arm and end-effector figures' grids
+#: depend on the robot and the tasks)
+GRIDS = {
+    "xy": Grid(1, 1, 6.0, 5.5),
+    "sse": Grid(2, 1, 7.0, 6.0, sharex=True),
+    "effort": Grid(1, 1, 7.0, 3.5),
+    "performance": Grid(1, 3, 9.0, 3.5),
+    "errors": Grid(3, 1, 7.0, 7.0, sharex=True),
+    "velocities": Grid(2, 1, 7.0, 5.5, sharex=True),
+    "torques": Grid(2, 1, 7.0, 5.5, sharex=True),
+    "sliding": Grid(2, 1, 7.0, 5.5, sharex=True),
+}
+
+#: figure name -> a ``(figure, axes)`` of its grid made by :func:`prepare`, not yet drawn
+_PREPARED: dict[str, Any] = {}
+
+#: tick marks made ahead on each axis of a prepared figure (a drawing takes what it needs)
+PREPARED_TICKS = 10
+
+
+def prepare(names: Iterable[str] = GRIDS) -> None:
+    """Make the figures and axes of ``names`` (keys of :data:`GRIDS`) now, with their tick
+    marks, for the drawing of each to take later (:func:`_figure`) instead of making them:
+    a third of a figure's time, which the figures' worker spends while the command
+    simulates. A figure drawn from a prepared one has the same bytes."""
+    for name in names:
+        if name in _PREPARED:
+            continue
+        fig, axes = GRIDS[name].make()
+        for ax in np.atleast_1d(axes).ravel():
+            ax.xaxis.get_major_ticks(PREPARED_TICKS)
+            ax.yaxis.get_major_ticks(PREPARED_TICKS)
+        _PREPARED[name] = (fig, axes)
+
+
+def _figure(name: str) -> Any:
+    """``(figure, axes)`` for figure ``name`` (a key of :data:`GRIDS`): the one
+    :func:`prepare` made (once), else a new one."""
+    prepared = _PREPARED.pop(name, None)
+    return prepared if prepared is not None else GRIDS[name].make()
 
 
 _Target = TypeVar("_Target", Path, io.BytesIO)
@@ -177,25 +245,24 @@ def _finish_two(
     ylabels: tuple[str, str],
     title: str,
     *,
-    symlog: bool = False,
-    legend: bool = True,
+    both_legends: bool = False,
 ) -> Path:
-    """Labels, title (top panel), grid and legends of a two-panel figure over ``t``; saved."""
+    """Labels, title (top panel), grid and legend of a two-panel figure over ``t``; saved.
+    The legend is on the top panel only (the same lines in both), on both with
+    ``both_legends`` (panels with lines of their own)."""
     axes[0].set_ylabel(ylabels[0])
     axes[1].set_ylabel(ylabels[1])
     axes[1].set_xlabel("t [s]")
     axes[0].set_title(title)
     for ax in axes:
-        if symlog:
-            ax.set_yscale("symlog", linthresh=10.0)
         ax.grid(alpha=0.3)
-        if legend:
-            ax.legend()
+    for ax in axes if both_legends else axes[:1]:
+        ax.legend()
     return _save(fig, path)
 
 
 def figure_xy(results: Mapping[str, Any], path: Path) -> Path:
-    fig, ax = _subplots(figsize=(6.0, 5.5))
+    fig, ax = _figure("xy")
     first = next(iter(results.values())).log
     ax.plot(first.ref_pose[:, 0], first.ref_pose[:, 1], "k--", lw=1.2, label="reference")
     for i, (name, r) in enumerate(results.items()):
@@ -211,7 +278,7 @@ def figure_xy(results: Mapping[str, Any], path: Path) -> Path:
 
 
 def figure_sse(results: Mapping[str, Any], path: Path) -> Path:
-    fig, axes = _subplots(2, 1, figsize=(7.0, 6.0), sharex=True)
+    fig, axes = _figure("sse")
     _plot_two(
         axes,
         results,
@@ -231,7 +298,7 @@ def figure_sse(results: Mapping[str, Any], path: Path) -> Path:
 
 
 def figure_effort(results: Mapping[str, Any], path: Path) -> Path:
-    fig, ax = _subplots(figsize=(7.0, 3.5))
+    fig, ax = _figure("effort")
     for i, (name, r) in enumerate(results.items()):
         _line(ax, r.log.t, effort_rate(r.log), color=colour(name, i), lw=0.9, label=name)
     ax.set_xlabel("t [s]")
@@ -247,14 +314,18 @@ def _value(x: Any) -> float:
     return float("nan") if x is None else float(x)
 
 
-def figure_performance(results: Mapping[str, Any], path: Path) -> Path:
+def figure_performance(results: Mapping[str, Any], path: Path) -> Path | None:
+    """SSE and effort of the controllers side by side; ``None`` (nothing written) for one
+    controller, which has nothing to compare (its numbers are in ``metrics.json``)."""
     names = list(results)
     keys = [
         ("sse_position", "SSE position"),
         ("sse_velocity", "SSE velocity"),
         ("effort", "effort [N m s]"),
     ]
-    fig, axes = _subplots(1, 3, figsize=(9.0, 3.5))
+    if len(names) < 2:
+        return None
+    fig, axes = _figure("performance")
     for ax, (key, label) in zip(axes, keys):
         # a diverged run has no comparable value (None): no bar
         values = [_value(results[n].metrics[key]) for n in names]
@@ -267,7 +338,7 @@ def figure_performance(results: Mapping[str, Any], path: Path) -> Path:
 
 
 def figure_errors(results: Mapping[str, Any], path: Path) -> Path:
-    fig, axes = _subplots(3, 1, figsize=(7.0, 7.0), sharex=True)
+    fig, axes = _figure("errors")
     labels = ["e1 (tangential) [m]", "e2 (normal) [m]", "e3 (heading) [rad]"]
     for i, (name, r) in enumerate(results.items()):
         e = platform_error(r.log)
@@ -283,18 +354,20 @@ def figure_errors(results: Mapping[str, Any], path: Path) -> Path:
 
 
 def figure_velocities(results: Mapping[str, Any], path: Path) -> Path:
-    fig, axes = _subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
+    fig, axes = _figure("velocities")
     first = next(iter(results.values())).log
     _line(axes[0], first.t, first.ref_velocity[:, 0], "k--", lw=1, label="v_r")
     _line(axes[1], first.t, first.ref_velocity[:, 1], "k--", lw=1, label="omega_r")
     _plot_two(axes, results, lambda log: (log.eta[:, 0], log.eta[:, 1]))
-    return _finish_two(fig, axes, path, ("v [m/s]", "omega [rad/s]"), "Platform velocities")
+    return _finish_two(
+        fig, axes, path, ("v [m/s]", "omega [rad/s]"), "Platform velocities", both_legends=True
+    )
 
 
 def figure_torques(results: Mapping[str, Any], path: Path) -> Path:
     """The wheel torques against ``t``, with the wheels' effort limits (dashed) when the
     actuators have them; a symmetric log scale only when a spike would flatten the rest."""
-    fig, axes = _subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
+    fig, axes = _figure("torques")
     _plot_two(axes, results, lambda log: (log.tau[:, 0], log.tau[:, 1]), lw=0.9)
     for k, ax in enumerate(axes):
         _effort_limit_lines(ax, results, k)
@@ -326,7 +399,7 @@ def figure_sliding(results: Mapping[str, Any], path: Path) -> Path | None:
     with_s = {n: r for n, r in results.items() if "S" in r.log.signals}
     if not with_s:
         return None  # no controller reports a sliding surface: nothing to draw
-    fig, axes = _subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
+    fig, axes = _figure("sliding")
 
     def surfaces(log: Any) -> tuple[np.ndarray, np.ndarray]:
         S = log.signals["S"].reshape(len(log), -1)
@@ -530,19 +603,38 @@ def figure_files(results: Mapping[str, Any]) -> list[str]:
     return [file for file, _ in _drawings(results)]
 
 
-def render_figures(results: Mapping[str, Any], part: int = 0, parts: int = 1) -> dict[str, bytes]:
+def largest_first(files: Iterable[str]) -> list[str]:
+    """``files`` (of :func:`figure_files`) in the order two processes sharing them should
+    take them so that they finish together: the most axes first (a figure's drawing time
+    grows with its axes; the arm figures have one per arm joint, an end-effector figure
+    two), the same order for equal ones."""
+
+    def axes(file: str) -> int:
+        name = file.removesuffix(".png")
+        if name in GRIDS:
+            return GRIDS[name].rows * GRIDS[name].cols
+        return 2 if name.startswith("ee_") else 8
+
+    return sorted(files, key=lambda file: -axes(file))
+
+
+def render_figures(
+    results: Mapping[str, Any], files: Iterable[str] | None = None
+) -> dict[str, bytes]:
     """The PNG bytes of the figures :func:`all_figures` writes, by file name (the same
     bytes), written nowhere (:mod:`mmctrl.reports.figure_worker` draws them in a worker):
-    every ``parts``-th of :func:`figure_files` from the ``part``-th (all by default), so
-    that ``parts`` processes can share them.
+    all of them, or those of ``files`` (names of :func:`figure_files`) that apply.
 
     ``results``: name -> :class:`~mmctrl.studies.experiment.RunResult`.
     """
+    drawings = dict(_drawings(results))
+    wanted = list(drawings) if files is None else list(files)
+    unknown = [file for file in wanted if file not in drawings]
+    if unknown:
+        raise ValueError(f"no figure {unknown[0]!r} for these results")
     images: dict[str, bytes] = {}
-    for k, (file, draw) in enumerate(_drawings(results)):
-        if k % parts != part:
-            continue
+    for file in wanted:
         buffer = io.BytesIO()
-        if draw(buffer) is not None:
+        if drawings[file](buffer) is not None:
             images[file] = buffer.getvalue()
     return images
