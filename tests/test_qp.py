@@ -25,6 +25,7 @@ from mmctrl.controllers.base import Measurement
 from mmctrl.controllers.qp import (
     CONSTRAINTS,
     QP,
+    active_groups,
     dynamics_equality,
     least_squares,
     range_bounds,
@@ -38,7 +39,7 @@ from mmctrl.model.robot import Robot
 from mmctrl.model.supports import ground_points, static_loads, support_polygon
 from mmctrl.signals.ee import EETarget
 from mmctrl.signals.reference import BaseSample, ReferenceSample
-from mmctrl.sim.metrics import metrics
+from mmctrl.sim.metrics import metrics, status_text
 from mmctrl.studies import assembly
 from mmctrl.studies.experiment import run_controller
 from mmctrl.studies.scenario import load_scenario
@@ -337,12 +338,15 @@ def test_the_tick_path_solves_the_numpy_paths_qp(tiago: Robot) -> None:
     fast = QP(spec.nominal, spec.params, path="compiled")
     spec.reset()
     iterations = []
+    active: list[int] = []
     for t, m, ref in states:
         a, b = fast.compute(t, m, ref), spec.compute(t, m, ref)
         scale = max(1.0, float(np.max(np.abs(b.tau))))
         assert np.max(np.abs(a.tau - b.tau)) <= 1e-5 * scale, t
         assert a.signals["qp_relaxed"] == b.signals["qp_relaxed"] == 0.0
         assert a.signals["zmp_margin"] == pytest.approx(b.signals["zmp_margin"], abs=1e-6)
+        assert a.signals["qp_active"] == b.signals["qp_active"], t  # the same groups bind
+        active.append(int(a.signals["qp_active"]))
         etadot = fast.last_solution[: tiago.n]
         Mbar, bias = fast.nominal.mass_and_bias(m.q, m.eta)
         assert Mbar @ etadot + bias == pytest.approx(fast.nominal.Bbar @ a.tau, abs=1e-6)
@@ -350,6 +354,7 @@ def test_the_tick_path_solves_the_numpy_paths_qp(tiago: Robot) -> None:
         iterations.append(a.signals["qp_iterations"])
     solved = np.count_nonzero(iterations)
     assert 0 < solved < len(states) / 2, iterations  # the active set does change
+    assert any(bits & 1 for bits in active)  # the wheels at their effort limits
 
 
 def test_the_eliminated_qp_is_the_numpy_paths_with_tau_substituted(tiago: Robot) -> None:
@@ -421,6 +426,49 @@ def test_qp_relaxed_ticks_metric(tiago: Robot) -> None:
     assert "qp_relaxed_ticks" not in metrics(
         run_controller(scenario.with_value("controllers.ctc", {}), "ctc").log
     )
+
+
+def test_active_groups_bits() -> None:
+    """A row at its bound (to 1e-6 of its size) or beyond it sets its group's bit; rows
+    inside, and infinite bounds, none; the metrics read the bits in the same order."""
+    from mmctrl.sim.metrics import QP_GROUPS
+
+    assert QP_GROUPS == CONSTRAINTS
+    rows = {"effort": slice(0, 2), "traction": slice(2, 4), "speed": slice(4, 4),
+            "range": slice(4, 5), "zmp": slice(5, 6)}  # fmt: skip
+    inf = math.inf
+    lower = np.array([-5.0, -5.0, -1.0, -1.0, -inf, -inf])
+    upper = np.array([5.0, 5.0, 1.0, 1.0, 2.0, inf])
+    inside = np.array([4.9, -4.9, 0.5, -0.99, 1.9, 1e300])
+    assert active_groups(inside, lower, upper, rows) == 0
+    at = inside.copy()
+    at[1] = -5.0 - 1e-7  # effort at its lower bound (within the tolerance)
+    at[3] = 1.5  # traction beyond (a relaxed row)
+    assert active_groups(at, lower, upper, rows) == 0b11
+    at[4] = 2.0
+    assert active_groups(at, lower, upper, rows) == 0b1011
+
+
+def test_a_qp_held_at_its_traction_bound_says_so() -> None:
+    """Case B's wheels carry 8.2 N each (the casters the rest): at mu = 1 the QP's traction
+    bound, 1.23 N m, holds the wheels all the time and the run ends metres off; its status
+    names the bound (it said a plain ``ok``), ``qp_bound_time`` counts the ticks; with the
+    traction rows off the group is never at a bound."""
+    scenario = load_scenario("case-b").with_value("duration", 2.0)
+    result = run_controller(scenario, "qp")
+    m = result.metrics
+    bits = result.log.signals["qp_active"].astype(int)
+    assert m["qp_bound_time"]["traction"] == pytest.approx(np.mean((bits & 2) > 0))
+    assert m["qp_bound_time"]["traction"] > 0.9
+    assert "at its traction bound" in status_text(m)
+    free = run_controller(
+        scenario.with_value("controllers.qp", {"constraints": ["effort", "speed", "range"]}),
+        "qp",
+    )
+    assert free.metrics["qp_bound_time"]["traction"] == 0.0
+    assert "bound" not in status_text(free.metrics)
+    # held back, the platform falls behind: 2.45 m off at 2 s against 0.38 m
+    assert free.metrics["final_position_error"] < 0.5 * m["final_position_error"]
 
 
 def test_warm_start_gives_the_cold_start_solution(tiago: Robot) -> None:

@@ -42,7 +42,10 @@ Every tick solves one quadratic program (docs/controllers.md, "QP"): decision va
   lowest priority first (traction, then speed, then range, then zmp), one more group each
   time, each slack penalised by ``slack_weight |s|^2``; the effort limits are never
   relaxed. The signal ``qp_relaxed`` is the number of relaxed groups (0 on a normal tick);
-  the metrics count the ticks (``qp_relaxed_ticks``, :mod:`mmctrl.sim.metrics`). A QP
+  the metrics count the ticks (``qp_relaxed_ticks``, :mod:`mmctrl.sim.metrics`). The
+  signal ``qp_active`` holds, as bits in :data:`CONSTRAINTS`' order, the groups with a row
+  at its bound at the tick's solution (:func:`active_groups`): the metrics' fraction of
+  the time each group held the law back (``qp_bound_time``), which a run's status names. A QP
   that fails with every group relaxed raises :class:`QPSolveError`.
 
 Solver: proxsuite's dense ProxQP (``proxsuite.proxqp.dense.QP``), one per relaxation level,
@@ -89,6 +92,7 @@ __all__ = [
     "QPProblem",
     "QPSolveError",
     "RELAXATION_ORDER",
+    "active_groups",
     "dynamics_equality",
     "frame_task",
     "least_squares",
@@ -281,6 +285,21 @@ def range_bounds(
     hi = np.maximum(_stop_bound(upper - q, dq, dt, brake), -reach)
     lo = np.minimum(-_stop_bound(q - lower, -dq, dt, brake), reach)
     return lo, hi
+
+
+def active_groups(
+    values: np.ndarray, lower: np.ndarray, upper: np.ndarray, rows: Mapping[str, slice]
+) -> int:
+    """The constraint groups with a row at its bound (within 1e-6 of the bound's size, at
+    least 1e-6) or beyond it (a relaxed row), as bits: bit ``k`` for the ``k``-th group of
+    :data:`CONSTRAINTS` (the signal ``qp_active``). ``values`` ``C x`` of the solution,
+    ``lower``/``upper`` the rows' bounds (``inf``: none), ``rows``: group -> its rows."""
+    values, lower, upper = (np.asarray(a, dtype=float) for a in (values, lower, upper))
+    with np.errstate(invalid="ignore"):  # an infinite bound: inf - inf, never at it
+        at = (values >= upper - 1e-6 * (1.0 + np.abs(upper))) | (
+            values <= lower + 1e-6 * (1.0 + np.abs(lower))
+        )
+    return sum(1 << k for k, name in enumerate(CONSTRAINTS) if np.any(at[rows[name]]))
 
 
 def traction_bounds(loads: np.ndarray, mu: float, radius: float) -> np.ndarray:
@@ -624,6 +643,7 @@ class QP(TrackingController, name="qp", params=QPParams, tick=qp_tick.SPEC):
             "qp_relaxed": float(level),
             "qp_iterations": float(iters),
             "zmp_margin": self._zmp_margin(x[:n]),
+            "qp_active": float(active_groups(C @ x, l, u, self._rows)),
         }
         return tau.copy(), signals, 0.5 * float(kin.e_s @ kin.e_s)
 

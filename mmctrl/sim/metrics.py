@@ -52,9 +52,12 @@ per task under ``ee`` (task name -> those three), and the worst over the tasks u
 same names at the top level. Scored metrics: ``None`` unless the run finished.
 
 QP metrics, of a log of the ``qp`` controller (its signal ``qp_relaxed``, the number of
-constraint groups a tick relaxed; :data:`QP_METRICS`, absent for the other controllers):
+constraint groups a tick relaxed, and ``qp_active``, the groups with a row at its bound as
+bits of :data:`QP_GROUPS`; :data:`QP_METRICS`, absent for the other controllers):
 ``qp_relaxed_ticks``, how many logged ticks relaxed some constraint (0 when the QP was
-feasible throughout). Computed on a partial log too.
+feasible throughout); ``qp_bound_time``, per group (effort, traction, speed, range, zmp)
+the fraction of the logged ticks a row of it was at its bound (0 for a group the
+controller does not have). Computed on a partial log too.
 
 Every run also carries ``status`` (``"ok"``, ``"diverged"``, ``"tipped"`` (the base of a
 contact plant tipped over); ``"interrupted"`` for a run a
@@ -83,6 +86,7 @@ __all__ = [
     "RANGE_METRICS",
     "RANGE_TOLERANCE",
     "SATURATED",
+    "QP_GROUPS",
     "QP_METRICS",
     "range_metrics",
     "qp_metrics",
@@ -203,17 +207,32 @@ def validity_metrics(log: SimulationLog) -> dict[str, float]:
 
 
 #: the QP metrics (module docstring): in the metrics of a ``qp`` run's log
-QP_METRICS = ("qp_relaxed_ticks",)
+QP_METRICS = ("qp_relaxed_ticks", "qp_bound_time")
+#: the qp controller's constraint groups, in the order of the bits of its ``qp_active``
+#: signal (:data:`mmctrl.controllers.qp.CONSTRAINTS`)
+QP_GROUPS = ("effort", "traction", "speed", "range", "zmp")
 
 
-def qp_metrics(log: SimulationLog) -> dict[str, int]:
-    """:data:`QP_METRICS` of ``log`` from the ``qp`` controller's ``qp_relaxed`` signal
-    (``{}`` without it: another controller)."""
+def qp_metrics(log: SimulationLog) -> dict[str, Any]:
+    """:data:`QP_METRICS` of ``log`` from the ``qp`` controller's ``qp_relaxed`` and
+    ``qp_active`` signals (``{}`` without them: another controller)."""
     relaxed = log.signals.get("qp_relaxed")
     if relaxed is None:
         return {}
     values = np.asarray(relaxed, dtype=float)
-    return {"qp_relaxed_ticks": int(np.count_nonzero(values[np.isfinite(values)] > 0))}
+    out: dict[str, Any] = {
+        "qp_relaxed_ticks": int(np.count_nonzero(values[np.isfinite(values)] > 0))
+    }
+    active = log.signals.get("qp_active")
+    if active is not None:
+        bits = np.asarray(active, dtype=float)
+        bits = bits[np.isfinite(bits)].astype(np.int64)
+        ticks = max(len(bits), 1)
+        out["qp_bound_time"] = {
+            name: float(np.count_nonzero(bits & (1 << k))) / ticks
+            for k, name in enumerate(QP_GROUPS)
+        }
+    return out
 
 
 def saturation(log: SimulationLog) -> dict[str, float | None]:
@@ -290,7 +309,10 @@ def status_text(m: Any) -> str:
     run that finished within its joints' ranges and off its limits most of the time, else
     with what it sat at: ``"ok, saturated 83 %"`` (its most saturated actuator's fraction
     of the time, above :data:`SATURATED`), ``"ok, at a stop 60 %"``, ``"ok, out of range
-    0.2 (head_pan_joint)"`` (beyond :data:`RANGE_TOLERANCE`); on a contact plant ``"ok,
+    0.2 (head_pan_joint)"`` (beyond :data:`RANGE_TOLERANCE`); a ``qp`` run held at one of its
+    constraint groups' bounds most of the time (``qp_bound_time`` above :data:`SATURATED`;
+    its effort bounds are the actuators', which ``saturated`` reports): ``"ok, at its
+    traction bound 99 %"``; on a contact plant ``"ok,
     slipped up to 6.3 m/s, a wheel off the ground 72 %"`` (beyond :data:`SLIPPED`,
     :data:`LIFTED`). ``m``: the run's metrics."""
     status = str(m.get("status", "ok"))
@@ -306,6 +328,11 @@ def status_text(m: Any) -> str:
         notes.append(f"at a stop {100 * float(m['at_stop']):.0f} %")
     if (m.get("range_violation") or 0.0) > RANGE_TOLERANCE:
         notes.append(f"out of range {float(m['range_violation']):.3g} ({m.get('range_joint')})")
+    bound = m.get("qp_bound_time")  # the qp controller's own limits (effort: saturated)
+    held = bound.items() if isinstance(bound, dict) else []
+    for group, fraction in held:
+        if group != "effort" and fraction is not None and float(fraction) > SATURATED:
+            notes.append(f"at its {group} bound {100 * float(fraction):.0f} %")
     if (m.get("max_slip") or 0.0) > SLIPPED:
         notes.append(f"slipped up to {float(m['max_slip']):.2g} m/s")
     if (m.get("liftoff_time") or 0.0) > LIFTED:

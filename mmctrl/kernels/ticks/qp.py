@@ -43,6 +43,7 @@ from .common import Vec, velocity_task
 
 __all__ = [
     "COUNTS",
+    "at_bound",
     "FRAME_TARGET",
     "SPEC",
     "qp_build",
@@ -60,7 +61,7 @@ SPEC = tick.Spec(
     "qp_polish",
     "qp_finish",
     "qp_frame",
-    scalars=(*tick.SCALARS, "qp_relaxed", "qp_iterations", "zmp_margin"),
+    scalars=(*tick.SCALARS, "qp_relaxed", "qp_iterations", "zmp_margin", "qp_active"),
     scratch=Segments(
         ("u", "n"),
         ("mbar", "n * n"),
@@ -93,7 +94,7 @@ SPEC = tick.Spec(
 (T_U, T_MBAR, T_H, T_TA, T_T0, T_HQ, T_GQ, T_HF, T_GF, T_CHOL, T_RHS, T_XS, T_ACT, T_ZS, T_KY,
  T_KS, T_KR, T_KL, T_CQ, T_LQ, T_UQ, T_AG, T_DR, T_COM,
  T_POLY, T_JS) = SPEC.scratch_slots.values()  # fmt: skip
-F_RELAXED, F_ITER, F_ZMP = range(len(tick.SCALARS), len(SPEC.scalars))
+F_RELAXED, F_ITER, F_ZMP, F_ACTIVE = range(len(tick.SCALARS), len(SPEC.scalars))
 
 #: the entries of W_GV after K4 and the joint weights, in this order
 COUNTS = (
@@ -630,4 +631,25 @@ def qp_finish(ip: Vec, w: Vec, relaxed: float, iterations: float, out: Vec) -> i
             if k == 0 or d < margin:
                 margin = d
     out[f + F_ZMP] = margin
+    # the constraint groups with a row at (or, relaxed, beyond) its bound: bit k for the
+    # k-th group of the qp controller's CONSTRAINTS (effort, traction, speed, range, zmp)
+    cq, lq, uq = tmp + ip[T_CQ], tmp + ip[T_LQ], tmp + ip[T_UQ]
+    zmp_rows = int(w[c + C_ED]) + 1 if int(w[c + C_ZMP]) else 0
+    sizes = (int(w[c + C_NE]), int(w[c + C_NT]), int(w[c + C_NS]), int(w[c + C_NR]), zmp_rows)
+    mask, r = 0, 0
+    for g in range(5):
+        for _ in range(sizes[g]):
+            acc = 0.0
+            for k in range(n):
+                acc += w[cq + r * n + k] * w[xs + k]
+            if at_bound(acc, w[lq + r], w[uq + r]):
+                mask |= 1 << g
+            r += 1
+    out[f + F_ACTIVE] = float(mask)
     return tick.OK
+
+
+def at_bound(value: float, lower: float, upper: float) -> bool:
+    """Whether a constraint row's ``value`` is at (within 1e-6 of the bound's size, at least
+    1e-6) or beyond its ``lower`` or ``upper`` bound."""
+    return value >= upper - 1e-6 * (1.0 + abs(upper)) or value <= lower + 1e-6 * (1.0 + abs(lower))
