@@ -8,6 +8,7 @@ worker needs: a fork of a single-threaded command)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -126,12 +127,18 @@ def test_a_sigkilled_run_leaves_no_worker_and_no_half_figure(tmp_path: Path, whe
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
+    helpers: list[psutil.Process] = []
     try:
         worker = _worker_of(proc)
         if when == "drawing":  # the results were handed over: metrics.json follows the logs
             deadline = time.monotonic() + 120
             while not (out / "metrics.json").exists() and time.monotonic() < deadline:
                 time.sleep(0.005)
+            deadline = time.monotonic() + 30  # the worker's helper, drawing with it
+            while not helpers and time.monotonic() < deadline and proc.poll() is None:
+                with contextlib.suppress(psutil.Error):
+                    helpers = worker.children()
+                time.sleep(0.002)
         proc.send_signal(signal.SIGKILL)
         proc.wait(30)
     finally:
@@ -140,6 +147,9 @@ def test_a_sigkilled_run_leaves_no_worker_and_no_half_figure(tmp_path: Path, whe
             proc.wait()
     assert proc.returncode == -signal.SIGKILL
     assert _gone(worker), "the figure worker outlived the killed command"
+    if when == "drawing":
+        assert helpers, "no helper seen drawing"
+        assert all(_gone(h) for h in helpers), "the worker's helper outlived the command"
     _complete_pngs(out)
 
 
