@@ -228,3 +228,35 @@ def test_compiled_kernels_are_cached_under_the_stamped_folder() -> None:
     assert family.cache_folder(sparse) == folder
     for name in ("ctc_torque", "smnn_tick"):
         assert Path(getattr(kernels, name).stats.cache_path).is_relative_to(folder)
+
+
+def test_prune_caches_removes_old_sources_caches_only(tmp_path: Path) -> None:
+    """The caches of earlier kernel sources go (each edit of the sources starts a folder of
+    about 4 MB); the current sources' folder, the ``keep`` most recent others, folders
+    written within the grace period and anything not named ``mmctrl-*`` stay."""
+    import os
+
+    from mmctrl.kernels.family import _kernel_sources, prune_caches, source_stamp
+
+    now = 1e9
+    current = tmp_path / f"mmctrl-{source_stamp(_kernel_sources())}"
+    ages = {"a": 10, "b": 20, "c": 30, "d": 40, "e": 0.5}  # days
+    for name, days in {**ages, "current": 100}.items():
+        folder = current if name == "current" else tmp_path / f"mmctrl-{name * 16}"
+        (folder / "k").mkdir(parents=True)
+        (folder / "k" / "x.nbc").write_bytes(b"0" * 10)
+        os.utime(folder, (now - days * 86400, now - days * 86400))
+    (tmp_path / "sparse.project-81.py311.nbi").write_bytes(b"")  # numba's own: kept
+    removed = prune_caches(keep=2, grace_s=86400.0, now=now, base=tmp_path)
+    assert sorted(p.name for p in removed) == [f"mmctrl-{c * 16}" for c in "bcd"]
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert current.name in left  # 100 days old, but the current sources' folder
+    assert {f"mmctrl-{c * 16}" for c in "ae"} <= set(left)  # the two newest others
+    assert "sparse.project-81.py311.nbi" in left
+    removed = prune_caches(keep=0, grace_s=86400.0, now=now, base=tmp_path)
+    assert [p.name for p in removed] == [f"mmctrl-{'a' * 16}"]  # e: written half a day ago
+    assert len(prune_caches(keep=0, grace_s=0.0, now=now, base=tmp_path)) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        current.name,
+        "sparse.project-81.py311.nbi",
+    ]

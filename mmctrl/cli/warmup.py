@@ -43,4 +43,6 @@ def warmup_command(args: argparse.Namespace) -> int:
         print(f"compiled {done.compiled} kernel signatures in {done.seconds:.0f} s (cached)")
     else:
         print(f"every kernel was already compiled ({done.runs} runs in {done.seconds:.1f} s)")
+    if done.pruned and not args.json:
+        print(f"removed {done.pruned} kernel cache(s) of earlier sources")
     return 0

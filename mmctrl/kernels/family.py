@@ -52,6 +52,8 @@ from ..errors import MmctrlError
 
 __all__ = [
     "PATHS",
+    "CACHE_GRACE_S",
+    "KEPT_CACHES",
     "PURE_PYTHON_ENV",
     "Family",
     "Path",
@@ -61,6 +63,7 @@ __all__ = [
     "direct",
     "interpreted",
     "numba_available",
+    "prune_caches",
     "pure_python_forced",
     "resolve_path",
     "source_stamp",
@@ -275,6 +278,54 @@ def cache_folder(module: types.ModuleType) -> FilePath:
     stamp = source_stamp(sorted({*_kernel_sources(), own}))
     base = FilePath(config.CACHE_DIR) if config.CACHE_DIR else KERNEL_FOLDER / "__pycache__"
     return base / f"mmctrl-{stamp}"
+
+
+#: :func:`prune_caches` keeps this many cache folders of earlier sources besides the
+#: current one (a branch switched back to, a checkout one pull behind)
+KEPT_CACHES = 2
+#: ... and any folder written in the last this many seconds (a process of older sources
+#: that may still be saving kernels into it)
+CACHE_GRACE_S = 24 * 3600.0
+
+
+def prune_caches(
+    keep: int = KEPT_CACHES,
+    grace_s: float = CACHE_GRACE_S,
+    now: float | None = None,
+    base: FilePath | None = None,
+) -> list[FilePath]:
+    """Remove the kernel caches of earlier sources from ``mmctrl/kernels/__pycache__``:
+    every ``mmctrl-<stamp>`` folder there but the current sources' one, the ``keep`` most
+    recently written others, and those written in the last ``grace_s`` seconds (a long
+    run of older sources may still write into its folder). Each edit of the kernels'
+    sources starts a new folder (:func:`cache_folder`), about 4 MB once compiled; nothing
+    else removes the old ones. A ``NUMBA_CACHE_DIR`` of the user's is never touched (it may
+    be shared). Returns the folders removed; one that cannot be removed is left.
+
+    ``now``: the time to age the folders against (``time.time()`` by default); ``base``:
+    the folder to prune (``mmctrl/kernels/__pycache__`` by default)."""
+    import shutil
+    import time
+
+    base = KERNEL_FOLDER / "__pycache__" if base is None else FilePath(base)
+    current = base / f"mmctrl-{source_stamp(_kernel_sources())}"
+    now = time.time() if now is None else now
+    others = []
+    for folder in base.glob("mmctrl-*"):
+        if folder != current and folder.is_dir() and not folder.is_symlink():
+            with contextlib.suppress(OSError):
+                others.append((folder.stat().st_mtime, folder))
+    others.sort(reverse=True)
+    removed = []
+    for mtime, folder in others[max(keep, 0) :]:
+        if now - mtime < grace_s:
+            continue
+        try:
+            shutil.rmtree(folder)
+        except OSError:
+            continue
+        removed.append(folder)
+    return removed
 
 
 def _numba_config() -> Any:

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..controllers import CONTROLLERS
 from ..controllers.qp import QP
-from ..kernels.family import default_path
+from ..kernels.family import default_path, prune_caches
 from .assembly import assemble
 from .experiment import run_scenario
 from .scenario import PLANT_ENGINES, Scenario, load_scenario
@@ -40,13 +40,15 @@ WARMUP_PERIODS = 3
 @dataclass(frozen=True)
 class Warmed:
     """What :func:`warmup` did: ``compiled`` signatures compiled now (0 when all were
-    cached), ``runs`` closed loops run, ``seconds`` of wall time, and the ``path`` the
-    kernels run on (``"interpreted"``: nothing to compile)."""
+    cached), ``runs`` closed loops run, ``seconds`` of wall time, the ``path`` the
+    kernels run on (``"interpreted"``: nothing to compile), and ``pruned``: the caches of
+    earlier kernel sources removed (:func:`~mmctrl.kernels.family.prune_caches`)."""
 
     compiled: int
     runs: int
     seconds: float
     path: str
+    pruned: int = 0
 
 
 def warmup_scenarios() -> list[Scenario]:
@@ -121,4 +123,5 @@ def warmup() -> Warmed:
         _reduced_model(scenarios[0])
         _qp_kernels(scenarios[0])
     runs = len(scenarios) * len(CONTROLLERS)
-    return Warmed(counter[0], runs, time.perf_counter() - start, path)
+    pruned = len(prune_caches())
+    return Warmed(counter[0], runs, time.perf_counter() - start, path, pruned)
