@@ -24,6 +24,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mmctrl import cli
 from mmctrl._ranges import ANY, COUNT, DURATION, FPS, LENGTH, PORT, SECONDS, SEED
 from mmctrl.cli import main
 from mmctrl.controllers import CONTROLLERS
@@ -115,6 +116,15 @@ def _call(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str
     return code, capsys.readouterr().err
 
 
+@pytest.fixture
+def one_parser(monkeypatch: pytest.MonkeyPatch) -> None:
+    """One parser for a test's hundreds of commands: building it (argparse's formatters
+    and gettext look-ups, ~17 ms) was half of these tests' time. Parsing does not change a
+    parser (no action of mmctrl's mutates its default) and every command still goes
+    through ``main``; the parser's own building is run by every other test."""
+    monkeypatch.setattr(cli, "build_parser", functools.cache(cli.build_parser))
+
+
 def _assert_clean(code: int, err: str, refused: bool, what: str) -> None:
     assert "Traceback" not in err, what
     assert code in (0, 2), f"{what}: exit {code}: {err}"
@@ -132,6 +142,7 @@ def test_the_key_list_covers_every_numeric_table_key() -> None:
     assert any(k == "controllers.hsmnn.hidden" for _, k, _, _ in KEYS)
 
 
+@pytest.mark.usefixtures("one_parser")
 def test_every_numeric_key_with_every_bad_value(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -204,6 +215,7 @@ def _cli_cases(tmp: Path) -> list[tuple[list[str], str]]:
     ]
 
 
+@pytest.mark.usefixtures("one_parser")
 def test_every_command_line_number(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -451,6 +463,7 @@ def test_live_without_a_browser_is_a_one_line_error(
     )
 
 
+@pytest.mark.usefixtures("one_parser")
 def test_every_key_with_a_value_of_the_wrong_kind(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
