@@ -375,7 +375,6 @@ def test_fixed_layouts_keep_every_label_inside_and_apart(
     from mmctrl.studies.experiment import run_scenario
 
     checked: list[str] = []
-    save = plotting._save
 
     def check(fig, path):  # type: ignore[no-untyped-def]
         plotting._fixed_layout(fig)  # as _save places the axes
@@ -391,7 +390,10 @@ def test_fixed_layouts_keep_every_label_inside_and_apart(
                 overlap_h = min(a.y1, b.y1) - max(a.y0, b.y0)
                 assert min(overlap_w, overlap_h) <= 1, path
         checked.append(Path(path).stem)
-        return save(fig, path)
+        # the layout is what is checked: the PNG itself (a quarter of this test's time) is
+        # not written; every other figure test writes through _save
+        plotting.plt.close(fig)
+        return path
 
     monkeypatch.setattr(plotting, "_save", check)
     for case, names in (("case-a", ["hsmnn"]), ("case-b", ["ctc", "bsc"])):
