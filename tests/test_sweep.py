@@ -577,3 +577,19 @@ def test_one_set_parser_for_every_command(
         assert main([*base, "--set", item]) == 2
         err = capsys.readouterr().err
         assert err.startswith(f"mmctrl: error: {message}"), err
+
+
+def test_a_finished_rows_message_says_what_it_sat_at() -> None:
+    """A sweep's row of a run that finished held at a limit is not a bare ``ok``: its
+    message carries the status line's notes (here the QP at its traction bound on Case B;
+    a CTC run of the same sample sat at nothing: empty)."""
+    from mmctrl.studies.sweep.engines import SweepTask, run_task
+
+    sc = load_scenario("case-b").with_value("duration", 0.5)
+    rows = {
+        name: run_task(SweepTask(0, name, {}, sc.table, sc.source, str(sc.base_dir)))
+        for name in ("qp", "ctc")
+    }
+    assert rows["qp"]["status"] == "ok"
+    assert rows["qp"]["message"].startswith("at its traction bound "), rows["qp"]["message"]
+    assert rows["ctc"]["status"] == "ok" and rows["ctc"]["message"] == ""

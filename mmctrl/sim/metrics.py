@@ -101,6 +101,7 @@ __all__ = [
     "reference_velocity_error",
     "saturation",
     "saturation_peak",
+    "status_notes",
     "status_text",
     "velocity_error",
     "wrap_angle",
@@ -318,6 +319,13 @@ def status_text(m: Any) -> str:
     status = str(m.get("status", "ok"))
     if status != "ok":
         return status
+    return ", ".join([status, *status_notes(m)])
+
+
+def status_notes(m: Any) -> list[str]:
+    """What a finished run sat at, as :func:`status_text` words it after ``ok`` (``[]``:
+    nothing); a sweep's row of a finished run carries them as its message. ``m``: the
+    run's metrics."""
     notes = []
     sat = m.get("saturation")  # per actuator (a run) or the largest fraction (a sweep row)
     values = sat.values() if isinstance(sat, dict) else [sat]
@@ -337,7 +345,7 @@ def status_text(m: Any) -> str:
         notes.append(f"slipped up to {float(m['max_slip']):.2g} m/s")
     if (m.get("liftoff_time") or 0.0) > LIFTED:
         notes.append(f"a wheel off the ground {100 * float(m['liftoff_time']):.0f} %")
-    return ", ".join([status, *notes])
+    return notes
 
 
 def metrics(log: SimulationLog) -> dict[str, Any]:

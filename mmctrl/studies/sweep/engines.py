@@ -78,6 +78,7 @@ def run_task(task: SweepTask) -> dict[str, Any]:
     :data:`~mmctrl.studies.sweep.table.INVALID_DRAW` and names the ``--vary`` key; it never runs.
     Never raises an Exception.
     """
+    from ...sim.metrics import status_notes
     from ..experiment import run_controller
 
     start = time.perf_counter()
@@ -98,7 +99,11 @@ def run_task(task: SweepTask) -> dict[str, Any]:
         row.update(actuator_columns(m))
         row["t_end"] = float(m["duration"])
         row["status"] = str(m["status"])
-        row["message"] = one_line(result.log.meta.get("message", "")) if m["status"] != "ok" else ""
+        # a finished run says what it sat at (saturated, out of range, at a QP bound, ...)
+        ok = m["status"] == "ok"
+        row["message"] = (
+            ", ".join(status_notes(m)) if ok else one_line(result.log.meta.get("message", ""))
+        )
     except Exception as exc:  # a sweep records every failure as a row
         row.update(dict.fromkeys(METRICS))
         row.update(actuator_columns(None))

@@ -5,7 +5,9 @@ One row per (sample, controller): ``sample``, ``controller``, each varied key's 
 the :data:`METRICS`, the :data:`ACTUATOR` columns (``peak_tau_cmd``, ``peak_tau`` [N m]
 and ``saturation``, the largest fraction of the time one actuator spent at its effort
 limit) and ``saturated`` (that actuator's name), ``t_end``, ``status`` (``ok``,
-``diverged`` or ``error``), ``message`` and ``wall_s``.
+``diverged`` or ``error``), ``message`` (why a run did not finish; for a finished one what
+it sat at, as its status line says it after ``ok``: ``saturated 83 %, at its traction
+bound 100 %``, empty when nothing) and ``wall_s``.
 """
 
 from __future__ import annotations
