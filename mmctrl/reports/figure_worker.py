@@ -78,11 +78,7 @@ def _serve(conn: Any, other_end: Any, parent: int) -> None:
     try:
         from . import plotting  # matplotlib, while the parent simulates
 
-        # the figures' axes, the largest first, until the results come (never waits)
-        for file in plotting.largest_first(f"{name}.png" for name in plotting.GRIDS):
-            if conn.poll():
-                break
-            plotting.prepare([file.removesuffix(".png")])
+        plotting.prepare(until=conn.poll)  # until the results come: never delays them
         results = conn.recv()
     except BaseException:  # the parent closed the pipe (or is gone): nothing to draw
         os._exit(0)
@@ -107,9 +103,10 @@ def _render_in_two(plotting: Any, results: Mapping[str, Any]) -> dict[str, bytes
     import pickle
 
     files = plotting.figure_files(results)
-    order = plotting.largest_first(files)
+    number = {file: k for k, file in enumerate(files)}
     queue_read, queue_write = os.pipe()
-    os.write(queue_write, b"".join(files.index(f).to_bytes(2, "big") for f in order))
+    order = plotting.largest_first(files)
+    os.write(queue_write, b"".join(number[file].to_bytes(2, "big") for file in order))
     os.close(queue_write)  # an empty queue reads as the end
 
     def mine() -> dict[str, bytes]:

@@ -145,12 +145,16 @@ _PREPARED: dict[str, Any] = {}
 PREPARED_TICKS = 10
 
 
-def prepare(names: Iterable[str] = GRIDS) -> None:
-    """Make the figures and axes of ``names`` (keys of :data:`GRIDS`) now, with their tick
-    marks, for the drawing of each to take later (:func:`_figure`) instead of making them:
-    a third of a figure's time, which the figures' worker spends while the command
-    simulates. A figure drawn from a prepared one has the same bytes."""
-    for name in names:
+def prepare(names: Iterable[str] | None = None, until: Callable[[], bool] | None = None) -> None:
+    """Make the figures and axes of ``names`` (keys of :data:`GRIDS`; all of them, the
+    most axes first, by default) now, with their tick marks, for the drawing of each to
+    take later (:func:`_figure`) instead of making them: a third of a figure's time, which
+    the figures' worker spends while the command simulates. A figure drawn from a
+    prepared one has the same bytes. ``until``: checked before each figure, stops when
+    true (the worker's results have come: the rest are made as they are drawn)."""
+    for name in largest_first(GRIDS) if names is None else names:
+        if until is not None and until():
+            return
         if name in _PREPARED:
             continue
         fig, axes = GRIDS[name].make()
@@ -604,10 +608,10 @@ def figure_files(results: Mapping[str, Any]) -> list[str]:
 
 
 def largest_first(files: Iterable[str]) -> list[str]:
-    """``files`` (of :func:`figure_files`) in the order two processes sharing them should
-    take them so that they finish together: the most axes first (a figure's drawing time
-    grows with its axes; the arm figures have one per arm joint, an end-effector figure
-    two), the same order for equal ones."""
+    """``files`` (of :func:`figure_files`, or figure names) in the order two processes
+    sharing them should take them so that they finish together: the most axes first (a
+    figure's drawing time grows with its axes; the arm figures have one per arm joint, an
+    end-effector figure two), the same order for equal ones."""
 
     def axes(file: str) -> int:
         name = file.removesuffix(".png")

@@ -74,6 +74,7 @@ from typing import Any
 import numpy as np
 
 from ..controllers.kinematic import wrap_angle
+from ..controllers.qp import CONSTRAINTS
 from ..signals.log import SimulationLog
 
 __all__ = [
@@ -210,8 +211,8 @@ def validity_metrics(log: SimulationLog) -> dict[str, float]:
 #: the QP metrics (module docstring): in the metrics of a ``qp`` run's log
 QP_METRICS = ("qp_relaxed_ticks", "qp_bound_time")
 #: the qp controller's constraint groups, in the order of the bits of its ``qp_active``
-#: signal (:data:`mmctrl.controllers.qp.CONSTRAINTS`)
-QP_GROUPS = ("effort", "traction", "speed", "range", "zmp")
+#: signal
+QP_GROUPS: tuple[str, ...] = CONSTRAINTS
 
 
 def qp_metrics(log: SimulationLog) -> dict[str, Any]:
