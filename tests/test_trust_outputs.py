@@ -210,6 +210,18 @@ def test_user_files_in_out_are_not_overwritten(
     assert (tmp_path / "metrics.json").read_text() == "{}"
 
 
+def test_a_users_file_named_as_an_end_effector_figure_is_not_overwritten(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The end-effector tasks' figures (``ee_<task>.png``) are planned like the others:
+    a user's file of that name was silently replaced by tiago-ee's ``pen`` figure."""
+    (tmp_path / "ee_pen.png").write_text("the user's notes")
+    args = ["run", "tiago-ee", "--controller", "ctc", "--duration", "0.05", "--quiet"]
+    assert main([*args, "--out", str(tmp_path)]) == 2
+    assert "ee_pen.png" in _one_line_error(capsys.readouterr().err)
+    assert (tmp_path / "ee_pen.png").read_text() == "the user's notes"
+
+
 def test_replay_output_onto_its_own_input_is_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -219,9 +219,12 @@ def _run_and_write(args: argparse.Namespace, names: list[str] | None, report: bo
         planned = [f"{n}.{ext}" for n in planned_names for ext in ("npz", "csv")]
         planned.append("metrics.json")
         if not args.no_figures:
-            from ..reports.figure_list import CAPTIONS
+            from ..reports.figure_list import CAPTIONS, ee_figure_name
 
             planned += [f"{key}.png" for key in CAPTIONS]
+            # one figure per end-effector task: a user's file of that name is refused too
+            tasks = scenario.table.get("reference", {}).get("ee", {})
+            planned += [ee_figure_name(str(name)) for name in tasks]
         if report:
             planned += ["report.md", "report.html"]
         folder.plan(planned)
